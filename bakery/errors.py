@@ -1,0 +1,86 @@
+"""One exception hierarchy for bakery; each class owns its process exit code.
+
+Exit codes (documented in README.md, stable across releases):
+
+==== ================ ====================================================
+code class            meaning
+==== ================ ====================================================
+0    -                success
+1    BakeryError      internal error (a bug: please report it with --verbose)
+2    UsageError       bad command line: unknown option, bad value
+3    RecipeError      bad recipe: syntax, schema, references
+4    InputError       an input file is missing, unreadable or invalid
+5    BakeError        an operation refused its inputs or parameters
+6    OutputError      an output could not be written
+==== ================ ====================================================
+
+Every message says what was wrong, where (file, option or product) and what
+to do about it.
+"""
+
+from __future__ import annotations
+
+
+class BakeryError(Exception):
+    """Base class. ``exit_code`` is the process status the CLI exits with."""
+
+    exit_code = 1
+    kind = "internal error"
+
+    def __init__(self, message: str, *, hint: str | None = None, where: str | None = None):
+        super().__init__(message)
+        self.message = message
+        self.hint = hint
+        self.where = where
+
+    def __str__(self) -> str:
+        text = f"{self.where}: {self.message}" if self.where else self.message
+        if self.hint:
+            text += f"\n  hint: {self.hint}"
+        return text
+
+
+class UsageError(BakeryError):
+    """The command line or a parameter value is wrong."""
+
+    exit_code = 2
+    kind = "usage error"
+
+
+class RecipeError(BakeryError):
+    """A recipe cannot be parsed or validated."""
+
+    exit_code = 3
+    kind = "recipe error"
+
+
+class InputError(BakeryError):
+    """An input file is missing, unreadable, truncated or of the wrong kind."""
+
+    exit_code = 4
+    kind = "input error"
+
+
+class BakeError(BakeryError):
+    """An operation cannot produce a sensible result from its inputs."""
+
+    exit_code = 5
+    kind = "bake error"
+
+
+class OutputError(BakeryError):
+    """An output cannot be written (folder, format, value range)."""
+
+    exit_code = 6
+    kind = "output error"
+
+
+EXIT_CODES = {
+    0: "success",
+    BakeryError.exit_code: BakeryError.kind,
+    UsageError.exit_code: UsageError.kind,
+    RecipeError.exit_code: RecipeError.kind,
+    InputError.exit_code: InputError.kind,
+    BakeError.exit_code: BakeError.kind,
+    OutputError.exit_code: OutputError.kind,
+}

@@ -1,0 +1,424 @@
+"""Image files through OpenImageIO: float32 arrays in, atomic deterministic files out.
+
+This module (with the rest of ``bakery.io``) is the only code that touches
+image files. Conventions (see README, "Conventions"):
+
+* Arrays are ``(H, W, C)`` float32, row 0 the top row of the file.
+* 8- and 16-bit files are normalised to [0, 1] on read; float files are taken
+  as they are. No colour transform is applied on read or write: the colour
+  space is reported in :class:`ImageInfo` and written as a tag.
+* PNG alpha is read and written *unassociated*, so packed channels survive.
+* Unsigned outputs are quantised by ``round(clip(x, 0, 1) * (2**bits - 1))``
+  (round half to even, i.e. nearest code value).
+* Half-float outputs clamp finite values beyond +-65504 to +-65504 and count
+  them (:attr:`WriteReport.clamped`); non-finite values are refused, never
+  written, because every op in bakery produces finite output by contract.
+* Writes go to a temporary file in the target folder and are renamed over the
+  target only when complete: a failure leaves no partial file and never
+  damages an older good file.
+* No time stamps: the ``DateTime`` attribute OpenImageIO adds is suppressed,
+  so the same pixels give the same bytes.
+"""
+
+from __future__ import annotations
+
+import os
+import re
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal, Sequence
+
+import numpy as np
+
+from bakery.errors import InputError, OutputError, UsageError
+
+Depth = Literal["uint8", "uint16", "half", "float"]
+DEPTHS: tuple[str, ...] = ("uint8", "uint16", "half", "float")
+#: Aliases accepted by the CLI's ``--depth``.
+DEPTH_ALIASES = {"8": "uint8", "16": "uint16", "half": "half", "float": "float", "32": "float",
+                 "uint8": "uint8", "uint16": "uint16", "float16": "half", "float32": "float"}
+ColorTag = Literal["data", "srgb", "linear"]
+COLOR_TAGS: tuple[str, ...] = ("data", "srgb", "linear")
+_OIIO_COLORSPACE = {"data": "Raw", "srgb": "srgb_rec709_scene", "linear": "lin_rec709_scene"}
+
+#: Largest finite half-float value.
+HALF_MAX = 65504.0
+#: Lossless EXR compressions (the default is ``zip``).
+EXR_LOSSLESS = ("none", "rle", "zips", "zip", "piz")
+#: Lossy EXR compressions (``dwaa``/``dwab`` take an optional ``:level``).
+EXR_LOSSY = ("pxr24", "b44", "b44a", "dwaa", "dwab")
+DEFAULT_EXR_COMPRESSION = "zip"
+
+# Which depths each writer family takes, the first being the default.
+_FORMAT_DEPTHS: dict[str, tuple[str, ...]] = {
+    "png": ("uint8", "uint16"),
+    "openexr": ("half", "float"),
+    "tiff": ("uint16", "uint8", "half", "float"),
+    "hdr": ("float",),
+    "jpeg": ("uint8",),
+    "targa": ("uint8",),
+    "bmp": ("uint8",),
+    "pnm": ("uint8", "uint16", "float"),
+    "webp": ("uint8",),
+}
+
+
+@dataclass(frozen=True)
+class ImageInfo:
+    """What a file holds, as OpenImageIO reports it.
+
+    ``depth`` is the stored sample type (``uint8``, ``uint16``, ``half``,
+    ``float`` or another OpenImageIO type name); ``colorspace`` the file's
+    colour-space tag (OpenImageIO's name, e.g. ``srgb_rec709_scene``).
+    """
+
+    path: str
+    file_format: str
+    width: int
+    height: int
+    channels: int
+    channel_names: tuple[str, ...]
+    depth: str
+    colorspace: str
+    subimages: int = 1
+    subimage_names: tuple[str, ...] = ()
+
+    @property
+    def is_integer(self) -> bool:
+        return self.depth.startswith(("uint", "int"))
+
+
+@dataclass
+class WriteReport:
+    """What writing one file did: counts of values changed to fit the format."""
+
+    path: str
+    depth: str
+    clamped: int = 0   # finite values outside the representable range, clamped
+    warnings: list[str] = field(default_factory=list)
+
+
+def _oiio():
+    import OpenImageIO as oiio  # imported lazily: `bakery --help` stays fast
+
+    return oiio
+
+
+# --------------------------------------------------------------------------- reading
+
+def _check_readable(path: Path) -> None:
+    if not path.exists():
+        raise InputError(f"no such file: {path}", hint="check the path (relative paths start "
+                         "in the current folder, or the recipe's folder in a recipe)")
+    if not path.is_file():
+        raise InputError(f"not a file: {path}", hint="give an image file, not a folder")
+    if path.stat().st_size == 0:
+        raise InputError(f"empty file (0 bytes): {path}",
+                         hint="the file was not written completely; re-export it")
+
+
+def _open_input(path: Path):
+    oiio = _oiio()
+    _check_readable(path)
+    config = oiio.ImageSpec()
+    config.attribute("oiio:UnassociatedAlpha", 1)
+    inp = oiio.ImageInput.open(str(path), config)
+    if inp is None:
+        msg = oiio.geterror() or "unknown reason"
+        raise InputError(f"cannot read {path} as an image: {msg.strip()}",
+                         hint="is it an image file of a format OpenImageIO reads, "
+                              "and is the extension right?")
+    return inp
+
+
+def _info_from_spec(path: Path, inp, spec, subimages: int, names: tuple[str, ...]) -> ImageInfo:
+    return ImageInfo(
+        path=str(path),
+        file_format=inp.format_name(),
+        width=spec.width,
+        height=spec.height,
+        channels=spec.nchannels,
+        channel_names=tuple(spec.channelnames),
+        depth=str(spec.format),
+        colorspace=spec.get_string_attribute("oiio:ColorSpace", ""),
+        subimages=subimages,
+        subimage_names=names,
+    )
+
+
+def _count_subimages(inp) -> tuple[int, tuple[str, ...]]:
+    names = []
+    n = 0
+    while inp.seek_subimage(n, 0):
+        names.append(inp.spec().get_string_attribute("name", ""))
+        n += 1
+    inp.geterror()  # clear the error the failed seek past the last subimage left behind
+    inp.seek_subimage(0, 0)
+    return max(n, 1), tuple(names)
+
+
+def read_info(path: str | os.PathLike) -> ImageInfo:
+    """Read only the header of ``path``."""
+    path = Path(path)
+    inp = _open_input(path)
+    try:
+        n, names = _count_subimages(inp)
+        return _info_from_spec(path, inp, inp.spec(), n, names)
+    finally:
+        inp.close()
+
+
+def read_image(path: str | os.PathLike, *, subimage: int = 0) -> tuple[np.ndarray, ImageInfo]:
+    """Read one image as float32 ``(H, W, C)``.
+
+    Integer files are normalised to [0, 1]; float files are returned as
+    stored (NaN and Inf included: callers count and treat them). Raises
+    :class:`InputError` for a missing, empty, truncated or unknown file.
+    """
+    path = Path(path)
+    inp = _open_input(path)
+    try:
+        n, names = _count_subimages(inp)
+        if not inp.seek_subimage(subimage, 0):
+            raise InputError(f"{path} has no subimage {subimage} (it has {n})")
+        spec = inp.spec()
+        if spec.depth > 1:
+            raise InputError(f"{path} is a volume image (depth {spec.depth}); bakery reads 2D images")
+        pixels = inp.read_image(subimage, 0, 0, spec.nchannels, "float")
+        if pixels is None or inp.has_error:
+            msg = inp.geterror() or _oiio().geterror() or "read failed"
+            raise InputError(f"cannot read the pixels of {path}: {msg.strip()}",
+                             hint="the file looks truncated or corrupt; re-export it")
+        pixels = np.asarray(pixels, dtype=np.float32)
+        if pixels.ndim == 2:
+            pixels = pixels[:, :, None]
+        info = _info_from_spec(path, inp, spec, n, names)
+        return np.ascontiguousarray(pixels), info
+    finally:
+        inp.close()
+
+
+def read_subimages(path: str | os.PathLike) -> list[tuple[str, np.ndarray]]:
+    """Read every subimage (EXR part) of ``path`` as ``(name, float32 HWC)``."""
+    info = read_info(path)
+    return [(info.subimage_names[i] if i < len(info.subimage_names) else str(i),
+             read_image(path, subimage=i)[0]) for i in range(info.subimages)]
+
+
+# --------------------------------------------------------------------------- writing
+
+def format_for_path(path: str | os.PathLike) -> str:
+    """OpenImageIO's writer name for ``path``'s extension, or :class:`OutputError`."""
+    oiio = _oiio()
+    ext = Path(path).suffix.lower().lstrip(".")
+    if not ext:
+        raise OutputError(f"output {path} has no extension",
+                          hint="name it .exr, .png, .tif or .hdr so bakery knows the format")
+    for entry in oiio.get_string_attribute("extension_list").split(";"):
+        name, _, exts = entry.partition(":")
+        if ext in exts.split(","):
+            out = oiio.ImageOutput.create(name)
+            if out is None:
+                break
+            return name
+    raise OutputError(f"unknown output extension '.{ext}' for {path}",
+                      hint="use .exr, .png, .tif, .hdr (or another format OpenImageIO writes)")
+
+
+def resolve_depth(path: str | os.PathLike, depth: str | None) -> str:
+    """The sample type to write ``path`` with: the asked ``depth`` or the format's default."""
+    fmt = format_for_path(path)
+    allowed = _FORMAT_DEPTHS.get(fmt, DEPTHS)
+    if depth is None:
+        return allowed[0]
+    canon = DEPTH_ALIASES.get(str(depth).lower())
+    if canon is None:
+        raise UsageError(f"unknown depth '{depth}'", hint="use one of 8, 16, half, float")
+    if canon not in allowed:
+        raise UsageError(f"{Path(path).suffix} files cannot store depth '{depth}'",
+                         hint=f"use one of {', '.join(allowed)} for {fmt}, or another extension")
+    return canon
+
+
+def check_compression(compression: str | None) -> str:
+    """Validate an EXR compression name (OpenImageIO silently uses zip for unknown ones)."""
+    if compression is None:
+        return DEFAULT_EXR_COMPRESSION
+    name, _, level = compression.lower().partition(":")
+    if name not in EXR_LOSSLESS + EXR_LOSSY or (level and not re.fullmatch(r"\d+", level)):
+        raise UsageError(f"unknown EXR compression '{compression}'",
+                         hint=f"use one of {', '.join(EXR_LOSSLESS)} (lossless) or "
+                              f"{', '.join(EXR_LOSSY)} (lossy)")
+    return compression.lower()
+
+
+def _quantise(pixels: np.ndarray, depth: str, report: WriteReport) -> np.ndarray:
+    """Convert float32 pixels to the stored sample type (no float64 copies)."""
+    if depth in ("uint8", "uint16"):
+        top = 255.0 if depth == "uint8" else 65535.0
+        outside = int(np.count_nonzero((pixels < 0.0) | (pixels > 1.0)))
+        if outside:
+            report.clamped += outside
+            report.warnings.append(f"{outside} values outside [0, 1] clipped for {depth}")
+        work = np.clip(pixels, 0.0, 1.0, dtype=np.float32)
+        work *= np.float32(top)
+        np.rint(work, out=work)
+        return work.astype(np.uint8 if depth == "uint8" else np.uint16)
+    if depth == "half":
+        over = int(np.count_nonzero(np.abs(pixels) > HALF_MAX))
+        if over:
+            report.clamped += over
+            report.warnings.append(f"{over} values beyond +-65504 clamped to the half range")
+            pixels = np.clip(pixels, -HALF_MAX, HALF_MAX, dtype=np.float32)
+        return pixels.astype(np.float16)
+    return np.ascontiguousarray(pixels, dtype=np.float32)
+
+
+def _prepare(path: Path, pixels: np.ndarray, depth: str | None) -> tuple[np.ndarray, str]:
+    pixels = np.asarray(pixels)
+    if pixels.ndim == 2:
+        pixels = pixels[:, :, None]
+    if pixels.ndim != 3 or pixels.shape[0] < 1 or pixels.shape[1] < 1 or pixels.shape[2] < 1:
+        raise OutputError(f"cannot write an array of shape {pixels.shape} to {path}",
+                          hint="images are (height, width, channels)")
+    if pixels.dtype != np.float32:
+        pixels = pixels.astype(np.float32)
+    bad = int(np.count_nonzero(~np.isfinite(pixels)))
+    if bad:
+        raise OutputError(f"refusing to write {bad} NaN/Inf values to {path}",
+                          hint="this is a bug in the op that produced them; please report it")
+    return pixels, resolve_depth(path, depth)
+
+
+def _spec(oiio, pixels: np.ndarray, depth: str, fmt: str, *, compression: str | None,
+          colorspace: str, channel_names: Sequence[str] | None, name: str | None = None):
+    h, w, c = pixels.shape
+    spec = oiio.ImageSpec(w, h, c, depth)
+    if channel_names is not None:
+        if len(channel_names) != c:
+            raise OutputError(f"{len(channel_names)} channel names for {c} channels")
+        spec.channelnames = tuple(channel_names)
+    spec.attribute("DateTime", "")  # deterministic bytes: no time stamp
+    spec.attribute("oiio:ColorSpace", _OIIO_COLORSPACE[colorspace])
+    if c in (2, 4):
+        spec.alpha_channel = c - 1
+        spec.attribute("oiio:UnassociatedAlpha", 1)
+    if fmt == "openexr":
+        spec.attribute("compression", check_compression(compression))
+    elif compression is not None and fmt != "openexr":
+        raise UsageError(f"compression '{compression}' applies to EXR files only")
+    if name:
+        spec.attribute("name", name)
+    return spec
+
+
+class _AtomicFile:
+    """A temporary file beside ``target``, renamed over it on success."""
+
+    def __init__(self, target: Path):
+        self.target = target
+        self.tmp: str | None = None
+
+    def __enter__(self) -> str:
+        folder = self.target.parent
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            fd, self.tmp = tempfile.mkstemp(prefix=f".{self.target.stem}.",
+                                            suffix=f".partial{self.target.suffix}",
+                                            dir=folder)
+            os.close(fd)
+        except OSError as exc:
+            raise OutputError(f"cannot write into folder {folder}: {exc.strerror}",
+                              hint="choose an output path in a folder you can write") from exc
+        return self.tmp
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        assert self.tmp is not None
+        if exc_type is None:
+            try:
+                umask = os.umask(0)
+                os.umask(umask)
+                os.chmod(self.tmp, 0o666 & ~umask)
+                os.replace(self.tmp, self.target)
+                return
+            except OSError as err:
+                _remove_quietly(self.tmp)
+                raise OutputError(f"cannot replace {self.target}: {err.strerror}") from err
+        _remove_quietly(self.tmp)
+
+
+def _remove_quietly(path: str) -> None:
+    try:
+        os.unlink(path)
+    except OSError:
+        pass
+
+
+def _write_subimages(path: Path, fmt: str, parts: list[tuple[np.ndarray, object]]) -> None:
+    oiio = _oiio()
+    with _AtomicFile(path) as tmp:
+        out = oiio.ImageOutput.create(fmt)
+        if out is None:
+            raise OutputError(f"no writer for {path}: {oiio.geterror()}")
+        specs = [spec for _, spec in parts]
+        ok = out.open(tmp, specs) if len(specs) > 1 else out.open(tmp, specs[0])
+        if not ok:
+            raise OutputError(f"cannot open {path} for writing: {out.geterror()}")
+        try:
+            for i, (data, spec) in enumerate(parts):
+                if i and not out.open(tmp, spec, "AppendSubimage"):
+                    raise OutputError(f"{path}: cannot append part {i}: {out.geterror()}",
+                                      hint="this format may not hold several images; use .exr")
+                if not out.write_image(data):
+                    raise OutputError(f"cannot write {path}: {out.geterror()}")
+        finally:
+            if not out.close():
+                raise OutputError(f"cannot finish writing {path}: {out.geterror()}")
+
+
+def write_image(path: str | os.PathLike, pixels: np.ndarray, *, depth: str | None = None,
+                compression: str | None = None, colorspace: ColorTag = "data",
+                channel_names: Sequence[str] | None = None) -> WriteReport:
+    """Write float ``pixels`` ``(H, W, C)`` (or ``(H, W)``) atomically to ``path``.
+
+    The format comes from the extension; ``depth`` is one of ``uint8``,
+    ``uint16``, ``half``, ``float`` (or ``8``, ``16``, ``32``), defaulting to
+    the format's first choice (PNG 8-bit, EXR half, TIFF 16-bit, HDR float).
+    ``compression`` is an EXR compression (default lossless ``zip``).
+    ``colorspace`` tags the file: ``data`` (raw, no transform: normals,
+    heights), ``srgb`` or ``linear``. Returns a :class:`WriteReport`.
+    """
+    path = Path(path)
+    pixels, depth = _prepare(path, pixels, depth)
+    fmt = format_for_path(path)
+    if colorspace not in COLOR_TAGS:
+        raise UsageError(f"unknown colour tag '{colorspace}'", hint=f"use one of {COLOR_TAGS}")
+    report = WriteReport(str(path), depth)
+    data = _quantise(pixels, depth, report)
+    spec = _spec(_oiio(), pixels, depth, fmt, compression=compression, colorspace=colorspace,
+                 channel_names=channel_names)
+    _write_subimages(path, fmt, [(data, spec)])
+    return report
+
+
+def write_parts(path: str | os.PathLike, parts: Sequence[tuple[str, np.ndarray]], *,
+                depth: str | None = None, compression: str | None = None,
+                colorspace: ColorTag = "linear") -> WriteReport:
+    """Write several named images as the parts (subimages) of one EXR file."""
+    path = Path(path)
+    fmt = format_for_path(path)
+    if fmt != "openexr":
+        raise UsageError(f"{path}: named parts need an .exr file")
+    oiio = _oiio()
+    report = None
+    prepared = []
+    for name, pixels in parts:
+        pixels, d = _prepare(path, pixels, depth)
+        report = report or WriteReport(str(path), d)
+        data = _quantise(pixels, d, report)
+        prepared.append((data, _spec(oiio, pixels, d, fmt, compression=compression,
+                                     colorspace=colorspace, channel_names=None, name=name)))
+    _write_subimages(path, fmt, prepared)
+    assert report is not None
+    return report

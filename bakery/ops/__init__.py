@@ -1,0 +1,1 @@
+"""Pure operations on numpy arrays: no files, no printing, no YAML."""

@@ -1,0 +1,69 @@
+"""The report of one bake: settings used, error figures, counts, timings, warnings.
+
+A report is what the CLI prints on stderr after a bake and what ``--report``
+writes as JSON. Settings include the defaults that were applied, so a user
+sees which border rule or filter actually ran.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from contextlib import contextmanager
+from dataclasses import asdict, dataclass, field
+
+
+@dataclass
+class Report:
+    command: str
+    inputs: list[str] = field(default_factory=list)
+    outputs: list[str] = field(default_factory=list)
+    settings: dict = field(default_factory=dict)
+    figures: dict = field(default_factory=dict)
+    counts: dict = field(default_factory=dict)
+    timings: dict = field(default_factory=dict)
+    warnings: list[str] = field(default_factory=list)
+
+    @contextmanager
+    def timed(self, stage: str):
+        """Add the wall time of the block to ``timings[stage]`` (seconds)."""
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.timings[stage] = self.timings.get(stage, 0.0) + time.perf_counter() - start
+
+    def add_write(self, write_report) -> None:
+        self.outputs.append(write_report.path)
+        if write_report.clamped:
+            self.counts["clamped_on_write"] = (self.counts.get("clamped_on_write", 0)
+                                               + write_report.clamped)
+        self.warnings.extend(f"{write_report.path}: {w}" for w in write_report.warnings)
+
+    def to_dict(self) -> dict:
+        return asdict(self)
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2, sort_keys=True)
+
+    def render(self) -> str:
+        """A short human summary (for stderr)."""
+        lines = [f"{self.command}: wrote {', '.join(self.outputs) or 'nothing'}"]
+        if self.settings:
+            lines.append("  settings: " + ", ".join(f"{k}={_fmt(v)}" for k, v in self.settings.items()))
+        if self.figures:
+            lines.append("  figures:  " + ", ".join(f"{k}={_fmt(v)}" for k, v in self.figures.items()))
+        if self.counts:
+            lines.append("  counts:   " + ", ".join(f"{k}={v}" for k, v in self.counts.items()))
+        total = sum(self.timings.values())
+        if self.timings:
+            parts = ", ".join(f"{k} {v:.3f}s" for k, v in self.timings.items())
+            lines.append(f"  time:     {total:.3f}s ({parts})")
+        lines.extend(f"  warning:  {w}" for w in self.warnings)
+        return "\n".join(lines)
+
+
+def _fmt(value) -> str:
+    if isinstance(value, float):
+        return f"{value:.4g}"
+    return str(value)

@@ -1,0 +1,100 @@
+"""CLI basics: version, info, exit codes, laziness of heavy imports."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from bakery.io import images
+from conftest import assets_or_skip, run_subprocess
+
+HEAVY = ("trimesh", "xatlas", "numba")
+
+
+def test_version(run_cli):
+    res = run_cli("--version")
+    assert res.code == 0 and "0.1.0" in res.out
+
+
+def test_help_does_not_import_heavy_packages():
+    code = ("import sys; from bakery.cli import main\n"
+            "try:\n    main(['--help'])\nexcept SystemExit:\n    pass\n"
+            f"print([m for m in {HEAVY!r} + ('OpenImageIO',) if m in sys.modules])")
+    res = run_subprocess("-c", code)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_info_does_not_import_mesh_packages(tmp_path):
+    images.write_image(tmp_path / "a.png", np.zeros((4, 4, 3), np.float32))
+    code = ("import sys; from bakery.cli import main\n"
+            f"try:\n    main(['info', {str(tmp_path / 'a.png')!r}])\nexcept SystemExit:\n    pass\n"
+            f"print([m for m in {HEAVY!r} if m in sys.modules])")
+    res = run_subprocess("-c", code)
+    assert res.stdout.strip().splitlines()[-1] == "[]", res.stdout + res.stderr
+
+
+def test_info_reports_stats_and_non_finite(tmp_path, run_cli):
+    pixels = np.zeros((4, 5, 3), np.float32)
+    pixels[..., 0] = np.arange(20).reshape(4, 5)
+    pixels[0, 0, 1] = np.nan
+    pixels[1, 1, 2] = np.inf
+    pixels[2, 2, 1] = np.nan
+    import OpenImageIO as oiio
+
+    path = str(tmp_path / "n.exr")
+    out = oiio.ImageOutput.create(path)
+    out.open(path, oiio.ImageSpec(5, 4, 3, "float"))
+    out.write_image(pixels)
+    out.close()
+    res = run_cli("info", path, "--json")
+    assert res.code == 0, res.err
+    desc = json.loads(res.out)
+    assert (desc["width"], desc["height"], desc["channels"]) == (5, 4, 3)
+    assert desc["depth"] == "float"
+    assert desc["nan_texels"] == 2 and desc["inf_texels"] == 1
+    r = desc["channel_stats"][0]
+    assert (r["min"], r["max"], r["mean"]) == (0.0, 19.0, 9.5)
+    res = run_cli("info", path)
+    assert "2 NaN, 1 Inf" in res.out
+
+
+@pytest.mark.parametrize("name", ["a.png", "a.exr", "a.tif", "a.hdr", "a.jpg"])
+def test_info_on_formats(tmp_path, run_cli, name):
+    images.write_image(tmp_path / name, np.full((3, 3, 3), 0.5, np.float32))
+    res = run_cli("info", tmp_path / name)
+    assert res.code == 0, res.err
+    assert "3 x 3" in res.out
+
+
+def test_info_on_real_jpeg(run_cli):
+    res = run_cli("info", assets_or_skip("env", "field.jpg"), "--json")
+    assert res.code == 0 and json.loads(res.out)["width"] == 1024
+
+
+@pytest.mark.parametrize("setup,message", [
+    ("missing", "no such file"),
+    ("zero", "empty file"),
+    ("text", "cannot read"),
+])
+def test_info_bad_inputs_exit_4(tmp_path, run_cli, setup, message):
+    path = tmp_path / "x.png"
+    if setup == "zero":
+        path.write_bytes(b"")
+    elif setup == "text":
+        path.write_text("hello")
+    res = run_cli("info", path)
+    assert res.code == 4
+    assert message in res.err and "x.png" in res.err and "hint:" in res.err
+
+
+def test_usage_error_exit_2(run_cli):
+    assert run_cli("info").code == 2
+    assert run_cli("no-such-command").code == 2
+
+
+def test_verbose_shows_traceback(tmp_path, run_cli):
+    res = run_cli("--verbose", "info", tmp_path / "missing.png")
+    assert res.code == 4 and "Traceback" in res.err
