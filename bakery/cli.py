@@ -66,6 +66,64 @@ def info(path: str, as_json: bool) -> None:
     click.echo(f"  non-finite texels: {desc['nan_texels']} NaN, {desc['inf_texels']} Inf")
 
 
+# The allowed values live once, in the ops; the CLI reuses them as its choices.
+# They are repeated here only as literals so that `bakery --help` needs no numpy.
+_KERNELS = ("central", "forward", "sobel", "scharr", "central4", "spectral")
+_BORDERS = ("clamp", "wrap")
+_GREENS = ("opengl", "directx")
+_CHANNELS = ("r", "g", "b", "a", "luminance")
+_DEPTHS = ("8", "16", "half", "float")
+
+
+def _report_options(f):
+    f = click.option("--report", "report_path", type=click.Path(dir_okay=False),
+                     help="Also write the report as JSON to this file.")(f)
+    f = click.option("-q", "--quiet", is_flag=True, help="Print no summary.")(f)
+    return f
+
+
+@cli.command()
+@click.argument("height", type=click.Path(dir_okay=False))
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
+              help="Output normal map (.png: unsigned (n+1)/2; .exr: signed).")
+@click.option("--scale", type=float, default=1.0, show_default=True,
+              help="Bump scale s in height units per UV unit: n = normalize(-s dh/du, -s dh/dv, 1).")
+@click.option("--per-texel-strength", type=float, default=None,
+              help="Compatibility mode (GIMP, Unity importer): strength per texel slope, "
+                   "replaces --scale; depends on resolution.")
+@click.option("--kernel", type=click.Choice(_KERNELS), default="central", show_default=True,
+              help="Derivative kernel, each normalised to slope per texel.")
+@click.option("--border", type=click.Choice(_BORDERS), default="clamp", show_default=True,
+              help="Border rule: wrap for tiling textures.")
+@click.option("--convention", type=click.Choice(_GREENS), default="opengl", show_default=True,
+              help="Green sign: opengl (+Y up) or directx (-Y).")
+@click.option("--channel", type=click.Choice(_CHANNELS), default="r", show_default=True,
+              help="Height channel (r is the first channel).")
+@click.option("--invert", is_flag=True, help="Negate the height (depth maps).")
+@click.option("--presmooth", type=float, default=0.0, show_default=True,
+              help="Gaussian sigma in texels applied to the height first (cures 8-bit banding).")
+@click.option("--depth", type=click.Choice(_DEPTHS), default=None,
+              help="Sample type: 8/16 for PNG (default 8), half/float for EXR (default half).")
+@click.option("--xy", is_flag=True, help="Store X and Y only (engines rebuild Z); PNG keeps B=0.")
+@click.option("--mips", is_flag=True, help="Also write OUT_mip1 ... OUT_mipN, each renormalised.")
+@click.option("--compression", default=None, help="EXR compression (default zip, lossless).")
+@click.option("--on-nonfinite", type=click.Choice(("fill", "error")), default="fill",
+              show_default=True, help="NaN/Inf heights: fill from the nearest finite texel, or fail.")
+@_report_options
+def normal(height, output, scale, per_texel_strength, kernel, border, convention, channel,
+           invert, presmooth, depth, xy, mips, compression, on_nonfinite, report_path, quiet):
+    """Convert a HEIGHT map to a tangent-space normal map."""
+    from bakery.bakes import bake_normal
+    from bakery.ops.normals import NormalOptions
+
+    options = NormalOptions(scale=scale, per_texel_strength=per_texel_strength, kernel=kernel,
+                            border=border, green=convention, presmooth=presmooth)
+    report = bake_normal(height, output, options=options, channel=channel, invert=invert,
+                         depth=depth, xy=xy, mips=mips, compression=compression,
+                         on_nonfinite=on_nonfinite)
+    _emit_report(report, report_path, quiet)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point: run the CLI and map exceptions to documented exit codes."""
     try:

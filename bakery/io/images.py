@@ -292,7 +292,8 @@ def _prepare(path: Path, pixels: np.ndarray, depth: str | None) -> tuple[np.ndar
 
 
 def _spec(oiio, pixels: np.ndarray, depth: str, fmt: str, *, compression: str | None,
-          colorspace: str, channel_names: Sequence[str] | None, name: str | None = None):
+          colorspace: str, channel_names: Sequence[str] | None, name: str | None = None,
+          alpha: bool | None = None):
     h, w, c = pixels.shape
     spec = oiio.ImageSpec(w, h, c, depth)
     if channel_names is not None:
@@ -301,7 +302,9 @@ def _spec(oiio, pixels: np.ndarray, depth: str, fmt: str, *, compression: str | 
         spec.channelnames = tuple(channel_names)
     spec.attribute("DateTime", "")  # deterministic bytes: no time stamp
     spec.attribute("oiio:ColorSpace", _OIIO_COLORSPACE[colorspace])
-    if c in (2, 4):
+    if alpha is None:
+        alpha = c in (2, 4)
+    if alpha:
         spec.alpha_channel = c - 1
         spec.attribute("oiio:UnassociatedAlpha", 1)
     if fmt == "openexr":
@@ -379,7 +382,8 @@ def _write_subimages(path: Path, fmt: str, parts: list[tuple[np.ndarray, object]
 
 def write_image(path: str | os.PathLike, pixels: np.ndarray, *, depth: str | None = None,
                 compression: str | None = None, colorspace: ColorTag = "data",
-                channel_names: Sequence[str] | None = None) -> WriteReport:
+                channel_names: Sequence[str] | None = None,
+                alpha: bool | None = None) -> WriteReport:
     """Write float ``pixels`` ``(H, W, C)`` (or ``(H, W)``) atomically to ``path``.
 
     The format comes from the extension; ``depth`` is one of ``uint8``,
@@ -387,7 +391,9 @@ def write_image(path: str | os.PathLike, pixels: np.ndarray, *, depth: str | Non
     the format's first choice (PNG 8-bit, EXR half, TIFF 16-bit, HDR float).
     ``compression`` is an EXR compression (default lossless ``zip``).
     ``colorspace`` tags the file: ``data`` (raw, no transform: normals,
-    heights), ``srgb`` or ``linear``. Returns a :class:`WriteReport`.
+    heights), ``srgb`` or ``linear``. ``alpha`` says whether the last channel
+    is (unassociated) alpha; by default it is for 2 and 4 channels.
+    Returns a :class:`WriteReport`.
     """
     path = Path(path)
     pixels, depth = _prepare(path, pixels, depth)
@@ -397,7 +403,7 @@ def write_image(path: str | os.PathLike, pixels: np.ndarray, *, depth: str | Non
     report = WriteReport(str(path), depth)
     data = _quantise(pixels, depth, report)
     spec = _spec(_oiio(), pixels, depth, fmt, compression=compression, colorspace=colorspace,
-                 channel_names=channel_names)
+                 channel_names=channel_names, alpha=alpha)
     _write_subimages(path, fmt, [(data, spec)])
     return report
 

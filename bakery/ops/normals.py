@@ -1,0 +1,480 @@
+"""Height maps to tangent-space normal maps.
+
+Conventions (CONVENTIONS.md sections 1 to 3):
+
+* Pixel ``(x, y)``: x to the right, y down; ``u = (x + 0.5) / W``,
+  ``v = 1 - (y + 0.5) / H`` (v grows up the image).
+* Derivatives are per unit of UV: ``dh/du = W * (slope per texel along +x)``
+  and ``dh/dv = H * (slope per texel along -y)``.
+* ``n = normalize(-s * dh/du, -s * dh/dv, 1)`` with ``s`` the bump scale in
+  height units per UV unit. The result does not depend on the resolution.
+  Green ``opengl`` stores +Y up the image; ``directx`` stores -Y.
+* Every kernel is normalised to return the slope per texel (a ramp rising by
+  ``c`` per texel gives exactly ``c`` with every kernel), so changing the
+  kernel never changes the strength.
+
+Kernels (slope per texel along +x; the y versions are the transposes):
+
+=========== ======================================== ==========================
+name        stencil                                   notes
+=========== ======================================== ==========================
+forward     h[x+1] - h[x]                             classic one-sided; shifts
+                                                      the map by half a texel
+central     (h[x+1] - h[x-1]) / 2                     default
+sobel       central, smoothed [1 2 1] / 4 across      less noise, slight blur
+scharr      central, smoothed [3 10 3] / 16 across    rotation-invariant blur
+central4    (8 (h[x+1]-h[x-1]) - (h[x+2]-h[x-2]))/12  4th order, sharpest local
+spectral    i k FFT derivative (Nyquist set to 0)     exact for band-limited
+                                                      tiling maps; wrap only
+=========== ======================================== ==========================
+
+Non-finite heights (NaN, +Inf, -Inf) are replaced by the value of the nearest
+finite texel (Euclidean distance in texels, not wrapping) before any
+derivative is taken, and counted; a map with no finite texel is refused.
+
+The work is done in float32 over row blocks (small enough to stay in cache)
+on a pool of threads; numpy releases the GIL inside its loops.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Literal, get_args
+
+import numpy as np
+
+from bakery.errors import BakeError, UsageError
+
+Kernel = Literal["central", "forward", "sobel", "scharr", "central4", "spectral"]
+KERNELS: tuple[str, ...] = get_args(Kernel)
+Border = Literal["clamp", "wrap"]
+BORDERS: tuple[str, ...] = get_args(Border)
+Green = Literal["opengl", "directx"]
+GREENS: tuple[str, ...] = get_args(Green)
+Channel = Literal["r", "g", "b", "a", "luminance"]
+CHANNELS: tuple[str, ...] = get_args(Channel)
+
+DEFAULT_KERNEL: Kernel = "central"
+DEFAULT_BORDER: Border = "clamp"
+DEFAULT_GREEN: Green = "opengl"
+
+#: Largest accepted ``|scale| * max(W, H)`` (or per-texel strength): beyond it
+#: every sloped texel is horizontal to float32 precision and the request is
+#: almost certainly a unit mistake.
+MAX_STRENGTH_PER_TEXEL = 1e30
+#: Largest accepted span of finite height values.
+MAX_HEIGHT_RANGE = 1e30
+#: Above this bound on |x| or |y| before normalising, use the overflow-safe path.
+SAFE_PATH_BOUND = 1e18
+#: Rec. 709 luminance weights, applied to the stored values.
+LUMINANCE_WEIGHTS = (0.2126, 0.7152, 0.0722)
+#: Rows per block: a block of 4096-wide float32 rows stays in L2 cache.
+_BLOCK_TEXELS = 1 << 16
+
+_KERNEL_RADIUS = {"forward": 1, "central": 1, "sobel": 1, "scharr": 1, "central4": 2,
+                  "spectral": 0}
+_SMOOTHING = {"sobel": (0.25, 0.5, 0.25), "scharr": (3 / 16, 10 / 16, 3 / 16)}
+
+
+@dataclass(frozen=True)
+class NormalOptions:
+    """Parameters of :func:`height_to_normals`.
+
+    ``scale`` is the bump scale in height units per UV unit (CONVENTIONS.md).
+    ``per_texel_strength``, when set, replaces it by the compatibility mode of
+    GIMP or Unity's importer: ``n = normalize(-k * slope_x, -k * slope_y, 1)``
+    with slopes per texel, so the look changes with resolution.
+    ``presmooth`` is a Gaussian sigma in texels applied to the height first
+    (a remedy for 8-bit banding); 0 disables it.
+    """
+
+    scale: float = 1.0
+    per_texel_strength: float | None = None
+    kernel: Kernel = DEFAULT_KERNEL
+    border: Border = DEFAULT_BORDER
+    green: Green = DEFAULT_GREEN
+    presmooth: float = 0.0
+
+    def validate(self) -> None:
+        _choice("kernel", self.kernel, KERNELS)
+        _choice("border", self.border, BORDERS)
+        _choice("convention", self.green, GREENS)
+        for name in ("scale", "per_texel_strength", "presmooth"):
+            value = getattr(self, name)
+            if value is not None and not math.isfinite(value):
+                raise UsageError(f"{name} must be a finite number, not {value}")
+        if self.presmooth < 0 or self.presmooth > 256:
+            raise UsageError(f"presmooth sigma {self.presmooth} is out of range",
+                             hint="use 0 (off) up to 256 texels; 0.5 to 1.5 cures 8-bit banding")
+        if self.kernel == "spectral" and self.border != "wrap":
+            raise UsageError("the spectral kernel treats the map as tiling",
+                             hint="use --border wrap with --kernel spectral, or another kernel")
+
+
+@dataclass(frozen=True)
+class NormalStats:
+    """What :func:`height_to_normals` did besides the normals."""
+
+    nonfinite_fixed: int     # height texels that were NaN/Inf, filled by the rule above
+    safe_path: bool          # the overflow-safe normalisation ran (huge scale or heights)
+    strength_u: float        # the factor applied to slope per texel along +x
+    strength_v: float        # the factor applied to slope per texel up the image
+
+
+def _choice(name: str, value, allowed) -> None:
+    if value not in allowed:
+        raise UsageError(f"unknown {name} '{value}'", hint=f"use one of {', '.join(allowed)}")
+
+
+# ----------------------------------------------------------------------- height prep
+
+def select_channel(pixels: np.ndarray, channel: Channel = "r") -> np.ndarray:
+    """One float32 height channel ``(H, W)`` from ``(H, W, C)`` pixels.
+
+    ``r``, ``g``, ``b``, ``a`` pick a channel (``r`` is the first channel of a
+    one-channel file); ``luminance`` takes Rec. 709 weights of RGB as stored.
+    """
+    _choice("channel", channel, CHANNELS)
+    if pixels.ndim == 2:
+        pixels = pixels[:, :, None]
+    c = pixels.shape[2]
+    if channel == "luminance":
+        if c < 3:
+            return np.ascontiguousarray(pixels[:, :, 0], dtype=np.float32)
+        wr, wg, wb = (np.float32(w) for w in LUMINANCE_WEIGHTS)
+        return (pixels[:, :, 0] * wr + pixels[:, :, 1] * wg + pixels[:, :, 2] * wb).astype(
+            np.float32, copy=False)
+    index = "rgba".index(channel)
+    if index >= c:
+        raise UsageError(f"channel '{channel}' asked of an image with {c} channel(s)",
+                         hint="use --channel r (the first channel) or luminance")
+    return np.ascontiguousarray(pixels[:, :, index], dtype=np.float32)
+
+
+def fill_nonfinite(height: np.ndarray) -> tuple[np.ndarray, int]:
+    """Replace NaN/Inf texels by their nearest finite texel; return (height, count)."""
+    bad = ~np.isfinite(height)
+    count = int(np.count_nonzero(bad))
+    if not count:
+        return height, 0
+    if count == height.size:
+        raise BakeError("the height map has no finite texel (all NaN or Inf)",
+                        hint="check the file: bakery needs at least one real height")
+    from scipy import ndimage
+
+    _, (iy, ix) = ndimage.distance_transform_edt(bad, return_indices=True)
+    filled = height.copy()
+    filled[bad] = height[iy[bad], ix[bad]]
+    return filled, count
+
+
+def _presmooth(height: np.ndarray, sigma: float, border: Border) -> np.ndarray:
+    from scipy import ndimage
+
+    mode = "wrap" if border == "wrap" else "nearest"
+    return ndimage.gaussian_filter(height, sigma, mode=mode, output=np.float32)
+
+
+# ----------------------------------------------------------------------- derivatives
+
+def _local_slopes(p: np.ndarray, r0: int, r1: int, w: int, r: int, kernel: str):
+    """Slopes per texel (along +x, and up the image) for rows r0..r1 of the padded map ``p``.
+
+    ``p`` is the height padded by ``r`` texels on every side; output rows are
+    the unpadded rows r0..r1.
+    """
+    rows = slice(r0 + r, r1 + r)
+    cols = slice(r, r + w)
+
+    def sh(dy: int, dx: int) -> np.ndarray:  # view of h[y + dy, x + dx] for the block
+        return p[r0 + r + dy:r1 + r + dy, r + dx:r + dx + w]
+
+    if kernel == "forward":
+        sx = sh(0, 1) - p[rows, cols]
+        sy = sh(-1, 0) - p[rows, cols]
+        return sx, sy
+    if kernel == "central4":
+        sx = sh(0, 1) - sh(0, -1)
+        sx *= np.float32(8.0)
+        sx -= sh(0, 2)
+        sx += sh(0, -2)
+        sx *= np.float32(1.0 / 12.0)
+        sy = sh(-1, 0) - sh(1, 0)
+        sy *= np.float32(8.0)
+        sy -= sh(-2, 0)
+        sy += sh(2, 0)
+        sy *= np.float32(1.0 / 12.0)
+        return sx, sy
+    if kernel == "central":
+        sx = sh(0, 1) - sh(0, -1)
+        sx *= np.float32(0.5)
+        sy = sh(-1, 0) - sh(1, 0)
+        sy *= np.float32(0.5)
+        return sx, sy
+    # sobel / scharr: central difference, smoothed across the derivative direction
+    a, b, _ = (np.float32(v * 0.5) for v in _SMOOTHING[kernel])
+    # d/dx on rows y-1, y, y+1, weighted [a b a] (already including the 1/2)
+    sx = sh(0, 1) - sh(0, -1)
+    sx *= b
+    t = sh(-1, 1) - sh(-1, -1)
+    t += sh(1, 1)
+    t -= sh(1, -1)
+    t *= a
+    sx += t
+    sy = sh(-1, 0) - sh(1, 0)
+    sy *= b
+    t = sh(-1, -1) - sh(1, -1)
+    t += sh(-1, 1)
+    t -= sh(1, 1)
+    t *= a
+    sy += t
+    return sx, sy
+
+
+def _spectral_slopes(height: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Exact derivatives of the periodic band-limited interpolant, slope per texel."""
+    h, w = height.shape
+    spec = np.fft.rfft2(height)  # complex64 for float32 input
+    kx = (2 * np.pi * np.fft.rfftfreq(w)).astype(np.float32)
+    ky = (2 * np.pi * np.fft.fftfreq(h)).astype(np.float32)
+    if w % 2 == 0:
+        kx[-1] = 0.0  # the Nyquist term has no defined derivative
+    if h % 2 == 0:
+        ky[h // 2] = 0.0
+    sx = np.fft.irfft2(spec * (1j * kx)[None, :], s=(h, w)).astype(np.float32, copy=False)
+    # +v is up the image, i.e. -y: negate the row derivative
+    sy = np.fft.irfft2(spec * (-1j * ky)[:, None], s=(h, w)).astype(np.float32, copy=False)
+    return sx, sy
+
+
+def slopes_per_texel(height: np.ndarray, *, kernel: Kernel = DEFAULT_KERNEL,
+                     border: Border = DEFAULT_BORDER) -> tuple[np.ndarray, np.ndarray]:
+    """Slope per texel along +x and along -y (up the image) of a float32 height ``(H, W)``."""
+    _choice("kernel", kernel, KERNELS)
+    _choice("border", border, BORDERS)
+    if kernel == "spectral":
+        return _spectral_slopes(height)
+    r = _KERNEL_RADIUS[kernel]
+    p = np.pad(height, r, mode="wrap" if border == "wrap" else "edge")
+    return _local_slopes(p, 0, height.shape[0], height.shape[1], r, kernel)
+
+
+# ----------------------------------------------------------------------- assembly
+
+def _assemble(sx, sy, out, fu: np.float32, fv: np.float32, safe: float | None) -> None:
+    """Write ``normalize(fu*sx, fv*sy, 1)`` into ``out[..., 0:3]`` (float32).
+
+    ``safe`` is None for the fast path, or the common factor c (> 1) by which
+    fu, fv were divided: the vector is then (fu*sx, fv*sy, 1/c), scaled per
+    texel by its largest component before normalising, which cannot overflow.
+    """
+    x = sx * fu
+    y = sy * fv
+    if safe is None:
+        inv = x * x
+        inv += y * y
+        inv += np.float32(1.0)
+        np.sqrt(inv, out=inv)
+        np.reciprocal(inv, out=inv)
+        out[..., 0] = x * inv
+        out[..., 1] = y * inv
+        out[..., 2] = inv
+        return
+    z = np.float32(1.0 / safe)
+    m = np.maximum(np.abs(x), np.abs(y))
+    np.maximum(m, z, out=m)
+    x /= m
+    y /= m
+    zz = z / m
+    inv = x * x
+    inv += y * y
+    inv += zz * zz
+    np.sqrt(inv, out=inv)
+    np.reciprocal(inv, out=inv)
+    out[..., 0] = x * inv
+    out[..., 1] = y * inv
+    out[..., 2] = zz * inv
+
+
+def _workers() -> int:
+    return max(1, min(8, os.cpu_count() or 1))
+
+
+def height_to_normals(height: np.ndarray, options: NormalOptions = NormalOptions(), *,
+                      threads: int | None = None) -> tuple[np.ndarray, NormalStats]:
+    """Tangent-space unit normals ``(H, W, 3)`` float32 of a height ``(H, W)``.
+
+    See the module docstring for the conventions. Outputs are finite, unit
+    length and have z >= 0 for every finite scale. Non-finite heights are
+    filled (nearest finite texel) and counted in the returned stats.
+    """
+    options.validate()
+    height = np.asarray(height)
+    if height.ndim != 2 or height.size == 0:
+        raise BakeError(f"a height map must be a non-empty 2D array, not shape {height.shape}")
+    height = height.astype(np.float32, copy=False)
+    hgt, wid = height.shape
+
+    height, fixed = fill_nonfinite(height)
+    lo, hi = float(height.min()), float(height.max())
+    span = hi - lo
+    if not math.isfinite(span) or span > MAX_HEIGHT_RANGE:
+        raise BakeError(f"height values span {span:.3g} (from {lo:.3g} to {hi:.3g})",
+                        hint=f"bakery refuses spans beyond {MAX_HEIGHT_RANGE:g}; "
+                             "rescale the heights and raise --scale instead")
+    if options.per_texel_strength is not None:
+        fu = fv = -float(options.per_texel_strength)
+    else:
+        fu = -float(options.scale) * wid
+        fv = -float(options.scale) * hgt
+    if options.green == "directx":
+        fv = -fv
+    biggest = max(abs(fu), abs(fv))
+    if biggest > MAX_STRENGTH_PER_TEXEL:
+        raise BakeError(f"bump strength {biggest:.3g} per texel is absurd",
+                        hint="every sloped texel would be horizontal; use a scale in height "
+                             "units per UV unit (1 tilts a full-width ramp of 1 by 45 degrees)")
+    if options.presmooth > 0:
+        height = _presmooth(height, options.presmooth, options.border)
+
+    # |x| <= |f| * (largest slope per texel) <= |f| * 1.5 * span for every kernel here
+    # (spectral can overshoot a little; the factor 4 covers its Gibbs ringing).
+    bound = biggest * 4.0 * span
+    safe = biggest if bound > SAFE_PATH_BOUND else None
+    f_u = np.float32(fu / safe if safe else fu)
+    f_v = np.float32(fv / safe if safe else fv)
+
+    out = np.empty((hgt, wid, 3), np.float32)
+    kernel = options.kernel
+    if kernel == "spectral":
+        sx_all, sy_all = _spectral_slopes(height)
+        padded, r = None, 0
+    else:
+        r = _KERNEL_RADIUS[kernel]
+        padded = np.pad(height, r, mode="wrap" if options.border == "wrap" else "edge")
+
+    rows = max(1, _BLOCK_TEXELS // max(wid, 1))
+    blocks = [(r0, min(hgt, r0 + rows)) for r0 in range(0, hgt, rows)]
+
+    def work(block):
+        r0, r1 = block
+        if padded is None:
+            sx, sy = sx_all[r0:r1], sy_all[r0:r1]
+        else:
+            sx, sy = _local_slopes(padded, r0, r1, wid, r, kernel)
+        _assemble(sx, sy, out[r0:r1], f_u, f_v, safe)
+
+    n_threads = threads or _workers()
+    if n_threads > 1 and len(blocks) > 1:
+        with ThreadPoolExecutor(n_threads) as pool:
+            list(pool.map(work, blocks))
+    else:
+        for block in blocks:
+            work(block)
+    return out, NormalStats(fixed, safe is not None, fu, fv)
+
+
+# ----------------------------------------------------------------------- encoding
+
+def encode_unsigned(normals: np.ndarray) -> np.ndarray:
+    """``(n + 1) / 2`` for unsigned formats (quantisation rounds to nearest on write)."""
+    enc = normals + np.float32(1.0)
+    enc *= np.float32(0.5)
+    return enc
+
+
+def decode_unsigned(stored: np.ndarray) -> np.ndarray:
+    """Inverse of :func:`encode_unsigned`: ``2 * stored - 1``."""
+    dec = stored * np.float32(2.0)
+    dec -= np.float32(1.0)
+    return dec
+
+
+def quantise(values: np.ndarray, depth: str) -> np.ndarray:
+    """The values a file of ``depth`` will hold (as float32), for error estimates."""
+    if depth in ("uint8", "uint16"):
+        top = np.float32(255.0 if depth == "uint8" else 65535.0)
+        q = np.clip(values, 0, 1) * top
+        np.rint(q, out=q)
+        q /= top
+        return q
+    if depth == "half":
+        return values.astype(np.float16).astype(np.float32)
+    return values.astype(np.float32, copy=True)
+
+
+def angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angle in degrees between corresponding vectors of ``(..., 3)`` arrays (any length).
+
+    Uses atan2(|a x b|, a . b), accurate for tiny angles, unlike acos.
+    """
+    a = np.asarray(a, np.float32)
+    b = np.asarray(b, np.float32)
+    cross = np.cross(a, b)
+    dot = np.einsum("...i,...i->...", a, b)
+    return np.degrees(np.arctan2(np.linalg.norm(cross, axis=-1), dot)).astype(np.float32)
+
+
+def reconstruct_z(xy: np.ndarray) -> np.ndarray:
+    """Unit normals from their X and Y (``z = sqrt(max(0, 1 - x^2 - y^2))``), as engines do."""
+    x, y = xy[..., 0], xy[..., 1]
+    z = np.sqrt(np.maximum(np.float32(0.0), np.float32(1.0) - x * x - y * y))
+    n = np.stack([x, y, z], axis=-1).astype(np.float32, copy=False)
+    return renormalise(n)
+
+
+def encoding_error(normals: np.ndarray, depth: str, *, xy: bool = False,
+                   max_texels: int = 1 << 20) -> dict:
+    """Mean and max angle (degrees) that storing ``normals`` at ``depth`` adds.
+
+    Measured on every texel up to ``max_texels``, on an even row subsample above
+    that (reported as ``texels``).
+    """
+    h, w, _ = normals.shape
+    step = max(1, math.ceil(h * w / max_texels))
+    sample = normals[::step] if step > 1 else normals
+    if depth in ("uint8", "uint16"):
+        stored = decode_unsigned(quantise(encode_unsigned(sample), depth))
+    else:
+        stored = quantise(sample, depth)
+    if xy:
+        stored = reconstruct_z(stored)
+    ang = angle_deg(sample, stored)
+    return {"mean_deg": float(ang.mean(dtype=np.float64)), "max_deg": float(ang.max()),
+            "texels": int(ang.size)}
+
+
+def renormalise(vectors: np.ndarray, fallback=(0.0, 0.0, 1.0)) -> np.ndarray:
+    """Unit vectors of ``(..., 3)``; vectors of (near) zero length become ``fallback``."""
+    length = np.sqrt(np.einsum("...i,...i->...", vectors, vectors))
+    tiny = length < np.float32(1e-12)
+    out = vectors / np.where(tiny, np.float32(1.0), length)[..., None]
+    if tiny.any():
+        out[tiny] = np.asarray(fallback, np.float32)
+    return out.astype(np.float32, copy=False)
+
+
+def normal_mips(normals: np.ndarray) -> list[np.ndarray]:
+    """The mip chain below ``normals`` (level 1 down to 1x1), each level renormalised.
+
+    Each level averages 2x2 blocks of the level above (an odd last row or
+    column is averaged with a copy of itself) and renormalises, because plain
+    averaging shortens the vectors. A block whose normals cancel out becomes
+    (0, 0, 1).
+    """
+    levels = []
+    level = normals
+    while level.shape[0] > 1 or level.shape[1] > 1:
+        h, w, _ = level.shape
+        if h % 2 and h > 1 or w % 2 and w > 1:
+            level = np.pad(level, ((0, h % 2 if h > 1 else 0), (0, w % 2 if w > 1 else 0), (0, 0)),
+                           mode="edge")
+            h, w, _ = level.shape
+        fy, fx = (2 if h > 1 else 1), (2 if w > 1 else 1)
+        level = level.reshape(h // fy, fy, w // fx, fx, 3).mean(axis=(1, 3), dtype=np.float32)
+        level = renormalise(level)
+        levels.append(level)
+    return levels
