@@ -106,7 +106,7 @@ def _report_options(f):
               help="Sample type: 8/16 for PNG (default 8), half/float for EXR (default half).")
 @click.option("--xy", is_flag=True, help="Store X and Y only (engines rebuild Z); PNG keeps B=0.")
 @click.option("--mips", is_flag=True, help="Also write OUT_mip1 ... OUT_mipN, each renormalised.")
-@click.option("--compression", default=None, help="EXR compression (default zip, lossless).")
+@click.option("--compression", default=None, help="EXR compression (default zip, lossless) or PNG zlib level 0-9 (default 6).")
 @click.option("--on-nonfinite", type=click.Choice(("fill", "error")), default="fill",
               show_default=True, help="NaN/Inf heights: fill from the nearest finite texel, or fail.")
 @_report_options
@@ -122,6 +122,52 @@ def normal(height, output, scale, per_texel_strength, kernel, border, convention
                          depth=depth, xy=xy, mips=mips, compression=compression,
                          on_nonfinite=on_nonfinite)
     _emit_report(report, report_path, quiet)
+
+
+@cli.group()
+def bench() -> None:
+    """Benchmarks: time against a baseline measured in the same run, with errors."""
+
+
+def _sizes(text: str) -> tuple[int, ...]:
+    try:
+        sizes = tuple(int(s) for s in text.split(","))
+    except ValueError:
+        raise UsageError(f"--sizes takes comma-separated integers, not '{text}'") from None
+    if not sizes or min(sizes) < 16:
+        raise UsageError(f"--sizes must be at least 16, not '{text}'")
+    return sizes
+
+
+def _bench_options(default_sizes: str):
+    def wrap(f):
+        f = click.option("--sizes", default=default_sizes, show_default=True,
+                         help="Comma-separated sizes.")(f)
+        f = click.option("--repeat", default=3, show_default=True, help="Runs per timing.")(f)
+        f = click.option("--json", "json_path", type=click.Path(dir_okay=False),
+                         help="Write the results as JSON.")(f)
+        f = click.option("--plot", "plot_path", type=click.Path(dir_okay=False),
+                         help="Plot error against run time (PNG; needs matplotlib).")(f)
+        return f
+    return wrap
+
+
+def _finish_bench(module, result, json_path, plot_path) -> None:
+    click.echo(module.render(result))
+    if json_path:
+        module.write_json(result, json_path)
+    if plot_path and not module.plot(result, plot_path):
+        click.echo("plot skipped: matplotlib is not installed (pip install '.[bench]')", err=True)
+
+
+@bench.command("normals")
+@_bench_options("1024,4096")
+def bench_normals(sizes, repeat, json_path, plot_path):
+    """Kernels x height depths x sizes: time vs numpy reference, angular error."""
+    from bakery.bench import normals as mod
+
+    result = mod.run(_sizes(sizes), repeat, progress=lambda m: click.echo(m, err=True))
+    _finish_bench(mod, result, json_path, plot_path)
 
 
 def main(argv: list[str] | None = None) -> None:

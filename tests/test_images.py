@@ -211,3 +211,16 @@ def test_multipart_exr(tmp_path):
     assert [n for n, _ in back] == ["p0", "p1", "p2"]
     for i, (_, px) in enumerate(back):
         assert (px == i).all()
+
+
+def test_png_compression_level(tmp_path):
+    pixels = np.random.default_rng(7).random((64, 64, 3), dtype=np.float32)
+    images.write_image(tmp_path / "fast.png", pixels, compression="1")
+    images.write_image(tmp_path / "small.png", pixels, compression="9")
+    a, _ = images.read_image(tmp_path / "fast.png")
+    b, _ = images.read_image(tmp_path / "small.png")
+    np.testing.assert_array_equal(a, b)
+    with pytest.raises(UsageError, match="zlib level"):
+        images.write_image(tmp_path / "bad.png", pixels, compression="zip")
+    with pytest.raises(UsageError, match="EXR and PNG files only"):
+        images.write_image(tmp_path / "bad.tif", pixels, compression="zip")

@@ -309,8 +309,13 @@ def _spec(oiio, pixels: np.ndarray, depth: str, fmt: str, *, compression: str | 
         spec.attribute("oiio:UnassociatedAlpha", 1)
     if fmt == "openexr":
         spec.attribute("compression", check_compression(compression))
-    elif compression is not None and fmt != "openexr":
-        raise UsageError(f"compression '{compression}' applies to EXR files only")
+    elif fmt == "png" and compression is not None:
+        if not re.fullmatch(r"[0-9]", str(compression)):
+            raise UsageError(f"PNG compression must be a zlib level 0 to 9, not '{compression}'",
+                             hint="1 writes fastest, 9 smallest; the default is 6")
+        spec.attribute("png:compressionLevel", int(compression))
+    elif compression is not None:
+        raise UsageError(f"compression '{compression}' applies to EXR and PNG files only")
     if name:
         spec.attribute("name", name)
     return spec
@@ -389,7 +394,8 @@ def write_image(path: str | os.PathLike, pixels: np.ndarray, *, depth: str | Non
     The format comes from the extension; ``depth`` is one of ``uint8``,
     ``uint16``, ``half``, ``float`` (or ``8``, ``16``, ``32``), defaulting to
     the format's first choice (PNG 8-bit, EXR half, TIFF 16-bit, HDR float).
-    ``compression`` is an EXR compression (default lossless ``zip``).
+    ``compression`` is an EXR compression (default lossless ``zip``) or a
+    PNG zlib level ``0``-``9`` (default 6; 1 writes about 3x faster).
     ``colorspace`` tags the file: ``data`` (raw, no transform: normals,
     heights), ``srgb`` or ``linear``. ``alpha`` says whether the last channel
     is (unassociated) alpha; by default it is for 2 and 4 channels.

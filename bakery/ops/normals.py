@@ -418,6 +418,18 @@ def angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.degrees(np.arctan2(np.linalg.norm(cross, axis=-1), dot)).astype(np.float32)
 
 
+def unit_angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angle in degrees between corresponding *unit* vectors: 2 asin(|a - b| / 2).
+
+    Cheaper than :func:`angle_deg` and as accurate for small angles.
+    """
+    d = np.asarray(a, np.float32) - np.asarray(b, np.float32)
+    chord = np.sqrt(np.einsum("...i,...i->...", d, d))
+    chord *= np.float32(0.5)
+    np.minimum(chord, np.float32(1.0), out=chord)
+    return np.degrees(np.float32(2.0) * np.arcsin(chord))
+
+
 def reconstruct_z(xy: np.ndarray) -> np.ndarray:
     """Unit normals from their X and Y (``z = sqrt(max(0, 1 - x^2 - y^2))``), as engines do."""
     x, y = xy[..., 0], xy[..., 1]
@@ -442,7 +454,7 @@ def encoding_error(normals: np.ndarray, depth: str, *, xy: bool = False,
         stored = quantise(sample, depth)
     if xy:
         stored = reconstruct_z(stored)
-    ang = angle_deg(sample, stored)
+    ang = unit_angle_deg(sample, stored)
     return {"mean_deg": float(ang.mean(dtype=np.float64)), "max_deg": float(ang.max()),
             "texels": int(ang.size)}
 

@@ -1,0 +1,51 @@
+"""Regenerate the small demo inputs under recipes/demo/ (committed; run only to change them).
+
+    python recipes/make_demo_inputs.py
+
+height.png: 256 x 256 16-bit tiling height (rounded tiles, a dome, fine ripples).
+sky.exr:    256 x 128 half-float lat-long sky (gradient, a sun of radiance 2000, ground).
+"""
+
+from pathlib import Path
+
+import numpy as np
+
+from bakery.io import images
+
+HERE = Path(__file__).resolve().parent / "demo"
+
+
+def height(size=256) -> np.ndarray:
+    t = (np.arange(size) + 0.5) / size
+    u, v = np.meshgrid(t, 1 - t)
+    tiles = 4
+    fu, fv = (u * tiles) % 1.0, (v * tiles) % 1.0
+    edge = np.minimum(np.minimum(fu, 1 - fu), np.minimum(fv, 1 - fv))
+    tile = np.clip(edge / 0.08, 0, 1) ** 0.5 * 0.6
+    dome = 0.3 * np.exp(-((u - 0.5) ** 2 + (v - 0.5) ** 2) / 0.02)
+    ripple = 0.03 * np.sin(2 * np.pi * 16 * u) * np.sin(2 * np.pi * 12 * v)
+    h = tile + dome + ripple
+    return ((h - h.min()) / (h.max() - h.min())).astype(np.float32)
+
+
+def sky(w=256, h=128) -> np.ndarray:
+    x = (np.arange(w) + 0.5) / w
+    y = (np.arange(h) + 0.5) / h
+    theta = np.pi * y[:, None]             # 0 at the top (+Y)
+    phi = 2 * np.pi * (0.5 - x[None, :])   # unity convention: u = 0.5 - atan2(z, x) / 2pi
+    d = np.stack(np.broadcast_arrays(np.sin(theta) * np.cos(phi), np.cos(theta),
+                                     np.sin(theta) * np.sin(phi)), -1)
+    up = d[..., 1:2]
+    sky_col = np.where(up > 0, np.array([0.3, 0.5, 1.0]) * (0.4 + 0.6 * up),
+                       np.array([0.25, 0.2, 0.15]))
+    sun_dir = np.array([0.5, 0.6, 0.62])
+    sun_dir /= np.linalg.norm(sun_dir)
+    sun = (d @ sun_dir > np.cos(np.radians(3.0)))[..., None] * 2000.0
+    return (sky_col + sun).astype(np.float32)
+
+
+if __name__ == "__main__":
+    HERE.mkdir(exist_ok=True)
+    images.write_image(HERE / "height.png", height(), depth="uint16")
+    images.write_image(HERE / "sky.exr", sky(), depth="half", colorspace="linear")
+    print("wrote", *sorted(p.name for p in HERE.iterdir()))
