@@ -73,6 +73,10 @@ _BORDERS = ("clamp", "wrap")
 _GREENS = ("opengl", "directx")
 _CHANNELS = ("r", "g", "b", "a", "luminance")
 _DEPTHS = ("8", "16", "half", "float")
+_LATLONG = ("unity", "gltf", "openexr", "cmft")
+_FILTERS = ("auto", "bilinear", "supersample", "area")
+_LAYOUTS = ("faces", "hcross", "vcross", "vcross-fnz", "strip", "vstrip", "exr-parts")
+_COLORSPACES = ("auto", "srgb", "linear")
 
 
 def _report_options(f):
@@ -121,6 +125,97 @@ def normal(height, output, scale, per_texel_strength, kernel, border, convention
     report = bake_normal(height, output, options=options, channel=channel, invert=invert,
                          depth=depth, xy=xy, mips=mips, compression=compression,
                          on_nonfinite=on_nonfinite)
+    _emit_report(report, report_path, quiet)
+
+
+def _env_options(f):
+    f = click.option("--convention", type=click.Choice(_LATLONG), default="unity",
+                     show_default=True, help="Lat-long longitude convention.")(f)
+    f = click.option("--rotate", type=float, default=0.0, show_default=True,
+                     help="Turn the environment by DEGREES about +Y (+X towards -Z).")(f)
+    f = click.option("--face-names", default="px,nx,py,ny,pz,nz", show_default=True,
+                     help="Names of the six faces (+X,-X,+Y,-Y,+Z,-Z) in file and part names.")(f)
+    f = click.option("--colorspace", type=click.Choice(_COLORSPACES), default="auto",
+                     show_default=True,
+                     help="Encoding of the input: auto = sRGB for 8/16-bit files tagged sRGB.")(f)
+    return f
+
+
+@cli.command()
+@click.argument("equirect", type=click.Path(dir_okay=False))
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
+              help="Output path; with --layout faces, OUT_px.ext ... OUT_nz.ext.")
+@click.option("--size", type=int, required=True, help="Face size N (texels).")
+@click.option("--layout", type=click.Choice(_LAYOUTS), default="faces", show_default=True)
+@click.option("--filter", "filter_", type=click.Choice(_FILTERS), default="auto",
+              show_default=True, help="auto picks by the source/face size ratio and says which.")
+@click.option("--samples", type=int, default=None,
+              help="Samples per axis for --filter supersample (default: from the ratio, or 4).")
+@click.option("--mips", is_flag=True, help="Also write the mip chain (solid-angle weighted).")
+@click.option("--depth", type=click.Choice(_DEPTHS), default=None,
+              help="PNG 8/16 (sRGB), EXR half/float (linear); default 8 and half.")
+@click.option("--compression", default=None, help="EXR compression or PNG zlib level.")
+@_env_options
+@_report_options
+def cubemap(equirect, output, size, layout, filter_, samples, mips, depth, compression,
+            convention, rotate, face_names, colorspace, report_path, quiet):
+    """Bake a cube map from an EQUIRECT (lat-long) image."""
+    from bakery.bakes import bake_cubemap
+
+    report = bake_cubemap(equirect, output, size=size, convention=convention, rotate=rotate,
+                          filter=filter_, samples=samples, layout=layout, mips=mips, depth=depth,
+                          compression=compression, face_names=face_names, colorspace=colorspace)
+    _emit_report(report, report_path, quiet)
+
+
+@cli.command()
+@click.argument("cube", type=click.Path(dir_okay=False))
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False))
+@click.option("--layout", type=click.Choice(("auto",) + _LAYOUTS), default="auto",
+              show_default=True, help="Layout of CUBE (faces: CUBE_px.ext ... exist).")
+@click.option("--width", type=int, default=None, help="Output width (default 4 x face size).")
+@click.option("--samples", type=int, default=2, show_default=True,
+              help="Samples per axis in each output texel.")
+@click.option("--depth", type=click.Choice(_DEPTHS), default=None)
+@click.option("--compression", default=None, help="EXR compression or PNG zlib level.")
+@_env_options
+@_report_options
+def equirect(cube, output, layout, width, samples, depth, compression, convention, rotate,
+             face_names, colorspace, report_path, quiet):
+    """Turn a CUBE map (any layout) back into a lat-long image."""
+    from bakery.bakes import bake_equirect
+
+    report = bake_equirect(cube, output, layout=layout, width=width, convention=convention,
+                           rotate=rotate, samples=samples, depth=depth, compression=compression,
+                           face_names=face_names, colorspace=colorspace)
+    _emit_report(report, report_path, quiet)
+
+
+@cli.command()
+@click.argument("cube", type=click.Path(dir_okay=False))
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
+              help="Output image (.png: tone-mapped sRGB; .exr: linear radiance).")
+@click.option("--layout", type=click.Choice(("auto",) + _LAYOUTS), default="auto",
+              show_default=True)
+@click.option("--size", type=int, default=512, show_default=True)
+@click.option("--normal-map", type=click.Path(dir_okay=False), default=None,
+              help="Tangent-space normal map to bump the sphere with.")
+@click.option("--normal-convention", type=click.Choice(_GREENS), default="opengl",
+              show_default=True, help="Green sign of --normal-map.")
+@click.option("--tiles", type=int, default=4, show_default=True,
+              help="Repeats of the normal map around the sphere.")
+@click.option("--exposure", type=float, default=0.0, show_default=True, help="EV stops.")
+@click.option("--face-names", default="px,nx,py,ny,pz,nz", show_default=True)
+@click.option("--colorspace", type=click.Choice(_COLORSPACES), default="auto", show_default=True)
+@_report_options
+def preview(cube, output, layout, size, normal_map, normal_convention, tiles, exposure,
+            face_names, colorspace, report_path, quiet):
+    """Render a mirror sphere under a CUBE map (r = 2 (v.n) n - v)."""
+    from bakery.bakes import bake_preview
+
+    report = bake_preview(cube, output, layout=layout, size=size, normal_map_path=normal_map,
+                          convention_green=normal_convention, exposure=exposure, tiles=tiles,
+                          face_names=face_names, colorspace=colorspace)
     _emit_report(report, report_path, quiet)
 
 

@@ -41,6 +41,7 @@ from typing import Literal, get_args
 import numpy as np
 
 from bakery.errors import BakeError, UsageError
+from bakery.validate import check_choice
 
 FACES = ("+X", "-X", "+Y", "-Y", "+Z", "-Z")
 FACE_SUFFIXES = ("px", "nx", "py", "ny", "pz", "nz")
@@ -56,9 +57,6 @@ ASPECT_TOLERANCE = 0.01
 _ROWS_PER_BLOCK_TEXELS = 1 << 16
 
 
-def _choice(name, value, allowed):
-    if value not in allowed:
-        raise UsageError(f"unknown {name} '{value}'", hint=f"use one of {', '.join(allowed)}")
 
 
 # ----------------------------------------------------------------------------- face table
@@ -151,7 +149,7 @@ def direction_to_latlong(d: np.ndarray, convention: Convention = DEFAULT_CONVENT
     ``rotate`` turns the *environment* by that many degrees about +Y, so the
     direction is turned back by ``-rotate`` before the lookup.
     """
-    _choice("convention", convention, CONVENTIONS)
+    check_choice("convention", convention, CONVENTIONS)
     d = _rotate_y(np.asarray(d, np.float32), -rotate)
     x, y, z = d[..., 0], d[..., 1], d[..., 2]
     r = np.sqrt(x * x + y * y + z * z)
@@ -174,7 +172,7 @@ def latlong_to_direction(u: np.ndarray, v_img: np.ndarray,
                          convention: Convention = DEFAULT_CONVENTION,
                          rotate: float = 0.0) -> np.ndarray:
     """Unit directions ``(..., 3)`` float32 at lat-long coordinates: the inverse of the above."""
-    _choice("convention", convention, CONVENTIONS)
+    check_choice("convention", convention, CONVENTIONS)
     u = np.asarray(u, np.float64)
     theta = np.pi * np.asarray(v_img, np.float64)
     st, ct = np.sin(theta), np.cos(theta)
@@ -344,6 +342,35 @@ def _bilinear_faces(sampler: LatLongSampler, n: int, samples: int, out: np.ndarr
     _run_blocks(work, _face_blocks(n), threads)
 
 
+def _face_texel_index(x: np.ndarray, y: np.ndarray, z: np.ndarray, n: int) -> np.ndarray:
+    """Flat index ``(face * N + row) * N + column`` of the texel each direction falls in.
+
+    The planar (x, y, z) twin of :func:`direction_to_face` followed by the
+    texel lookup, written for speed on cache-sized chunks.
+    """
+    ax, ay, az = np.abs(x), np.abs(y), np.abs(z)
+    is_x = (ax >= ay) & (ax >= az)
+    is_y = ~is_x & (ay >= az)
+    major = np.maximum(np.maximum(ax, ay), az)
+    np.maximum(major, np.float32(1e-30), out=major)
+    half_n = np.float32(0.5 * n) / major
+    neg_x, neg_y, neg_z = x < 0, y < 0, z < 0
+    face = np.where(is_x, neg_x, np.where(is_y, 2 + neg_y, 4 + neg_z)).astype(np.int64)
+    sc = np.where(is_x, np.where(neg_x, z, -z), np.where(is_y | ~neg_z, x, -x))
+    tc = np.where(is_y, np.where(neg_y, -z, z), -y)
+    sc *= half_n
+    tc *= half_n
+    sc += np.float32(0.5 * n)
+    tc += np.float32(0.5 * n)
+    ix = np.clip(sc.astype(np.int64), 0, n - 1)
+    iy = np.clip(tc.astype(np.int64), 0, n - 1)
+    face *= n
+    face += iy
+    face *= n
+    face += ix
+    return face
+
+
 def _latlong_row_weights(h: int) -> np.ndarray:
     """Relative solid angle of each lat-long row: cos(theta0) - cos(theta1) (float64)."""
     edges = np.cos(np.pi * np.arange(h + 1, dtype=np.float64) / h)
@@ -398,24 +425,30 @@ def _area_faces(image: np.ndarray, n: int, convention: str, rotate: float,
     # longitudes of the k sub-columns of every column (the convention picks the axes)
     u = ((np.arange(w * k) + 0.5) / (w * k))
     col_dir = latlong_to_direction(u, np.full_like(u, 0.5), convention, 0.0)  # on the equator
+    # (x, z) of the equator per sub-column; rows scale them by sin(theta), y = cos(theta)
     rows_per_block = max(1, (1 << 21) // (w * k * k))
+    sub_rows = max(1, (1 << 15) // (w * k))  # cache-sized chunks for the face lookup
+    cx = np.ascontiguousarray(col_dir[:, 0])
+    cz = np.ascontiguousarray(col_dir[:, 2])
+    if rotate:
+        t = math.radians(rotate)
+        cx, cz = (np.float32(math.cos(t)) * cx + np.float32(math.sin(t)) * cz,
+                  np.float32(-math.sin(t)) * cx + np.float32(math.cos(t)) * cz)
     for r0 in range(0, h, rows_per_block):
         r1 = min(h, r0 + rows_per_block)
+        nrows = (r1 - r0) * k
+        idx = np.empty((nrows, w * k), np.int64)
         vs = (np.arange(r0 * k, r1 * k) + 0.5) / (h * k)
-        st = np.sin(np.pi * vs).astype(np.float32)[:, None]
-        ct = np.cos(np.pi * vs).astype(np.float32)[:, None]
-        d = np.empty((len(vs), w * k, 3), np.float32)
-        d[..., 0] = st * col_dir[None, :, 0]
-        d[..., 1] = ct
-        d[..., 2] = st * col_dir[None, :, 2]
-        if rotate:
-            d = _rotate_y(d, rotate)
-        face, sc, tc = direction_to_face(d)
-        del d
-        ix = np.minimum(((sc + 1.0) * (0.5 * n)).astype(np.int64), n - 1)
-        iy = np.minimum(((tc + 1.0) * (0.5 * n)).astype(np.int64), n - 1)
-        idx = ((face.astype(np.int64) * n + iy) * n + ix).ravel()
-        wgt = np.broadcast_to(wrow[r0 * k:r1 * k, None], (len(vs), w * k)).ravel()
+        st = np.sin(np.pi * vs).astype(np.float32)
+        ct = np.cos(np.pi * vs).astype(np.float32)
+        for a in range(0, nrows, sub_rows):
+            b = min(nrows, a + sub_rows)
+            xs = st[a:b, None] * cx[None, :]
+            zs = st[a:b, None] * cz[None, :]
+            ys = np.broadcast_to(ct[a:b, None], xs.shape)
+            idx[a:b] = _face_texel_index(xs, ys, zs, n)
+        idx = idx.ravel()
+        wgt = np.broadcast_to(wrow[r0 * k:r1 * k, None], (nrows, w * k)).ravel()
         weights += np.bincount(idx, wgt, minlength=m)
         block = np.repeat(np.repeat(src[r0:r1], k, axis=0), k, axis=1)
         for ch in range(c):
@@ -448,8 +481,8 @@ def equirect_to_cube(image: np.ndarray, size: int, *, convention: Convention = D
     the reduction factor, sub-samples and the count of texels that fell back
     to bilinear.
     """
-    _choice("filter", filter, FILTERS)
-    _choice("convention", convention, CONVENTIONS)
+    check_choice("filter", filter, FILTERS)
+    check_choice("convention", convention, CONVENTIONS)
     if not math.isfinite(rotate):
         raise UsageError(f"rotate must be a finite number of degrees, not {rotate}")
     if not isinstance(size, int) or size < 1 or size > MAX_FACE_SIZE:
@@ -473,6 +506,37 @@ def equirect_to_cube(image: np.ndarray, size: int, *, convention: Convention = D
     else:
         _bilinear_faces(sampler, size, ran["samples"], out, threads)
     return out, ran
+
+
+# ----------------------------------------------------------------------------- error figures
+
+def latlong_mean(image: np.ndarray) -> np.ndarray:
+    """Solid-angle weighted mean (float64 per channel) of a lat-long image ``(H, W, C)``."""
+    wrow = _latlong_row_weights(image.shape[0])
+    row_means = image.mean(axis=1, dtype=np.float64)
+    return (row_means * wrow[:, None]).sum(axis=0) / wrow.sum()
+
+
+def cube_mean(faces: np.ndarray) -> np.ndarray:
+    """Solid-angle weighted mean (float64 per channel) of six faces ``(6, N, N, C)``."""
+    omega = texel_solid_angles(faces.shape[1]).astype(np.float32)[..., None]
+    total = np.zeros(faces.shape[3], np.float64)
+    for f in range(6):
+        total += (faces[f] * omega).sum(axis=(0, 1), dtype=np.float64)
+    return total / (4.0 * np.pi)
+
+
+def energy_error(image: np.ndarray, faces: np.ndarray) -> dict:
+    """How far the cube's mean radiance is from the source's (relative, worst channel).
+
+    The solid-angle weighted mean of the faces should equal the sin-weighted
+    mean of the lat-long source; the gap estimates the filter's bias.
+    """
+    src = latlong_mean(image)
+    cube = cube_mean(faces)
+    scale = np.maximum(np.abs(src), 1e-300)
+    rel = np.abs(cube - src) / scale
+    return {"mean_radiance_rel_error": float(rel.max())}
 
 
 # ----------------------------------------------------------------------------- mips
@@ -523,7 +587,7 @@ _LAYOUT_CELLS = {
 
 def assemble(faces: np.ndarray, layout: str) -> np.ndarray:
     """One image of ``faces`` ``(6, N, N, C)`` in a cross or strip layout (empty cells 0)."""
-    _choice("layout", layout, tuple(_LAYOUT_CELLS))
+    check_choice("layout", layout, tuple(_LAYOUT_CELLS))
     (cols, rows), cells = _LAYOUT_CELLS[layout]
     _, n, _, c = faces.shape
     img = np.zeros((rows * n, cols * n, c), np.float32)
@@ -546,7 +610,7 @@ def detect_layout(h: int, w: int) -> str:
 
 def split(image: np.ndarray, layout: str) -> np.ndarray:
     """The six faces ``(6, N, N, C)`` of a cross or strip image: the inverse of :func:`assemble`."""
-    _choice("layout", layout, tuple(_LAYOUT_CELLS))
+    check_choice("layout", layout, tuple(_LAYOUT_CELLS))
     (cols, rows), cells = _LAYOUT_CELLS[layout]
     h, w, c = image.shape
     if w * rows != h * cols or w % cols:

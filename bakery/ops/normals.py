@@ -47,6 +47,8 @@ from typing import Literal, get_args
 import numpy as np
 
 from bakery.errors import BakeError, UsageError
+from bakery.validate import check_choice
+from bakery.ops.fill import fill_nonfinite
 
 Kernel = Literal["central", "forward", "sobel", "scharr", "central4", "spectral"]
 KERNELS: tuple[str, ...] = get_args(Kernel)
@@ -99,9 +101,9 @@ class NormalOptions:
     presmooth: float = 0.0
 
     def validate(self) -> None:
-        _choice("kernel", self.kernel, KERNELS)
-        _choice("border", self.border, BORDERS)
-        _choice("convention", self.green, GREENS)
+        check_choice("kernel", self.kernel, KERNELS)
+        check_choice("border", self.border, BORDERS)
+        check_choice("convention", self.green, GREENS)
         for name in ("scale", "per_texel_strength", "presmooth"):
             value = getattr(self, name)
             if value is not None and not math.isfinite(value):
@@ -124,9 +126,6 @@ class NormalStats:
     strength_v: float        # the factor applied to slope per texel up the image
 
 
-def _choice(name: str, value, allowed) -> None:
-    if value not in allowed:
-        raise UsageError(f"unknown {name} '{value}'", hint=f"use one of {', '.join(allowed)}")
 
 
 # ----------------------------------------------------------------------- height prep
@@ -137,7 +136,7 @@ def select_channel(pixels: np.ndarray, channel: Channel = "r") -> np.ndarray:
     ``r``, ``g``, ``b``, ``a`` pick a channel (``r`` is the first channel of a
     one-channel file); ``luminance`` takes Rec. 709 weights of RGB as stored.
     """
-    _choice("channel", channel, CHANNELS)
+    check_choice("channel", channel, CHANNELS)
     if pixels.ndim == 2:
         pixels = pixels[:, :, None]
     c = pixels.shape[2]
@@ -152,23 +151,6 @@ def select_channel(pixels: np.ndarray, channel: Channel = "r") -> np.ndarray:
         raise UsageError(f"channel '{channel}' asked of an image with {c} channel(s)",
                          hint="use --channel r (the first channel) or luminance")
     return np.ascontiguousarray(pixels[:, :, index], dtype=np.float32)
-
-
-def fill_nonfinite(height: np.ndarray) -> tuple[np.ndarray, int]:
-    """Replace NaN/Inf texels by their nearest finite texel; return (height, count)."""
-    bad = ~np.isfinite(height)
-    count = int(np.count_nonzero(bad))
-    if not count:
-        return height, 0
-    if count == height.size:
-        raise BakeError("the height map has no finite texel (all NaN or Inf)",
-                        hint="check the file: bakery needs at least one real height")
-    from scipy import ndimage
-
-    _, (iy, ix) = ndimage.distance_transform_edt(bad, return_indices=True)
-    filled = height.copy()
-    filled[bad] = height[iy[bad], ix[bad]]
-    return filled, count
 
 
 def _presmooth(height: np.ndarray, sigma: float, border: Border) -> np.ndarray:
@@ -253,8 +235,8 @@ def _spectral_slopes(height: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 def slopes_per_texel(height: np.ndarray, *, kernel: Kernel = DEFAULT_KERNEL,
                      border: Border = DEFAULT_BORDER) -> tuple[np.ndarray, np.ndarray]:
     """Slope per texel along +x and along -y (up the image) of a float32 height ``(H, W)``."""
-    _choice("kernel", kernel, KERNELS)
-    _choice("border", border, BORDERS)
+    check_choice("kernel", kernel, KERNELS)
+    check_choice("border", border, BORDERS)
     if kernel == "spectral":
         return _spectral_slopes(height)
     r = _KERNEL_RADIUS[kernel]

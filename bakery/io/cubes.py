@@ -1,0 +1,139 @@
+"""Cube maps on disk, in every layout bakery writes and reads.
+
+Layouts (faces in the order +X, -X, +Y, -Y, +Z, -Z; each face stored top-down
+as the face table orients it, CONVENTIONS.md section 6):
+
+* ``faces``: six files ``{stem}_{face}{ext}``, face names ``px nx py ny pz nz``
+  by default (configurable).
+* ``hcross`` (4 x 3 faces), ``vcross`` (3 x 4), ``vcross-fnz`` (3 x 4 with -Z
+  turned 180 degrees), ``strip`` (6 x 1), ``vstrip`` (1 x 6): one image,
+  arranged as DirectXTex's texassemble h-cross, v-cross, v-cross-fnz, h-strip
+  and v-strip; empty cells are black.
+* ``exr-parts``: one EXR file with six parts named by the face names.
+
+Mip levels go to ``{stem}_mip{i}`` files (``{stem}_{face}_mip{i}`` for
+``faces``; parts ``{face}_mip{i}`` for ``exr-parts``).
+"""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+
+from bakery.errors import InputError, UsageError
+from bakery.io import images
+from bakery.ops import cubemap as cm
+from bakery.validate import check_choice
+
+DEFAULT_FACE_NAMES = cm.FACE_SUFFIXES
+
+
+def parse_face_names(text: str | Sequence[str] | None) -> tuple[str, ...]:
+    """Six distinct, non-empty face names from ``"px,nx,py,ny,pz,nz"`` or a sequence."""
+    if text is None:
+        return DEFAULT_FACE_NAMES
+    names = tuple(n.strip() for n in (text.split(",") if isinstance(text, str) else text))
+    if len(names) != 6 or len(set(names)) != 6 or not all(names):
+        raise UsageError(f"face names must be six distinct names, not {text!r}",
+                         hint="for example px,nx,py,ny,pz,nz or right,left,up,down,front,back")
+    bad = [n for n in names if "/" in n or os.sep in n]
+    if bad:
+        raise UsageError(f"face names cannot contain path separators: {bad}")
+    return names
+
+
+def face_path(path: Path, name: str, level: int = 0) -> Path:
+    mip = f"_mip{level}" if level else ""
+    return path.with_name(f"{path.stem}_{name}{mip}{path.suffix}")
+
+
+def level_path(path: Path, level: int) -> Path:
+    return path if level == 0 else path.with_name(f"{path.stem}_mip{level}{path.suffix}")
+
+
+def output_paths(path: str | os.PathLike, layout: str, levels: int = 1,
+                 face_names: Sequence[str] = DEFAULT_FACE_NAMES) -> list[Path]:
+    """Every file a cube write will produce (for checks before any work is done)."""
+    path = Path(path)
+    if layout == "faces":
+        return [face_path(path, nm, lv) for lv in range(levels) for nm in face_names]
+    if layout == "exr-parts":
+        return [path]
+    return [level_path(path, lv) for lv in range(levels)]
+
+
+def write_cube(path: str | os.PathLike, levels: list[np.ndarray], layout: str, *,
+               depth: str | None = None, compression: str | None = None,
+               colorspace: images.ColorTag = "linear",
+               face_names: Sequence[str] = DEFAULT_FACE_NAMES) -> list[images.WriteReport]:
+    """Write cube mip levels (each ``(6, N, N, C)``, already encoded) in ``layout``."""
+    check_choice("layout", layout, cm.LAYOUTS)
+    path = Path(path)
+    for p in output_paths(path, layout, len(levels), face_names):
+        images.resolve_depth(p, depth)  # refuse a bad extension or depth before writing any
+    reports = []
+    if layout == "exr-parts":
+        parts = [(nm if lv == 0 else f"{nm}_mip{lv}", faces[i])
+                 for lv, faces in enumerate(levels) for i, nm in enumerate(face_names)]
+        reports.append(images.write_parts(path, parts, depth=depth, compression=compression,
+                                          colorspace=colorspace))
+        return reports
+    for lv, faces in enumerate(levels):
+        if layout == "faces":
+            for i, nm in enumerate(face_names):
+                reports.append(images.write_image(face_path(path, nm, lv), faces[i], depth=depth,
+                                                  compression=compression, colorspace=colorspace))
+        else:
+            reports.append(images.write_image(level_path(path, lv), cm.assemble(faces, layout),
+                                              depth=depth, compression=compression,
+                                              colorspace=colorspace))
+    return reports
+
+
+def read_cube(path: str | os.PathLike, layout: str = "auto",
+              face_names: Sequence[str] = DEFAULT_FACE_NAMES
+              ) -> tuple[np.ndarray, images.ImageInfo, list[str]]:
+    """Six faces ``(6, N, N, C)`` float32 as stored, the first file's info, and the files read.
+
+    ``layout`` ``auto``: an EXR with six or more parts is ``exr-parts``; a path
+    that does not exist but whose ``{stem}_{face}`` files do is ``faces``;
+    otherwise the aspect ratio picks the cross or strip (3:4 reads as vcross).
+    """
+    path = Path(path)
+    if layout not in cm.LAYOUTS + ("auto",):
+        raise UsageError(f"unknown layout '{layout}'",
+                         hint=f"use auto or one of {', '.join(cm.LAYOUTS)}")
+    if layout == "auto":
+        if not path.exists() and face_path(path, face_names[0]).exists():
+            layout = "faces"
+        else:
+            info = images.read_info(path)
+            layout = "exr-parts" if info.subimages >= 6 else "single"
+    if layout == "faces":
+        faces, infos, files = [], [], []
+        for nm in face_names:
+            px, info = images.read_image(face_path(path, nm))
+            faces.append(px)
+            infos.append(info)
+            files.append(str(face_path(path, nm)))
+        shapes = {f.shape for f in faces}
+        if len(shapes) != 1 or faces[0].shape[0] != faces[0].shape[1]:
+            raise InputError(f"the six faces of {path} must be square and of one size; "
+                             f"they are {sorted(shapes)}")
+        return np.stack(faces), infos[0], files
+    if layout == "exr-parts":
+        parts = dict(images.read_subimages(path))
+        missing = [nm for nm in face_names if nm not in parts]
+        if missing:
+            raise InputError(f"{path} has no part(s) named {', '.join(missing)} "
+                             f"(it has {', '.join(parts)})", hint="check --face-names")
+        faces = [parts[nm] for nm in face_names]
+        if len({f.shape for f in faces}) != 1:
+            raise InputError(f"the six parts of {path} differ in size")
+        return np.stack(faces), images.read_info(path), [str(path)]
+    px, info = images.read_image(path)
+    layout = cm.detect_layout(px.shape[0], px.shape[1]) if layout == "single" else layout
+    return cm.split(px, layout), info, [str(path)]
