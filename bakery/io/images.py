@@ -429,8 +429,13 @@ def write_parts(path: str | os.PathLike, parts: Sequence[tuple[str, np.ndarray]]
         pixels, d = _prepare(path, pixels, depth)
         report = report or WriteReport(str(path), d)
         data = _quantise(pixels, d, report)
-        prepared.append((data, _spec(oiio, pixels, d, fmt, compression=compression,
-                                     colorspace=colorspace, channel_names=None, name=name)))
+        spec = _spec(oiio, pixels, d, fmt, compression=compression, colorspace=colorspace,
+                     channel_names=None, name=name)
+        if prepared:  # OpenEXR parts must share one display window: the first part's
+            first = prepared[0][1]
+            spec.full_x, spec.full_y = first.full_x, first.full_y
+            spec.full_width, spec.full_height = first.full_width, first.full_height
+        prepared.append((data, spec))
     _write_subimages(path, fmt, prepared)
     assert report is not None
     return report

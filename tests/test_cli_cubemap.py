@@ -1,0 +1,181 @@
+"""`bakery cubemap`, `equirect` and `preview` end to end on real files."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from bakery.io import cubes, images
+from bakery.ops import cubemap as cm
+from conftest import assets_or_skip
+from test_cubemap import angle_deg, direction_env, table_face
+
+LAYOUTS = ["faces", "hcross", "vcross", "vcross-fnz", "strip", "vstrip", "exr-parts"]
+
+
+@pytest.fixture
+def dir_env(tmp_path):
+    path = tmp_path / "env.exr"
+    images.write_image(path, direction_env(256, 128, "unity"), depth="float")
+    return path
+
+
+@pytest.mark.parametrize("layout", LAYOUTS)
+def test_every_layout_on_disk_decodes_to_the_face_table(tmp_path, run_cli, dir_env, layout):
+    out = tmp_path / "cube.exr"
+    res = run_cli("cubemap", dir_env, "-o", out, "--size", "16", "--layout", layout,
+                  "--depth", "float", "--filter", "bilinear")
+    assert res.code == 0, res.err
+    faces, _, files = cubes.read_cube(out, layout if layout != "exr-parts" else "auto")
+    assert len(files) == (6 if layout == "faces" else 1)
+    for f in range(6):
+        assert angle_deg(faces[f].astype(np.float64), table_face(f, 16)).max() < 0.05 * 90 / 16
+
+
+@pytest.mark.parametrize("convention", cm.CONVENTIONS)
+def test_conventions_from_the_cli(tmp_path, run_cli, convention):
+    src = tmp_path / "env.exr"
+    images.write_image(src, direction_env(256, 128, convention), depth="float")
+    out = tmp_path / "c.exr"
+    assert run_cli("cubemap", src, "-o", out, "--size", "8", "--layout", "hcross",
+                   "--convention", convention, "--depth", "float", "--filter", "bilinear").code == 0
+    faces, _, _ = cubes.read_cube(out)
+    for f in range(6):
+        assert angle_deg(faces[f].astype(np.float64), table_face(f, 8)).max() < 0.1 * 90 / 8
+
+
+def test_face_files_are_named_by_the_pattern(tmp_path, run_cli, dir_env):
+    out = tmp_path / "sky.png"
+    assert run_cli("cubemap", dir_env, "-o", out, "--size", "4", "--face-names",
+                   "right,left,up,down,front,back", "--mips").code == 0
+    names = sorted(p.name for p in tmp_path.iterdir() if p.name.startswith("sky"))
+    assert "sky_right.png" in names and "sky_back_mip2.png" in names
+    assert len(names) == 6 * 3
+
+
+def test_round_trip_equirect(tmp_path, run_cli, dir_env):
+    assert run_cli("cubemap", dir_env, "-o", tmp_path / "c.exr", "--size", "32",
+                   "--layout", "exr-parts", "--depth", "float").code == 0
+    assert run_cli("equirect", tmp_path / "c.exr", "-o", tmp_path / "back.exr", "--width", "128",
+                   "--depth", "float", "--samples", "1").code == 0
+    back, _ = images.read_image(tmp_path / "back.exr")
+    err = angle_deg(back.astype(np.float64), direction_env(128, 64, "unity").astype(np.float64))
+    assert err.max() < 0.2 * 90 / 32
+
+
+def test_ldr_png_is_filtered_in_linear_light(tmp_path, run_cli):
+    # half the sky at sRGB code 255, half at 0: the linear mean is 0.5, i.e. sRGB code 188
+    env = np.zeros((64, 128, 3), np.float32)
+    env[:, ::2] = 1.0
+    images.write_image(tmp_path / "stripes.png", env)
+    assert run_cli("cubemap", tmp_path / "stripes.png", "-o", tmp_path / "c.png",
+                   "--size", "2", "--layout", "strip", "--filter", "area").code == 0
+    px, info = images.read_image(tmp_path / "c.png")
+    assert info.colorspace.startswith("srgb")
+    centre = np.rint(px[1, 1] * 255)  # a texel of +X, away from the poles
+    assert abs(centre[0] - 188) <= 2
+
+
+def test_hdr_sun_and_half_overflow_are_reported(tmp_path, run_cli):
+    env = np.full((64, 128, 3), 0.5, np.float32)
+    env[30:32, 60:62] = 1e6
+    env[5, 5] = np.nan
+    env[6, 6] = np.inf
+    import OpenImageIO as oiio
+
+    path = str(tmp_path / "sun.exr")
+    out = oiio.ImageOutput.create(path)
+    out.open(path, oiio.ImageSpec(128, 64, 3, "float"))
+    out.write_image(env)
+    out.close()
+    res = run_cli("cubemap", path, "-o", tmp_path / "c.exr", "--size", "8", "--layout", "strip",
+                  "--report", tmp_path / "r.json")
+    assert res.code == 0, res.err
+    rep = json.loads((tmp_path / "r.json").read_text())
+    assert rep["counts"]["nonfinite_texels_filled"] == 2
+    assert rep["counts"]["clamped_on_write"] > 0 and "65504" in res.err
+    px, _ = images.read_image(tmp_path / "c.exr")
+    assert np.isfinite(px).all()
+
+
+def test_hdr_radiance_format(tmp_path, run_cli, dir_env):
+    assert run_cli("cubemap", dir_env, "-o", tmp_path / "c.hdr", "--size", "8",
+                   "--layout", "vcross").code == 0
+    assert images.read_info(tmp_path / "c.hdr").width == 24
+
+
+def test_preview_renders_a_mirror_sphere(tmp_path, run_cli):
+    # +Y white, everything else black: the sphere's top reflects white, its bottom black
+    n = 16
+    faces = np.zeros((6, n, n, 3), np.float32)
+    faces[2] = 1.0
+    images.write_image(tmp_path / "c.exr", cm.assemble(faces, "hcross"), depth="float")
+    res = run_cli("preview", tmp_path / "c.exr", "-o", tmp_path / "p.png", "--size", "64")
+    assert res.code == 0, res.err
+    px, _ = images.read_image(tmp_path / "p.png")
+    assert px[14, 32].mean() > 0.9   # near the top of the sphere: reflects +Y
+    assert px[50, 32].mean() < 0.1   # near the bottom: reflects -Y (black)
+    assert px[2, 2].mean() < 0.1     # background straight ahead (-Z): black
+
+
+def test_preview_with_a_normal_map(tmp_path, run_cli):
+    faces = np.stack([np.full((8, 8, 3), f / 5.0, np.float32) for f in range(6)])
+    images.write_image(tmp_path / "c.exr", cm.assemble(faces, "strip"), depth="float")
+    flat = np.zeros((8, 8, 3), np.float32)
+    flat[..., 2] = 1.0
+    images.write_image(tmp_path / "flat.exr", flat, depth="float")
+    a = run_cli("preview", tmp_path / "c.exr", "-o", tmp_path / "a.png", "--size", "32")
+    b = run_cli("preview", tmp_path / "c.exr", "-o", tmp_path / "b.png", "--size", "32",
+                "--normal-map", tmp_path / "flat.exr")
+    assert a.code == 0 and b.code == 0, b.err
+    pa, _ = images.read_image(tmp_path / "a.png")
+    pb, _ = images.read_image(tmp_path / "b.png")
+    assert np.abs(pa - pb).max() <= 1 / 255 + 1e-6  # a flat normal map changes nothing
+
+
+def test_real_panorama(tmp_path, run_cli):
+    src = assets_or_skip("env", "papermill.jpg")
+    res = run_cli("cubemap", src, "-o", tmp_path / "c.png", "--size", "128", "--layout", "hcross",
+                  "--report", tmp_path / "r.json")
+    assert res.code == 0, res.err
+    rep = json.loads((tmp_path / "r.json").read_text())
+    assert rep["settings"]["filter"] == "area" and rep["settings"]["source_encoding"] == "srgb"
+    assert rep["figures"]["mean_radiance_rel_error"] < 1e-3
+    assert run_cli("preview", tmp_path / "c.png", "-o", tmp_path / "p.png", "--size", "64").code == 0
+
+
+def test_deterministic(tmp_path, run_cli, dir_env):
+    for name in ("a", "b"):
+        run_cli("cubemap", dir_env, "-o", tmp_path / f"{name}.exr", "--size", "8",
+                "--layout", "exr-parts", "--mips")
+    assert (tmp_path / "a.exr").read_bytes() == (tmp_path / "b.exr").read_bytes()
+
+
+@pytest.mark.parametrize("args,code,message", [
+    (["missing.exr", "-o", "c.png", "--size", "8"], 4, "no such file"),
+    (["square.exr", "-o", "c.png", "--size", "8"], 5, "twice as wide"),
+    (["env.exr", "-o", "c.xyz", "--size", "8"], 6, "unknown output extension"),
+    (["env.exr", "-o", "c.png", "--size", "0"], 2, "out of range"),
+    (["env.exr", "-o", "c.png", "--size", "8", "--layout", "cross"], 2, "cross"),
+    (["env.exr", "-o", "c.png", "--size", "8", "--face-names", "a,b"], 2, "six distinct"),
+    (["env.exr", "-o", "c.png", "--size", "8", "--layout", "exr-parts"], 2, "exr"),
+    (["env.exr", "-o", "c.png", "--size", "8", "--depth", "half"], 2, "cannot store depth"),
+])
+def test_bad_inputs(tmp_path, run_cli, monkeypatch, args, code, message):
+    monkeypatch.chdir(tmp_path)
+    images.write_image(tmp_path / "env.exr", np.ones((8, 16, 3), np.float32))
+    images.write_image(tmp_path / "square.exr", np.ones((8, 8, 3), np.float32))
+    res = run_cli("cubemap", *args)
+    assert res.code == code, res.err
+    assert message in res.err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["env.exr", "square.exr"]
+
+
+def test_equirect_bad_cube(tmp_path, run_cli):
+    images.write_image(tmp_path / "sq.exr", np.ones((8, 8, 3), np.float32))
+    res = run_cli("equirect", tmp_path / "sq.exr", "-o", tmp_path / "o.exr")
+    assert res.code == 5 and "neither a cross" in res.err
+    res = run_cli("equirect", tmp_path / "none.exr", "-o", tmp_path / "o.exr")
+    assert res.code == 4
