@@ -208,7 +208,7 @@ def bake_cubemap(src_path, out_path, *, size: int, convention: str = "unity",
                             "layout": layout, "mips": len(levels), "depth": depth,
                             "output_encoding": tag})
     if ran["filter"] == "area":
-        report.counts["area_fallback_texels"] = ran["area_holes"]
+        report.settings["area_reduce"] = ran["area_reduce"]
     return report
 
 

@@ -265,6 +265,16 @@ def bench_normals(sizes, repeat, json_path, plot_path):
     _finish_bench(mod, result, json_path, plot_path)
 
 
+@bench.command("cubemap")
+@_bench_options("64,256,1024")
+def bench_cubemap(sizes, repeat, json_path, plot_path):
+    """Filters x face sizes: time vs py360convert's e2c, RMS error vs analytic truth."""
+    from bakery.bench import cubemap as mod
+
+    result = mod.run(_sizes(sizes), repeat, progress=lambda m: click.echo(m, err=True))
+    _finish_bench(mod, result, json_path, plot_path)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point: run the CLI and map exceptions to documented exit codes."""
     try:

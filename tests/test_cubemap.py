@@ -256,9 +256,10 @@ def test_a_sun_keeps_its_energy_with_the_area_filter():
     env = np.full((512, 1024, 3), 0.1, np.float32)
     env[100:103, 300:303] = 1e5
     faces, _ = cm.equirect_to_cube(env, 32, filter="area")
-    # splatting assigns each source sample to one texel: the texel weights are sampled,
-    # so a point-like sun keeps its energy within the sampling noise, not exactly
-    np.testing.assert_allclose(cm.cube_mean(faces), cm.latlong_mean(env), rtol=3e-3)
+    # the area filter integrates with taps about one source texel apart: a sun of a few
+    # texels keeps its energy within the quadrature error (about 1 percent), not exactly
+    assert np.isfinite(faces).all() and faces.max() < 1e5
+    np.testing.assert_allclose(cm.cube_mean(faces), cm.latlong_mean(env), rtol=1.5e-2)
 
 
 @pytest.mark.parametrize("bad", [dict(size=0), dict(size=10**6), dict(filter="cubic"),

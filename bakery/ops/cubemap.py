@@ -233,40 +233,59 @@ class LatLongSampler:
         self.flat = pad.reshape(-1, c)
         self.stride = w + 1
 
-    def sample_uv(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Values ``(..., C)`` at ``u`` in [0, 1) and ``v_img`` in [0, 1]."""
-        h, w = self.h, self.w
-        x = u * np.float32(w) - np.float32(0.5)
-        y = v * np.float32(h) - np.float32(0.5)
-        x0 = np.floor(x)
-        fx = (x - x0).astype(np.float32)
-        x0 = x0.astype(np.int64) % w
-        # rows: virtual pole rows at y = -0.5 and y = h - 0.5 (padded indices 0 and h + 1)
-        top = y < 0
-        bottom = y > h - 1
-        y0 = np.floor(np.clip(y, 0, h - 1))
-        fy = (np.clip(y, 0, h - 1) - y0).astype(np.float32)
-        y0 = y0.astype(np.int64) + 1
+    def row_taps(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Offsets (into the flat padded image) of the two rows around ``v_img``, and the weight."""
+        h = self.h
+        y = np.asarray(v, np.float32) * np.float32(h) - np.float32(0.5)
+        yc = np.clip(y, 0, h - 1)
+        y0 = np.floor(yc)
+        fy = (yc - y0).astype(np.float32)
+        y0 = y0.astype(np.int64) + 1          # padded row index
         y1 = np.minimum(y0 + 1, h)
+        top = y < 0                           # between the north pole row (0) and row 1
         if top.any():
             fy = np.where(top, np.float32(2.0) * (y + np.float32(0.5)), fy)
             y0 = np.where(top, 0, y0)
             y1 = np.where(top, 1, y1)
+        bottom = y > h - 1                    # between the last row and the south pole row
         if bottom.any():
             fy = np.where(bottom, np.float32(2.0) * (y - np.float32(h - 1)), fy)
             y0 = np.where(bottom, h, y0)
             y1 = np.where(bottom, h + 1, y1)
         fy = np.clip(fy, 0.0, 1.0).astype(np.float32, copy=False)
-        i00 = y0 * self.stride + x0
-        i10 = y1 * self.stride + x0
+        return y0 * self.stride, y1 * self.stride, fy
+
+    def col_taps(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Left column index (the right one is +1 thanks to the wrap column) and weight."""
+        x = np.asarray(u, np.float32) * np.float32(self.w) - np.float32(0.5)
+        x0 = np.floor(x)
+        fx = (x - x0).astype(np.float32)
+        return x0.astype(np.int64) % self.w, fx
+
+    def gather(self, row0, row1, fy, x0, fx, out: np.ndarray | None = None) -> np.ndarray:
+        """Bilinear values from row and column taps (all broadcast together), into ``out``."""
         flat = self.flat
-        a = flat[i00]
-        b = flat[i00 + 1]
-        top_row = a + fx[..., None] * (b - a)
-        a = flat[i10]
-        b = flat[i10 + 1]
-        bottom_row = a + fx[..., None] * (b - a)
-        return top_row + fy[..., None] * (bottom_row - top_row)
+        i = row0 + x0
+        a = flat.take(i, axis=0)
+        b = flat.take(i + 1, axis=0)
+        b -= a
+        b *= fx[..., None]
+        a += b                                # a + fx (b - a): exact for constants
+        i = row1 + x0
+        c = flat.take(i, axis=0)
+        d = flat.take(i + 1, axis=0)
+        d -= c
+        d *= fx[..., None]
+        c += d
+        c -= a
+        c *= fy[..., None]
+        return np.add(a, c, out=out)
+
+    def sample_uv(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Values ``(..., C)`` at ``u`` in [0, 1) and ``v_img`` in [0, 1]."""
+        row0, row1, fy = self.row_taps(v)
+        x0, fx = self.col_taps(u)
+        return self.gather(row0, row1, fy, x0, fx)
 
     def sample(self, d: np.ndarray) -> np.ndarray:
         u, v = direction_to_latlong(d, self.convention, self.rotate)
@@ -308,6 +327,38 @@ def _run_blocks(work, blocks, threads) -> None:
             work(block)
 
 
+def _bilinear_centres(sampler: LatLongSampler, n: int, out: np.ndarray, threads: int) -> None:
+    """One bilinear tap at every face texel centre, sharing work between faces.
+
+    On the four side faces the longitude depends only on the column (y does
+    not enter atan2, and rotation is about +Y) and the latitude
+    ``acos(-tc / |d|)`` is the same on all four: the latitude taps are
+    computed once and the longitude taps once per face and column.
+    """
+    t = (2.0 * (np.arange(n, dtype=np.float64) + 0.5) / n - 1.0).astype(np.float32)
+    sc, tc = t[None, :], t[:, None]
+    side_v = np.arccos(np.clip(-tc / np.sqrt(np.float32(1.0) + sc * sc + tc * tc), -1.0, 1.0))
+    side_v = (side_v * np.float32(1.0 / math.pi)).astype(np.float32)
+    side_rows = sampler.row_taps(side_v)
+    taps = {}
+    for face in (0, 1, 4, 5):
+        d = face_directions(face, n, t, np.zeros_like(t))  # the centre row: u by column
+        u, _ = direction_to_latlong(d, sampler.convention, sampler.rotate)
+        taps[face] = side_rows + sampler.col_taps(u[None, :])
+    for face in (2, 3):
+        u, v = direction_to_latlong(face_directions(face, n), sampler.convention, sampler.rotate)
+        taps[face] = sampler.row_taps(v) + sampler.col_taps(u)
+
+    def work(block):
+        face, r0, r1 = block
+        row0, row1, fy, x0, fx = taps[face]
+        rows = slice(r0, r1)
+        sampler.gather(row0[rows], row1[rows], fy[rows], x0[rows] if x0.shape[0] > 1 else x0,
+                       fx[rows] if fx.shape[0] > 1 else fx, out=out[face, r0:r1])
+
+    _run_blocks(work, _face_blocks(n), threads)
+
+
 def _bilinear_faces(sampler: LatLongSampler, n: int, samples: int, out: np.ndarray,
                     threads: int) -> None:
     """Each face texel from ``samples x samples`` stratified bilinear taps (1: the centre).
@@ -317,15 +368,14 @@ def _bilinear_faces(sampler: LatLongSampler, n: int, samples: int, out: np.ndarr
     """
     offsets = (np.arange(samples, dtype=np.float64) + 0.5) / samples
 
+    if samples == 1:
+        _bilinear_centres(sampler, n, out, threads)
+        return
+
     def work(block):
         face, r0, r1 = block
         x = np.arange(n, dtype=np.float64)
         y = np.arange(r0, r1, dtype=np.float64)
-        if samples == 1:
-            sc = (2.0 * (x + 0.5) / n - 1.0).astype(np.float32)[None, :]
-            tc = (2.0 * (y + 0.5) / n - 1.0).astype(np.float32)[:, None]
-            out[face, r0:r1] = sampler.sample(face_directions(face, n, sc, tc))
-            return
         acc = np.zeros((r1 - r0, n, sampler.c), np.float64)
         wsum = np.zeros((r1 - r0, n, 1), np.float64)
         for oy in offsets:
@@ -340,35 +390,6 @@ def _bilinear_faces(sampler: LatLongSampler, n: int, samples: int, out: np.ndarr
         out[face, r0:r1] = acc / wsum
 
     _run_blocks(work, _face_blocks(n), threads)
-
-
-def _face_texel_index(x: np.ndarray, y: np.ndarray, z: np.ndarray, n: int) -> np.ndarray:
-    """Flat index ``(face * N + row) * N + column`` of the texel each direction falls in.
-
-    The planar (x, y, z) twin of :func:`direction_to_face` followed by the
-    texel lookup, written for speed on cache-sized chunks.
-    """
-    ax, ay, az = np.abs(x), np.abs(y), np.abs(z)
-    is_x = (ax >= ay) & (ax >= az)
-    is_y = ~is_x & (ay >= az)
-    major = np.maximum(np.maximum(ax, ay), az)
-    np.maximum(major, np.float32(1e-30), out=major)
-    half_n = np.float32(0.5 * n) / major
-    neg_x, neg_y, neg_z = x < 0, y < 0, z < 0
-    face = np.where(is_x, neg_x, np.where(is_y, 2 + neg_y, 4 + neg_z)).astype(np.int64)
-    sc = np.where(is_x, np.where(neg_x, z, -z), np.where(is_y | ~neg_z, x, -x))
-    tc = np.where(is_y, np.where(neg_y, -z, z), -y)
-    sc *= half_n
-    tc *= half_n
-    sc += np.float32(0.5 * n)
-    tc += np.float32(0.5 * n)
-    ix = np.clip(sc.astype(np.int64), 0, n - 1)
-    iy = np.clip(tc.astype(np.int64), 0, n - 1)
-    face *= n
-    face += iy
-    face *= n
-    face += ix
-    return face
 
 
 def _latlong_row_weights(h: int) -> np.ndarray:
@@ -396,75 +417,40 @@ def _box_reduce_latlong(image: np.ndarray, f: int) -> np.ndarray:
     return out
 
 
+def area_plan(src_w: int, src_h: int, n: int) -> tuple[int, int]:
+    """(reduction factor f, taps per axis k) of the area filter for a source and face size.
+
+    ``f`` is the largest divisor of both source sizes not above ``ratio / 8``
+    (ratio = source texels per face texel at the equator, ``W / 4 / N``), so
+    that 8 to 16 reduced texels span a face texel; ``k = ceil(ratio / f)``
+    taps per axis then sample the reduced source at least once per texel.
+    """
+    ratio = (src_w / 4.0) / n
+    f = max(1, int(ratio // 8))
+    while f > 1 and (src_h % f or src_w % f):
+        f -= 1
+    k = int(min(16, max(2, math.ceil(ratio / f))))
+    return f, k
+
+
 def _area_faces(image: np.ndarray, n: int, convention: str, rotate: float,
-                sampler: LatLongSampler, out: np.ndarray) -> dict:
+                out: np.ndarray, threads: int) -> dict:
     """Integrate the source over each cube texel's solid angle.
 
-    First the source is box-reduced by an integer factor (exact, solid-angle
-    weighted) until about 3 to 6 of its texels span a face texel at the
-    equator; then every reduced texel, split into ``k x k`` sub-texels with
-    ``k`` chosen so that even a face-corner texel (a fifth of the solid angle
-    of a centre one) receives samples, adds its radiance times its solid angle
-    to the cube texel its centre falls in. The value is the weighted mean.
-    Cube texels that receive nothing (possible only from coarse sources) fall
-    back to the bilinear value and are counted.
+    The source is first box-reduced by an integer factor ``f`` (an exact
+    solid-angle weighted mean over each merged block), then each face texel
+    is integrated by ``k x k`` stratified bilinear taps of the reduced source,
+    weighted by the solid angle each tap stands for, with taps no further
+    apart than a reduced source texel (see :func:`area_plan`). Downsampling
+    thus neither aliases (the reduction averages everything) nor misses
+    source texels (the taps are dense enough).
     """
-    h, w, c = image.shape
-    ratio = (w / 4.0) / n
-    f = max(1, int(ratio // 3))
-    while f > 1 and (h % f or w % f):
-        f -= 1
+    h, w, _ = image.shape
+    f, k = area_plan(w, h, n)
     src = _box_reduce_latlong(image, f) if f > 1 else image
-    h, w, _ = src.shape
-    ratio = (w / 4.0) / n
-    k = int(min(8, max(1, math.ceil(3.0 / ratio))))
-    m = 6 * n * n
-    sums = np.zeros((m, c), np.float64)
-    weights = np.zeros(m, np.float64)
-    wrow = _latlong_row_weights(h * k) * (2 * np.pi / (w * k))
-    # longitudes of the k sub-columns of every column (the convention picks the axes)
-    u = ((np.arange(w * k) + 0.5) / (w * k))
-    col_dir = latlong_to_direction(u, np.full_like(u, 0.5), convention, 0.0)  # on the equator
-    # (x, z) of the equator per sub-column; rows scale them by sin(theta), y = cos(theta)
-    rows_per_block = max(1, (1 << 21) // (w * k * k))
-    sub_rows = max(1, (1 << 15) // (w * k))  # cache-sized chunks for the face lookup
-    cx = np.ascontiguousarray(col_dir[:, 0])
-    cz = np.ascontiguousarray(col_dir[:, 2])
-    if rotate:
-        t = math.radians(rotate)
-        cx, cz = (np.float32(math.cos(t)) * cx + np.float32(math.sin(t)) * cz,
-                  np.float32(-math.sin(t)) * cx + np.float32(math.cos(t)) * cz)
-    for r0 in range(0, h, rows_per_block):
-        r1 = min(h, r0 + rows_per_block)
-        nrows = (r1 - r0) * k
-        idx = np.empty((nrows, w * k), np.int64)
-        vs = (np.arange(r0 * k, r1 * k) + 0.5) / (h * k)
-        st = np.sin(np.pi * vs).astype(np.float32)
-        ct = np.cos(np.pi * vs).astype(np.float32)
-        for a in range(0, nrows, sub_rows):
-            b = min(nrows, a + sub_rows)
-            xs = st[a:b, None] * cx[None, :]
-            zs = st[a:b, None] * cz[None, :]
-            ys = np.broadcast_to(ct[a:b, None], xs.shape)
-            idx[a:b] = _face_texel_index(xs, ys, zs, n)
-        idx = idx.ravel()
-        wgt = np.broadcast_to(wrow[r0 * k:r1 * k, None], (nrows, w * k)).ravel()
-        weights += np.bincount(idx, wgt, minlength=m)
-        block = np.repeat(np.repeat(src[r0:r1], k, axis=0), k, axis=1)
-        for ch in range(c):
-            sums[:, ch] += np.bincount(idx, wgt * block[..., ch].ravel(), minlength=m)
-    empty = weights == 0
-    out[...] = (sums / np.where(empty, 1.0, weights)[:, None]).reshape(6, n, n, c)
-    holes = int(empty.sum())
-    if holes:
-        face_idx, iy, ix = np.unravel_index(np.flatnonzero(empty), (6, n, n))
-        for fc in range(6):
-            sel = face_idx == fc
-            if sel.any():
-                sc = (2.0 * (ix[sel] + 0.5) / n - 1.0).astype(np.float32)
-                tc = (2.0 * (iy[sel] + 0.5) / n - 1.0).astype(np.float32)
-                out[fc, iy[sel], ix[sel]] = sampler.sample(face_directions(fc, n, sc, tc))
-    return {"area_reduce": f, "area_subsamples": k, "area_holes": holes}
+    sampler = LatLongSampler(src, convention, rotate)
+    _bilinear_faces(sampler, n, k, out, threads)
+    return {"area_reduce": f, "samples": k}
 
 
 def equirect_to_cube(image: np.ndarray, size: int, *, convention: Convention = DEFAULT_CONVENTION,
@@ -477,9 +463,8 @@ def equirect_to_cube(image: np.ndarray, size: int, *, convention: Convention = D
     ``area`` (the source integrated over each texel's solid angle; meant for
     sources finer than the faces) or ``auto`` (see :func:`auto_filter`).
     The input must be finite (see :func:`bakery.ops.fill.fill_nonfinite`).
-    Returns the faces and what ran: ``{"filter", "samples"}`` and for ``area``
-    the reduction factor, sub-samples and the count of texels that fell back
-    to bilinear.
+    Returns the faces and what ran: ``{"filter", "samples"}`` (taps per axis)
+    and for ``area`` the source reduction factor ``area_reduce``.
     """
     check_choice("filter", filter, FILTERS)
     check_choice("convention", convention, CONVENTIONS)
@@ -497,14 +482,14 @@ def equirect_to_cube(image: np.ndarray, size: int, *, convention: Convention = D
     chosen, auto_samples = auto_filter(w, size) if filter == "auto" else (filter, 0)
     if chosen == "supersample":
         samples = samples or auto_samples or 4
-    sampler = LatLongSampler(image, convention, rotate)
     out = np.empty((6, size, size, c), np.float32)
     threads = threads or _workers()
     ran = {"filter": chosen, "samples": samples if chosen == "supersample" else 1}
     if chosen == "area":
-        ran.update(_area_faces(image, size, convention, rotate, sampler, out))
+        ran.update(_area_faces(image, size, convention, rotate, out, threads))
     else:
-        _bilinear_faces(sampler, size, ran["samples"], out, threads)
+        _bilinear_faces(LatLongSampler(image, convention, rotate), size, ran["samples"], out,
+                        threads)
     return out, ran
 
 

@@ -1,0 +1,193 @@
+"""Benchmark of lat-long -> cube: time and error per filter, against py360convert's e2c.
+
+Both tools get the same float32 4096 x 2048 source in the ``cmft`` longitude
+convention (the one py360convert uses) and bake the same face sizes in the
+same run. Errors are RMS over all texels of all faces:
+
+* ``smooth``: an analytic smooth environment, against its exact value along
+  the direction each tool's texel centre looks (py360convert's grid spans the
+  face edge to edge, bakery's sits at texel centres; each is judged at its own
+  directions);
+* ``box``: a high-frequency environment (about 2 texels per cycle on 64-texel
+  faces), against its integral over each bakery texel's solid angle
+  (k x k analytic samples per texel weighted by solid angle, k = 1024 / N
+  between 8 and 32): this is what a downsampling filter should deliver, and
+  where point sampling aliases. It is computed for bakery's filters at faces
+  of at most 128.
+"""
+
+from __future__ import annotations
+
+import json
+import statistics
+import time
+from pathlib import Path
+
+import numpy as np
+
+from bakery.ops import cubemap as cm
+
+SOURCE = (2048, 4096)
+CONVENTION = "cmft"
+
+
+def smooth_env(d: np.ndarray) -> np.ndarray:
+    x, y, z = d[..., 0], d[..., 1], d[..., 2]
+    r = 0.5 + 0.3 * x + 0.2 * y * z + 0.1 * np.sin(3 * x + 2 * z)
+    g = 0.5 + 0.25 * y - 0.1 * x * x
+    b = 0.6 + 0.2 * z * x + 0.1 * np.cos(4 * y)
+    return np.stack([r, g, b], axis=-1).astype(np.float32)
+
+
+def hf_env(d: np.ndarray) -> np.ndarray:
+    x, y, z = d[..., 0], d[..., 1], d[..., 2]
+    v = 0.5 + 0.5 * np.sin(90 * x) * np.sin(90 * y) * np.sin(90 * z)
+    return np.repeat(v[..., None], 3, axis=-1).astype(np.float32)
+
+
+def _source(fn) -> np.ndarray:
+    h, w = SOURCE
+    out = np.empty((h, w, 3), np.float32)
+    rows = 128
+    for r0 in range(0, h, rows):
+        u = (np.arange(w) + 0.5) / w
+        v = (np.arange(r0, min(h, r0 + rows)) + 0.5) / h
+        out[r0:r0 + len(v)] = fn(cm.latlong_to_direction(u[None, :], v[:, None], CONVENTION))
+    return out
+
+
+def _unit(d):
+    return d / np.linalg.norm(d, axis=-1, keepdims=True)
+
+
+def _bakery_truth_point(fn, n: int) -> np.ndarray:
+    return np.stack([fn(_unit(cm.face_directions(f, n))) for f in range(6)])
+
+
+def _bakery_truth_box(fn, n: int, sub: int = 8) -> np.ndarray:
+    acc = np.zeros((6, n, n, 3), np.float64)
+    wsum = np.zeros((n, n, 1), np.float64)
+    for oy in (np.arange(sub) + 0.5) / sub:
+        for ox in (np.arange(sub) + 0.5) / sub:
+            sc = (2 * (np.arange(n) + ox) / n - 1)[None, :]
+            tc = (2 * (np.arange(n) + oy) / n - 1)[:, None]
+            w = ((1 + sc * sc + tc * tc) ** -1.5)[..., None]
+            wsum += w
+            for f in range(6):
+                acc[f] += w * fn(_unit(cm.face_directions(f, n, sc, tc)))
+    return (acc / wsum).astype(np.float32)
+
+
+def _rms(a, b) -> float:
+    return float(np.sqrt(np.mean((a.astype(np.float64) - b) ** 2)))
+
+
+def _median_time(fn, repeat):
+    fn()
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return statistics.median(times)
+
+
+def _py360(src, n):
+    import py360convert
+
+    return py360convert.e2c(src, face_w=n, mode="bilinear", cube_format="horizon")
+
+
+def _py360_truth(fn, n):
+    from py360convert import utils
+
+    xyz = utils.xyzcube(n).astype(np.float64)  # horizon layout (n, 6n, 3), y up
+    return fn(_unit(xyz))
+
+
+FILTERS = [("bilinear", None), ("supersample", 2), ("supersample", 4), ("area", None),
+           ("auto", None)]
+
+
+def run(sizes=(64, 256, 1024), repeat: int = 3, progress=None) -> dict:
+    say = progress or (lambda _m: None)
+    smooth = _source(smooth_env)
+    hf = _source(hf_env)
+    try:
+        import py360convert  # noqa: F401
+        have_peer = True
+    except ImportError:
+        have_peer = False
+        say("py360convert is not installed (pip install '.[bench]'): no peer rows")
+    rows = []
+    for n in sizes:
+        truth = _bakery_truth_point(smooth_env, n)
+        box = _bakery_truth_box(hf_env, n, sub=min(32, max(8, 1024 // n))) if n <= 128 else None
+        peer_time = None
+        if have_peer:
+            peer_time = _median_time(lambda: _py360(smooth, n), repeat)
+            err = _rms(_py360(smooth, n), _py360_truth(smooth_env, n))
+            rows.append({"size": n, "tool": "py360convert e2c", "filter": "bilinear",
+                         "time_s": peer_time, "ratio": 1.0, "smooth_rms": err, "box_rms": None})
+            say(f"{n}: py360convert {peer_time:.3f}s rms {err:.2e}")
+        for flt, samples in FILTERS:
+            def bake(img=smooth):
+                return cm.equirect_to_cube(img, n, convention=CONVENTION, filter=flt,
+                                           samples=samples)
+            t = _median_time(bake, repeat)
+            faces, ran = bake()
+            err = _rms(faces, truth)
+            box_err = _rms(bake(hf)[0], box) if box is not None else None
+            rows.append({"size": n, "tool": "bakery", "filter": ran["filter"],
+                         "asked": flt, "samples": ran["samples"], "time_s": t,
+                         "ratio": (t / peer_time) if peer_time else None,
+                         "smooth_rms": err, "box_rms": box_err})
+            say(f"{n}: bakery {flt}/{ran['filter']} x{ran['samples']} {t:.3f}s rms {err:.2e}")
+    return {"benchmark": "cubemap", "source": f"{SOURCE[1]}x{SOURCE[0]} float32 RGB",
+            "repeat": repeat, "rows": rows,
+            "baseline": "py360convert.e2c(mode='bilinear') on the same input, same run"}
+
+
+def render(result: dict) -> str:
+    lines = [f"cubemap benchmark: {result['source']} source, median of {result['repeat']}; "
+             "ratio = time / py360convert e2c at the same face size",
+             f"{'face':>5} {'tool':>17} {'filter (asked)':>22} {'time s':>8} {'ratio':>6} "
+             f"{'smooth rms':>11} {'box rms':>9}"]
+    for r in result["rows"]:
+        asked = r.get("asked")
+        label = r["filter"] + (f" x{r['samples']}" if r.get("samples", 1) > 1 else "")
+        if asked and asked != r["filter"]:
+            label += f" ({asked})"
+        ratio = f"{r['ratio']:.2f}" if r["ratio"] is not None else "-"
+        box = f"{r['box_rms']:.2e}" if r["box_rms"] is not None else "-"
+        lines.append(f"{r['size']:>5} {r['tool']:>17} {label:>22} {r['time_s']:>8.3f} "
+                     f"{ratio:>6} {r['smooth_rms']:>11.2e} {box:>9}")
+    return "\n".join(lines)
+
+
+def plot(result: dict, path: str) -> bool:
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        return False
+    fig, ax = plt.subplots(figsize=(8, 5))
+    for r in result["rows"]:
+        err = r["box_rms"] if r["box_rms"] is not None else r["smooth_rms"]
+        ax.scatter(r["time_s"], max(err, 1e-9), marker="o" if r["tool"] == "bakery" else "x")
+        ax.annotate(f"{r['tool'][:6]} {r['filter']} {r['size']}", (r["time_s"], max(err, 1e-9)),
+                    fontsize=6)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("median time (s)")
+    ax.set_ylabel("RMS error (box where measured, else smooth)")
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+    return True
+
+
+def write_json(result: dict, path: str) -> None:
+    Path(path).write_text(json.dumps(result, indent=2) + "\n")
+
