@@ -187,7 +187,7 @@ def bake_cubemap(src_path, out_path, *, size: int, convention: str = "unity",
     for p in cubes.output_paths(out_path, layout, 1, names):
         images.resolve_depth(p, depth)
     report = Report("cubemap", inputs=[str(src_path)])
-    pixels, info = _read_environment(src_path, colorspace, report)
+    pixels, _ = _read_environment(src_path, colorspace, report)
     with report.timed("cube"):
         faces, ran = cm.equirect_to_cube(pixels, size, convention=convention, rotate=rotate,
                                          filter=filter, samples=samples)

@@ -293,7 +293,7 @@ def main(argv: list[str] | None = None) -> None:
     except KeyboardInterrupt:
         click.echo("bakery: interrupted", err=True)
         sys.exit(130)
-    except Exception:  # a bug: say so, show the traceback on request
+    except Exception:  # noqa: BLE001 -- a bug: say so, show the traceback on request
         if _State.verbose:
             traceback.print_exc()
         else:

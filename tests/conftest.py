@@ -41,7 +41,8 @@ def run_cli(capsys):
 
 def run_subprocess(*args, **kw) -> subprocess.CompletedProcess:
     env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")
-    return subprocess.run([sys.executable, *args], capture_output=True, text=True, env=env, **kw)
+    return subprocess.run([sys.executable, *args], capture_output=True, text=True, env=env,
+                          check=False, **kw)
 
 
 def assets_or_skip(*parts: str) -> Path:

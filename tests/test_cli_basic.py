@@ -6,9 +6,9 @@ import json
 
 import numpy as np
 import pytest
+from conftest import assets_or_skip, run_subprocess
 
 from bakery.io import images
-from conftest import assets_or_skip, run_subprocess
 
 HEAVY = ("trimesh", "xatlas", "numba")
 

@@ -6,11 +6,11 @@ import json
 
 import numpy as np
 import pytest
+from conftest import assets_or_skip
+from test_cubemap import angle_deg, direction_env, table_face
 
 from bakery.io import cubes, images
 from bakery.ops import cubemap as cm
-from conftest import assets_or_skip
-from test_cubemap import angle_deg, direction_env, table_face
 
 LAYOUTS = ["faces", "hcross", "vcross", "vcross-fnz", "strip", "vstrip", "exr-parts"]
 

@@ -6,11 +6,11 @@ import json
 
 import numpy as np
 import pytest
-
 from analytic import gaussian, normals_from_gradient, sines
+from conftest import run_subprocess
+
 from bakery.io import images
 from bakery.ops import normals as nm
-from conftest import run_subprocess
 
 
 @pytest.fixture

@@ -262,11 +262,11 @@ def test_a_sun_keeps_its_energy_with_the_area_filter():
     np.testing.assert_allclose(cm.cube_mean(faces), cm.latlong_mean(env), rtol=1.5e-2)
 
 
-@pytest.mark.parametrize("bad", [dict(size=0), dict(size=10**6), dict(filter="cubic"),
-                                 dict(convention="blender"), dict(rotate=float("nan")),
-                                 dict(samples=0, filter="supersample")])
+@pytest.mark.parametrize("bad", [{"size": 0}, {"size": 10**6}, {"filter": "cubic"},
+                                 {"convention": "blender"}, {"rotate": float("nan")},
+                                 {"samples": 0, "filter": "supersample"}])
 def test_bad_parameters_are_refused(bad):
-    kw = dict(size=4)
+    kw = {"size": 4}
     kw.update(bad)
     with pytest.raises(UsageError):
         cm.equirect_to_cube(np.zeros((8, 16, 3), np.float32), **kw)

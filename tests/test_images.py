@@ -199,7 +199,7 @@ def test_other_formats_read(tmp_path):
     pixels = np.stack(np.broadcast_arrays(ramp[None, :], ramp[:, None], 0.5), -1)
     for name in ["a.tif", "a.hdr", "a.jpg"]:
         images.write_image(tmp_path / name, pixels)
-        back, info = images.read_image(tmp_path / name)
+        back, _ = images.read_image(tmp_path / name)
         assert back.shape == (16, 16, 3)
         np.testing.assert_allclose(back, pixels, atol=0.03 if name.endswith("jpg") else 0.01)
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-
 from analytic import gaussian, normals_from_gradient, sines, texel_uv
+
 from bakery.errors import BakeError, UsageError
 from bakery.ops import normals as nm
 from bakery.ops.normals import NormalOptions, height_to_normals
@@ -264,7 +264,7 @@ def test_flat_normal_encodes_to_128_128_255():
 
 
 def test_encoding_error_grows_with_fewer_bits():
-    hgt, du, dv = gaussian(128, 128)
+    _, du, dv = gaussian(128, 128)
     n = normals_from_gradient(du, dv)
     e8, e16, eh = (nm.encoding_error(n, d)["max_deg"] for d in ("uint8", "uint16", "half"))
     assert 0.05 < e8 < 0.7 and e16 < 0.01 and eh < 0.1 and e16 < e8

@@ -21,6 +21,7 @@ from __future__ import annotations
 import json
 import statistics
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -45,8 +46,8 @@ def hf_env(d: np.ndarray) -> np.ndarray:
     return np.repeat(v[..., None], 3, axis=-1).astype(np.float32)
 
 
-def _source(fn) -> np.ndarray:
-    h, w = SOURCE
+def _source(fn, shape=SOURCE) -> np.ndarray:
+    h, w = shape
     out = np.empty((h, w, 3), np.float32)
     rows = 128
     for r0 in range(0, h, rows):
@@ -109,10 +110,11 @@ FILTERS = [("bilinear", None), ("supersample", 2), ("supersample", 4), ("area", 
            ("auto", None)]
 
 
-def run(sizes=(64, 256, 1024), repeat: int = 3, progress=None) -> dict:
+def run(sizes=(64, 256, 1024), repeat: int = 3, progress=None, source=SOURCE) -> dict:
+    """Run the benchmark on a ``source`` (H, W) lat-long image; returns ``rows``."""
     say = progress or (lambda _m: None)
-    smooth = _source(smooth_env)
-    hf = _source(hf_env)
+    smooth = _source(smooth_env, source)
+    hf = _source(hf_env, source)
     try:
         import py360convert  # noqa: F401
         have_peer = True
@@ -125,17 +127,16 @@ def run(sizes=(64, 256, 1024), repeat: int = 3, progress=None) -> dict:
         box = _bakery_truth_box(hf_env, n, sub=min(32, max(8, 1024 // n))) if n <= 128 else None
         peer_time = None
         if have_peer:
-            peer_time = _median_time(lambda: _py360(smooth, n), repeat)
+            peer_time = _median_time(partial(_py360, smooth, n), repeat)
             err = _rms(_py360(smooth, n), _py360_truth(smooth_env, n))
             rows.append({"size": n, "tool": "py360convert e2c", "filter": "bilinear",
                          "time_s": peer_time, "ratio": 1.0, "smooth_rms": err, "box_rms": None})
             say(f"{n}: py360convert {peer_time:.3f}s rms {err:.2e}")
         for flt, samples in FILTERS:
-            def bake(img=smooth):
-                return cm.equirect_to_cube(img, n, convention=CONVENTION, filter=flt,
-                                           samples=samples)
-            t = _median_time(bake, repeat)
-            faces, ran = bake()
+            bake = partial(cm.equirect_to_cube, size=n, convention=CONVENTION, filter=flt,
+                           samples=samples)
+            t = _median_time(partial(bake, smooth), repeat)
+            faces, ran = bake(smooth)
             err = _rms(faces, truth)
             box_err = _rms(bake(hf)[0], box) if box is not None else None
             rows.append({"size": n, "tool": "bakery", "filter": ran["filter"],
@@ -143,16 +144,16 @@ def run(sizes=(64, 256, 1024), repeat: int = 3, progress=None) -> dict:
                          "ratio": (t / peer_time) if peer_time else None,
                          "smooth_rms": err, "box_rms": box_err})
             say(f"{n}: bakery {flt}/{ran['filter']} x{ran['samples']} {t:.3f}s rms {err:.2e}")
-    return {"benchmark": "cubemap", "source": f"{SOURCE[1]}x{SOURCE[0]} float32 RGB",
+    return {"benchmark": "cubemap", "source": f"{source[1]}x{source[0]} float32 RGB",
             "repeat": repeat, "rows": rows,
             "baseline": "py360convert.e2c(mode='bilinear') on the same input, same run"}
 
 
 def render(result: dict) -> str:
-    lines = [f"cubemap benchmark: {result['source']} source, median of {result['repeat']}; "
-             "ratio = time / py360convert e2c at the same face size",
-             f"{'face':>5} {'tool':>17} {'filter (asked)':>22} {'time s':>8} {'ratio':>6} "
-             f"{'smooth rms':>11} {'box rms':>9}"]
+    lines = [(f"cubemap benchmark: {result['source']} source, median of {result['repeat']}; "
+              "ratio = time / py360convert e2c at the same face size"),
+             (f"{'face':>5} {'tool':>17} {'filter (asked)':>22} {'time s':>8} {'ratio':>6} "
+              f"{'smooth rms':>11} {'box rms':>9}")]
     for r in result["rows"]:
         asked = r.get("asked")
         label = r["filter"] + (f" x{r['samples']}" if r.get("samples", 1) > 1 else "")

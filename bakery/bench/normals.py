@@ -23,6 +23,7 @@ import math
 import statistics
 import tempfile
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -95,7 +96,7 @@ def run(sizes=(1024, 4096), repeat: int = 3, *, kernels=nm.KERNELS,
     baselines = {}
     for size in sizes:
         h_exact, exact = field(size)
-        ref_time = _median_time(lambda: numpy_reference(h_exact), repeat)
+        ref_time = _median_time(partial(numpy_reference, h_exact), repeat)
         ref_err = _errors(numpy_reference(h_exact).astype(np.float32), exact)
         baselines[size] = ref_time
         rows.append({"size": size, "depth": "float", "kernel": "numpy reference",
@@ -111,7 +112,7 @@ def run(sizes=(1024, 4096), repeat: int = 3, *, kernels=nm.KERNELS,
             for kernel, sigma in configs:
                 opts = nm.NormalOptions(kernel=kernel, presmooth=sigma,
                                         border="wrap" if kernel == "spectral" else "clamp")
-                t = _median_time(lambda: nm.height_to_normals(h, opts), repeat)
+                t = _median_time(partial(nm.height_to_normals, h, opts), repeat)
                 n, _ = nm.height_to_normals(h, opts)
                 mean, mx = _errors(n, exact)
                 row = {"size": size, "depth": depth, "kernel": kernel, "presmooth": sigma,
@@ -154,10 +155,10 @@ def _end_to_end(size: int, repeat: int, say) -> dict:
 
 
 def render(result: dict) -> str:
-    lines = [f"normals benchmark (median of {result['repeat']}); ratio = time / "
-             "numpy reference at the same size",
-             f"{'size':>5} {'height':>6} {'kernel':>16} {'sigma':>5} {'time s':>8} {'ratio':>6}"
-             f" {'mean deg':>9} {'max deg':>8} {'+png8 max':>9} {'+half max':>9}"]
+    lines = [(f"normals benchmark (median of {result['repeat']}); ratio = time / "
+              "numpy reference at the same size"),
+             (f"{'size':>5} {'height':>6} {'kernel':>16} {'sigma':>5} {'time s':>8} {'ratio':>6}"
+              f" {'mean deg':>9} {'max deg':>8} {'+png8 max':>9} {'+half max':>9}")]
     for r in result["rows"]:
         lines.append(
             f"{r['size']:>5} {r['depth']:>6} {r['kernel']:>16} {r['presmooth']:>5.2g} "

@@ -18,8 +18,8 @@ Mip levels go to ``{stem}_mip{i}`` files (``{stem}_{face}_mip{i}`` for
 from __future__ import annotations
 
 import os
+from collections.abc import Sequence
 from pathlib import Path
-from typing import Sequence
 
 import numpy as np
 

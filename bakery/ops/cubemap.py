@@ -96,7 +96,6 @@ def direction_to_face(d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray
     ax, ay, az = np.abs(x), np.abs(y), np.abs(z)
     is_x = (ax >= ay) & (ax >= az)
     is_y = ~is_x & (ay >= az)
-    is_z = ~is_x & ~is_y
     face = np.where(is_x, np.where(x >= 0, 0, 1),
                     np.where(is_y, np.where(y >= 0, 2, 3), np.where(z >= 0, 4, 5))).astype(np.int8)
     major = np.where(is_x, ax, np.where(is_y, ay, az))
@@ -305,7 +304,7 @@ def auto_filter(src_w: int, face: int) -> tuple[str, int]:
     if ratio >= 2.0:
         return "area", 0
     if ratio > 1.0:
-        return "supersample", int(math.ceil(ratio))
+        return "supersample", math.ceil(ratio)
     return "bilinear", 0
 
 

@@ -138,7 +138,7 @@ def _sphere_frames(n: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, n
 
 def _sample_texture(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Bilinear texture lookup at UVs (u wraps, v clamps; v up: row 0 at v = 1)."""
-    h, w, c = img.shape
+    h, w, _ = img.shape
     x = np.mod(u, 1.0) * w - 0.5
     y = (1.0 - v) * h - 0.5
     x0 = np.floor(x)

@@ -47,8 +47,8 @@ from typing import Literal, get_args
 import numpy as np
 
 from bakery.errors import BakeError, UsageError
-from bakery.validate import check_choice
 from bakery.ops.fill import fill_nonfinite
+from bakery.validate import check_choice
 
 Kernel = Literal["central", "forward", "sobel", "scharr", "central4", "spectral"]
 KERNELS: tuple[str, ...] = get_args(Kernel)

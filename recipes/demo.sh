@@ -1,0 +1,13 @@
+#!/usr/bin/env bash
+# The demo bake: inputs shipped under recipes/demo/, outputs in demo-out/ (or $1).
+# Until the recipe engine lands (recipes/demo.yaml), this is the README's demo command.
+set -euo pipefail
+here="$(cd "$(dirname "$0")" && pwd)"
+out="${1:-demo-out}"
+mkdir -p "$out"
+bakery normal "$here/demo/height.png" -o "$out/normal.png" --scale 0.05 --border wrap --mips
+bakery cubemap "$here/demo/sky.exr" -o "$out/sky.exr" --size 64 --layout hcross --mips
+bakery equirect "$out/sky.exr" -o "$out/sky_latlong.exr"
+bakery preview "$out/sky.exr" -o "$out/preview.png" --size 256 --normal-map "$out/normal.png" --exposure -1
+bakery info "$out/normal.png"
+echo "demo: wrote $(ls "$out" | wc -l) files to $out/"

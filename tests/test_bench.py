@@ -1,0 +1,47 @@
+"""The benchmarks run, measure every row and render their tables (no timing is asserted)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from bakery.bench import cubemap as bench_cubemap
+from bakery.bench import normals as bench_normals
+from bakery.ops import normals as nm
+
+
+def test_normals_benchmark_runs(tmp_path):
+    result = bench_normals.run(sizes=(64,), repeat=1)
+    kernels = {r["kernel"] for r in result["rows"]}
+    assert set(nm.KERNELS) <= kernels and "numpy reference" in kernels
+    depths = {r["depth"] for r in result["rows"]}
+    assert depths == {"uint8", "uint16", "float"}
+    assert any(r["presmooth"] > 0 for r in result["rows"])
+    assert result["end_to_end"]["io_floor_s"] > 0
+    float_central = next(r for r in result["rows"]
+                         if r["kernel"] == "central4" and r["depth"] == "float")
+    assert float_central["mean_deg"] < 0.5  # the analytic field is really the reference
+    table = bench_normals.render(result)
+    assert "central4" in table and "end to end" in table
+    bench_normals.write_json(result, tmp_path / "n.json")
+    assert json.loads((tmp_path / "n.json").read_text())["rows"]
+
+
+def test_cubemap_benchmark_runs(tmp_path):
+    pytest.importorskip("py360convert")
+    result = bench_cubemap.run(sizes=(8,), repeat=1, source=(64, 128))
+    tools = {r["tool"] for r in result["rows"]}
+    assert tools == {"bakery", "py360convert e2c"}
+    filters = {r["filter"] for r in result["rows"] if r["tool"] == "bakery"}
+    assert filters == {"bilinear", "supersample", "area"}
+    assert all(r["smooth_rms"] < 0.05 for r in result["rows"])
+    assert "py360convert" in bench_cubemap.render(result)
+
+
+def test_bench_cli(run_cli, tmp_path):
+    res = run_cli("bench", "normals", "--sizes", "32", "--repeat", "1", "--json",
+                  tmp_path / "b.json")
+    assert res.code == 0, res.err
+    assert "numpy reference" in res.out
+    assert run_cli("bench", "normals", "--sizes", "8").code == 2
