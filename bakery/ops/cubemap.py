@@ -332,7 +332,8 @@ def _bilinear_centres(sampler: LatLongSampler, n: int, out: np.ndarray, threads:
     On the four side faces the longitude depends only on the column (y does
     not enter atan2, and rotation is about +Y) and the latitude
     ``acos(-tc / |d|)`` is the same on all four: the latitude taps are
-    computed once and the longitude taps once per face and column.
+    computed once and the longitude taps once per face and column. -Y is +Y
+    mirrored top to bottom.
     """
     t = (2.0 * (np.arange(n, dtype=np.float64) + 0.5) / n - 1.0).astype(np.float32)
     sc, tc = t[None, :], t[:, None]
@@ -344,9 +345,11 @@ def _bilinear_centres(sampler: LatLongSampler, n: int, out: np.ndarray, threads:
         d = face_directions(face, n, t, np.zeros_like(t))  # the centre row: u by column
         u, _ = direction_to_latlong(d, sampler.convention, sampler.rotate)
         taps[face] = side_rows + sampler.col_taps(u[None, :])
-    for face in (2, 3):
-        u, v = direction_to_latlong(face_directions(face, n), sampler.convention, sampler.rotate)
-        taps[face] = sampler.row_taps(v) + sampler.col_taps(u)
+    # -Y is +Y mirrored top to bottom: the same (x, z) with y negated, so the same
+    # longitude and the complementary latitude on the mirrored row
+    u, v = direction_to_latlong(face_directions(2, n), sampler.convention, sampler.rotate)
+    taps[2] = sampler.row_taps(v) + sampler.col_taps(u)
+    taps[3] = sampler.row_taps(np.float32(1.0) - v[::-1]) + sampler.col_taps(u[::-1])
 
     def work(block):
         face, r0, r1 = block
