@@ -35,9 +35,9 @@ def cli(verbose: bool) -> None:
 
 def _emit_report(report, report_path: str | None, quiet: bool) -> None:
     if report_path:
-        from pathlib import Path
+        from bakery.io.files import write_text_atomic
 
-        Path(report_path).write_text(report.to_json() + "\n")
+        write_text_atomic(report_path, report.to_json() + "\n")
     if not quiet:
         click.echo(report.render(), err=True)
 

@@ -199,4 +199,6 @@ def plot(result: dict, path: str) -> bool:
 
 
 def write_json(result: dict, path: str) -> None:
-    Path(path).write_text(json.dumps(result, indent=2) + "\n")
+    from bakery.io.files import write_text_atomic
+
+    write_text_atomic(path, json.dumps(result, indent=2) + "\n")
