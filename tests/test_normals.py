@@ -293,3 +293,14 @@ def test_mip_of_opposing_normals_falls_back_to_flat():
     n[0, 0] = n[1, 1] = [1, 0, 0]
     n[0, 1] = n[1, 0] = [-1, 0, 0]
     np.testing.assert_array_equal(nm.normal_mips(n)[0][0, 0], [0, 0, 1])
+
+
+def test_select_channel_rules():
+    px = np.arange(2 * 2 * 4, dtype=np.float32).reshape(2, 2, 4)
+    np.testing.assert_array_equal(nm.select_channel(px, "b"), px[..., 2])
+    np.testing.assert_array_equal(nm.select_channel(px[..., :2], "a"), px[..., 1])
+    lum = nm.select_channel(px, "luminance")
+    np.testing.assert_allclose(lum, 0.2126 * px[..., 0] + 0.7152 * px[..., 1]
+                               + 0.0722 * px[..., 2], rtol=1e-6)
+    with pytest.raises(UsageError, match="channel 'g'"):
+        nm.select_channel(px[..., :1], "g")

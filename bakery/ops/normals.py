@@ -134,7 +134,8 @@ def select_channel(pixels: np.ndarray, channel: Channel = "r") -> np.ndarray:
     """One float32 height channel ``(H, W)`` from ``(H, W, C)`` pixels.
 
     ``r``, ``g``, ``b``, ``a`` pick a channel (``r`` is the first channel of a
-    one-channel file); ``luminance`` takes Rec. 709 weights of RGB as stored.
+    one-channel file, ``a`` the second of a grey + alpha file); ``luminance``
+    takes Rec. 709 weights of RGB as stored.
     """
     check_choice("channel", channel, CHANNELS)
     if pixels.ndim == 2:
@@ -147,6 +148,8 @@ def select_channel(pixels: np.ndarray, channel: Channel = "r") -> np.ndarray:
         return (pixels[:, :, 0] * wr + pixels[:, :, 1] * wg + pixels[:, :, 2] * wb).astype(
             np.float32, copy=False)
     index = "rgba".index(channel)
+    if channel == "a" and c == 2:
+        index = 1  # grey + alpha
     if index >= c:
         raise UsageError(f"channel '{channel}' asked of an image with {c} channel(s)",
                          hint="use --channel r (the first channel) or luminance")
