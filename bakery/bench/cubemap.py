@@ -18,13 +18,11 @@ same run. Errors are RMS over all texels of all faces:
 
 from __future__ import annotations
 
-import json
-import statistics
-import time
 from functools import partial
 
 import numpy as np
 
+from bakery.bench.common import median_time, pyplot, write_json
 from bakery.ops import cubemap as cm
 
 SOURCE = (2048, 4096)
@@ -82,14 +80,6 @@ def _rms(a, b) -> float:
     return float(np.sqrt(np.mean((a.astype(np.float64) - b) ** 2)))
 
 
-def _median_time(fn, repeat):
-    fn()
-    times = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times)
 
 
 def _py360(src, n):
@@ -126,7 +116,7 @@ def run(sizes=(64, 256, 1024), repeat: int = 3, progress=None, source=SOURCE) ->
         box = _bakery_truth_box(hf_env, n, sub=min(32, max(8, 1024 // n))) if n <= 128 else None
         peer_time = None
         if have_peer:
-            peer_time = _median_time(partial(_py360, smooth, n), repeat)
+            peer_time = median_time(partial(_py360, smooth, n), repeat)
             err = _rms(_py360(smooth, n), _py360_truth(smooth_env, n))
             rows.append({"size": n, "tool": "py360convert e2c", "filter": "bilinear",
                          "time_s": peer_time, "ratio": 1.0, "smooth_rms": err, "box_rms": None})
@@ -134,7 +124,7 @@ def run(sizes=(64, 256, 1024), repeat: int = 3, progress=None, source=SOURCE) ->
         for flt, samples in FILTERS:
             bake = partial(cm.equirect_to_cube, size=n, convention=CONVENTION, filter=flt,
                            samples=samples)
-            t = _median_time(partial(bake, smooth), repeat)
+            t = median_time(partial(bake, smooth), repeat)
             faces, ran = bake(smooth)
             err = _rms(faces, truth)
             box_err = _rms(bake(hf)[0], box) if box is not None else None
@@ -166,12 +156,8 @@ def render(result: dict) -> str:
 
 
 def plot(result: dict, path: str) -> bool:
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
+    plt = pyplot()
+    if plt is None:
         return False
     fig, ax = plt.subplots(figsize=(8, 5))
     for r in result["rows"]:
@@ -188,8 +174,4 @@ def plot(result: dict, path: str) -> bool:
     return True
 
 
-def write_json(result: dict, path: str) -> None:
-    from bakery.io.files import write_text_atomic
-
-    write_text_atomic(path, json.dumps(result, indent=2) + "\n")
-
+__all__ = ["plot", "render", "run", "write_json"]

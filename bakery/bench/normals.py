@@ -18,16 +18,14 @@ slope there) on at most ~1M texels (an even subsample of rows and columns).
 
 from __future__ import annotations
 
-import json
 import math
-import statistics
 import tempfile
-import time
 from functools import partial
 from pathlib import Path
 
 import numpy as np
 
+from bakery.bench.common import median_time, pyplot, write_json
 from bakery.ops import normals as nm
 
 ERROR_TEXELS = 1 << 20
@@ -68,14 +66,6 @@ def numpy_reference(h: np.ndarray, scale: float = 1.0) -> np.ndarray:
     return n / np.linalg.norm(n, axis=-1, keepdims=True)
 
 
-def _median_time(fn, repeat: int) -> float:
-    fn()  # warm up: imports, thread pool, caches
-    times = []
-    for _ in range(repeat):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return statistics.median(times)
 
 
 def _errors(n: np.ndarray, exact: np.ndarray) -> tuple[float, float]:
@@ -96,7 +86,7 @@ def run(sizes=(1024, 4096), repeat: int = 3, *, kernels=nm.KERNELS,
     baselines = {}
     for size in sizes:
         h_exact, exact = field(size)
-        ref_time = _median_time(partial(numpy_reference, h_exact), repeat)
+        ref_time = median_time(partial(numpy_reference, h_exact), repeat)
         ref_err = _errors(numpy_reference(h_exact).astype(np.float32), exact)
         baselines[size] = ref_time
         rows.append({"size": size, "depth": "float", "kernel": "numpy reference",
@@ -112,7 +102,7 @@ def run(sizes=(1024, 4096), repeat: int = 3, *, kernels=nm.KERNELS,
             for kernel, sigma in configs:
                 opts = nm.NormalOptions(kernel=kernel, presmooth=sigma,
                                         border="wrap" if kernel == "spectral" else "clamp")
-                t = _median_time(partial(nm.height_to_normals, h, opts), repeat)
+                t = median_time(partial(nm.height_to_normals, h, opts), repeat)
                 n, _ = nm.height_to_normals(h, opts)
                 mean, mx = _errors(n, exact)
                 row = {"size": size, "depth": depth, "kernel": kernel, "presmooth": sigma,
@@ -146,8 +136,8 @@ def _end_to_end(size: int, repeat: int, say) -> dict:
             images.read_image(src)
             images.write_image(out, encoded)
 
-        floor = _median_time(io_floor, repeat)
-        bake = _median_time(lambda: bake_normal(src, out), repeat)
+        floor = median_time(io_floor, repeat)
+        bake = median_time(lambda: bake_normal(src, out), repeat)
     say(f"end to end {size}: bake {bake:.3f}s, I/O floor {floor:.3f}s")
     return {"size": size, "bake_s": bake, "io_floor_s": floor, "ratio": bake / floor,
             "what": "bakery normal on a 16-bit PNG -> 8-bit PNG, against reading that PNG "
@@ -174,12 +164,8 @@ def render(result: dict) -> str:
 
 def plot(result: dict, path: str) -> bool:
     """Error against run time per kernel (PNG); False when matplotlib is missing."""
-    try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
+    plt = pyplot()
+    if plt is None:
         return False
     fig, ax = plt.subplots(figsize=(8, 5))
     for r in result["rows"]:
@@ -198,7 +184,4 @@ def plot(result: dict, path: str) -> bool:
     return True
 
 
-def write_json(result: dict, path: str) -> None:
-    from bakery.io.files import write_text_atomic
-
-    write_text_atomic(path, json.dumps(result, indent=2) + "\n")
+__all__ = ["plot", "render", "run", "write_json"]

@@ -34,13 +34,12 @@ Conventions (CONVENTIONS.md sections 6 and 7):
 from __future__ import annotations
 
 import math
-import os
-from concurrent.futures import ThreadPoolExecutor
 from typing import Literal, get_args
 
 import numpy as np
 
 from bakery.errors import BakeError, UsageError
+from bakery.ops.parallel import default_threads, run_blocks
 from bakery.validate import check_choice
 
 FACES = ("+X", "-X", "+Y", "-Y", "+Z", "-Z")
@@ -308,22 +307,9 @@ def auto_filter(src_w: int, face: int) -> tuple[str, int]:
     return "bilinear", 0
 
 
-def _workers() -> int:
-    return max(1, min(8, os.cpu_count() or 1))
-
-
 def _face_blocks(n: int) -> list[tuple[int, int, int]]:
     rows = max(1, _ROWS_PER_BLOCK_TEXELS // n)
     return [(f, r0, min(n, r0 + rows)) for f in range(6) for r0 in range(0, n, rows)]
-
-
-def _run_blocks(work, blocks, threads) -> None:
-    if threads > 1 and len(blocks) > 1:
-        with ThreadPoolExecutor(threads) as pool:
-            list(pool.map(work, blocks))
-    else:
-        for block in blocks:
-            work(block)
 
 
 def _bilinear_centres(sampler: LatLongSampler, n: int, out: np.ndarray, threads: int) -> None:
@@ -358,7 +344,7 @@ def _bilinear_centres(sampler: LatLongSampler, n: int, out: np.ndarray, threads:
         sampler.gather(row0[rows], row1[rows], fy[rows], x0[rows] if x0.shape[0] > 1 else x0,
                        fx[rows] if fx.shape[0] > 1 else fx, out=out[face, r0:r1])
 
-    _run_blocks(work, _face_blocks(n), threads)
+    run_blocks(work, _face_blocks(n), threads)
 
 
 def _bilinear_faces(sampler: LatLongSampler, n: int, samples: int, out: np.ndarray,
@@ -391,7 +377,7 @@ def _bilinear_faces(sampler: LatLongSampler, n: int, samples: int, out: np.ndarr
                 wsum += wgt[..., None]
         out[face, r0:r1] = acc / wsum
 
-    _run_blocks(work, _face_blocks(n), threads)
+    run_blocks(work, _face_blocks(n), threads)
 
 
 def _latlong_row_weights(h: int) -> np.ndarray:
@@ -485,7 +471,7 @@ def equirect_to_cube(image: np.ndarray, size: int, *, convention: Convention = D
     if chosen == "supersample":
         samples = samples or auto_samples or 4
     out = np.empty((6, size, size, c), np.float32)
-    threads = threads or _workers()
+    threads = threads or default_threads()
     ran = {"filter": chosen, "samples": samples if chosen == "supersample" else 1}
     if chosen == "area":
         ran.update(_area_faces(image, size, convention, rotate, out, threads))

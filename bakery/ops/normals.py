@@ -39,8 +39,6 @@ on a pool of threads; numpy releases the GIL inside its loops.
 from __future__ import annotations
 
 import math
-import os
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Literal, get_args
 
@@ -48,6 +46,7 @@ import numpy as np
 
 from bakery.errors import BakeError, UsageError
 from bakery.ops.fill import fill_nonfinite
+from bakery.ops.parallel import run_blocks
 from bakery.validate import check_choice
 
 Kernel = Literal["central", "forward", "sobel", "scharr", "central4", "spectral"]
@@ -284,10 +283,6 @@ def _assemble(sx, sy, out, fu: np.float32, fv: np.float32, safe: float | None) -
     out[..., 2] = zz * inv
 
 
-def _workers() -> int:
-    return max(1, min(8, os.cpu_count() or 1))
-
-
 def height_to_normals(height: np.ndarray, options: NormalOptions = NormalOptions(), *,
                       threads: int | None = None) -> tuple[np.ndarray, NormalStats]:
     """Tangent-space unit normals ``(H, W, 3)`` float32 of a height ``(H, W)``.
@@ -352,13 +347,7 @@ def height_to_normals(height: np.ndarray, options: NormalOptions = NormalOptions
             sx, sy = _local_slopes(padded, r0, r1, wid, r, kernel)
         _assemble(sx, sy, out[r0:r1], f_u, f_v, safe)
 
-    n_threads = threads or _workers()
-    if n_threads > 1 and len(blocks) > 1:
-        with ThreadPoolExecutor(n_threads) as pool:
-            list(pool.map(work, blocks))
-    else:
-        for block in blocks:
-            work(block)
+    run_blocks(work, blocks, threads)
     return out, NormalStats(fixed, safe is not None, fu, fv)
 
 
