@@ -18,6 +18,13 @@ def median_time(fn, repeat: int) -> float:
     return statistics.median(times)
 
 
+def first_time(fn) -> float:
+    """Wall time (seconds) of one call: the cold cost, caches and all."""
+    t = time.perf_counter()
+    fn()
+    return time.perf_counter() - t
+
+
 def write_json(result: dict, path: str) -> None:
     from bakery.io.files import write_text_atomic
 

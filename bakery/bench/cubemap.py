@@ -1,5 +1,8 @@
 """Benchmark of lat-long -> cube: time and error per filter, against py360convert's e2c.
 
+``time`` is the median of warm runs (both tools cache their coordinate grids
+per geometry); ``first`` is the cold first call at that size.
+
 Both tools get the same float32 4096 x 2048 source in the ``cmft`` longitude
 convention (the one py360convert uses) and bake the same face sizes in the
 same run. Errors are RMS over all texels of all faces:
@@ -22,7 +25,7 @@ from functools import partial
 
 import numpy as np
 
-from bakery.bench.common import median_time, pyplot, write_json
+from bakery.bench.common import first_time, median_time, pyplot, write_json
 from bakery.ops import cubemap as cm
 
 SOURCE = (2048, 4096)
@@ -116,20 +119,23 @@ def run(sizes=(64, 256, 1024), repeat: int = 3, progress=None, source=SOURCE) ->
         box = _bakery_truth_box(hf_env, n, sub=min(32, max(8, 1024 // n))) if n <= 128 else None
         peer_time = None
         if have_peer:
+            peer_first = first_time(partial(_py360, smooth, n))
             peer_time = median_time(partial(_py360, smooth, n), repeat)
             err = _rms(_py360(smooth, n), _py360_truth(smooth_env, n))
             rows.append({"size": n, "tool": "py360convert e2c", "filter": "bilinear",
-                         "time_s": peer_time, "ratio": 1.0, "smooth_rms": err, "box_rms": None})
+                         "time_s": peer_time, "ratio": 1.0, "first_s": peer_first,
+                         "smooth_rms": err, "box_rms": None})
             say(f"{n}: py360convert {peer_time:.3f}s rms {err:.2e}")
         for flt, samples in FILTERS:
             bake = partial(cm.equirect_to_cube, size=n, convention=CONVENTION, filter=flt,
                            samples=samples)
+            first = first_time(partial(bake, smooth))
             t = median_time(partial(bake, smooth), repeat)
             faces, ran = bake(smooth)
             err = _rms(faces, truth)
             box_err = _rms(bake(hf)[0], box) if box is not None else None
             rows.append({"size": n, "tool": "bakery", "filter": ran["filter"],
-                         "asked": flt, "samples": ran["samples"], "time_s": t,
+                         "asked": flt, "samples": ran["samples"], "time_s": t, "first_s": first,
                          "ratio": (t / peer_time) if peer_time else None,
                          "smooth_rms": err, "box_rms": box_err})
             say(f"{n}: bakery {flt}/{ran['filter']} x{ran['samples']} {t:.3f}s rms {err:.2e}")
@@ -142,7 +148,7 @@ def render(result: dict) -> str:
     lines = [(f"cubemap benchmark: {result['source']} source, median of {result['repeat']}; "
               "ratio = time / py360convert e2c at the same face size"),
              (f"{'face':>5} {'tool':>17} {'filter (asked)':>22} {'time s':>8} {'ratio':>6} "
-              f"{'smooth rms':>11} {'box rms':>9}")]
+              f"{'first s':>8} {'smooth rms':>11} {'box rms':>9}")]
     for r in result["rows"]:
         asked = r.get("asked")
         label = r["filter"] + (f" x{r['samples']}" if r.get("samples", 1) > 1 else "")
@@ -151,7 +157,7 @@ def render(result: dict) -> str:
         ratio = f"{r['ratio']:.2f}" if r["ratio"] is not None else "-"
         box = f"{r['box_rms']:.2e}" if r["box_rms"] is not None else "-"
         lines.append(f"{r['size']:>5} {r['tool']:>17} {label:>22} {r['time_s']:>8.3f} "
-                     f"{ratio:>6} {r['smooth_rms']:>11.2e} {box:>9}")
+                     f"{ratio:>6} {r['first_s']:>8.3f} {r['smooth_rms']:>11.2e} {box:>9}")
     return "\n".join(lines)
 
 

@@ -34,6 +34,7 @@ Conventions (CONVENTIONS.md sections 6 and 7):
 from __future__ import annotations
 
 import math
+from functools import lru_cache
 from typing import Literal, get_args
 
 import numpy as np
@@ -209,6 +210,41 @@ def check_latlong_shape(h: int, w: int) -> None:
                              "projection of other aspect ratios")
 
 
+def _row_taps(v: np.ndarray, h: int, w: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Flat offsets of the padded rows around ``v_img`` in an H-row image, and the weight.
+
+    Padded row 0 is the north pole (at y = -0.5), rows 1..H the image, H + 1
+    the south pole (at y = H - 0.5); each padded row holds W + 1 texels.
+    """
+    stride = w + 1
+    y = np.asarray(v, np.float32) * np.float32(h) - np.float32(0.5)
+    yc = np.clip(y, 0, h - 1)
+    y0 = np.floor(yc)
+    fy = (yc - y0).astype(np.float32)
+    y0 = y0.astype(np.int64) + 1          # padded row index
+    y1 = np.minimum(y0 + 1, h)
+    top = y < 0                           # between the north pole row (0) and row 1
+    if top.any():
+        fy = np.where(top, np.float32(2.0) * (y + np.float32(0.5)), fy)
+        y0 = np.where(top, 0, y0)
+        y1 = np.where(top, 1, y1)
+    bottom = y > h - 1                    # between the last row and the south pole row
+    if bottom.any():
+        fy = np.where(bottom, np.float32(2.0) * (y - np.float32(h - 1)), fy)
+        y0 = np.where(bottom, h, y0)
+        y1 = np.where(bottom, h + 1, y1)
+    fy = np.clip(fy, 0.0, 1.0).astype(np.float32, copy=False)
+    return y0 * stride, y1 * stride, fy
+
+
+def _col_taps(u: np.ndarray, w: int) -> tuple[np.ndarray, np.ndarray]:
+    """Left column of the pair around ``u`` (the right is +1: the wrap column) and weight."""
+    x = np.asarray(u, np.float32) * np.float32(w) - np.float32(0.5)
+    x0 = np.floor(x)
+    fx = (x - x0).astype(np.float32)
+    return x0.astype(np.int64) % w, fx
+
+
 class LatLongSampler:
     """Bilinear lookups in a lat-long image ``(H, W, C)`` float32.
 
@@ -233,32 +269,11 @@ class LatLongSampler:
 
     def row_taps(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Offsets (into the flat padded image) of the two rows around ``v_img``, and the weight."""
-        h = self.h
-        y = np.asarray(v, np.float32) * np.float32(h) - np.float32(0.5)
-        yc = np.clip(y, 0, h - 1)
-        y0 = np.floor(yc)
-        fy = (yc - y0).astype(np.float32)
-        y0 = y0.astype(np.int64) + 1          # padded row index
-        y1 = np.minimum(y0 + 1, h)
-        top = y < 0                           # between the north pole row (0) and row 1
-        if top.any():
-            fy = np.where(top, np.float32(2.0) * (y + np.float32(0.5)), fy)
-            y0 = np.where(top, 0, y0)
-            y1 = np.where(top, 1, y1)
-        bottom = y > h - 1                    # between the last row and the south pole row
-        if bottom.any():
-            fy = np.where(bottom, np.float32(2.0) * (y - np.float32(h - 1)), fy)
-            y0 = np.where(bottom, h, y0)
-            y1 = np.where(bottom, h + 1, y1)
-        fy = np.clip(fy, 0.0, 1.0).astype(np.float32, copy=False)
-        return y0 * self.stride, y1 * self.stride, fy
+        return _row_taps(v, self.h, self.w)
 
     def col_taps(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Left column index (the right one is +1 thanks to the wrap column) and weight."""
-        x = np.asarray(u, np.float32) * np.float32(self.w) - np.float32(0.5)
-        x0 = np.floor(x)
-        fx = (x - x0).astype(np.float32)
-        return x0.astype(np.int64) % self.w, fx
+        return _col_taps(u, self.w)
 
     def gather(self, row0, row1, fy, x0, fx, out: np.ndarray | None = None) -> np.ndarray:
         """Bilinear values from row and column taps (all broadcast together), into ``out``."""
@@ -312,30 +327,41 @@ def _face_blocks(n: int) -> list[tuple[int, int, int]]:
     return [(f, r0, min(n, r0 + rows)) for f in range(6) for r0 in range(0, n, rows)]
 
 
-def _bilinear_centres(sampler: LatLongSampler, n: int, out: np.ndarray, threads: int) -> None:
-    """One bilinear tap at every face texel centre, sharing work between faces.
+@lru_cache(maxsize=2)
+def _centre_taps(n: int, h: int, w: int, convention: str, rotate: float) -> dict:
+    """Bilinear taps of every face texel centre into an H x W source (cached, read-only).
 
     On the four side faces the longitude depends only on the column (y does
     not enter atan2, and rotation is about +Y) and the latitude
     ``acos(-tc / |d|)`` is the same on all four: the latitude taps are
     computed once and the longitude taps once per face and column. -Y is +Y
-    mirrored top to bottom.
+    mirrored top to bottom. Like py360convert's grids, the taps are cached
+    for the last two geometries (a batch of same-sized bakes pays once).
     """
     t = (2.0 * (np.arange(n, dtype=np.float64) + 0.5) / n - 1.0).astype(np.float32)
     sc, tc = t[None, :], t[:, None]
     side_v = np.arccos(np.clip(-tc / np.sqrt(np.float32(1.0) + sc * sc + tc * tc), -1.0, 1.0))
     side_v = (side_v * np.float32(1.0 / math.pi)).astype(np.float32)
-    side_rows = sampler.row_taps(side_v)
+    side_rows = _row_taps(side_v, h, w)
     taps = {}
     for face in (0, 1, 4, 5):
         d = face_directions(face, n, t, np.zeros_like(t))  # the centre row: u by column
-        u, _ = direction_to_latlong(d, sampler.convention, sampler.rotate)
-        taps[face] = side_rows + sampler.col_taps(u[None, :])
+        u, _ = direction_to_latlong(d, convention, rotate)
+        taps[face] = side_rows + _col_taps(u[None, :], w)
     # -Y is +Y mirrored top to bottom: the same (x, z) with y negated, so the same
     # longitude and the complementary latitude on the mirrored row
-    u, v = direction_to_latlong(face_directions(2, n), sampler.convention, sampler.rotate)
-    taps[2] = sampler.row_taps(v) + sampler.col_taps(u)
-    taps[3] = sampler.row_taps(np.float32(1.0) - v[::-1]) + sampler.col_taps(u[::-1])
+    u, v = direction_to_latlong(face_directions(2, n), convention, rotate)
+    taps[2] = _row_taps(v, h, w) + _col_taps(u, w)
+    taps[3] = _row_taps(np.float32(1.0) - v[::-1], h, w) + _col_taps(np.ascontiguousarray(u[::-1]), w)
+    for arrays in taps.values():
+        for arr in arrays:
+            arr.setflags(write=False)
+    return taps
+
+
+def _bilinear_centres(sampler: LatLongSampler, n: int, out: np.ndarray, threads: int) -> None:
+    """One bilinear tap at every face texel centre (taps from :func:`_centre_taps`)."""
+    taps = _centre_taps(n, sampler.h, sampler.w, sampler.convention, float(sampler.rotate))
 
     def work(block):
         face, r0, r1 = block
