@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bakery.errors import InputError, UsageError
+from bakery.errors import InputError, OutputError, UsageError
 from bakery.io import images
 from bakery.ops.stats import channel_stats
 from bakery.report import Report
@@ -307,4 +307,242 @@ def bake_preview(cube_path, out_path, *, layout: str = "auto", size: int = 512,
         report.add_write(images.write_image(out_path, encoded, depth=depth, colorspace=tag))
     report.settings.update({"size": size, "exposure": exposure, "tiles": tiles,
                             "normal_map": str(normal_map_path) if normal_map_path else None})
+    return report
+
+
+# ----------------------------------------------------------------------------- meshes
+
+def _load_mesh(path, report: Report):
+    from bakery.io.meshes import load_mesh
+
+    with report.timed("read mesh"):
+        mesh = load_mesh(path)
+    report.inputs.append(str(path))
+    report.settings.update({"vertices": mesh.n_vertices, "faces": mesh.n_faces})
+    return mesh
+
+
+def _unwrapped(mesh, options, report: Report):
+    """``mesh`` with xatlas UVs (positions and normals follow the vertex map)."""
+    from bakery.io.meshes import Mesh
+    from bakery.ops.unwrap import unwrap
+
+    with report.timed("unwrap"):
+        res = unwrap(mesh.positions, mesh.faces, options, name=mesh.name or "mesh")
+    report.figures.update({k: v for k, v in res.stats.items()
+                           if k in ("charts", "utilization", "stretch_mean", "stretch_max",
+                                    "padding_texels")})
+    report.settings["atlas_size"] = res.stats["atlas_size"]
+    report.timings["xatlas"] = res.stats["xatlas_s"]
+    if res.stats["atlases"] > 1:
+        report.warnings.append(f"xatlas made {res.stats['atlases']} atlases; only the first is "
+                               "used: raise the resolution or lower texels_per_unit")
+    normals = mesh.normals[res.vertex_map] if mesh.normals is not None else None
+    return Mesh(mesh.positions[res.vertex_map], res.faces, res.uvs, normals, mesh.name)
+
+
+def _uv_layout_preview(mesh, size: int) -> np.ndarray:
+    """An RGB picture of the UV layout: charts coloured by object-space normal, checkered."""
+    from bakery.ops import raster as rs
+    from bakery.ops.meshgeom import vertex_normals
+
+    r = rs.rasterize(mesh.uvs, mesh.faces, size, size)
+    normals = mesh.normals if mesh.normals is not None else vertex_normals(mesh.positions,
+                                                                             mesh.faces)
+    n = rs.interpolate(r, normals[mesh.faces])
+    uv = rs.interpolate(r, mesh.uvs[mesh.faces])
+    checker = ((np.floor(uv[..., 0] * 32) + np.floor(uv[..., 1] * 32)) % 2)[..., None]
+    img = (0.5 + 0.5 * n) * (0.75 + 0.25 * checker)
+    img[~r.coverage] = 0.08
+    return img.astype(np.float32)
+
+
+def bake_unwrap(mesh_path, out_path, *, options=None, preview_path=None) -> Report:
+    """``bakery unwrap``: a mesh with new xatlas UVs (OBJ, PLY or GLB), optionally a layout PNG."""
+    from bakery.io.meshes import WRITE_EXTENSIONS, save_mesh
+    from bakery.ops.unwrap import UnwrapOptions
+
+    options = options or UnwrapOptions()
+    options.validate()
+    out_path = Path(out_path)
+    if out_path.suffix.lower() not in WRITE_EXTENSIONS:
+        raise OutputError(f"unknown mesh output extension '{out_path.suffix}' for {out_path}",
+                          hint=f"use one of {', '.join(WRITE_EXTENSIONS)}")
+    if preview_path is not None:
+        images.resolve_depth(preview_path, None)
+    report = Report("unwrap")
+    mesh = _load_mesh(mesh_path, report)
+    result = _unwrapped(mesh, options, report)
+    with report.timed("write"):
+        report.outputs.append(save_mesh(out_path, result))
+        if preview_path is not None:
+            size = min(2048, options.resolution or 1024)
+            report.add_write(images.write_image(preview_path, _uv_layout_preview(result, size),
+                                                colorspace="srgb"))
+    report.settings.update({"resolution": options.resolution, "padding": options.padding,
+                            "texels_per_unit": options.texels_per_unit,
+                            "rotate": options.rotate, "brute_force": options.brute_force})
+    return report
+
+
+def bake_object_normal(out_path, *, mesh_path, height_path=None, tangent_map_path=None,
+                       size: int | None = None, padding: int = 8, axes="x,y,z",
+                       supersample: int = 1, options=None, channel: str = "r",
+                       invert: bool = False, if_no_uvs: str = "unwrap", unwrap_options=None,
+                       depth: str | None = None, compression: str | None = None) -> Report:
+    """``bakery normal --space object``: an object-space normal map of a mesh.
+
+    With a height map, its tangent-space normals (``options``: scale, kernel,
+    border, convention) are taken through the mesh's interpolated frames;
+    with ``tangent_map_path`` an existing tangent-space map is converted;
+    with neither, the mesh's own interpolated normals are baked. Stored
+    like any normal map: PNG ``(n + 1) / 2``, EXR signed. Charts are padded
+    by ``padding`` texels (nearest covered texel; -1 fills every background
+    texel); the remaining background is 0 (black), outside any valid normal.
+    """
+    from bakery.ops import normals as nm
+    from bakery.ops import objectspace as osp
+    from bakery.ops import raster as rs
+    from bakery.ops.meshgeom import vertex_normals
+    from bakery.ops.padding import pad
+    from bakery.ops.sampling import bilinear_uv
+    from bakery.ops.tangents import compute_tangents
+
+    if height_path is not None and tangent_map_path is not None:
+        raise UsageError("give a height map or a tangent-space map, not both")
+    if if_no_uvs not in ("unwrap", "refuse"):
+        raise UsageError(f"unknown if_no_uvs '{if_no_uvs}'", hint="use unwrap or refuse")
+    if not 1 <= supersample <= 8:
+        raise UsageError(f"supersample {supersample} is out of range", hint="use 1 to 8")
+    if padding < -1 or padding > 4096:
+        raise UsageError(f"padding {padding} is out of range",
+                         hint="use 0 to 4096 texels, or -1 to fill all background")
+    axes = osp.parse_axes(axes)
+    options = options or nm.NormalOptions()
+    options.validate()
+    out_path = Path(out_path)
+    depth = images.resolve_depth(out_path, depth)
+    report = Report("normal (object space)")
+    mesh = _load_mesh(mesh_path, report)
+    if mesh.uvs is None:
+        if if_no_uvs == "refuse":
+            raise InputError(f"{mesh_path} has no UVs",
+                             hint="unwrap it first (bakery unwrap) or pass --if-no-uvs unwrap")
+        from bakery.ops.unwrap import UnwrapOptions
+
+        mesh = _unwrapped(mesh, unwrap_options or UnwrapOptions(), report)
+        report.warnings.append(f"{mesh_path} had no UVs: unwrapped with xatlas first")
+    tangent_normals = None
+    source_size = None
+    border = options.border
+    if height_path is not None:
+        with report.timed("read"):
+            px, _ = images.read_image(height_path)
+        height = nm.select_channel(px, channel)
+        if invert:
+            np.negative(height, out=height)
+        with report.timed("normals"):
+            tangent_normals, stats = nm.height_to_normals(height, options)
+        report.counts["nonfinite_heights_filled"] = stats.nonfinite_fixed
+        report.inputs.append(str(height_path))
+        source_size = (height.shape[1], height.shape[0])
+    elif tangent_map_path is not None:
+        with report.timed("read"):
+            px, tinfo = images.read_image(tangent_map_path)
+        if px.shape[2] < 3:
+            raise InputError(f"{tangent_map_path} needs 3 channels (X, Y, Z)")
+        tangent_normals = nm.decode_unsigned(px[..., :3]) if tinfo.is_integer else px[..., :3]
+        from bakery.ops.fill import fill_nonfinite
+
+        tangent_normals, _ = fill_nonfinite(tangent_normals)
+        tangent_normals = nm.renormalise(tangent_normals)
+        if options.green == "directx":
+            tangent_normals[..., 1] *= -1
+        report.inputs.append(str(tangent_map_path))
+        source_size = (px.shape[1], px.shape[0])
+    width, height_px = (size, size) if size else (source_size or (1024, 1024))
+    if not (1 <= width <= 16384 and 1 <= height_px <= 16384):
+        raise UsageError(f"bake size {width}x{height_px} is out of range", hint="use 1 to 16384")
+    k = supersample
+    with report.timed("frames"):
+        normals = mesh.normals if mesh.normals is not None else vertex_normals(
+            mesh.positions, mesh.faces, weld=True)
+        frames = compute_tangents(mesh.positions, mesh.faces, mesh.uvs, normals)
+    with report.timed("raster"):
+        r = rs.rasterize(mesh.uvs, mesh.faces, width * k, height_px * k)
+    report.timings["numba compile"] = r.compile_s
+    with report.timed("bake"):
+        t, b, n = osp.texel_frames(r, frames)
+        cov = r.coverage
+        if tangent_normals is None:
+            flat = np.zeros(n.shape, np.float32)
+            flat[..., 2] = 1.0
+            ts = flat
+        elif (tangent_normals.shape[1], tangent_normals.shape[0]) == (width * k, height_px * k):
+            ts = tangent_normals
+        else:
+            uv = rs.interpolate(r, mesh.uvs[mesh.faces])
+            ts = np.zeros(n.shape, np.float32)
+            ts[cov] = bilinear_uv(tangent_normals, uv[cov][:, 0], uv[cov][:, 1],
+                                  border if height_path is not None else "wrap")
+            ts[cov] = nm.renormalise(ts[cov])
+        obj = osp.tangent_to_object(ts, t, b, n, cov)
+        obj, cov = osp.downsample_normals(obj, cov, k)
+        obj = osp.swizzle(obj, axes)
+        covered = int(cov.sum())
+        obj, filled = pad(obj, cov, padding)
+    with report.timed("write"):
+        unsigned = depth in ("uint8", "uint16")
+        data = nm.encode_unsigned(obj) if unsigned else obj
+        data[~filled] = 0.0
+        report.add_write(images.write_image(out_path, data, depth=depth, compression=compression,
+                                            alpha=False))
+    report.settings.update({"size": f"{width}x{height_px}", "supersample": k,
+                            "padding": padding, "axes": ",".join(axes), "depth": depth,
+                            "source": ("height" if height_path else "tangent map"
+                                       if tangent_map_path else "mesh normals")})
+    report.figures["coverage"] = covered / float(width * height_px)
+    report.counts["covered_texels"] = covered
+    report.counts["conservative_texels"] = int((r.kind == 1).sum())
+    return report
+
+
+def bake_displace(mesh_path, height_path, out_path, *, scale: float, midlevel: float = 0.0,
+                  subdivide: float | None = None, border: str = "clamp", channel: str = "r",
+                  invert: bool = False) -> Report:
+    """``bakery displace``: p' = p + scale (h(uv) - midlevel) n on the welded normals."""
+    from bakery.io.meshes import WRITE_EXTENSIONS, Mesh, save_mesh
+    from bakery.ops import normals as nm
+    from bakery.ops.displace import displace, subdivide_to_edge
+    from bakery.ops.fill import fill_nonfinite
+
+    out_path = Path(out_path)
+    if out_path.suffix.lower() not in WRITE_EXTENSIONS:
+        raise OutputError(f"unknown mesh output extension '{out_path.suffix}' for {out_path}",
+                          hint=f"use one of {', '.join(WRITE_EXTENSIONS)}")
+    report = Report("displace")
+    mesh = _load_mesh(mesh_path, report)
+    if mesh.uvs is None:
+        raise InputError(f"{mesh_path} has no UVs to sample the height at",
+                         hint="unwrap it first: bakery unwrap MESH -o MESH_uv.obj")
+    with report.timed("read"):
+        px, _ = images.read_image(height_path)
+    report.inputs.append(str(height_path))
+    height = nm.select_channel(px, channel)
+    if invert:
+        np.negative(height, out=height)
+    height, fixed = fill_nonfinite(height)
+    report.counts["nonfinite_heights_filled"] = fixed
+    positions, faces, uvs = mesh.positions, mesh.faces, mesh.uvs
+    if subdivide is not None:
+        with report.timed("subdivide"):
+            positions, faces, uvs = subdivide_to_edge(positions, faces, uvs, subdivide)
+    with report.timed("displace"):
+        moved, normals, stats = displace(positions, faces, uvs, height, scale=scale,
+                                         midlevel=midlevel, border=border)
+    with report.timed("write"):
+        report.outputs.append(save_mesh(out_path, Mesh(moved, faces, uvs, normals, mesh.name)))
+    report.settings.update({"scale": scale, "midlevel": midlevel, "border": border,
+                            "subdivide": subdivide, "faces_out": len(faces)})
+    report.figures.update({"offset_min": stats["offset_min"], "offset_max": stats["offset_max"]})
     return report

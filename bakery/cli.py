@@ -87,9 +87,25 @@ def _report_options(f):
 
 
 @cli.command()
-@click.argument("height", type=click.Path(dir_okay=False))
+@click.argument("height", type=click.Path(dir_okay=False), required=False)
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
               help="Output normal map (.png: unsigned (n+1)/2; .exr: signed).")
+@click.option("--space", type=click.Choice(("tangent", "object")), default="tangent",
+              show_default=True, help="object: bake through the tangent frames of --mesh.")
+@click.option("--mesh", type=click.Path(dir_okay=False), default=None,
+              help="Mesh for --space object (OBJ, PLY, glTF/GLB, STL, OFF).")
+@click.option("--tangent-map", type=click.Path(dir_okay=False), default=None,
+              help="--space object: convert this tangent-space map instead of a height.")
+@click.option("--size", type=int, default=None,
+              help="--space object: bake size (default: the input map's, else 1024).")
+@click.option("--padding", type=int, default=8, show_default=True,
+              help="--space object: texels of edge padding around charts (-1: fill all).")
+@click.option("--axes", default="x,y,z", show_default=True,
+              help="--space object: the mesh axes stored as R,G,B, e.g. x,z,-y.")
+@click.option("--supersample", type=int, default=1, show_default=True,
+              help="--space object: K x K samples per texel.")
+@click.option("--if-no-uvs", type=click.Choice(("unwrap", "refuse")), default="unwrap",
+              show_default=True, help="--space object: a mesh without UVs is unwrapped first, or refused.")
 @click.option("--scale", type=float, default=1.0, show_default=True,
               help="Bump scale s in height units per UV unit: n = normalize(-s dh/du, -s dh/dv, 1).")
 @click.option("--per-texel-strength", type=float, default=None,
@@ -114,17 +130,98 @@ def _report_options(f):
 @click.option("--on-nonfinite", type=click.Choice(("fill", "error")), default="fill",
               show_default=True, help="NaN/Inf heights: fill from the nearest finite texel, or fail.")
 @_report_options
-def normal(height, output, scale, per_texel_strength, kernel, border, convention, channel,
+def normal(height, output, space, mesh, tangent_map, size, padding, axes, supersample,
+           if_no_uvs, scale, per_texel_strength, kernel, border, convention, channel,
            invert, presmooth, depth, xy, mips, compression, on_nonfinite, report_path, quiet):
-    """Convert a HEIGHT map to a tangent-space normal map."""
-    from bakery.bakes import bake_normal
+    """Convert a HEIGHT map to a normal map (tangent space, or object space with --mesh).
+
+    With --space object and no HEIGHT, bakes the mesh's own normals (or
+    converts --tangent-map).
+    """
     from bakery.ops.normals import NormalOptions
 
     options = NormalOptions(scale=scale, per_texel_strength=per_texel_strength, kernel=kernel,
                             border=border, green=convention, presmooth=presmooth)
-    report = bake_normal(height, output, options=options, channel=channel, invert=invert,
-                         depth=depth, xy=xy, mips=mips, compression=compression,
-                         on_nonfinite=on_nonfinite)
+    if space == "object":
+        from bakery.bakes import bake_object_normal
+
+        if mesh is None:
+            raise UsageError("--space object needs --mesh MESH")
+        if xy or mips:
+            raise UsageError("--xy and --mips apply to tangent-space maps only")
+        report = bake_object_normal(output, mesh_path=mesh, height_path=height,
+                                    tangent_map_path=tangent_map, size=size, padding=padding,
+                                    axes=axes, supersample=supersample, options=options,
+                                    channel=channel, invert=invert, if_no_uvs=if_no_uvs,
+                                    depth=depth, compression=compression)
+    else:
+        from bakery.bakes import bake_normal
+
+        if height is None:
+            raise UsageError("bakery normal needs a HEIGHT map (or --space object --mesh MESH)")
+        if mesh or tangent_map:
+            raise UsageError("--mesh and --tangent-map need --space object")
+        report = bake_normal(height, output, options=options, channel=channel, invert=invert,
+                             depth=depth, xy=xy, mips=mips, compression=compression,
+                             on_nonfinite=on_nonfinite)
+    _emit_report(report, report_path, quiet)
+
+
+@cli.command()
+@click.argument("mesh", type=click.Path(dir_okay=False))
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
+              help="Unwrapped mesh (.obj, .ply, .glb).")
+@click.option("--resolution", type=int, default=1024, show_default=True,
+              help="Atlas size in texels; UVs are expressed in exactly this size.")
+@click.option("--padding", type=int, default=2, show_default=True, help="Texels between charts.")
+@click.option("--texels-per-unit", type=float, default=0.0, show_default=True,
+              help="Texel density in the mesh's unit box (0: fit the resolution).")
+@click.option("--rotate/--no-rotate", default=True, show_default=True,
+              help="Rotate charts for a tighter pack.")
+@click.option("--brute-force", is_flag=True, help="Slower, tighter packing.")
+@click.option("--max-chart-area", type=float, default=0.0, show_default=True,
+              help="Largest chart area in the unit box (0: no limit).")
+@click.option("--block-align", is_flag=True, help="Align charts to 4x4 texel blocks.")
+@click.option("--timeout", type=float, default=600.0, show_default=True,
+              help="Seconds xatlas may run (in a child process).")
+@click.option("--preview", "preview_path", type=click.Path(dir_okay=False), default=None,
+              help="Also write a PNG picture of the UV layout.")
+@_report_options
+def unwrap(mesh, output, resolution, padding, texels_per_unit, rotate, brute_force,
+           max_chart_area, block_align, timeout, preview_path, report_path, quiet):
+    """Unwrap MESH into a UV atlas with xatlas."""
+    from bakery.bakes import bake_unwrap
+    from bakery.ops.unwrap import UnwrapOptions
+
+    options = UnwrapOptions(resolution=resolution, padding=padding,
+                            texels_per_unit=texels_per_unit, rotate=rotate,
+                            brute_force=brute_force, max_chart_area=max_chart_area,
+                            block_align=block_align, timeout_s=timeout)
+    report = bake_unwrap(mesh, output, options=options, preview_path=preview_path)
+    _emit_report(report, report_path, quiet)
+
+
+@cli.command()
+@click.argument("mesh", type=click.Path(dir_okay=False))
+@click.argument("height", type=click.Path(dir_okay=False))
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
+              help="Displaced mesh (.obj, .ply, .glb).")
+@click.option("--scale", type=float, required=True, help="s in p' = p + s (h - midlevel) n.")
+@click.option("--midlevel", type=float, default=0.0, show_default=True)
+@click.option("--subdivide", type=float, default=None,
+              help="First split triangles until no edge is longer than this (mesh units).")
+@click.option("--border", type=click.Choice(_BORDERS), default="clamp", show_default=True,
+              help="How the height is sampled beyond its border.")
+@click.option("--channel", type=click.Choice(_CHANNELS), default="r", show_default=True)
+@click.option("--invert", is_flag=True, help="Negate the height.")
+@_report_options
+def displace(mesh, height, output, scale, midlevel, subdivide, border, channel, invert,
+             report_path, quiet):
+    """Displace MESH along its welded normals by a HEIGHT map."""
+    from bakery.bakes import bake_displace
+
+    report = bake_displace(mesh, height, output, scale=scale, midlevel=midlevel,
+                           subdivide=subdivide, border=border, channel=channel, invert=invert)
     _emit_report(report, report_path, quiet)
 
 

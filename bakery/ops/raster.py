@@ -1,0 +1,206 @@
+"""UV-space rasterisation: for every texel, the covering triangle and its barycentrics.
+
+Conventions (CONVENTIONS.md section 1): texel (x, y) has its centre at
+``u = (x + 0.5) / W``, ``v = 1 - (y + 0.5) / H``; in pixel space a UV maps
+to ``X = u W``, ``Y = (1 - v) H``.
+
+Rules:
+
+* A texel whose centre lies inside a triangle (edges included, either UV
+  winding) is covered by it; where triangles overlap (overlapping charts),
+  the later triangle in the face list wins, deterministically.
+* Conservative coverage, so thin charts are not lost: a texel that no
+  triangle covers at its centre but whose square a triangle overlaps is
+  covered by the first such triangle, with barycentrics clamped to the
+  triangle (negative weights set to 0, renormalised).
+* Triangles with zero UV area cover nothing.
+
+The loop over triangles and their bounding boxes runs in numba (imported
+only here, only by mesh bakes); a pure numpy fallback of the same rules is
+kept for tests and for machines without numba.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Centre tests accept barycentrics down to -EDGE_EPS (texel centres exactly on edges).
+EDGE_EPS = 1e-7
+
+COVER_NONE, COVER_CONSERVATIVE, COVER_CENTRE = 0, 1, 2
+
+
+@dataclass
+class Raster:
+    """The triangle (-1: background) and barycentrics of every texel of a W x H map."""
+
+    triangle: np.ndarray      # (H, W) int32
+    bary: np.ndarray          # (H, W, 3) float32
+    kind: np.ndarray          # (H, W) int8: 0 none, 1 conservative only, 2 centre inside
+    compile_s: float = 0.0    # numba compile time spent by this call (0 when cached)
+
+    @property
+    def coverage(self) -> np.ndarray:
+        return self.triangle >= 0
+
+
+def _pixel_coords(uvs: np.ndarray, faces: np.ndarray, width: int, height: int) -> np.ndarray:
+    t = uvs[faces]                                      # (F, 3, 2)
+    p = np.empty(t.shape, np.float64)
+    p[..., 0] = t[..., 0] * width
+    p[..., 1] = (1.0 - t[..., 1]) * height
+    return p
+
+
+_KERNEL = None
+_COMPILE_S = 0.0
+
+
+def _numba_kernel():
+    global _KERNEL, _COMPILE_S
+    if _KERNEL is not None:
+        return _KERNEL, 0.0
+    from numba import njit
+
+    @njit(cache=False, nogil=True)
+    def kernel(p, width, height, conservative, tri, bary, kind):
+        n = p.shape[0]
+        for f in range(n):
+            x0, y0 = p[f, 0, 0], p[f, 0, 1]
+            x1, y1 = p[f, 1, 0], p[f, 1, 1]
+            x2, y2 = p[f, 2, 0], p[f, 2, 1]
+            area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
+            if not (abs(area) > 1e-12):
+                continue
+            s = 1.0 if area > 0 else -1.0
+            inv = 1.0 / area
+            lo_x = int(np.floor(min(x0, x1, x2) - 0.5))
+            hi_x = int(np.ceil(max(x0, x1, x2) + 0.5))
+            lo_y = int(np.floor(min(y0, y1, y2) - 0.5))
+            hi_y = int(np.ceil(max(y0, y1, y2) + 0.5))
+            lo_x = max(lo_x, 0)
+            lo_y = max(lo_y, 0)
+            hi_x = min(hi_x, width - 1)
+            hi_y = min(hi_y, height - 1)
+            # edge functions e_k(c) = a_k cx + b_k cy + c_k, positive inside for s > 0
+            a0, b0 = y1 - y2, x2 - x1
+            a1, b1 = y2 - y0, x0 - x2
+            h0 = 0.5 * (abs(a0) + abs(b0))
+            h1 = 0.5 * (abs(a1) + abs(b1))
+            a2, b2 = y0 - y1, x1 - x0
+            h2 = 0.5 * (abs(a2) + abs(b2))
+            for py in range(lo_y, hi_y + 1):
+                cy = py + 0.5
+                for px in range(lo_x, hi_x + 1):
+                    cx = px + 0.5
+                    e0 = a0 * (cx - x1) + b0 * (cy - y1)
+                    e1 = a1 * (cx - x2) + b1 * (cy - y2)
+                    e2 = a2 * (cx - x0) + b2 * (cy - y0)
+                    w0 = e0 * inv
+                    w1 = e1 * inv
+                    w2 = 1.0 - w0 - w1
+                    if w0 >= -1e-7 and w1 >= -1e-7 and w2 >= -1e-7:
+                        tri[py, px] = f
+                        bary[py, px, 0] = w0
+                        bary[py, px, 1] = w1
+                        bary[py, px, 2] = w2
+                        kind[py, px] = 2
+                    elif (conservative and kind[py, px] == 0 and s * e0 + h0 >= 0
+                          and s * e1 + h1 >= 0 and s * e2 + h2 >= 0):
+                        c0 = max(w0, 0.0)
+                        c1 = max(w1, 0.0)
+                        c2 = max(w2, 0.0)
+                        tot = c0 + c1 + c2
+                        if tot <= 0:
+                            c0 = c1 = c2 = 1.0 / 3.0
+                            tot = 1.0
+                        tri[py, px] = f
+                        bary[py, px, 0] = c0 / tot
+                        bary[py, px, 1] = c1 / tot
+                        bary[py, px, 2] = c2 / tot
+                        kind[py, px] = 1
+
+    start = time.perf_counter()
+    z = np.zeros((1, 3, 2))
+    z[0, 1, 0] = z[0, 2, 1] = 1.0
+    kernel(z, 1, 1, True, np.full((1, 1), -1, np.int32), np.zeros((1, 1, 3), np.float32),
+           np.zeros((1, 1), np.int8))
+    _COMPILE_S = time.perf_counter() - start
+    _KERNEL = kernel
+    return kernel, _COMPILE_S
+
+
+def _numpy_kernel(p, width, height, conservative, tri, bary, kind):
+    """The same rules as the numba kernel, vectorised per triangle (slow; for tests)."""
+    for f in range(p.shape[0]):
+        (x0, y0), (x1, y1), (x2, y2) = p[f]
+        area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
+        if not abs(area) > 1e-12:
+            continue
+        s = 1.0 if area > 0 else -1.0
+        lo_x = max(int(np.floor(min(x0, x1, x2) - 0.5)), 0)
+        hi_x = min(int(np.ceil(max(x0, x1, x2) + 0.5)), width - 1)
+        lo_y = max(int(np.floor(min(y0, y1, y2) - 0.5)), 0)
+        hi_y = min(int(np.ceil(max(y0, y1, y2) + 0.5)), height - 1)
+        if lo_x > hi_x or lo_y > hi_y:
+            continue
+        cy, cx = np.mgrid[lo_y:hi_y + 1, lo_x:hi_x + 1] + 0.5
+        a = [(y1 - y2, x2 - x1, x1, y1), (y2 - y0, x0 - x2, x2, y2), (y0 - y1, x1 - x0, x0, y0)]
+        e = [ak * (cx - xk) + bk * (cy - yk) for ak, bk, xk, yk in a]
+        w0, w1 = e[0] / area, e[1] / area
+        w2 = 1.0 - w0 - w1
+        ws = np.stack([w0, w1, w2], -1)
+        inside = (ws >= -EDGE_EPS).all(-1)
+        win_t = tri[lo_y:hi_y + 1, lo_x:hi_x + 1]
+        win_b = bary[lo_y:hi_y + 1, lo_x:hi_x + 1]
+        win_k = kind[lo_y:hi_y + 1, lo_x:hi_x + 1]
+        if conservative:
+            half = [0.5 * (abs(ak) + abs(bk)) for ak, bk, _, _ in a]
+            over = ~inside & (win_k == 0)
+            for ek, hk in zip(e, half, strict=True):
+                over &= s * ek + hk >= 0
+            c = np.maximum(ws, 0.0)
+            tot = c.sum(-1, keepdims=True)
+            c = np.where(tot > 0, c / np.where(tot > 0, tot, 1), 1.0 / 3.0)
+            win_t[over] = f
+            win_b[over] = c[over]
+            win_k[over] = COVER_CONSERVATIVE
+        win_t[inside] = f
+        win_b[inside] = ws[inside]
+        win_k[inside] = COVER_CENTRE
+
+
+def rasterize(uvs: np.ndarray, faces: np.ndarray, width: int, height: int, *,
+              conservative: bool = True, use_numba: bool = True) -> Raster:
+    """Rasterise the UV triangles ``uvs[faces]`` into a ``width x height`` map."""
+    tri = np.full((height, width), -1, np.int32)
+    bary = np.zeros((height, width, 3), np.float32)
+    kind = np.zeros((height, width), np.int8)
+    p = _pixel_coords(np.asarray(uvs, np.float64), np.asarray(faces, np.int64), width, height)
+    p = np.ascontiguousarray(np.nan_to_num(p, nan=-1e9, posinf=-1e9, neginf=-1e9))
+    compile_s = 0.0
+    if use_numba:
+        kernel, compile_s = _numba_kernel()
+        kernel(p, width, height, conservative, tri, bary, kind)
+    else:
+        _numpy_kernel(p, width, height, conservative, tri, bary, kind)
+    return Raster(tri, bary, kind, compile_s)
+
+
+def interpolate(raster: Raster, corner_values: np.ndarray) -> np.ndarray:
+    """Per-texel values ``(H, W, D)`` float32 from per-corner values ``(F, 3, D)``.
+
+    Background texels are 0.
+    """
+    h, w = raster.triangle.shape
+    d = corner_values.shape[-1]
+    out = np.zeros((h, w, d), np.float32)
+    cov = raster.coverage
+    t = raster.triangle[cov]
+    b = raster.bary[cov].astype(np.float64)
+    vals = corner_values[t]                              # (N, 3, D)
+    out[cov] = np.einsum("nk,nkd->nd", b, vals)
+    return out

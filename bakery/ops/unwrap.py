@@ -1,0 +1,175 @@
+"""UV atlases with xatlas, run in a child process.
+
+xatlas 0.0.11 can crash the interpreter (segmentation fault) on some meshes
+and can take minutes on large ones, so :func:`unwrap` runs it in a forked
+child with a timeout: a crash or a timeout becomes a :class:`BakeError`
+naming the mesh, and the parent carries on.
+
+The mesh is moved and scaled into the unit box first (xatlas's charting
+depends on scale); ``texels_per_unit`` therefore counts texels per unit of
+that box. xatlas treats ``resolution`` as a target (its atlas can come out
+larger); bakery expresses the UVs in exactly ``resolution x resolution``
+texels, shrinking the layout uniformly when needed (the report gives the
+effective padding).
+"""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import time
+import traceback
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from bakery.errors import BakeError, UsageError
+from bakery.ops.meshgeom import normalise_to_unit_box
+
+DEFAULT_TIMEOUT_S = 600.0
+
+
+@dataclass(frozen=True)
+class UnwrapOptions:
+    """xatlas's chart and pack options under readable names (0 = xatlas's default)."""
+
+    resolution: int = 1024        # atlas size in texels (square); 0 lets xatlas choose
+    padding: int = 2              # texels between charts
+    texels_per_unit: float = 0.0  # texel density in the unit box; 0: from resolution
+    rotate: bool = True           # rotate charts for a tighter pack
+    brute_force: bool = False     # slower, tighter packing
+    max_chart_area: float = 0.0   # largest chart area (unit-box units^2); 0: no limit
+    block_align: bool = False     # align charts to 4x4 blocks (block compression)
+    timeout_s: float = DEFAULT_TIMEOUT_S
+
+    def validate(self) -> None:
+        if not 0 <= self.resolution <= 16384:
+            raise UsageError(f"atlas resolution {self.resolution} is out of range",
+                             hint="use 0 (automatic) up to 16384")
+        if not 0 <= self.padding <= 64:
+            raise UsageError(f"padding {self.padding} is out of range", hint="use 0 to 64")
+        if not (self.texels_per_unit >= 0 and self.max_chart_area >= 0 and self.timeout_s > 0):
+            raise UsageError("texels_per_unit and max_chart_area must be >= 0, timeout > 0")
+
+
+@dataclass
+class UnwrapResult:
+    """The unwrapped mesh arrays and xatlas's statistics."""
+
+    vertex_map: np.ndarray   # (V',) index of the source vertex of each new vertex
+    faces: np.ndarray        # (F, 3)
+    uvs: np.ndarray          # (V', 2), v up, in [0, 1]
+    stats: dict
+
+
+def _xatlas_run(positions: np.ndarray, faces: np.ndarray, options: dict) -> dict:
+    import xatlas
+
+    atlas = xatlas.Atlas()
+    atlas.add_mesh(positions.astype(np.float32), faces.astype(np.uint32))
+    chart = xatlas.ChartOptions()
+    if options["max_chart_area"]:
+        chart.max_chart_area = float(options["max_chart_area"])
+    pack = xatlas.PackOptions()
+    pack.padding = int(options["padding"])
+    if options["resolution"]:
+        pack.resolution = int(options["resolution"])
+    if options["texels_per_unit"]:
+        pack.texels_per_unit = float(options["texels_per_unit"])
+    pack.rotate_charts = bool(options["rotate"])
+    pack.bruteForce = bool(options["brute_force"])
+    pack.blockAlign = bool(options["block_align"])
+    start = time.perf_counter()
+    atlas.generate(chart, pack)
+    seconds = time.perf_counter() - start
+    vmap, idx, uvs = atlas[0]
+    return {"vmap": np.asarray(vmap, np.int64), "faces": np.asarray(idx, np.int64),
+            "uvs": np.asarray(uvs, np.float64), "width": int(atlas.width),
+            "height": int(atlas.height), "charts": int(atlas.chart_count),
+            "atlases": int(atlas.atlas_count), "utilization": float(atlas.utilization),
+            "xatlas_s": seconds}
+
+
+def _child(conn, positions, faces, options) -> None:
+    try:
+        conn.send(("ok", _xatlas_run(positions, faces, options)))
+    except BaseException:  # noqa: BLE001 -- report anything to the parent
+        conn.send(("error", traceback.format_exc()))
+    finally:
+        conn.close()
+
+
+def unwrap(positions: np.ndarray, faces: np.ndarray, options: UnwrapOptions = UnwrapOptions(),
+           *, name: str = "mesh", in_process: bool = False) -> UnwrapResult:
+    """Chart and pack a UV atlas for the triangle mesh (positions ``(V, 3)``, faces ``(F, 3)``)."""
+    options.validate()
+    if len(faces) == 0:
+        raise BakeError(f"{name}: no triangles to unwrap")
+    unit, _, _ = normalise_to_unit_box(np.asarray(positions, np.float64))
+    opts = asdict(options)
+    start = time.perf_counter()
+    if in_process:
+        out = _xatlas_run(unit, np.asarray(faces), opts)
+    else:
+        out = _run_in_child(unit, np.asarray(faces), opts, options.timeout_s, name)
+    total = time.perf_counter() - start
+    uvs = out["uvs"].copy()
+    w, h = out["width"], out["height"]
+    res = options.resolution
+    fit = 1.0
+    if res and w and h:
+        # xatlas treats the resolution as a target: express UVs in exactly res x res texels,
+        # shrinking the layout uniformly when xatlas packed into a larger atlas
+        side = max(w, h, res)
+        fit = res / side
+        uvs[:, 0] *= w / side
+        uvs[:, 1] *= h / side
+    stats = {"charts": out["charts"], "atlases": out["atlases"],
+             "utilization": out["utilization"] * (w * h) / (max(w, h, res) ** 2 if res else w * h),
+             "xatlas_atlas_size": f"{w}x{h}", "atlas_size": f"{res}x{res}" if res else f"{w}x{h}",
+             "padding_texels": options.padding * fit,
+             "xatlas_s": out["xatlas_s"], "unwrap_s": total}
+    stats.update(uv_stretch(unit[out["vmap"]], out["faces"], uvs))
+    return UnwrapResult(out["vmap"], out["faces"], uvs, stats)
+
+
+def _run_in_child(positions, faces, opts, timeout, name) -> dict:
+    ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context()
+    parent, child = ctx.Pipe(duplex=False)
+    proc = ctx.Process(target=_child, args=(child, positions, faces, opts), daemon=True)
+    proc.start()
+    child.close()
+    try:
+        if not parent.poll(timeout):
+            proc.kill()
+            proc.join()
+            raise BakeError(f"xatlas did not finish unwrapping {name} in {timeout:g} s",
+                            hint="raise --timeout, or simplify the mesh first")
+        try:
+            status, payload = parent.recv()
+        except EOFError:
+            proc.join()
+            raise BakeError(f"xatlas crashed while unwrapping {name} (exit code {proc.exitcode})",
+                            hint="the mesh may have degenerate or non-manifold geometry "
+                                 "xatlas cannot chart; repair it, or give it UVs") from None
+    finally:
+        parent.close()
+    proc.join()
+    if status != "ok":
+        raise BakeError(f"xatlas failed on {name}:\n{payload}")
+    return payload
+
+
+def uv_stretch(positions: np.ndarray, faces: np.ndarray, uvs: np.ndarray) -> dict:
+    """Area stretch of a UV layout: per face, the ratio of its share of UV area to its
+    share of 3D area, reported as the area-weighted mean and the max of max(r, 1/r)."""
+    p = positions[faces]
+    a3 = np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
+    t = uvs[faces]
+    e1, e2 = t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]
+    a2 = np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+    ok = (a3 > 0) & (a2 > 0)
+    if not ok.any():
+        return {"stretch_mean": None, "stretch_max": None}
+    r = (a2[ok] / a2[ok].sum()) / (a3[ok] / a3[ok].sum())
+    s = np.maximum(r, 1.0 / r)
+    return {"stretch_mean": float((s * a3[ok]).sum() / a3[ok].sum()), "stretch_max": float(s.max())}
