@@ -89,9 +89,9 @@ def _xatlas_run(positions: np.ndarray, faces: np.ndarray, options: dict) -> dict
             "xatlas_s": seconds}
 
 
-def _child(conn, positions, faces, options) -> None:
+def _child(conn, target, args) -> None:
     try:
-        conn.send(("ok", _xatlas_run(positions, faces, options)))
+        conn.send(("ok", target(*args)))
     except BaseException:  # noqa: BLE001 -- report anything to the parent
         conn.send(("error", traceback.format_exc()))
     finally:
@@ -110,7 +110,8 @@ def unwrap(positions: np.ndarray, faces: np.ndarray, options: UnwrapOptions = Un
     if in_process:
         out = _xatlas_run(unit, np.asarray(faces), opts)
     else:
-        out = _run_in_child(unit, np.asarray(faces), opts, options.timeout_s, name)
+        out = run_contained(_xatlas_run, (unit, np.asarray(faces), opts), options.timeout_s,
+                            f"unwrapping {name}")
     total = time.perf_counter() - start
     uvs = out["uvs"].copy()
     w, h = out["width"], out["height"]
@@ -132,30 +133,31 @@ def unwrap(positions: np.ndarray, faces: np.ndarray, options: UnwrapOptions = Un
     return UnwrapResult(out["vmap"], out["faces"], uvs, stats)
 
 
-def _run_in_child(positions, faces, opts, timeout, name) -> dict:
+def run_contained(target, args: tuple, timeout: float, what: str):
+    """``target(*args)`` in a forked child: a crash or a timeout becomes a :class:`BakeError`."""
     ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context()
     parent, child = ctx.Pipe(duplex=False)
-    proc = ctx.Process(target=_child, args=(child, positions, faces, opts), daemon=True)
+    proc = ctx.Process(target=_child, args=(child, target, args), daemon=True)
     proc.start()
     child.close()
     try:
         if not parent.poll(timeout):
             proc.kill()
             proc.join()
-            raise BakeError(f"xatlas did not finish unwrapping {name} in {timeout:g} s",
+            raise BakeError(f"xatlas did not finish {what} in {timeout:g} s",
                             hint="raise --timeout, or simplify the mesh first")
         try:
             status, payload = parent.recv()
         except EOFError:
             proc.join()
-            raise BakeError(f"xatlas crashed while unwrapping {name} (exit code {proc.exitcode})",
+            raise BakeError(f"xatlas crashed while {what} (exit code {proc.exitcode})",
                             hint="the mesh may have degenerate or non-manifold geometry "
                                  "xatlas cannot chart; repair it, or give it UVs") from None
     finally:
         parent.close()
     proc.join()
     if status != "ok":
-        raise BakeError(f"xatlas failed on {name}:\n{payload}")
+        raise BakeError(f"xatlas failed while {what}:\n{payload}")
     return payload
 
 
