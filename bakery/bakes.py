@@ -468,9 +468,9 @@ def bake_object_normal(out_path, *, mesh_path, height_path=None, tangent_map_pat
         normals = mesh.normals if mesh.normals is not None else vertex_normals(
             mesh.positions, mesh.faces, weld=True)
         frames = compute_tangents(mesh.positions, mesh.faces, mesh.uvs, normals)
+    report.timings["numba compile"] = rs.compile_kernels()
     with report.timed("raster"):
         r = rs.rasterize(mesh.uvs, mesh.faces, width * k, height_px * k)
-    report.timings["numba compile"] = r.compile_s
     with report.timed("bake"):
         t, b, n = osp.texel_frames(r, frames)
         cov = r.coverage

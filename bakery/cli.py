@@ -372,6 +372,21 @@ def bench_cubemap(sizes, repeat, json_path, plot_path):
     _finish_bench(mod, result, json_path, plot_path)
 
 
+@bench.command("mesh")
+@click.option("--size", default=2048, show_default=True, help="Object-space map size.")
+@click.option("--repeat", default=3, show_default=True, help="Runs per timing.")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False))
+@click.option("--plot", "plot_path", type=click.Path(dir_okay=False))
+def bench_mesh(size, repeat, json_path, plot_path):
+    """Unwrap vs bare xatlas; raster + object-space bake of a 100k-triangle sphere."""
+    from bakery.bench import mesh as mod
+
+    if size < 16:
+        raise UsageError(f"--size must be at least 16, not {size}")
+    result = mod.run(size, repeat, progress=lambda m: click.echo(m, err=True))
+    _finish_bench(mod, result, json_path, plot_path)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point: run the CLI and map exceptions to documented exit codes."""
     try:

@@ -45,3 +45,12 @@ def test_bench_cli(run_cli, tmp_path):
     assert res.code == 0, res.err
     assert "numpy reference" in res.out
     assert run_cli("bench", "normals", "--sizes", "8").code == 2
+
+
+def test_mesh_benchmark_runs():
+    from bakery.bench import mesh as bench_mesh
+
+    result = bench_mesh.run(size=64, repeat=1, sphere=(32, 16))
+    assert result["bake"]["mean_deg"] < 1.0
+    assert result["unwrap"] and all(u["bare_xatlas_s"] > 0 for u in result["unwrap"])
+    assert "unwrap" in bench_mesh.render(result)

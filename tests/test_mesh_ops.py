@@ -135,7 +135,7 @@ def test_sphere_with_analytic_height_matches_the_analytic_perturbed_normal():
     amp, k = 0.002, 6
     hgt = (amp * np.sin(2 * np.pi * k * u) * np.ones_like(v)).astype(np.float32)
     ts, _ = nm.height_to_normals(hgt, nm.NormalOptions(scale=1.0, border="wrap"))
-    m, r, (tt, bb, nn), obj = sphere_bake(size, ts)
+    m, r, _, obj = sphere_bake(size, ts)
     cov = r.coverage
     uv = rs.interpolate(r, m.uvs[m.faces])
     at, ab, an = sphere_frames_at(uv.astype(np.float64))

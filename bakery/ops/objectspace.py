@@ -42,10 +42,9 @@ def swizzle(n: np.ndarray, axes) -> np.ndarray:
 
 def texel_frames(raster: Raster, frames: TangentFrames) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Interpolated (T, B, N) ``(H, W, 3)`` float32 at every covered texel (not renormalised)."""
-    t = interpolate(raster, frames.tangent)
-    b = interpolate(raster, frames.bitangent)
-    n = interpolate(raster, frames.normal)
-    return t, b, n
+    stacked = np.concatenate([frames.tangent, frames.bitangent, frames.normal], axis=-1)
+    tbn = interpolate(raster, stacked)                   # one gather for all three
+    return tbn[..., 0:3], tbn[..., 3:6], tbn[..., 6:9]
 
 
 def tangent_to_object(tangent_normals: np.ndarray, t, b, n, coverage) -> np.ndarray:

@@ -133,6 +133,18 @@ def _numba_kernel():
     return kernel, _COMPILE_S
 
 
+def compile_kernels() -> float:
+    """Compile the numba kernels now (raster and interpolation); seconds spent (0 if done)."""
+    if _KERNEL is not None and _INTERP is not None:
+        return 0.0
+    start = time.perf_counter()
+    _numba_kernel()
+    tri = np.zeros((1, 1), np.int32)
+    _interp_kernel()(tri, np.zeros((1, 1, 3), np.float32), np.zeros((1, 3, 1), np.float32),
+                     np.zeros((1, 1, 1), np.float32))
+    return time.perf_counter() - start
+
+
 def _numpy_kernel(p, width, height, conservative, tri, bary, kind):
     """The same rules as the numba kernel, vectorised per triangle (slow; for tests)."""
     for f in range(p.shape[0]):
@@ -198,9 +210,32 @@ def interpolate(raster: Raster, corner_values: np.ndarray) -> np.ndarray:
     h, w = raster.triangle.shape
     d = corner_values.shape[-1]
     out = np.zeros((h, w, d), np.float32)
-    cov = raster.coverage
-    t = raster.triangle[cov]
-    b = raster.bary[cov].astype(np.float64)
-    vals = corner_values[t]                              # (N, 3, D)
-    out[cov] = np.einsum("nk,nkd->nd", b, vals)
+    cv = np.ascontiguousarray(corner_values, dtype=np.float32)
+    _interp_kernel()(raster.triangle, raster.bary, cv, out)
     return out
+
+
+_INTERP = None
+
+
+def _interp_kernel():
+    """A numba loop over texels (numpy's gather of (F, 3, D) rows was 50x slower)."""
+    global _INTERP
+    if _INTERP is None:
+        from numba import njit, prange
+
+        @njit(cache=False, nogil=True, parallel=True)
+        def kernel(tri, bary, cv, out):
+            h, w = tri.shape
+            d = cv.shape[2]
+            for y in prange(h):
+                for x in range(w):
+                    t = tri[y, x]
+                    if t < 0:
+                        continue
+                    b0, b1, b2 = bary[y, x, 0], bary[y, x, 1], bary[y, x, 2]
+                    for k in range(d):
+                        out[y, x, k] = b0 * cv[t, 0, k] + b1 * cv[t, 1, k] + b2 * cv[t, 2, k]
+
+        _INTERP = kernel
+    return _INTERP

@@ -1,0 +1,150 @@
+"""Benchmark of the mesh bakes: unwrap against bare xatlas, raster + bake, padding, error.
+
+* unwrap: ``bakery.ops.unwrap.unwrap`` (child process, unit-box normalisation,
+  statistics) against a bare in-process ``xatlas.Atlas.generate`` of the same
+  normalised mesh, same options, same run; on an analytic UV sphere and, when
+  ``../shared/assets`` is present, Spot and Suzanne.
+* bake: a 2048 x 2048 object-space map of a UV sphere of about 100k
+  triangles with an analytic height: rasterisation, tangent frames and the
+  bake timed warm, numba's compile time reported separately; error against
+  the analytic perturbed normal (mean and max angle, away from the poles).
+* padding: 8 texels of edge padding on that map.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from bakery.bench.common import median_time, pyplot, write_json
+from bakery.ops import normals as nm
+from bakery.ops import objectspace as osp
+from bakery.ops import raster as rs
+from bakery.ops.meshgeom import normalise_to_unit_box
+from bakery.ops.padding import pad
+from bakery.ops.tangents import compute_tangents
+from bakery.ops.unwrap import UnwrapOptions, _xatlas_run, unwrap
+
+ASSETS = Path(__file__).resolve().parents[2].parent / "shared" / "assets" / "meshes"
+
+
+def uv_sphere(n_lon: int, n_lat: int):
+    """Positions, faces, lat-long UVs (u from +Z towards +X, v up) and normals of a unit sphere."""
+    u = np.linspace(0.0, 1.0, n_lon + 1)
+    v = np.linspace(0.0, 1.0, n_lat + 1)
+    uu, vv = np.meshgrid(u, v)
+    theta, phi = np.pi * (1.0 - vv), 2 * np.pi * uu
+    p = np.stack([np.sin(theta) * np.sin(phi), np.cos(theta), np.sin(theta) * np.cos(phi)], -1)
+    j, i = np.meshgrid(np.arange(n_lat), np.arange(n_lon), indexing="ij")
+    a = (j * (n_lon + 1) + i).ravel()
+    jj = j.ravel()
+    upper = np.stack([a, a + 1, a + n_lon + 2], 1)[jj != 0]
+    lower = np.stack([a, a + n_lon + 2, a + n_lon + 1], 1)[jj != n_lat - 1]
+    faces = np.concatenate([upper, lower]).astype(np.int64)
+    positions = p.reshape(-1, 3)
+    return positions, faces, np.stack([uu, vv], -1).reshape(-1, 2), positions.copy()
+
+
+def _bench_unwrap(name, positions, faces, repeat, say) -> dict:
+    opts = UnwrapOptions(resolution=1024)
+    unit, _, _ = normalise_to_unit_box(positions)
+    from dataclasses import asdict
+
+    bare = median_time(lambda: _xatlas_run(unit, faces, asdict(opts)), repeat)
+    ours = median_time(lambda: unwrap(positions, faces, opts, name=name), repeat)
+    res = unwrap(positions, faces, opts, name=name)
+    say(f"unwrap {name}: {ours:.3f}s vs bare xatlas {bare:.3f}s")
+    return {"mesh": name, "faces": len(faces), "unwrap_s": ours, "bare_xatlas_s": bare,
+            "ratio": ours / bare, "charts": res.stats["charts"],
+            "utilization": res.stats["utilization"], "stretch_mean": res.stats["stretch_mean"]}
+
+
+def _analytic_height(size: int, amp=0.002, k=6):
+    t = (np.arange(size) + 0.5) / size
+    h = amp * np.sin(2 * np.pi * k * t)[None, :] * np.ones((size, 1))
+    return h.astype(np.float32), amp, k
+
+
+def _bench_bake(size: int, n_lon: int, n_lat: int, repeat: int, say) -> dict:
+    positions, faces, uvs, normals = uv_sphere(n_lon, n_lat)
+    height, amp, k = _analytic_height(size)
+    ts, _ = nm.height_to_normals(height, nm.NormalOptions(scale=1.0, border="wrap"))
+    compile_s = rs.compile_kernels()
+
+    def bake():
+        frames = compute_tangents(positions, faces, uvs, normals)
+        r = rs.rasterize(uvs, faces, size, size)
+        t, b, n = osp.texel_frames(r, frames)
+        return r, osp.tangent_to_object(ts, t, b, n, r.coverage)
+
+    t_frames = median_time(lambda: compute_tangents(positions, faces, uvs, normals), repeat)
+    t_raster = median_time(lambda: rs.rasterize(uvs, faces, size, size), repeat)
+    t_total = median_time(bake, repeat)
+    r, obj = bake()
+    t_pad = median_time(lambda: pad(obj, r.coverage, 8), repeat)
+    uv = rs.interpolate(r, uvs[faces]).astype(np.float64)
+    theta, phi = np.pi * (1 - uv[..., 1]), 2 * np.pi * uv[..., 0]
+    nn = np.stack([np.sin(theta) * np.sin(phi), np.cos(theta), np.sin(theta) * np.cos(phi)], -1)
+    tt = np.stack([np.cos(phi), np.zeros_like(phi), -np.sin(phi)], -1)
+    bb = np.cross(nn, tt)
+    dhdu = amp * 2 * np.pi * k * np.cos(2 * np.pi * k * uv[..., 0])
+    exact = -dhdu[..., None] * tt + nn
+    band = r.coverage & (uv[..., 1] > 0.1) & (uv[..., 1] < 0.9)
+    err = nm.angle_deg(obj[band], exact[band].astype(np.float32))
+    _ = bb
+    say(f"bake {size}: {t_total:.3f}s (raster {t_raster:.3f}s, frames {t_frames:.3f}s), "
+        f"compile {compile_s:.2f}s, error {err.mean():.3f} deg")
+    return {"size": size, "faces": len(faces), "bake_s": t_total, "raster_s": t_raster,
+            "frames_s": t_frames, "padding_s": t_pad, "numba_compile_s": compile_s,
+            "mean_deg": float(err.mean()), "max_deg": float(err.max())}
+
+
+def run(size: int = 2048, repeat: int = 3, progress=None, sphere=(224, 224)) -> dict:
+    say = progress or (lambda _m: None)
+    result = {"benchmark": "mesh", "repeat": repeat,
+              "bake": _bench_bake(size, sphere[0], sphere[1], repeat, say), "unwrap": []}
+    p, f, _, _ = uv_sphere(64, 32)
+    result["unwrap"].append(_bench_unwrap("uv sphere 4k", p, f, repeat, say))
+    for name in ("suzanne.obj", "spot.obj"):
+        path = ASSETS / name
+        if path.exists():
+            from bakery.io.meshes import load_mesh
+
+            m = load_mesh(path)
+            result["unwrap"].append(_bench_unwrap(name, m.positions, m.faces, repeat, say))
+    return result
+
+
+def render(result: dict) -> str:
+    b = result["bake"]
+    lines = [f"mesh benchmark (median of {result['repeat']})",
+             f"object-space bake {b['size']}x{b['size']} of a {b['faces']:,}-triangle sphere: "
+             f"{b['bake_s']:.3f}s warm (raster {b['raster_s']:.3f}s, frames {b['frames_s']:.3f}s), "
+             f"numba compile {b['numba_compile_s']:.2f}s once; padding 8 texels "
+             f"{b['padding_s']:.3f}s; error vs analytic {b['mean_deg']:.3f} deg mean, "
+             f"{b['max_deg']:.3f} deg max",
+             f"{'mesh':>14} {'faces':>7} {'unwrap s':>9} {'xatlas s':>9} {'ratio':>6} "
+             f"{'charts':>6} {'util':>5}"]
+    for u in result["unwrap"]:
+        lines.append(f"{u['mesh']:>14} {u['faces']:>7} {u['unwrap_s']:>9.3f} "
+                     f"{u['bare_xatlas_s']:>9.3f} {u['ratio']:>6.2f} {u['charts']:>6} "
+                     f"{u['utilization']:>5.2f}")
+    return "\n".join(lines)
+
+
+def plot(result: dict, path: str) -> bool:
+    plt = pyplot()
+    if plt is None:
+        return False
+    fig, ax = plt.subplots(figsize=(6, 4))
+    names = [u["mesh"] for u in result["unwrap"]]
+    ax.bar(names, [u["ratio"] for u in result["unwrap"]])
+    ax.axhline(1.0, color="k", lw=0.5)
+    ax.set_ylabel("unwrap time / bare xatlas")
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+    return True
+
+
+__all__ = ["plot", "render", "run", "write_json"]
