@@ -119,13 +119,13 @@ def run(size: int = 2048, repeat: int = 3, progress=None, sphere=(224, 224)) -> 
 def render(result: dict) -> str:
     b = result["bake"]
     lines = [f"mesh benchmark (median of {result['repeat']})",
-             f"object-space bake {b['size']}x{b['size']} of a {b['faces']:,}-triangle sphere: "
+             (f"object-space bake {b['size']}x{b['size']} of a {b['faces']:,}-triangle sphere: "
              f"{b['bake_s']:.3f}s warm (raster {b['raster_s']:.3f}s, frames {b['frames_s']:.3f}s), "
              f"numba compile {b['numba_compile_s']:.2f}s once; padding 8 texels "
              f"{b['padding_s']:.3f}s; error vs analytic {b['mean_deg']:.3f} deg mean, "
-             f"{b['max_deg']:.3f} deg max",
-             f"{'mesh':>14} {'faces':>7} {'unwrap s':>9} {'xatlas s':>9} {'ratio':>6} "
-             f"{'charts':>6} {'util':>5}"]
+             f"{b['max_deg']:.3f} deg max"),
+             (f"{'mesh':>14} {'faces':>7} {'unwrap s':>9} {'xatlas s':>9} {'ratio':>6} "
+             f"{'charts':>6} {'util':>5}")]
     for u in result["unwrap"]:
         lines.append(f"{u['mesh']:>14} {u['faces']:>7} {u['unwrap_s']:>9.3f} "
                      f"{u['bare_xatlas_s']:>9.3f} {u['ratio']:>6.2f} {u['charts']:>6} "
