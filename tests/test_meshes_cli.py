@@ -248,3 +248,38 @@ def test_texture_bakes_do_not_import_mesh_packages_but_mesh_bakes_do(tmp_path, s
 
 
 _ = struct  # (kept for hand-written binary fixtures)
+
+
+@pytest.mark.parametrize("ext", ["stl", "off"])
+def test_stl_and_off_read(tmp_path, ext):
+    import trimesh
+
+    m = uv_sphere(8, 4)
+    trimesh.Trimesh(m.positions, m.faces, process=False).export(tmp_path / f"s.{ext}")
+    back = load_mesh(tmp_path / f"s.{ext}")
+    assert back.n_faces == m.n_faces and back.uvs is None
+
+
+def test_non_manifold_open_mesh_with_duplicate_vertices_bakes(tmp_path, run_cli):
+    # three triangles on one edge (non-manifold), open, plus a duplicated vertex
+    positions = np.array([[0, 0, 0], [1, 0, 0], [0.5, 1, 0], [0.5, -1, 0], [0.5, 0, 1],
+                          [0, 0, 0]], float)
+    faces = np.array([[0, 1, 2], [1, 0, 3], [5, 1, 4]])
+    uvs = np.array([[0.1, 0.5], [0.9, 0.5], [0.5, 0.9], [0.5, 0.1], [0.5, 0.5], [0.1, 0.5]])
+    from bakery.io.meshes import Mesh
+
+    save_mesh(tmp_path / "nm.obj", Mesh(positions, faces, uvs, None, "nm"))
+    res = run_cli("normal", "--space", "object", "--mesh", tmp_path / "nm.obj", "-o",
+                  tmp_path / "o.exr", "--size", "32", "--depth", "float")
+    assert res.code == 0, res.err
+    px, _ = images.read_image(tmp_path / "o.exr")
+    assert np.isfinite(px).all()
+    lengths = np.linalg.norm(px, axis=-1)
+    assert np.allclose(lengths[lengths > 0.5], 1.0, atol=1e-5)
+
+
+def test_unwrap_cli_is_deterministic(tmp_path, run_cli, sphere_obj):
+    for name in ("a", "b"):
+        assert run_cli("unwrap", sphere_obj, "-o", tmp_path / f"{name}.obj",
+                       "--resolution", "128", "-q").code == 0
+    assert (tmp_path / "a.obj").read_bytes() == (tmp_path / "b.obj").read_bytes()

@@ -104,8 +104,14 @@ def run(size: int = 2048, repeat: int = 3, progress=None, sphere=(224, 224)) -> 
     say = progress or (lambda _m: None)
     result = {"benchmark": "mesh", "repeat": repeat,
               "bake": _bench_bake(size, sphere[0], sphere[1], repeat, say), "unwrap": []}
-    p, f, _, _ = uv_sphere(64, 32)
+    p, f, uv, _ = uv_sphere(64, 32)
     result["unwrap"].append(_bench_unwrap("uv sphere 4k", p, f, repeat, say))
+    # the rasteriser's two implementations on the same small job
+    t_numba = median_time(lambda: rs.rasterize(uv, f, 512, 512), repeat)
+    t_numpy = median_time(lambda: rs.rasterize(uv, f, 512, 512, use_numba=False), 1)
+    result["raster_impl"] = {"faces": int(len(f)), "size": 512, "numba_s": t_numba,
+                             "numpy_s": t_numpy, "ratio": t_numpy / t_numba}
+    say(f"raster 512 of {len(f)} faces: numba {t_numba:.4f}s, numpy {t_numpy:.3f}s")
     for name in ("suzanne.obj", "spot.obj"):
         path = ASSETS / name
         if path.exists():
@@ -126,6 +132,11 @@ def render(result: dict) -> str:
              f"{b['max_deg']:.3f} deg max"),
              (f"{'mesh':>14} {'faces':>7} {'unwrap s':>9} {'xatlas s':>9} {'ratio':>6} "
              f"{'charts':>6} {'util':>5}")]
+    ri = result.get("raster_impl")
+    if ri:
+        lines.insert(2, f"rasteriser at {ri['size']}^2, {ri['faces']:,} faces: numba "
+                        f"{ri['numba_s']:.4f}s, vectorised numpy {ri['numpy_s']:.3f}s "
+                        f"({ri['ratio']:.0f}x)")
     for u in result["unwrap"]:
         lines.append(f"{u['mesh']:>14} {u['faces']:>7} {u['unwrap_s']:>9.3f} "
                      f"{u['bare_xatlas_s']:>9.3f} {u['ratio']:>6.2f} {u['charts']:>6} "
