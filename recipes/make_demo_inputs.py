@@ -4,6 +4,7 @@
 
 height.png: 256 x 256 16-bit tiling height (rounded tiles, a dome, fine ripples).
 sky.exr:    256 x 128 half-float lat-long sky (gradient, a sun of radiance 2000, ground).
+pebble.obj: a squashed UV sphere (32 x 16 quads, lat-long UVs with a seam) for mesh bakes.
 """
 
 from pathlib import Path
@@ -44,8 +45,31 @@ def sky(w=256, h=128) -> np.ndarray:
     return (sky_col + sun).astype(np.float32)
 
 
+def pebble(n_lon=32, n_lat=16):
+    from bakery.io.meshes import Mesh
+
+    u = np.linspace(0.0, 1.0, n_lon + 1)
+    v = np.linspace(0.0, 1.0, n_lat + 1)
+    uu, vv = np.meshgrid(u, v)
+    theta, phi = np.pi * (1.0 - vv), 2 * np.pi * uu
+    p = np.stack([np.sin(theta) * np.sin(phi), 0.6 * np.cos(theta),
+                  0.8 * np.sin(theta) * np.cos(phi)], -1).reshape(-1, 3)
+    faces = []
+    for j in range(n_lat):
+        for i in range(n_lon):
+            a = j * (n_lon + 1) + i
+            if j:
+                faces.append((a, a + 1, a + n_lon + 2))
+            if j != n_lat - 1:
+                faces.append((a, a + n_lon + 2, a + n_lon + 1))
+    return Mesh(np.round(p, 6), np.array(faces), np.stack([uu, vv], -1).reshape(-1, 2))
+
+
 if __name__ == "__main__":
     HERE.mkdir(exist_ok=True)
     images.write_image(HERE / "height.png", height(), depth="uint16")
     images.write_image(HERE / "sky.exr", sky(), depth="half", colorspace="linear")
+    from bakery.io.meshes import save_mesh
+
+    save_mesh(HERE / "pebble.obj", pebble())
     print("wrote", *sorted(p.name for p in HERE.iterdir()))
