@@ -224,3 +224,17 @@ def test_png_compression_level(tmp_path):
         images.write_image(tmp_path / "bad.png", pixels, compression="zip")
     with pytest.raises(UsageError, match="EXR and PNG files only"):
         images.write_image(tmp_path / "bad.tif", pixels, compression="zip")
+
+
+def test_unchanged_output_is_not_rewritten(tmp_path):
+    import os
+
+    pixels = np.random.default_rng(9).random((8, 8, 3), dtype=np.float32)
+    target = tmp_path / "same.png"
+    images.write_image(target, pixels)
+    os.utime(target, (1_000_000, 1_000_000))
+    images.write_image(target, pixels)
+    assert target.stat().st_mtime == 1_000_000
+    images.write_image(target, 1 - pixels)
+    assert target.stat().st_mtime != 1_000_000
+    assert [p.name for p in tmp_path.iterdir()] == ["same.png"]

@@ -15,7 +15,8 @@ image files. Conventions (see README, "Conventions"):
   written, because every op in bakery produces finite output by contract.
 * Writes go to a temporary file in the target folder and are renamed over the
   target only when complete: a failure leaves no partial file and never
-  damages an older good file.
+  damages an older good file. A target that already holds the same bytes is
+  left untouched (its time stamp too), so build tools can stop there.
 * No time stamps: the ``DateTime`` attribute OpenImageIO adds is suppressed,
   so the same pixels give the same bytes.
 """
@@ -33,6 +34,7 @@ from typing import Literal
 import numpy as np
 
 from bakery.errors import InputError, OutputError, UsageError
+from bakery.io.files import replace_if_changed
 
 Depth = Literal["uint8", "uint16", "half", "float"]
 DEPTHS: tuple[str, ...] = ("uint8", "uint16", "half", "float")
@@ -346,10 +348,7 @@ class _AtomicFile:
         assert self.tmp is not None
         if exc_type is None:
             try:
-                umask = os.umask(0)
-                os.umask(umask)
-                os.chmod(self.tmp, 0o666 & ~umask)
-                os.replace(self.tmp, self.target)
+                replace_if_changed(self.tmp, self.target)
                 return
             except OSError as err:
                 _remove_quietly(self.tmp)
