@@ -316,6 +316,92 @@ def preview(cube, output, layout, size, normal_map, normal_convention, tiles, ex
     _emit_report(report, report_path, quiet)
 
 
+def _parse_sets(values) -> dict:
+    out = {}
+    for item in values:
+        name, sep, text = item.partition("=")
+        if not sep or not name:
+            raise UsageError(f"--set takes NAME=VALUE, not '{item}'")
+        import yaml
+
+        out[name] = yaml.safe_load(text) if text else ""
+    return out
+
+
+def _recipe_options(f):
+    f = click.option("--set", "sets", multiple=True, metavar="NAME=VALUE",
+                     help="Override a recipe variable (YAML value).")(f)
+    return f
+
+
+@cli.command()
+@click.argument("recipe", type=click.Path(dir_okay=False))
+@click.argument("products", nargs=-1)
+@click.option("--force", is_flag=True, help="Rebake even what is up to date.")
+@click.option("-j", "--jobs", type=click.IntRange(1, 64), default=1, show_default=True,
+              help="Independent products baked in parallel processes.")
+@click.option("--keep-going", is_flag=True,
+              help="After a failure, bake everything that does not depend on it.")
+@click.option("--dry-run", is_flag=True, help="Say what would run, and why; bake nothing.")
+@click.option("--depfile", type=click.Path(dir_okay=False),
+              help="Write a Make-style depfile of every file the run read.")
+@_recipe_options
+@_report_options
+def bake(recipe, products, force, jobs, keep_going, dry_run, depfile, sets, report_path, quiet):
+    """Bake the PRODUCTS of a RECIPE (all when none are named) and what they need."""
+    from bakery.recipe import load_recipe
+    from bakery.recipe.run import run, summary_line, write_depfile
+
+    rec = load_recipe(recipe, _parse_sets(sets))
+    result = run(rec, list(products) or None, force=force, jobs=jobs, keep_going=keep_going,
+                 dry_run=dry_run,
+                 progress=None if quiet else (lambda o: click.echo(summary_line(o), err=True)))
+    if not quiet:
+        for o in result.outcomes:
+            if o.status in ("up to date", "left out", "would run"):
+                click.echo(summary_line(o), err=True)
+    if depfile and not dry_run:
+        write_depfile(depfile, result, rec)
+    if report_path:
+        _write_run_report(report_path, result)
+    if result.exit_code:
+        raise SystemExit(result.exit_code)
+
+
+def _write_run_report(path, result) -> None:
+    from bakery.io.files import write_text_atomic
+
+    data = {"products": [{"name": o.name, "status": o.status, "reason": o.reason,
+                          "seconds": o.seconds, "error": o.error or None,
+                          "report": o.report.to_dict() if o.report is not None else None}
+                         for o in result.outcomes], "files_read": result.files_read,
+            "exit_code": result.exit_code}
+    write_text_atomic(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
+
+
+@cli.command()
+@click.argument("recipe", type=click.Path(dir_okay=False))
+@click.argument("products", nargs=-1)
+@click.option("--force", is_flag=True, help="Plan as if everything were out of date.")
+@_recipe_options
+def plan(recipe, products, force, sets):
+    """Say what a bake of RECIPE would run, what is up to date, and what is left out."""
+    from bakery.recipe import load_recipe
+    from bakery.recipe.run import plan as make_plan
+
+    rec = load_recipe(recipe, _parse_sets(sets))
+    for step in make_plan(rec, list(products) or None, force=force):
+        click.echo(f"{step.action:>10}  {step.name}  ({step.reason})")
+
+
+@cli.command()
+def schema():
+    """Print the JSON Schema of recipes (for editors)."""
+    from bakery.recipe.schema import json_schema
+
+    click.echo(json.dumps(json_schema(), indent=2))
+
+
 @cli.group()
 def bench() -> None:
     """Benchmarks: time against a baseline measured in the same run, with errors."""
