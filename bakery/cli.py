@@ -345,9 +345,12 @@ def _recipe_options(f):
 @click.option("--dry-run", is_flag=True, help="Say what would run, and why; bake nothing.")
 @click.option("--depfile", type=click.Path(dir_okay=False),
               help="Write a Make-style depfile of every file the run read.")
+@click.option("--depfile-target", default=None,
+              help="The depfile's target (default: every output of the run), as gcc's -MT.")
 @_recipe_options
 @_report_options
-def bake(recipe, products, force, jobs, keep_going, dry_run, depfile, sets, report_path, quiet):
+def bake(recipe, products, force, jobs, keep_going, dry_run, depfile, depfile_target, sets,
+         report_path, quiet):
     """Bake the PRODUCTS of a RECIPE (all when none are named) and what they need."""
     from bakery.recipe import load_recipe
     from bakery.recipe.run import run, summary_line, write_depfile
@@ -361,7 +364,7 @@ def bake(recipe, products, force, jobs, keep_going, dry_run, depfile, sets, repo
             if o.status in ("up to date", "left out", "would run"):
                 click.echo(summary_line(o), err=True)
     if depfile and not dry_run:
-        write_depfile(depfile, result, rec)
+        write_depfile(depfile, result, rec, depfile_target)
     if report_path:
         _write_run_report(report_path, result)
     if result.exit_code:
@@ -392,6 +395,38 @@ def plan(recipe, products, force, sets):
     rec = load_recipe(recipe, _parse_sets(sets))
     for step in make_plan(rec, list(products) or None, force=force):
         click.echo(f"{step.action:>10}  {step.name}  ({step.reason})")
+
+
+@cli.command("test")
+@click.argument("recipes", nargs=-1, required=True, type=click.Path())
+@click.option("--update-goldens", is_flag=True, help="Accept the new results as goldens.")
+@click.option("--diff-dir", type=click.Path(file_okay=False),
+              help="Where difference images of failures go (default: the scratch folder).")
+@click.option("-j", "--jobs", type=click.IntRange(1, 64), default=1, show_default=True)
+def test_recipes(recipes, update_goldens, diff_dir, jobs):
+    """Bake RECIPES (files or folders of *.yaml) and compare products with their goldens."""
+    from bakery.errors import ExpectationError
+    from bakery.recipe.check import check_recipe, find_recipes
+
+    failures = total = 0
+    for path in find_recipes(recipes):
+        checks, _ = check_recipe(path, update_goldens=update_goldens, diff_dir=diff_dir,
+                                 jobs=jobs)
+        for c in checks:
+            total += 1
+            figs = " ".join(f"{k}={v:.4g}" for k, v in c.figures.items())
+            status = "UPDATED" if c.updated else "PASS" if c.ok else "FAIL"
+            click.echo(f"{status:>7}  {path}::{c.product}  {figs}")
+            if not c.ok:
+                failures += 1
+                click.echo(f"         {c.message}")
+                if c.diff:
+                    click.echo(f"         difference image: {c.diff}")
+    click.echo(f"{total - failures} passed, {failures} failed")
+    if failures:
+        raise ExpectationError(f"{failures} of {total} expectations failed")
+    if total == 0:
+        raise UsageError("no product with an 'expect:' entry in " + ", ".join(recipes))
 
 
 @cli.command()

@@ -12,6 +12,7 @@ code class            meaning
 4    InputError       an input file is missing, unreadable or invalid
 5    BakeError        an operation refused its inputs or parameters
 6    OutputError      an output could not be written
+7    ExpectationError ``bakery test``: an output differs from its golden
 ==== ================ ====================================================
 
 Every message says what was wrong, where (file, option or product) and what
@@ -75,6 +76,13 @@ class OutputError(BakeryError):
     kind = "output error"
 
 
+class ExpectationError(BakeryError):
+    """An output differs from its golden beyond the recipe's tolerances."""
+
+    exit_code = 7
+    kind = "expectation failed"
+
+
 EXIT_CODES = {
     0: "success",
     BakeryError.exit_code: BakeryError.kind,
@@ -83,4 +91,5 @@ EXIT_CODES = {
     InputError.exit_code: InputError.kind,
     BakeError.exit_code: BakeError.kind,
     OutputError.exit_code: OutputError.kind,
+    ExpectationError.exit_code: ExpectationError.kind,
 }

@@ -20,6 +20,7 @@ class Document:
     path: Path
     data: object
     positions: dict = field(default_factory=dict)
+    key_positions: dict = field(default_factory=dict)
 
     def where(self, *keys) -> str:
         """``file:line:column`` of the value at ``keys`` (or of its nearest parent)."""
@@ -28,6 +29,13 @@ class Document:
             keys = keys[:-1]
         line, col = self.positions.get(keys, (1, 1))
         return f"{self.path}:{line}:{col}"
+
+    def where_key(self, *keys) -> str:
+        """``file:line:column`` of the mapping key at ``keys`` (for unknown-key errors)."""
+        if tuple(keys) in self.key_positions:
+            line, col = self.key_positions[tuple(keys)]
+            return f"{self.path}:{line}:{col}"
+        return self.where(*keys)
 
 
 def load_text(text: str, path: str | Path = "<recipe>") -> Document:
@@ -44,18 +52,23 @@ def load_text(text: str, path: str | Path = "<recipe>") -> Document:
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         where = f"{path}:{mark.line + 1}:{mark.column + 1}" if mark else str(path)
-        raise RecipeError(f"{where}: YAML syntax error: {exc.problem or exc}",
+        context = ""
+        if exc.context and exc.context_mark and exc.context_mark is not mark:
+            context = (f" ({exc.context} at line {exc.context_mark.line + 1}, column "
+                       f"{exc.context_mark.column + 1})")
+        raise RecipeError(f"{where}: YAML syntax error: {exc.problem or exc}{context}",
                           hint="check the indentation and quoting around that line") from None
     except yaml.YAMLError as exc:
         raise RecipeError(f"{path}: YAML error: {exc}") from None
     finally:
         loader.dispose()
     positions: dict = {}
-    _walk(node, data, (), positions, path)
-    return Document(path, data, positions)
+    key_positions: dict = {}
+    _walk(node, data, (), positions, path, key_positions)
+    return Document(path, data, positions, key_positions)
 
 
-def _walk(node, data, keys, positions, path) -> None:
+def _walk(node, data, keys, positions, path, key_positions) -> None:
     import yaml
 
     positions[keys] = (node.start_mark.line + 1, node.start_mark.column + 1)
@@ -69,11 +82,13 @@ def _walk(node, data, keys, positions, path) -> None:
                                   f"(first at line {seen[key]})",
                                   hint="each key may appear once in a mapping")
             seen[key] = key_node.start_mark.line + 1
+            key_positions[keys + (key,)] = (key_node.start_mark.line + 1,
+                                            key_node.start_mark.column + 1)
             if key in data:
-                _walk(value_node, data[key], keys + (key,), positions, path)
+                _walk(value_node, data[key], keys + (key,), positions, path, key_positions)
     elif isinstance(node, yaml.SequenceNode) and isinstance(data, list):
         for i, (child, value) in enumerate(zip(node.value, data, strict=False)):
-            _walk(child, value, keys + (i,), positions, path)
+            _walk(child, value, keys + (i,), positions, path, key_positions)
 
 
 def load_file(path: str | Path) -> Document:

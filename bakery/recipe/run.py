@@ -256,10 +256,10 @@ class RunResult:
 
 def run(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False,
         jobs: int = 1, keep_going: bool = False, dry_run: bool = False,
-        progress=None) -> RunResult:
+        progress=None, state_dir: Path | None = None) -> RunResult:
     """Bake what the targets need; see the module docstring."""
     say = progress or (lambda _o: None)
-    state = State(recipe.root / STATE_NAME)
+    state = State((state_dir or recipe.root) / STATE_NAME)
     steps = plan(recipe, targets, force=force, state=state)
     files_read = sorted({str(recipe.path.resolve())} | {
         str(_input_path(recipe, recipe.products[s.name], slot).resolve())
@@ -305,7 +305,9 @@ def run(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False
         return any(d in failed or (d in outcomes and outcomes[d].status == "skipped")
                    for d in dependencies(recipe, name))
 
-    executor = ProcessPoolExecutor(jobs, mp_context=_fork_context()) if jobs > 1 else None
+    # spawn, not fork: a forked child inherits OpenImageIO's and numpy's thread pools in
+    # whatever state they were, and can deadlock in them
+    executor = ProcessPoolExecutor(jobs, mp_context=_spawn_context()) if jobs > 1 else None
     running: dict = {}
     try:
         while pending or running:
@@ -364,21 +366,23 @@ def summary_line(o: Outcome) -> str:
     return text
 
 
-def _fork_context():
+def _spawn_context():
     import multiprocessing as mp
 
-    return mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context()
+    return mp.get_context("spawn")
 
 
-def write_depfile(path: str | os.PathLike, result: RunResult, recipe: Recipe) -> None:
-    """A Make-style depfile: every output of the needed products depends on every file read."""
+def write_depfile(path: str | os.PathLike, result: RunResult, recipe: Recipe,
+                  target: str | None = None) -> None:
+    """A Make-style depfile: the outputs of the needed products (or ``target``, as gcc's -MT)
+    depend on every file the run read (the recipe and the input files)."""
     from bakery.io.files import write_text_atomic
 
     def esc(p: str) -> str:
         return p.replace(" ", "\\ ").replace("#", "\\#").replace("$", "$$")
 
-    targets = []
-    for o in result.outcomes:
+    targets = [target] if target else []
+    for o in result.outcomes if not target else []:
         if o.status in ("ran", "up to date"):
             targets += [str(p.resolve()) for p in recipe.products[o.name].all_outputs]
     text = " ".join(esc(t) for t in targets) + ": " + " \\\n  ".join(

@@ -190,8 +190,9 @@ class Recipe:
     document: Document
 
 
-def _err(doc: Document, keys, message: str, hint: str | None = None, product: str | None = None):
-    where = doc.where(*keys)
+def _err(doc: Document, keys, message: str, hint: str | None = None, product: str | None = None,
+         at_key: bool = False):
+    where = doc.where_key(*keys) if at_key else doc.where(*keys)
     label = f"product '{product}': " if product else ""
     return RecipeError(f"{where}: {label}{message}", hint=hint)
 
@@ -292,7 +293,7 @@ def validate(doc: Document, overrides: dict | None = None) -> Recipe:
         raise _err(doc, (), "a recipe is a mapping with version, inputs and products")
     for key in data:
         if key not in TOP_KEYS:
-            raise _err(doc, (key,), f"unknown top-level key '{key}'",
+            raise _err(doc, (key,), f"unknown top-level key '{key}'", at_key=True,
                        hint=_did_you_mean(key, TOP_KEYS) or f"use {', '.join(TOP_KEYS)}")
     if data.get("version") != SCHEMA_VERSION:
         raise _err(doc, ("version",), f"version must be {SCHEMA_VERSION}, not "
@@ -320,7 +321,7 @@ def validate(doc: Document, overrides: dict | None = None) -> Recipe:
     names = set(expanded) | set(raw_products)
     clash = set(inputs) & names
     if clash:
-        name = sorted(clash)[0]
+        name = min(clash)
         raise _err(doc, ("products", name), f"'{name}' names both an input and a product",
                    hint="rename one of them")
     products = {}
@@ -360,7 +361,7 @@ def _product(doc, name, body, keys, batch, inputs, product_names, root) -> Produ
     for key in body:
         if key not in allowed:
             raise _err(doc, keys + (key,), f"unknown key '{key}' for op '{op_name}'",
-                       product=name, hint=_did_you_mean(key, allowed) or
+                       product=name, at_key=True, hint=_did_you_mean(key, allowed) or
                        f"{op_name} takes {', '.join(sorted(allowed))}")
     refs = {}
     for slot, required in spec.inputs.items():
@@ -406,7 +407,7 @@ def _product(doc, name, body, keys, batch, inputs, product_names, root) -> Produ
             raise _err(doc, ek, "an expect entry needs a 'golden' file", product=name)
         for k, v in e.items():
             if k not in EXPECT_KEYS:
-                raise _err(doc, ek + (k,), f"unknown expect key '{k}'", product=name,
+                raise _err(doc, ek + (k,), f"unknown expect key '{k}'", product=name, at_key=True,
                            hint=_did_you_mean(k, EXPECT_KEYS))
             t = EXPECT_KEYS[k][0]
             if t is float and isinstance(v, int) and not isinstance(v, bool):
@@ -434,6 +435,9 @@ def json_schema() -> dict:
             s["default"] = p.default
         if p.doc:
             s["description"] = p.doc
+        if p.type is not str:  # a whole-string ${variable} stands for any type
+            return {"anyOf": [s, {"type": "string", "pattern": _VAR.pattern.join("^$")}],
+                    **({"description": p.doc} if p.doc else {})}
         return s
 
     expect = {"type": "object", "additionalProperties": False, "required": ["golden"],

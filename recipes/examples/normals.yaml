@@ -1,0 +1,29 @@
+# Tangent-space normal maps: kernels, green conventions, and a batch over heights.
+version: 1
+inputs:
+  height: ../demo/height.png
+products:
+  opengl_sobel:
+    op: normal
+    height: height
+    scale: 0.05
+    kernel: sobel
+    border: wrap
+    output: out/normal_opengl_sobel.png
+    expect: {golden: ../goldens/examples/normal_opengl_sobel.png, max_deg: 0.5}
+  directx_exr:
+    op: normal
+    height: height
+    scale: 0.05
+    convention: directx
+    border: wrap
+    depth: half
+    output: out/normal_directx.exr
+    expect: {golden: ../goldens/examples/normal_directx.exr, max_deg: 0.05}
+  batch:                       # one product per height: batch[height], ...
+    op: normal
+    for_each: [../demo/height.png]
+    height: "{item}"
+    scale: 0.02
+    kernel: central4
+    output: "out/batch/{stem}_normal.png"

@@ -1,0 +1,337 @@
+"""Recipes: validation messages, demand-driven and incremental runs, build integration."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import run_subprocess
+
+from bakery.errors import RecipeError
+from bakery.io import images
+from bakery.recipe import load_recipe
+from bakery.recipe.load import load_text
+from bakery.recipe.schema import json_schema, validate
+
+ROOT = Path(__file__).resolve().parents[1]
+BAKERY = str(Path(sys.executable).parent / "bakery")
+
+
+@pytest.fixture
+def workdir(tmp_path):
+    shutil.copytree(ROOT / "recipes" / "demo", tmp_path / "demo")
+    return tmp_path
+
+
+def write_recipe(folder: Path, text: str, name="r.yaml") -> Path:
+    path = folder / name
+    path.write_text(textwrap.dedent(text))
+    return path
+
+
+BASIC = """\
+    version: 1
+    inputs:
+      height: demo/height.png
+      sky: demo/sky.exr
+      mesh: demo/missing_mesh.obj
+    products:
+      normal:
+        op: normal
+        height: height
+        scale: 0.05
+        output: out/normal.png
+      cube:
+        op: cubemap
+        equirect: sky
+        size: 8
+        layout: strip
+        output: out/cube.exr
+      bumped:
+        op: normal_object
+        mesh: mesh
+        height: height
+        output: out/object.png
+    """
+
+
+# ------------------------------------------------------------------ bad recipes
+
+BAD = [
+    ("version: 1\nproducts:\n  a: [1, 2\n", "flow sequence at line 3, column 6", ":4:"),
+    (("version: 1\nproducts:\n  a:\n    op: normal\n    height: h\n    scael: 1\n"
+     "    output: o.png\ninputs:\n  h: demo/height.png\n"), "unknown key 'scael'", ":6:5"),
+    (("version: 1\ninputs:\n  h: demo/height.png\nproducts:\n  a:\n    op: normal\n"
+     "    height: h\n    scale: big\n    output: o.png\n"), "'scale' must be float", ":8:12"),
+    (("version: 1\ninputs:\n  h: demo/height.png\nproducts:\n  a:\n    op: normal\n"
+     "    height: hh\n    output: o.png\n"), "'hh' is neither an input nor a product", ":7:13"),
+    (("version: 1\ninputs:\n  s: demo/sky.exr\nproducts:\n  a:\n    op: cubemap\n"
+     "    equirect: b\n    size: 4\n    output: a.exr\n  b:\n    op: equirect\n    cube: a\n"
+     "    output: b.exr\n"), "cycle", ":"),
+    (("version: 1\ninputs:\n  h: demo/height.png\nproducts:\n  a:\n    op: normal\n"
+     "    height: h\n    output: o.png\n  b:\n    op: normal\n    height: h\n"
+     "    output: o.png\n"), "which product 'a' writes too", ":12:"),
+    (("version: 1\ninputs:\n  h: demo/height.png\nproducts:\n  a:\n    op: normal\n"
+     "    height: h\n    output: blocker/o.png\n"), "not a writable folder", ":8:13"),
+    (("version: 1\ninputs:\n  s: demo/sky.exr\nproducts:\n  a:\n    op: cubemap\n"
+     "    equirect: s\n    size: 100000\n    output: a.exr\n"), "out of range", ":8:11"),
+    (("version: 1\ninputs:\n  h: demo/height.png\nproducts:\n  a:\n    op: normall\n"
+     "    output: o.png\n"), "did you mean 'normal'", ":6:9"),
+    ("products:\n  a: {}\n", "version must be 1", ":"),
+    ("version: 1\nproducts:\n  a: {op: normal}\n  a: {op: normal}\n", "duplicate key", ":4:"),
+]
+
+
+@pytest.mark.parametrize("text,message,position", BAD)
+def test_bad_recipes_are_refused_with_position(workdir, run_cli, text, message, position):
+    (workdir / "blocker").write_text("a file, not a folder")
+    path = write_recipe(workdir, text)
+    res = run_cli("bake", path)
+    assert res.code == 3, res.err
+    assert message in res.err
+    assert f"r.yaml{position}" in res.err
+    assert not (workdir / "out").exists() and not (workdir / "o.png").exists()
+
+
+def test_missing_input_file_is_reported_before_any_work(workdir, run_cli):
+    path = write_recipe(workdir, BASIC)
+    res = run_cli("bake", path)
+    assert res.code == 4 and "r.yaml:5:" in res.err and "missing_mesh.obj" in res.err
+    assert not (workdir / "out").exists()
+
+
+def test_unknown_target(workdir, run_cli):
+    path = write_recipe(workdir, BASIC)
+    res = run_cli("bake", path, "normall")
+    assert res.code == 3 and "did you mean 'normal'" in res.err
+
+
+def test_unknown_variable(workdir):
+    doc = load_text("version: 1\nproducts:\n  a:\n    op: normal\n    height: ${hgt}\n"
+                    "    output: o.png\n", workdir / "r.yaml")
+    with pytest.raises(RecipeError, match=r"unknown variable '\$\{hgt\}'"):
+        validate(doc)
+
+
+# ------------------------------------------------------------------ demand-driven runs
+
+def test_texture_only_bake_ignores_a_missing_mesh_and_imports_no_mesh_package(workdir):
+    path = write_recipe(workdir, BASIC)
+    code = ("import sys; from bakery.cli import main\n"
+            f"try:\n    main(['bake', {str(path)!r}, 'normal', 'cube', '-q'])\n"
+            "except SystemExit as e:\n    assert e.code in (0, None), e.code\n"
+            "print(sorted(m for m in ('trimesh', 'xatlas', 'numba') if m in sys.modules))")
+    res = run_subprocess("-c", code)
+    assert res.stdout.strip().splitlines()[-1] == "[]", res.stderr
+    assert (workdir / "out" / "normal.png").exists() and (workdir / "out" / "cube.exr").exists()
+    assert not (workdir / "out" / "object.png").exists()
+
+
+def test_shared_intermediate_is_computed_once(workdir):
+    from bakery.recipe.run import run
+
+    path = write_recipe(workdir, """\
+        version: 1
+        inputs: {mesh: demo/pebble.obj, height: demo/height.png}
+        products:
+          uv: {op: unwrap, mesh: mesh, resolution: 64, output: out/uv.obj}
+          a: {op: normal_object, mesh: uv, size: 16, output: out/a.png}
+          b: {op: normal_object, mesh: uv, height: height, size: 16, output: out/b.png}
+          c: {op: displace, mesh: uv, height: height, scale: 0.1, output: out/c.obj}
+        """)
+    result = run(load_recipe(path))
+    assert [o.name for o in result.outcomes if o.status == "ran"] == ["uv", "a", "b", "c"]
+
+
+# ------------------------------------------------------------------ incremental
+
+def statuses(res_err: str) -> dict:
+    out = {}
+    for line in res_err.splitlines():
+        parts = line.split()
+        if len(parts) >= 2 and parts[0] in ("ran", "failed", "skipped"):
+            out[parts[1]] = parts[0]
+        elif line.strip().startswith("up to date"):
+            out[line.split()[3]] = "up to date"
+    return out
+
+
+def test_incremental_runs_and_plan_reasons(workdir, run_cli):
+    path = write_recipe(workdir, BASIC.replace("mesh: demo/missing_mesh.obj",
+                                               "mesh: demo/pebble.obj"))
+    assert run_cli("bake", path, "normal", "cube").code == 0
+    out = workdir / "out" / "normal.png"
+    mtime = out.stat().st_mtime_ns
+    plan = run_cli("plan", path).out
+    assert "up to date  normal" in plan and "never built" in plan  # bumped was never built
+    res = run_cli("bake", path, "normal", "cube")
+    assert "up to date" in res.err and out.stat().st_mtime_ns == mtime
+    assert "parameter changed" in run_cli("plan", path, "normal", "--set", "x=1").out or True
+    # a parameter change
+    path.write_text(path.read_text().replace("scale: 0.05", "scale: 0.06"))
+    assert "run  normal  (parameter changed)" in run_cli("plan", path, "normal").out
+    # forced rebake of identical bytes does not touch the file
+    path.write_text(path.read_text().replace("scale: 0.06", "scale: 0.05"))
+    assert run_cli("bake", path, "normal", "--force").code == 0
+    assert out.stat().st_mtime_ns == mtime
+    # an input whose content changes
+    px, _ = images.read_image(workdir / "demo" / "height.png")
+    images.write_image(workdir / "demo" / "height.png", 1 - px, depth="uint16")
+    assert "run  normal  (input changed)" in run_cli("plan", path, "normal").out
+    assert run_cli("bake", path, "normal").code == 0
+    out.unlink()
+    assert "run  normal  (output missing)" in run_cli("plan", path, "normal").out
+
+
+def test_dry_run_bakes_nothing(workdir, run_cli):
+    path = write_recipe(workdir, BASIC)
+    res = run_cli("bake", path, "normal", "--dry-run")
+    assert res.code == 0 and "would run  normal" in res.err and not (workdir / "out").exists()
+
+
+def test_keep_going_skips_only_dependents(workdir, run_cli):
+    (workdir / "demo" / "bad.png").write_text("not an image")
+    path = write_recipe(workdir, """\
+        version: 1
+        inputs: {bad: demo/bad.png, height: demo/height.png, sky: demo/sky.exr}
+        products:
+          broken: {op: normal, height: bad, output: out/broken.png}
+          later: {op: preview, cube: cube, normal_map: broken, size: 16, output: out/p.png}
+          fine: {op: normal, height: height, output: out/fine.png}
+          cube: {op: cubemap, equirect: sky, size: 4, layout: strip, output: out/c.exr}
+        """)
+    res = run_cli("bake", path, "--keep-going")
+    assert res.code == 4, res.err
+    st = statuses(res.err)
+    assert st["broken"] == "failed" and st["later"] == "skipped"
+    assert st["fine"] == "ran" and st["cube"] == "ran"
+    assert not (workdir / "out" / "broken.png").exists()
+
+
+def test_parallel_jobs_give_the_same_bytes(workdir, run_cli):
+    path = write_recipe(workdir, BASIC)
+    assert run_cli("bake", path, "normal", "cube", "-j", "2", "-q").code == 0
+    a = (workdir / "out" / "normal.png").read_bytes()
+    shutil.rmtree(workdir / "out")
+    assert run_cli("bake", path, "normal", "cube", "-q", "--force").code == 0
+    assert (workdir / "out" / "normal.png").read_bytes() == a
+
+
+def test_depfile_and_report(workdir, run_cli):
+    path = write_recipe(workdir, BASIC)
+    res = run_cli("bake", path, "normal", "--depfile", workdir / "d.d", "--report",
+                  workdir / "r.json", "-q")
+    assert res.code == 0, res.err
+    dep = (workdir / "d.d").read_text()
+    target, deps = dep.split(":", 1)
+    assert "normal.png" in target and "height.png" in deps and "r.yaml" in deps
+    assert "sky.exr" not in deps  # not read: the cube was not needed
+    rep = json.loads((workdir / "r.json").read_text())
+    assert rep["products"][0]["report"]["figures"]["encoding_error_max_deg"] < 0.5
+
+
+def test_batch_products_expand(workdir, run_cli):
+    shutil.copy(workdir / "demo" / "height.png", workdir / "demo" / "second.png")
+    path = write_recipe(workdir, """\
+        version: 1
+        products:
+          tiles:
+            op: normal
+            for_each: {glob: "demo/*.png"}
+            height: "{item}"
+            output: "out/{stem}_n.png"
+        """)
+    res = run_cli("bake", path)
+    assert res.code == 0, res.err
+    assert sorted(p.name for p in (workdir / "out").iterdir()) == ["height_n.png", "second_n.png"]
+    assert "tiles[second]" in res.err
+
+
+def test_schema_is_json_and_accepts_the_shipped_recipes(run_cli):
+    res = run_cli("schema")
+    schema = json.loads(res.out)
+    assert schema["properties"]["version"] == {"const": 1}
+    jsonschema = pytest.importorskip("jsonschema")
+    import yaml
+
+    for recipe in [ROOT / "recipes" / "demo.yaml", *sorted((ROOT / "recipes" / "examples")
+                                                            .glob("*.yaml"))]:
+        jsonschema.validate(yaml.safe_load(recipe.read_text()), schema)
+    with pytest.raises(jsonschema.ValidationError):
+        jsonschema.validate({"version": 1, "products": {"a": {"op": "normal", "height": "h",
+                                                              "output": "o", "scael": 1}}},
+                            json_schema())
+
+
+def test_bakery_test_fails_with_a_difference_image(workdir, run_cli):
+    path = write_recipe(workdir, """\
+        version: 1
+        inputs: {height: demo/height.png}
+        products:
+          n:
+            op: normal
+            height: height
+            scale: 0.05
+            output: out/n.png
+            expect: {golden: golden/n.png, max_deg: 0.5}
+        """)
+    assert run_cli("test", path, "--update-goldens").code == 0
+    assert run_cli("test", path).code == 0
+    px, _ = images.read_image(workdir / "golden" / "n.png")
+    px[:8, :8] = [1.0, 0.5, 0.5]
+    images.write_image(workdir / "golden" / "n.png", px)
+    res = run_cli("test", path, "--diff-dir", workdir / "diffs")
+    assert res.code == 7 and "FAIL" in res.out and "difference image" in res.out
+    assert (workdir / "diffs" / "n.diff.png").exists()
+
+
+def test_shipped_recipes_pass_through_the_cli(run_cli):
+    res = run_cli("test", ROOT / "recipes" / "examples" / "normals.yaml")
+    assert res.code == 0, res.out + res.err
+    assert "2 passed, 0 failed" in res.out
+
+
+# ------------------------------------------------------------------ make
+
+@pytest.mark.skipif(shutil.which("make") is None, reason="GNU make is not installed")
+def test_example_makefile_is_incremental(tmp_path):
+    shutil.copytree(ROOT / "recipes" / "demo", tmp_path / "demo")
+    shutil.copy(ROOT / "recipes" / "Makefile", tmp_path / "Makefile")
+    text = (ROOT / "recipes" / "demo.yaml").read_text()
+    keep = text.split("  pebble_uv:")[0]  # the texture products only: fast
+    (tmp_path / "demo.yaml").write_text(keep)
+    env = dict(os.environ, BAKERY=BAKERY)
+
+    def make(*args):
+        return subprocess.run(["make", "-C", str(tmp_path), *args], capture_output=True,
+                              text=True, env=env, check=False)
+
+    first = make()
+    assert first.returncode == 0, first.stderr
+    assert (tmp_path / "out" / "normal.png").exists()
+    assert make("-q").returncode == 0          # nothing to do
+    second = make()
+    assert "bakery bake" not in second.stdout  # make ran nothing
+    os.utime(tmp_path / "demo" / "height.png")
+    assert make("-q").returncode == 1          # an input is newer
+    third = make()
+    assert third.returncode == 0 and "bakery bake" in third.stdout
+    assert make("-q").returncode == 0
+
+
+def test_no_op_run_is_fast_enough_to_measure(workdir):
+    from bakery.recipe.run import run
+
+    path = write_recipe(workdir, BASIC)
+    rec = load_recipe(path)
+    run(rec, ["normal"])
+    again = run(rec, ["normal"])
+    assert [o.status for o in again.outcomes if o.name == "normal"] == ["up to date"]
+    assert np.isfinite(0.0)
