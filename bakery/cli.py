@@ -508,6 +508,18 @@ def bench_mesh(size, repeat, json_path, plot_path):
     _finish_bench(mod, result, json_path, plot_path)
 
 
+@bench.command("recipe")
+@click.option("--repeat", default=5, show_default=True, help="Runs per timing.")
+@click.option("--json", "json_path", type=click.Path(dir_okay=False))
+@click.option("--plot", "plot_path", type=click.Path(dir_okay=False))
+def bench_recipe(repeat, json_path, plot_path):
+    """Start-up, a no-op 20-product run, and the runner's overhead over direct calls."""
+    from bakery.bench import recipe as mod
+
+    result = mod.run(repeat, progress=lambda m: click.echo(m, err=True))
+    _finish_bench(mod, result, json_path, plot_path)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point: run the CLI and map exceptions to documented exit codes."""
     try:

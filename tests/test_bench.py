@@ -54,3 +54,11 @@ def test_mesh_benchmark_runs():
     assert result["bake"]["mean_deg"] < 1.0
     assert result["unwrap"] and all(u["bare_xatlas_s"] > 0 for u in result["unwrap"])
     assert "unwrap" in bench_mesh.render(result)
+
+
+def test_recipe_benchmark_runs():
+    from bakery.bench import recipe as bench_recipe
+
+    result = bench_recipe.run(repeat=1)
+    assert result["noop_run_s"] > 0 and result["direct_s"] > 0
+    assert "no-op run" in bench_recipe.render(result)

@@ -1,0 +1,119 @@
+"""Benchmark of the recipe runner: start-up, a no-op run, and overhead over the bare ops.
+
+* ``bakery --help`` start-up, as a fresh process (median of runs), against a
+  bare ``python -c pass`` in the same run;
+* a no-op run of a 20-product recipe that is up to date (a fresh process:
+  load, validate, hash memo, plan), against the same process doing nothing;
+* the runner's overhead: baking those 20 small products through the recipe
+  against calling the same :mod:`bakery.bakes` functions directly.
+"""
+
+from __future__ import annotations
+
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from bakery.bench.common import pyplot, write_json
+
+N_PRODUCTS = 20
+
+
+def _process_time(args, repeat: int) -> float:
+    times = []
+    for _ in range(repeat + 1):
+        t = time.perf_counter()
+        subprocess.run(args, capture_output=True, check=True)
+        times.append(time.perf_counter() - t)
+    return statistics.median(times[1:])
+
+
+def _make_recipe(folder: Path) -> Path:
+    from bakery.io import images
+
+    rng = np.random.default_rng(0)
+    lines = ["version: 1", "inputs:"]
+    for i in range(N_PRODUCTS):
+        images.write_image(folder / f"h{i}.png", rng.random((64, 64, 1), dtype=np.float32),
+                           depth="uint16")
+        lines.append(f"  h{i}: h{i}.png")
+    lines.append("products:")
+    for i in range(N_PRODUCTS):
+        lines += [f"  n{i}:", "    op: normal", f"    height: h{i}", f"    output: out/n{i}.png"]
+    path = folder / "twenty.yaml"
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def run(repeat: int = 5, progress=None) -> dict:
+    say = progress or (lambda _m: None)
+    exe = [sys.executable, "-m", "bakery"]
+    bare = _process_time([sys.executable, "-c", "pass"], repeat)
+    helper = _process_time(exe + ["--help"], repeat)
+    say(f"--help {helper:.3f}s vs bare python {bare:.3f}s")
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        recipe = _make_recipe(folder)
+        t = time.perf_counter()
+        subprocess.run(exe + ["bake", str(recipe), "-q"], check=True, capture_output=True)
+        first = time.perf_counter() - t
+        noop = _process_time(exe + ["bake", str(recipe), "-q"], repeat)
+        import_only = _process_time([sys.executable, "-c", "import bakery.cli"], repeat)
+        say(f"no-op run of {N_PRODUCTS} products {noop:.3f}s (first bake {first:.3f}s)")
+        # runner overhead in-process
+        from bakery import bakes
+        from bakery.recipe import load_recipe
+        from bakery.recipe.run import run as run_recipe
+
+        direct = []
+        runner = []
+        for _ in range(repeat):
+            t = time.perf_counter()
+            for i in range(N_PRODUCTS):
+                bakes.bake_normal(folder / f"h{i}.png", folder / "direct" / f"n{i}.png")
+            direct.append(time.perf_counter() - t)
+            t = time.perf_counter()
+            run_recipe(load_recipe(recipe), force=True)
+            runner.append(time.perf_counter() - t)
+    d, r = statistics.median(direct), statistics.median(runner)
+    say(f"20 bakes: runner {r:.3f}s vs direct {d:.3f}s")
+    return {"benchmark": "recipe", "repeat": repeat,
+            "help_s": helper, "python_s": bare, "import_s": import_only,
+            "noop_run_s": noop, "first_run_s": first,
+            "runner_s": r, "direct_s": d, "overhead_ratio": r / d}
+
+
+def render(result: dict) -> str:
+    return "\n".join([
+        f"recipe benchmark (median of {result['repeat']}, fresh processes where stated)",
+        f"bakery --help             {result['help_s']:.3f}s  (bare python {result['python_s']:.3f}s,"
+        f" import bakery.cli {result['import_s']:.3f}s)",
+        f"no-op run, {N_PRODUCTS} products   {result['noop_run_s']:.3f}s  "
+        f"(first bake {result['first_run_s']:.3f}s)",
+        f"{N_PRODUCTS} bakes via the runner {result['runner_s']:.3f}s  vs direct calls "
+        f"{result['direct_s']:.3f}s  (ratio {result['overhead_ratio']:.2f})",
+    ])
+
+
+def plot(result: dict, path: str) -> bool:
+    plt = pyplot()
+    if plt is None:
+        return False
+    fig, ax = plt.subplots(figsize=(6, 3))
+    names = ["python", "--help", "no-op run", "runner", "direct"]
+    vals = [result["python_s"], result["help_s"], result["noop_run_s"], result["runner_s"],
+            result["direct_s"]]
+    ax.barh(names, vals)
+    ax.set_xlabel("seconds")
+    fig.tight_layout()
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+    return True
+
+
+__all__ = ["plot", "render", "run", "write_json"]
