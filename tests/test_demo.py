@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -39,3 +40,18 @@ def test_demo_inputs_are_reproducible(tmp_path):
         sys.path.pop(0)
     images.write_image(tmp_path / "height.png", mk.height(), depth="uint16")
     assert (tmp_path / "height.png").read_bytes() == (ROOT / "recipes/demo/height.png").read_bytes()
+
+
+def test_readme_demo_recipe_bakes_and_is_then_up_to_date(tmp_path):
+    shutil.copytree(ROOT / "recipes", tmp_path / "recipes",
+                    ignore=shutil.ignore_patterns("out", ".bakery-state.json"))
+    env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
+    cmd = ["bakery", "bake", str(tmp_path / "recipes" / "demo.yaml")]
+    first = subprocess.run(cmd, capture_output=True, text=True, env=env, check=False)
+    assert first.returncode == 0, first.stderr
+    out = tmp_path / "recipes" / "out"
+    for name in ("normal.png", "object_normal.png", "pebble_uv.obj", "pebble_displaced.glb",
+                 "sky.exr", "sky_latlong.exr", "preview.png"):
+        assert (out / name).exists(), name
+    second = subprocess.run(cmd, capture_output=True, text=True, env=env, check=False)
+    assert second.returncode == 0 and "ran" not in second.stderr.split()
