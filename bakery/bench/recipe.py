@@ -91,12 +91,12 @@ def run(repeat: int = 5, progress=None) -> dict:
 def render(result: dict) -> str:
     return "\n".join([
         f"recipe benchmark (median of {result['repeat']}, fresh processes where stated)",
-        f"bakery --help             {result['help_s']:.3f}s  (bare python {result['python_s']:.3f}s,"
-        f" import bakery.cli {result['import_s']:.3f}s)",
-        f"no-op run, {N_PRODUCTS} products   {result['noop_run_s']:.3f}s  "
-        f"(first bake {result['first_run_s']:.3f}s)",
-        f"{N_PRODUCTS} bakes via the runner {result['runner_s']:.3f}s  vs direct calls "
-        f"{result['direct_s']:.3f}s  (ratio {result['overhead_ratio']:.2f})",
+        (f"bakery --help             {result['help_s']:.3f}s  (bare python {result['python_s']:.3f}s,"
+        f" import bakery.cli {result['import_s']:.3f}s)"),
+        (f"no-op run, {N_PRODUCTS} products   {result['noop_run_s']:.3f}s  "
+        f"(first bake {result['first_run_s']:.3f}s)"),
+        (f"{N_PRODUCTS} bakes via the runner {result['runner_s']:.3f}s  vs direct calls "
+        f"{result['direct_s']:.3f}s  (ratio {result['overhead_ratio']:.2f})"),
     ])
 
 
