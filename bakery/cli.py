@@ -356,9 +356,12 @@ def bake(recipe, products, force, jobs, keep_going, dry_run, depfile, depfile_ta
     from bakery.recipe.run import run, summary_line, write_depfile
 
     rec = load_recipe(recipe, _parse_sets(sets))
+    tty = sys.stderr.isatty() and not quiet
     result = run(rec, list(products) or None, force=force, jobs=jobs, keep_going=keep_going,
                  dry_run=dry_run,
-                 progress=None if quiet else (lambda o: click.echo(summary_line(o), err=True)))
+                 progress=None if quiet else (lambda o: click.echo(summary_line(o), err=True)),
+                 on_start=(lambda n: click.echo(f"    baking  {n} ...", err=True))
+                 if tty else None)
     if not quiet:
         for o in result.outcomes:
             if o.status in ("up to date", "left out", "would run"):

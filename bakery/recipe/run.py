@@ -256,9 +256,14 @@ class RunResult:
 
 def run(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False,
         jobs: int = 1, keep_going: bool = False, dry_run: bool = False,
-        progress=None, state_dir: Path | None = None) -> RunResult:
-    """Bake what the targets need; see the module docstring."""
+        progress=None, state_dir: Path | None = None, on_start=None) -> RunResult:
+    """Bake what the targets need; see the module docstring.
+
+    ``progress(outcome)`` is called as each product finishes, ``on_start(name)``
+    as each starts.
+    """
     say = progress or (lambda _o: None)
+    started = on_start or (lambda _n: None)
     state = State((state_dir or recipe.root) / STATE_NAME)
     steps = plan(recipe, targets, force=force, state=state)
     files_read = sorted({str(recipe.path.resolve())} | {
@@ -324,10 +329,12 @@ def run(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False
                     continue
                 if executor is None:
                     pending.discard(name)
+                    started(name)
                     start = time.perf_counter()
                     finish(name, _bake_in_child(recipe, name), time.perf_counter() - start)
                 elif len(running) < jobs:
                     pending.discard(name)
+                    started(name)
                     running[executor.submit(_bake_in_child, recipe, name)] = (name,
                                                                                time.perf_counter())
             if running:
