@@ -232,6 +232,8 @@ def test_real_meshes(tmp_path, run_cli, name):
     assert px.max() > 0
     images.write_image(tmp_path / "h.png", np.full((16, 16, 1), 0.5, np.float32))
     mesh = load_mesh(src)
+    if name in ("Duck.glb", "fuze.obj"):
+        assert mesh.normals is not None  # the file's normals are read, not recomputed
     if mesh.uvs is not None:
         assert run_cli("displace", src, tmp_path / "h.png", "-o", tmp_path / "d.glb",
                        "--scale", "0.01").code == 0

@@ -11,7 +11,8 @@ Conventions (CONVENTIONS.md sections 1 and 4):
   a welded mesh (normals for displacement) welds by position itself.
 * Quads and polygons are triangulated by trimesh; files with no triangles
   (empty, points or lines only) are refused.
-* Scenes (glTF nodes, OBJ groups) are flattened with their node transforms.
+* Scenes (glTF nodes, OBJ groups) are flattened with their node transforms
+  (normals through the inverse transpose); the files' normals are kept.
 """
 
 from __future__ import annotations
@@ -74,12 +75,18 @@ def load_mesh(path: str | os.PathLike) -> Mesh:
         raise InputError(f"cannot read {path} as a mesh: {exc}",
                          hint="is it a valid, complete mesh file?") from exc
     if isinstance(loaded, trimesh.Scene):
-        parts = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh)]
+        # walk the scene graph ourselves: Scene.dump() would drop the files' normals
+        parts = []
+        for node in loaded.graph.nodes_geometry:
+            transform, name = loaded.graph[node]
+            geom = loaded.geometry.get(name)
+            if isinstance(geom, trimesh.Trimesh):
+                parts.append((geom, np.asarray(transform, np.float64)))
     elif isinstance(loaded, trimesh.Trimesh):
-        parts = [loaded]
+        parts = [(loaded, np.eye(4))]
     else:
         parts = []
-    parts = [p for p in parts if len(p.faces)]
+    parts = [(g, t) for g, t in parts if len(g.faces)]
     if not parts:
         raise InputError(f"{path} has no triangles (it is empty, or holds only points or lines)",
                          hint="bakery bakes onto triangle or polygon meshes")
@@ -87,18 +94,25 @@ def load_mesh(path: str | os.PathLike) -> Mesh:
 
 
 def _concatenate(parts, name: str) -> Mesh:
+    """One mesh from (geometry, 4x4 node transform) pairs; normals by the inverse transpose."""
     positions, faces, uvs, normals = [], [], [], []
     offset = 0
-    all_uv = all(_uv(p) is not None for p in parts)
-    all_n = all("vertex_normals" in p._cache for p in parts)
-    for p in parts:
-        positions.append(np.asarray(p.vertices, np.float64))
-        faces.append(np.asarray(p.faces, np.int64) + offset)
+    all_uv = all(_uv(g) is not None for g, _ in parts)
+    all_n = all("vertex_normals" in g._cache for g, _ in parts)
+    for g, t in parts:
+        v = np.asarray(g.vertices, np.float64)
+        positions.append(v @ t[:3, :3].T + t[:3, 3])
+        f = np.asarray(g.faces, np.int64)
+        if np.linalg.det(t[:3, :3]) < 0:
+            f = f[:, ::-1]  # a mirroring node transform flips the winding
+        faces.append(f + offset)
         if all_uv:
-            uvs.append(_uv(p)[:, :2].astype(np.float64))
+            uvs.append(_uv(g)[:, :2].astype(np.float64))
         if all_n:
-            normals.append(np.asarray(p.vertex_normals, np.float64))
-        offset += len(p.vertices)
+            n = np.asarray(g.vertex_normals, np.float64) @ np.linalg.inv(t[:3, :3])
+            length = np.linalg.norm(n, axis=1, keepdims=True)
+            normals.append(n / np.where(length > 0, length, 1.0))
+        offset += len(v)
     mesh = Mesh(np.concatenate(positions), np.concatenate(faces),
                 np.concatenate(uvs) if all_uv else None,
                 np.concatenate(normals) if all_n else None, name)
