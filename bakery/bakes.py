@@ -389,7 +389,8 @@ def bake_object_normal(out_path, *, mesh_path, height_path=None, tangent_map_pat
                        size: int | None = None, padding: int = 8, axes="x,y,z",
                        supersample: int = 1, options=None, channel: str = "r",
                        invert: bool = False, if_no_uvs: str = "unwrap", unwrap_options=None,
-                       depth: str | None = None, compression: str | None = None) -> Report:
+                       depth: str | None = None, compression: str | None = None,
+                       coverage_path=None) -> Report:
     """``bakery normal --space object``: an object-space normal map of a mesh.
 
     With a height map, its tangent-space normals (``options``: scale, kernel,
