@@ -400,6 +400,8 @@ def bake_object_normal(out_path, *, mesh_path, height_path=None, tangent_map_pat
     like any normal map: PNG ``(n + 1) / 2``, EXR signed. Charts are padded
     by ``padding`` texels (nearest covered texel; -1 fills every background
     texel); the remaining background is 0 (black), outside any valid normal.
+    ``coverage_path`` also writes the coverage mask (1 where a triangle covers
+    the texel, before padding) as a one-channel image.
     """
     from bakery.ops import normals as nm
     from bakery.ops import objectspace as osp
@@ -423,6 +425,8 @@ def bake_object_normal(out_path, *, mesh_path, height_path=None, tangent_map_pat
     options.validate()
     out_path = Path(out_path)
     depth = images.resolve_depth(out_path, depth)
+    if coverage_path is not None:
+        images.resolve_depth(coverage_path, None)
     report = Report("normal (object space)")
     mesh = _load_mesh(mesh_path, report)
     if mesh.uvs is None:
@@ -498,6 +502,8 @@ def bake_object_normal(out_path, *, mesh_path, height_path=None, tangent_map_pat
         data[~filled] = 0.0
         report.add_write(images.write_image(out_path, data, depth=depth, compression=compression,
                                             alpha=False))
+        if coverage_path is not None:
+            report.add_write(images.write_image(coverage_path, cov.astype(np.float32)))
     report.settings.update({"size": f"{width}x{height_px}", "supersample": k,
                             "padding": padding, "axes": ",".join(axes), "depth": depth,
                             "source": ("height" if height_path else "tangent map"

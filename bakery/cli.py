@@ -104,6 +104,8 @@ def _report_options(f):
               help="--space object: the mesh axes stored as R,G,B, e.g. x,z,-y.")
 @click.option("--supersample", type=int, default=1, show_default=True,
               help="--space object: K x K samples per texel.")
+@click.option("--coverage", "coverage_path", type=click.Path(dir_okay=False), default=None,
+              help="--space object: also write the coverage mask (1 = covered texel).")
 @click.option("--if-no-uvs", type=click.Choice(("unwrap", "refuse")), default="unwrap",
               show_default=True, help="--space object: a mesh without UVs is unwrapped first, or refused.")
 @click.option("--scale", type=float, default=1.0, show_default=True,
@@ -131,7 +133,7 @@ def _report_options(f):
               show_default=True, help="NaN/Inf heights: fill from the nearest finite texel, or fail.")
 @_report_options
 def normal(height, output, space, mesh, tangent_map, size, padding, axes, supersample,
-           if_no_uvs, scale, per_texel_strength, kernel, border, convention, channel,
+           coverage_path, if_no_uvs, scale, per_texel_strength, kernel, border, convention, channel,
            invert, presmooth, depth, xy, mips, compression, on_nonfinite, report_path, quiet):
     """Convert a HEIGHT map to a normal map (tangent space, or object space with --mesh).
 
@@ -153,14 +155,15 @@ def normal(height, output, space, mesh, tangent_map, size, padding, axes, supers
                                     tangent_map_path=tangent_map, size=size, padding=padding,
                                     axes=axes, supersample=supersample, options=options,
                                     channel=channel, invert=invert, if_no_uvs=if_no_uvs,
-                                    depth=depth, compression=compression)
+                                    depth=depth, compression=compression,
+                                    coverage_path=coverage_path)
     else:
         from bakery.bakes import bake_normal
 
         if height is None:
             raise UsageError("bakery normal needs a HEIGHT map (or --space object --mesh MESH)")
-        if mesh or tangent_map:
-            raise UsageError("--mesh and --tangent-map need --space object")
+        if mesh or tangent_map or coverage_path:
+            raise UsageError("--mesh, --tangent-map and --coverage need --space object")
         report = bake_normal(height, output, options=options, channel=channel, invert=invert,
                              depth=depth, xy=xy, mips=mips, compression=compression,
                              on_nonfinite=on_nonfinite)

@@ -155,10 +155,13 @@ def test_unwrap_cli_with_preview(tmp_path, run_cli):
 def test_object_space_bake_of_a_flat_height_is_the_mesh_normal(tmp_path, run_cli, sphere_obj):
     images.write_image(tmp_path / "flat.png", np.full((64, 64, 1), 0.5, np.float32))
     res = run_cli("normal", tmp_path / "flat.png", "--space", "object", "--mesh", sphere_obj,
-                  "-o", tmp_path / "os.exr", "--depth", "float", "--padding", "0")
+                  "-o", tmp_path / "os.exr", "--depth", "float", "--padding", "0",
+                  "--coverage", tmp_path / "cov.png")
     assert res.code == 0, res.err
     px, _ = images.read_image(tmp_path / "os.exr")
     cov = np.linalg.norm(px, axis=-1) > 0.5
+    mask, _ = images.read_image(tmp_path / "cov.png")
+    np.testing.assert_array_equal(mask[..., 0] > 0.5, cov)
     t = (np.arange(64) + 0.5) / 64
     u, v = np.meshgrid(t, 1 - t)
     theta, phi = np.pi * (1 - v), 2 * np.pi * u

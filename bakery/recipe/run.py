@@ -188,7 +188,8 @@ def bake_product(recipe: Recipe, product: Product):
                                         supersample=p["supersample"], options=options,
                                         channel=p["channel"], invert=p["invert"],
                                         if_no_uvs=p["if_no_uvs"], depth=p["depth"],
-                                        compression=p["compression"])
+                                        compression=p["compression"],
+                                        coverage_path=product.extra_outputs.get("coverage"))
     if op == "unwrap":
         from bakery.ops.unwrap import UnwrapOptions
 

@@ -100,8 +100,10 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
                Param("axes", str, "x,y,z"),
                Param("supersample", int, 1, min=1, max=8),
                Param("if_no_uvs", str, "unwrap", ("unwrap", "refuse")),
+               Param("coverage", str, None, doc="coverage mask path", nullable=True),
                _DEPTH, _COMPRESSION),
-           doc="object-space normal map through a mesh's tangent frames"),
+           doc="object-space normal map through a mesh's tangent frames",
+           extra_outputs=("coverage",)),
     OpSpec("unwrap", {"mesh": True}, (
         Param("resolution", int, 1024, min=0, max=16384),
         Param("padding", int, 2, min=0, max=64),
