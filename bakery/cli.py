@@ -28,7 +28,7 @@ def cli(verbose: bool) -> None:
     """bakery: offline texture baking (normal maps, cube maps, mesh bakes).
 
     Exit codes: 0 ok, 1 internal error, 2 usage, 3 recipe, 4 input, 5 bake,
-    6 output.
+    6 output, 7 expectation failed (bakery test).
     """
     _State.verbose = verbose
 
