@@ -60,14 +60,14 @@ def object_to_tangent(object_normals: np.ndarray, t, b, n, coverage) -> np.ndarr
     """The inverse of :func:`tangent_to_object`: solve ``[T B N] m = n_obj``, normalise m."""
     out = np.zeros_like(object_normals, dtype=np.float32)
     cov = coverage
-    m = np.stack([t[cov], b[cov], n[cov]], axis=-1).astype(np.float64)   # (N, 3, 3) columns
-    rhs = object_normals[cov].astype(np.float64)
+    m = np.stack([t[cov], b[cov], n[cov]], axis=-1).astype(np.float32)   # (N, 3, 3) columns
+    rhs = object_normals[cov].astype(np.float32)
     det = np.linalg.det(m)
-    ok = np.abs(det) > 1e-12
+    ok = np.abs(det) > 1e-6
     sol = np.zeros_like(rhs)
     sol[ok] = np.linalg.solve(m[ok], rhs[ok][..., None])[..., 0]
     sol[~ok] = (0.0, 0.0, 1.0)
-    out[cov] = renormalise(sol.astype(np.float32))
+    out[cov] = renormalise(sol)
     return out
 
 

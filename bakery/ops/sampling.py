@@ -10,7 +10,8 @@ def bilinear_uv(image: np.ndarray, u: np.ndarray, v: np.ndarray, border: str = "
     """Values of ``image`` ``(H, W)`` or ``(H, W, C)`` at UVs, bilinear between texel centres.
 
     ``border``: ``clamp`` (to the outermost texel centres) or ``wrap`` (tiling).
-    Returns float64 for 2D images (heights: exact sums), float32 otherwise.
+    Returns float64 for 2D images (heights: the taps are widened after the
+    gather, never the whole image), float32 otherwise.
     """
     h, w = image.shape[:2]
     x = np.asarray(u, np.float64) * w - 0.5
@@ -26,9 +27,16 @@ def bilinear_uv(image: np.ndarray, u: np.ndarray, v: np.ndarray, border: str = "
         x0, y0 = np.floor(x).astype(np.int64), np.floor(y).astype(np.int64)
         fx, fy = x - x0, y - y0
         x1, y1 = np.minimum(x0 + 1, w - 1), np.minimum(y0 + 1, h - 1)
-    img = image.astype(np.float64, copy=False) if image.ndim == 2 else image
     if image.ndim == 3:
         fx, fy = fx[..., None].astype(np.float32), fy[..., None].astype(np.float32)
-    top = img[y0, x0] + fx * (img[y0, x1] - img[y0, x0])
-    bot = img[y1, x0] + fx * (img[y1, x1] - img[y1, x0])
+
+        def tap(yy, xx):
+            return image[yy, xx]
+    else:
+        def tap(yy, xx):  # gather first, then widen: no float64 copy of the image
+            return image[yy, xx].astype(np.float64)
+    a, b = tap(y0, x0), tap(y0, x1)
+    top = a + fx * (b - a)
+    a, b = tap(y1, x0), tap(y1, x1)
+    bot = a + fx * (b - a)
     return top + fy * (bot - top)
