@@ -42,14 +42,24 @@ def retarget(recipe: Recipe, root: Path) -> Recipe:
 
 
 def find_recipes(paths) -> list[Path]:
-    """Recipe files among ``paths``: files as given, folders searched for ``*.yaml``."""
+    """Recipe files among ``paths``: files as given, folders searched for recipe ``*.yaml``."""
     found = []
     for p in map(Path, paths):
         if p.is_dir():
-            found += sorted(q for q in p.rglob("*.yaml") if ".bakery" not in q.parts)
+            found += sorted(q for q in p.rglob("*.yaml") if _looks_like_recipe(q))
         else:
             found.append(p)
     return found
+
+
+def _looks_like_recipe(path: Path) -> bool:
+    """Folders may hold other YAML: take files with top-level version and products keys."""
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError):
+        return False
+    return any(line.startswith("version:") for line in text.splitlines()) and \
+        any(line.startswith("products:") for line in text.splitlines())
 
 
 def check_recipe(path: Path, *, update_goldens: bool = False, diff_dir: Path | None = None,
