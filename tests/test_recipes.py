@@ -335,3 +335,19 @@ def test_no_op_run_is_fast_enough_to_measure(workdir):
     again = run(rec, ["normal"])
     assert [o.status for o in again.outcomes if o.name == "normal"] == ["up to date"]
     assert np.isfinite(0.0)
+
+
+def test_parallel_run_waits_for_dependencies(workdir):
+    from bakery.recipe.run import run
+
+    path = write_recipe(workdir, """\
+        version: 1
+        inputs: {sky: demo/sky.exr, height: demo/height.png}
+        products:
+          cube: {op: cubemap, equirect: sky, size: 16, layout: strip, output: out/c.exr}
+          back: {op: equirect, cube: cube, output: out/b.exr}
+          sphere: {op: preview, cube: cube, normal_map: n, size: 16, output: out/s.png}
+          n: {op: normal, height: height, output: out/n.png}
+        """)
+    result = run(load_recipe(path), jobs=2)
+    assert [o.status for o in result.outcomes] == ["ran"] * 4, [o.error for o in result.outcomes]

@@ -280,9 +280,11 @@ def run(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False
         return RunResult([outcomes[s.name] for s in steps], files_read)
     to_run = [s for s in steps if s.action == "run"]
     by_name = {s.name: s for s in to_run}
-    pending = {s.name for s in to_run}
+    pending = dict.fromkeys(s.name for s in to_run)  # ordered: products start in plan order
     failed: set[str] = set()
     stop = False
+
+    running: dict = {}   # future -> (name, start time)
 
     def finish(name: str, result, seconds: float) -> None:
         nonlocal stop
@@ -304,8 +306,9 @@ def run(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False
                 stop = True
         say(outcomes[name])
 
-    def ready(name: str) -> bool:
-        return all(d not in pending for d in dependencies(recipe, name))
+    def ready(name: str) -> bool:  # every dependency finished (or was not run at all)
+        busy = {n for n, _ in running.values()}
+        return all(d not in pending and d not in busy for d in dependencies(recipe, name))
 
     def blocked(name: str) -> bool:
         return any(d in failed or (d in outcomes and outcomes[d].status == "skipped")
@@ -314,14 +317,11 @@ def run(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False
     # spawn, not fork: a forked child inherits OpenImageIO's and numpy's thread pools in
     # whatever state they were, and can deadlock in them
     executor = ProcessPoolExecutor(jobs, mp_context=_spawn_context()) if jobs > 1 else None
-    running: dict = {}
     try:
         while pending or running:
-            for name in [n for n in list(pending) if ready(n) or blocked(n)]:
-                if name in running.values():
-                    continue
+            for name in [n for n in pending if ready(n) or blocked(n)]:
                 if blocked(name) or stop:
-                    pending.discard(name)
+                    del pending[name]
                     why = "a dependency failed" if blocked(name) else "an earlier product failed"
                     outcomes[name] = Outcome(name, "skipped", why)
                     say(outcomes[name])
@@ -329,12 +329,12 @@ def run(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False
                 if not ready(name):
                     continue
                 if executor is None:
-                    pending.discard(name)
+                    del pending[name]
                     started(name)
                     start = time.perf_counter()
                     finish(name, _bake_in_child(recipe, name), time.perf_counter() - start)
                 elif len(running) < jobs:
-                    pending.discard(name)
+                    del pending[name]
                     started(name)
                     running[executor.submit(_bake_in_child, recipe, name)] = (name,
                                                                                time.perf_counter())
