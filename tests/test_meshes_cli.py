@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import base64
 import json
-import struct
 import time
 
 import numpy as np
@@ -251,8 +250,6 @@ def test_texture_bakes_do_not_import_mesh_packages_but_mesh_bakes_do(tmp_path, s
     res = run_subprocess("-c", code)
     assert res.stdout.strip().splitlines()[-1] == "['numba', 'trimesh']", res.stderr
 
-
-_ = struct  # (kept for hand-written binary fixtures)
 
 
 @pytest.mark.parametrize("ext", ["stl", "off"])

@@ -10,7 +10,6 @@ import sys
 import textwrap
 from pathlib import Path
 
-import numpy as np
 import pytest
 from conftest import run_subprocess
 
@@ -173,7 +172,8 @@ def test_incremental_runs_and_plan_reasons(workdir, run_cli):
     assert "up to date  normal" in plan and "never built" in plan  # bumped was never built
     res = run_cli("bake", path, "normal", "cube")
     assert "up to date" in res.err and out.stat().st_mtime_ns == mtime
-    assert "parameter changed" in run_cli("plan", path, "normal", "--set", "x=1").out or True
+    # an unused variable override changes nothing
+    assert "up to date  normal" in run_cli("plan", path, "normal", "--set", "x=1").out
     # a parameter change
     path.write_text(path.read_text().replace("scale: 0.05", "scale: 0.06"))
     assert "run  normal  (parameter changed)" in run_cli("plan", path, "normal").out
@@ -326,7 +326,7 @@ def test_example_makefile_is_incremental(tmp_path):
     assert make("-q").returncode == 0
 
 
-def test_no_op_run_is_fast_enough_to_measure(workdir):
+def test_second_run_in_process_is_up_to_date(workdir):
     from bakery.recipe.run import run
 
     path = write_recipe(workdir, BASIC)
@@ -334,7 +334,6 @@ def test_no_op_run_is_fast_enough_to_measure(workdir):
     run(rec, ["normal"])
     again = run(rec, ["normal"])
     assert [o.status for o in again.outcomes if o.name == "normal"] == ["up to date"]
-    assert np.isfinite(0.0)
 
 
 def test_parallel_run_waits_for_dependencies(workdir):
