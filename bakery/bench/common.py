@@ -41,3 +41,23 @@ def pyplot():
     except ImportError:
         return None
     return plt
+
+
+def error_time_plot(points, path: str, *, ylabel: str, title: str, floor: float) -> bool:
+    """Log-log scatter of (time s, error, label, marker) points to a PNG; False without
+    matplotlib. Errors below ``floor`` are drawn at ``floor``."""
+    plt = pyplot()
+    if plt is None:
+        return False
+    fig, ax = plt.subplots(figsize=(8, 5))
+    for t, err, label, marker in points:
+        ax.scatter(t, max(err, floor), marker=marker)
+        ax.annotate(label, (t, max(err, floor)), fontsize=5)
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("median time (s)")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+    return True

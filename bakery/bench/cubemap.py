@@ -25,7 +25,7 @@ from functools import partial
 
 import numpy as np
 
-from bakery.bench.common import first_time, median_time, pyplot, write_json
+from bakery.bench.common import error_time_plot, first_time, median_time, write_json
 from bakery.ops import cubemap as cm
 
 SOURCE = (2048, 4096)
@@ -162,22 +162,12 @@ def render(result: dict) -> str:
 
 
 def plot(result: dict, path: str) -> bool:
-    plt = pyplot()
-    if plt is None:
-        return False
-    fig, ax = plt.subplots(figsize=(8, 5))
-    for r in result["rows"]:
-        err = r["box_rms"] if r["box_rms"] is not None else r["smooth_rms"]
-        ax.scatter(r["time_s"], max(err, 1e-9), marker="o" if r["tool"] == "bakery" else "x")
-        ax.annotate(f"{r['tool'][:6]} {r['filter']} {r['size']}", (r["time_s"], max(err, 1e-9)),
-                    fontsize=6)
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("median time (s)")
-    ax.set_ylabel("RMS error (box where measured, else smooth)")
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
-    return True
+    """Error against run time per filter and tool (PNG); False when matplotlib is missing."""
+    points = [(r["time_s"], r["box_rms"] if r["box_rms"] is not None else r["smooth_rms"],
+               f"{r['tool'][:6]} {r['filter']} {r['size']}",
+               "o" if r["tool"] == "bakery" else "x") for r in result["rows"]]
+    return error_time_plot(points, path, ylabel="RMS error (box where measured, else smooth)",
+                           title="bakery cube maps: error against run time", floor=1e-9)
 
 
 __all__ = ["plot", "render", "run", "write_json"]

@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bakery.bench.common import median_time, pyplot, write_json
+from bakery.bench.common import error_time_plot, median_time, write_json
 from bakery.ops import normals as nm
 
 ERROR_TEXELS = 1 << 20
@@ -164,24 +164,16 @@ def render(result: dict) -> str:
 
 def plot(result: dict, path: str) -> bool:
     """Error against run time per kernel (PNG); False when matplotlib is missing."""
-    plt = pyplot()
-    if plt is None:
-        return False
-    fig, ax = plt.subplots(figsize=(8, 5))
-    for r in result["rows"]:
-        label = f"{r['kernel']}{'' if not r['presmooth'] else ' s=' + str(r['presmooth'])}"
-        marker = {"uint8": "s", "uint16": "^", "float": "o"}[r["depth"]]
-        ax.scatter(r["time_s"], max(r["mean_deg"], 1e-5), marker=marker)
-        ax.annotate(f"{label} {r['depth']} {r['size']}", (r["time_s"], max(r["mean_deg"], 1e-5)),
-                    fontsize=5)
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("median time (s)")
-    ax.set_ylabel("mean angular error (deg)")
-    ax.set_title("bakery normals: error against run time")
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
-    return True
+    markers = {"uint8": "s", "uint16": "^", "float": "o"}
+
+    def label(r):
+        sigma = f" s={r['presmooth']:g}" if r["presmooth"] else ""
+        return f"{r['kernel']}{sigma} {r['depth']} {r['size']}"
+
+    points = [(r["time_s"], r["mean_deg"], label(r), markers[r["depth"]])
+              for r in result["rows"]]
+    return error_time_plot(points, path, ylabel="mean angular error (deg)",
+                           title="bakery normals: error against run time", floor=1e-5)
 
 
 __all__ = ["plot", "render", "run", "write_json"]
