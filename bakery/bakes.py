@@ -38,10 +38,6 @@ def describe_image(path: str | os.PathLike) -> dict:
     }
 
 
-def _mip_path(out: Path, level: int) -> Path:
-    return out.with_name(f"{out.stem}_mip{level}{out.suffix}")
-
-
 def bake_normal(height_path: str | os.PathLike, out_path: str | os.PathLike, *,
                 options=None, channel: str = "r", invert: bool = False,
                 depth: str | None = None, xy: bool = False, mips: bool = False,
@@ -98,7 +94,7 @@ def bake_normal(height_path: str | os.PathLike, out_path: str | os.PathLike, *,
         if mips:
             for i, level in enumerate(nm.normal_mips(normals), start=1):
                 data, names = stored(level)
-                report.add_write(images.write_image(_mip_path(out_path, i), data, depth=depth,
+                report.add_write(images.write_image(images.mip_path(out_path, i), data, depth=depth,
                                                     compression=compression,
                                                     channel_names=names, alpha=False))
     with report.timed("error estimate"):

@@ -13,17 +13,11 @@ import pytest
 
 
 def pytest_collect_file(parent, file_path):
-    if file_path.suffix == ".yaml" and _looks_like_recipe(file_path):
+    from bakery.recipe.check import looks_like_recipe
+
+    if file_path.suffix == ".yaml" and looks_like_recipe(file_path, with_expect=True):
         return RecipeFile.from_parent(parent, path=file_path)
     return None
-
-
-def _looks_like_recipe(path) -> bool:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError):
-        return False
-    return "products:" in text and "version:" in text and "expect:" in text
 
 
 class RecipeFile(pytest.File):

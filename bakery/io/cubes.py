@@ -46,12 +46,10 @@ def parse_face_names(text: str | Sequence[str] | None) -> tuple[str, ...]:
 
 
 def face_path(path: Path, name: str, level: int = 0) -> Path:
-    mip = f"_mip{level}" if level else ""
-    return path.with_name(f"{path.stem}_{name}{mip}{path.suffix}")
+    return images.mip_path(path.with_name(f"{path.stem}_{name}{path.suffix}"), level)
 
 
-def level_path(path: Path, level: int) -> Path:
-    return path if level == 0 else path.with_name(f"{path.stem}_mip{level}{path.suffix}")
+level_path = images.mip_path
 
 
 def output_paths(path: str | os.PathLike, layout: str, levels: int = 1,

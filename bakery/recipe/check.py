@@ -46,20 +46,23 @@ def find_recipes(paths) -> list[Path]:
     found = []
     for p in map(Path, paths):
         if p.is_dir():
-            found += sorted(q for q in p.rglob("*.yaml") if _looks_like_recipe(q))
+            found += sorted(q for q in p.rglob("*.yaml") if looks_like_recipe(q))
         else:
             found.append(p)
     return found
 
 
-def _looks_like_recipe(path: Path) -> bool:
-    """Folders may hold other YAML: take files with top-level version and products keys."""
+def looks_like_recipe(path: Path, *, with_expect: bool = False) -> bool:
+    """Folders may hold other YAML: take files with top-level version and products keys
+    (and, ``with_expect``, at least one ``expect:``)."""
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError):
         return False
-    return any(line.startswith("version:") for line in text.splitlines()) and \
-        any(line.startswith("products:") for line in text.splitlines())
+    lines = text.splitlines()
+    return (any(line.startswith("version:") for line in lines)
+            and any(line.startswith("products:") for line in lines)
+            and (not with_expect or "expect:" in text))
 
 
 def check_recipe(path: Path, *, update_goldens: bool = False, diff_dir: Path | None = None,
