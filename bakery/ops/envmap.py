@@ -21,6 +21,7 @@ import numpy as np
 from bakery.errors import BakeError, UsageError
 from bakery.ops import cubemap as cm
 from bakery.ops.normals import renormalise
+from bakery.ops.sampling import bilinear_uv
 
 
 def reflect(v: np.ndarray, n: np.ndarray) -> np.ndarray:
@@ -136,24 +137,6 @@ def _sphere_frames(n: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, n
     return u, v, t, b
 
 
-def _sample_texture(img: np.ndarray, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """Bilinear texture lookup at UVs (u wraps, v clamps; v up: row 0 at v = 1)."""
-    h, w, _ = img.shape
-    x = np.mod(u, 1.0) * w - 0.5
-    y = (1.0 - v) * h - 0.5
-    x0 = np.floor(x)
-    y0 = np.clip(np.floor(y), 0, h - 1)
-    fx = (x - x0).astype(np.float32)[..., None]
-    fy = np.clip(y - y0, 0, 1).astype(np.float32)[..., None]
-    x0 = x0.astype(np.int64) % w
-    x1 = (x0 + 1) % w
-    y0 = y0.astype(np.int64)
-    y1 = np.minimum(y0 + 1, h - 1)
-    top = img[y0, x0] + fx * (img[y0, x1] - img[y0, x0])
-    bot = img[y1, x0] + fx * (img[y1, x1] - img[y1, x0])
-    return top + fy * (bot - top)
-
-
 def render_preview(faces: np.ndarray, size: int = 512, *, normal_map: np.ndarray | None = None,
                    green: str = "opengl", fov_deg: float = 40.0,
                    tiles: int = 4) -> np.ndarray:
@@ -164,7 +147,8 @@ def render_preview(faces: np.ndarray, size: int = 512, *, normal_map: np.ndarray
     a miss shows the environment behind. ``normal_map`` (unit tangent-space
     normals ``(H, W, 3)``, green as ``green``) is wrapped ``tiles`` times
     around the sphere's longitude (``tiles / 2`` times along latitude) and
-    perturbs n through the sphere's tangent frames (n = nx T + ny B + nz N).
+    perturbs n through the sphere's tangent frames (n = nx T + ny B + nz N);
+    the map wraps in both directions.
     """
     if size < 8 or size > 8192:
         raise UsageError(f"preview size {size} is out of range", hint="use 8 to 8192")
@@ -186,7 +170,8 @@ def render_preview(faces: np.ndarray, size: int = 512, *, normal_map: np.ndarray
         n = renormalise(p)
         if normal_map is not None:
             u, v, tt, bb = _sphere_frames(n)
-            nt = _sample_texture(normal_map.astype(np.float32), u * tiles, v * (tiles / 2.0))
+            nt = bilinear_uv(normal_map.astype(np.float32), u * tiles, v * (tiles / 2.0),
+                             border="wrap")
             nt = renormalise(nt)
             if green == "directx":
                 nt[..., 1] *= -1
