@@ -101,7 +101,8 @@ def _concatenate(parts, name: str) -> Mesh:
     all_n = all("vertex_normals" in g._cache for g, _ in parts)
     for g, t in parts:
         v = np.asarray(g.vertices, np.float64)
-        positions.append(v @ t[:3, :3].T + t[:3, 3])
+        identity = np.array_equal(t, np.eye(4))
+        positions.append(v if identity else v @ t[:3, :3].T + t[:3, 3])  # keep file values exact
         f = np.asarray(g.faces, np.int64)
         if np.linalg.det(t[:3, :3]) < 0:
             f = f[:, ::-1]  # a mirroring node transform flips the winding
@@ -109,7 +110,9 @@ def _concatenate(parts, name: str) -> Mesh:
         if all_uv:
             uvs.append(_uv(g)[:, :2].astype(np.float64))
         if all_n:
-            n = np.asarray(g.vertex_normals, np.float64) @ np.linalg.inv(t[:3, :3])
+            n = np.asarray(g.vertex_normals, np.float64)
+            if not identity:
+                n = n @ np.linalg.inv(t[:3, :3])
             length = np.linalg.norm(n, axis=1, keepdims=True)
             normals.append(n / np.where(length > 0, length, 1.0))
         offset += len(v)
