@@ -15,6 +15,7 @@ import click
 
 from bakery import __version__
 from bakery.errors import BakeryError, UsageError
+from bakery.registry.spec import ParamError
 
 
 class _State:
@@ -47,7 +48,7 @@ def _emit_report(report, report_path: str | None, quiet: bool) -> None:
 @click.option("--json", "as_json", is_flag=True, help="Print JSON for machines.")
 def info(path: str, as_json: bool) -> None:
     """Print size, channels, depth, colour space and statistics of an image."""
-    from bakery.bakes import describe_image
+    from bakery.bakes.inspect import describe_image
 
     desc = describe_image(path)
     if as_json:
@@ -66,257 +67,146 @@ def info(path: str, as_json: bool) -> None:
     click.echo(f"  non-finite texels: {desc['nan_texels']} NaN, {desc['inf_texels']} Inf")
 
 
-# The allowed values live once, in the ops; the CLI reuses them as its choices.
-# They are repeated here only as literals so that `bakery --help` needs no numpy.
-_KERNELS = ("central", "forward", "sobel", "scharr", "central4", "spectral")
-_BORDERS = ("clamp", "wrap")
-_GREENS = ("opengl", "directx")
-_CHANNELS = ("r", "g", "b", "a", "luminance")
-_DEPTHS = ("8", "16", "half", "float")
-_LATLONG = ("unity", "gltf", "openexr", "cmft")
-_FILTERS = ("auto", "bilinear", "supersample", "area")
-_LAYOUTS = ("faces", "hcross", "vcross", "vcross-fnz", "strip", "vstrip", "exr-parts")
-_COLORSPACES = ("auto", "srgb", "linear")
+def _report_params() -> list[click.Option]:
+    return [click.Option(["--report", "report_path"], type=click.Path(dir_okay=False),
+                         help="Also write the report as JSON to this file."),
+            click.Option(["-q", "--quiet"], is_flag=True, help="Print no summary.")]
 
 
 def _report_options(f):
-    f = click.option("--report", "report_path", type=click.Path(dir_okay=False),
-                     help="Also write the report as JSON to this file.")(f)
-    f = click.option("-q", "--quiet", is_flag=True, help="Print no summary.")(f)
+    """Decorator: the --report and -q options (as click.option would add them)."""
+    f.__click_params__ = getattr(f, "__click_params__", []) + _report_params()[::-1]
     return f
 
 
-@cli.command()
-@click.argument("height", type=click.Path(dir_okay=False), required=False)
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
-              help="Output normal map (.png: unsigned (n+1)/2; .exr: signed).")
-@click.option("--space", type=click.Choice(("tangent", "object")), default="tangent",
-              show_default=True, help="object: bake through the tangent frames of --mesh.")
-@click.option("--mesh", type=click.Path(dir_okay=False), default=None,
-              help="Mesh for --space object (OBJ, PLY, glTF/GLB, STL, OFF).")
-@click.option("--tangent-map", type=click.Path(dir_okay=False), default=None,
-              help="--space object: convert this tangent-space map instead of a height.")
-@click.option("--size", type=int, default=None,
-              help="--space object: bake size (default: the input map's, else 1024).")
-@click.option("--padding", type=int, default=8, show_default=True,
-              help="--space object: texels of edge padding around charts (-1: fill all).")
-@click.option("--axes", default="x,y,z", show_default=True,
-              help="--space object: the mesh axes stored as R,G,B, e.g. x,z,-y.")
-@click.option("--supersample", type=int, default=1, show_default=True,
-              help="--space object: K x K samples per texel.")
-@click.option("--coverage", "coverage_path", type=click.Path(dir_okay=False), default=None,
-              help="--space object: also write the coverage mask (1 = covered texel).")
-@click.option("--if-no-uvs", type=click.Choice(("unwrap", "refuse")), default="unwrap",
-              show_default=True, help="--space object: a mesh without UVs is unwrapped first, or refused.")
-@click.option("--scale", type=float, default=1.0, show_default=True,
-              help="Bump scale s in height units per UV unit: n = normalize(-s dh/du, -s dh/dv, 1).")
-@click.option("--per-texel-strength", type=float, default=None,
-              help="Compatibility mode (GIMP, Unity importer): strength per texel slope, "
-                   "replaces --scale; depends on resolution.")
-@click.option("--kernel", type=click.Choice(_KERNELS), default="central", show_default=True,
-              help="Derivative kernel, each normalised to slope per texel.")
-@click.option("--border", type=click.Choice(_BORDERS), default="clamp", show_default=True,
-              help="Border rule: wrap for tiling textures.")
-@click.option("--convention", type=click.Choice(_GREENS), default="opengl", show_default=True,
-              help="Green sign: opengl (+Y up) or directx (-Y).")
-@click.option("--channel", type=click.Choice(_CHANNELS), default="r", show_default=True,
-              help="Height channel (r is the first channel).")
-@click.option("--invert", is_flag=True, help="Negate the height (depth maps).")
-@click.option("--presmooth", type=float, default=0.0, show_default=True,
-              help="Gaussian sigma in texels applied to the height first (cures 8-bit banding).")
-@click.option("--depth", type=click.Choice(_DEPTHS), default=None,
-              help="Sample type: 8/16 for PNG (default 8), half/float for EXR (default half).")
-@click.option("--xy", is_flag=True, help="Store X and Y only (engines rebuild Z); PNG keeps B=0.")
-@click.option("--mips", is_flag=True, help="Also write OUT_mip1 ... OUT_mipN, each renormalised.")
-@click.option("--compression", default=None, help="EXR compression (default zip, lossless) or PNG zlib level 0-9 (default 6).")
-@click.option("--on-nonfinite", type=click.Choice(("fill", "error")), default="fill",
-              show_default=True, help="NaN/Inf heights: fill from the nearest finite texel, or fail.")
-@_report_options
-def normal(height, output, space, mesh, tangent_map, size, padding, axes, supersample,
-           coverage_path, if_no_uvs, scale, per_texel_strength, kernel, border, convention, channel,
-           invert, presmooth, depth, xy, mips, compression, on_nonfinite, report_path, quiet):
-    """Convert a HEIGHT map to a normal map (tangent space, or object space with --mesh).
+# ----------------------------------------------------------------------------- op commands
+# Every bake command is generated from its declaration in bakery.registry.ops: options,
+# types, choices, defaults and help come from there, and nowhere else.
 
-    With --space object and no HEIGHT, bakes the mesh's own normals (or
-    converts --tangent-map).
-    """
-    from bakery.ops.normals import NormalOptions
-
-    options = NormalOptions(scale=scale, per_texel_strength=per_texel_strength, kernel=kernel,
-                            border=border, green=convention, presmooth=presmooth)
-    if space == "object":
-        from bakery.bakes import bake_object_normal
-
-        if mesh is None:
-            raise UsageError("--space object needs --mesh MESH")
-        if xy or mips:
-            raise UsageError("--xy and --mips apply to tangent-space maps only")
-        report = bake_object_normal(output, mesh_path=mesh, height_path=height,
-                                    tangent_map_path=tangent_map, size=size, padding=padding,
-                                    axes=axes, supersample=supersample, options=options,
-                                    channel=channel, invert=invert, if_no_uvs=if_no_uvs,
-                                    depth=depth, compression=compression,
-                                    coverage_path=coverage_path)
-    else:
-        from bakery.bakes import bake_normal
-
-        if height is None:
-            raise UsageError("bakery normal needs a HEIGHT map (or --space object --mesh MESH)")
-        if mesh or tangent_map or coverage_path:
-            raise UsageError("--mesh, --tangent-map and --coverage need --space object")
-        report = bake_normal(height, output, options=options, channel=channel, invert=invert,
-                             depth=depth, xy=xy, mips=mips, compression=compression,
-                             on_nonfinite=on_nonfinite)
-    _emit_report(report, report_path, quiet)
+def _click_type(param):
+    if param.choices:
+        return click.Choice(param.choices)
+    return {float: click.FLOAT, int: click.INT, str: click.STRING}[param.type]
 
 
-@cli.command()
-@click.argument("mesh", type=click.Path(dir_okay=False))
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
-              help="Unwrapped mesh (.obj, .ply, .glb).")
-@click.option("--resolution", type=int, default=1024, show_default=True,
-              help="Atlas size in texels; UVs are expressed in exactly this size.")
-@click.option("--padding", type=int, default=2, show_default=True, help="Texels between charts.")
-@click.option("--texels-per-unit", type=float, default=0.0, show_default=True,
-              help="Texel density in the mesh's unit box (0: fit the resolution).")
-@click.option("--rotate/--no-rotate", default=True, show_default=True,
-              help="Rotate charts for a tighter pack.")
-@click.option("--brute-force", is_flag=True, help="Slower, tighter packing.")
-@click.option("--max-chart-area", type=float, default=0.0, show_default=True,
-              help="Largest chart area in the unit box (0: no limit).")
-@click.option("--block-align", is_flag=True, help="Align charts to 4x4 texel blocks.")
-@click.option("--timeout", type=float, default=600.0, show_default=True,
-              help="Seconds xatlas may run (in a child process).")
-@click.option("--preview", "preview_path", type=click.Path(dir_okay=False), default=None,
-              help="Also write a PNG picture of the UV layout.")
-@_report_options
-def unwrap(mesh, output, resolution, padding, texels_per_unit, rotate, brute_force,
-           max_chart_area, block_align, timeout, preview_path, report_path, quiet):
-    """Unwrap MESH into a UV atlas with xatlas."""
-    from bakery.bakes import bake_unwrap
-    from bakery.ops.unwrap import UnwrapOptions
-
-    options = UnwrapOptions(resolution=resolution, padding=padding,
-                            texels_per_unit=texels_per_unit, rotate=rotate,
-                            brute_force=brute_force, max_chart_area=max_chart_area,
-                            block_align=block_align, timeout_s=timeout)
-    report = bake_unwrap(mesh, output, options=options, preview_path=preview_path)
-    _emit_report(report, report_path, quiet)
+def _param_help(param) -> str:
+    text = param.help[:1].upper() + param.help[1:]
+    if param.unit:
+        text += f" ({param.unit})"
+    if not param.required and param.type is not bool:
+        text += f"  [default: {param.shown_default()}]"
+    return text
 
 
-@cli.command()
-@click.argument("mesh", type=click.Path(dir_okay=False))
-@click.argument("height", type=click.Path(dir_okay=False))
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
-              help="Displaced mesh (.obj, .ply, .glb).")
-@click.option("--scale", type=float, required=True, help="s in p' = p + s (h - midlevel) n.")
-@click.option("--midlevel", type=float, default=0.0, show_default=True)
-@click.option("--subdivide", type=float, default=None,
-              help="First split triangles until no edge is longer than this (mesh units).")
-@click.option("--border", type=click.Choice(_BORDERS), default="clamp", show_default=True,
-              help="How the height is sampled beyond its border.")
-@click.option("--channel", type=click.Choice(_CHANNELS), default="r", show_default=True)
-@click.option("--invert", is_flag=True, help="Negate the height.")
-@_report_options
-def displace(mesh, height, output, scale, midlevel, subdivide, border, channel, invert,
-             report_path, quiet):
-    """Displace MESH along its welded normals by a HEIGHT map."""
-    from bakery.bakes import bake_displace
-
-    report = bake_displace(mesh, height, output, scale=scale, midlevel=midlevel,
-                           subdivide=subdivide, border=border, channel=channel, invert=invert)
-    _emit_report(report, report_path, quiet)
+def _metavar(param) -> str:
+    if param.writes:
+        return "PATH"
+    return {float: "FLOAT", int: "N", str: "TEXT"}[param.type]
 
 
-def _env_options(f):
-    f = click.option("--convention", type=click.Choice(_LATLONG), default="unity",
-                     show_default=True, help="Lat-long longitude convention.")(f)
-    f = click.option("--rotate", type=float, default=0.0, show_default=True,
-                     help="Turn the environment by DEGREES about +Y (+X towards -Z).")(f)
-    f = click.option("--face-names", default="px,nx,py,ny,pz,nz", show_default=True,
-                     help="Names of the six faces (+X,-X,+Y,-Y,+Z,-Z) in file and part names.")(f)
-    f = click.option("--colorspace", type=click.Choice(_COLORSPACES), default="auto",
-                     show_default=True,
-                     help="Encoding of the input: auto = sRGB for 8/16-bit files tagged sRGB.")(f)
-    return f
+def param_option(param) -> click.Option:
+    """The click option of a registry parameter."""
+    if param.type is bool:
+        decl = [param.flag] if not param.default else [f"{param.flag}/--no-{param.flag[2:]}"]
+        return click.Option(decl + [param.name], is_flag=True, default=bool(param.default),
+                            show_default=bool(param.default), help=_param_help(param))
+    return click.Option([param.flag, param.name], type=_click_type(param),
+                        required=param.required, default=None, help=_param_help(param),
+                        metavar=None if param.choices else _metavar(param))
 
 
-@cli.command()
-@click.argument("equirect", type=click.Path(dir_okay=False))
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
-              help="Output path; with --layout faces, OUT_px.ext ... OUT_nz.ext.")
-@click.option("--size", type=int, required=True, help="Face size N (texels).")
-@click.option("--layout", type=click.Choice(_LAYOUTS), default="faces", show_default=True)
-@click.option("--filter", "filter_", type=click.Choice(_FILTERS), default="auto",
-              show_default=True, help="auto picks by the source/face size ratio and says which.")
-@click.option("--samples", type=int, default=None,
-              help="Samples per axis for --filter supersample (default: from the ratio, or 4).")
-@click.option("--mips", is_flag=True, help="Also write the mip chain (solid-angle weighted).")
-@click.option("--depth", type=click.Choice(_DEPTHS), default=None,
-              help="PNG 8/16 (sRGB), EXR half/float (linear); default 8 and half.")
-@click.option("--compression", default=None, help="EXR compression or PNG zlib level.")
-@_env_options
-@_report_options
-def cubemap(equirect, output, size, layout, filter_, samples, mips, depth, compression,
-            convention, rotate, face_names, colorspace, report_path, quiet):
-    """Bake a cube map from an EQUIRECT (lat-long) image."""
-    from bakery.bakes import bake_cubemap
-
-    report = bake_cubemap(equirect, output, size=size, convention=convention, rotate=rotate,
-                          filter=filter_, samples=samples, layout=layout, mips=mips, depth=depth,
-                          compression=compression, face_names=face_names, colorspace=colorspace)
-    _emit_report(report, report_path, quiet)
+def slot_parameter(slot, required: bool) -> click.Parameter:
+    """The click argument (or option) of a registry input slot."""
+    if slot.positional:
+        return click.Argument([slot.name], required=required, type=click.Path(dir_okay=False),
+                              metavar=slot.metavar if required else f"[{slot.metavar}]")
+    return click.Option([slot.flag, slot.name], type=click.Path(dir_okay=False), default=None,
+                        metavar=slot.metavar, help=slot.help[:1].upper() + slot.help[1:] + ".")
 
 
-@cli.command()
-@click.argument("cube", type=click.Path(dir_okay=False))
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False))
-@click.option("--layout", type=click.Choice(("auto",) + _LAYOUTS), default="auto",
-              show_default=True, help="Layout of CUBE (faces: CUBE_px.ext ... exist).")
-@click.option("--width", type=int, default=None, help="Output width (default 4 x face size).")
-@click.option("--samples", type=int, default=2, show_default=True,
-              help="Samples per axis in each output texel.")
-@click.option("--depth", type=click.Choice(_DEPTHS), default=None)
-@click.option("--compression", default=None, help="EXR compression or PNG zlib level.")
-@_env_options
-@_report_options
-def equirect(cube, output, layout, width, samples, depth, compression, convention, rotate,
-             face_names, colorspace, report_path, quiet):
-    """Turn a CUBE map (any layout) back into a lat-long image."""
-    from bakery.bakes import bake_equirect
-
-    report = bake_equirect(cube, output, layout=layout, width=width, convention=convention,
-                           rotate=rotate, samples=samples, depth=depth, compression=compression,
-                           face_names=face_names, colorspace=colorspace)
-    _emit_report(report, report_path, quiet)
+def _mode_text(op) -> str:
+    return f"--{op.mode[0]} {op.mode[1]}" if op.mode else ""
 
 
-@cli.command()
-@click.argument("cube", type=click.Path(dir_okay=False))
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
-              help="Output image (.png: tone-mapped sRGB; .exr: linear radiance).")
-@click.option("--layout", type=click.Choice(("auto",) + _LAYOUTS), default="auto",
-              show_default=True)
-@click.option("--size", type=int, default=512, show_default=True)
-@click.option("--normal-map", type=click.Path(dir_okay=False), default=None,
-              help="Tangent-space normal map to bump the sphere with.")
-@click.option("--normal-convention", type=click.Choice(_GREENS), default="opengl",
-              show_default=True, help="Green sign of --normal-map.")
-@click.option("--tiles", type=int, default=4, show_default=True,
-              help="Repeats of the normal map around the sphere.")
-@click.option("--exposure", type=float, default=0.0, show_default=True, help="EV stops.")
-@click.option("--face-names", default="px,nx,py,ny,pz,nz", show_default=True)
-@click.option("--colorspace", type=click.Choice(_COLORSPACES), default="auto", show_default=True)
-@_report_options
-def preview(cube, output, layout, size, normal_map, normal_convention, tiles, exposure,
-            face_names, colorspace, report_path, quiet):
-    """Render a mirror sphere under a CUBE map (r = 2 (v.n) n - v)."""
-    from bakery.bakes import bake_preview
+def _op_command(command: str, ops: list) -> click.Command:
+    """One CLI command for the ops that share ``command`` (a mode option picks among them)."""
+    first = ops[0]
+    mode_name = first.mode[0] if first.mode else None
+    params: list[click.Parameter] = []
+    seen: dict = {}
+    for op in ops:
+        for slot in op.slots:
+            if slot.name not in seen:
+                required = all(s.required for o in ops for s in o.slots if s.name == slot.name) \
+                    and all(slot.name in {s.name for s in o.slots} for o in ops)
+                seen[slot.name] = slot
+                params.append(slot_parameter(slot, required and slot.positional))
+    params.append(click.Option(["-o", "--output"], required=True,
+                               type=click.Path(dir_okay=False),
+                               help=first.output_help[:1].upper() + first.output_help[1:] + "."))
+    if mode_name:
+        params.append(click.Option([f"--{mode_name}", mode_name],
+                                   type=click.Choice([o.mode[1] for o in ops]),
+                                   default=first.mode[1], show_default=True,
+                                   help="; ".join(f"{o.mode[1]}: {o.summary}" for o in ops)))
+    for op in ops:
+        for param in op.params:
+            if param.name in seen:
+                if seen[param.name] != param:
+                    raise AssertionError(f"ops of '{command}' declare '{param.name}' differently")
+                continue
+            seen[param.name] = param
+            params.append(param_option(param))
+    params += _report_params()
 
-    report = bake_preview(cube, output, layout=layout, size=size, normal_map_path=normal_map,
-                          convention_green=normal_convention, exposure=exposure, tiles=tiles,
-                          face_names=face_names, colorspace=colorspace)
-    _emit_report(report, report_path, quiet)
+    def callback(output, report_path, quiet, **given):
+        from click.core import ParameterSource
+
+        ctx = click.get_current_context()
+        mode = given.pop(mode_name) if mode_name else None
+        op = next(o for o in ops if not mode_name or o.mode[1] == mode)
+        names = set(op.param_names) | {s.name for s in op.slots}
+        for name in given:
+            if name not in names and ctx.get_parameter_source(name) is not ParameterSource.DEFAULT:
+                owner = next(o for o in ops if name in set(o.param_names) |
+                             {s.name for s in o.slots})
+                item = seen[name]
+                flag = item.flag if not getattr(item, "positional", False) else item.metavar
+                raise UsageError(f"{flag} applies to {_mode_text(owner)} only",
+                                 hint=f"add {_mode_text(owner)} or leave {flag} out")
+        for slot in op.slots:
+            if slot.required and given.get(slot.name) is None:
+                what = slot.metavar if slot.positional else f"{slot.flag} {slot.metavar}"
+                raise UsageError(f"bakery {command}{' ' + _mode_text(op) if mode_name else ''} "
+                                 f"needs {what} ({slot.help})")
+        inputs = {s.name: given[s.name] for s in op.slots}
+        chosen = {p.name: given[p.name] for p in op.params
+                  if ctx.get_parameter_source(p.name) is not ParameterSource.DEFAULT}
+        try:
+            report = op(output=output, inputs=inputs, params=chosen)
+        except ParamError as exc:
+            if exc.param and exc.where is None:
+                item = seen.get(exc.param)
+                exc.where = "-o/--output" if exc.param == "output" else \
+                    (item.flag if item is not None and not getattr(item, "positional", False)
+                     else exc.param.upper())
+            raise
+        _emit_report(report, report_path, quiet)
+
+    help_text = first.summary[:1].upper() + first.summary[1:] + "." if len(ops) == 1 else \
+        f"Bake a normal map: {'; '.join(f'{_mode_text(o)}: {o.summary}' for o in ops)}."
+    return click.Command(command, params=params, callback=callback, help=help_text,
+                         context_settings={"help_option_names": ["-h", "--help"]})
+
+
+def _add_op_commands() -> None:
+    from bakery.registry import commands
+
+    for command, ops in commands().items():
+        cli.add_command(_op_command(command, ops))
+
+
+_add_op_commands()
 
 
 def _parse_sets(values) -> dict:
@@ -356,7 +246,8 @@ def bake(recipe, products, force, jobs, keep_going, dry_run, depfile, depfile_ta
          report_path, quiet):
     """Bake the PRODUCTS of a RECIPE (all when none are named) and what they need."""
     from bakery.recipe import load_recipe
-    from bakery.recipe.run import run, summary_line, write_depfile
+    from bakery.recipe.run import run
+    from bakery.recipe.summary import SHOWN_AFTER, summary_line, write_depfile, write_run_report
 
     rec = load_recipe(recipe, _parse_sets(sets))
     tty = sys.stderr.isatty() and not quiet
@@ -367,25 +258,14 @@ def bake(recipe, products, force, jobs, keep_going, dry_run, depfile, depfile_ta
                  if tty else None)
     if not quiet:
         for o in result.outcomes:
-            if o.status in ("up to date", "left out", "would run"):
+            if o.status in SHOWN_AFTER:
                 click.echo(summary_line(o), err=True)
     if depfile and not dry_run:
-        write_depfile(depfile, result, rec, depfile_target)
+        write_depfile(depfile, result, depfile_target)
     if report_path:
-        _write_run_report(report_path, result)
+        write_run_report(report_path, result)
     if result.exit_code:
         raise SystemExit(result.exit_code)
-
-
-def _write_run_report(path, result) -> None:
-    from bakery.io.files import write_text_atomic
-
-    data = {"products": [{"name": o.name, "status": o.status, "reason": o.reason,
-                          "seconds": o.seconds, "error": o.error or None,
-                          "report": o.report.to_dict() if o.report is not None else None}
-                         for o in result.outcomes], "files_read": result.files_read,
-            "exit_code": result.exit_code}
-    write_text_atomic(path, json.dumps(data, indent=2, sort_keys=True) + "\n")
 
 
 @cli.command()
@@ -396,7 +276,7 @@ def _write_run_report(path, result) -> None:
 def plan(recipe, products, force, sets):
     """Say what a bake of RECIPE would run, what is up to date, and what is left out."""
     from bakery.recipe import load_recipe
-    from bakery.recipe.run import plan as make_plan
+    from bakery.recipe.plan import plan as make_plan
 
     rec = load_recipe(recipe, _parse_sets(sets))
     for step in make_plan(rec, list(products) or None, force=force):

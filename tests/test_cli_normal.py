@@ -141,10 +141,11 @@ def test_deterministic_bytes(tmp_path, run_cli, bump_png16):
     (["h.png", "-o", "n.xyz"], 6, "unknown output extension"),
     (["h.png", "-o", "n.png", "--depth", "half"], 2, "cannot store depth"),
     (["h.png", "-o", "n.png", "--scale", "nan"], 2, "finite"),
-    (["h.png", "-o", "n.png", "--scale", "1e40"], 5, "absurd"),
+        (["h.png", "-o", "n.png", "--scale", "1e40"], 2, "out of range"),
+        (["h.png", "-o", "n.png", "--scale", "5e29"], 5, "absurd"),
     (["h.png", "-o", "n.png", "--kernel", "spectral"], 2, "tiling"),
     (["h.png", "-o", "n.png", "--channel", "g"], 2, "channel 'g'"),
-    (["h.png", "-o", "n.exr", "--compression", "lzw"], 2, "unknown EXR compression"),
+    (["h.png", "-o", "n.exr", "--compression", "lzw"], 2, "unknown compression"),
     (["h.png", "-o", "n.png", "--kernel", "nope"], 2, "nope"),
 ])
 def test_bad_inputs(tmp_path, run_cli, monkeypatch, args, code, message):

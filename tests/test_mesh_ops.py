@@ -12,6 +12,7 @@ from bakery.ops import raster as rs
 from bakery.ops.displace import displace, subdivide_to_edge
 from bakery.ops.meshgeom import vertex_normals, weld_by_position
 from bakery.ops.padding import pad
+from bakery.values import parse_axes
 from bakery.ops.tangents import compute_tangents
 
 
@@ -161,9 +162,9 @@ def test_tangent_to_object_and_back_is_unchanged():
 
 def test_axes_swizzle():
     n = np.array([[[0.1, 0.2, 0.97]]], np.float32)
-    np.testing.assert_allclose(osp.swizzle(n, osp.parse_axes("x,z,-y")), [[[0.1, 0.97, -0.2]]])
+    np.testing.assert_allclose(osp.swizzle(n, parse_axes("x,z,-y")), [[[0.1, 0.97, -0.2]]])
     with pytest.raises(Exception, match="once each"):
-        osp.parse_axes("x,x,z")
+        parse_axes("x,x,z")
 
 
 # ------------------------------------------------------------------ displacement

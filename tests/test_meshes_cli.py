@@ -206,7 +206,7 @@ def test_displace_cli(tmp_path, run_cli, sphere_obj):
 
 @pytest.mark.parametrize("args,code,message", [
     (["normal", "--space", "object", "-o", "o.png"], 2, "needs --mesh"),
-    (["normal", "h.png", "--mesh", "s.obj", "-o", "o.png"], 2, "need --space object"),
+    (["normal", "h.png", "--mesh", "s.obj", "-o", "o.png"], 2, "applies to --space object"),
     (["normal", "--space", "object", "--mesh", "missing.obj", "-o", "o.png"], 4, "no such file"),
     (["normal", "--space", "object", "--mesh", "s.obj", "-o", "o.png", "--axes", "x,y"], 2,
      "axes"),

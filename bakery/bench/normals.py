@@ -121,7 +121,7 @@ def run(sizes=(1024, 4096), repeat: int = 3, *, kernels=nm.KERNELS,
 
 
 def _end_to_end(size: int, repeat: int, say) -> dict:
-    from bakery.bakes import bake_normal
+    from bakery.registry import get_op
     from bakery.io import images
 
     with tempfile.TemporaryDirectory() as tmp:
@@ -137,7 +137,9 @@ def _end_to_end(size: int, repeat: int, say) -> dict:
             images.write_image(out, encoded)
 
         floor = median_time(io_floor, repeat)
-        bake = median_time(lambda: bake_normal(src, out), repeat)
+        normal = get_op("normal")
+        bake = median_time(lambda: normal(output=out, inputs={"height": src}, params={}),
+                           repeat)
     say(f"end to end {size}: bake {bake:.3f}s, I/O floor {floor:.3f}s")
     return {"size": size, "bake_s": bake, "io_floor_s": floor, "ratio": bake / floor,
             "what": "bakery normal on a 16-bit PNG -> 8-bit PNG, against reading that PNG "

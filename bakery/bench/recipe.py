@@ -5,7 +5,7 @@
 * a no-op run of a 20-product recipe that is up to date (a fresh process:
   load, validate, hash memo, plan), against the same process doing nothing;
 * the runner's overhead: baking those 20 small products through the recipe
-  against calling the same :mod:`bakery.bakes` functions directly.
+  against calling the same :mod:`bakery.bakes` functions directly (through the registry).
 """
 
 from __future__ import annotations
@@ -66,7 +66,7 @@ def run(repeat: int = 5, progress=None) -> dict:
         import_only = _process_time([sys.executable, "-c", "import bakery.cli"], repeat)
         say(f"no-op run of {N_PRODUCTS} products {noop:.3f}s (first bake {first:.3f}s)")
         # runner overhead in-process
-        from bakery import bakes
+        from bakery.registry import get_op
         from bakery.recipe import load_recipe
         from bakery.recipe.run import run as run_recipe
 
@@ -75,7 +75,8 @@ def run(repeat: int = 5, progress=None) -> dict:
         for _ in range(repeat):
             t = time.perf_counter()
             for i in range(N_PRODUCTS):
-                bakes.bake_normal(folder / f"h{i}.png", folder / "direct" / f"n{i}.png")
+                get_op("normal")(output=folder / "direct" / f"n{i}.png",
+                                inputs={"height": folder / f"h{i}.png"}, params={})
             direct.append(time.perf_counter() - t)
             t = time.perf_counter()
             run_recipe(load_recipe(recipe), force=True)

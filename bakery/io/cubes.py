@@ -25,6 +25,7 @@ import numpy as np
 
 from bakery.errors import InputError, UsageError
 from bakery.io import images
+from bakery import values
 from bakery.ops import cubemap as cm
 from bakery.validate import check_choice
 
@@ -32,17 +33,11 @@ DEFAULT_FACE_NAMES = cm.FACE_SUFFIXES
 
 
 def parse_face_names(text: str | Sequence[str] | None) -> tuple[str, ...]:
-    """Six distinct, non-empty face names from ``"px,nx,py,ny,pz,nz"`` or a sequence."""
-    if text is None:
-        return DEFAULT_FACE_NAMES
-    names = tuple(n.strip() for n in (text.split(",") if isinstance(text, str) else text))
-    if len(names) != 6 or len(set(names)) != 6 or not all(names):
-        raise UsageError(f"face names must be six distinct names, not {text!r}",
-                         hint="for example px,nx,py,ny,pz,nz or right,left,up,down,front,back")
-    bad = [n for n in names if "/" in n or os.sep in n]
-    if bad:
-        raise UsageError(f"face names cannot contain path separators: {bad}")
-    return names
+    """Six distinct face names (:func:`bakery.values.parse_face_names`), or UsageError."""
+    try:
+        return values.parse_face_names(text)
+    except ValueError as exc:
+        raise UsageError(str(exc), hint="use --face-names px,nx,py,ny,pz,nz or similar") from None
 
 
 def face_path(path: Path, name: str, level: int = 0) -> Path:

@@ -35,36 +35,17 @@ import numpy as np
 
 from bakery.errors import InputError, OutputError, UsageError
 from bakery.io.files import replace_if_changed
+from bakery.values import (DEFAULT_EXR_COMPRESSION, DEPTH_ALIASES, EXR_LOSSLESS, EXR_LOSSY,
+                           FORMAT_DEPTHS)
 
 Depth = Literal["uint8", "uint16", "half", "float"]
 DEPTHS: tuple[str, ...] = ("uint8", "uint16", "half", "float")
-#: Aliases accepted by the CLI's ``--depth``.
-DEPTH_ALIASES = {"8": "uint8", "16": "uint16", "half": "half", "float": "float", "32": "float",
-                 "uint8": "uint8", "uint16": "uint16", "float16": "half", "float32": "float"}
 ColorTag = Literal["data", "srgb", "linear"]
 COLOR_TAGS: tuple[str, ...] = ("data", "srgb", "linear")
 _OIIO_COLORSPACE = {"data": "Raw", "srgb": "srgb_rec709_scene", "linear": "lin_rec709_scene"}
 
 #: Largest finite half-float value.
 HALF_MAX = 65504.0
-#: Lossless EXR compressions (the default is ``zip``).
-EXR_LOSSLESS = ("none", "rle", "zips", "zip", "piz")
-#: Lossy EXR compressions (``dwaa``/``dwab`` take an optional ``:level``).
-EXR_LOSSY = ("pxr24", "b44", "b44a", "dwaa", "dwab")
-DEFAULT_EXR_COMPRESSION = "zip"
-
-# Which depths each writer family takes, the first being the default.
-_FORMAT_DEPTHS: dict[str, tuple[str, ...]] = {
-    "png": ("uint8", "uint16"),
-    "openexr": ("half", "float"),
-    "tiff": ("uint16", "uint8", "half", "float"),
-    "hdr": ("float",),
-    "jpeg": ("uint8",),
-    "targa": ("uint8",),
-    "bmp": ("uint8",),
-    "pnm": ("uint8", "uint16", "float"),
-    "webp": ("uint8",),
-}
 
 
 @dataclass(frozen=True)
@@ -232,7 +213,7 @@ def format_for_path(path: str | os.PathLike) -> str:
 def resolve_depth(path: str | os.PathLike, depth: str | None) -> str:
     """The sample type to write ``path`` with: the asked ``depth`` or the format's default."""
     fmt = format_for_path(path)
-    allowed = _FORMAT_DEPTHS.get(fmt, DEPTHS)
+    allowed = FORMAT_DEPTHS.get(fmt, DEPTHS)
     if depth is None:
         return allowed[0]
     canon = DEPTH_ALIASES.get(str(depth).lower())

@@ -35,20 +35,16 @@ from __future__ import annotations
 
 import math
 from functools import lru_cache
-from typing import Literal, get_args
 
 import numpy as np
 
 from bakery.errors import BakeError, UsageError
 from bakery.ops.parallel import default_threads, run_blocks
 from bakery.validate import check_choice
+from bakery.values import (  # noqa: F401 -- the allowed values live in bakery.values
+    CONVENTIONS, FACE_SUFFIXES, FILTERS, LAYOUTS, Convention, Filter, Layout)
 
 FACES = ("+X", "-X", "+Y", "-Y", "+Z", "-Z")
-FACE_SUFFIXES = ("px", "nx", "py", "ny", "pz", "nz")
-Convention = Literal["unity", "gltf", "openexr", "cmft"]
-CONVENTIONS: tuple[str, ...] = get_args(Convention)
-Filter = Literal["auto", "bilinear", "supersample", "area"]
-FILTERS: tuple[str, ...] = get_args(Filter)
 DEFAULT_CONVENTION: Convention = "unity"
 #: Largest face accepted (6 x 16384^2 float32 RGB is 19 GB: beyond this machine).
 MAX_FACE_SIZE = 16384
@@ -568,8 +564,6 @@ def cube_mips(faces: np.ndarray) -> list[np.ndarray]:
 
 # ----------------------------------------------------------------------------- layouts
 
-Layout = Literal["faces", "hcross", "vcross", "vcross-fnz", "strip", "vstrip", "exr-parts"]
-LAYOUTS: tuple[str, ...] = get_args(Layout)
 
 # (column, row, rotated 180 degrees) of each face in each single-image layout
 _LAYOUT_CELLS = {

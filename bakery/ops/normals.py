@@ -40,8 +40,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal, get_args
-
 import numpy as np
 
 from bakery.errors import BakeError, UsageError
@@ -49,14 +47,8 @@ from bakery.ops.fill import fill_nonfinite
 from bakery.ops.parallel import run_blocks
 from bakery.validate import check_choice
 
-Kernel = Literal["central", "forward", "sobel", "scharr", "central4", "spectral"]
-KERNELS: tuple[str, ...] = get_args(Kernel)
-Border = Literal["clamp", "wrap"]
-BORDERS: tuple[str, ...] = get_args(Border)
-Green = Literal["opengl", "directx"]
-GREENS: tuple[str, ...] = get_args(Green)
-Channel = Literal["r", "g", "b", "a", "luminance"]
-CHANNELS: tuple[str, ...] = get_args(Channel)
+from bakery.values import (  # noqa: F401 -- the allowed values live in bakery.values
+    BORDERS, CHANNELS, GREENS, KERNELS, Border, Channel, Green, Kernel)
 
 DEFAULT_KERNEL: Kernel = "central"
 DEFAULT_BORDER: Border = "clamp"
@@ -464,3 +456,42 @@ def normal_mips(normals: np.ndarray) -> list[np.ndarray]:
         level = renormalise(level)
         levels.append(level)
     return levels
+
+
+def decode_normal_map(pixels: np.ndarray, *, is_integer: bool) -> tuple[np.ndarray, int]:
+    """Unit normals ``(H, W, 3)`` from a normal map's stored pixels: the one decoder.
+
+    Integer files are decoded as ``2 c - 1`` (CONVENTIONS.md section 3), float
+    files taken signed. Two-channel maps, and integer maps whose blue channel
+    is 0 everywhere (``--xy`` PNGs), get z rebuilt from x and y as engines do.
+    Non-finite texels take the nearest finite texel's value (counted, the
+    second value returned); zero vectors become (0, 0, 1).
+    """
+    if pixels.ndim != 3 or pixels.shape[2] < 2:
+        channels = 1 if pixels.ndim != 3 else pixels.shape[2]
+        raise BakeError(f"a normal map needs at least X and Y; this one has {channels} "
+                        "channel(s)")
+    data = pixels[..., :3]
+    data = decode_unsigned(data) if is_integer else data.astype(np.float32, copy=True)
+    data, fixed = fill_nonfinite(data)
+    if data.shape[2] == 2 or (is_integer and not np.any(pixels[..., 2])):
+        return reconstruct_z(data[..., :2]), fixed
+    return renormalise(data), fixed
+
+
+def pack_normals(normals: np.ndarray, *, unsigned: bool, xy: bool, two_channels: bool
+                 ) -> tuple[np.ndarray, tuple[str, ...] | None]:
+    """The pixels a normal-map file stores, and their channel names (None: R, G, B).
+
+    ``unsigned`` formats store ``(n + 1) / 2``; float formats ``n`` signed.
+    ``xy`` keeps X and Y only: as two channels (R, G) where the format has
+    them (``two_channels``), else with blue 0 (PNG has no two-colour mode).
+    """
+    data = encode_unsigned(normals) if unsigned else normals
+    if not xy:
+        return data, None
+    if two_channels:
+        return np.ascontiguousarray(data[..., :2]), ("R", "G")
+    data = data.copy() if data is normals else data
+    data[..., 2] = 0.0
+    return data, None

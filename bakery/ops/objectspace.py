@@ -13,22 +13,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from bakery.errors import UsageError
 from bakery.ops.normals import renormalise
 from bakery.ops.raster import Raster, interpolate
 from bakery.ops.tangents import TangentFrames
 
-AXES = ("x", "y", "z", "-x", "-y", "-z")
-
-
-def parse_axes(text) -> tuple[str, str, str]:
-    """``"x,z,-y"`` or a sequence -> a validated swizzle using each axis once."""
-    parts = tuple(p.strip().lower() for p in (text.split(",") if isinstance(text, str) else text))
-    if len(parts) != 3 or any(p not in AXES for p in parts) or \
-            len({p.lstrip("-") for p in parts}) != 3:
-        raise UsageError(f"axes must name x, y and z once each (with optional -), not {text!r}",
-                         hint="for example x,y,z (the default) or x,z,-y")
-    return parts
 
 
 def swizzle(n: np.ndarray, axes) -> np.ndarray:
@@ -81,3 +69,24 @@ def downsample_normals(n: np.ndarray, coverage: np.ndarray, k: int) -> tuple[np.
     out = renormalise(blocks, fallback=(0.0, 0.0, 1.0))
     out[~cov] = 0.0
     return out.astype(np.float32, copy=False), cov
+
+
+def tangent_normals_at_texels(tangent_normals: np.ndarray, raster: Raster, face_uvs: np.ndarray,
+                              border: str) -> np.ndarray:
+    """A tangent-space map ``(h, w, 3)`` looked up at each covered texel's interpolated UV.
+
+    Where the map already has the raster's size, texel for texel, it is used
+    as it is; otherwise it is sampled bilinearly (``border`` ``clamp`` or
+    ``wrap``) and renormalised. ``face_uvs`` ``(F, 3, 2)`` are the UVs of each
+    triangle's corners. Background texels are 0.
+    """
+    from bakery.ops.normals import renormalise as unit
+    from bakery.ops.sampling import bilinear_uv
+
+    cov = raster.coverage
+    if tangent_normals.shape[:2] == cov.shape:
+        return tangent_normals
+    uv = interpolate(raster, face_uvs)
+    out = np.zeros(cov.shape + (3,), np.float32)
+    out[cov] = unit(bilinear_uv(tangent_normals, uv[cov][:, 0], uv[cov][:, 1], border))
+    return out

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import difflib
 import glob as globmod
-import math
 import os
 import re
 from dataclasses import dataclass, field
@@ -34,115 +33,9 @@ from pathlib import Path
 
 from bakery.errors import RecipeError
 from bakery.recipe.load import Document
+from bakery.registry import OPS, MipFamily, OpSpec, Param, ParamError
 
 SCHEMA_VERSION = 1
-REQUIRED = object()
-
-
-@dataclass(frozen=True)
-class Param:
-    """One parameter: its type, default, allowed values or range, and meaning."""
-
-    name: str
-    type: type
-    default: object = REQUIRED
-    choices: tuple | None = None
-    min: float | None = None
-    max: float | None = None
-    doc: str = ""
-    nullable: bool = False
-
-
-@dataclass(frozen=True)
-class OpSpec:
-    """An operation: its input slots (name -> required), parameters and version."""
-
-    name: str
-    inputs: dict
-    params: tuple
-    version: int = 1
-    doc: str = ""
-    extra_outputs: tuple = ()     # parameters that name further output files
-
-
-_KERNELS = ("central", "forward", "sobel", "scharr", "central4", "spectral")
-_LATLONG = ("unity", "gltf", "openexr", "cmft")
-_LAYOUTS = ("faces", "hcross", "vcross", "vcross-fnz", "strip", "vstrip", "exr-parts")
-_DEPTH = Param("depth", str, None, ("8", "16", "half", "float"), doc="sample type", nullable=True)
-_COMPRESSION = Param("compression", str, None, doc="EXR compression or PNG zlib level",
-                     nullable=True)
-_HEIGHT_PARAMS = (
-    Param("scale", float, 1.0, min=-1e30, max=1e30, doc="bump scale per UV unit"),
-    Param("per_texel_strength", float, None, doc="compatibility mode", nullable=True),
-    Param("kernel", str, "central", _KERNELS),
-    Param("border", str, "clamp", ("clamp", "wrap")),
-    Param("convention", str, "opengl", ("opengl", "directx"), doc="green sign"),
-    Param("channel", str, "r", ("r", "g", "b", "a", "luminance")),
-    Param("invert", bool, False),
-    Param("presmooth", float, 0.0, min=0.0, max=256.0),
-)
-_CUBE_IO = (
-    Param("convention", str, "unity", _LATLONG, doc="lat-long longitude convention"),
-    Param("rotate", float, 0.0, min=-1e6, max=1e6, doc="degrees about +Y"),
-    Param("face_names", str, "px,nx,py,ny,pz,nz"),
-    Param("colorspace", str, "auto", ("auto", "srgb", "linear")),
-)
-
-OPS: dict[str, OpSpec] = {op.name: op for op in (
-    OpSpec("normal", {"height": True}, _HEIGHT_PARAMS + (
-        Param("on_nonfinite", str, "fill", ("fill", "error")),
-        Param("xy", bool, False), Param("mips", bool, False), _DEPTH, _COMPRESSION),
-        doc="height map -> tangent-space normal map"),
-    OpSpec("normal_object", {"mesh": True, "height": False, "tangent_map": False},
-           _HEIGHT_PARAMS + (
-               Param("size", int, None, min=1, max=16384, nullable=True),
-               Param("padding", int, 8, min=-1, max=4096),
-               Param("axes", str, "x,y,z"),
-               Param("supersample", int, 1, min=1, max=8),
-               Param("if_no_uvs", str, "unwrap", ("unwrap", "refuse")),
-               Param("coverage", str, None, doc="coverage mask path", nullable=True),
-               _DEPTH, _COMPRESSION),
-           doc="object-space normal map through a mesh's tangent frames",
-           extra_outputs=("coverage",)),
-    OpSpec("unwrap", {"mesh": True}, (
-        Param("resolution", int, 1024, min=0, max=16384),
-        Param("padding", int, 2, min=0, max=64),
-        Param("texels_per_unit", float, 0.0, min=0.0, max=1e9),
-        Param("rotate", bool, True), Param("brute_force", bool, False),
-        Param("max_chart_area", float, 0.0, min=0.0, max=1e9),
-        Param("block_align", bool, False),
-        Param("timeout", float, 600.0, min=0.001, max=1e6),
-        Param("preview", str, None, doc="UV layout PNG path", nullable=True)),
-        doc="UV atlas with xatlas", extra_outputs=("preview",)),
-    OpSpec("displace", {"mesh": True, "height": True}, (
-        Param("scale", float, REQUIRED, min=-1e30, max=1e30),
-        Param("midlevel", float, 0.0, min=-1e30, max=1e30),
-        Param("subdivide", float, None, min=1e-12, max=1e30, nullable=True),
-        Param("border", str, "clamp", ("clamp", "wrap")),
-        Param("channel", str, "r", ("r", "g", "b", "a", "luminance")),
-        Param("invert", bool, False)), doc="p' = p + s (h - midlevel) n"),
-    OpSpec("cubemap", {"equirect": True}, _CUBE_IO + (
-        Param("size", int, REQUIRED, min=1, max=16384),
-        Param("filter", str, "auto", ("auto", "bilinear", "supersample", "area")),
-        Param("samples", int, None, min=1, max=32, nullable=True),
-        Param("layout", str, "faces", _LAYOUTS),
-        Param("mips", bool, False), _DEPTH, _COMPRESSION), doc="lat-long -> cube map"),
-    OpSpec("equirect", {"cube": True}, _CUBE_IO + (
-        Param("layout", str, "auto", ("auto",) + _LAYOUTS),
-        Param("width", int, None, min=2, max=65536, nullable=True),
-        Param("samples", int, 2, min=1, max=16), _DEPTH, _COMPRESSION),
-        doc="cube map -> lat-long"),
-    OpSpec("preview", {"cube": True, "normal_map": False}, (
-        Param("layout", str, "auto", ("auto",) + _LAYOUTS),
-        Param("size", int, 512, min=8, max=8192),
-        Param("normal_convention", str, "opengl", ("opengl", "directx")),
-        Param("tiles", int, 4, min=1, max=64),
-        Param("exposure", float, 0.0, min=-64.0, max=64.0),
-        Param("face_names", str, "px,nx,py,ny,pz,nz"),
-        Param("colorspace", str, "auto", ("auto", "srgb", "linear"))),
-        doc="mirror sphere under a cube map"),
-)}
-
 EXPECT_KEYS = {
     "golden": (str, "golden file, relative to the recipe"),
     "metric": (str, "angle (normal maps), ldr, hdr or mesh; default from the op and file"),
@@ -174,13 +67,20 @@ class Product:
     params: dict
     inputs: dict            # slot -> Ref
     output: Path
-    extra_outputs: dict     # param -> Path
+    extra_outputs: dict     # param -> Path (the op's ``writes`` parameters)
     expect: list = field(default_factory=list)
     where: str = ""
 
     @property
-    def all_outputs(self) -> list[Path]:
-        return [self.output] + list(self.extra_outputs.values())
+    def all_outputs(self) -> list:
+        """Every file the product writes: paths, and :class:`MipFamily` where the count of mip
+        files depends on the input (from the op's declaration)."""
+        return self.op.output_files(self.output, self.resolved_params)
+
+    @property
+    def resolved_params(self) -> dict:
+        """The parameters with output-path parameters resolved against the recipe folder."""
+        return {**self.params, **{k: str(v) for k, v in self.extra_outputs.items()}}
 
 
 @dataclass
@@ -232,26 +132,10 @@ def _substitute(value, variables, doc, keys):
 
 
 def _check_param(doc, keys, product, spec: Param, value):
-    if value is None and (spec.nullable or spec.default is None):
-        return None
-    t = spec.type
-    if t is float and isinstance(value, int) and not isinstance(value, bool):
-        value = float(value)
-    if t is str and isinstance(value, (int, float)) and not isinstance(value, bool) and \
-            spec.choices and str(value) in spec.choices:
-        value = str(value)
-    if not isinstance(value, t) or (t is not bool and isinstance(value, bool)):
-        raise _err(doc, keys, f"'{spec.name}' must be {t.__name__}, not {type(value).__name__} "
-                   f"({value!r})", product=product)
-    if t is float and not math.isfinite(value):
-        raise _err(doc, keys, f"'{spec.name}' must be finite, not {value}", product=product)
-    if spec.choices and value not in spec.choices:
-        raise _err(doc, keys, f"'{spec.name}' must be one of {', '.join(spec.choices)}, "
-                   f"not '{value}'", hint=_did_you_mean(value, spec.choices), product=product)
-    if spec.min is not None and value < spec.min or spec.max is not None and value > spec.max:
-        raise _err(doc, keys, f"'{spec.name}' = {value} is out of range "
-                   f"[{spec.min:g}, {spec.max:g}]", product=product)
-    return value
+    try:
+        return spec.check(value)
+    except ParamError as exc:
+        raise _err(doc, keys, exc.message, hint=exc.hint, product=product) from None
 
 
 def _expand_batches(doc, products: dict, root: Path) -> dict:
@@ -327,18 +211,60 @@ def validate(doc: Document, overrides: dict | None = None) -> Recipe:
         raise _err(doc, ("products", name), f"'{name}' names both an input and a product",
                    hint="rename one of them")
     products = {}
-    outputs_seen: dict = {}
     for name, (body, keys, batch) in expanded.items():
         products[name] = _product(doc, name, body, keys, batch, inputs, set(expanded), root)
-        for out in products[name].all_outputs:
-            if out in outputs_seen:
-                raise _err(doc, keys + ("output",), f"writes {out}, which product "
-                           f"'{outputs_seen[out]}' writes too", product=name,
-                           hint="give every product its own output path")
-            outputs_seen[out] = name
-        for out in products[name].all_outputs:
-            _check_writable(doc, keys + ("output",), name, out)
+    _check_outputs(doc, expanded, products, inputs)
     return Recipe(doc.path, root, inputs, products, doc)
+
+
+def canonical(path) -> Path:
+    """One identity per file, whatever its spelling (``out/../out/x.png``, links)."""
+    return Path(os.path.realpath(path))
+
+
+def _check_outputs(doc, expanded, products, inputs) -> None:
+    """No two products write one file (mip families included); no product writes onto an
+    input of the recipe or onto the recipe itself; every output folder is writable."""
+    exact: dict[Path, str] = {}
+    families: list[tuple[MipFamily, str]] = []
+    reads = {canonical(doc.path): "the recipe file itself"}
+    reads.update({canonical(path): f"input '{n}'" for n, (path, _) in inputs.items()})
+    for name, product in products.items():
+        keys = expanded[name][1]
+        for ref in product.inputs.values():
+            if ref.kind == "path":
+                reads.setdefault(canonical(ref.name), f"an input of product '{name}'")
+        for out in product.all_outputs:
+            if isinstance(out, MipFamily):
+                fam = MipFamily(canonical(out.base))
+                clash = next((n for p, n in exact.items() if fam.matches(p)), None) or \
+                    next((n for f, n in families if f.base == fam.base), None)
+                families.append((fam, name))
+                shown = str(out)
+            else:
+                path = canonical(out)
+                clash = exact.get(path) or next((n for f, n in families if f.matches(path)),
+                                                None)
+                exact[path] = name
+                shown = str(out)
+            if clash is not None and clash != name:
+                raise _err(doc, keys + ("output",), f"writes {shown}, which product "
+                           f"'{clash}' writes too", product=name,
+                           hint="give every product its own output path")
+    for path, name in exact.items():
+        if path in reads:
+            raise _err(doc, expanded[name][1] + ("output",), f"would overwrite {path}, "
+                       f"{reads[path]}", product=name,
+                       hint="write outputs to their own files, never onto what a recipe reads")
+    for fam, name in families:
+        hit = next((p for p in reads if fam.matches(p)), None)
+        if hit is not None:
+            raise _err(doc, expanded[name][1] + ("output",), f"a mip level would overwrite "
+                       f"{hit}, {reads[hit]}", product=name, hint="choose another output name")
+    for name, product in products.items():
+        for out in product.all_outputs:
+            base = out.base if isinstance(out, MipFamily) else out
+            _check_writable(doc, expanded[name][1] + ("output",), name, Path(base))
 
 
 def _check_writable(doc, keys, name, path: Path) -> None:
@@ -359,44 +285,44 @@ def _product(doc, name, body, keys, batch, inputs, product_names, root) -> Produ
         raise _err(doc, keys + ("op",), f"unknown op '{op_name}'", product=name,
                    hint=_did_you_mean(op_name, OPS) or f"use one of {', '.join(OPS)}")
     spec = OPS[op_name]
-    allowed = set(PRODUCT_KEYS) | set(spec.inputs) | {p.name for p in spec.params}
+    slots = {slot.name: slot for slot in spec.slots}
+    allowed = set(PRODUCT_KEYS) | set(slots) | set(spec.param_names)
     for key in body:
         if key not in allowed:
             raise _err(doc, keys + (key,), f"unknown key '{key}' for op '{op_name}'",
                        product=name, at_key=True, hint=_did_you_mean(key, allowed) or
                        f"{op_name} takes {', '.join(sorted(allowed))}")
     refs = {}
-    for slot, required in spec.inputs.items():
-        value = body.get(slot)
+    for slot in spec.slots:
+        value = body.get(slot.name)
         if value is None:
-            if required:
-                raise _err(doc, keys, f"op '{op_name}' needs input '{slot}'", product=name,
-                           hint=f"name an input or product: {slot}: NAME")
+            if slot.required:
+                raise _err(doc, keys, f"op '{op_name}' needs input '{slot.name}' ({slot.help})",
+                           product=name, hint=f"name an input or product: {slot.name}: NAME")
             continue
         if not isinstance(value, str):
-            raise _err(doc, keys + (slot,), f"input '{slot}' must name an input or product",
-                       product=name)
+            raise _err(doc, keys + (slot.name,), f"input '{slot.name}' must name an input or "
+                       "product", product=name)
         if value in inputs:
-            refs[slot] = Ref("input", value)
+            refs[slot.name] = Ref("input", value)
         elif value in product_names:
-            refs[slot] = Ref("product", value)
+            refs[slot.name] = Ref("product", value)
         elif batch is not None:
-            refs[slot] = Ref("path", str(root / value))
+            refs[slot.name] = Ref("path", str(root / value))
         else:
-            raise _err(doc, keys + (slot,), f"'{value}' is neither an input nor a product",
+            raise _err(doc, keys + (slot.name,), f"'{value}' is neither an input nor a product",
                        product=name, hint=_did_you_mean(value, set(inputs) | product_names))
-    params = {}
-    for p in spec.params:
-        if p.name in body:
-            params[p.name] = _check_param(doc, keys + (p.name,), name, p, body[p.name])
-        elif p.default is REQUIRED:
-            raise _err(doc, keys, f"op '{op_name}' needs parameter '{p.name}'", product=name)
-        else:
-            params[p.name] = p.default
+    given = {p.name: _check_param(doc, keys + (p.name,), name, p, body[p.name])
+             for p in spec.params if p.name in body}
     output = body.get("output")
-    if not isinstance(output, str) or not output:
+    if not isinstance(output, str) or not output or "\0" in output:
         raise _err(doc, keys, "every product needs an 'output' path", product=name)
-    extra = {k: root / params[k] for k in spec.extra_outputs if params.get(k)}
+    try:
+        params = spec.validate(given, set(refs), root / output)
+    except ParamError as exc:   # a rule tying parameters together, or a missing one
+        at = keys + (exc.param,) if exc.param in body else keys
+        raise _err(doc, at, exc.message, hint=exc.hint, product=name) from None
+    extra = {p.name: root / params[p.name] for p in spec.params if p.writes and params[p.name]}
     expect = body.get("expect") or []
     expect = [expect] if isinstance(expect, dict) else expect
     if not isinstance(expect, list):
@@ -433,13 +359,13 @@ def json_schema() -> dict:
             s["minimum"] = p.min
         if p.max is not None:
             s["maximum"] = p.max
-        if p.default is not REQUIRED and p.default is not None:
+        if not p.required and p.default is not None:
             s["default"] = p.default
-        if p.doc:
-            s["description"] = p.doc
+        if p.help:
+            s["description"] = p.help + (f" ({p.unit})" if p.unit else "")
         if p.type is not str:  # a whole-string ${variable} stands for any type
             return {"anyOf": [s, {"type": "string", "pattern": _VAR.pattern.join("^$")}],
-                    **({"description": p.doc} if p.doc else {})}
+                    **({"description": s["description"]} if "description" in s else {})}
         return s
 
     expect = {"type": "object", "additionalProperties": False, "required": ["golden"],
@@ -453,12 +379,12 @@ def json_schema() -> dict:
                                         {"type": "object", "required": ["glob"],
                                          "properties": {"glob": {"type": "string"}},
                                          "additionalProperties": False}]}}
-        props.update({slot: {"type": "string", "description": "an input or product name"}
-                      for slot in op.inputs})
+        props.update({slot.name: {"type": "string", "description": f"{slot.help}: an input "
+                                  "or product name"} for slot in op.slots})
         props.update({p.name: param_schema(p) for p in op.params})
-        required = ["op", "output"] + [s for s, r in op.inputs.items() if r] + \
-            [p.name for p in op.params if p.default is REQUIRED]
-        variants.append({"type": "object", "description": op.doc, "properties": props,
+        required = ["op", "output"] + [s.name for s in op.slots if s.required] + \
+            [p.name for p in op.params if p.required]
+        variants.append({"type": "object", "description": op.summary, "properties": props,
                          "required": required, "additionalProperties": False})
     return {
         "$schema": "https://json-schema.org/draft/2020-12/schema",

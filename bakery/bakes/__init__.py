@@ -1,0 +1,10 @@
+"""One function per op, from files to files, shared by the CLI and recipes.
+
+Each reads its inputs through :mod:`bakery.io`, calls pure ops from
+:mod:`bakery.ops`, writes through :mod:`bakery.io` and returns a
+:class:`bakery.report.Report`. The ops and their parameters are declared in
+:mod:`bakery.registry.ops`, which names the function that runs each one:
+``normals`` (tangent and object space), ``environment`` (cube maps,
+lat-long, previews), ``meshes`` (unwrap, displace), ``inspect`` (``info``),
+and ``common`` (the one reader of each kind of input).
+"""

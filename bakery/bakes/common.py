@@ -1,0 +1,168 @@
+"""What several bakes read the same way: heights, normal maps, environments, cubes, meshes.
+
+Each reader is the one place its kind of input is read and decoded, so a
+height map means the same thing to ``normal``, ``normal_object`` and
+``displace``, and a normal map the same thing to ``normal_object
+--tangent-map`` and ``preview --normal-map``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from bakery.errors import InputError
+from bakery.io import images
+from bakery.report import Report
+
+
+def read_height(path, *, channel: str, invert: bool, on_nonfinite: str, report: Report
+                ) -> np.ndarray:
+    """A float32 height ``(H, W)`` (CONVENTIONS.md section 2), NaN/Inf filled (counted) or refused.
+
+    8/16-bit files are normalised to [0, 1], float files taken as they are;
+    ``channel`` picks the channel, ``invert`` negates. ``on_nonfinite``
+    ``fill`` replaces NaN/Inf by the nearest finite texel and counts them in
+    ``report``; ``error`` refuses the file (exit 4).
+    """
+    from bakery.ops.fill import fill_nonfinite
+    from bakery.ops.normals import select_channel
+
+    with report.timed("read"):
+        pixels, info = images.read_image(path)
+    report.inputs.append(str(path))
+    report.settings.update({"size": f"{info.width}x{info.height}", "input_depth": info.depth})
+    height = select_channel(pixels, channel)
+    del pixels
+    if invert:
+        np.negative(height, out=height)
+    bad = int(np.count_nonzero(~np.isfinite(height)))
+    if bad and on_nonfinite == "error":
+        raise InputError(f"{path}: {bad} height texels are NaN or Inf",
+                         hint="fix the file, or pass --on-nonfinite fill to fill them "
+                              "from the nearest finite texel")
+    height, fixed = fill_nonfinite(height)
+    report.counts["nonfinite_heights_filled"] = fixed
+    if fixed:
+        report.warnings.append(f"{fixed} NaN/Inf height texels of {path} filled from their "
+                               "nearest finite texel")
+    return height
+
+
+def read_normal_map(path, *, green: str, report: Report) -> np.ndarray:
+    """Unit tangent-space normals ``(H, W, 3)`` of a normal-map file, in the opengl convention.
+
+    Decoded by :func:`bakery.ops.normals.decode_normal_map` (PNG ``2c - 1``,
+    EXR signed, z rebuilt for X/Y-only maps); ``green`` ``directx`` maps
+    have their Y negated. NaN/Inf texels are filled and counted.
+    """
+    from bakery.ops.normals import decode_normal_map
+
+    with report.timed("read"):
+        pixels, info = images.read_image(path)
+    if pixels.shape[2] < 2:
+        raise InputError(f"{path} has {pixels.shape[2]} channel(s); a normal map needs at "
+                         "least X and Y", hint="give a normal map (RGB, or RG for X/Y only)")
+    normals, fixed = decode_normal_map(pixels, is_integer=info.is_integer)
+    if green == "directx":
+        normals[..., 1] *= -1
+    report.inputs.append(str(path))
+    report.counts["nonfinite_normals_filled"] = fixed
+    if fixed:
+        report.warnings.append(f"{fixed} NaN/Inf texels of {path} filled from their nearest "
+                               "finite texel")
+    return normals
+
+
+def is_srgb_encoded(info: images.ImageInfo, colorspace: str) -> bool:
+    """Whether stored values are sRGB-encoded: ``auto`` trusts integer files tagged sRGB."""
+    if colorspace == "srgb":
+        return True
+    if colorspace == "linear":
+        return False
+    return info.is_integer and "srgb" in info.colorspace.lower()
+
+
+def read_environment(path, colorspace: str, report: Report):
+    """A lat-long source as linear float32, NaN/Inf filled (counted)."""
+    from bakery.ops.color import srgb_to_linear
+    from bakery.ops.fill import fill_nonfinite
+
+    with report.timed("read"):
+        pixels, info = images.read_image(path)
+    report.inputs.append(str(path))
+    srgb = is_srgb_encoded(info, colorspace)
+    if srgb:
+        pixels = srgb_to_linear(pixels)
+    pixels, fixed = fill_nonfinite(pixels)
+    report.counts["nonfinite_texels_filled"] = fixed
+    if fixed:
+        report.warnings.append(f"{fixed} NaN/Inf texels of {path} filled from their nearest "
+                               "finite texel")
+    report.settings.update({"source": f"{info.width}x{info.height}", "source_depth": info.depth,
+                            "source_encoding": "srgb" if srgb else "linear"})
+    return pixels
+
+
+def read_cube_linear(path, layout: str, face_names, colorspace: str, report: Report):
+    """Six faces ``(6, N, N, C)`` as linear float32, NaN/Inf filled (counted)."""
+    from bakery.io import cubes
+    from bakery.ops.color import srgb_to_linear
+    from bakery.ops.fill import fill_nonfinite
+    from bakery.values import parse_face_names
+
+    with report.timed("read"):
+        faces, info, files = cubes.read_cube(path, layout, parse_face_names(face_names))
+    report.inputs.extend(files)
+    srgb = is_srgb_encoded(info, colorspace)
+    if srgb:
+        faces = srgb_to_linear(faces)
+    fixed = 0
+    for f in range(6):
+        faces[f], k = fill_nonfinite(faces[f])
+        fixed += k
+    report.counts["nonfinite_texels_filled"] = fixed
+    report.settings.update({"face_size": faces.shape[1], "source_encoding":
+                            "srgb" if srgb else "linear"})
+    return faces
+
+
+def encode_for(path: Path, depth: str | None, levels):
+    """sRGB-encode colour levels for integer outputs; return (levels, colour tag, depth)."""
+    from bakery.ops.color import linear_to_srgb
+
+    depth = images.resolve_depth(path, depth)
+    if depth in ("uint8", "uint16"):
+        return [linear_to_srgb(lv) for lv in levels], "srgb", depth
+    return list(levels), "linear", depth
+
+
+def load_mesh(path, report: Report):
+    """A mesh file through :func:`bakery.io.meshes.load_mesh`, timed and noted in ``report``."""
+    from bakery.io.meshes import load_mesh as load
+
+    with report.timed("read mesh"):
+        mesh = load(path)
+    report.inputs.append(str(path))
+    report.settings.update({"vertices": mesh.n_vertices, "faces": mesh.n_faces})
+    return mesh
+
+
+def unwrapped(mesh, options, report: Report):
+    """``mesh`` with xatlas UVs (positions and normals follow the vertex map)."""
+    from bakery.io.meshes import Mesh
+    from bakery.ops.unwrap import unwrap
+
+    with report.timed("unwrap"):
+        res = unwrap(mesh.positions, mesh.faces, options, name=mesh.name or "mesh")
+    report.figures.update({k: v for k, v in res.stats.items()
+                           if k in ("charts", "utilization", "stretch_mean", "stretch_max",
+                                    "padding_texels")})
+    report.settings["atlas_size"] = res.stats["atlas_size"]
+    report.timings["xatlas"] = res.stats["xatlas_s"]
+    if res.stats["atlases"] > 1:
+        report.warnings.append(f"xatlas made {res.stats['atlases']} atlases; only the first is "
+                               "used: raise the resolution or lower texels_per_unit")
+    normals = mesh.normals[res.vertex_map] if mesh.normals is not None else None
+    return Mesh(mesh.positions[res.vertex_map], res.faces, res.uvs, normals, mesh.name)

@@ -1,0 +1,174 @@
+"""Normal-map bakes: ``normal`` (tangent space) and ``normal_object`` (through a mesh).
+
+Declared in :mod:`bakery.registry.ops`; each function takes every input slot
+and parameter of its op as a keyword (validated by the registry) and returns
+a :class:`bakery.report.Report`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from bakery.bakes.common import load_mesh, read_height, read_normal_map, unwrapped
+from bakery.errors import InputError
+from bakery.io import images
+from bakery.report import Report
+
+
+def normal_options(*, scale, per_texel_strength, kernel, border, convention, presmooth):
+    """The ops' :class:`~bakery.ops.normals.NormalOptions` from the op's parameters."""
+    from bakery.ops.normals import NormalOptions
+
+    return NormalOptions(scale=scale, per_texel_strength=per_texel_strength, kernel=kernel,
+                         border=border, green=convention, presmooth=presmooth)
+
+
+def _height_settings(report: Report, options, channel: str, invert: bool, stats) -> None:
+    report.settings.update({
+        "channel": channel, "invert": invert, "scale": options.scale,
+        "per_texel_strength": options.per_texel_strength, "kernel": options.kernel,
+        "border": options.border, "convention": options.green, "presmooth": options.presmooth,
+        "strength_u_per_texel": stats.strength_u, "strength_v_per_texel": stats.strength_v})
+    if stats.safe_path:
+        report.warnings.append("the bump strength is extreme: most sloped texels are "
+                               "(near) horizontal")
+
+
+def bake_normal(*, output: Path, height, scale, per_texel_strength, kernel, border, convention,
+                channel, invert, presmooth, on_nonfinite, xy, mips, depth, compression) -> Report:
+    """``bakery normal``: a height file to a tangent-space normal map file.
+
+    Unsigned outputs (PNG, 8/16-bit TIFF) store ``(n + 1) / 2``; float
+    outputs (EXR) store ``n`` signed. ``xy`` writes X and Y only (engines
+    rebuild Z); PNG cannot hold two colour channels, so there blue is 0.
+    ``mips`` also writes ``OUT_mip1.ext`` ... down to 1x1, each level
+    renormalised. ``on_nonfinite`` is ``fill`` (nearest finite texel,
+    counted) or ``error``.
+    """
+    from bakery.ops import normals as nm
+
+    options = normal_options(scale=scale, per_texel_strength=per_texel_strength, kernel=kernel,
+                             border=border, convention=convention, presmooth=presmooth)
+    depth = images.resolve_depth(output, depth)  # refuse a bad output before any work
+    report = Report("normal")
+    hgt = read_height(height, channel=channel, invert=invert, on_nonfinite=on_nonfinite,
+                      report=report)
+    with report.timed("normals"):
+        normals, stats = nm.height_to_normals(hgt, options)
+        del hgt
+    unsigned = depth in ("uint8", "uint16")
+    two_channels = images.format_for_path(output) != "png"
+
+    with report.timed("write"):
+        for level_index, level in enumerate([normals] + (nm.normal_mips(normals) if mips else [])):
+            data, names = nm.pack_normals(level, unsigned=unsigned, xy=xy,
+                                          two_channels=two_channels)
+            report.add_write(images.write_image(images.mip_path(output, level_index), data,
+                                                depth=depth, compression=compression,
+                                                channel_names=names, alpha=False))
+    with report.timed("error estimate"):
+        enc = nm.encoding_error(normals, depth, xy=xy)
+    _height_settings(report, options, channel, invert, stats)
+    report.settings.update({"depth": depth, "xy": xy})
+    report.figures.update({"encoding_error_mean_deg": enc["mean_deg"],
+                           "encoding_error_max_deg": enc["max_deg"]})
+    return report
+
+
+def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_texel_strength,
+                       kernel, border, convention, channel, invert, presmooth, on_nonfinite,
+                       size, padding, axes, supersample, if_no_uvs, coverage, depth,
+                       compression) -> Report:
+    """``bakery normal --space object``: an object-space normal map of a mesh.
+
+    With a height map, its tangent-space normals (scale, kernel, border,
+    convention) are taken through the mesh's interpolated frames; with
+    ``tangent_map`` an existing tangent-space map is converted (decoded as
+    every normal map is, its green sign given by ``convention``); with
+    neither, the mesh's own interpolated normals are baked. Stored like any
+    normal map: PNG ``(n + 1) / 2``, EXR signed. Charts are padded by
+    ``padding`` texels (nearest covered texel; -1 fills every background
+    texel); the remaining background is 0 (black), outside any valid normal.
+    ``coverage`` also writes the coverage mask (1 where a triangle covers the
+    texel, before padding) as a one-channel image.
+    """
+    from bakery.ops import normals as nm
+    from bakery.ops import objectspace as osp
+    from bakery.ops import raster as rs
+    from bakery.ops.meshgeom import vertex_normals
+    from bakery.ops.padding import pad
+    from bakery.ops.tangents import compute_tangents
+    from bakery.values import parse_axes
+
+    options = normal_options(scale=scale, per_texel_strength=per_texel_strength, kernel=kernel,
+                             border=border, convention=convention, presmooth=presmooth)
+    axes = parse_axes(axes)
+    depth = images.resolve_depth(output, depth)
+    if coverage is not None:
+        images.resolve_depth(coverage, None)
+    report = Report("normal (object space)")
+    model = load_mesh(mesh, report)
+    if model.uvs is None:
+        if if_no_uvs == "refuse":
+            raise InputError(f"{mesh} has no UVs",
+                             hint="unwrap it first (bakery unwrap) or pass --if-no-uvs unwrap")
+        from bakery.ops.unwrap import UnwrapOptions
+
+        model = unwrapped(model, UnwrapOptions(), report)
+        report.warnings.append(f"{mesh} had no UVs: unwrapped with xatlas first")
+    tangent_normals = None
+    source_size = None
+    if height is not None:
+        hgt = read_height(height, channel=channel, invert=invert, on_nonfinite=on_nonfinite,
+                          report=report)
+        with report.timed("normals"):
+            tangent_normals, stats = nm.height_to_normals(hgt, options)
+        _height_settings(report, options, channel, invert, stats)
+        source_size = (hgt.shape[1], hgt.shape[0])
+        del hgt
+    elif tangent_map is not None:
+        tangent_normals = read_normal_map(tangent_map, green=convention, report=report)
+        source_size = (tangent_normals.shape[1], tangent_normals.shape[0])
+    width, height_px = (size, size) if size else (source_size or (1024, 1024))
+    if not (1 <= width <= 16384 and 1 <= height_px <= 16384):
+        raise InputError(f"bake size {width}x{height_px} (from the input map) is out of range",
+                         hint="give --size from 1 to 16384")
+    k = supersample
+    with report.timed("frames"):
+        normals = model.normals if model.normals is not None else vertex_normals(
+            model.positions, model.faces, weld=True)
+        frames = compute_tangents(model.positions, model.faces, model.uvs, normals)
+    report.timings["numba compile"] = rs.compile_kernels()
+    with report.timed("raster"):
+        r = rs.rasterize(model.uvs, model.faces, width * k, height_px * k)
+    with report.timed("bake"):
+        t, b, n = osp.texel_frames(r, frames)
+        cov = r.coverage
+        if tangent_normals is None:
+            ts = np.zeros(n.shape, np.float32)
+            ts[..., 2] = 1.0
+        else:
+            ts = osp.tangent_normals_at_texels(tangent_normals, r, model.uvs[model.faces],
+                                               border if height is not None else "wrap")
+        obj = osp.tangent_to_object(ts, t, b, n, cov)
+        obj, cov = osp.downsample_normals(obj, cov, k)
+        obj = osp.swizzle(obj, axes)
+        covered = int(cov.sum())
+        obj, filled = pad(obj, cov, padding)
+    with report.timed("write"):
+        data = nm.encode_unsigned(obj) if depth in ("uint8", "uint16") else obj
+        data[~filled] = 0.0
+        report.add_write(images.write_image(output, data, depth=depth, compression=compression,
+                                            alpha=False))
+        if coverage is not None:
+            report.add_write(images.write_image(coverage, cov.astype(np.float32)))
+    report.settings.update({"size": f"{width}x{height_px}", "supersample": k,
+                            "padding": padding, "axes": ",".join(axes), "depth": depth,
+                            "source": ("height" if height else "tangent map"
+                                       if tangent_map else "mesh normals")})
+    report.figures["coverage"] = covered / float(width * height_px)
+    report.counts["covered_texels"] = covered
+    report.counts["conservative_texels"] = int((r.kind == 1).sum())
+    return report

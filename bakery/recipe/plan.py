@@ -1,0 +1,120 @@
+"""The plan of a run: which products run, which are up to date, which are left out, and why.
+
+Each product has a content key: the op and its version, bakery's version,
+the normalised parameters and outputs, and the content hashes of its input
+files (or the keys of the products it reads). A product whose key is
+unchanged and whose outputs are present and untouched is up to date.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from dataclasses import dataclass, field
+from enum import StrEnum
+from pathlib import Path
+
+from bakery import __version__
+from bakery.errors import InputError
+from bakery.recipe.graph import check_cycles, dependencies, needed
+from bakery.recipe.schema import Product, Recipe
+from bakery.recipe.state import STATE_NAME, State, file_stamp
+
+
+class Action(StrEnum):
+    """What the plan does with a product."""
+
+    RUN = "run"
+    UP_TO_DATE = "up to date"
+    LEFT_OUT = "left out"
+
+
+@dataclass
+class Step:
+    name: str
+    action: Action
+    reason: str
+    key: str = ""
+    parts: dict = field(default_factory=dict)
+
+
+def input_path(recipe: Recipe, product: Product, slot: str) -> Path:
+    """The file an input slot of ``product`` reads."""
+    ref = product.inputs[slot]
+    if ref.kind == "input":
+        return recipe.inputs[ref.name][0]
+    if ref.kind == "product":
+        return recipe.products[ref.name].output
+    return Path(ref.name)
+
+
+def content_key(recipe: Recipe, product: Product, state: State, keys: dict) -> tuple[str, dict]:
+    """``product``'s content key and its parts (``keys`` holds the keys of its dependencies)."""
+    inputs = {}
+    for slot, ref in sorted(product.inputs.items()):
+        if ref.kind == "product":
+            inputs[slot] = "product:" + keys[ref.name]
+        else:
+            path = input_path(recipe, product, slot)
+            if not path.is_file():
+                where = recipe.inputs[ref.name][1] if ref.kind == "input" else product.where
+                raise InputError(f"{where}: input file {path} of product '{product.name}' "
+                                 "does not exist", hint="check the path in the recipe "
+                                 "(relative to the recipe file)")
+            inputs[slot] = "file:" + state.file_hash(path)
+    params = json.dumps(product.params, sort_keys=True, default=str)
+    outputs = json.dumps([str(p) for p in product.all_outputs])
+    parts = {"op": f"{product.op.name}/{product.op.version}", "bakery": __version__,
+             "params": hashlib.sha256((params + outputs).encode()).hexdigest()[:16],
+             "inputs": hashlib.sha256(json.dumps(inputs, sort_keys=True).encode())
+             .hexdigest()[:16]}
+    key = hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()
+    return key, parts
+
+
+def _why_run(old: dict | None, parts: dict, runs_dependency: bool, force: bool) -> str | None:
+    if force:
+        return "forced"
+    if old is None:
+        return "never built"
+    if old.get("bakery") != parts["bakery"] or old.get("op") != parts["op"]:
+        return "bakery version changed"
+    if old.get("params") != parts["params"]:
+        return "parameter changed"
+    if old.get("inputs") != parts["inputs"]:
+        return "input changed"
+    outputs = old.get("outputs")
+    if not isinstance(outputs, dict) or not outputs or \
+            any(file_stamp(p) is None for p in outputs):
+        return "output missing"
+    if any(file_stamp(p) != st for p, st in outputs.items()):
+        return "output changed since it was baked"
+    if runs_dependency:
+        return "a dependency runs"
+    return None
+
+
+def plan(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False,
+         state: State | None = None) -> list[Step]:
+    """What a run would do, in execution order, each with its reason."""
+    check_cycles(recipe)
+    state = state or State(recipe.root / STATE_NAME)
+    order = needed(recipe, targets)
+    wanted = set(order)
+    steps, keys, runs = [], {}, set()
+    for name in order:
+        product = recipe.products[name]
+        key, parts = content_key(recipe, product, state, keys)
+        keys[name] = key
+        reason = _why_run(state.products.get(name), parts,
+                          any(d in runs for d in dependencies(recipe, name)), force)
+        if reason:
+            runs.add(name)
+            steps.append(Step(name, Action.RUN, reason, key, parts))
+        else:
+            steps.append(Step(name, Action.UP_TO_DATE, "same inputs, parameters and outputs",
+                              key, parts))
+    for name in recipe.products:
+        if name not in wanted:
+            steps.append(Step(name, Action.LEFT_OUT, "not needed by the targets"))
+    return steps

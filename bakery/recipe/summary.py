@@ -1,0 +1,66 @@
+"""How a run is shown: one line per product, the JSON run report, the Make depfile."""
+
+from __future__ import annotations
+
+import json
+import os
+
+from bakery.recipe.run import RunResult, Status
+
+#: The figures a product's summary line shows, when its report has them.
+MAIN_FIGURES = ("encoding_error_max_deg", "mean_radiance_rel_error", "coverage", "charts",
+                "utilization", "offset_max")
+#: Statuses whose line is printed after the run (the others are printed as they happen).
+SHOWN_AFTER = (Status.UP_TO_DATE, Status.LEFT_OUT, Status.WOULD_RUN)
+
+
+def summary_line(o) -> str:
+    """One line per product: status, time, its main error figure, NaN texels fixed."""
+    text = f"{o.status:>10}  {o.name}"
+    if o.status in (Status.RAN, Status.FAILED):
+        text += f"  {o.seconds:.2f}s"
+    if o.report is not None:
+        figs = [f"{k}={o.report.figures[k]:.4g}" for k in MAIN_FIGURES if k in o.report.figures]
+        fixed = {k: v for k, v in o.report.counts.items() if "nonfinite" in k and v}
+        figs += [f"{k}={v}" for k, v in fixed.items()]
+        if figs:
+            text += "  " + " ".join(figs)
+    if o.status in (Status.UP_TO_DATE, Status.LEFT_OUT, Status.SKIPPED, Status.WOULD_RUN) or \
+            (o.status is Status.RAN and o.reason != "never built"):
+        text += f"  ({o.reason})"
+    if o.error:
+        text += "\n            " + o.error.replace("\n", "\n            ")
+    return text
+
+
+def run_report(result: RunResult) -> dict:
+    """The JSON report of a whole run (``bakery bake --report``)."""
+    return {"products": [{"name": o.name, "status": str(o.status), "reason": o.reason,
+                          "seconds": o.seconds, "error": o.error or None,
+                          "report": o.report.to_dict() if o.report is not None else None}
+                         for o in result.outcomes], "files_read": result.files_read,
+            "exit_code": result.exit_code}
+
+
+def depfile_text(result: RunResult, target: str | None = None) -> str:
+    """A Make-style depfile: the outputs of the products that ran or were up to date (or
+    ``target``, as gcc's -MT) depend on every file the run read (recipe and inputs)."""
+    def esc(p: str) -> str:
+        return p.replace(" ", "\\ ").replace("#", "\\#").replace("$", "$$")
+
+    targets = [target] if target else [os.path.realpath(p) for o in result.outcomes
+                                       for p in result.outputs.get(o.name, [])]
+    return " ".join(esc(t) for t in targets) + ": " + " \\\n  ".join(
+        esc(f) for f in result.files_read) + "\n"
+
+
+def write_depfile(path, result: RunResult, target: str | None = None) -> None:
+    from bakery.io.files import write_text_atomic
+
+    write_text_atomic(path, depfile_text(result, target))
+
+
+def write_run_report(path, result: RunResult) -> None:
+    from bakery.io.files import write_text_atomic
+
+    write_text_atomic(path, json.dumps(run_report(result), indent=2, sort_keys=True) + "\n")

@@ -1,0 +1,22 @@
+"""The op registry: every operation declared once (:mod:`bakery.registry.ops`).
+
+From each :class:`~bakery.registry.spec.OpSpec` come the CLI command's
+options (:mod:`bakery.cli`), recipe validation and ``bakery schema``
+(:mod:`bakery.recipe.schema`), the runner's dispatch (a lookup), the plan's
+output files, the depfile, the duplicate-output check, and the README's
+option tables (:mod:`bakery.registry.docs`, kept equal by a test).
+
+Importing the registry is light (no numpy, no OpenImageIO): the bake
+functions are imported only when an op runs.
+"""
+
+from bakery.registry.ops import OPS, commands
+from bakery.registry.spec import REQUIRED, MipFamily, OpSpec, Param, ParamError, Rule, Slot
+
+__all__ = ["OPS", "REQUIRED", "MipFamily", "OpSpec", "Param", "ParamError", "Rule", "Slot",
+           "commands", "get_op"]
+
+
+def get_op(name: str) -> OpSpec:
+    """The declaration of op ``name`` (KeyError when there is none)."""
+    return OPS[name]

@@ -1,0 +1,300 @@
+"""Every operation of bakery, declared once.
+
+Adding an op: declare it here (slots, parameters, rules, outputs, the
+``module:function`` that runs it), write that function in :mod:`bakery.bakes`
+taking each slot and parameter as a keyword, and run
+``python -m bakery.registry.docs --write`` to refresh the README's option
+table. The CLI command, recipe validation, ``bakery schema``, the runner's
+dispatch, the plan and the depfile follow from the declaration.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from bakery import values as V
+from bakery.registry.spec import (REQUIRED, MipFamily, OpSpec, OutputParamError, Param, Rule,
+                                  Slot)
+
+# ----------------------------------------------------------------------------- shared rules
+
+
+def _depth_fits(params: dict, inputs: set, output: Path) -> str | None:
+    return V.check_depth_for(params.get("depth"), output)
+
+
+def _compression_fits(params: dict, inputs: set, output: Path) -> str | None:
+    return V.check_compression_for(params.get("compression"), output)
+
+
+def _image_output(kind: str):
+    def check(params: dict, inputs: set, output: Path) -> str | None:
+        if not output.suffix:
+            return f"{kind} output {output} has no extension: name it .png, .exr or .tif"
+        if output.suffix.lower() in V.MESH_WRITE_EXTENSIONS + V.MESH_READ_EXTENSIONS:
+            return f"{kind} output {output} has a mesh extension: name it .png, .exr or .tif"
+        return None
+    return Rule("output", check, error=OutputParamError)
+
+
+def _mesh_output(params: dict, inputs: set, output: Path) -> str | None:
+    if output.suffix.lower() not in V.MESH_WRITE_EXTENSIONS:
+        return (f"unknown mesh output extension '{output.suffix}' for {output}: use one of "
+                f"{', '.join(V.MESH_WRITE_EXTENSIONS)}")
+    return None
+
+
+def _spectral_wraps(params: dict, inputs: set, output: Path) -> str | None:
+    if params["kernel"] == "spectral" and params["border"] != "wrap":
+        return "the spectral kernel treats the map as tiling: it needs border wrap"
+    return None
+
+
+def _png_path(name: str):
+    def check(params: dict, inputs: set, output: Path) -> str | None:
+        path = params.get(name)
+        if path and Path(path).suffix.lower() not in V.EXTENSION_FORMATS:
+            return f"'{name}' is written as an image: name it .png or .exr, not {path}"
+        return None
+    return Rule(name, check, error=OutputParamError)
+
+
+IMAGE_RULES = (Rule("depth", _depth_fits), Rule("compression", _compression_fits))
+
+# ----------------------------------------------------------------------------- shared params
+
+DEPTH = Param("depth", str, None, "sample type of the output", choices=V.DEPTH_CHOICES,
+              nullable=True, default_text="PNG 8, EXR half")
+COMPRESSION = Param("compression", str, None,
+                    "EXR: none, rle, zips, zip, piz (lossless), pxr24, b44, b44a, dwaa, dwab; "
+                    "PNG: zlib level 0-9", nullable=True, parse=V.parse_compression,
+                    default_text="EXR zip, PNG 6")
+SCALE = Param("scale", float, 1.0, "bump scale s: n = normalize(-s dh/du, -s dh/dv, 1)",
+              min=-1e30, max=1e30, unit="height units per UV unit")
+HEIGHT_PARAMS = (
+    SCALE,
+    Param("per_texel_strength", float, None,
+          "compatibility mode (GIMP, Unity's importer): strength per texel slope; replaces "
+          "scale and depends on resolution", min=-1e30, max=1e30, nullable=True),
+    Param("kernel", str, "central", "derivative kernel, each normalised to slope per texel",
+          choices=V.KERNELS),
+    Param("border", str, "clamp", "border rule: wrap for tiling textures; printed in the report",
+          choices=V.BORDERS),
+    Param("convention", str, "opengl", "green sign: opengl (+Y up) or directx (-Y)",
+          choices=V.GREENS),
+    Param("channel", str, "r", "the height channel (r is the first; luminance: Rec. 709 "
+          "weights of the stored values)", choices=V.CHANNELS),
+    Param("invert", bool, False, "negate the height (depth maps)"),
+    Param("presmooth", float, 0.0, "Gaussian sigma applied to the height first: the remedy "
+          "for 8-bit banding", min=0.0, max=256.0, unit="texels"),
+    Param("on_nonfinite", str, "fill", "NaN/Inf heights: fill from the nearest finite texel "
+          "and count, or fail (exit 4)", choices=V.ON_NONFINITE),
+)
+FACE_NAMES = Param("face_names", str, "px,nx,py,ny,pz,nz",
+                   "names of the six faces (+X,-X,+Y,-Y,+Z,-Z) in file and part names",
+                   parse=V.parse_face_names)
+COLORSPACE = Param("colorspace", str, "auto", "encoding of the input: auto = sRGB for "
+                   "8/16-bit files tagged sRGB", choices=V.COLORSPACES)
+ENV_PARAMS = (
+    Param("convention", str, "unity", "lat-long longitude convention", choices=V.CONVENTIONS),
+    Param("rotate", float, 0.0, "turn the environment about +Y (+X towards -Z)", min=-1e6,
+          max=1e6, unit="degrees"),
+    FACE_NAMES, COLORSPACE,
+)
+READ_LAYOUT = Param("layout", str, "auto", "layout of the cube input (faces: CUBE_px.ext ... "
+                    "exist)", choices=V.READ_LAYOUTS)
+
+# ----------------------------------------------------------------------------- outputs
+
+
+def _normal_outputs(output: Path, params: dict) -> list:
+    return [output] + ([MipFamily(output)] if params.get("mips") else [])
+
+
+def _with_extra(*names: str):
+    def outputs(output: Path, params: dict) -> list:
+        return [output] + [Path(params[n]) for n in names if params.get(n)]
+    return outputs
+
+
+def cube_levels(size: int, mips: bool) -> int:
+    """Mip levels of a cube with faces of ``size``: down to 1x1 (``N >> i``) when mips."""
+    return int(math.floor(math.log2(size))) + 1 if mips else 1
+
+
+def cube_files(output: Path, layout: str, levels: int, face_names) -> list[Path]:
+    """Every file a cube write produces, in write order (CONVENTIONS.md section 6)."""
+    def mip(p: Path, lv: int) -> Path:
+        return p if lv == 0 else p.with_name(f"{p.stem}_mip{lv}{p.suffix}")
+    if layout == "faces":
+        return [mip(output.with_name(f"{output.stem}_{nm}{output.suffix}"), lv)
+                for lv in range(levels) for nm in face_names]
+    if layout == "exr-parts":
+        return [output]
+    return [mip(output, lv) for lv in range(levels)]
+
+
+def _cube_outputs(output: Path, params: dict) -> list:
+    return cube_files(output, params["layout"], cube_levels(params["size"], params["mips"]),
+                      V.parse_face_names(params["face_names"]))
+
+
+def _parts_need_exr(params: dict, inputs: set, output: Path) -> str | None:
+    if params["layout"] == "exr-parts" and output.suffix.lower() != ".exr":
+        return f"layout exr-parts writes one multi-part EXR: name the output .exr, not {output}"
+    return None
+
+
+def _samples_need_supersample(params: dict, inputs: set, output: Path) -> str | None:
+    if params["samples"] is not None and params["filter"] in ("bilinear", "area"):
+        return (f"samples applies to filter supersample (or auto), not {params['filter']}")
+    return None
+
+
+def _one_normal_source(params: dict, inputs: set, output: Path) -> str | None:
+    if "height" in inputs and "tangent_map" in inputs:
+        return "give a height map or a tangent-space map, not both"
+    return None
+
+
+# ----------------------------------------------------------------------------- the ops
+
+OPS: dict[str, OpSpec] = {op.name: op for op in (
+    OpSpec(
+        "normal", "height map -> tangent-space normal map",
+        slots=(Slot("height", "image", help="height map"),),
+        params=HEIGHT_PARAMS + (
+            Param("xy", bool, False, "store X and Y only (engines rebuild Z); PNG cannot hold "
+                  "two colour channels, so B is 0 there"),
+            Param("mips", bool, False, "also write OUT_mip1.ext ... down to 1x1, each level "
+                  "averaged 2x2 and renormalised"),
+            DEPTH, COMPRESSION),
+        rules=(Rule("kernel", _spectral_wraps, "use border wrap with the spectral kernel, or "
+                    "another kernel"), _image_output("normal map")) + IMAGE_RULES,
+        outputs=_normal_outputs, run="bakery.bakes.normals:bake_normal",
+        output_help="normal map: .png unsigned (n+1)/2, .exr signed, .tif, ...",
+        command="normal", mode=("space", "tangent")),
+    OpSpec(
+        "normal_object", "object-space normal map through a mesh's tangent frames",
+        slots=(Slot("height", "image", required=False,
+                    help="height map (else --tangent-map, else the mesh's own normals)"),
+               Slot("mesh", "mesh", positional=False,
+                    help="mesh (OBJ, PLY, glTF/GLB, STL, OFF)"),
+               Slot("tangent_map", "image", required=False, positional=False,
+                    help="convert this tangent-space normal map instead of a height")),
+        params=HEIGHT_PARAMS + (
+            Param("size", int, None, "bake size", min=1, max=16384, unit="texels",
+                  nullable=True, default_text="the input map's, else 1024"),
+            Param("padding", int, 8, "edge padding around charts (-1: fill all background)",
+                  min=-1, max=4096, unit="texels"),
+            Param("axes", str, "x,y,z", "the mesh axes stored as R,G,B, e.g. x,z,-y",
+                  parse=V.parse_axes),
+            Param("supersample", int, 1, "K x K samples per texel", min=1, max=8),
+            Param("if_no_uvs", str, "unwrap", "a mesh without UVs is unwrapped first, or "
+                  "refused", choices=V.IF_NO_UVS),
+            Param("coverage", str, None, "also write the coverage mask (1 = covered texel) "
+                  "to this image", nullable=True, writes=True),
+            DEPTH, COMPRESSION),
+        rules=(Rule("tangent_map", _one_normal_source),
+               Rule("kernel", _spectral_wraps, "use border wrap with the spectral kernel, or "
+                    "another kernel"), _image_output("normal map"), _png_path("coverage"))
+        + IMAGE_RULES,
+        outputs=_with_extra("coverage"), run="bakery.bakes.normals:bake_object_normal",
+        output_help="normal map: .png unsigned (n+1)/2, .exr signed, .tif, ...",
+        command="normal", mode=("space", "object")),
+    OpSpec(
+        "unwrap", "UV atlas with xatlas",
+        slots=(Slot("mesh", "mesh", help="mesh to unwrap"),),
+        params=(
+            Param("resolution", int, 1024, "atlas size; UVs are expressed in exactly this size",
+                  min=0, max=16384, unit="texels"),
+            Param("padding", int, 2, "texels between charts", min=0, max=64, unit="texels"),
+            Param("texels_per_unit", float, 0.0, "texel density in the mesh's unit box "
+                  "(0: fit the resolution)", min=0.0, max=1e9),
+            Param("rotate", bool, True, "rotate charts for a tighter pack"),
+            Param("brute_force", bool, False, "slower, tighter packing"),
+            Param("max_chart_area", float, 0.0, "largest chart area in the unit box "
+                  "(0: no limit)", min=0.0, max=1e9),
+            Param("block_align", bool, False, "align charts to 4x4 texel blocks"),
+            Param("timeout", float, 600.0, "time xatlas may run (in a child process)",
+                  min=0.001, max=1e6, unit="seconds"),
+            Param("preview", str, None, "also write a PNG picture of the UV layout",
+                  nullable=True, writes=True)),
+        rules=(Rule("output", _mesh_output, error=OutputParamError), _png_path("preview")),
+        outputs=_with_extra("preview"), run="bakery.bakes.meshes:bake_unwrap",
+        output_help="unwrapped mesh (.obj, .ply, .glb)", command="unwrap"),
+    OpSpec(
+        "displace", "p' = p + s (h - midlevel) n along the welded normals",
+        slots=(Slot("mesh", "mesh", help="mesh with UVs"),
+               Slot("height", "image", help="height map")),
+        params=(
+            Param("scale", float, REQUIRED, "s in p' = p + s (h - midlevel) n", min=-1e30,
+                  max=1e30, unit="mesh units per height unit"),
+            Param("midlevel", float, 0.0, "the height that does not move", min=-1e30, max=1e30),
+            Param("subdivide", float, None, "first split triangles until no edge is longer "
+                  "than this", min=1e-12, max=1e30, unit="mesh units", nullable=True),
+            Param("border", str, "clamp", "how the height is sampled beyond its border",
+                  choices=V.BORDERS),
+            Param("channel", str, "r", "the height channel", choices=V.CHANNELS),
+            Param("invert", bool, False, "negate the height")),
+        rules=(Rule("output", _mesh_output, error=OutputParamError),),
+        run="bakery.bakes.meshes:bake_displace",
+        output_help="displaced mesh (.obj, .ply, .glb)", command="displace"),
+    OpSpec(
+        "cubemap", "lat-long panorama -> cube map",
+        slots=(Slot("equirect", "image", help="lat-long (equirectangular) panorama, 2:1"),),
+        params=(
+            Param("size", int, REQUIRED, "face size N", min=1, max=16384, unit="texels"),
+            Param("layout", str, "faces", "faces: OUT_px.ext ... OUT_nz.ext; crosses, strips, "
+                  "or one multi-part EXR", choices=V.LAYOUTS),
+            Param("filter", str, "auto", "auto picks by the source/face size ratio and says "
+                  "which", choices=V.FILTERS),
+            Param("samples", int, None, "samples per axis for filter supersample", min=1,
+                  max=32, nullable=True, default_text="from the ratio, or 4"),
+            Param("mips", bool, False, "also write the mip chain (solid-angle weighted)"),
+            Param("depth", str, None, "PNG 8/16 (sRGB), EXR half/float (linear)",
+                  choices=V.DEPTH_CHOICES, nullable=True, default_text="PNG 8, EXR half"),
+            COMPRESSION) + ENV_PARAMS,
+        rules=(Rule("layout", _parts_need_exr), Rule("samples", _samples_need_supersample),
+               _image_output("cube map")) + IMAGE_RULES,
+        outputs=_cube_outputs, run="bakery.bakes.environment:bake_cubemap",
+        output_help="cube map; with layout faces, OUT_px.ext ... OUT_nz.ext",
+        command="cubemap"),
+    OpSpec(
+        "equirect", "cube map -> lat-long panorama",
+        slots=(Slot("cube", "cube", help="cube map in any layout"),),
+        params=(
+            READ_LAYOUT,
+            Param("width", int, None, "output width", min=2, max=65536, unit="texels",
+                  nullable=True, default_text="4 x face size"),
+            Param("samples", int, 2, "samples per axis in each output texel", min=1, max=16),
+            DEPTH, COMPRESSION) + ENV_PARAMS,
+        rules=(_image_output("lat-long"),) + IMAGE_RULES,
+        run="bakery.bakes.environment:bake_equirect",
+        output_help="lat-long image (.exr linear, .png sRGB)", command="equirect"),
+    OpSpec(
+        "preview", "mirror sphere under a cube map (r = 2 (v.n) n - v)",
+        slots=(Slot("cube", "cube", help="cube map in any layout"),
+               Slot("normal_map", "image", required=False, positional=False,
+                    help="tangent-space normal map to bump the sphere with")),
+        params=(
+            READ_LAYOUT,
+            Param("size", int, 512, "image size", min=8, max=8192, unit="texels"),
+            Param("normal_convention", str, "opengl", "green sign of the normal map",
+                  choices=V.GREENS),
+            Param("tiles", int, 4, "repeats of the normal map around the sphere", min=1, max=64),
+            Param("exposure", float, 0.0, "exposure", min=-64.0, max=64.0, unit="EV stops"),
+            FACE_NAMES, COLORSPACE),
+        rules=(_image_output("preview"),),
+        run="bakery.bakes.environment:bake_preview",
+        output_help="image (.png tone-mapped sRGB, .exr linear radiance)", command="preview"),
+)}
+
+
+def commands() -> dict[str, list[OpSpec]]:
+    """CLI command -> the ops it runs (several when a mode option chooses among them)."""
+    out: dict[str, list[OpSpec]] = {}
+    for op in OPS.values():
+        out.setdefault(op.command or op.name, []).append(op)
+    return out

@@ -1,0 +1,282 @@
+"""The pieces an operation is declared with: parameters, input slots, rules, outputs.
+
+An :class:`OpSpec` is the one declaration of an operation. The CLI command's
+options, recipe validation, ``bakery schema``, the runner's dispatch, the
+plan, the depfile, the duplicate-output check and the README's option
+tables are all derived from it (see :mod:`bakery.registry`).
+
+Validation raises :class:`ParamError`, a usage error (exit 2) that knows the
+parameter it is about, so recipes can point at the key (file:line:column,
+exit 3) and the CLI can name the option.
+"""
+
+from __future__ import annotations
+
+import importlib
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from bakery.errors import UsageError
+
+REQUIRED = object()
+"""The default of a parameter that must be given."""
+
+
+class ParamError(UsageError):
+    """A parameter value (or a combination of them) is not allowed.
+
+    ``param`` names the parameter (or input slot) the message is about, for
+    the recipe's file:line:column and the CLI's option name.
+    """
+
+    def __init__(self, param: str | None, message: str, *, hint: str | None = None):
+        super().__init__(message, hint=hint)
+        self.param = param
+
+
+class OutputParamError(ParamError):
+    """A rule about an output path (extension, format) is broken: exit 6 on the command line."""
+
+    exit_code = 6
+    kind = "output error"
+
+
+@dataclass(frozen=True)
+class Param:
+    """One parameter of an op.
+
+    ``name`` is the recipe key and the bake function's keyword; the CLI
+    option is ``--`` + the name with dashes. ``type`` is ``float``, ``int``,
+    ``bool`` or ``str``. ``nullable``: None is allowed (then the default
+    ``None`` means what ``default_text`` says). ``parse`` is a value rule
+    from :mod:`bakery.values` (raises ValueError). ``writes``: the value is
+    the path of a further output file (relative to the recipe folder in a
+    recipe).
+    """
+
+    name: str
+    type: type
+    default: object = REQUIRED
+    help: str = ""
+    choices: tuple[str, ...] | None = None
+    min: float | None = None
+    max: float | None = None
+    unit: str = ""
+    nullable: bool = False
+    parse: Callable | None = None
+    writes: bool = False
+    default_text: str | None = None
+
+    @property
+    def flag(self) -> str:
+        return "--" + self.name.replace("_", "-")
+
+    @property
+    def required(self) -> bool:
+        return self.default is REQUIRED
+
+    def shown_default(self) -> str:
+        """The default as the docs and ``--help`` show it."""
+        if self.required:
+            return "required"
+        if self.default_text is not None:
+            return self.default_text
+        if self.default is None:
+            return "off"
+        if self.type is bool:
+            return "on" if self.default else "off"
+        return str(self.default)
+
+    def check(self, value):
+        """The value, coerced to the parameter's type, or :class:`ParamError`."""
+        if value is None:
+            if self.nullable or self.default is None:
+                return None
+            raise ParamError(self.name, f"'{self.name}' needs a value")
+        t = self.type
+        if t is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)
+        if t is str and isinstance(value, (int, float)) and not isinstance(value, bool):
+            value = str(value)   # depth: 8, compression: 1 (YAML reads them as numbers)
+        if not isinstance(value, t) or (t is not bool and isinstance(value, bool)):
+            raise ParamError(self.name, f"'{self.name}' must be {t.__name__}, not "
+                             f"{type(value).__name__} ({value!r})")
+        if t is float and not math.isfinite(value):
+            raise ParamError(self.name, f"'{self.name}' must be finite, not {value}")
+        if t is str and "\0" in value:
+            raise ParamError(self.name, f"'{self.name}' contains a NUL character")
+        if self.choices and value not in self.choices:
+            import difflib
+
+            close = difflib.get_close_matches(value, self.choices, n=1)
+            raise ParamError(self.name, f"'{self.name}' must be one of "
+                             f"{', '.join(self.choices)}, not '{value}'",
+                             hint=f"did you mean '{close[0]}'?" if close else None)
+        if (self.min is not None and value < self.min) or \
+                (self.max is not None and value > self.max):
+            raise ParamError(self.name, f"'{self.name}' = {value} is out of range "
+                             f"[{self.min:g}, {self.max:g}]" + (f" {self.unit}" if self.unit else ""))
+        if self.parse is not None:
+            try:
+                self.parse(value)
+            except ValueError as exc:
+                raise ParamError(self.name, f"'{self.name}': {exc}") from None
+        return value
+
+
+@dataclass(frozen=True)
+class Slot:
+    """An input of an op: a file (CLI) or an input/product name (recipe).
+
+    ``kind`` is ``image``, ``mesh`` or ``cube``. On the command line a slot
+    is a positional argument (``positional``) or an option ``--name``.
+    """
+
+    name: str
+    kind: str
+    required: bool = True
+    help: str = ""
+    positional: bool = True
+
+    @property
+    def flag(self) -> str:
+        return "--" + self.name.replace("_", "-")
+
+    @property
+    def metavar(self) -> str:
+        return self.name.upper()
+
+
+@dataclass(frozen=True)
+class Rule:
+    """A rule tying parameters (and inputs, and the output path) together.
+
+    ``check(params, inputs, output)`` returns an error message, or None when
+    the combination is fine; ``params`` are the full (defaulted) values,
+    ``inputs`` the set of slots given, ``output`` the main output path.
+    ``about`` is the parameter (or slot) the message points at.
+    """
+
+    about: str
+    check: Callable[[dict, set, Path], str | None]
+    hint: str | None = None
+    error: type = ParamError
+
+
+@dataclass(frozen=True)
+class MipFamily:
+    """Output files ``{stem}_mip1{ext}``, ``{stem}_mip2{ext}``, ... whose count is known only
+    when the input has been read (normal-map mips)."""
+
+    base: Path
+
+    def matches(self, path: Path) -> bool:
+        name, stem, ext = path.name, self.base.stem, self.base.suffix
+        if path.parent != self.base.parent or not name.startswith(stem + "_mip") or \
+                not name.endswith(ext):
+            return False
+        middle = name[len(stem) + 4:len(name) - len(ext)]
+        return middle.isdigit() and int(middle) > 0
+
+    def __str__(self) -> str:
+        return str(self.base.with_name(f"{self.base.stem}_mipN{self.base.suffix}"))
+
+
+def _only_output(output: Path, params: dict) -> list:
+    return [output]
+
+
+@dataclass(frozen=True)
+class OpSpec:
+    """One operation: what it reads, its parameters and rules, what it writes, what runs it.
+
+    ``run`` is ``"module:function"``, imported only when the op runs; the
+    function takes every slot and parameter as a keyword plus ``output``.
+    ``outputs(output, params)`` lists every file the op will write (paths,
+    or a :class:`MipFamily` where the count depends on the input), the
+    ``writes`` parameters included. ``command`` is the CLI command; where
+    several ops share one command, ``mode`` is ``(option, value)`` choosing
+    this op (``bakery normal --space object``). ``version`` enters the
+    content keys: raise it when the op's output bytes change.
+    """
+
+    name: str
+    summary: str
+    slots: tuple[Slot, ...]
+    params: tuple[Param, ...]
+    run: str
+    output_help: str
+    outputs: Callable[[Path, dict], list] = _only_output
+    rules: tuple[Rule, ...] = ()
+    version: int = 1
+    command: str = ""
+    mode: tuple[str, str] | None = None
+    doc: str = field(default="", compare=False)
+
+    @property
+    def param_names(self) -> tuple[str, ...]:
+        return tuple(p.name for p in self.params)
+
+    def param(self, name: str) -> Param:
+        for p in self.params:
+            if p.name == name:
+                return p
+        raise KeyError(name)
+
+    def slot(self, name: str) -> Slot:
+        for s in self.slots:
+            if s.name == name:
+                return s
+        raise KeyError(name)
+
+    def validate(self, given: dict, inputs: set, output: Path) -> dict:
+        """Every parameter's value (given or default), all rules checked, or ParamError.
+
+        ``given`` holds the parameters the user set; unknown names are refused.
+        """
+        unknown = set(given) - set(self.param_names)
+        if unknown:
+            name = sorted(unknown)[0]
+            raise ParamError(name, f"op '{self.name}' has no parameter '{name}'")
+        values = {}
+        for p in self.params:
+            if p.name in given:
+                values[p.name] = p.check(given[p.name])
+            elif p.required:
+                raise ParamError(p.name, f"op '{self.name}' needs parameter '{p.name}'")
+            else:
+                values[p.name] = p.default
+        for s in self.slots:
+            if s.required and s.name not in inputs:
+                raise ParamError(s.name, f"op '{self.name}' needs input '{s.name}'")
+        for rule in self.rules:
+            message = rule.check(values, inputs, Path(output))
+            if message:
+                raise rule.error(rule.about, message, hint=rule.hint)
+        return values
+
+    def output_files(self, output: Path, params: dict) -> list:
+        """Every file this op writes for ``output`` and ``params`` (paths and mip families)."""
+        return self.outputs(Path(output), params)
+
+    def function(self) -> Callable:
+        module, _, name = self.run.partition(":")
+        return getattr(importlib.import_module(module), name)
+
+    def __reduce__(self):
+        # pickled by name (parallel workers): the declaration holds functions
+        return (_op_by_name, (self.name,))
+
+    def __call__(self, *, output, inputs: dict, params: dict):
+        """Validate and run: ``inputs`` maps slots to paths, ``params`` the values set."""
+        values = self.validate(params, {k for k, v in inputs.items() if v is not None}, output)
+        paths = {s.name: inputs.get(s.name) for s in self.slots}
+        return self.function()(output=Path(output), **paths, **values)
+
+
+def _op_by_name(name: str) -> OpSpec:
+    from bakery.registry.ops import OPS
+
+    return OPS[name]

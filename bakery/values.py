@@ -1,0 +1,159 @@
+"""Allowed values and value parsers, declared once.
+
+The op registry, the CLI, recipes, the ops and io all take their choices and
+their value rules from here. This module imports nothing heavy (no numpy, no
+OpenImageIO), so ``bakery --help`` and recipe validation stay fast.
+
+Parsers raise :class:`ValueError` with a message that says what is wrong
+and what is allowed; callers turn it into the error of their context (a
+usage error naming the CLI option, a recipe error with file:line:column).
+"""
+
+from __future__ import annotations
+
+import os
+import re
+from typing import Literal, get_args
+
+# ----------------------------------------------------------------------------- heights, normals
+Kernel = Literal["central", "forward", "sobel", "scharr", "central4", "spectral"]
+KERNELS: tuple[str, ...] = get_args(Kernel)
+Border = Literal["clamp", "wrap"]
+BORDERS: tuple[str, ...] = get_args(Border)
+Green = Literal["opengl", "directx"]
+GREENS: tuple[str, ...] = get_args(Green)
+Channel = Literal["r", "g", "b", "a", "luminance"]
+CHANNELS: tuple[str, ...] = get_args(Channel)
+OnNonfinite = Literal["fill", "error"]
+ON_NONFINITE: tuple[str, ...] = get_args(OnNonfinite)
+Space = Literal["tangent", "object"]
+SPACES: tuple[str, ...] = get_args(Space)
+IfNoUvs = Literal["unwrap", "refuse"]
+IF_NO_UVS: tuple[str, ...] = get_args(IfNoUvs)
+
+# ----------------------------------------------------------------------------- environments
+Convention = Literal["unity", "gltf", "openexr", "cmft"]
+CONVENTIONS: tuple[str, ...] = get_args(Convention)
+Filter = Literal["auto", "bilinear", "supersample", "area"]
+FILTERS: tuple[str, ...] = get_args(Filter)
+Layout = Literal["faces", "hcross", "vcross", "vcross-fnz", "strip", "vstrip", "exr-parts"]
+LAYOUTS: tuple[str, ...] = get_args(Layout)
+#: Layouts a cube map can be read in (``auto`` guesses from the file).
+READ_LAYOUTS: tuple[str, ...] = ("auto",) + LAYOUTS
+ColorSpace = Literal["auto", "srgb", "linear"]
+COLORSPACES: tuple[str, ...] = get_args(ColorSpace)
+FACE_SUFFIXES: tuple[str, ...] = ("px", "nx", "py", "ny", "pz", "nz")
+
+# ----------------------------------------------------------------------------- files
+#: Output sample types as the CLI and recipes spell them.
+DEPTH_CHOICES: tuple[str, ...] = ("8", "16", "half", "float")
+#: Every accepted spelling -> the canonical sample type.
+DEPTH_ALIASES = {"8": "uint8", "16": "uint16", "half": "half", "float": "float", "32": "float",
+                 "uint8": "uint8", "uint16": "uint16", "float16": "half", "float32": "float"}
+#: Which depths each writer family takes, the first being the default (OpenImageIO names).
+FORMAT_DEPTHS: dict[str, tuple[str, ...]] = {
+    "png": ("uint8", "uint16"),
+    "openexr": ("half", "float"),
+    "tiff": ("uint16", "uint8", "half", "float"),
+    "hdr": ("float",),
+    "jpeg": ("uint8",),
+    "targa": ("uint8",),
+    "bmp": ("uint8",),
+    "pnm": ("uint8", "uint16", "float"),
+    "webp": ("uint8",),
+}
+#: The common extensions and their writer family, known without OpenImageIO (validation
+#: before any work); an extension not listed here is looked up in OpenImageIO when writing.
+EXTENSION_FORMATS = {".png": "png", ".exr": "openexr", ".tif": "tiff", ".tiff": "tiff",
+                     ".hdr": "hdr", ".jpg": "jpeg", ".jpeg": "jpeg", ".tga": "targa",
+                     ".bmp": "bmp", ".ppm": "pnm", ".pgm": "pnm", ".pnm": "pnm",
+                     ".webp": "webp"}
+#: Lossless EXR compressions (the default is ``zip``).
+EXR_LOSSLESS = ("none", "rle", "zips", "zip", "piz")
+#: Lossy EXR compressions (``dwaa``/``dwab`` take an optional ``:level``).
+EXR_LOSSY = ("pxr24", "b44", "b44a", "dwaa", "dwab")
+DEFAULT_EXR_COMPRESSION = "zip"
+MESH_WRITE_EXTENSIONS = (".obj", ".ply", ".glb")
+MESH_READ_EXTENSIONS = (".obj", ".ply", ".gltf", ".glb", ".stl", ".off")
+
+AXES = ("x", "y", "z", "-x", "-y", "-z")
+
+
+def parse_face_names(text) -> tuple[str, ...]:
+    """Six distinct, non-empty face names from ``"px,nx,py,ny,pz,nz"`` or a sequence."""
+    if text is None:
+        return FACE_SUFFIXES
+    names = tuple(n.strip() for n in (text.split(",") if isinstance(text, str) else text))
+    if len(names) != 6 or len(set(names)) != 6 or not all(names):
+        raise ValueError(f"face names must be six distinct names, not {text!r} "
+                         "(for example px,nx,py,ny,pz,nz or right,left,up,down,front,back)")
+    bad = [n for n in names if "/" in n or os.sep in n or "\0" in n]
+    if bad:
+        raise ValueError(f"face names cannot contain path separators: {bad}")
+    return names
+
+
+def parse_axes(text) -> tuple[str, str, str]:
+    """``"x,z,-y"`` or a sequence -> a swizzle naming each axis once (with an optional -)."""
+    parts = tuple(p.strip().lower() for p in (text.split(",") if isinstance(text, str) else text))
+    if len(parts) != 3 or any(p not in AXES for p in parts) or \
+            len({p.lstrip("-") for p in parts}) != 3:
+        raise ValueError(f"axes must name x, y and z once each (with optional -), not {text!r} "
+                         "(for example x,y,z, the default, or x,z,-y)")
+    return parts  # type: ignore[return-value]
+
+
+def parse_compression(text) -> str:
+    """An EXR compression name (``zip``, ``dwaa:45``, ...) or a PNG zlib level ``0``-``9``.
+
+    Which of the two applies depends on the output file: see
+    :func:`check_compression_for`.
+    """
+    value = str(text).strip().lower()
+    if re.fullmatch(r"[0-9]", value):
+        return value
+    name, _, level = value.partition(":")
+    if name not in EXR_LOSSLESS + EXR_LOSSY or (level and not re.fullmatch(r"\d+", level)):
+        raise ValueError(f"unknown compression '{text}': use a PNG zlib level 0 to 9, or an EXR "
+                         f"compression: {', '.join(EXR_LOSSLESS)} (lossless), "
+                         f"{', '.join(EXR_LOSSY)} (lossy)")
+    return value
+
+
+def check_compression_for(compression: str | None, path) -> str | None:
+    """Why ``compression`` cannot be used for the file ``path`` (None when it can)."""
+    if compression is None:
+        return None
+    fmt = EXTENSION_FORMATS.get(os.path.splitext(str(path))[1].lower())
+    level = re.fullmatch(r"[0-9]", str(compression)) is not None
+    if fmt == "png" and not level:
+        return (f"PNG compression must be a zlib level 0 to 9, not '{compression}' "
+                "(1 writes fastest, 9 smallest; the default is 6)")
+    if fmt == "openexr" and level:
+        return (f"EXR compression '{compression}' is a PNG zlib level; use one of "
+                f"{', '.join(EXR_LOSSLESS + EXR_LOSSY)}")
+    if fmt not in ("png", "openexr", None):
+        return f"compression applies to EXR and PNG files only, not {path}"
+    return None
+
+
+def canonical_depth(depth) -> str:
+    """``8``, ``16``, ``half``, ``float`` (or an alias) -> ``uint8``/``uint16``/``half``/``float``."""
+    canon = DEPTH_ALIASES.get(str(depth).lower())
+    if canon is None:
+        raise ValueError(f"unknown depth '{depth}': use one of {', '.join(DEPTH_CHOICES)}")
+    return canon
+
+
+def check_depth_for(depth, path) -> str | None:
+    """Why an image file ``path`` cannot store ``depth`` (None when it can, or is unknown)."""
+    if depth is None:
+        return None
+    fmt = EXTENSION_FORMATS.get(os.path.splitext(str(path))[1].lower())
+    if fmt is None:
+        return None
+    allowed = FORMAT_DEPTHS[fmt]
+    if canonical_depth(depth) not in allowed:
+        return (f"{os.path.splitext(str(path))[1]} files cannot store depth '{depth}': use "
+                f"{' or '.join(a.replace('uint', '') for a in allowed)}, or another extension")
+    return None
