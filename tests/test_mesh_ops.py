@@ -12,8 +12,8 @@ from bakery.ops import raster as rs
 from bakery.ops.displace import displace, subdivide_to_edge
 from bakery.ops.meshgeom import vertex_normals, weld_by_position
 from bakery.ops.padding import pad
-from bakery.values import parse_axes
 from bakery.ops.tangents import compute_tangents
+from bakery.values import parse_axes
 
 
 def angle(a, b):

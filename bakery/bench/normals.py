@@ -121,8 +121,8 @@ def run(sizes=(1024, 4096), repeat: int = 3, *, kernels=nm.KERNELS,
 
 
 def _end_to_end(size: int, repeat: int, say) -> dict:
-    from bakery.registry import get_op
     from bakery.io import images
+    from bakery.registry import get_op
 
     with tempfile.TemporaryDirectory() as tmp:
         src = Path(tmp) / "height16.png"

@@ -66,9 +66,9 @@ def run(repeat: int = 5, progress=None) -> dict:
         import_only = _process_time([sys.executable, "-c", "import bakery.cli"], repeat)
         say(f"no-op run of {N_PRODUCTS} products {noop:.3f}s (first bake {first:.3f}s)")
         # runner overhead in-process
-        from bakery.registry import get_op
         from bakery.recipe import load_recipe
         from bakery.recipe.run import run as run_recipe
+        from bakery.registry import get_op
 
         direct = []
         runner = []

@@ -23,9 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
+from bakery import values
 from bakery.errors import InputError, UsageError
 from bakery.io import images
-from bakery import values
 from bakery.ops import cubemap as cm
 from bakery.validate import check_choice
 

@@ -35,8 +35,13 @@ import numpy as np
 
 from bakery.errors import InputError, OutputError, UsageError
 from bakery.io.files import replace_if_changed
-from bakery.values import (DEFAULT_EXR_COMPRESSION, DEPTH_ALIASES, EXR_LOSSLESS, EXR_LOSSY,
-                           FORMAT_DEPTHS)
+from bakery.values import (
+    DEFAULT_EXR_COMPRESSION,
+    DEPTH_ALIASES,
+    EXR_LOSSLESS,
+    EXR_LOSSY,
+    FORMAT_DEPTHS,
+)
 
 Depth = Literal["uint8", "uint16", "half", "float"]
 DEPTHS: tuple[str, ...] = ("uint8", "uint16", "half", "float")

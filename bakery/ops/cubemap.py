@@ -41,8 +41,7 @@ import numpy as np
 from bakery.errors import BakeError, UsageError
 from bakery.ops.parallel import default_threads, run_blocks
 from bakery.validate import check_choice
-from bakery.values import (  # noqa: F401 -- the allowed values live in bakery.values
-    CONVENTIONS, FACE_SUFFIXES, FILTERS, LAYOUTS, Convention, Filter, Layout)
+from bakery.values import CONVENTIONS, FACE_SUFFIXES, FILTERS, LAYOUTS, Convention, Filter, Layout  # noqa: F401 -- the allowed values live in bakery.values
 
 FACES = ("+X", "-X", "+Y", "-Y", "+Z", "-Z")
 DEFAULT_CONVENTION: Convention = "unity"

@@ -40,15 +40,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
 import numpy as np
 
 from bakery.errors import BakeError, UsageError
 from bakery.ops.fill import fill_nonfinite
 from bakery.ops.parallel import run_blocks
 from bakery.validate import check_choice
-
-from bakery.values import (  # noqa: F401 -- the allowed values live in bakery.values
-    BORDERS, CHANNELS, GREENS, KERNELS, Border, Channel, Green, Kernel)
+from bakery.values import BORDERS, CHANNELS, GREENS, KERNELS, Border, Channel, Green, Kernel
 
 DEFAULT_KERNEL: Kernel = "central"
 DEFAULT_BORDER: Border = "clamp"

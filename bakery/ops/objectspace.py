@@ -18,7 +18,6 @@ from bakery.ops.raster import Raster, interpolate
 from bakery.ops.tangents import TangentFrames
 
 
-
 def swizzle(n: np.ndarray, axes) -> np.ndarray:
     """Channels (R, G, B) = the named (signed) axes of ``n`` (..., 3)."""
     out = np.empty_like(n)

@@ -10,12 +10,10 @@ dispatch, the plan and the depfile follow from the declaration.
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 from bakery import values as V
-from bakery.registry.spec import (REQUIRED, MipFamily, OpSpec, OutputParamError, Param, Rule,
-                                  Slot)
+from bakery.registry.spec import REQUIRED, MipFamily, OpSpec, OutputParamError, Param, Rule, Slot
 
 # ----------------------------------------------------------------------------- shared rules
 
@@ -120,7 +118,7 @@ def _with_extra(*names: str):
 
 def cube_levels(size: int, mips: bool) -> int:
     """Mip levels of a cube with faces of ``size``: down to 1x1 (``N >> i``) when mips."""
-    return int(math.floor(math.log2(size))) + 1 if mips else 1
+    return int(size).bit_length() if mips else 1
 
 
 def cube_files(output: Path, layout: str, levels: int, face_names) -> list[Path]:

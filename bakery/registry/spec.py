@@ -238,7 +238,7 @@ class OpSpec:
         """
         unknown = set(given) - set(self.param_names)
         if unknown:
-            name = sorted(unknown)[0]
+            name = min(unknown)
             raise ParamError(name, f"op '{self.name}' has no parameter '{name}'")
         values = {}
         for p in self.params:

@@ -1,0 +1,209 @@
+"""The op registry: every surface derived from one declaration, and rules checked before work."""
+
+from __future__ import annotations
+
+import inspect
+import subprocess
+import sys
+from pathlib import Path
+
+import click
+import numpy as np
+import pytest
+
+from bakery.cli import cli
+from bakery.io import images
+from bakery.recipe.schema import json_schema
+from bakery.registry import OPS, MipFamily, commands, get_op
+from bakery.registry.docs import blocks, render
+
+ROOT = Path(__file__).resolve().parents[1]
+COMMON_OPTIONS = {"output", "report_path", "quiet"}
+
+
+@pytest.mark.parametrize("command", sorted(commands()))
+def test_cli_options_are_the_declarations(command):
+    ops = commands()[command]
+    cmd = cli.commands[command]
+    by_name = {p.name: p for p in cmd.params}
+    declared = {s.name for o in ops for s in o.slots} | {p.name for o in ops for p in o.params}
+    modes = {ops[0].mode[0]} if len(ops) > 1 else set()
+    assert set(by_name) - {"help"} == declared | COMMON_OPTIONS | modes
+    for op in ops:
+        for p in op.params:
+            opt = by_name[p.name]
+            assert opt.opts[0] == p.flag or opt.opts[0].startswith(p.flag + "/") or \
+                p.flag in opt.opts
+            if p.choices:
+                assert tuple(opt.type.choices) == p.choices
+            elif p.type is bool:
+                assert opt.is_flag and opt.default == p.default
+            else:
+                assert opt.type.name == {float: "float", int: "integer", str: "text"}[p.type]
+            assert opt.required == p.required
+        for s in op.slots:
+            assert isinstance(by_name[s.name], click.Argument) == s.positional
+
+
+@pytest.mark.parametrize("name", sorted(OPS))
+def test_recipe_schema_is_the_declaration(name):
+    op = get_op(name)
+    variant = next(v for v in json_schema()["properties"]["products"]["additionalProperties"]
+                   ["oneOf"] if v["properties"]["op"] == {"const": name})
+    props = variant["properties"]
+    assert set(props) == {"op", "output", "expect", "for_each"} | \
+        {s.name for s in op.slots} | set(op.param_names)
+    for p in op.params:
+        schema = props[p.name]
+        inner = schema["anyOf"][0] if "anyOf" in schema else schema
+        if p.choices:
+            assert [c for c in inner["enum"] if c is not None] == list(p.choices)
+        if p.min is not None:
+            assert inner["minimum"] == p.min and inner["maximum"] == p.max
+    assert set(variant["required"]) == {"op", "output"} | \
+        {s.name for s in op.slots if s.required} | {p.name for p in op.params if p.required}
+
+
+@pytest.mark.parametrize("name", sorted(OPS))
+def test_bake_functions_take_exactly_the_declared_keywords(name):
+    op = get_op(name)
+    sig = inspect.signature(op.function())
+    params = sig.parameters
+    assert all(p.kind is inspect.Parameter.KEYWORD_ONLY for p in params.values())
+    assert all(p.default is inspect.Parameter.empty for p in params.values()), \
+        "defaults live in the registry only"
+    assert set(params) == {"output"} | {s.name for s in op.slots} | set(op.param_names)
+
+
+def test_readme_tables_are_generated_from_the_registry():
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    assert sorted(blocks(text)) == sorted(commands())
+    assert render(text) == text, "run: python -m bakery.registry.docs --write README.md"
+
+
+def test_readme_table_drift_is_caught():
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    broken = text.replace("| `--tiles TILES` | `tiles` | `4` |", "| `--tiles TILES` | `tiles` | `5` |")
+    assert broken != text and render(broken) != broken
+
+
+def test_cube_outputs_are_known_before_running():
+    op = get_op("cubemap")
+    params = op.validate({"size": 8, "mips": True, "layout": "faces"}, {"equirect"},
+                         Path("sky.png"))
+    files = op.output_files(Path("out/sky.png"), params)
+    assert len(files) == 6 * 4   # 8, 4, 2, 1
+    assert files[0] == Path("out/sky_px.png") and files[-1] == Path("out/sky_nz_mip3.png")
+    parts = op.validate({"size": 8, "mips": True, "layout": "exr-parts"}, {"equirect"},
+                        Path("sky.exr"))
+    assert op.output_files(Path("sky.exr"), parts) == [Path("sky.exr")]
+
+
+def test_normal_mips_are_a_family():
+    op = get_op("normal")
+    params = op.validate({"mips": True}, {"height"}, Path("n.png"))
+    out, fam = op.output_files(Path("d/n.png"), params)
+    assert out == Path("d/n.png") and isinstance(fam, MipFamily)
+    assert fam.matches(Path("d/n_mip3.png")) and not fam.matches(Path("d/n_mip0.png"))
+    assert not fam.matches(Path("d/n_mipx.png")) and not fam.matches(Path("e/n_mip1.png"))
+
+
+def _write(path: Path, text: str) -> Path:
+    path.write_text(text)
+    return path
+
+
+def _height(tmp_path: Path) -> None:
+    images.write_image(tmp_path / "h.png", np.zeros((8, 8, 1), np.float32))
+
+
+def test_recipe_cross_parameter_rule_fails_at_validation(tmp_path):
+    _height(tmp_path)
+    recipe = _write(tmp_path / "r.yaml", "version: 1\ninputs: {h: h.png}\nproducts:\n"
+                    "  n:\n    op: normal\n    height: h\n    kernel: spectral\n"
+                    "    border: clamp\n    output: n.png\n")
+    res = subprocess.run([sys.executable, "-m", "bakery", "bake", str(recipe)],
+                         capture_output=True, text=True, check=False)
+    assert res.returncode == 3, res.stderr
+    assert f"{recipe}:7:13" in res.stderr and "spectral" in res.stderr
+    assert "product 'n'" in res.stderr and not (tmp_path / "n.png").exists()
+
+
+def test_cli_option_of_another_mode_is_refused(tmp_path, run_cli, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    _height(tmp_path)
+    res = run_cli("normal", "h.png", "-o", "n.png", "--size", "64")
+    assert res.code == 2 and "--space object" in res.err and "--size" in res.err
+    assert not (tmp_path / "n.png").exists()
+    res = run_cli("normal", "h.png", "-o", "n.png", "--space", "object", "--mesh", "m.obj",
+                  "--xy")
+    assert res.code == 2 and "--xy applies to --space tangent" in res.err
+
+
+@pytest.mark.parametrize("args,message", [
+    (["--kernel", "spectral"], "tiling"),
+    (["--compression", "zip"], "zlib level"),
+    (["--depth", "half"], "cannot store depth"),
+])
+def test_cli_rules_refuse_before_any_work(tmp_path, run_cli, monkeypatch, args, message):
+    monkeypatch.chdir(tmp_path)
+    _height(tmp_path)
+    res = run_cli("normal", "h.png", "-o", "n.png", *args)
+    assert res.code == 2 and message in res.err, res.err
+
+
+def test_cubemap_samples_rule(tmp_path, run_cli, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    images.write_image(tmp_path / "e.exr", np.ones((4, 8, 3), np.float32))
+    res = run_cli("cubemap", "e.exr", "-o", "c.exr", "--size", "2", "--filter", "bilinear",
+                  "--samples", "3")
+    assert res.code == 2 and "--samples" in res.err and "supersample" in res.err
+
+
+@pytest.mark.parametrize("second", ["out/../out/x.png", "./out/x.png"])
+def test_recipe_two_spellings_of_one_output_clash(tmp_path, second):
+    from bakery.errors import RecipeError
+    from bakery.recipe import load_recipe
+
+    _height(tmp_path)
+    recipe = _write(tmp_path / "r.yaml", "version: 1\ninputs: {h: h.png}\nproducts:\n"
+                    "  a: {op: normal, height: h, output: out/x.png}\n"
+                    f"  b: {{op: normal, height: h, scale: 2, output: {second}}}\n")
+    with pytest.raises(RecipeError, match="writes .* which product 'a' writes too"):
+        load_recipe(recipe)
+
+
+def test_recipe_mip_family_clashes_with_another_output(tmp_path):
+    from bakery.errors import RecipeError
+    from bakery.recipe import load_recipe
+
+    _height(tmp_path)
+    recipe = _write(tmp_path / "r.yaml", "version: 1\ninputs: {h: h.png}\nproducts:\n"
+                    "  a: {op: normal, height: h, mips: true, output: n.png}\n"
+                    "  b: {op: normal, height: h, output: n_mip2.png}\n")
+    with pytest.raises(RecipeError, match="'a' writes too"):
+        load_recipe(recipe)
+
+
+@pytest.mark.parametrize("output,what", [("h.png", "input 'h'"), ("r.yaml", "the recipe"),
+                                         ("sub/../h.png", "input 'h'")])
+def test_recipe_output_onto_what_it_reads_is_refused(tmp_path, output, what):
+    from bakery.errors import RecipeError
+    from bakery.recipe import load_recipe
+
+    _height(tmp_path)
+    (tmp_path / "sub").mkdir()
+    recipe = _write(tmp_path / "r.yaml", "version: 1\ninputs: {h: h.png}\nproducts:\n"
+                    f"  a: {{op: normal, height: h, output: {output}}}\n")
+    before = (tmp_path / "h.png").read_bytes()
+    with pytest.raises(RecipeError, match=f"would overwrite .*{what}"):
+        load_recipe(recipe)
+    assert (tmp_path / "h.png").read_bytes() == before
+
+
+def test_parameters_of_one_name_agree_within_a_command():
+    for ops in commands().values():
+        seen = {}
+        for op in ops:
+            for p in op.params:
+                assert seen.setdefault(p.name, p) == p
