@@ -10,7 +10,7 @@ from conftest import assets_or_skip
 from test_cubemap import angle_deg, direction_env, table_face
 
 from bakery.io import cubes, images
-from bakery.ops import cubemap as cm
+from bakery.ops import cube as cm
 
 LAYOUTS = ["faces", "hcross", "vcross", "vcross-fnz", "strip", "vstrip", "exr-parts"]
 

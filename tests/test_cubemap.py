@@ -12,8 +12,7 @@ import numpy as np
 import pytest
 
 from bakery.errors import BakeError, UsageError
-from bakery.ops import cubemap as cm
-from bakery.ops import envmap
+from bakery.ops import cube as cm
 
 # ------------------------------------------------------------------ the tables, written out
 
@@ -146,7 +145,7 @@ def test_faces_on_edges_corners_and_poles_are_finite():
     assert np.isfinite(sc).all() and np.isfinite(tc).all()
     assert face[3] == 2 and face[4] == 3 and face[5] == 4
     faces = np.random.default_rng(0).random((6, 4, 4, 3), dtype=np.float32)
-    vals = envmap.sample_cube(faces, dirs)
+    vals = cm.sample_cube(faces, dirs)
     assert np.isfinite(vals).all()
 
 
@@ -156,17 +155,17 @@ def test_sample_cube_is_seamless_across_an_edge():
     # directions sweeping across the +X / +Z edge, and over a corner
     a = np.linspace(-0.2, 0.2, 401)
     d = np.stack([np.ones_like(a), 0.3 * np.ones_like(a), 1 + a], -1)
-    vals = envmap.sample_cube(faces, d)
+    vals = cm.sample_cube(faces, d)
     err = angle_deg(vals.astype(np.float64), d)
     assert err.max() < 0.2 * 90 / n  # a jump at the edge would be a whole texel
-    corner = envmap.sample_cube(faces, np.array([[1, 1, 1]], np.float32))
+    corner = cm.sample_cube(faces, np.array([[1, 1, 1]], np.float32))
     assert angle_deg(corner.astype(np.float64), np.array([[1, 1, 1.0]]))[0] < 90 / n
 
 
 def test_reflection_formula():
     v = np.array([[0, 0, 1], [0, 0, 1]], np.float32)
     n = np.array([[0, 0, 1], [0, math.sqrt(0.5), math.sqrt(0.5)]], np.float32)
-    r = envmap.reflect(v, n)
+    r = cm.reflect(v, n)
     np.testing.assert_allclose(r, [[0, 0, 1], [0, 1, 0]], atol=1e-6)
 
 
@@ -180,7 +179,7 @@ def test_white_furnace_constant_environment_gives_exactly_constant_faces(filter)
         assert (faces == np.float32(0.7)).all(), (filter, n)
         for level in cm.cube_mips(faces):
             assert (level == np.float32(0.7)).all()
-    assert (envmap.cube_to_equirect(faces, 64, samples=3) == np.float32(0.7)).all()
+    assert (cm.cube_to_equirect(faces, 64, samples=3) == np.float32(0.7)).all()
 
 
 def smooth_env(w, h):
@@ -322,6 +321,6 @@ def test_cube_to_equirect_recovers_a_direction_environment():
     n = 64
     faces = np.stack([table_face(f, n) for f in range(6)]).astype(np.float32)
     for conv in cm.CONVENTIONS:
-        img = envmap.cube_to_equirect(faces, 128, convention=conv, samples=1)
+        img = cm.cube_to_equirect(faces, 128, convention=conv, samples=1)
         err = angle_deg(img.astype(np.float64), direction_env(128, 64, conv).astype(np.float64))
         assert err.max() < 0.1 * 90 / n

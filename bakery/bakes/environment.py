@@ -15,6 +15,7 @@ import numpy as np
 
 from bakery.bakes.common import encode_for, read_cube_linear, read_environment, read_normal_map
 from bakery.io import images
+from bakery.ops import cube as cm
 from bakery.report import Report
 
 
@@ -22,7 +23,6 @@ def bake_cubemap(*, output: Path, equirect, size, layout, filter, samples, mips,
                  compression, convention, rotate, face_names, colorspace) -> Report:
     """``bakery cubemap``: a lat-long panorama to a cube map file (or files)."""
     from bakery.io import cubes
-    from bakery.ops import cubemap as cm
     from bakery.values import parse_face_names
 
     names = parse_face_names(face_names)
@@ -61,14 +61,13 @@ def bake_equirect(*, output: Path, cube, layout, width, samples, depth, compress
     ``width`` defaults to 4 x the face size; each texel averages ``samples x
     samples`` seamless bilinear taps weighted by solid angle.
     """
-    from bakery.ops import envmap
 
     images.resolve_depth(output, depth)
     report = Report("equirect")
     faces = read_cube_linear(cube, layout, face_names, colorspace, report)
     width = width or 4 * faces.shape[1]
     with report.timed("equirect"):
-        img = envmap.cube_to_equirect(faces, width, convention=convention, rotate=rotate,
+        img = cm.cube_to_equirect(faces, width, convention=convention, rotate=rotate,
                                       samples=samples)
     with report.timed("write"):
         (encoded,), tag, depth = encode_for(output, depth, [img])
@@ -88,7 +87,6 @@ def bake_preview(*, output: Path, cube, normal_map, layout, size, normal_convent
     tangent-space normal map (decoded as every normal map is, green sign
     ``normal_convention``) the sphere is bumped by it.
     """
-    from bakery.ops import envmap
 
     depth = images.resolve_depth(output, None)
     report = Report("preview")
@@ -97,7 +95,7 @@ def bake_preview(*, output: Path, cube, normal_map, layout, size, normal_convent
     if normal_map is not None:
         bumps = read_normal_map(normal_map, green="opengl", report=report)
     with report.timed("render"):
-        img = envmap.render_preview(faces, size, normal_map=bumps, green=normal_convention,
+        img = cm.render_preview(faces, size, normal_map=bumps, green=normal_convention,
                                     tiles=tiles)
         img *= np.float32(2.0 ** exposure)
     with report.timed("write"):

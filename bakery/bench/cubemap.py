@@ -26,7 +26,7 @@ from functools import partial
 import numpy as np
 
 from bakery.bench.common import error_time_plot, first_time, median_time, write_json
-from bakery.ops import cubemap as cm
+from bakery.ops import cube as cm
 
 SOURCE = (2048, 4096)
 CONVENTION = "cmft"

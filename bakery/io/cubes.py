@@ -26,7 +26,7 @@ import numpy as np
 from bakery import values
 from bakery.errors import InputError, UsageError
 from bakery.io import images
-from bakery.ops import cubemap as cm
+from bakery.ops import cube as cm
 from bakery.validate import check_choice
 
 DEFAULT_FACE_NAMES = cm.FACE_SUFFIXES

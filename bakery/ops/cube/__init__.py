@@ -1,0 +1,69 @@
+"""Lat-long (equirectangular) images to cube maps and back.
+
+Conventions (CONVENTIONS.md sections 6 and 7):
+
+* Faces in the order +X, -X, +Y, -Y, +Z, -Z (index 0 to 5). Face texel
+  ``(x, y)`` of an ``N x N`` face has ``sc = 2 (x + 0.5) / N - 1`` and
+  ``tc = 2 (y + 0.5) / N - 1`` (row 0 at tc near -1) and looks along
+
+  ====  ==================
+  +X    ( 1, -tc, -sc)
+  -X    (-1, -tc,  sc)
+  +Y    ( sc,  1,  tc)
+  -Y    ( sc, -1, -tc)
+  +Z    ( sc, -tc,  1)
+  -Z    (-sc, -tc, -1)
+  ====  ==================
+
+* A lat-long image of ``W x H``: ``u = (x + 0.5) / W``, ``v_img = (y + 0.5) / H``
+  from the top; the top row looks to +Y: ``v_img = acos(d.y) / pi``. Longitude
+  by convention: ``unity`` ``u = 0.5 - atan2(d.z, d.x) / 2pi`` (the default),
+  ``gltf`` ``0.5 + atan2(d.z, d.x) / 2pi``, ``openexr`` ``0.5 - atan2(d.x, d.z) / 2pi``,
+  ``cmft`` ``0.5 + atan2(d.x, d.z) / 2pi``; u modulo 1.
+* ``rotate`` (degrees) turns the environment about +Y, counter-clockwise seen
+  from above (+X towards -Z): the value seen along ``d`` is the source's value
+  along ``d`` turned by ``-rotate``.
+* Sampling the source is bilinear between texel centres; longitude wraps; above
+  the first row centre (and below the last) the sample blends towards the mean
+  of that row, the value at the pole, so the poles have neither NaN nor a pinch.
+* Arithmetic is float32 with lerps of the form ``a + t (b - a)``, so a
+  constant environment gives exactly constant faces; weighted sums accumulate
+  in float64 per block only.
+
+Modules, one subject each: ``faces`` (the face table), ``latlong`` (lat-long
+geometry and sampler), ``from_latlong`` (lat-long to cube, filters),
+``sampler`` (seamless cube lookups, cube to lat-long), ``energy`` (means,
+energy error, mips), ``layouts`` (crosses and strips), ``preview`` (the
+mirror sphere). Their public names are gathered here.
+"""
+
+from bakery.ops.cube.energy import cube_mean, cube_mips, energy_error, latlong_mean
+from bakery.ops.cube.faces import (
+                                   FACES,
+                                   MAX_FACE_SIZE,
+                                   direction_to_face,
+                                   face_directions,
+                                   texel_solid_angles,
+)
+from bakery.ops.cube.from_latlong import area_plan, auto_filter, equirect_to_cube
+from bakery.ops.cube.latlong import (
+                                   ASPECT_TOLERANCE,
+                                   DEFAULT_CONVENTION,
+                                   LatLongSampler,
+                                   check_latlong_shape,
+                                   direction_to_latlong,
+                                   latlong_texel_directions,
+                                   latlong_to_direction,
+)
+from bakery.ops.cube.layouts import _LAYOUT_CELLS, assemble, detect_layout, split
+from bakery.ops.cube.preview import reflect, render_preview
+from bakery.ops.cube.sampler import CubeSampler, cube_to_equirect, sample_cube
+from bakery.values import CONVENTIONS, FACE_SUFFIXES, FILTERS, LAYOUTS, Convention, Filter, Layout
+
+__all__ = ["ASPECT_TOLERANCE", "CONVENTIONS", "DEFAULT_CONVENTION", "FACES", "FACE_SUFFIXES",
+           "FILTERS", "LAYOUTS", "MAX_FACE_SIZE", "_LAYOUT_CELLS", "Convention", "CubeSampler",
+           "Filter", "LatLongSampler", "Layout", "area_plan", "assemble", "auto_filter",
+           "check_latlong_shape", "cube_mean", "cube_mips", "cube_to_equirect", "detect_layout",
+           "direction_to_face", "direction_to_latlong", "energy_error", "equirect_to_cube",
+           "face_directions", "latlong_mean", "latlong_texel_directions", "latlong_to_direction",
+           "reflect", "render_preview", "sample_cube", "split", "texel_solid_angles"]

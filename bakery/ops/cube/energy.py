@@ -1,0 +1,63 @@
+"""Energy of cube maps: solid-angle means, the filter's energy error, solid-angle mips."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from bakery.ops.cube.faces import texel_solid_angles
+from bakery.ops.cube.latlong import _latlong_row_weights
+
+
+def latlong_mean(image: np.ndarray) -> np.ndarray:
+    """Solid-angle weighted mean (float64 per channel) of a lat-long image ``(H, W, C)``."""
+    wrow = _latlong_row_weights(image.shape[0])
+    row_means = image.mean(axis=1, dtype=np.float64)
+    return (row_means * wrow[:, None]).sum(axis=0) / wrow.sum()
+
+
+def cube_mean(faces: np.ndarray) -> np.ndarray:
+    """Solid-angle weighted mean (float64 per channel) of six faces ``(6, N, N, C)``."""
+    omega = texel_solid_angles(faces.shape[1]).astype(np.float32)[..., None]
+    total = np.zeros(faces.shape[3], np.float64)
+    for f in range(6):
+        total += (faces[f] * omega).sum(axis=(0, 1), dtype=np.float64)
+    return total / (4.0 * np.pi)
+
+
+def energy_error(image: np.ndarray, faces: np.ndarray) -> dict:
+    """How far the cube's mean radiance is from the source's (relative, worst channel).
+
+    The solid-angle weighted mean of the faces should equal the sin-weighted
+    mean of the lat-long source; the gap estimates the filter's bias.
+    """
+    src = latlong_mean(image)
+    cube = cube_mean(faces)
+    scale = np.maximum(np.abs(src), 1e-300)
+    rel = np.abs(cube - src) / scale
+    return {"mean_radiance_rel_error": float(rel.max())}
+
+
+def cube_mips(faces: np.ndarray) -> list[np.ndarray]:
+    """Mip levels below ``faces`` ``(6, N, N, C)``: 2x2 means weighted by texel solid angle.
+
+    Odd sizes round down (as graphics APIs do: level size ``max(1, N >> i)``);
+    the weights are the exact solid angles of the finer level's texels, so the
+    solid-angle weighted mean of every level equals that of level 0.
+    """
+    levels = []
+    level = faces
+    while level.shape[1] > 1:
+        n = level.shape[1]
+        m = n // 2
+        omega = texel_solid_angles(n)[: 2 * m, : 2 * m]
+        wgt = omega.reshape(m, 2, m, 2)
+        wsum = wgt.sum(axis=(1, 3))
+        nxt = np.empty((6, m, m, level.shape[3]), np.float32)
+        for f in range(6):
+            block = level[f, : 2 * m, : 2 * m].reshape(m, 2, m, 2, -1)
+            ref = block[:, :1, :, :1]  # deviations from one texel: constants stay exact
+            dev = ((block - ref) * wgt[..., None]).sum(axis=(1, 3)) / wsum[..., None]
+            nxt[f] = ref[:, 0, :, 0] + dev
+        levels.append(nxt)
+        level = nxt
+    return levels

@@ -1,0 +1,227 @@
+"""Lat-long panoramas to cube maps: the bilinear, supersample, area and auto filters.
+
+The faces are sampled through :class:`~bakery.ops.cube.latlong.LatLongSampler`
+(bilinear, seamless in longitude, pole-safe); ``area`` integrates the source
+over each cube texel's solid angle after an exact box reduction. Arithmetic
+is float32 with lerps of the form ``a + t (b - a)``, so a constant
+environment gives exactly constant faces; weighted sums accumulate in
+float64 per block only.
+"""
+
+from __future__ import annotations
+
+import math
+from functools import lru_cache
+
+import numpy as np
+
+from bakery.errors import UsageError
+from bakery.ops.cube.faces import MAX_FACE_SIZE, face_directions
+from bakery.ops.cube.latlong import (
+    DEFAULT_CONVENTION,
+    LatLongSampler,
+    _col_taps,
+    _latlong_row_weights,
+    _row_taps,
+    check_latlong_shape,
+    direction_to_latlong,
+)
+from bakery.ops.parallel import default_threads, run_blocks
+from bakery.validate import check_choice
+from bakery.values import CONVENTIONS, FILTERS, Convention, Filter
+
+_ROWS_PER_BLOCK_TEXELS = 1 << 16
+
+
+def auto_filter(src_w: int, face: int) -> tuple[str, int]:
+    """The filter (and supersampling count per axis) for a source and face size.
+
+    Source texels per face texel at the equator is ``(W / 4) / N``. At 2 or
+    more, ``area`` (integrate the source over each cube texel); above 1,
+    ``supersample`` with ``ceil`` of that ratio per axis; else ``bilinear``.
+    """
+    ratio = (src_w / 4.0) / face
+    if ratio >= 2.0:
+        return "area", 0
+    if ratio > 1.0:
+        return "supersample", math.ceil(ratio)
+    return "bilinear", 0
+
+
+def _face_blocks(n: int) -> list[tuple[int, int, int]]:
+    rows = max(1, _ROWS_PER_BLOCK_TEXELS // n)
+    return [(f, r0, min(n, r0 + rows)) for f in range(6) for r0 in range(0, n, rows)]
+
+
+@lru_cache(maxsize=2)
+def _centre_taps(n: int, h: int, w: int, convention: str, rotate: float) -> dict:
+    """Bilinear taps of every face texel centre into an H x W source (cached, read-only).
+
+    On the four side faces the longitude depends only on the column (y does
+    not enter atan2, and rotation is about +Y) and the latitude
+    ``acos(-tc / |d|)`` is the same on all four: the latitude taps are
+    computed once and the longitude taps once per face and column. -Y is +Y
+    mirrored top to bottom. Like py360convert's grids, the taps are cached
+    for the last two geometries (a batch of same-sized bakes pays once).
+    """
+    t = (2.0 * (np.arange(n, dtype=np.float64) + 0.5) / n - 1.0).astype(np.float32)
+    sc, tc = t[None, :], t[:, None]
+    side_v = np.arccos(np.clip(-tc / np.sqrt(np.float32(1.0) + sc * sc + tc * tc), -1.0, 1.0))
+    side_v = (side_v * np.float32(1.0 / math.pi)).astype(np.float32)
+    side_rows = _row_taps(side_v, h, w)
+    taps = {}
+    for face in (0, 1, 4, 5):
+        d = face_directions(face, n, t, np.zeros_like(t))  # the centre row: u by column
+        u, _ = direction_to_latlong(d, convention, rotate)
+        taps[face] = side_rows + _col_taps(u[None, :], w)
+    # -Y is +Y mirrored top to bottom: the same (x, z) with y negated, so the same
+    # longitude and the complementary latitude on the mirrored row
+    u, v = direction_to_latlong(face_directions(2, n), convention, rotate)
+    taps[2] = _row_taps(v, h, w) + _col_taps(u, w)
+    taps[3] = _row_taps(np.float32(1.0) - v[::-1], h, w) + _col_taps(np.ascontiguousarray(u[::-1]), w)
+    for arrays in taps.values():
+        for arr in arrays:
+            arr.setflags(write=False)
+    return taps
+
+
+def _bilinear_centres(sampler: LatLongSampler, n: int, out: np.ndarray, threads: int) -> None:
+    """One bilinear tap at every face texel centre (taps from :func:`_centre_taps`)."""
+    taps = _centre_taps(n, sampler.h, sampler.w, sampler.convention, float(sampler.rotate))
+
+    def work(block):
+        face, r0, r1 = block
+        row0, row1, fy, x0, fx = taps[face]
+        rows = slice(r0, r1)
+        sampler.gather(row0[rows], row1[rows], fy[rows], x0[rows] if x0.shape[0] > 1 else x0,
+                       fx[rows] if fx.shape[0] > 1 else fx, out=out[face, r0:r1])
+
+    run_blocks(work, _face_blocks(n), threads)
+
+
+def _bilinear_faces(sampler: LatLongSampler, n: int, samples: int, out: np.ndarray,
+                    threads: int) -> None:
+    """Each face texel from ``samples x samples`` stratified bilinear taps (1: the centre).
+
+    Taps sit on a regular grid inside the texel and are weighted by the solid
+    angle they stand for, ``(1 + sc^2 + tc^2)^(-3/2)``.
+    """
+    offsets = (np.arange(samples, dtype=np.float64) + 0.5) / samples
+
+    if samples == 1:
+        _bilinear_centres(sampler, n, out, threads)
+        return
+
+    def work(block):
+        face, r0, r1 = block
+        x = np.arange(n, dtype=np.float64)
+        y = np.arange(r0, r1, dtype=np.float64)
+        acc = np.zeros((r1 - r0, n, sampler.c), np.float64)
+        wsum = np.zeros((r1 - r0, n, 1), np.float64)
+        for oy in offsets:
+            tc = (2.0 * (y + oy) / n - 1.0)[:, None]
+            for ox in offsets:
+                sc = (2.0 * (x + ox) / n - 1.0)[None, :]
+                wgt = (1.0 + sc * sc + tc * tc) ** -1.5
+                val = sampler.sample(face_directions(face, n, sc.astype(np.float32),
+                                                     tc.astype(np.float32)))
+                acc += wgt[..., None] * val
+                wsum += wgt[..., None]
+        out[face, r0:r1] = acc / wsum
+
+    run_blocks(work, _face_blocks(n), threads)
+
+
+def _box_reduce_latlong(image: np.ndarray, f: int) -> np.ndarray:
+    """Merge f x f texels of a lat-long image into one, weighting rows by solid angle.
+
+    Exact integration: the result is the solid-angle weighted mean of the source
+    over each merged texel. Works through row blocks (float64 only per block).
+    """
+    h, w, c = image.shape
+    hr, wr = h // f, w // f
+    wrow = _latlong_row_weights(h)
+    out = np.empty((hr, wr, c), np.float32)
+    for r in range(hr):
+        block = image[r * f:(r + 1) * f].reshape(f, wr, f, c).astype(np.float64)
+        wts = wrow[r * f:(r + 1) * f]
+        ref = block[:1, :, :1]
+        dev = ((block - ref) * wts[:, None, None, None]).sum(axis=(0, 2)) / (wts.sum() * f)
+        out[r] = ref[0, :, 0] + dev
+    return out
+
+
+def area_plan(src_w: int, src_h: int, n: int) -> tuple[int, int]:
+    """(reduction factor f, taps per axis k) of the area filter for a source and face size.
+
+    ``f`` is the largest divisor of both source sizes not above ``ratio / 8``
+    (ratio = source texels per face texel at the equator, ``W / 4 / N``), so
+    that 8 to 16 reduced texels span a face texel; ``k = ceil(ratio / f)``
+    taps per axis then sample the reduced source at least once per texel.
+    """
+    ratio = (src_w / 4.0) / n
+    f = max(1, int(ratio // 8))
+    while f > 1 and (src_h % f or src_w % f):
+        f -= 1
+    k = int(min(16, max(2, math.ceil(ratio / f))))
+    return f, k
+
+
+def _area_faces(image: np.ndarray, n: int, convention: str, rotate: float,
+                out: np.ndarray, threads: int) -> dict:
+    """Integrate the source over each cube texel's solid angle.
+
+    The source is first box-reduced by an integer factor ``f`` (an exact
+    solid-angle weighted mean over each merged block), then each face texel
+    is integrated by ``k x k`` stratified bilinear taps of the reduced source,
+    weighted by the solid angle each tap stands for, with taps no further
+    apart than a reduced source texel (see :func:`area_plan`). Downsampling
+    thus neither aliases (the reduction averages everything) nor misses
+    source texels (the taps are dense enough).
+    """
+    h, w, _ = image.shape
+    f, k = area_plan(w, h, n)
+    src = _box_reduce_latlong(image, f) if f > 1 else image
+    sampler = LatLongSampler(src, convention, rotate)
+    _bilinear_faces(sampler, n, k, out, threads)
+    return {"area_reduce": f, "samples": k}
+
+
+def equirect_to_cube(image: np.ndarray, size: int, *, convention: Convention = DEFAULT_CONVENTION,
+                     rotate: float = 0.0, filter: Filter = "auto", samples: int | None = None,
+                     threads: int | None = None) -> tuple[np.ndarray, dict]:
+    """Six faces ``(6, N, N, C)`` float32 from a lat-long image ``(H, W, C)`` float32.
+
+    ``filter``: ``bilinear`` (one tap at each texel centre), ``supersample``
+    (``samples x samples`` stratified taps per texel, default 4),
+    ``area`` (the source integrated over each texel's solid angle; meant for
+    sources finer than the faces) or ``auto`` (see :func:`auto_filter`).
+    The input must be finite (see :func:`bakery.ops.fill.fill_nonfinite`).
+    Returns the faces and what ran: ``{"filter", "samples"}`` (taps per axis)
+    and for ``area`` the source reduction factor ``area_reduce``.
+    """
+    check_choice("filter", filter, FILTERS)
+    check_choice("convention", convention, CONVENTIONS)
+    if not math.isfinite(rotate):
+        raise UsageError(f"rotate must be a finite number of degrees, not {rotate}")
+    if not isinstance(size, int) or size < 1 or size > MAX_FACE_SIZE:
+        raise UsageError(f"face size {size} is out of range", hint=f"use 1 to {MAX_FACE_SIZE}")
+    image = np.asarray(image, np.float32)
+    if image.ndim == 2:
+        image = image[:, :, None]
+    h, w, c = image.shape
+    check_latlong_shape(h, w)
+    if samples is not None and not 1 <= samples <= 32:
+        raise UsageError(f"samples {samples} per axis is out of range", hint="use 1 to 32")
+    chosen, auto_samples = auto_filter(w, size) if filter == "auto" else (filter, 0)
+    if chosen == "supersample":
+        samples = samples or auto_samples or 4
+    out = np.empty((6, size, size, c), np.float32)
+    threads = threads or default_threads()
+    ran = {"filter": chosen, "samples": samples if chosen == "supersample" else 1}
+    if chosen == "area":
+        ran.update(_area_faces(image, size, convention, rotate, out, threads))
+    else:
+        _bilinear_faces(LatLongSampler(image, convention, rotate), size, ran["samples"], out,
+                        threads)
+    return out, ran

@@ -1,0 +1,205 @@
+"""Lat-long (equirectangular) geometry and the bilinear lat-long sampler.
+
+A ``W x H`` image: ``u = (x + 0.5) / W``, ``v_img = (y + 0.5) / H`` from the
+top; the top row looks to +Y (``v_img = acos(d.y) / pi``); longitude by the
+named conventions of CONVENTIONS.md section 7; ``rotate`` turns the
+environment about +Y. Sampling wraps in longitude and blends towards the
+row mean at the poles (see :mod:`bakery.ops.cube`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from bakery.errors import BakeError
+from bakery.validate import check_choice
+from bakery.values import CONVENTIONS, Convention
+
+DEFAULT_CONVENTION: Convention = "unity"
+#: Aspect ratio tolerance for a lat-long source (W / H == 2).
+ASPECT_TOLERANCE = 0.01
+
+
+def _rotate_y(d: np.ndarray, degrees: float) -> np.ndarray:
+    """Directions turned by ``degrees`` about +Y (counter-clockwise from above: +X -> -Z)."""
+    if not degrees:
+        return d
+    t = math.radians(degrees)
+    c, s = np.float32(math.cos(t)), np.float32(math.sin(t))
+    out = np.empty_like(d)
+    out[..., 0] = c * d[..., 0] + s * d[..., 2]
+    out[..., 1] = d[..., 1]
+    out[..., 2] = -s * d[..., 0] + c * d[..., 2]
+    return out
+
+
+def direction_to_latlong(d: np.ndarray, convention: Convention = DEFAULT_CONVENTION,
+                         rotate: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """``(u, v_img)`` in [0, 1) x [0, 1] (float32) of directions ``(..., 3)`` (any length).
+
+    ``rotate`` turns the *environment* by that many degrees about +Y, so the
+    direction is turned back by ``-rotate`` before the lookup.
+    """
+    check_choice("convention", convention, CONVENTIONS)
+    d = _rotate_y(np.asarray(d, np.float32), -rotate)
+    x, y, z = d[..., 0], d[..., 1], d[..., 2]
+    r = np.sqrt(x * x + y * y + z * z)
+    r = np.where(r == 0, np.float32(1.0), r)
+    v = np.arccos(np.clip(y / r, -1.0, 1.0)) * np.float32(1.0 / math.pi)
+    two_pi = np.float32(1.0 / (2.0 * math.pi))
+    if convention == "unity":
+        u = 0.5 - np.arctan2(z, x) * two_pi
+    elif convention == "gltf":
+        u = 0.5 + np.arctan2(z, x) * two_pi
+    elif convention == "openexr":
+        u = 0.5 - np.arctan2(x, z) * two_pi
+    else:
+        u = 0.5 + np.arctan2(x, z) * two_pi
+    u = np.mod(u, np.float32(1.0)).astype(np.float32, copy=False)
+    return u, v.astype(np.float32, copy=False)
+
+
+def latlong_to_direction(u: np.ndarray, v_img: np.ndarray,
+                         convention: Convention = DEFAULT_CONVENTION,
+                         rotate: float = 0.0) -> np.ndarray:
+    """Unit directions ``(..., 3)`` float32 at lat-long coordinates: the inverse of the above."""
+    check_choice("convention", convention, CONVENTIONS)
+    u = np.asarray(u, np.float64)
+    theta = np.pi * np.asarray(v_img, np.float64)
+    st, ct = np.sin(theta), np.cos(theta)
+    if convention == "unity":       # atan2(z, x) = 2 pi (0.5 - u)
+        phi = 2 * np.pi * (0.5 - u)
+        x, z = st * np.cos(phi), st * np.sin(phi)
+    elif convention == "gltf":      # atan2(z, x) = 2 pi (u - 0.5)
+        phi = 2 * np.pi * (u - 0.5)
+        x, z = st * np.cos(phi), st * np.sin(phi)
+    elif convention == "openexr":   # atan2(x, z) = 2 pi (0.5 - u)
+        phi = 2 * np.pi * (0.5 - u)
+        z, x = st * np.cos(phi), st * np.sin(phi)
+    else:                           # atan2(x, z) = 2 pi (u - 0.5)
+        phi = 2 * np.pi * (u - 0.5)
+        z, x = st * np.cos(phi), st * np.sin(phi)
+    x, y, z = np.broadcast_arrays(x, ct, z)
+    d = np.stack([x, y, z], axis=-1).astype(np.float32)
+    return _rotate_y(d, rotate)
+
+
+def latlong_texel_directions(w: int, h: int, convention: Convention = DEFAULT_CONVENTION,
+                             rotate: float = 0.0) -> np.ndarray:
+    """Unit directions ``(H, W, 3)`` of the texel centres of a lat-long image."""
+    u = (np.arange(w) + 0.5) / w
+    v = (np.arange(h) + 0.5) / h
+    return latlong_to_direction(u[None, :], v[:, None], convention, rotate)
+
+
+def check_latlong_shape(h: int, w: int) -> None:
+    """Refuse a source whose width is not twice its height (within 1 percent)."""
+    if h < 1 or w < 2:
+        raise BakeError(f"a lat-long image needs at least 2 x 1 texels, not {w} x {h}")
+    if abs(w / h - 2.0) > 2.0 * ASPECT_TOLERANCE:
+        raise BakeError(f"a lat-long image is twice as wide as high; this one is {w} x {h}",
+                        hint="resample it to 2:1 first; bakery does not guess the "
+                             "projection of other aspect ratios")
+
+
+def _row_taps(v: np.ndarray, h: int, w: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Flat offsets of the padded rows around ``v_img`` in an H-row image, and the weight.
+
+    Padded row 0 is the north pole (at y = -0.5), rows 1..H the image, H + 1
+    the south pole (at y = H - 0.5); each padded row holds W + 1 texels.
+    """
+    stride = w + 1
+    y = np.asarray(v, np.float32) * np.float32(h) - np.float32(0.5)
+    yc = np.clip(y, 0, h - 1)
+    y0 = np.floor(yc)
+    fy = (yc - y0).astype(np.float32)
+    y0 = y0.astype(np.int64) + 1          # padded row index
+    y1 = np.minimum(y0 + 1, h)
+    top = y < 0                           # between the north pole row (0) and row 1
+    if top.any():
+        fy = np.where(top, np.float32(2.0) * (y + np.float32(0.5)), fy)
+        y0 = np.where(top, 0, y0)
+        y1 = np.where(top, 1, y1)
+    bottom = y > h - 1                    # between the last row and the south pole row
+    if bottom.any():
+        fy = np.where(bottom, np.float32(2.0) * (y - np.float32(h - 1)), fy)
+        y0 = np.where(bottom, h, y0)
+        y1 = np.where(bottom, h + 1, y1)
+    fy = np.clip(fy, 0.0, 1.0).astype(np.float32, copy=False)
+    return y0 * stride, y1 * stride, fy
+
+
+def _col_taps(u: np.ndarray, w: int) -> tuple[np.ndarray, np.ndarray]:
+    """Left column of the pair around ``u`` (the right is +1: the wrap column) and weight."""
+    x = np.asarray(u, np.float32) * np.float32(w) - np.float32(0.5)
+    x0 = np.floor(x)
+    fx = (x - x0).astype(np.float32)
+    return x0.astype(np.int64) % w, fx
+
+
+class LatLongSampler:
+    """Bilinear lookups in a lat-long image ``(H, W, C)`` float32.
+
+    Longitude wraps; latitude is padded with one virtual row above the first
+    and one below the last, each the mean of its neighbouring row, placed at
+    the poles (half a texel beyond the row centres). This is exact at the
+    poles (one value, whatever the longitude) and finite everywhere.
+    """
+
+    def __init__(self, image: np.ndarray, convention: Convention = DEFAULT_CONVENTION,
+                 rotate: float = 0.0):
+        h, w, c = image.shape
+        self.h, self.w, self.c = h, w, c
+        self.convention, self.rotate = convention, rotate
+        pad = np.empty((h + 2, w + 1, c), np.float32)
+        pad[1:-1, :w] = image
+        pad[0, :w] = image[0].mean(axis=0, dtype=np.float64).astype(np.float32)
+        pad[-1, :w] = image[-1].mean(axis=0, dtype=np.float64).astype(np.float32)
+        pad[:, w] = pad[:, 0]  # longitude wrap column
+        self.flat = pad.reshape(-1, c)
+        self.stride = w + 1
+
+    def row_taps(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Offsets (into the flat padded image) of the two rows around ``v_img``, and the weight."""
+        return _row_taps(v, self.h, self.w)
+
+    def col_taps(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Left column index (the right one is +1 thanks to the wrap column) and weight."""
+        return _col_taps(u, self.w)
+
+    def gather(self, row0, row1, fy, x0, fx, out: np.ndarray | None = None) -> np.ndarray:
+        """Bilinear values from row and column taps (all broadcast together), into ``out``."""
+        flat = self.flat
+        i = row0 + x0
+        a = flat.take(i, axis=0)
+        b = flat.take(i + 1, axis=0)
+        b -= a
+        b *= fx[..., None]
+        a += b                                # a + fx (b - a): exact for constants
+        i = row1 + x0
+        c = flat.take(i, axis=0)
+        d = flat.take(i + 1, axis=0)
+        d -= c
+        d *= fx[..., None]
+        c += d
+        c -= a
+        c *= fy[..., None]
+        return np.add(a, c, out=out)
+
+    def sample_uv(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """Values ``(..., C)`` at ``u`` in [0, 1) and ``v_img`` in [0, 1]."""
+        row0, row1, fy = self.row_taps(v)
+        x0, fx = self.col_taps(u)
+        return self.gather(row0, row1, fy, x0, fx)
+
+    def sample(self, d: np.ndarray) -> np.ndarray:
+        u, v = direction_to_latlong(d, self.convention, self.rotate)
+        return self.sample_uv(u, v)
+
+
+def _latlong_row_weights(h: int) -> np.ndarray:
+    """Relative solid angle of each lat-long row: cos(theta0) - cos(theta1) (float64)."""
+    edges = np.cos(np.pi * np.arange(h + 1, dtype=np.float64) / h)
+    return edges[:-1] - edges[1:]
