@@ -1,18 +1,16 @@
-"""Shared fixtures: run the CLI in-process and capture its exit code and output."""
+"""Fixtures: run the CLI in-process and capture its exit code and output.
+
+Shared helpers and analytic cases live in ``support.py``."""
 
 from __future__ import annotations
 
-import os
-import subprocess
-import sys
 from dataclasses import dataclass
-from pathlib import Path
 
 import pytest
+from support import uv_sphere
 
 from bakery.cli import main
-
-ASSETS = Path(__file__).resolve().parents[1].parent / "shared" / "assets"
+from bakery.io.meshes import save_mesh
 
 
 @dataclass
@@ -39,14 +37,9 @@ def run_cli(capsys):
     return run
 
 
-def run_subprocess(*args, **kw) -> subprocess.CompletedProcess:
-    env = dict(os.environ, PYTHONDONTWRITEBYTECODE="1")
-    return subprocess.run([sys.executable, *args], capture_output=True, text=True, env=env,
-                          check=False, **kw)
-
-
-def assets_or_skip(*parts: str) -> Path:
-    path = ASSETS.joinpath(*parts)
-    if not path.exists():
-        pytest.skip(f"shared asset {path} is not present")
+@pytest.fixture
+def sphere_obj(tmp_path):
+    """A 48 x 24 UV sphere written as OBJ (UV seam included)."""
+    path = tmp_path / "sphere.obj"
+    save_mesh(path, uv_sphere(48, 24))
     return path

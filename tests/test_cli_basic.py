@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import assets_or_skip, run_subprocess
+from support import assets_or_skip, run_subprocess
 
 from bakery.io import images
 

@@ -6,8 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from conftest import assets_or_skip
-from test_cubemap import angle_deg, direction_env, table_face
+from support import angle_deg, assets_or_skip, direction_env, table_face
 
 from bakery.io import cubes, images
 from bakery.ops import cube as cm

@@ -6,8 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from analytic import gaussian, normals_from_gradient, sines
-from conftest import run_subprocess
+from support import gaussian, normals_from_gradient, run_subprocess, sines
 
 from bakery.io import images
 from bakery.ops import normals as nm

@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import time
-import traceback
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -90,10 +89,15 @@ def _xatlas_run(positions: np.ndarray, faces: np.ndarray, options: dict) -> dict
 
 
 def _child(conn, target, args) -> None:
+    import faulthandler
+
+    # a crash here is reported by the parent in one line; the child must not print the
+    # interpreter's fault dump (inherited from pytest or python -X faulthandler) on stderr
+    faulthandler.disable()
     try:
         conn.send(("ok", target(*args)))
-    except BaseException:  # noqa: BLE001 -- report anything to the parent
-        conn.send(("error", traceback.format_exc()))
+    except BaseException as exc:  # noqa: BLE001 -- report anything to the parent
+        conn.send(("error", f"{type(exc).__name__}: {exc}".strip()))
     finally:
         conn.close()
 
@@ -157,7 +161,8 @@ def run_contained(target, args: tuple, timeout: float, what: str):
         parent.close()
     proc.join()
     if status != "ok":
-        raise BakeError(f"xatlas failed while {what}:\n{payload}")
+        raise BakeError(f"xatlas failed while {what}: {payload}",
+                        hint="the mesh may be degenerate; rerun with --verbose for details")
     return payload
 
 

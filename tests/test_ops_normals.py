@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from analytic import gaussian, normals_from_gradient, sines, texel_uv
+from support import gaussian, normals_from_gradient, sines, texel_uv
 
 from bakery.errors import BakeError, UsageError
 from bakery.ops import normals as nm

@@ -11,7 +11,7 @@ import textwrap
 from pathlib import Path
 
 import pytest
-from conftest import run_subprocess
+from support import run_subprocess
 
 from bakery.errors import RecipeError
 from bakery.io import images

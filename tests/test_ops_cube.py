@@ -10,78 +10,15 @@ import math
 
 import numpy as np
 import pytest
+from support import (
+    angle_deg,
+    direction_env,
+    table_face,
+    table_face_centroid,
+)
 
 from bakery.errors import BakeError, UsageError
 from bakery.ops import cube as cm
-
-# ------------------------------------------------------------------ the tables, written out
-
-def table_direction(face: int, sc, tc):
-    sc, tc = np.broadcast_arrays(np.asarray(sc, np.float64), np.asarray(tc, np.float64))
-    one = np.ones_like(sc)
-    rows = [(one, -tc, -sc), (-one, -tc, sc), (sc, one, tc), (sc, -one, -tc), (sc, -tc, one),
-            (-sc, -tc, -one)]
-    d = np.stack(rows[face], -1).astype(np.float64)
-    return d / np.linalg.norm(d, axis=-1, keepdims=True)
-
-
-def table_face(face: int, n: int):
-    t = 2 * (np.arange(n) + 0.5) / n - 1
-    return table_direction(face, t[None, :], t[:, None])
-
-
-def table_face_centroid(face: int, n: int, sub: int = 16):
-    """Solid-angle centroid direction of each texel (what an area filter of directions gives)."""
-    acc = np.zeros((n, n, 3))
-    for oy in (np.arange(sub) + 0.5) / sub:
-        for ox in (np.arange(sub) + 0.5) / sub:
-            sc = 2 * (np.arange(n) + ox) / n - 1
-            tc = 2 * (np.arange(n) + oy) / n - 1
-            sc, tc = np.broadcast_arrays(sc[None, :], tc[:, None])
-            w = (1 + sc**2 + tc**2) ** -1.5
-            acc += w[..., None] * table_direction(face, sc, tc)
-    return acc / np.linalg.norm(acc, axis=-1, keepdims=True)
-
-
-def table_u(d, convention):
-    x, z = d[..., 0], d[..., 2]
-    u = {"unity": 0.5 - np.arctan2(z, x) / (2 * np.pi),
-         "gltf": 0.5 + np.arctan2(z, x) / (2 * np.pi),
-         "openexr": 0.5 - np.arctan2(x, z) / (2 * np.pi),
-         "cmft": 0.5 + np.arctan2(x, z) / (2 * np.pi)}[convention]
-    return np.mod(u, 1.0)
-
-
-def direction_env(w, h, convention):
-    """A lat-long image whose every texel stores its own unit direction, solved from table_u."""
-    u = (np.arange(w) + 0.5) / w
-    v = (np.arange(h) + 0.5) / h
-    theta = np.pi * v[:, None]
-    # invert table_u by bisection-free algebra per convention
-    a = 2 * np.pi * u[None, :]
-    if convention == "unity":
-        phi = np.pi - a  # atan2(z, x)
-        x, z = np.cos(phi), np.sin(phi)
-    elif convention == "gltf":
-        phi = a - np.pi
-        x, z = np.cos(phi), np.sin(phi)
-    elif convention == "openexr":
-        phi = np.pi - a  # atan2(x, z)
-        x, z = np.sin(phi), np.cos(phi)
-    else:
-        phi = a - np.pi
-        x, z = np.sin(phi), np.cos(phi)
-    d = np.stack(np.broadcast_arrays(np.sin(theta) * x, np.cos(theta), np.sin(theta) * z), -1)
-    assert np.allclose(table_u(d[1:-1], convention), u[None, :].repeat(h - 2, 0), atol=1e-9)
-    return d.astype(np.float32)
-
-
-def angle_deg(a, b):
-    a = a / np.linalg.norm(a, axis=-1, keepdims=True)
-    b = b / np.linalg.norm(b, axis=-1, keepdims=True)
-    return np.degrees(np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1),
-                                 np.sum(a * b, axis=-1)))
-
 
 # ------------------------------------------------------------------ conventions
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from meshes import plane, sphere_frames_at, uv_sphere
+from support import plane, sphere_frames_at, uv_sphere
 
 from bakery.ops import normals as nm
 from bakery.ops import objectspace as osp
