@@ -1,9 +1,11 @@
 """bakery: offline texture baking for the command line.
 
-The package is split as: ``bakery.ops`` (pure functions on numpy arrays),
-``bakery.io`` (the only code that touches files), ``bakery.bakes`` (one
-function per bake, from files to files, shared by the CLI and recipes) and
-``bakery.cli`` (parses, calls one bake, reports, exits).
+The package is split as: ``bakery.registry`` (every op declared once),
+``bakery.ops`` (pure functions on numpy arrays), ``bakery.io`` (reading and
+writing image and mesh files, atomic writes), ``bakery.bakes`` (one function
+per op, from files to files, shared by the CLI and recipes),
+``bakery.recipe`` (YAML recipes) and ``bakery.cli`` (parses, calls one
+function, reports, exits).
 """
 
 __version__ = "0.1.0"

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
-# The demo bake: inputs shipped under recipes/demo/, outputs in demo-out/ (or $1).
-# Until the recipe engine lands (recipes/demo.yaml), this is the README's demo command.
+# A tour of the single commands on the inputs shipped under recipes/demo/, outputs in
+# demo-out/ (or $1). The same kinds of bake as recipes/demo.yaml (the README's demo
+# command), at other sizes: this shows the CLI, it is not a copy of the recipe.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
 out="${1:-demo-out}"

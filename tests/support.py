@@ -1,12 +1,13 @@
 """What the tests share: analytic height fields and meshes, the cube tables written out,
 and helpers for subprocesses and the optional shared assets.
 
-Everything analytic here is written from CONVENTIONS.md (docs/conventions.md),
+Everything analytic here is written from docs/conventions.md,
 independently of bakery's implementation, so tests compare bakery with the
 contract rather than with itself.
 
-The optional asset tests read ``../shared/assets`` beside the checkout (or
-the folder named by ``BAKERY_ASSETS``) and skip cleanly when it is absent.
+The optional asset tests read real files from the folder named by
+``BAKERY_ASSETS`` (by default an ``assets`` folder of the team's shared folder
+beside the checkout) and skip cleanly when a file is absent; README says which.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Cube maps against the face table and the lat-long conventions (CONVENTIONS.md 6-8).
+"""Cube maps against the face table and the lat-long conventions (docs/conventions.md 6-8).
 
 The expected directions are written here from the tables, independently of
 bakery's implementation.

@@ -1,4 +1,4 @@
-"""Height -> tangent-space normals against analytic fields (CONVENTIONS.md sections 1-3)."""
+"""Height -> tangent-space normals against analytic fields (docs/conventions.md sections 1-3)."""
 
 from __future__ import annotations
 

@@ -19,7 +19,7 @@ from bakery.report import Report
 
 def read_height(path, *, channel: str, invert: bool, on_nonfinite: str, report: Report
                 ) -> np.ndarray:
-    """A float32 height ``(H, W)`` (CONVENTIONS.md section 2), NaN/Inf filled (counted) or refused.
+    """A float32 height ``(H, W)`` (docs/conventions.md section 2), NaN/Inf filled (counted) or refused.
 
     8/16-bit files are normalised to [0, 1], float files taken as they are;
     ``channel`` picks the channel, ``invert`` negates. ``on_nonfinite``

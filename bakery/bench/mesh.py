@@ -3,7 +3,8 @@
 * unwrap: ``bakery.ops.unwrap.unwrap`` (child process, unit-box normalisation,
   statistics) against a bare in-process ``xatlas.Atlas.generate`` of the same
   normalised mesh, same options, same run; on an analytic UV sphere and, when
-  ``../shared/assets`` is present, Spot and Suzanne.
+  the optional real-asset folder is present (``BAKERY_ASSETS``, see README), Spot and
+  Suzanne.
 * bake: a 2048 x 2048 object-space map of a UV sphere of about 100k
   triangles with an analytic height: rasterisation, tangent frames and the
   bake timed warm, numba's compile time reported separately; error against
@@ -13,6 +14,7 @@
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -26,7 +28,8 @@ from bakery.ops.padding import pad
 from bakery.ops.tangents import compute_tangents
 from bakery.ops.unwrap import UnwrapOptions, _xatlas_run, unwrap
 
-ASSETS = Path(__file__).resolve().parents[2].parent / "shared" / "assets" / "meshes"
+ASSETS = Path(os.environ.get("BAKERY_ASSETS") or
+              Path(__file__).resolve().parents[2].parent / "shared" / "assets") / "meshes"
 
 
 def uv_sphere(n_lon: int, n_lat: int):

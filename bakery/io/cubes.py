@@ -1,7 +1,7 @@
 """Cube maps on disk, in every layout bakery writes and reads.
 
 Layouts (faces in the order +X, -X, +Y, -Y, +Z, -Z; each face stored top-down
-as the face table orients it, CONVENTIONS.md section 6):
+as the face table orients it, docs/conventions.md section 6):
 
 * ``faces``: six files ``{stem}_{face}{ext}``, face names ``px nx py ny pz nz``
   by default (configurable).

@@ -1,7 +1,7 @@
 """Image files through OpenImageIO: float32 arrays in, atomic deterministic files out.
 
-This module (with the rest of ``bakery.io``) is the only code that touches
-image files. Conventions (see README, "Conventions"):
+This module (with the rest of ``bakery.io``) is the only code that reads and
+writes image files. Conventions (see README, "Conventions"):
 
 * Arrays are ``(H, W, C)`` float32, row 0 the top row of the file.
 * 8- and 16-bit files are normalised to [0, 1] on read; float files are taken

@@ -1,6 +1,6 @@
 """Meshes through trimesh: OBJ, PLY, glTF/GLB, STL, OFF in; OBJ, PLY, GLB out.
 
-Conventions (CONVENTIONS.md sections 1 and 4):
+Conventions (docs/conventions.md sections 1 and 4):
 
 * UVs have their origin bottom-left, v up (OBJ, Blender). trimesh already
   flips glTF's top-left texture coordinates on load and back on export

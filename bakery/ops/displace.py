@@ -1,6 +1,6 @@
 """Displacement of meshes along their normals: p' = p + s (h(uv) - midlevel) n.
 
-Conventions (CONVENTIONS.md section 5): n is the unit vertex normal of the
+Conventions (docs/conventions.md section 5): n is the unit vertex normal of the
 welded mesh (vertices at one position share it, so UV seams do not split
 it); h is sampled bilinearly at each vertex's UV (texel centres at
 ``u = (x + 0.5) / W``, ``v = 1 - (y + 0.5) / H``; u and v clamp to the

@@ -1,6 +1,6 @@
 """Height maps to tangent-space normal maps.
 
-Conventions (CONVENTIONS.md sections 1 to 3):
+Conventions (docs/conventions.md sections 1 to 3):
 
 * Pixel ``(x, y)``: x to the right, y down; ``u = (x + 0.5) / W``,
   ``v = 1 - (y + 0.5) / H`` (v grows up the image).
@@ -75,7 +75,7 @@ _SMOOTHING = {"sobel": (0.25, 0.5, 0.25), "scharr": (3 / 16, 10 / 16, 3 / 16)}
 class NormalOptions:
     """Parameters of :func:`height_to_normals`.
 
-    ``scale`` is the bump scale in height units per UV unit (CONVENTIONS.md).
+    ``scale`` is the bump scale in height units per UV unit (docs/conventions.md).
     ``per_texel_strength``, when set, replaces it by the compatibility mode of
     GIMP or Unity's importer: ``n = normalize(-k * slope_x, -k * slope_y, 1)``
     with slopes per texel, so the look changes with resolution.
@@ -460,7 +460,7 @@ def normal_mips(normals: np.ndarray) -> list[np.ndarray]:
 def decode_normal_map(pixels: np.ndarray, *, is_integer: bool) -> tuple[np.ndarray, int]:
     """Unit normals ``(H, W, 3)`` from a normal map's stored pixels: the one decoder.
 
-    Integer files are decoded as ``2 c - 1`` (CONVENTIONS.md section 3), float
+    Integer files are decoded as ``2 c - 1`` (docs/conventions.md section 3), float
     files taken signed. Two-channel maps, and integer maps whose blue channel
     is 0 everywhere (``--xy`` PNGs), get z rebuilt from x and y as engines do.
     Non-finite texels take the nearest finite texel's value (counted, the

@@ -1,6 +1,6 @@
 """Object-space normal maps through per-texel tangent frames of a mesh.
 
-Conventions (CONVENTIONS.md section 4): at a texel covered by a triangle,
+Conventions (docs/conventions.md section 4): at a texel covered by a triangle,
 T, B = w (N x T) and N are interpolated from the triangle's corner frames
 with the texel's barycentrics, and a tangent-space normal n maps to
 ``n_obj = normalize(nx T + ny B + nz N)``. The object-space map stores the

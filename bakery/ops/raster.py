@@ -1,6 +1,6 @@
 """UV-space rasterisation: for every texel, the covering triangle and its barycentrics.
 
-Conventions (CONVENTIONS.md section 1): texel (x, y) has its centre at
+Conventions (docs/conventions.md section 1): texel (x, y) has its centre at
 ``u = (x + 0.5) / W``, ``v = 1 - (y + 0.5) / H``; in pixel space a UV maps
 to ``X = u W``, ``Y = (1 - v) H``.
 
@@ -16,8 +16,9 @@ Rules:
 * Triangles with zero UV area cover nothing.
 
 The loop over triangles and their bounding boxes runs in numba (imported
-only here, only by mesh bakes); a pure numpy fallback of the same rules is
-kept for tests and for machines without numba.
+only here, only by mesh bakes). A vectorised numpy twin of the same rules is
+kept as the reference the tests compare the kernel with (bit for bit on
+triangle ids) and as the benchmark's baseline; nothing falls back to it.
 """
 
 from __future__ import annotations

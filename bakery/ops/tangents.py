@@ -1,6 +1,6 @@
 """Per-vertex tangent frames in the manner of MikkTSpace.
 
-Conventions (CONVENTIONS.md section 4): a unit tangent T orthogonal to the
+Conventions (docs/conventions.md section 4): a unit tangent T orthogonal to the
 vertex normal N, a handedness w in {+1, -1}, and the bitangent
 ``B = w * (N x T)`` (as Blender, Unity, Unreal and glTF use it).
 

@@ -122,7 +122,7 @@ def cube_levels(size: int, mips: bool) -> int:
 
 
 def cube_files(output: Path, layout: str, levels: int, face_names) -> list[Path]:
-    """Every file a cube write produces, in write order (CONVENTIONS.md section 6)."""
+    """Every file a cube write produces, in write order (docs/conventions.md section 6)."""
     def mip(p: Path, lv: int) -> Path:
         return p if lv == 0 else p.with_name(f"{p.stem}_mip{lv}{p.suffix}")
     if layout == "faces":

@@ -1,6 +1,6 @@
 """Lat-long (equirectangular) images to cube maps and back.
 
-Conventions (CONVENTIONS.md sections 6 and 7):
+Conventions (docs/conventions.md sections 6 and 7):
 
 * Faces in the order +X, -X, +Y, -Y, +Z, -Z (index 0 to 5). Face texel
   ``(x, y)`` of an ``N x N`` face has ``sc = 2 (x + 0.5) / N - 1`` and

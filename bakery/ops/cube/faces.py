@@ -2,7 +2,7 @@
 
 Faces +X, -X, +Y, -Y, +Z, -Z (index 0 to 5); face texel ``(x, y)`` of an
 ``N x N`` face has ``sc = 2 (x + 0.5) / N - 1``, ``tc = 2 (y + 0.5) / N - 1``
-(row 0 at tc near -1) and looks along the direction of CONVENTIONS.md
+(row 0 at tc near -1) and looks along the direction of docs/conventions.md
 section 6 (see :mod:`bakery.ops.cube`).
 """
 

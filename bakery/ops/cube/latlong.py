@@ -2,7 +2,7 @@
 
 A ``W x H`` image: ``u = (x + 0.5) / W``, ``v_img = (y + 0.5) / H`` from the
 top; the top row looks to +Y (``v_img = acos(d.y) / pi``); longitude by the
-named conventions of CONVENTIONS.md section 7; ``rotate`` turns the
+named conventions of docs/conventions.md section 7; ``rotate`` turns the
 environment about +Y. Sampling wraps in longitude and blends towards the
 row mean at the poles (see :mod:`bakery.ops.cube`).
 """
