@@ -6,7 +6,7 @@ import json
 
 import numpy as np
 import pytest
-from support import assets_or_skip, plane, run_subprocess, uv_sphere
+from support import assets_or_skip, plane, run_subprocess, sines, uv_sphere
 
 from bakery.io import images
 from bakery.io.meshes import load_mesh, save_mesh
@@ -57,6 +57,25 @@ def test_object_space_without_height_and_tangent_map_round_trip(tmp_path, run_cl
     a, _ = images.read_image(tmp_path / "a.png")
     b, _ = images.read_image(tmp_path / "b.png")
     assert np.abs(a - b).max() <= 1 / 255 + 1e-6
+
+
+@pytest.mark.parametrize("xy_ext", [".png", ".exr"])
+def test_an_xy_tangent_map_converts_like_the_full_one(tmp_path, run_cli, sphere_obj, xy_ext):
+    # one decoder: an X/Y-only map (PNG with blue 0, or a two-channel EXR) gets z rebuilt
+    hgt, _, _ = sines(64, 64, amp=0.02)
+    images.write_image(tmp_path / "h.exr", hgt.astype(np.float32)[..., None], depth="float")
+    full, xy = tmp_path / f"full{xy_ext}", tmp_path / f"xy{xy_ext}"
+    assert run_cli("normal", tmp_path / "h.exr", "-o", full, "--border", "wrap").code == 0
+    assert run_cli("normal", tmp_path / "h.exr", "-o", xy, "--border", "wrap", "--xy").code == 0
+    outs = []
+    for name, src in (("a", full), ("b", xy)):
+        res = run_cli("normal", "--space", "object", "--mesh", sphere_obj, "--tangent-map", src,
+                      "-o", tmp_path / f"{name}.exr", "--depth", "float")
+        assert res.code == 0, res.err
+        outs.append(images.read_image(tmp_path / f"{name}.exr")[0])
+    covered = np.linalg.norm(outs[0], axis=-1) > 0.5
+    ang = nm.angle_deg(outs[0][covered], outs[1][covered])
+    assert ang.max() < 0.5  # quantisation of the stored X and Y only
 
 
 def test_object_space_unwraps_meshes_without_uvs_or_refuses(tmp_path, run_cli):
