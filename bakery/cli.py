@@ -183,7 +183,8 @@ def _op_command(command: str, ops: list) -> click.Command:
         chosen = {p.name: given[p.name] for p in op.params
                   if ctx.get_parameter_source(p.name) is not ParameterSource.DEFAULT}
         try:
-            report = op(output=output, inputs=inputs, params=chosen)
+            report = op(output=output, inputs=inputs, params=chosen,
+                        also_writes={"--report": report_path})
         except ParamError as exc:
             if exc.param and exc.where is None:
                 item = seen.get(exc.param)

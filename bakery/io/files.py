@@ -1,13 +1,58 @@
-"""Files written atomically: a temporary file in the target folder, then a rename, skipped
-when the target already holds the same bytes."""
+"""Writes that cannot lie, and the identity of files.
+
+Every file bakery writes goes through :class:`AtomicFile`:
+
+1. the data is written to a temporary file in the target's folder, named
+   ``.{name}.{random}.partial{ext}`` (a short ``.bk{random}.partial{ext}``
+   when the target's name is near the file-name limit);
+2. the writer's status is checked, the file is flushed and ``fsync``-ed, and
+   a ``verify`` callback may read it back (image writers decode what they
+   wrote: OpenImageIO's PNG and JPEG writers can fail silently on a full
+   disk);
+3. only then is it renamed over the target (skipped when the target already
+   holds the same bytes, so Make and Ninja can stop there), and the folder
+   is ``fsync``-ed.
+
+Any failure raises :class:`~bakery.errors.OutputError` (exit 6), removes the
+temporary file and leaves an older target intact.
+
+Special targets: a symbolic link is followed (the file it points to is
+replaced, atomically, next to itself). FIFOs, character devices and ``-``
+(standard output) take text streams (reports, depfiles) directly, written
+in one go; an image or mesh is refused there. Folders and other special
+files are refused.
+"""
 
 from __future__ import annotations
 
 import os
-import tempfile
+import secrets
+import stat
+import sys
+from collections.abc import Callable
 from pathlib import Path
 
 from bakery.errors import OutputError
+
+#: Marker in the names of bakery's temporary files (``bakery clean`` and runs remove leftovers).
+TEMP_MARK = ".partial"
+#: Longest file name most file systems take (bytes).
+NAME_MAX = 255
+STDOUT = "-"
+
+
+def temp_name(target: Path) -> str:
+    """The temporary file name for ``target`` (same folder, same extension)."""
+    token = secrets.token_hex(4)
+    name = f".{target.name}.{token}{TEMP_MARK}{target.suffix}"
+    if len(os.fsencode(name)) > NAME_MAX:
+        name = f".bk{token}{TEMP_MARK}{target.suffix[:16]}"
+    return name
+
+
+def is_temp_name(name: str) -> bool:
+    """Whether ``name`` follows bakery's temporary-file naming pattern."""
+    return name.startswith(".") and TEMP_MARK in name
 
 
 def same_bytes(a: str | os.PathLike, b: str | os.PathLike) -> bool:
@@ -26,43 +71,179 @@ def same_bytes(a: str | os.PathLike, b: str | os.PathLike) -> bool:
                 return True
 
 
-def replace_if_changed(tmp: str, target: Path) -> bool:
-    """Rename ``tmp`` over ``target`` unless ``target`` already holds the same bytes.
-
-    An unchanged output keeps its old file and time stamp, so Make and Ninja
-    (restat) can stop a rebuild there. Returns whether the target changed.
-    """
-    if same_bytes(tmp, target):
-        os.unlink(tmp)
-        return False
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)
-    os.replace(tmp, target)
-    return True
+def _fsync_path(path: str | os.PathLike, directory: bool = False) -> None:
+    fd = os.open(path, os.O_RDONLY | (getattr(os, "O_DIRECTORY", 0) if directory else 0))
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
-def write_text_atomic(path: str | os.PathLike, text: str) -> None:
-    """Write ``text`` (UTF-8) to ``path`` through a temporary file in the same folder."""
-    write_bytes_atomic(path, text.encode("utf-8"))
-
-
-def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same folder."""
+def resolve_target(path: str | os.PathLike) -> Path:
+    """The regular file a write to ``path`` replaces: links followed, special files refused."""
     path = Path(path)
+    real = Path(os.path.realpath(path))
     try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
+        st = os.stat(real)
+    except (FileNotFoundError, NotADirectoryError):
+        return real   # the folder part is checked when the temporary file is made
     except OSError as exc:
-        raise OutputError(f"cannot write {path}: {exc.strerror}",
-                          hint="choose a path in a folder you can write") from exc
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        replace_if_changed(tmp, path)
-    except OSError as exc:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
         raise OutputError(f"cannot write {path}: {exc.strerror}") from exc
+    if stat.S_ISDIR(st.st_mode):
+        raise OutputError(f"cannot write {path}: it is a folder",
+                          hint="give a file name, not a folder")
+    if not stat.S_ISREG(st.st_mode):
+        raise OutputError(f"cannot write {path}: it is a special file (FIFO, device or socket)",
+                          hint="bakery writes images and meshes to regular files only")
+    return real
+
+
+def is_stream(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is ``-``, a FIFO or a character device (written as a stream)."""
+    if str(path) == STDOUT:
+        return True
+    try:
+        mode = os.stat(path).st_mode
+    except OSError:
+        return False
+    return stat.S_ISFIFO(mode) or stat.S_ISCHR(mode)
+
+
+class AtomicFile:
+    """``with AtomicFile(target, verify=check) as tmp:`` write ``tmp``; see the module docs.
+
+    ``verify(tmp)`` runs after the file is complete and before it replaces the
+    target; it raises :class:`OutputError` when the file is not what was meant.
+    ``changed`` says afterwards whether the target's bytes changed.
+    """
+
+    def __init__(self, target: str | os.PathLike,
+                 verify: Callable[[str], None] | None = None):
+        self.asked = Path(target)
+        self.target = resolve_target(target)
+        self.verify = verify
+        self.tmp: str | None = None
+        self.changed = False
+
+    def __enter__(self) -> str:
+        folder = self.target.parent
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            self.tmp = str(folder / temp_name(self.target))
+            fd = os.open(self.tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+            os.close(fd)
+        except OSError as exc:
+            raise OutputError(f"cannot write into folder {folder}: {exc.strerror}",
+                              hint="choose an output path in a folder you can write") from exc
+        return self.tmp
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        assert self.tmp is not None
+        if exc_type is not None:
+            remove_quietly(self.tmp)
+            return
+        try:
+            if self.verify is not None:
+                self.verify(self.tmp)
+            _fsync_path(self.tmp)
+            if same_bytes(self.tmp, self.target):
+                os.unlink(self.tmp)
+                return
+            umask = os.umask(0)
+            os.umask(umask)
+            os.chmod(self.tmp, 0o666 & ~umask)
+            os.replace(self.tmp, self.target)
+            self.changed = True
+            _fsync_path(self.target.parent, directory=True)
+        except OSError as err:
+            remove_quietly(self.tmp)
+            raise OutputError(f"cannot write {self.asked}: {err.strerror}",
+                              hint=_hint(err)) from err
+        except BaseException:
+            remove_quietly(self.tmp)
+            raise
+
+
+def _hint(err: OSError) -> str | None:
+    import errno
+
+    if err.errno in (errno.ENOSPC, errno.EDQUOT):
+        return "the disk is full: free some space; the older file (if any) is intact"
+    if err.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
+        return "choose an output path in a folder you can write"
+    return None
+
+
+def remove_quietly(path: str | os.PathLike) -> None:
+    try:
+        os.unlink(path)
+    except OSError:
+        pass
+
+
+def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> bool:
+    """Write ``data`` to ``path`` atomically (checked, fsync-ed); returns whether it changed.
+
+    The written size is checked against ``len(data)``.
+    """
+    def verify(tmp: str) -> None:
+        if os.path.getsize(tmp) != len(data):
+            raise OutputError(f"cannot write {path}: only {os.path.getsize(tmp)} of "
+                              f"{len(data)} bytes reached the disk", hint="is the disk full?")
+
+    writer = AtomicFile(path, verify)
+    with writer as tmp:
+        try:
+            with open(tmp, "wb") as f:
+                f.write(data)
+                f.flush()
+        except OSError as exc:
+            raise OutputError(f"cannot write {path}: {exc.strerror}", hint=_hint(exc)) from exc
+    return writer.changed
+
+
+def write_text(path: str | os.PathLike, text: str) -> bool:
+    """Write UTF-8 ``text``: to standard output for ``-``, straight into a FIFO or character
+    device, else atomically (:func:`write_bytes_atomic`)."""
+    data = text.encode("utf-8")
+    if str(path) == STDOUT:
+        sys.stdout.write(text)
+        sys.stdout.flush()
+        return True
+    if is_stream(path):
+        try:
+            with open(path, "wb") as f:
+                f.write(data)
+        except OSError as exc:
+            raise OutputError(f"cannot write {path}: {exc.strerror}") from exc
+        return True
+    return write_bytes_atomic(path, data)
+
+
+write_text_atomic = write_text
+
+
+def identity(path: str | os.PathLike) -> tuple:
+    """One key per file, whatever its spelling: ``(device, inode)`` for an existing file
+    (hard links and symbolic links included), else its canonical path."""
+    try:
+        st = os.stat(path)
+        return ("inode", st.st_dev, st.st_ino)
+    except (OSError, ValueError):
+        return ("path", os.path.realpath(path))
+
+
+def check_path_text(path: str, what: str) -> None:
+    """Refuse a path the file system cannot take: NUL bytes, too long names or paths."""
+    from bakery.errors import UsageError
+
+    if "\0" in path:
+        raise UsageError(f"{what} path {path!r} contains a NUL character")
+    raw = os.fsencode(path)
+    if len(raw) >= 4096:
+        raise UsageError(f"{what} path is {len(raw)} bytes long: longer than the system allows",
+                         hint="use a path shorter than 4096 bytes")
+    long = next((p for p in raw.split(b"/") if len(p) > NAME_MAX), None)
+    if long is not None:
+        raise UsageError(f"{what} path has a name of {len(long)} bytes: {os.fsdecode(long)[:40]}...",
+                         hint=f"file and folder names take at most {NAME_MAX} bytes")

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import os
 import re
-import tempfile
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -34,7 +33,7 @@ from typing import Literal
 import numpy as np
 
 from bakery.errors import InputError, OutputError, UsageError
-from bakery.io.files import replace_if_changed
+from bakery.io.files import AtomicFile
 from bakery.values import (
     DEFAULT_EXR_COMPRESSION,
     DEPTH_ALIASES,
@@ -310,65 +309,89 @@ def _spec(oiio, pixels: np.ndarray, depth: str, fmt: str, *, compression: str | 
     return spec
 
 
-class _AtomicFile:
-    """A temporary file beside ``target``, renamed over it on success."""
-
-    def __init__(self, target: Path):
-        self.target = target
-        self.tmp: str | None = None
-
-    def __enter__(self) -> str:
-        folder = self.target.parent
-        try:
-            folder.mkdir(parents=True, exist_ok=True)
-            fd, self.tmp = tempfile.mkstemp(prefix=f".{self.target.stem}.",
-                                            suffix=f".partial{self.target.suffix}",
-                                            dir=folder)
-            os.close(fd)
-        except OSError as exc:
-            raise OutputError(f"cannot write into folder {folder}: {exc.strerror}",
-                              hint="choose an output path in a folder you can write") from exc
-        return self.tmp
-
-    def __exit__(self, exc_type, exc, tb) -> None:
-        assert self.tmp is not None
-        if exc_type is None:
-            try:
-                replace_if_changed(self.tmp, self.target)
-                return
-            except OSError as err:
-                _remove_quietly(self.tmp)
-                raise OutputError(f"cannot replace {self.target}: {err.strerror}") from err
-        _remove_quietly(self.tmp)
+_LOSSY_FORMATS = ("jpeg", "webp", "hdr")   # hdr: RGBE shares one exponent per texel
 
 
-def _remove_quietly(path: str) -> None:
-    try:
-        os.unlink(path)
-    except OSError:
-        pass
-
-
-def _write_subimages(path: Path, fmt: str, parts: list[tuple[np.ndarray, object]]) -> None:
+def _verify_written(tmp: str, path: Path, fmt: str, parts: list[tuple[np.ndarray, object]],
+                    lossless: bool) -> None:
+    """Read back what was written to ``tmp``: every part's size and channels, every pixel
+    decodable, and (for lossless formats) equal to what was meant. OpenImageIO's PNG and
+    JPEG writers can report success on a full disk; this is where such a file is caught."""
     oiio = _oiio()
-    with _AtomicFile(path) as tmp:
+    config = oiio.ImageSpec()
+    config.attribute("oiio:UnassociatedAlpha", 1)
+    inp = oiio.ImageInput.open(tmp, config)
+    if inp is None:
+        oiio.geterror()
+        raise OutputError(f"cannot write {path}: the written file does not read back",
+                          hint="is the disk full? The older file (if any) is intact")
+    try:
+        for i, (data, spec) in enumerate(parts):
+            if not inp.seek_subimage(i, 0):
+                raise OutputError(f"cannot write {path}: part {i} is missing from the file",
+                                  hint="is the disk full?")
+            got = inp.spec()
+            if (got.width, got.height, got.nchannels) != (spec.width, spec.height,
+                                                          spec.nchannels):
+                raise OutputError(f"cannot write {path}: the file reads back as "
+                                  f"{got.width}x{got.height}x{got.nchannels}")
+            back = inp.read_image(i, 0, 0, spec.nchannels, str(data.dtype) if lossless
+                                  else "float")
+            if back is None or inp.has_error:
+                msg = inp.geterror() or oiio.geterror()
+                raise OutputError(f"cannot write {path}: the written file is damaged "
+                                  f"({' '.join(msg.split()) or 'truncated'})",
+                                  hint="is the disk full? The older file (if any) is intact")
+            if lossless and not np.array_equal(np.asarray(back).reshape(data.shape), data):
+                raise OutputError(f"cannot write {path}: the pixels read back differ from "
+                                  "those written", hint="this is a bug; please report it")
+    finally:
+        inp.close()
+
+
+def _write_subimages(path: Path, fmt: str, parts: list[tuple[np.ndarray, object]],
+                     lossless: bool = True) -> None:
+    """Encode ``parts`` (data, spec) into one file through :class:`AtomicFile`, checking the
+    encoder's status at every step and reading the result back before it replaces ``path``."""
+    oiio = _oiio()
+    lossless = lossless and fmt not in _LOSSY_FORMATS
+
+    def verify(tmp: str) -> None:
+        _verify_written(tmp, path, fmt, parts, lossless)
+
+    with AtomicFile(path, verify) as tmp:
         out = oiio.ImageOutput.create(fmt)
         if out is None:
             raise OutputError(f"no writer for {path}: {oiio.geterror()}")
         specs = [spec for _, spec in parts]
         ok = out.open(tmp, specs) if len(specs) > 1 else out.open(tmp, specs[0])
         if not ok:
-            raise OutputError(f"cannot open {path} for writing: {out.geterror()}")
+            raise OutputError(f"cannot open {path} for writing: {_oiio_message(out)}")
         try:
             for i, (data, spec) in enumerate(parts):
                 if i and not out.open(tmp, spec, "AppendSubimage"):
-                    raise OutputError(f"{path}: cannot append part {i}: {out.geterror()}",
+                    raise OutputError(f"{path}: cannot append part {i}: {_oiio_message(out)}",
                                       hint="this format may not hold several images; use .exr")
                 if not out.write_image(data):
-                    raise OutputError(f"cannot write {path}: {out.geterror()}")
+                    raise OutputError(f"cannot write {path}: {_oiio_message(out)}",
+                                      hint="is the disk full? The older file (if any) is intact")
         finally:
             if not out.close():
-                raise OutputError(f"cannot finish writing {path}: {out.geterror()}")
+                raise OutputError(f"cannot finish writing {path}: {_oiio_message(out)}",
+                                  hint="is the disk full? The older file (if any) is intact")
+            oiio.geterror()   # drop what the libraries left in the global error state
+
+
+def _oiio_message(obj) -> str:
+    """The last OpenImageIO error of ``obj``, on one line (libpng's own messages folded in)."""
+    text = (obj.geterror() or _oiio().geterror() or "unknown reason").strip()
+    return " ".join(text.split())
+
+
+def _lossless(fmt: str, compression: str | None) -> bool:
+    if fmt == "openexr" and compression is not None:
+        return compression.split(":")[0].lower() in EXR_LOSSLESS
+    return fmt not in _LOSSY_FORMATS
 
 
 def mip_path(path: str | os.PathLike, level: int) -> Path:
@@ -402,7 +425,7 @@ def write_image(path: str | os.PathLike, pixels: np.ndarray, *, depth: str | Non
     data = _quantise(pixels, depth, report)
     spec = _spec(_oiio(), pixels, depth, fmt, compression=compression, colorspace=colorspace,
                  channel_names=channel_names, alpha=alpha)
-    _write_subimages(path, fmt, [(data, spec)])
+    _write_subimages(path, fmt, [(data, spec)], lossless=_lossless(fmt, compression))
     return report
 
 
@@ -428,6 +451,6 @@ def write_parts(path: str | os.PathLike, parts: Sequence[tuple[str, np.ndarray]]
             spec.full_x, spec.full_y = first.full_x, first.full_y
             spec.full_width, spec.full_height = first.full_width, first.full_height
         prepared.append((data, spec))
-    _write_subimages(path, fmt, prepared)
+    _write_subimages(path, fmt, prepared, lossless=_lossless(fmt, compression))
     assert report is not None
     return report

@@ -3,6 +3,11 @@
 Positions are 1-based ``(line, column)`` keyed by the value's path, a tuple
 of mapping keys and sequence indices: ``("products", "albedo", "scale")``.
 Duplicate mapping keys are refused (PyYAML would silently keep the last).
+
+Bounded: a recipe file larger than :data:`MAX_RECIPE_BYTES`, nested deeper than
+:data:`MAX_DEPTH`, with recursive aliases, or whose aliases would expand it by
+more than :data:`MAX_ALIAS_EXPANSION` nodes ("billion laughs") is refused with a
+recipe error before anything is built from it.
 """
 
 from __future__ import annotations
@@ -11,6 +16,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from bakery.errors import RecipeError
+
+#: Largest recipe file read (bytes).
+MAX_RECIPE_BYTES = 64 << 20
+#: Deepest nesting of mappings and lists.
+MAX_DEPTH = 64
+#: How many nodes aliases may add to a recipe when expanded.
+MAX_ALIAS_EXPANSION = 100_000
 
 
 @dataclass
@@ -42,12 +54,16 @@ def load_text(text: str, path: str | Path = "<recipe>") -> Document:
     import yaml
 
     path = Path(path)
+    if "\0" in text:
+        raise RecipeError(f"{path}: the recipe contains a NUL character",
+                          hint="is it a text file? Recipes are YAML text")
     loader = yaml.SafeLoader(text)
     try:
         node = loader.get_single_node()
         if node is None:
             raise RecipeError(f"{path}:1:1: the recipe is empty",
                               hint="start with 'version: 1' and a 'products:' mapping")
+        _check_bounds(node, path)
         data = loader.construct_document(node)
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
@@ -59,13 +75,57 @@ def load_text(text: str, path: str | Path = "<recipe>") -> Document:
         raise RecipeError(f"{where}: YAML syntax error: {exc.problem or exc}{context}",
                           hint="check the indentation and quoting around that line") from None
     except yaml.YAMLError as exc:
-        raise RecipeError(f"{path}: YAML error: {exc}") from None
+        raise RecipeError(f"{path}: YAML error: {' '.join(str(exc).split())}") from None
+    except RecursionError:
+        raise RecipeError(f"{path}: the recipe is nested too deeply",
+                          hint=f"recipes nest at most {MAX_DEPTH} levels") from None
     finally:
         loader.dispose()
     positions: dict = {}
     key_positions: dict = {}
     _walk(node, data, (), positions, path, key_positions)
     return Document(path, data, positions, key_positions)
+
+
+def _check_bounds(root, path) -> None:
+    """Refuse deep nesting, recursive aliases and alias bombs (see the module docstring)."""
+    import yaml
+
+    expanded: dict[int, int] = {}     # id(node) -> nodes it stands for, aliases expanded
+    distinct: set[int] = set()
+    stack = [(root, 1, False)]
+    open_nodes: set[int] = set()
+    while stack:
+        node, depth, done = stack.pop()
+        key = id(node)
+        children = []
+        if isinstance(node, yaml.MappingNode):
+            children = [n for pair in node.value for n in pair]
+        elif isinstance(node, yaml.SequenceNode):
+            children = list(node.value)
+        if done:
+            open_nodes.discard(key)
+            expanded[key] = 1 + sum(expanded[id(c)] for c in children)
+            if expanded[key] - len(distinct) > MAX_ALIAS_EXPANSION:
+                raise RecipeError(f"{path}: the recipe's aliases expand it too far "
+                                  f"(beyond {MAX_ALIAS_EXPANSION:,} more values)",
+                                  hint="use fewer YAML aliases (&name / *name)")
+            continue
+        if key in open_nodes:
+            mark = node.start_mark
+            raise RecipeError(f"{path}:{mark.line + 1}:{mark.column + 1}: a YAML alias refers "
+                              "to itself", hint="recursive aliases cannot describe a recipe")
+        if key in expanded:
+            continue
+        if depth > MAX_DEPTH:
+            mark = node.start_mark
+            raise RecipeError(f"{path}:{mark.line + 1}:{mark.column + 1}: the recipe is "
+                              f"nested more than {MAX_DEPTH} levels deep",
+                              hint="flatten the recipe")
+        distinct.add(key)
+        open_nodes.add(key)
+        stack.append((node, depth, True))
+        stack.extend((c, depth + 1, False) for c in children)
 
 
 def _walk(node, data, keys, positions, path, key_positions) -> None:
@@ -95,6 +155,11 @@ def load_file(path: str | Path) -> Document:
     path = Path(path)
     if not path.exists():
         raise RecipeError(f"no such recipe: {path}", hint="check the path")
+    if not path.is_file():
+        raise RecipeError(f"{path} is not a file", hint="give the recipe's YAML file")
+    if path.stat().st_size > MAX_RECIPE_BYTES:
+        raise RecipeError(f"{path} is {path.stat().st_size:,} bytes: larger than a recipe may be "
+                          f"({MAX_RECIPE_BYTES:,})", hint="is it a recipe? Split it if so")
     try:
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:

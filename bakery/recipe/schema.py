@@ -151,7 +151,8 @@ def _expand_batches(doc, products: dict, root: Path) -> dict:
             items = sorted(os.path.relpath(p, root) for p in globmod.glob(str(root / spec["glob"])))
             if not items:
                 raise _err(doc, keys, f"glob '{spec['glob']}' matches no file", product=name)
-        elif isinstance(spec, list) and all(isinstance(i, str) for i in spec) and spec:
+        elif isinstance(spec, list) and all(isinstance(i, str) and i and "\0" not in i
+                                            for i in spec) and spec:
             items = spec
         else:
             raise _err(doc, keys, "for_each takes a non-empty list of strings or {glob: pattern}",
@@ -197,12 +198,20 @@ def validate(doc: Document, overrides: dict | None = None) -> Recipe:
         raise _err(doc, ("inputs",), "inputs must be a mapping of names to file paths")
     inputs = {}
     for name, value in raw_inputs.items():
-        if not isinstance(value, str) or not value:
+        if not isinstance(name, str) or not name:
+            raise _err(doc, ("inputs", name), f"input names are text, not {name!r}",
+                       at_key=True, hint="quote the name, or use letters, digits and _")
+        if not isinstance(value, str) or not value or "\0" in value:
             raise _err(doc, ("inputs", name), f"input '{name}' must be a file path")
+        _check_path_text(doc, ("inputs", name), None, value)
         inputs[name] = (root / value, doc.where("inputs", name))
     raw_products = data.get("products")
     if not isinstance(raw_products, dict) or not raw_products:
         raise _err(doc, ("products",), "a recipe needs a non-empty 'products' mapping")
+    for name in raw_products:
+        if not isinstance(name, str) or not name or "\0" in name:
+            raise _err(doc, ("products", name), f"product names are text, not {name!r}",
+                       at_key=True, hint="quote the name, or use letters, digits and _")
     expanded = _expand_batches(doc, raw_products, root)
     names = set(expanded) | set(raw_products)
     clash = set(inputs) & names
@@ -224,47 +233,63 @@ def canonical(path) -> Path:
 
 def _check_outputs(doc, expanded, products, inputs) -> None:
     """No two products write one file (mip families included); no product writes onto an
-    input of the recipe or onto the recipe itself; every output folder is writable."""
-    exact: dict[Path, str] = {}
+    input of the recipe or onto the recipe itself, whatever the spelling (links and hard
+    links are one file); every output folder is writable."""
+    from bakery.io.files import identity
+
+    exact: dict = {}                       # identity -> (canonical path, product)
     families: list[tuple[MipFamily, str]] = []
-    reads = {canonical(doc.path): "the recipe file itself"}
-    reads.update({canonical(path): f"input '{n}'" for n, (path, _) in inputs.items()})
+    reads = {identity(doc.path): (canonical(doc.path), "the recipe file itself")}
+    for n, (path, _) in inputs.items():
+        reads.setdefault(identity(path), (canonical(path), f"input '{n}'"))
     for name, product in products.items():
-        keys = expanded[name][1]
         for ref in product.inputs.values():
             if ref.kind == "path":
-                reads.setdefault(canonical(ref.name), f"an input of product '{name}'")
+                reads.setdefault(identity(ref.name), (canonical(ref.name),
+                                                      f"an input of product '{name}'"))
+    for name, product in products.items():
+        keys = expanded[name][1]
         for out in product.all_outputs:
+            _check_path_text(doc, keys + ("output",), name, str(getattr(out, "base", out)))
             if isinstance(out, MipFamily):
                 fam = MipFamily(canonical(out.base))
-                clash = next((n for p, n in exact.items() if fam.matches(p)), None) or \
+                clash = next((n for p, n in exact.values() if fam.matches(p)), None) or \
                     next((n for f, n in families if f.base == fam.base), None)
                 families.append((fam, name))
-                shown = str(out)
             else:
                 path = canonical(out)
-                clash = exact.get(path) or next((n for f, n in families if f.matches(path)),
-                                                None)
-                exact[path] = name
-                shown = str(out)
+                key = identity(out)
+                clash = (exact[key][1] if key in exact else None) or \
+                    next((n for f, n in families if f.matches(path)), None)
+                exact[key] = (path, name)
+                if key in reads:
+                    raise _err(doc, keys + ("output",), f"would overwrite {reads[key][0]}, "
+                               f"{reads[key][1]}", product=name,
+                               hint="write outputs to their own files, never onto what a "
+                                    "recipe reads")
             if clash is not None and clash != name:
-                raise _err(doc, keys + ("output",), f"writes {shown}, which product "
+                raise _err(doc, keys + ("output",), f"writes {out}, which product "
                            f"'{clash}' writes too", product=name,
                            hint="give every product its own output path")
-    for path, name in exact.items():
-        if path in reads:
-            raise _err(doc, expanded[name][1] + ("output",), f"would overwrite {path}, "
-                       f"{reads[path]}", product=name,
-                       hint="write outputs to their own files, never onto what a recipe reads")
     for fam, name in families:
-        hit = next((p for p in reads if fam.matches(p)), None)
+        hit = next((v for v in reads.values() if fam.matches(v[0])), None)
         if hit is not None:
             raise _err(doc, expanded[name][1] + ("output",), f"a mip level would overwrite "
-                       f"{hit}, {reads[hit]}", product=name, hint="choose another output name")
+                       f"{hit[0]}, {hit[1]}", product=name, hint="choose another output name")
     for name, product in products.items():
         for out in product.all_outputs:
             base = out.base if isinstance(out, MipFamily) else out
             _check_writable(doc, expanded[name][1] + ("output",), name, Path(base))
+
+
+def _check_path_text(doc, keys, name, path: str) -> None:
+    from bakery.errors import UsageError
+    from bakery.io.files import check_path_text
+
+    try:
+        check_path_text(path, "output")
+    except UsageError as exc:
+        raise _err(doc, keys, exc.message, hint=exc.hint, product=name) from None
 
 
 def _check_writable(doc, keys, name, path: Path) -> None:
@@ -281,8 +306,8 @@ def _product(doc, name, body, keys, batch, inputs, product_names, root) -> Produ
         raise _err(doc, keys, "a product is a mapping with an 'op' and its parameters",
                    product=name)
     op_name = body.get("op")
-    if op_name not in OPS:
-        raise _err(doc, keys + ("op",), f"unknown op '{op_name}'", product=name,
+    if not isinstance(op_name, str) or op_name not in OPS:
+        raise _err(doc, keys + ("op",), f"unknown op {op_name!r}", product=name,
                    hint=_did_you_mean(op_name, OPS) or f"use one of {', '.join(OPS)}")
     spec = OPS[op_name]
     slots = {slot.name: slot for slot in spec.slots}

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import importlib
 import math
+import os
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -269,9 +270,70 @@ class OpSpec:
         # pickled by name (parallel workers): the declaration holds functions
         return (_op_by_name, (self.name,))
 
-    def __call__(self, *, output, inputs: dict, params: dict):
-        """Validate and run: ``inputs`` maps slots to paths, ``params`` the values set."""
+    def read_files(self, inputs: dict, params: dict) -> dict[str, Path]:
+        """Every file the op reads, labelled: the slots' files, and a cube's face files where
+        the cube is given as ``CUBE`` with ``CUBE_px.ext`` ... beside it."""
+        reads = {}
+        for s in self.slots:
+            path = inputs.get(s.name)
+            if path is None:
+                continue
+            path = Path(path)
+            reads[f"input {s.metavar} {path}"] = path
+            if s.kind == "cube" and not path.exists():
+                from bakery.values import parse_face_names
+
+                for face in parse_face_names(params.get("face_names")):
+                    face_file = path.with_name(f"{path.stem}_{face}{path.suffix}")
+                    reads[f"input {s.metavar} face {face_file}"] = face_file
+        return reads
+
+    def check_paths(self, output, inputs: dict, params: dict,
+                    also_writes: dict | None = None) -> None:
+        """Refuse, before any work, a write onto a file the op reads and two writes onto one
+        file (mip levels, faces, sidecars and ``also_writes`` such as a report included),
+        whatever the spelling: links and hard links are one file. :class:`ParamError`."""
+        from bakery.io.files import check_path_text, identity
+
+        writes: dict[str, object] = {}
+        for item in self.output_files(Path(output), params):
+            writes[f"output {item}"] = item
+        for label, path in (also_writes or {}).items():
+            if path is not None and str(path) != "-":
+                writes[f"{label} {path}"] = Path(path)
+        reads = self.read_files(inputs, params)
+        for label, path in list(reads.items()) + [(w, p) for w, p in writes.items()
+                                                  if not isinstance(p, MipFamily)]:
+            try:
+                check_path_text(str(path), label.split(" ")[0])
+            except UsageError as exc:
+                raise ParamError("output" if label.startswith("output") else None,
+                                 exc.message, hint=exc.hint) from None
+        read_ids = {identity(p): label for label, p in reads.items()}
+        seen: dict = {}
+        for label, item in writes.items():
+            if isinstance(item, MipFamily):
+                hit = next((lab for lab, p in reads.items() if item.matches(Path(p))
+                            or item.matches(Path(os.path.realpath(p)))), None)
+                if hit:
+                    raise ParamError("output", f"a mip level of {item.base} would overwrite "
+                                     f"the {hit}", hint="choose another output name")
+                continue
+            key = identity(item)
+            about = "output" if label.startswith("output") else None
+            if key in read_ids:
+                raise ParamError(about, f"the {label} would overwrite the {read_ids[key]}",
+                                 hint="write to another file; bakery never replaces what it reads")
+            if key in seen:
+                raise ParamError(about, f"the {label} and the {seen[key]} are one file",
+                                 hint="give each output its own path")
+            seen[key] = label
+
+    def __call__(self, *, output, inputs: dict, params: dict, also_writes: dict | None = None):
+        """Validate, check the paths, and run: ``inputs`` maps slots to paths, ``params`` the
+        values set; ``also_writes`` names further files the caller writes (a report)."""
         values = self.validate(params, {k for k, v in inputs.items() if v is not None}, output)
+        self.check_paths(output, inputs, values, also_writes)
         paths = {s.name: inputs.get(s.name) for s in self.slots}
         return self.function()(output=Path(output), **paths, **values)
 
