@@ -25,13 +25,20 @@ class _State:
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, "--version", prog_name="bakery")
 @click.option("-v", "--verbose", is_flag=True, help="Show tracebacks of errors.")
-def cli(verbose: bool) -> None:
+@click.option("--max-samples", type=click.IntRange(1), default=None, metavar="N",
+              help="Largest width x height x channels of an input image (default "
+                   "16384 x 16384 x 4; also BAKERY_MAX_SAMPLES).")
+def cli(verbose: bool, max_samples: int | None) -> None:
     """bakery: offline texture baking (normal maps, cube maps, mesh bakes).
 
     Exit codes: 0 ok, 1 internal error, 2 usage, 3 recipe, 4 input, 5 bake,
     6 output, 7 expectation failed (bakery test).
     """
     _State.verbose = verbose
+    if max_samples is not None:
+        import os
+
+        os.environ["BAKERY_MAX_SAMPLES"] = str(max_samples)   # -j workers inherit it
 
 
 def _emit_report(report, report_path: str | None, quiet: bool) -> None:

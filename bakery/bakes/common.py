@@ -146,6 +146,10 @@ def load_mesh(path, report: Report):
         mesh = load(path)
     report.inputs.append(str(path))
     report.settings.update({"vertices": mesh.n_vertices, "faces": mesh.n_faces})
+    report.counts.update(mesh.counts)
+    if mesh.counts.get("normals_invalid"):
+        report.warnings.append(f"{path}: {mesh.counts['normals_invalid']} vertex normals are NaN "
+                               "or zero: the mesh's normals were recomputed")
     return mesh
 
 

@@ -50,6 +50,11 @@ _OIIO_COLORSPACE = {"data": "Raw", "srgb": "srgb_rec709_scene", "linear": "lin_r
 
 #: Largest finite half-float value.
 HALF_MAX = 65504.0
+#: Largest width x height x channels read by default (16384 x 16384 x 4); see
+#: :func:`sample_budget`.
+DEFAULT_MAX_SAMPLES = 16384 * 16384 * 4
+#: Full-size float32 copies of an input a bake may hold at once (estimate of peak memory).
+PEAK_COPIES = 4
 
 
 @dataclass(frozen=True)
@@ -111,13 +116,60 @@ def _open_input(path: Path):
     _check_readable(path)
     config = oiio.ImageSpec()
     config.attribute("oiio:UnassociatedAlpha", 1)
-    inp = oiio.ImageInput.open(str(path), config)
+    try:
+        inp = oiio.ImageInput.open(str(path), config)
+    except (UnicodeDecodeError, ValueError, RuntimeError) as exc:   # a garbled header
+        raise InputError(f"cannot read {path} as an image: its header is damaged ({exc})",
+                         hint="re-export the file") from None
     if inp is None:
-        msg = oiio.geterror() or "unknown reason"
-        raise InputError(f"cannot read {path} as an image: {msg.strip()}",
+        msg = " ".join((oiio.geterror() or "unknown reason").split())
+        raise InputError(f"cannot read {path} as an image: {msg}",
                          hint="is it an image file of a format OpenImageIO reads, "
                               "and is the extension right?")
     return inp
+
+
+def sample_budget() -> int:
+    """Largest width x height x channels bakery reads (``BAKERY_MAX_SAMPLES``, or
+    :data:`DEFAULT_MAX_SAMPLES`)."""
+    text = os.environ.get("BAKERY_MAX_SAMPLES", "")
+    try:
+        return int(text) if text else DEFAULT_MAX_SAMPLES
+    except ValueError:
+        raise UsageError(f"BAKERY_MAX_SAMPLES must be a whole number, not '{text}'") from None
+
+
+def available_memory() -> int | None:
+    """Bytes of memory available to a new allocation (Linux ``MemAvailable``), or None."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        return None
+    return None
+
+
+def check_budget(path: Path, width: int, height: int, channels: int) -> None:
+    """Refuse, before any allocation, an image beyond the sample budget or this machine's
+    memory (its float32 copy times :data:`PEAK_COPIES`, the most a bake holds at once)."""
+    samples = int(width) * int(height) * int(channels)
+    budget = sample_budget()
+    if width < 1 or height < 1 or channels < 1:
+        raise InputError(f"{path} claims an empty image ({width} x {height} x {channels})",
+                         hint="the header is damaged; re-export the file")
+    if samples > budget:
+        raise InputError(f"{path} is {width} x {height} x {channels} channels: beyond bakery's "
+                         f"budget of {budget:,} samples",
+                         hint="is the header right? To read it anyway, raise the budget with "
+                              "--max-samples N or BAKERY_MAX_SAMPLES=N")
+    need = samples * 4 * PEAK_COPIES
+    have = available_memory()
+    if have is not None and need > have:
+        raise InputError(f"{path} is {width} x {height} x {channels} channels: a bake of it "
+                         f"needs about {need / 2**30:.1f} GiB, and {have / 2**30:.1f} GiB are "
+                         "available", hint="free memory, or bake a smaller image")
 
 
 def _info_from_spec(path: Path, inp, spec, subimages: int, names: tuple[str, ...]) -> ImageInfo:
@@ -173,10 +225,16 @@ def read_image(path: str | os.PathLike, *, subimage: int = 0) -> tuple[np.ndarra
         spec = inp.spec()
         if spec.depth > 1:
             raise InputError(f"{path} is a volume image (depth {spec.depth}); bakery reads 2D images")
-        pixels = inp.read_image(subimage, 0, 0, spec.nchannels, "float")
+        check_budget(path, spec.width, spec.height, spec.nchannels)
+        try:
+            pixels = inp.read_image(subimage, 0, 0, spec.nchannels, "float")
+        except MemoryError:
+            raise InputError(f"{path}: not enough memory to read {spec.width} x {spec.height} x "
+                             f"{spec.nchannels}", hint="free memory, or bake a smaller image") \
+                from None
         if pixels is None or inp.has_error:
-            msg = inp.geterror() or _oiio().geterror() or "read failed"
-            raise InputError(f"cannot read the pixels of {path}: {msg.strip()}",
+            msg = " ".join((inp.geterror() or _oiio().geterror() or "read failed").split())
+            raise InputError(f"cannot read the pixels of {path}: {msg}",
                              hint="the file looks truncated or corrupt; re-export it")
         pixels = np.asarray(pixels, dtype=np.float32)
         if pixels.ndim == 2:

@@ -18,15 +18,19 @@ Conventions (docs/conventions.md sections 1 and 4):
 from __future__ import annotations
 
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from bakery.errors import InputError, OutputError
+from bakery.values import MESH_READ_EXTENSIONS as READ_EXTENSIONS
+from bakery.values import MESH_WRITE_EXTENSIONS as WRITE_EXTENSIONS
 
-READ_EXTENSIONS = (".obj", ".ply", ".gltf", ".glb", ".stl", ".off")
-WRITE_EXTENSIONS = (".obj", ".ply", ".glb")
+#: Largest |UV| accepted (tiling layouts go beyond 1, texture layouts not this far).
+MAX_UV = 1e6
+#: Largest |position| accepted.
+MAX_COORDINATE = 1e15
 
 
 @dataclass
@@ -42,6 +46,7 @@ class Mesh:
     uvs: np.ndarray | None = None
     normals: np.ndarray | None = None
     name: str = ""
+    counts: dict = field(default_factory=dict)   # repairs made while loading, for the report
 
     @property
     def n_vertices(self) -> int:
@@ -71,9 +76,12 @@ def load_mesh(path: str | os.PathLike) -> Mesh:
     trimesh = _trimesh()
     try:
         loaded = trimesh.load(str(path), process=False)
-    except Exception as exc:
-        raise InputError(f"cannot read {path} as a mesh: {exc}",
-                         hint="is it a valid, complete mesh file?") from exc
+    except ImportError:   # trimesh guesses text encodings with an optional package
+        raise InputError(f"cannot read {path} as a mesh: it is not valid text for its format",
+                         hint="is it a valid, complete mesh file?") from None
+    except Exception as exc:  # noqa: BLE001 -- trimesh raises many kinds on damaged files
+        raise InputError(f"cannot read {path} as a mesh: {' '.join(str(exc).split())[:300]}",
+                         hint="is it a valid, complete mesh file?") from None
     if isinstance(loaded, trimesh.Scene):
         # walk the scene graph ourselves: Scene.dump() would drop the files' normals
         parts = []
@@ -90,10 +98,14 @@ def load_mesh(path: str | os.PathLike) -> Mesh:
     if not parts:
         raise InputError(f"{path} has no triangles (it is empty, or holds only points or lines)",
                          hint="bakery bakes onto triangle or polygon meshes")
-    return _concatenate(parts, path.stem)
+    try:
+        return _concatenate(parts, path.stem, path)
+    except (ValueError, IndexError, TypeError, np.linalg.LinAlgError) as exc:
+        raise InputError(f"cannot read {path} as a mesh: its data is damaged ({exc})",
+                         hint="re-export the mesh") from None
 
 
-def _concatenate(parts, name: str) -> Mesh:
+def _concatenate(parts, name: str, path: Path) -> Mesh:
     """One mesh from (geometry, 4x4 node transform) pairs; normals by the inverse transpose."""
     positions, faces, uvs, normals = [], [], [], []
     offset = 0
@@ -119,12 +131,45 @@ def _concatenate(parts, name: str) -> Mesh:
     mesh = Mesh(np.concatenate(positions), np.concatenate(faces),
                 np.concatenate(uvs) if all_uv else None,
                 np.concatenate(normals) if all_n else None, name)
+    check_mesh(mesh, str(path))
+    return mesh
+
+
+def check_mesh(mesh: Mesh, name: str) -> None:
+    """Validate what native loops will index: faces in range, finite bounded positions and UVs.
+
+    Normals that are not finite or have no length are dropped (the bake recomputes them),
+    counted in ``mesh.counts``. Raises :class:`InputError` naming ``name``.
+    """
+    v = mesh.n_vertices
+    f = mesh.faces
+    if f.ndim != 2 or f.shape[1] != 3:
+        raise InputError(f"{name}: faces have shape {f.shape}, not (F, 3)",
+                         hint="the file is damaged; re-export it")
+    if f.size and (f.min() < 0 or f.max() >= v):
+        raise InputError(f"{name}: faces refer to vertex {int(f.max() if f.max() >= v else f.min())}"
+                         f" of {v}: the file is damaged or inconsistent",
+                         hint="re-export the mesh")
     if not np.isfinite(mesh.positions).all():
         raise InputError(f"{name}: the mesh has NaN or infinite vertex positions",
                          hint="repair the mesh in its authoring tool")
-    if mesh.uvs is not None and not np.isfinite(mesh.uvs).all():
-        mesh.uvs = None
-    return mesh
+    if np.abs(mesh.positions).max(initial=0.0) > MAX_COORDINATE:
+        raise InputError(f"{name}: vertex positions reach {np.abs(mesh.positions).max():.3g}",
+                         hint=f"bakery takes positions up to {MAX_COORDINATE:g}; rescale it")
+    if mesh.uvs is not None:
+        if not np.isfinite(mesh.uvs).all():
+            mesh.uvs = None
+            mesh.counts["uv_sets_dropped_nonfinite"] = 1
+        elif np.abs(mesh.uvs).max(initial=0.0) > MAX_UV:
+            raise InputError(f"{name}: texture coordinates reach {np.abs(mesh.uvs).max():.3g}",
+                             hint=f"UVs beyond +-{MAX_UV:g} are not a texture layout; "
+                                  "fix the UVs or unwrap the mesh")
+    if mesh.normals is not None:
+        length = np.linalg.norm(mesh.normals, axis=1)
+        bad = ~np.isfinite(length) | (length < 1e-12)
+        if bad.any():
+            mesh.counts["normals_invalid"] = int(bad.sum())
+            mesh.normals = None
 
 
 def _uv(part):

@@ -28,6 +28,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+#: Largest |pixel coordinate| of a triangle corner the kernels take; farther triangles
+#: (UVs beyond about 1e7 / size) cover nothing.
+MAX_PIXEL_COORD = 1e7
+_OUTSIDE = -1e9
 #: Centre tests accept barycentrics down to -EDGE_EPS (texel centres exactly on edges).
 EDGE_EPS = 1e-7
 
@@ -193,7 +197,13 @@ def rasterize(uvs: np.ndarray, faces: np.ndarray, width: int, height: int, *,
     bary = np.zeros((height, width, 3), np.float32)
     kind = np.zeros((height, width), np.int8)
     p = _pixel_coords(np.asarray(uvs, np.float64), np.asarray(faces, np.int64), width, height)
-    p = np.ascontiguousarray(np.nan_to_num(p, nan=-1e9, posinf=-1e9, neginf=-1e9))
+    p = np.nan_to_num(p, nan=_OUTSIDE, posinf=_OUTSIDE, neginf=_OUTSIDE)
+    # a corner absurdly far outside the map (|uv| ~ 1e34) would overflow the kernels' integer
+    # bounding boxes: such triangles cover nothing
+    far = (np.abs(p) > MAX_PIXEL_COORD).any(axis=(1, 2))
+    if far.any():
+        p[far] = _OUTSIDE
+    p = np.ascontiguousarray(p)
     compile_s = 0.0
     if use_numba:
         kernel, compile_s = _numba_kernel()
