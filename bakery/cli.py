@@ -51,7 +51,7 @@ def _emit_report(report, report_path: str | None, quiet: bool) -> None:
 
 
 @cli.command()
-@click.argument("path", type=click.Path(dir_okay=False))
+@click.argument("path", type=click.Path())
 @click.option("--json", "as_json", is_flag=True, help="Print JSON for machines.")
 def info(path: str, as_json: bool) -> None:
     """Print size, channels, depth, colour space and statistics of an image."""
@@ -75,7 +75,7 @@ def info(path: str, as_json: bool) -> None:
 
 
 def _report_params() -> list[click.Option]:
-    return [click.Option(["--report", "report_path"], type=click.Path(dir_okay=False),
+    return [click.Option(["--report", "report_path"], type=click.Path(),
                          help="Also write the report as JSON to this file."),
             click.Option(["-q", "--quiet"], is_flag=True, help="Print no summary.")]
 
@@ -125,9 +125,9 @@ def param_option(param) -> click.Option:
 def slot_parameter(slot, required: bool) -> click.Parameter:
     """The click argument (or option) of a registry input slot."""
     if slot.positional:
-        return click.Argument([slot.name], required=required, type=click.Path(dir_okay=False),
+        return click.Argument([slot.name], required=required, type=click.Path(),
                               metavar=slot.metavar if required else f"[{slot.metavar}]")
-    return click.Option([slot.flag, slot.name], type=click.Path(dir_okay=False), default=None,
+    return click.Option([slot.flag, slot.name], type=click.Path(), default=None,
                         metavar=slot.metavar, help=slot.help[:1].upper() + slot.help[1:] + ".")
 
 
@@ -149,7 +149,7 @@ def _op_command(command: str, ops: list) -> click.Command:
                 seen[slot.name] = slot
                 params.append(slot_parameter(slot, required and slot.positional))
     params.append(click.Option(["-o", "--output"], required=True,
-                               type=click.Path(dir_okay=False),
+                               type=click.Path(),
                                help=first.output_help[:1].upper() + first.output_help[1:] + "."))
     if mode_name:
         params.append(click.Option([f"--{mode_name}", mode_name],
@@ -236,7 +236,7 @@ def _recipe_options(f):
 
 
 @cli.command()
-@click.argument("recipe", type=click.Path(dir_okay=False))
+@click.argument("recipe", type=click.Path())
 @click.argument("products", nargs=-1)
 @click.option("--force", is_flag=True, help="Rebake even what is up to date.")
 @click.option("-j", "--jobs", type=click.IntRange(1, 64), default=1, show_default=True,
@@ -244,7 +244,7 @@ def _recipe_options(f):
 @click.option("--keep-going", is_flag=True,
               help="After a failure, bake everything that does not depend on it.")
 @click.option("--dry-run", is_flag=True, help="Say what would run, and why; bake nothing.")
-@click.option("--depfile", type=click.Path(dir_okay=False),
+@click.option("--depfile", type=click.Path(),
               help="Write a Make-style depfile of every file the run read.")
 @click.option("--depfile-target", default=None,
               help="The depfile's target (default: every output of the run), as gcc's -MT.")
@@ -277,7 +277,7 @@ def bake(recipe, products, force, jobs, keep_going, dry_run, depfile, depfile_ta
 
 
 @cli.command()
-@click.argument("recipe", type=click.Path(dir_okay=False))
+@click.argument("recipe", type=click.Path())
 @click.argument("products", nargs=-1)
 @click.option("--force", is_flag=True, help="Plan as if everything were out of date.")
 @_recipe_options
@@ -351,9 +351,9 @@ def _bench_options(default_sizes: str):
         f = click.option("--sizes", default=default_sizes, show_default=True,
                          help="Comma-separated sizes.")(f)
         f = click.option("--repeat", default=3, show_default=True, help="Runs per timing.")(f)
-        f = click.option("--json", "json_path", type=click.Path(dir_okay=False),
+        f = click.option("--json", "json_path", type=click.Path(),
                          help="Write the results as JSON.")(f)
-        f = click.option("--plot", "plot_path", type=click.Path(dir_okay=False),
+        f = click.option("--plot", "plot_path", type=click.Path(),
                          help="Plot error against run time (PNG; needs matplotlib).")(f)
         return f
     return wrap
@@ -390,8 +390,8 @@ def bench_cubemap(sizes, repeat, json_path, plot_path):
 @bench.command("mesh")
 @click.option("--size", default=2048, show_default=True, help="Object-space map size.")
 @click.option("--repeat", default=3, show_default=True, help="Runs per timing.")
-@click.option("--json", "json_path", type=click.Path(dir_okay=False))
-@click.option("--plot", "plot_path", type=click.Path(dir_okay=False))
+@click.option("--json", "json_path", type=click.Path())
+@click.option("--plot", "plot_path", type=click.Path())
 def bench_mesh(size, repeat, json_path, plot_path):
     """Unwrap vs bare xatlas; raster + object-space bake of a 100k-triangle sphere."""
     from bakery.bench import mesh as mod
@@ -404,8 +404,8 @@ def bench_mesh(size, repeat, json_path, plot_path):
 
 @bench.command("recipe")
 @click.option("--repeat", default=5, show_default=True, help="Runs per timing.")
-@click.option("--json", "json_path", type=click.Path(dir_okay=False))
-@click.option("--plot", "plot_path", type=click.Path(dir_okay=False))
+@click.option("--json", "json_path", type=click.Path())
+@click.option("--plot", "plot_path", type=click.Path())
 def bench_recipe(repeat, json_path, plot_path):
     """Start-up, a no-op 20-product run, and the runner's overhead over direct calls."""
     from bakery.bench import recipe as mod
@@ -416,8 +416,18 @@ def bench_recipe(repeat, json_path, plot_path):
 
 def main(argv: list[str] | None = None) -> None:
     """Entry point: run the CLI and map exceptions to documented exit codes."""
+    import os
+
+    from bakery.errors import Interrupted, install_signal_handlers
+
+    install_signal_handlers()
+    budget = os.environ.get("BAKERY_MAX_SAMPLES")
     try:
         cli.main(args=argv, prog_name="bakery", standalone_mode=False)
+    except Interrupted as exc:
+        click.echo("bakery: " + ("interrupted" if exc.exit_code == 130 else "terminated") +
+                   ": stopped; finished outputs are kept, temporary files removed", err=True)
+        sys.exit(exc.exit_code)
     except click.exceptions.Abort:
         click.echo("bakery: aborted", err=True)
         sys.exit(130)
@@ -440,4 +450,9 @@ def main(argv: list[str] | None = None) -> None:
             click.echo(f"bakery: internal error: {exc_type.__name__}: {exc_value}\n"
                        "  hint: rerun with --verbose for the traceback and report it", err=True)
         sys.exit(BakeryError.exit_code)
+    finally:   # --max-samples holds for this command only (callers may run several in-process)
+        if budget is None:
+            os.environ.pop("BAKERY_MAX_SAMPLES", None)
+        else:
+            os.environ["BAKERY_MAX_SAMPLES"] = budget
     sys.exit(0)

@@ -13,6 +13,8 @@ code class            meaning
 5    BakeError        an operation refused its inputs or parameters
 6    OutputError      an output could not be written
 7    ExpectationError ``bakery test``: an output differs from its golden
+130  Interrupted      SIGINT (Ctrl-C): stopped, temporary files removed
+143  Interrupted      SIGTERM: stopped, temporary files removed
 ==== ================ ====================================================
 
 Every message says what was wrong, where (file, option or product) and what
@@ -83,6 +85,29 @@ class ExpectationError(BakeryError):
     kind = "expectation failed"
 
 
+class Interrupted(BaseException):
+    """SIGINT or SIGTERM arrived: the run stops, temporary files go, finished work stays.
+
+    ``exit_code`` is 128 + the signal number: 130 for SIGINT, 143 for SIGTERM.
+    """
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+        self.exit_code = 128 + signum
+
+
+def install_signal_handlers() -> None:
+    """Turn SIGTERM (and SIGINT) into :class:`Interrupted`, so cleanup code runs."""
+    import signal
+
+    def handler(signum, _frame):
+        raise Interrupted(signum)
+
+    signal.signal(signal.SIGTERM, handler)
+    signal.signal(signal.SIGINT, handler)
+
+
 EXIT_CODES = {
     0: "success",
     BakeryError.exit_code: BakeryError.kind,
@@ -92,4 +117,6 @@ EXIT_CODES = {
     BakeError.exit_code: BakeError.kind,
     OutputError.exit_code: OutputError.kind,
     ExpectationError.exit_code: ExpectationError.kind,
+    130: "interrupted (SIGINT)",
+    143: "terminated (SIGTERM)",
 }

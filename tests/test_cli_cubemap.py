@@ -175,6 +175,6 @@ def test_bad_inputs(tmp_path, run_cli, monkeypatch, args, code, message):
 def test_equirect_bad_cube(tmp_path, run_cli):
     images.write_image(tmp_path / "sq.exr", np.ones((8, 8, 3), np.float32))
     res = run_cli("equirect", tmp_path / "sq.exr", "-o", tmp_path / "o.exr")
-    assert res.code == 5 and "neither a cross" in res.err
+    assert res.code == 4 and "neither a cross" in res.err and "sq.exr" in res.err
     res = run_cli("equirect", tmp_path / "none.exr", "-o", tmp_path / "o.exr")
     assert res.code == 4

@@ -10,8 +10,9 @@ import numpy as np
 import pytest
 from support import uv_sphere
 
+from bakery.contain import run_contained
 from bakery.errors import BakeError
-from bakery.ops.unwrap import UnwrapOptions, run_contained, unwrap
+from bakery.ops.unwrap import UnwrapOptions, unwrap
 
 # ------------------------------------------------------------------ xatlas
 
@@ -27,14 +28,14 @@ def _sleep():
 
 def test_a_crash_in_the_child_becomes_a_clear_error():
     with pytest.raises(BakeError, match="crashed while unwrapping m"):
-        run_contained(_segfault, (), 10.0, "unwrapping m")
+        run_contained(_segfault, (), 10.0, "unwrapping m", tool="xatlas")
 
 
 def test_a_crash_in_the_child_prints_no_fault_dump():
     # pytest (and python -X faulthandler) enable the fault handler; the child must not dump
-    code = ("import ctypes\nfrom bakery.ops.unwrap import run_contained\n"
+    code = ("import ctypes\nfrom bakery.contain import run_contained\n"
             "def crash():\n    ctypes.string_at(0)\n"
-            "try:\n    run_contained(crash, (), 10.0, 'unwrapping m')\n"
+            "try:\n    run_contained(crash, (), 10.0, 'unwrapping m', tool='xatlas')\n"
             "except Exception as exc:\n    print(type(exc).__name__)\n")
     res = subprocess.run([sys.executable, "-X", "faulthandler", "-c", code],
                          capture_output=True, text=True, check=False)
@@ -44,7 +45,7 @@ def test_a_crash_in_the_child_prints_no_fault_dump():
 
 def test_a_slow_child_times_out():
     with pytest.raises(BakeError, match="did not finish"):
-        run_contained(_sleep, (), 0.5, "unwrapping m")
+        run_contained(_sleep, (), 0.5, "unwrapping m", tool="xatlas")
 
 
 def test_unwrap_is_deterministic_and_in_the_exact_resolution():

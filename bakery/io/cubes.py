@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from bakery import values
-from bakery.errors import InputError, UsageError
+from bakery.errors import BakeError, InputError, UsageError
 from bakery.io import images
 from bakery.ops import cube as cm
 from bakery.validate import check_choice
@@ -128,5 +128,8 @@ def read_cube(path: str | os.PathLike, layout: str = "auto",
             raise InputError(f"the six parts of {path} differ in size")
         return np.stack(faces), images.read_info(path), [str(path)]
     px, info = images.read_image(path)
-    layout = cm.detect_layout(px.shape[0], px.shape[1]) if layout == "single" else layout
-    return cm.split(px, layout), info, [str(path)]
+    try:
+        layout = cm.detect_layout(px.shape[0], px.shape[1]) if layout == "single" else layout
+        return cm.split(px, layout), info, [str(path)]
+    except BakeError as exc:
+        raise InputError(f"{path}: {exc.message}", hint=exc.hint) from None

@@ -26,6 +26,7 @@ files are refused.
 from __future__ import annotations
 
 import os
+import re
 import secrets
 import stat
 import sys
@@ -50,9 +51,39 @@ def temp_name(target: Path) -> str:
     return name
 
 
+_TEMP_PATTERN = re.compile(r"^\.(?:.+\.[A-Za-z0-9_]{8}|bk[0-9a-f]{8})\.partial(?:\.[^./]*)?$")
+
+
 def is_temp_name(name: str) -> bool:
-    """Whether ``name`` follows bakery's temporary-file naming pattern."""
-    return name.startswith(".") and TEMP_MARK in name
+    """Whether ``name`` follows bakery's temporary-file naming pattern (this release's and the
+    earlier ``mkstemp`` one)."""
+    return _TEMP_PATTERN.match(name) is not None
+
+
+def leftover_temps(folder: str | os.PathLike, outputs=None, older_than: float | None = None
+                   ) -> list[Path]:
+    """bakery's temporary files in ``folder``: of the output names ``outputs`` (any when None,
+    short names included), modified before ``older_than`` (seconds since the epoch) if given."""
+    folder = Path(folder)
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return []
+    found = []
+    for entry in entries:
+        if not is_temp_name(entry.name) or not entry.is_file(follow_symlinks=False):
+            continue
+        if outputs is not None and not any(entry.name.startswith(f".{o}.") for o in outputs) \
+                and not entry.name.startswith(".bk"):
+            continue
+        if older_than is not None:
+            try:
+                if entry.stat(follow_symlinks=False).st_mtime >= older_than:
+                    continue
+            except OSError:
+                continue
+        found.append(Path(entry.path))
+    return sorted(found)
 
 
 def same_bytes(a: str | os.PathLike, b: str | os.PathLike) -> bool:

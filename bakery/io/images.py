@@ -367,7 +367,9 @@ def _spec(oiio, pixels: np.ndarray, depth: str, fmt: str, *, compression: str | 
     return spec
 
 
-_LOSSY_FORMATS = ("jpeg", "webp", "hdr")   # hdr: RGBE shares one exponent per texel
+_LOSSY_FORMATS = ("jpeg", "webp", "hdr")
+#: JPEG quality (Pillow's scale, 1-95 recommended, 100 max); OpenImageIO's default is 98.
+JPEG_QUALITY = 98   # hdr: RGBE shares one exponent per texel
 
 
 def _verify_written(tmp: str, path: Path, fmt: str, parts: list[tuple[np.ndarray, object]],
@@ -411,33 +413,64 @@ def _write_subimages(path: Path, fmt: str, parts: list[tuple[np.ndarray, object]
                      lossless: bool = True) -> None:
     """Encode ``parts`` (data, spec) into one file through :class:`AtomicFile`, checking the
     encoder's status at every step and reading the result back before it replaces ``path``."""
-    oiio = _oiio()
     lossless = lossless and fmt not in _LOSSY_FORMATS
 
     def verify(tmp: str) -> None:
         _verify_written(tmp, path, fmt, parts, lossless)
 
     with AtomicFile(path, verify) as tmp:
-        out = oiio.ImageOutput.create(fmt)
-        if out is None:
-            raise OutputError(f"no writer for {path}: {oiio.geterror()}")
-        specs = [spec for _, spec in parts]
-        ok = out.open(tmp, specs) if len(specs) > 1 else out.open(tmp, specs[0])
-        if not ok:
-            raise OutputError(f"cannot open {path} for writing: {_oiio_message(out)}")
-        try:
-            for i, (data, spec) in enumerate(parts):
-                if i and not out.open(tmp, spec, "AppendSubimage"):
-                    raise OutputError(f"{path}: cannot append part {i}: {_oiio_message(out)}",
-                                      hint="this format may not hold several images; use .exr")
-                if not out.write_image(data):
-                    raise OutputError(f"cannot write {path}: {_oiio_message(out)}",
-                                      hint="is the disk full? The older file (if any) is intact")
-        finally:
-            if not out.close():
-                raise OutputError(f"cannot finish writing {path}: {_oiio_message(out)}",
+        if fmt == "jpeg":
+            _encode_jpeg(tmp, path, parts)
+        else:
+            _encode(tmp, path, fmt, parts)
+
+
+def _encode_jpeg(tmp: str, path: Path, parts: list[tuple[np.ndarray, object]]) -> None:
+    """JPEG through Pillow, encoded in memory and written by Python, whose write errors are
+    errors: libjpeg inside OpenImageIO calls exit() when its output fails (a full disk)."""
+    import io
+
+    from PIL import Image
+
+    (data, _), = parts
+    if data.shape[2] not in (1, 3):
+        raise OutputError(f"{path}: JPEG holds 1 or 3 channels, not {data.shape[2]}",
+                          hint="write .png to keep an alpha channel")
+    image = Image.fromarray(data[..., 0] if data.shape[2] == 1 else data)
+    buf = io.BytesIO()
+    image.save(buf, format="JPEG", quality=JPEG_QUALITY, subsampling="4:2:0", optimize=False)
+    try:
+        with open(tmp, "wb") as f:
+            f.write(buf.getvalue())
+    except OSError as exc:
+        raise OutputError(f"cannot write {path}: {exc.strerror}",
+                          hint="is the disk full? The older file (if any) is intact") from exc
+
+
+def _encode(tmp: str, path: Path, fmt: str, parts: list[tuple[np.ndarray, object]]) -> bool:
+    """Encode ``parts`` into the file ``tmp``, checking the encoder's status at every step."""
+    oiio = _oiio()
+    out = oiio.ImageOutput.create(fmt)
+    if out is None:
+        raise OutputError(f"no writer for {path}: {oiio.geterror()}")
+    specs = [spec for _, spec in parts]
+    ok = out.open(tmp, specs) if len(specs) > 1 else out.open(tmp, specs[0])
+    if not ok:
+        raise OutputError(f"cannot open {path} for writing: {_oiio_message(out)}")
+    try:
+        for i, (data, spec) in enumerate(parts):
+            if i and not out.open(tmp, spec, "AppendSubimage"):
+                raise OutputError(f"{path}: cannot append part {i}: {_oiio_message(out)}",
+                                  hint="this format may not hold several images; use .exr")
+            if not out.write_image(data):
+                raise OutputError(f"cannot write {path}: {_oiio_message(out)}",
                                   hint="is the disk full? The older file (if any) is intact")
-            oiio.geterror()   # drop what the libraries left in the global error state
+    finally:
+        if not out.close():
+            raise OutputError(f"cannot finish writing {path}: {_oiio_message(out)}",
+                              hint="is the disk full? The older file (if any) is intact")
+        oiio.geterror()   # drop what the libraries left in the global error state
+    return True
 
 
 def _oiio_message(obj) -> str:

@@ -15,12 +15,12 @@ effective padding).
 
 from __future__ import annotations
 
-import multiprocessing as mp
 import time
 from dataclasses import asdict, dataclass
 
 import numpy as np
 
+from bakery.contain import run_contained
 from bakery.errors import BakeError, UsageError
 from bakery.ops.meshgeom import normalise_to_unit_box
 
@@ -88,20 +88,6 @@ def _xatlas_run(positions: np.ndarray, faces: np.ndarray, options: dict) -> dict
             "xatlas_s": seconds}
 
 
-def _child(conn, target, args) -> None:
-    import faulthandler
-
-    # a crash here is reported by the parent in one line; the child must not print the
-    # interpreter's fault dump (inherited from pytest or python -X faulthandler) on stderr
-    faulthandler.disable()
-    try:
-        conn.send(("ok", target(*args)))
-    except BaseException as exc:  # noqa: BLE001 -- report anything to the parent
-        conn.send(("error", f"{type(exc).__name__}: {exc}".strip()))
-    finally:
-        conn.close()
-
-
 def unwrap(positions: np.ndarray, faces: np.ndarray, options: UnwrapOptions = UnwrapOptions(),
            *, name: str = "mesh", in_process: bool = False) -> UnwrapResult:
     """Chart and pack a UV atlas for the triangle mesh (positions ``(V, 3)``, faces ``(F, 3)``)."""
@@ -115,7 +101,10 @@ def unwrap(positions: np.ndarray, faces: np.ndarray, options: UnwrapOptions = Un
         out = _xatlas_run(unit, np.asarray(faces), opts)
     else:
         out = run_contained(_xatlas_run, (unit, np.asarray(faces), opts), options.timeout_s,
-                            f"unwrapping {name}")
+                            f"unwrapping {name}", tool="xatlas",
+                            crash_hint="the mesh may have degenerate or non-manifold geometry "
+                                       "xatlas cannot chart; repair it, or give it UVs",
+                            timeout_hint="raise --timeout, or simplify the mesh first")
     total = time.perf_counter() - start
     uvs = out["uvs"].copy()
     w, h = out["width"], out["height"]
@@ -135,35 +124,6 @@ def unwrap(positions: np.ndarray, faces: np.ndarray, options: UnwrapOptions = Un
              "xatlas_s": out["xatlas_s"], "unwrap_s": total}
     stats.update(uv_stretch(unit[out["vmap"]], out["faces"], uvs))
     return UnwrapResult(out["vmap"], out["faces"], uvs, stats)
-
-
-def run_contained(target, args: tuple, timeout: float, what: str):
-    """``target(*args)`` in a forked child: a crash or a timeout becomes a :class:`BakeError`."""
-    ctx = mp.get_context("fork") if "fork" in mp.get_all_start_methods() else mp.get_context()
-    parent, child = ctx.Pipe(duplex=False)
-    proc = ctx.Process(target=_child, args=(child, target, args), daemon=True)
-    proc.start()
-    child.close()
-    try:
-        if not parent.poll(timeout):
-            proc.kill()
-            proc.join()
-            raise BakeError(f"xatlas did not finish {what} in {timeout:g} s",
-                            hint="raise --timeout, or simplify the mesh first")
-        try:
-            status, payload = parent.recv()
-        except EOFError:
-            proc.join()
-            raise BakeError(f"xatlas crashed while {what} (exit code {proc.exitcode})",
-                            hint="the mesh may have degenerate or non-manifold geometry "
-                                 "xatlas cannot chart; repair it, or give it UVs") from None
-    finally:
-        parent.close()
-    proc.join()
-    if status != "ok":
-        raise BakeError(f"xatlas failed while {what}: {payload}",
-                        hint="the mesh may be degenerate; rerun with --verbose for details")
-    return payload
 
 
 def uv_stretch(positions: np.ndarray, faces: np.ndarray, uvs: np.ndarray) -> dict:

@@ -135,7 +135,9 @@ def run(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False
 
     # spawn, not fork: a forked child inherits OpenImageIO's and numpy's thread pools in
     # whatever state they were, and can deadlock in them
-    executor = ProcessPoolExecutor(jobs, mp_context=_spawn_context()) if jobs > 1 else None
+    executor = ProcessPoolExecutor(jobs, mp_context=_spawn_context(),
+                                   initializer=_worker_init) if jobs > 1 else None
+    remove_leftovers(recipe, [s.name for s in to_run], time.time())
     try:
         while pending or running:
             for name in [n for n in pending if ready(n) or blocked(n)]:
@@ -164,6 +166,14 @@ def run(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False
                     finish(name, fut.result(), time.perf_counter() - start)
             elif pending and not any(ready(n) or blocked(n) for n in pending):
                 break  # cannot happen in an acyclic plan; guard against a hang
+    except BaseException:
+        # interrupted (a signal) or failed: stop the workers now, not after their products,
+        # and remove the temporary files they were writing
+        if executor is not None:
+            _stop_workers(executor)
+            executor = None
+            remove_leftovers(recipe, [n for n, _ in running.values()], None)
+        raise
     finally:
         if executor is not None:
             executor.shutdown()
@@ -172,6 +182,45 @@ def run(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False
                for o in done if o.status in (Status.RAN, Status.UP_TO_DATE)
                and o.name in state.products}
     return RunResult(done, files_read, outputs)
+
+
+def _worker_init() -> None:
+    import signal
+
+    # the parent decides what a Ctrl-C does: it stops the workers itself
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+def _stop_workers(executor: ProcessPoolExecutor) -> None:
+    processes = list(getattr(executor, "_processes", {}).values())
+    for proc in processes:
+        proc.terminate()
+    for proc in processes:
+        proc.join(5)
+        if proc.is_alive():
+            proc.kill()
+    executor.shutdown(wait=False, cancel_futures=True)
+
+
+def remove_leftovers(recipe: Recipe, names: list[str], before: float | None) -> list[str]:
+    """Remove bakery's temporary files beside the outputs of products ``names``: all of them
+    that are older than ``before`` (a run's start: what a killed run left), or, with None,
+    those of exactly these outputs (a run being interrupted)."""
+    from bakery.io.files import leftover_temps, remove_quietly
+    from bakery.registry import MipFamily
+
+    removed = []
+    folders: dict = {}
+    for name in names:
+        for out in recipe.products[name].all_outputs:
+            base = out.base if isinstance(out, MipFamily) else Path(out)
+            folders.setdefault(base.parent, set()).add(base.name)
+    for folder, outputs in folders.items():
+        for path in leftover_temps(folder, None if before is not None else outputs, before):
+            remove_quietly(path)
+            removed.append(str(path))
+    return removed
 
 
 def _spawn_context():

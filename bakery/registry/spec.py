@@ -295,14 +295,12 @@ class OpSpec:
         whatever the spelling: links and hard links are one file. :class:`ParamError`."""
         from bakery.io.files import check_path_text, identity
 
-        writes: dict[str, object] = {}
-        for item in self.output_files(Path(output), params):
-            writes[f"output {item}"] = item
-        for label, path in (also_writes or {}).items():
-            if path is not None and str(path) != "-":
-                writes[f"{label} {path}"] = Path(path)
+        writes: list[tuple[str, object]] = [(f"output {item}", item)
+                                             for item in self.output_files(Path(output), params)]
+        writes += [(f"{label} {path}", Path(path)) for label, path in (also_writes or {}).items()
+                   if path is not None and str(path) != "-"]
         reads = self.read_files(inputs, params)
-        for label, path in list(reads.items()) + [(w, p) for w, p in writes.items()
+        for label, path in list(reads.items()) + [(w, p) for w, p in writes
                                                   if not isinstance(p, MipFamily)]:
             try:
                 check_path_text(str(path), label.split(" ")[0])
@@ -311,7 +309,7 @@ class OpSpec:
                                  exc.message, hint=exc.hint) from None
         read_ids = {identity(p): label for label, p in reads.items()}
         seen: dict = {}
-        for label, item in writes.items():
+        for label, item in writes:
             if isinstance(item, MipFamily):
                 hit = next((lab for lab, p in reads.items() if item.matches(Path(p))
                             or item.matches(Path(os.path.realpath(p)))), None)
