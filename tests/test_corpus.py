@@ -105,6 +105,10 @@ def _cases(seed_dir: Path) -> list[Case]:
                           ["normal", f"t{ext}", "-o", "out.exr"], (4,), f"t{ext}"))
         cases.append(Case(f"folder/{name}", {f"d{ext}": None},
                           ["normal", f"d{ext}", "-o", "out.exr"], (4,), f"d{ext}"))
+    ktx2 = b"\xabKTX 20\xbb\r\n\x1a\n" + struct.pack("<9I", 37, 1, 16, 16, 0, 0, 1, 1, 0)
+    for tag, bad in [("header", ktx2), *_mutations(ktx2 + bytes(64), 50)]:
+        cases.append(Case(f"ktx2/{tag}", {f"k_{tag}.ktx2": bad},
+                          ["normal", f"k_{tag}.ktx2", "-o", "out.exr"], (4,), f"k_{tag}.ktx2"))
     for w, h in ((100000, 100000), (20000, 20000), (1, 10 ** 9)):
         cases.append(Case(f"bomb/{w}x{h}", {"b.png": _png_header_bomb(w, h)},
                           ["normal", "b.png", "-o", "out.png"], (4,), "b.png"))

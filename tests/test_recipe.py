@@ -8,8 +8,10 @@ import shutil
 import subprocess
 import sys
 import textwrap
+import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from support import run_subprocess
 
@@ -350,3 +352,65 @@ def test_parallel_run_waits_for_dependencies(workdir):
         """)
     result = run(load_recipe(path), jobs=2)
     assert [o.status for o in result.outcomes] == ["ran"] * 4, [o.error for o in result.outcomes]
+
+
+# ------------------------------------------------------------------ signals
+
+def _group_alive(pgid: int) -> list[int]:
+    alive = []
+    for entry in os.listdir("/proc"):
+        if not entry.isdigit():
+            continue
+        try:
+            with open(f"/proc/{entry}/stat") as f:
+                fields = f.read().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[2]) == pgid and fields[0] != "Z":
+            alive.append(int(entry))
+    return alive
+
+
+@pytest.mark.skipif(not Path("/proc").is_dir(), reason="needs /proc to find worker processes")
+@pytest.mark.parametrize("signame,jobs,delay", [("SIGTERM", 2, 1.5), ("SIGINT", 2, 2.5),
+                                                ("SIGTERM", 1, 1.0), ("SIGINT", 1, 0.5)])
+def test_a_signal_stops_the_run_and_its_workers(tmp_path, signame, jobs, delay):
+    import signal
+
+    from bakery.io.files import is_temp_name
+    from bakery.recipe.state import STATE_NAME
+
+    rng = np.random.default_rng(0)
+    for i in range(6):
+        images.write_image(tmp_path / f"h{i}.png", rng.random((1536, 1536, 1), dtype=np.float32),
+                           depth="uint16")
+    (tmp_path / "r.yaml").write_text(
+        "version: 1\nproducts:\n  n:\n    op: normal\n    for_each: {glob: 'h*.png'}\n"
+        "    height: '{item}'\n    presmooth: 48\n    output: out/{stem}_n.png\n")
+    proc = subprocess.Popen([sys.executable, "-m", "bakery", "bake", "r.yaml", "-j", str(jobs)],
+                            cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            start_new_session=True, text=True)
+    time.sleep(delay)
+    proc.send_signal(getattr(signal, signame))
+    try:
+        _, err = proc.communicate(timeout=60)   # liveness, not speed: it must stop by itself
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        pytest.fail(f"bakery bake did not stop after {signame}")
+    if proc.returncode == 0:
+        pytest.skip("the run finished before the signal arrived")
+    assert proc.returncode == 128 + getattr(signal, signame), err
+    assert "Traceback" not in err
+    deadline = time.time() + 10
+    while _group_alive(proc.pid) and time.time() < deadline:
+        time.sleep(0.1)
+    assert not _group_alive(proc.pid), "worker processes outlived the run"
+    assert not [p for p in tmp_path.rglob("*") if is_temp_name(p.name)]
+    state = json.loads((tmp_path / STATE_NAME).read_text()) if (tmp_path / STATE_NAME).exists() \
+        else {"products": {}}
+    for entry in state["products"].values():   # what the state says finished, finished
+        for out in entry["outputs"]:
+            images.read_image(out)
+    done = {Path(o).name for e in state["products"].values() for o in e["outputs"]}
+    assert done == {p.name for p in (tmp_path / "out").glob("*.png")} if \
+        (tmp_path / "out").exists() else not done

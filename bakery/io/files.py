@@ -258,10 +258,16 @@ def identity(path: str | os.PathLike) -> tuple:
     """One key per file, whatever its spelling: ``(device, inode)`` for an existing file
     (hard links and symbolic links included), else its canonical path."""
     try:
-        st = os.stat(path)
-        return ("inode", st.st_dev, st.st_ino)
-    except (OSError, ValueError):
-        return ("path", os.path.realpath(path))
+        real = os.path.realpath(path)
+    except ValueError:
+        return ("path", str(path))
+    for candidate in (path, real):   # ``missing/../a`` does not stat; its real path may
+        try:
+            st = os.stat(candidate)
+            return ("inode", st.st_dev, st.st_ino)
+        except (OSError, ValueError):
+            continue
+    return ("path", real)
 
 
 def check_path_text(path: str, what: str) -> None:
