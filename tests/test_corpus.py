@@ -105,6 +105,14 @@ def _cases(seed_dir: Path) -> list[Case]:
                           ["normal", f"t{ext}", "-o", "out.exr"], (4,), f"t{ext}"))
         cases.append(Case(f"folder/{name}", {f"d{ext}": None},
                           ["normal", f"d{ext}", "-o", "out.exr"], (4,), f"d{ext}"))
+    # every byte of the headers, its top bit flipped (EXR headers hold text and offsets)
+    for seed, span in (("h.exr", 320), ("h16.png", 64), ("h.tif", 64), ("h.jpg", 64)):
+        ext = os.path.splitext(seed)[1]
+        for i in range(min(span, len(imgs[seed]))):
+            d = bytearray(imgs[seed])
+            d[i] ^= 0x80
+            cases.append(Case(f"header{ext}/{i}", {f"f{ext}": bytes(d)}, ["info", f"f{ext}"],
+                              (0, 4), f"f{ext}"))
     ktx2 = b"\xabKTX 20\xbb\r\n\x1a\n" + struct.pack("<9I", 37, 1, 16, 16, 0, 0, 1, 1, 0)
     for tag, bad in [("header", ktx2), *_mutations(ktx2 + bytes(64), 50)]:
         cases.append(Case(f"ktx2/{tag}", {f"k_{tag}.ktx2": bad},
@@ -311,7 +319,7 @@ def _all_cases(tmp_path_factory) -> list[Case]:
 def test_corpus(tmp_path_factory, capfd, monkeypatch):
     """Every case of the corpus (one test, so the seeds are made once; failures are listed)."""
     cases = _all_cases(tmp_path_factory)
-    assert len(cases) >= 200
+    assert len(cases) >= 500
     problems, refused, completed = [], 0, 0
     for case in cases:
         work = tmp_path_factory.mktemp("case")

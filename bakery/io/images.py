@@ -122,7 +122,7 @@ def _open_input(path: Path):
         raise InputError(f"cannot read {path} as an image: its header is damaged ({exc})",
                          hint="re-export the file") from None
     if inp is None:
-        msg = " ".join((oiio.geterror() or "unknown reason").split())
+        msg = _error_text(oiio) or "unknown reason"
         raise InputError(f"cannot read {path} as an image: {msg}",
                          hint="is it an image file of a format OpenImageIO reads, "
                               "and is the extension right?")
@@ -193,7 +193,7 @@ def _count_subimages(inp) -> tuple[int, tuple[str, ...]]:
     while inp.seek_subimage(n, 0):
         names.append(inp.spec().get_string_attribute("name", ""))
         n += 1
-    inp.geterror()  # clear the error the failed seek past the last subimage left behind
+    _error_text(inp)  # clear the error the failed seek past the last subimage left behind
     inp.seek_subimage(0, 0)
     return max(n, 1), tuple(names)
 
@@ -205,8 +205,15 @@ def read_info(path: str | os.PathLike) -> ImageInfo:
     try:
         n, names = _count_subimages(inp)
         return _info_from_spec(path, inp, inp.spec(), n, names)
+    except UnicodeDecodeError as exc:
+        raise _damaged_header(path, exc) from None
     finally:
         inp.close()
+
+
+def _damaged_header(path: Path, exc: Exception) -> InputError:
+    return InputError(f"cannot read {path} as an image: its header is damaged "
+                      f"(text that is not UTF-8: {exc.reason})", hint="re-export the file")
 
 
 def read_image(path: str | os.PathLike, *, subimage: int = 0) -> tuple[np.ndarray, ImageInfo]:
@@ -233,7 +240,7 @@ def read_image(path: str | os.PathLike, *, subimage: int = 0) -> tuple[np.ndarra
                              f"{spec.nchannels}", hint="free memory, or bake a smaller image") \
                 from None
         if pixels is None or inp.has_error:
-            msg = " ".join((inp.geterror() or _oiio().geterror() or "read failed").split())
+            msg = _error_text(inp) or _error_text(_oiio()) or "read failed"
             raise InputError(f"cannot read the pixels of {path}: {msg}",
                              hint="the file looks truncated or corrupt; re-export it")
         pixels = np.asarray(pixels, dtype=np.float32)
@@ -241,6 +248,8 @@ def read_image(path: str | os.PathLike, *, subimage: int = 0) -> tuple[np.ndarra
             pixels = pixels[:, :, None]
         info = _info_from_spec(path, inp, spec, n, names)
         return np.ascontiguousarray(pixels), info
+    except UnicodeDecodeError as exc:
+        raise _damaged_header(path, exc) from None
     finally:
         inp.close()
 
@@ -382,7 +391,7 @@ def _verify_written(tmp: str, path: Path, fmt: str, parts: list[tuple[np.ndarray
     config.attribute("oiio:UnassociatedAlpha", 1)
     inp = oiio.ImageInput.open(tmp, config)
     if inp is None:
-        oiio.geterror()
+        _error_text(oiio)
         raise OutputError(f"cannot write {path}: the written file does not read back",
                           hint="is the disk full? The older file (if any) is intact")
     try:
@@ -398,7 +407,7 @@ def _verify_written(tmp: str, path: Path, fmt: str, parts: list[tuple[np.ndarray
             back = inp.read_image(i, 0, 0, spec.nchannels, str(data.dtype) if lossless
                                   else "float")
             if back is None or inp.has_error:
-                msg = inp.geterror() or oiio.geterror()
+                msg = _error_text(inp) or _error_text(oiio)
                 raise OutputError(f"cannot write {path}: the written file is damaged "
                                   f"({' '.join(msg.split()) or 'truncated'})",
                                   hint="is the disk full? The older file (if any) is intact")
@@ -452,7 +461,7 @@ def _encode(tmp: str, path: Path, fmt: str, parts: list[tuple[np.ndarray, object
     oiio = _oiio()
     out = oiio.ImageOutput.create(fmt)
     if out is None:
-        raise OutputError(f"no writer for {path}: {oiio.geterror()}")
+        raise OutputError(f"no writer for {path}: {_error_text(oiio)}")
     specs = [spec for _, spec in parts]
     ok = out.open(tmp, specs) if len(specs) > 1 else out.open(tmp, specs[0])
     if not ok:
@@ -469,13 +478,22 @@ def _encode(tmp: str, path: Path, fmt: str, parts: list[tuple[np.ndarray, object
         if not out.close():
             raise OutputError(f"cannot finish writing {path}: {_oiio_message(out)}",
                               hint="is the disk full? The older file (if any) is intact")
-        oiio.geterror()   # drop what the libraries left in the global error state
+        _error_text(oiio)   # drop what the libraries left in the global error state
     return True
 
 
 def _oiio_message(obj) -> str:
     """The last OpenImageIO error of ``obj``, on one line (libpng's own messages folded in)."""
-    text = (obj.geterror() or _oiio().geterror() or "unknown reason").strip()
+    return _error_text(obj) or _error_text(_oiio()) or "unknown reason"
+
+
+def _error_text(source) -> str:
+    """``source.geterror()`` on one line; a message that is not UTF-8 (from a damaged file's
+    bytes) is replaced by a note instead of raising."""
+    try:
+        text = source.geterror() or ""
+    except UnicodeDecodeError:
+        return "the library's message holds bytes of the damaged file"
     return " ".join(text.split())
 
 
