@@ -12,8 +12,15 @@ import pytest
 
 from bakery.errors import OutputError
 from bakery.io import images
-from bakery.io.files import (AtomicFile, identity, is_temp_name, leftover_temps, temp_name,
-                             write_bytes_atomic, write_text)
+from bakery.io.files import (
+    AtomicFile,
+    identity,
+    is_temp_name,
+    leftover_temps,
+    temp_name,
+    write_bytes_atomic,
+    write_text,
+)
 
 
 def _height(tmp_path: Path) -> Path:
