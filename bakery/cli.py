@@ -232,6 +232,10 @@ def _parse_sets(values) -> dict:
 def _recipe_options(f):
     f = click.option("--set", "sets", multiple=True, metavar="NAME=VALUE",
                      help="Override a recipe variable (YAML value).")(f)
+    f = click.option("--allow-outside", "allow_outside", multiple=True, metavar="DIR",
+                     type=click.Path(),
+                     help="Let outputs be written in DIR too (by default they stay under the "
+                          "recipe's folder).")(f)
     return f
 
 
@@ -251,19 +255,27 @@ def _recipe_options(f):
 @_recipe_options
 @_report_options
 def bake(recipe, products, force, jobs, keep_going, dry_run, depfile, depfile_target, sets,
-         report_path, quiet):
+         allow_outside, report_path, quiet):
     """Bake the PRODUCTS of a RECIPE (all when none are named) and what they need."""
     from bakery.recipe import load_recipe
-    from bakery.recipe.run import run
+    from bakery.recipe.run import Status, run
+    from bakery.recipe.schema import check_run_files
     from bakery.recipe.summary import SHOWN_AFTER, summary_line, write_depfile, write_run_report
 
-    rec = load_recipe(recipe, _parse_sets(sets))
+    rec = load_recipe(recipe, _parse_sets(sets), list(allow_outside))
+    check_run_files(rec, {"--report": report_path, "--depfile": depfile})
     tty = sys.stderr.isatty() and not quiet
+
+    def progress(outcome) -> None:   # -q silences progress, never errors
+        if not quiet or outcome.status is Status.FAILED:
+            click.echo(summary_line(outcome), err=True)
+
     result = run(rec, list(products) or None, force=force, jobs=jobs, keep_going=keep_going,
-                 dry_run=dry_run,
-                 progress=None if quiet else (lambda o: click.echo(summary_line(o), err=True)),
+                 dry_run=dry_run, progress=progress,
                  on_start=(lambda n: click.echo(f"    baking  {n} ...", err=True))
-                 if tty else None)
+                 if tty else None,
+                 on_warning=None if quiet else (lambda w: click.echo(f"bakery: warning: {w}",
+                                                                     err=True)))
     if not quiet:
         for o in result.outcomes:
             if o.status in SHOWN_AFTER:
@@ -281,14 +293,43 @@ def bake(recipe, products, force, jobs, keep_going, dry_run, depfile, depfile_ta
 @click.argument("products", nargs=-1)
 @click.option("--force", is_flag=True, help="Plan as if everything were out of date.")
 @_recipe_options
-def plan(recipe, products, force, sets):
+def plan(recipe, products, force, sets, allow_outside):
     """Say what a bake of RECIPE would run, what is up to date, and what is left out."""
     from bakery.recipe import load_recipe
     from bakery.recipe.plan import plan as make_plan
+    from bakery.recipe.state import State, state_path
 
-    rec = load_recipe(recipe, _parse_sets(sets))
-    for step in make_plan(rec, list(products) or None, force=force):
-        click.echo(f"{step.action:>10}  {step.name}  ({step.reason})")
+    rec = load_recipe(recipe, _parse_sets(sets), list(allow_outside))
+    state = State(state_path(rec.path))
+    if state.warning:
+        click.echo(f"bakery: warning: {state.warning}", err=True)
+    lines = [f"{step.action:>10}  {step.name}  ({step.reason})"
+             for step in make_plan(rec, list(products) or None, force=force, state=state)]
+    click.echo("\n".join(lines))
+
+
+@cli.command()
+@click.argument("recipe", type=click.Path())
+@click.option("--state", "with_state", is_flag=True,
+              help="Also remove the recipe's state (the next bake rebuilds everything).")
+@_recipe_options
+def clean(recipe, with_state, sets, allow_outside):
+    """Remove the temporary files that killed runs of RECIPE left beside its outputs."""
+    from bakery.recipe import load_recipe
+    from bakery.recipe.run import remove_leftovers
+    from bakery.recipe.state import state_path
+
+    rec = load_recipe(recipe, _parse_sets(sets), list(allow_outside))
+    removed = remove_leftovers(rec, list(rec.products), None, every=True)
+    if with_state:
+        for p in (state_path(rec.path), state_path(rec.path).with_name(
+                state_path(rec.path).name + ".bad")):
+            if p.exists():
+                p.unlink()
+                removed.append(str(p))
+    for p in removed:
+        click.echo(f"removed {p}")
+    click.echo(f"{len(removed)} file(s) removed")
 
 
 @cli.command("test")

@@ -11,7 +11,7 @@ out/demo.stamp:
 	@touch $@
 
 clean:
-	rm -rf out .bakery-state.json
+	rm -rf out .*.bakery-state.json
 
 .PHONY: all clean
 

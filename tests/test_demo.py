@@ -44,7 +44,7 @@ def test_demo_inputs_are_reproducible(tmp_path):
 
 def test_readme_demo_recipe_bakes_and_is_then_up_to_date(tmp_path):
     shutil.copytree(ROOT / "recipes", tmp_path / "recipes",
-                    ignore=shutil.ignore_patterns("out", ".bakery-state.json"))
+                    ignore=shutil.ignore_patterns("out", "*.bakery-state.json"))
     env = dict(os.environ, PATH=f"{Path(sys.executable).parent}{os.pathsep}{os.environ['PATH']}")
     cmd = ["bakery", "bake", str(tmp_path / "recipes" / "demo.yaml")]
     first = subprocess.run(cmd, capture_output=True, text=True, env=env, check=False)

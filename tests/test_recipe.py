@@ -378,7 +378,7 @@ def test_a_signal_stops_the_run_and_its_workers(tmp_path, signame, jobs, delay):
     import signal
 
     from bakery.io.files import is_temp_name
-    from bakery.recipe.state import STATE_NAME
+    from bakery.recipe.state import state_path
 
     rng = np.random.default_rng(0)
     for i in range(6):
@@ -406,7 +406,8 @@ def test_a_signal_stops_the_run_and_its_workers(tmp_path, signame, jobs, delay):
         time.sleep(0.1)
     assert not _group_alive(proc.pid), "worker processes outlived the run"
     assert not [p for p in tmp_path.rglob("*") if is_temp_name(p.name)]
-    state = json.loads((tmp_path / STATE_NAME).read_text()) if (tmp_path / STATE_NAME).exists() \
+    sp = state_path(tmp_path / "r.yaml")
+    state = json.loads(sp.read_text()) if sp.exists() \
         else {"products": {}}
     for entry in state["products"].values():   # what the state says finished, finished
         for out in entry["outputs"]:

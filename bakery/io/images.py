@@ -34,6 +34,7 @@ import numpy as np
 
 from bakery.errors import InputError, OutputError, UsageError
 from bakery.io.files import AtomicFile
+from bakery.io.native import quiet_native
 from bakery.values import (
     DEFAULT_EXR_COMPRESSION,
     DEPTH_ALIASES,
@@ -200,7 +201,11 @@ def _count_subimages(inp) -> tuple[int, tuple[str, ...]]:
 
 def read_info(path: str | os.PathLike) -> ImageInfo:
     """Read only the header of ``path``."""
-    path = Path(path)
+    with quiet_native():
+        return _read_info(Path(path))
+
+
+def _read_info(path: Path) -> ImageInfo:
     inp = _open_input(path)
     try:
         n, names = _count_subimages(inp)
@@ -223,7 +228,11 @@ def read_image(path: str | os.PathLike, *, subimage: int = 0) -> tuple[np.ndarra
     stored (NaN and Inf included: callers count and treat them). Raises
     :class:`InputError` for a missing, empty, truncated or unknown file.
     """
-    path = Path(path)
+    with quiet_native():
+        return _read_image(Path(path), subimage)
+
+
+def _read_image(path: Path, subimage: int) -> tuple[np.ndarray, ImageInfo]:
     inp = _open_input(path)
     try:
         n, names = _count_subimages(inp)
@@ -427,7 +436,7 @@ def _write_subimages(path: Path, fmt: str, parts: list[tuple[np.ndarray, object]
     def verify(tmp: str) -> None:
         _verify_written(tmp, path, fmt, parts, lossless)
 
-    with AtomicFile(path, verify) as tmp:
+    with quiet_native(), AtomicFile(path, verify) as tmp:
         if fmt == "jpeg":
             _encode_jpeg(tmp, path, parts)
         else:

@@ -5,12 +5,14 @@ from __future__ import annotations
 from pathlib import Path
 
 
-def load_recipe(path: str | Path, overrides: dict | None = None):
-    """Parse and validate a recipe file (references resolved, cycles refused)."""
+def load_recipe(path: str | Path, overrides: dict | None = None,
+                allow_outside: list | None = None):
+    """Parse and validate a recipe file (references resolved, cycles refused); outputs outside
+    the recipe's folder need ``allow_outside`` (folders) or the recipe's own key."""
     from bakery.recipe.graph import check_cycles
     from bakery.recipe.load import load_file
     from bakery.recipe.schema import validate
 
-    recipe = validate(load_file(path), overrides)
+    recipe = validate(load_file(path), overrides, allow_outside)
     check_cycles(recipe)
     return recipe

@@ -18,7 +18,7 @@ from bakery import __version__
 from bakery.errors import InputError
 from bakery.recipe.graph import check_cycles, dependencies, needed
 from bakery.recipe.schema import Product, Recipe
-from bakery.recipe.state import STATE_NAME, State, file_stamp
+from bakery.recipe.state import State, file_stamp, state_path
 
 
 class Action(StrEnum):
@@ -98,7 +98,7 @@ def plan(recipe: Recipe, targets: list[str] | None = None, *, force: bool = Fals
          state: State | None = None) -> list[Step]:
     """What a run would do, in execution order, each with its reason."""
     check_cycles(recipe)
-    state = state or State(recipe.root / STATE_NAME)
+    state = state or State(state_path(recipe.path))
     order = needed(recipe, targets)
     wanted = set(order)
     steps, keys, runs = [], {}, set()

@@ -20,7 +20,7 @@ from bakery.errors import BakeryError
 from bakery.recipe.graph import dependencies
 from bakery.recipe.plan import Action, input_path, plan
 from bakery.recipe.schema import Product, Recipe
-from bakery.recipe.state import STATE_NAME, State, file_stamp
+from bakery.recipe.state import State, file_stamp, state_path
 
 
 class Status(StrEnum):
@@ -76,7 +76,8 @@ class RunResult:
 
 def run(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False,
         jobs: int = 1, keep_going: bool = False, dry_run: bool = False,
-        progress=None, state_dir: Path | None = None, on_start=None) -> RunResult:
+        progress=None, state_dir: Path | None = None, on_start=None,
+        on_warning=None) -> RunResult:
     """Bake what the targets need; see the module docstring.
 
     ``progress(outcome)`` is called as each product finishes, ``on_start(name)``
@@ -84,7 +85,9 @@ def run(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False
     """
     say = progress or (lambda _o: None)
     started = on_start or (lambda _n: None)
-    state = State((state_dir or recipe.root) / STATE_NAME)
+    state = State(state_path(recipe.path, state_dir))
+    if state.warning and on_warning is not None:
+        on_warning(state.warning)
     steps = plan(recipe, targets, force=force, state=state)
     files_read = sorted({str(recipe.path.resolve())} | {
         str(input_path(recipe, recipe.products[s.name], slot).resolve())
@@ -203,10 +206,12 @@ def _stop_workers(executor: ProcessPoolExecutor) -> None:
     executor.shutdown(wait=False, cancel_futures=True)
 
 
-def remove_leftovers(recipe: Recipe, names: list[str], before: float | None) -> list[str]:
+def remove_leftovers(recipe: Recipe, names: list[str], before: float | None, *,
+                     every: bool = False) -> list[str]:
     """Remove bakery's temporary files beside the outputs of products ``names``: all of them
     that are older than ``before`` (a run's start: what a killed run left), or, with None,
-    those of exactly these outputs (a run being interrupted)."""
+    those of exactly these outputs (a run being interrupted; ``every``: all of them, for
+    ``bakery clean``)."""
     from bakery.io.files import leftover_temps, remove_quietly
     from bakery.registry import MipFamily
 
@@ -217,7 +222,8 @@ def remove_leftovers(recipe: Recipe, names: list[str], before: float | None) -> 
             base = out.base if isinstance(out, MipFamily) else Path(out)
             folders.setdefault(base.parent, set()).add(base.name)
     for folder, outputs in folders.items():
-        for path in leftover_temps(folder, None if before is not None else outputs, before):
+        for path in leftover_temps(folder, None if before is not None or every else outputs,
+                                   before):
             remove_quietly(path)
             removed.append(str(path))
     return removed

@@ -49,7 +49,7 @@ EXPECT_KEYS = {
     "max_uv_distance": (float, "mesh metric: largest UV distance"),
 }
 PRODUCT_KEYS = ("op", "output", "expect", "for_each")
-TOP_KEYS = ("version", "vars", "inputs", "products")
+TOP_KEYS = ("version", "vars", "inputs", "products", "allow_outside")
 
 
 @dataclass
@@ -173,8 +173,13 @@ def _expand_batches(doc, products: dict, root: Path) -> dict:
     return out
 
 
-def validate(doc: Document, overrides: dict | None = None) -> Recipe:
-    """Check everything that can be checked without reading inputs; apply defaults."""
+def validate(doc: Document, overrides: dict | None = None,
+             allow_outside: list | None = None) -> Recipe:
+    """Check everything that can be checked without reading inputs; apply defaults.
+
+    Outputs must stay inside the recipe's folder tree, or inside a folder named by the
+    recipe's ``allow_outside`` list (relative to the recipe) or by ``allow_outside`` (the
+    CLI's ``--allow-outside DIR``, relative to the current folder)."""
     data = doc.data
     if not isinstance(data, dict):
         raise _err(doc, (), "a recipe is a mapping with version, inputs and products")
@@ -223,7 +228,38 @@ def validate(doc: Document, overrides: dict | None = None) -> Recipe:
     for name, (body, keys, batch) in expanded.items():
         products[name] = _product(doc, name, body, keys, batch, inputs, set(expanded), root)
     _check_outputs(doc, expanded, products, inputs)
+    roots = [root] + _allowed_roots(doc, data.get("allow_outside"), root) + \
+        [Path(os.path.realpath(d)) for d in (allow_outside or [])]
+    _check_confined(doc, expanded, products, roots)
     return Recipe(doc.path, root, inputs, products, doc)
+
+
+def _allowed_roots(doc, value, root: Path) -> list[Path]:
+    if value is None:
+        return []
+    if not isinstance(value, list) or not all(isinstance(v, str) and v and "\0" not in v
+                                              for v in value):
+        raise _err(doc, ("allow_outside",), "allow_outside is a list of folders (relative to "
+                   "the recipe) that outputs may be written in")
+    return [canonical(root / v) for v in value]
+
+
+def _inside(path: Path, roots: list[Path]) -> bool:
+    return any(path == r or r in path.parents for r in roots)
+
+
+def _check_confined(doc, expanded, products, roots: list[Path]) -> None:
+    """Outputs stay under the recipe's folder (or an allowed one): someone else's recipe
+    cannot write over ``../../`` or absolute paths without saying so."""
+    for name, product in products.items():
+        for out in product.all_outputs:
+            path = canonical(out.base if isinstance(out, MipFamily) else out)
+            if not _inside(path, roots):
+                raise _err(doc, expanded[name][1] + ("output",), f"writes {path}, outside the "
+                           f"recipe's folder {roots[0]}", product=name,
+                           hint="write under the recipe's folder, or allow the folder: "
+                                "allow_outside: [DIR] in the recipe, or bakery bake "
+                                "--allow-outside DIR")
 
 
 def canonical(path) -> Path:
@@ -423,3 +459,30 @@ def json_schema() -> dict:
                          "additionalProperties": {"oneOf": variants}},
         },
     }
+
+
+def check_run_files(recipe: Recipe, writes: dict) -> None:
+    """Refuse a run's own files (``--report``, ``--depfile``) onto the recipe, an input or a
+    product's output (exit 2, both named)."""
+    from bakery.errors import UsageError
+    from bakery.io.files import identity
+
+    taken = {identity(recipe.path): "the recipe"}
+    for n, (path, _) in recipe.inputs.items():
+        taken.setdefault(identity(path), f"input '{n}'")
+    for name, product in recipe.products.items():
+        for out in product.all_outputs:
+            if not isinstance(out, MipFamily):
+                taken.setdefault(identity(out), f"the output of product '{name}'")
+    seen: dict = {}
+    for flag, path in writes.items():
+        if path is None or str(path) == "-":
+            continue
+        key = identity(path)
+        if key in taken:
+            raise UsageError(f"{flag} {path} would overwrite {taken[key]}",
+                             hint="give it a file of its own")
+        if key in seen:
+            raise UsageError(f"{flag} {path} and {seen[key]} are one file",
+                             hint="give each its own file")
+        seen[key] = f"{flag} {path}"

@@ -1,7 +1,11 @@
 """What the last runs of a recipe left: memoised file hashes and each product's key and outputs.
 
-Stored as JSON in ``.bakery-state.json`` beside the recipe and written
-atomically. A damaged or foreign state only costs a rebuild.
+Stored as JSON in ``.RECIPE.bakery-state.json`` beside the recipe (one file
+per recipe, so several recipes in one folder never share one), written
+atomically. Whatever is on disk is validated on load: a state that is not
+JSON or not of the expected shape is set aside (renamed to
+``... .bakery-state.json.bad``, with a one-line warning) and the run goes on
+as if there were none; the cost is a rebuild.
 """
 
 from __future__ import annotations
@@ -11,36 +15,77 @@ import json
 import os
 from pathlib import Path
 
-STATE_NAME = ".bakery-state.json"
-STATE_FORMAT = 1
+STATE_SUFFIX = ".bakery-state.json"
+STATE_FORMAT = 2
+#: Largest state file read (bytes); a larger one is set aside.
+MAX_STATE_BYTES = 256 << 20
+
+
+def state_path(recipe_path: Path, folder: Path | None = None) -> Path:
+    """The state file of the recipe ``recipe_path`` (in ``folder``, by default beside it)."""
+    return (folder or recipe_path.parent) / f".{recipe_path.name}{STATE_SUFFIX}"
+
+
+def _valid_product(entry) -> bool:
+    return (isinstance(entry, dict) and all(isinstance(entry.get(k), str) for k in
+                                            ("op", "bakery", "params", "inputs", "key"))
+            and isinstance(entry.get("outputs"), dict)
+            and all(isinstance(p, str) and (isinstance(st, list) and len(st) == 2
+                                            and all(isinstance(x, int) for x in st))
+                    for p, st in entry["outputs"].items()))
+
+
+def _valid_file(memo) -> bool:
+    return (isinstance(memo, list) and len(memo) == 3 and isinstance(memo[0], int)
+            and isinstance(memo[1], int) and isinstance(memo[2], str))
 
 
 class State:
-    """Memoised file hashes (by size and modification time) and what each product produced."""
+    """Memoised file hashes (by size and modification time) and what each product produced.
+
+    ``warning`` says what was set aside on load (None when the state was fine or absent).
+    """
 
     def __init__(self, path: Path):
         self.path = path
         self.files: dict = {}
         self.products: dict = {}
-        if path.exists():
+        self.warning: str | None = None
+        if not os.path.lexists(path):
+            return
+        problem = None
+        try:
+            if os.path.getsize(path) > MAX_STATE_BYTES:
+                raise ValueError("too large")
+            data = json.loads(path.read_bytes())
+        except (OSError, ValueError, RecursionError) as exc:
+            problem = f"unreadable ({type(exc).__name__})"
+        else:
+            if not isinstance(data, dict) or data.get("format") != STATE_FORMAT:
+                problem = "of another shape or format"
+            else:
+                files, products = data.get("files"), data.get("products")
+                if not isinstance(files, dict) or not isinstance(products, dict) or \
+                        not all(_valid_file(v) for v in files.values()) or \
+                        not all(_valid_product(v) for v in products.values()):
+                    problem = "of another shape"
+                else:
+                    self.files, self.products = files, products
+        if problem:
+            aside = path.with_name(path.name + ".bad")
             try:
-                data = json.loads(path.read_text())
-                if isinstance(data, dict) and data.get("format") == STATE_FORMAT:
-                    files, products = data.get("files", {}), data.get("products", {})
-                    if isinstance(files, dict) and isinstance(products, dict):
-                        self.files = files
-                        self.products = {k: v for k, v in products.items()
-                                         if isinstance(v, dict)}
-            except (OSError, ValueError, RecursionError):
-                pass  # a damaged state only costs a rebuild
+                os.replace(path, aside)
+                self.warning = (f"the state {path} was {problem}: set aside as {aside.name}; "
+                                "everything is rebuilt")
+            except OSError:
+                self.warning = f"the state {path} was {problem}: ignored; everything is rebuilt"
 
     def file_hash(self, path: Path) -> str:
         """The SHA-256 of a file's bytes, memoised by its size and modification time."""
         st = path.stat()
         key = str(path)
         memo = self.files.get(key)
-        if isinstance(memo, list) and len(memo) == 3 and memo[0] == st.st_size and \
-                memo[1] == st.st_mtime_ns:
+        if memo and memo[0] == st.st_size and memo[1] == st.st_mtime_ns:
             return memo[2]
         h = hashlib.sha256()
         with open(path, "rb") as f:
