@@ -163,3 +163,47 @@ def test_state_reads_what_it_wrote(folder):
     run(rec)
     state = State(state_path(rec.path))
     assert state.warning is None and set(state.products) == {"n"}
+
+
+def test_finished_products_survive_a_kill_through_the_journal(folder):
+    path = state_path(folder / "r.yaml")
+    state = State(path)
+    entry = {"op": "normal/1", "bakery": "x", "params": "p", "inputs": "i", "key": "k",
+             "outputs": {str(folder / "out" / "n.png"): [1, 2]}}
+    state.record("n", entry)                   # a run killed here never reached save()
+    with open(state.journal, "a") as f:
+        f.write('{"product": "m", "entr')       # a torn last line
+    again = State(path)
+    assert again.warning is None and again.products == {"n": entry}
+    again.save()
+    assert not again.journal.exists() and State(path).products == {"n": entry}
+
+
+def test_a_killed_run_leaves_what_finished_and_the_next_run_skips_it(folder, run_cli):
+    import signal
+    import subprocess
+    import sys
+
+    rng = np.random.default_rng(0)
+    for i in range(4):
+        images.write_image(folder / f"b{i}.png", rng.random((1536, 1536, 1), dtype=np.float32),
+                           depth="uint16")
+    (folder / "k.yaml").write_text(
+        "version: 1\nproducts:\n  n:\n    op: normal\n    for_each: {glob: 'b*.png'}\n"
+        "    height: '{item}'\n    presmooth: 48\n    output: out/{stem}_n.png\n")
+    proc = subprocess.Popen([sys.executable, "-m", "bakery", "bake", "k.yaml"], cwd=folder,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 60
+    while time.time() < deadline and not (folder / "out" / "b0_n.png").exists():
+        time.sleep(0.05)
+    time.sleep(0.2)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    finished = {p.name for p in (folder / "out").glob("b*_n.png")}
+    if len(finished) == 4:
+        pytest.skip("the run finished before it was killed")
+    assert finished, "nothing finished before the kill"
+    res = run_cli("plan", "k.yaml")
+    status = {line.split("  ")[-2].strip(): line for line in res.out.splitlines()}
+    for name in finished:                          # b0_n.png was baked by n[b0]
+        assert "up to date" in status[f"n[{name.split('_')[0]}]"], res.out

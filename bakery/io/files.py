@@ -272,6 +272,8 @@ def identity(path: str | os.PathLike) -> tuple:
 
 def check_path_text(path: str, what: str) -> None:
     """Refuse a path the file system cannot take: NUL bytes, too long names or paths."""
+    if len(path) <= 63 and "\0" not in path:   # cannot break either limit (4 bytes a char)
+        return
     from bakery.errors import UsageError
 
     if "\0" in path:

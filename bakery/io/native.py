@@ -25,31 +25,29 @@ def quiet_native():
     except (OSError, ValueError):   # no usable stderr (closed, or not a file descriptor)
         yield
         return
-    scratch = tempfile.TemporaryFile()
-    os.dup2(scratch.fileno(), 2)
-    try:
-        yield
-    except BakeryError as exc:
-        text = _restore(saved, scratch)
-        if text and text not in exc.message:
-            exc.message = f"{exc.message} [library said: {text[:MAX_DETAIL]}]"
-            exc.args = (exc.message,)
-        raise
-    except BaseException:
-        text = _restore(saved, scratch)
-        if text:
-            os.write(2, (text + "\n").encode())
-        raise
-    else:
-        text = _restore(saved, scratch)
-        if text:
-            os.write(2, (text + "\n").encode())
+    with tempfile.TemporaryFile() as scratch:
+        os.dup2(scratch.fileno(), 2)
+        try:
+            yield
+        except BakeryError as exc:
+            text = _restore(saved, scratch)
+            if text and text not in exc.message:
+                exc.message = f"{exc.message} [library said: {text[:MAX_DETAIL]}]"
+                exc.args = (exc.message,)
+            raise
+        except BaseException:
+            text = _restore(saved, scratch)
+            if text:
+                os.write(2, (text + "\n").encode())
+            raise
+        else:
+            text = _restore(saved, scratch)
+            if text:
+                os.write(2, (text + "\n").encode())
 
 
 def _restore(saved: int, scratch) -> str:
     os.dup2(saved, 2)
     os.close(saved)
     scratch.seek(0)
-    text = scratch.read().decode("utf-8", "replace")
-    scratch.close()
-    return " ".join(text.split())
+    return " ".join(scratch.read().decode("utf-8", "replace").split())

@@ -38,6 +38,7 @@ def retarget(recipe: Recipe, root: Path) -> Recipe:
     for product in out.products.values():
         product.output = move(product.output)
         product.extra_outputs = {k: move(v) for k, v in product.extra_outputs.items()}
+        product.moved()
     return out
 
 

@@ -57,14 +57,21 @@ def load_text(text: str, path: str | Path = "<recipe>") -> Document:
     if "\0" in text:
         raise RecipeError(f"{path}: the recipe contains a NUL character",
                           hint="is it a text file? Recipes are YAML text")
-    loader = yaml.SafeLoader(text)
+    loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)(text)  # libyaml: ~10x faster
     try:
         node = loader.get_single_node()
         if node is None:
             raise RecipeError(f"{path}:1:1: the recipe is empty",
                               hint="start with 'version: 1' and a 'products:' mapping")
-        _check_bounds(node, path)
-        data = loader.construct_document(node)
+        if "*" in text:   # aliases need a '*': without one the walk below checks the depth
+            _check_bounds(node, path)
+        positions: dict = {}
+        key_positions: dict = {}
+        if "<<" in text:   # merge keys: PyYAML's constructor knows them; positions walked after
+            data = loader.construct_document(node)
+            _walk(node, data, (), positions, path, key_positions)
+        else:              # one pass builds the data and records every position (fast)
+            data = _build(loader, node, (), positions, path, key_positions)
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         where = f"{path}:{mark.line + 1}:{mark.column + 1}" if mark else str(path)
@@ -81,10 +88,47 @@ def load_text(text: str, path: str | Path = "<recipe>") -> Document:
                           hint=f"recipes nest at most {MAX_DEPTH} levels") from None
     finally:
         loader.dispose()
-    positions: dict = {}
-    key_positions: dict = {}
-    _walk(node, data, (), positions, path, key_positions)
     return Document(path, data, positions, key_positions)
+
+
+_STR_TAG = "tag:yaml.org,2002:str"
+
+
+def _build(loader, node, keys, positions, path, key_positions):
+    """The data of ``node`` (as PyYAML's safe constructor makes it), recording the position
+    of every value and key; duplicate keys and unhashable keys refused."""
+    import yaml
+
+    mark = node.start_mark
+    if len(keys) > MAX_DEPTH:
+        raise RecipeError(f"{path}:{mark.line + 1}:{mark.column + 1}: the recipe is nested "
+                          f"more than {MAX_DEPTH} levels deep", hint="flatten the recipe")
+    positions[keys] = (mark.line + 1, mark.column + 1)
+    if isinstance(node, yaml.ScalarNode):
+        return node.value if node.tag == _STR_TAG else loader.construct_object(node, deep=True)
+    if isinstance(node, yaml.SequenceNode):
+        return [_build(loader, child, keys + (i,), positions, path, key_positions)
+                for i, child in enumerate(node.value)]
+    if isinstance(node, yaml.MappingNode):
+        out: dict = {}
+        seen: dict = {}
+        for key_node, value_node in node.value:
+            kmark = key_node.start_mark
+            if isinstance(key_node, yaml.ScalarNode):
+                key = key_node.value if key_node.tag == _STR_TAG else \
+                    loader.construct_object(key_node, deep=True)
+            else:
+                raise RecipeError(f"{path}:{kmark.line + 1}:{kmark.column + 1}: a mapping key "
+                                  "must be a plain value, not a list or mapping")
+            if key in seen:
+                raise RecipeError(f"{path}:{kmark.line + 1}:{kmark.column + 1}: duplicate key "
+                                  f"'{key}' (first at line {seen[key]})",
+                                  hint="each key may appear once in a mapping")
+            seen[key] = kmark.line + 1
+            key_positions[keys + (key,)] = (kmark.line + 1, kmark.column + 1)
+            out[key] = _build(loader, value_node, keys + (key,), positions, path, key_positions)
+        return out
+    return loader.construct_object(node, deep=True)
 
 
 def _check_bounds(root, path) -> None:
@@ -131,6 +175,10 @@ def _check_bounds(root, path) -> None:
 def _walk(node, data, keys, positions, path, key_positions) -> None:
     import yaml
 
+    if len(keys) > MAX_DEPTH:
+        raise RecipeError(f"{path}:{node.start_mark.line + 1}:{node.start_mark.column + 1}: "
+                          f"the recipe is nested more than {MAX_DEPTH} levels deep",
+                          hint="flatten the recipe")
     positions[keys] = (node.start_mark.line + 1, node.start_mark.column + 1)
     if isinstance(node, yaml.MappingNode) and isinstance(data, dict):
         seen = {}

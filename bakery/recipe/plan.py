@@ -62,7 +62,7 @@ def content_key(recipe: Recipe, product: Product, state: State, keys: dict) -> t
                                  "does not exist", hint="check the path in the recipe "
                                  "(relative to the recipe file)")
             inputs[slot] = "file:" + state.file_hash(path)
-    params = json.dumps(product.params, sort_keys=True, default=str)
+    params = _params_json(product.params)
     outputs = json.dumps([str(p) for p in product.all_outputs])
     parts = {"op": f"{product.op.name}/{product.op.version}", "bakery": __version__,
              "params": hashlib.sha256((params + outputs).encode()).hexdigest()[:16],
@@ -70,6 +70,24 @@ def content_key(recipe: Recipe, product: Product, state: State, keys: dict) -> t
              .hexdigest()[:16]}
     key = hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()
     return key, parts
+
+
+_PARAMS_JSON: dict = {}
+
+
+def _params_json(params: dict) -> str:
+    """The normalised parameters as JSON (memoised: batch products share their parameters)."""
+    try:
+        key = tuple((k, type(v).__name__, v) for k, v in sorted(params.items()))
+        hash(key)
+    except TypeError:
+        return json.dumps(params, sort_keys=True, default=str)
+    text = _PARAMS_JSON.get(key)
+    if text is None:
+        if len(_PARAMS_JSON) > 10_000:
+            _PARAMS_JSON.clear()
+        text = _PARAMS_JSON[key] = json.dumps(params, sort_keys=True, default=str)
+    return text
 
 
 def _why_run(old: dict | None, parts: dict, runs_dependency: bool, force: bool) -> str | None:
@@ -97,6 +115,18 @@ def _why_run(old: dict | None, parts: dict, runs_dependency: bool, force: bool) 
 def plan(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False,
          state: State | None = None) -> list[Step]:
     """What a run would do, in execution order, each with its reason."""
+    import gc
+
+    enabled = gc.isenabled()
+    gc.disable()   # many small objects, no cycles (see bakery.recipe.load_recipe)
+    try:
+        return _plan(recipe, targets, force, state)
+    finally:
+        if enabled:
+            gc.enable()
+
+
+def _plan(recipe: Recipe, targets, force: bool, state: State | None) -> list[Step]:
     check_cycles(recipe)
     state = state or State(state_path(recipe.path))
     order = needed(recipe, targets)

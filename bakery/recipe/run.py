@@ -11,6 +11,7 @@ it declares.
 from __future__ import annotations
 
 import time
+from collections import deque
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from enum import StrEnum
@@ -36,16 +37,18 @@ class Status(StrEnum):
 
 # ----------------------------------------------------------------------------- baking
 
-def bake_product(recipe: Recipe, product: Product):
-    """Run one product's op (the function its declaration names); returns its Report."""
-    paths = {slot: input_path(recipe, product, slot) for slot in product.inputs}
-    return product.op(output=product.output, inputs=paths, params=product.resolved_params)
+def _work(recipe: Recipe, name: str) -> tuple:
+    """What a worker needs for one product: the product and the files its slots read (never
+    the whole recipe: sending that to every worker would cost the recipe's size each time)."""
+    product = recipe.products[name]
+    return product, {slot: input_path(recipe, product, slot) for slot in product.inputs}
 
 
-def _bake_in_child(recipe: Recipe, name: str):
+def _bake_in_child(product: Product, paths: dict):
     """Worker entry: never raises, returns ("ok", report) or ("error", code, text)."""
     try:
-        return ("ok", bake_product(recipe, recipe.products[name]))
+        return ("ok", product.op(output=product.output, inputs=paths,
+                                 params=product.resolved_params))
     except BakeryError as exc:
         return ("error", exc.exit_code, f"{exc.kind}: {exc}")
     except Exception as exc:  # noqa: BLE001 -- a bug in one product must not kill the run
@@ -102,25 +105,24 @@ def run(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False
         return RunResult([outcomes[s.name] for s in steps], files_read)
     to_run = [s for s in steps if s.action is Action.RUN]
     by_name = {s.name: s for s in to_run}
-    pending = dict.fromkeys(s.name for s in to_run)  # ordered: products start in plan order
+    queue = deque(by_name)                # products start in plan order
+    unfinished = set(by_name)             # queued or running
     failed: set[str] = set()
     stop = False
-
     running: dict = {}   # future -> (name, start time)
 
     def finish(name: str, result, seconds: float) -> None:
         nonlocal stop
+        unfinished.discard(name)
         step = by_name[name]
         if result[0] == "ok":
             report = result[1]
             outs = {str(p): file_stamp(str(p)) for p in report.outputs}
             outs = {p: st for p, st in outs.items() if st is not None}
-            state.products[name] = {**step.parts, "key": step.key, "outputs": outs}
-            state.save()
+            state.record(name, {**step.parts, "key": step.key, "outputs": outs})
             outcomes[name] = Outcome(name, Status.RAN, step.reason, seconds, report)
         else:
-            state.products.pop(name, None)
-            state.save()
+            state.record(name, None)
             failed.add(name)
             outcomes[name] = Outcome(name, Status.FAILED, step.reason, seconds, None, result[2],
                                      result[1])
@@ -129,12 +131,16 @@ def run(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False
         say(outcomes[name])
 
     def ready(name: str) -> bool:  # every dependency finished (or was not run at all)
-        busy = {n for n, _ in running.values()}
-        return all(d not in pending and d not in busy for d in dependencies(recipe, name))
+        return all(d not in unfinished for d in dependencies(recipe, name))
 
     def blocked(name: str) -> bool:
         return any(d in failed or (d in outcomes and outcomes[d].status is Status.SKIPPED)
                    for d in dependencies(recipe, name))
+
+    def skip(name: str, why: str) -> None:
+        unfinished.discard(name)
+        outcomes[name] = Outcome(name, Status.SKIPPED, why)
+        say(outcomes[name])
 
     # spawn, not fork: a forked child inherits OpenImageIO's and numpy's thread pools in
     # whatever state they were, and can deadlock in them
@@ -142,32 +148,32 @@ def run(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False
                                    initializer=_worker_init) if jobs > 1 else None
     remove_leftovers(recipe, [s.name for s in to_run], time.time())
     try:
-        while pending or running:
-            for name in [n for n in pending if ready(n) or blocked(n)]:
-                if blocked(name) or stop:
-                    del pending[name]
-                    why = "a dependency failed" if blocked(name) else "an earlier product failed"
-                    outcomes[name] = Outcome(name, Status.SKIPPED, why)
-                    say(outcomes[name])
-                    continue
-                if not ready(name):
-                    continue
-                if executor is None:
-                    del pending[name]
+        while queue or running:
+            waiting = []
+            while queue and (executor is None or len(running) < jobs):
+                name = queue.popleft()
+                if stop:
+                    skip(name, "an earlier product failed")
+                elif blocked(name):
+                    skip(name, "a dependency failed")
+                elif not ready(name):
+                    waiting.append(name)
+                elif executor is None:
                     started(name)
                     start = time.perf_counter()
-                    finish(name, _bake_in_child(recipe, name), time.perf_counter() - start)
-                elif len(running) < jobs:
-                    del pending[name]
+                    finish(name, _bake_in_child(*_work(recipe, name)),
+                           time.perf_counter() - start)
+                else:
                     started(name)
-                    running[executor.submit(_bake_in_child, recipe, name)] = (name,
-                                                                               time.perf_counter())
+                    running[executor.submit(_bake_in_child, *_work(recipe, name))] = (
+                        name, time.perf_counter())
+            queue.extendleft(reversed(waiting))
             if running:
                 done, _ = wait(list(running), return_when=FIRST_COMPLETED)
                 for fut in done:
                     name, start = running.pop(fut)
                     finish(name, fut.result(), time.perf_counter() - start)
-            elif pending and not any(ready(n) or blocked(n) for n in pending):
+            elif queue and waiting and len(waiting) == len(queue):
                 break  # cannot happen in an acyclic plan; guard against a hang
     except BaseException:
         # interrupted (a signal) or failed: stop the workers now, not after their products,
@@ -180,6 +186,7 @@ def run(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False
     finally:
         if executor is not None:
             executor.shutdown()
+        state.save()   # compacts the journal of what finished into the state file
     done = [outcomes[s.name] for s in steps if s.name in outcomes]
     outputs = {o.name: sorted(state.products[o.name].get("outputs", {}))
                for o in done if o.status in (Status.RAN, Status.UP_TO_DATE)

@@ -25,6 +25,7 @@ then hold path templates instead of names.
 from __future__ import annotations
 
 import difflib
+import functools
 import glob as globmod
 import os
 import re
@@ -71,15 +72,22 @@ class Product:
     expect: list = field(default_factory=list)
     where: str = ""
 
-    @property
+    @functools.cached_property
     def all_outputs(self) -> list:
         """Every file the product writes: paths, and :class:`MipFamily` where the count of mip
-        files depends on the input (from the op's declaration)."""
+        files depends on the input (from the op's declaration). Cached: call
+        :meth:`moved` after changing ``output`` or ``extra_outputs``."""
         return self.op.output_files(self.output, self.resolved_params)
+
+    def moved(self) -> None:
+        """Forget the cached output list (the outputs were moved, as ``bakery test`` does)."""
+        self.__dict__.pop("all_outputs", None)
 
     @property
     def resolved_params(self) -> dict:
         """The parameters with output-path parameters resolved against the recipe folder."""
+        if not self.extra_outputs:
+            return self.params
         return {**self.params, **{k: str(v) for k, v in self.extra_outputs.items()}}
 
 
@@ -181,6 +189,8 @@ def validate(doc: Document, overrides: dict | None = None,
     recipe's ``allow_outside`` list (relative to the recipe) or by ``allow_outside`` (the
     CLI's ``--allow-outside DIR``, relative to the current folder)."""
     data = doc.data
+    _real_folder.cache_clear()
+    _nearest_writable_folder.cache_clear()
     if not isinstance(data, dict):
         raise _err(doc, (), "a recipe is a mapping with version, inputs and products")
     for key in data:
@@ -225,12 +235,13 @@ def validate(doc: Document, overrides: dict | None = None,
         raise _err(doc, ("products", name), f"'{name}' names both an input and a product",
                    hint="rename one of them")
     products = {}
+    product_names = set(expanded)
     for name, (body, keys, batch) in expanded.items():
-        products[name] = _product(doc, name, body, keys, batch, inputs, set(expanded), root)
-    _check_outputs(doc, expanded, products, inputs)
+        products[name] = _product(doc, name, body, keys, batch, inputs, product_names, root)
+    written = _check_outputs(doc, expanded, products, inputs)
     roots = [root] + _allowed_roots(doc, data.get("allow_outside"), root) + \
         [Path(os.path.realpath(d)) for d in (allow_outside or [])]
-    _check_confined(doc, expanded, products, roots)
+    _check_confined(doc, expanded, written, roots)
     return Recipe(doc.path, root, inputs, products, doc)
 
 
@@ -244,78 +255,123 @@ def _allowed_roots(doc, value, root: Path) -> list[Path]:
     return [canonical(root / v) for v in value]
 
 
-def _inside(path: Path, roots: list[Path]) -> bool:
-    return any(path == r or r in path.parents for r in roots)
+def _inside(folder: Path, roots: list[Path]) -> bool:
+    return any(folder == r or r in folder.parents for r in roots)
 
 
-def _check_confined(doc, expanded, products, roots: list[Path]) -> None:
-    """Outputs stay under the recipe's folder (or an allowed one): someone else's recipe
-    cannot write over ``../../`` or absolute paths without saying so."""
-    for name, product in products.items():
-        for out in product.all_outputs:
-            path = canonical(out.base if isinstance(out, MipFamily) else out)
-            if not _inside(path, roots):
-                raise _err(doc, expanded[name][1] + ("output",), f"writes {path}, outside the "
-                           f"recipe's folder {roots[0]}", product=name,
-                           hint="write under the recipe's folder, or allow the folder: "
-                                "allow_outside: [DIR] in the recipe, or bakery bake "
-                                "--allow-outside DIR")
+def _check_confined(doc, expanded, written, roots: list[Path]) -> None:
+    """Outputs (``written``: canonical path, product) stay under the recipe's folder (or an
+    allowed one): someone else's recipe cannot write over ``../../`` or absolute paths
+    without saying so."""
+    inside = functools.lru_cache(maxsize=4096)(lambda folder: _inside(Path(folder), roots))
+    for path, name in written:
+        if not inside(os.path.dirname(path)):
+            raise _err(doc, expanded[name][1] + ("output",), f"writes {path}, outside the "
+                       f"recipe's folder {roots[0]}", product=name,
+                       hint="write under the recipe's folder, or allow the folder: "
+                            "allow_outside: [DIR] in the recipe, or bakery bake "
+                            "--allow-outside DIR")
 
 
 def canonical(path) -> Path:
-    """One identity per file, whatever its spelling (``out/../out/x.png``, links)."""
-    return Path(os.path.realpath(path))
+    """One identity per file, whatever its spelling (``out/../out/x.png``, links).
+
+    The folder part is resolved once per folder (a recipe of 100,000 products writes into a
+    few folders); a name that is itself a symbolic link is resolved in full."""
+    return Path(_canon(path))
 
 
-def _check_outputs(doc, expanded, products, inputs) -> None:
+def _canon(path) -> str:
+    """:func:`canonical` as a string."""
+    text = os.fspath(path)
+    folder, name = os.path.split(text)
+    full = os.path.join(_real_folder(folder or "."), name)
+    if name in ("", ".", "..") or os.path.islink(full):
+        return os.path.realpath(text)
+    return full
+
+
+def _identity(path, real: str | None = None) -> tuple:
+    """:func:`bakery.io.files.identity` through :func:`canonical` (one stat per file);
+    ``real`` is the canonical path when the caller has it already."""
+    real = real if real is not None else _canon(path)
+    try:
+        st = os.stat(real)
+        return ("inode", st.st_dev, st.st_ino)
+    except OSError:
+        return ("path", real)
+
+
+@functools.lru_cache(maxsize=4096)
+def _real_folder(folder: str) -> str:
+    return os.path.realpath(folder)
+
+
+_MIP_NAME = re.compile(r"^(?P<stem>.+)_mip(?P<level>[1-9][0-9]*)(?P<ext>\.[^.]*)?$")
+
+
+def _mip_key(path) -> tuple | None:
+    """``(folder, stem, ext)`` of a file named like a mip level (``{stem}_mip{N}{ext}``)."""
+    folder, name = os.path.split(os.fspath(path))
+    m = _MIP_NAME.match(name)
+    return (folder, m.group("stem"), m.group("ext") or "") if m else None
+
+
+def _clash(doc, keys, name: str, other: str | None, shown) -> None:
+    if other is not None and other != name:
+        raise _err(doc, keys, f"writes {shown}, which product '{other}' writes too",
+                   product=name, hint="give every product its own output path")
+
+
+def _check_outputs(doc, expanded, products, inputs) -> list:
     """No two products write one file (mip families included); no product writes onto an
     input of the recipe or onto the recipe itself, whatever the spelling (links and hard
-    links are one file); every output folder is writable."""
-    from bakery.io.files import identity
-
-    exact: dict = {}                       # identity -> (canonical path, product)
-    families: list[tuple[MipFamily, str]] = []
-    reads = {identity(doc.path): (canonical(doc.path), "the recipe file itself")}
+    links are one file); every output folder is writable. Linear in the outputs: files and
+    mip families are indexed, never compared pairwise."""
+    reads = {_identity(doc.path): (canonical(doc.path), "the recipe file itself")}
     for n, (path, _) in inputs.items():
-        reads.setdefault(identity(path), (canonical(path), f"input '{n}'"))
+        reads.setdefault(_identity(path), (canonical(path), f"input '{n}'"))
     for name, product in products.items():
         for ref in product.inputs.values():
             if ref.kind == "path":
-                reads.setdefault(identity(ref.name), (canonical(ref.name),
-                                                      f"an input of product '{name}'"))
+                reads.setdefault(_identity(ref.name), (canonical(ref.name),
+                                                       f"an input of product '{name}'"))
+    read_mips = {k: v for v in reads.values() if (k := _mip_key(v[0])) is not None}
+    exact: dict = {}          # identity -> (canonical path, product)
+    exact_mips: dict = {}     # mip-like (folder, stem, ext) -> product
+    families: dict = {}       # (folder, stem, ext) of a family -> product
     for name, product in products.items():
-        keys = expanded[name][1]
+        keys = expanded[name][1] + ("output",)
         for out in product.all_outputs:
-            _check_path_text(doc, keys + ("output",), name, str(getattr(out, "base", out)))
             if isinstance(out, MipFamily):
-                fam = MipFamily(canonical(out.base))
-                clash = next((n for p, n in exact.values() if fam.matches(p)), None) or \
-                    next((n for f, n in families if f.base == fam.base), None)
-                families.append((fam, name))
-            else:
-                path = canonical(out)
-                key = identity(out)
-                clash = (exact[key][1] if key in exact else None) or \
-                    next((n for f, n in families if f.matches(path)), None)
-                exact[key] = (path, name)
-                if key in reads:
-                    raise _err(doc, keys + ("output",), f"would overwrite {reads[key][0]}, "
-                               f"{reads[key][1]}", product=name,
-                               hint="write outputs to their own files, never onto what a "
-                                    "recipe reads")
-            if clash is not None and clash != name:
-                raise _err(doc, keys + ("output",), f"writes {out}, which product "
-                           f"'{clash}' writes too", product=name,
-                           hint="give every product its own output path")
-    for fam, name in families:
-        hit = next((v for v in reads.values() if fam.matches(v[0])), None)
-        if hit is not None:
-            raise _err(doc, expanded[name][1] + ("output",), f"a mip level would overwrite "
-                       f"{hit[0]}, {hit[1]}", product=name, hint="choose another output name")
-    for name, product in products.items():
-        for out in product.all_outputs:
-            base = out.base if isinstance(out, MipFamily) else out
-            _check_writable(doc, expanded[name][1] + ("output",), name, Path(base))
+                _check_path_text(doc, keys, name, str(out.base))
+                base = canonical(out.base)
+                fam = (str(base.parent), base.stem, base.suffix)
+                _clash(doc, keys, name, families.get(fam) or exact_mips.get(fam), out)
+                families[fam] = name
+                if fam in read_mips:
+                    hit = read_mips[fam]
+                    raise _err(doc, keys, f"a mip level would overwrite {hit[0]}, {hit[1]}",
+                               product=name, hint="choose another output name")
+                continue
+            _check_path_text(doc, keys, name, str(out))
+            path = _canon(out)
+            key = _identity(out, path)
+            if key in reads:
+                raise _err(doc, keys, f"would overwrite {reads[key][0]}, {reads[key][1]}",
+                           product=name, hint="write outputs to their own files, never onto "
+                                              "what a recipe reads")
+            mip = _mip_key(path)
+            _clash(doc, keys, name,
+                   exact[key][1] if key in exact else families.get(mip) if mip else None, out)
+            exact[key] = (path, name)
+            if mip is not None:
+                exact_mips.setdefault(mip, name)
+    written = list(exact.values()) + [(os.path.join(folder, f"{stem}{ext}"), name)
+                                      for (folder, stem, ext), name in families.items()]
+    for path, name in written:
+        _check_writable(doc, expanded[name][1] + ("output",), name, path)
+    return written
 
 
 def _check_path_text(doc, keys, name, path: str) -> None:
@@ -328,13 +384,22 @@ def _check_path_text(doc, keys, name, path: str) -> None:
         raise _err(doc, keys, exc.message, hint=exc.hint, product=name) from None
 
 
-def _check_writable(doc, keys, name, path: Path) -> None:
-    parent = path.parent
+def _check_writable(doc, keys, name, path) -> None:
+    parent = _nearest_writable_folder(os.path.dirname(os.fspath(path)))
+    if parent is not None:
+        raise _err(doc, keys, f"cannot write {path}: {parent} is not a writable folder",
+                   product=name, hint="choose an output path inside a folder you can write")
+
+
+@functools.lru_cache(maxsize=4096)
+def _nearest_writable_folder(folder: str) -> str | None:
+    """None when outputs can be made in ``folder``; else the existing ancestor that blocks."""
+    parent = Path(folder)
     while not parent.exists() and parent != parent.parent:
         parent = parent.parent
     if not parent.is_dir() or not os.access(parent, os.W_OK):
-        raise _err(doc, keys, f"cannot write {path}: {parent} is not a writable folder",
-                   product=name, hint="choose an output path inside a folder you can write")
+        return str(parent)
+    return None
 
 
 def _product(doc, name, body, keys, batch, inputs, product_names, root) -> Product:
@@ -378,8 +443,9 @@ def _product(doc, name, body, keys, batch, inputs, product_names, root) -> Produ
     output = body.get("output")
     if not isinstance(output, str) or not output or "\0" in output:
         raise _err(doc, keys, "every product needs an 'output' path", product=name)
+    out_path = root / output
     try:
-        params = spec.validate(given, set(refs), root / output)
+        params = spec.validate(given, set(refs), out_path)
     except ParamError as exc:   # a rule tying parameters together, or a missing one
         at = keys + (exc.param,) if exc.param in body else keys
         raise _err(doc, at, exc.message, hint=exc.hint, product=name) from None
@@ -406,7 +472,7 @@ def _product(doc, name, body, keys, batch, inputs, product_names, root) -> Produ
         item = dict(e)
         item["golden"] = root / e["golden"]
         checked.append(item)
-    return Product(name, spec, params, refs, root / output, extra, checked, doc.where(*keys))
+    return Product(name, spec, params, refs, out_path, extra, checked, doc.where(*keys))
 
 
 def json_schema() -> dict:
@@ -467,7 +533,7 @@ def check_run_files(recipe: Recipe, writes: dict) -> None:
     from bakery.errors import UsageError
     from bakery.io.files import identity
 
-    taken = {identity(recipe.path): "the recipe"}
+    taken = {identity(recipe.path): "the recipe"}   # io's identity: the flags' own spellings
     for n, (path, _) in recipe.inputs.items():
         taken.setdefault(identity(path), f"input '{n}'")
     for name, product in recipe.products.items():

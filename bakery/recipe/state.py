@@ -51,7 +51,9 @@ class State:
         self.files: dict = {}
         self.products: dict = {}
         self.warning: str | None = None
+        self._seen: dict[str, str] = {}
         if not os.path.lexists(path):
+            self._replay()
             return
         problem = None
         try:
@@ -71,7 +73,12 @@ class State:
                     problem = "of another shape"
                 else:
                     self.files, self.products = files, products
+                    self._replay()
         if problem:
+            try:
+                os.unlink(self.journal)   # it belonged to the state set aside
+            except OSError:
+                pass
             aside = path.with_name(path.name + ".bad")
             try:
                 os.replace(path, aside)
@@ -80,12 +87,55 @@ class State:
             except OSError:
                 self.warning = f"the state {path} was {problem}: ignored; everything is rebuilt"
 
+    @property
+    def journal(self) -> Path:
+        """Where finished products are appended during a run (compacted by :meth:`save`)."""
+        return self.path.with_name(self.path.name + ".journal")
+
+    def _replay(self) -> None:
+        """Apply the journal a run left (killed before it compacted); a torn line ends it."""
+        try:
+            lines = self.journal.read_bytes().splitlines()
+        except OSError:
+            return
+        for line in lines:
+            try:
+                item = json.loads(line)
+                name, entry = item["product"], item["entry"]
+            except (ValueError, KeyError, TypeError, RecursionError):
+                break
+            if not isinstance(name, str) or not (entry is None or _valid_product(entry)):
+                break
+            if entry is None:
+                self.products.pop(name, None)
+            else:
+                self.products[name] = entry
+
+    def record(self, name: str, entry: dict | None) -> None:
+        """Note that product ``name`` finished (``entry``) or failed (None): kept in memory and
+        appended to the journal at once, so a killed run still leaves what finished; the cost
+        does not grow with the recipe."""
+        if entry is None:
+            self.products.pop(name, None)
+        else:
+            self.products[name] = entry
+        line = json.dumps({"product": name, "entry": entry}, sort_keys=True) + "\n"
+        try:
+            with open(self.journal, "a", encoding="utf-8") as f:
+                f.write(line)
+        except OSError:
+            pass   # the state is saved whole at the end of the run anyway
+
     def file_hash(self, path: Path) -> str:
-        """The SHA-256 of a file's bytes, memoised by its size and modification time."""
-        st = path.stat()
+        """The SHA-256 of a file's bytes, memoised by its size and modification time (and for
+        the life of this object: an input shared by many products is looked at once)."""
         key = str(path)
+        if key in self._seen:
+            return self._seen[key]
+        st = path.stat()
         memo = self.files.get(key)
         if memo and memo[0] == st.st_size and memo[1] == st.st_mtime_ns:
+            self._seen[key] = memo[2]
             return memo[2]
         h = hashlib.sha256()
         with open(path, "rb") as f:
@@ -93,14 +143,20 @@ class State:
                 h.update(chunk)
         digest = h.hexdigest()
         self.files[key] = [st.st_size, st.st_mtime_ns, digest]
+        self._seen[key] = digest
         return digest
 
     def save(self) -> None:
+        """Write the whole state atomically and drop the journal it now contains."""
         from bakery.io.files import write_text_atomic
 
         write_text_atomic(self.path, json.dumps({"format": STATE_FORMAT, "files": self.files,
                                                  "products": self.products},
                                                 indent=1, sort_keys=True) + "\n")
+        try:
+            os.unlink(self.journal)
+        except OSError:
+            pass
 
 
 def file_stamp(path: str) -> list | None:

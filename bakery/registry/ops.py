@@ -26,11 +26,15 @@ def _compression_fits(params: dict, inputs: set, output: Path) -> str | None:
     return V.check_compression_for(params.get("compression"), output)
 
 
+_MESH_EXTENSIONS = frozenset(V.MESH_WRITE_EXTENSIONS + V.MESH_READ_EXTENSIONS)
+
+
 def _image_output(kind: str):
     def check(params: dict, inputs: set, output: Path) -> str | None:
-        if not output.suffix:
+        suffix = output.suffix
+        if not suffix:
             return f"{kind} output {output} has no extension: name it .png, .exr or .tif"
-        if output.suffix.lower() in V.MESH_WRITE_EXTENSIONS + V.MESH_READ_EXTENSIONS:
+        if suffix.lower() in _MESH_EXTENSIONS:
             return f"{kind} output {output} has a mesh extension: name it .png, .exr or .tif"
         return None
     return Rule("output", check, error=OutputParamError)

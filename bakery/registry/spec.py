@@ -12,6 +12,7 @@ exit 3) and the CLI can name the option.
 
 from __future__ import annotations
 
+import functools
 import importlib
 import math
 import os
@@ -216,7 +217,7 @@ class OpSpec:
     mode: tuple[str, str] | None = None
     doc: str = field(default="", compare=False)
 
-    @property
+    @functools.cached_property
     def param_names(self) -> tuple[str, ...]:
         return tuple(p.name for p in self.params)
 
@@ -252,15 +253,16 @@ class OpSpec:
         for s in self.slots:
             if s.required and s.name not in inputs:
                 raise ParamError(s.name, f"op '{self.name}' needs input '{s.name}'")
+        output = output if isinstance(output, Path) else Path(output)
         for rule in self.rules:
-            message = rule.check(values, inputs, Path(output))
+            message = rule.check(values, inputs, output)
             if message:
                 raise rule.error(rule.about, message, hint=rule.hint)
         return values
 
     def output_files(self, output: Path, params: dict) -> list:
         """Every file this op writes for ``output`` and ``params`` (paths and mip families)."""
-        return self.outputs(Path(output), params)
+        return self.outputs(output if isinstance(output, Path) else Path(output), params)
 
     def function(self) -> Callable:
         module, _, name = self.run.partition(":")
