@@ -445,13 +445,15 @@ def bench_mesh(size, repeat, json_path, plot_path):
 
 @bench.command("recipe")
 @click.option("--repeat", default=5, show_default=True, help="Runs per timing.")
+@click.option("--products", default=100_000, show_default=True,
+              help="Products of the scale benchmark (0: skip it).")
 @click.option("--json", "json_path", type=click.Path())
 @click.option("--plot", "plot_path", type=click.Path())
-def bench_recipe(repeat, json_path, plot_path):
-    """Start-up, a no-op 20-product run, and the runner's overhead over direct calls."""
+def bench_recipe(repeat, products, json_path, plot_path):
+    """Start-up, a no-op 20-product run, the runner's overhead, and plan/bake at scale."""
     from bakery.bench import recipe as mod
 
-    result = mod.run(repeat, progress=lambda m: click.echo(m, err=True))
+    result = mod.run(repeat, progress=lambda m: click.echo(m, err=True), products=products)
     _finish_bench(mod, result, json_path, plot_path)
 
 

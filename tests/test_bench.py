@@ -59,6 +59,6 @@ def test_mesh_benchmark_runs():
 def test_recipe_benchmark_runs():
     from bakery.bench import recipe as bench_recipe
 
-    result = bench_recipe.run(repeat=1)
+    result = bench_recipe.run(repeat=1, products=200)
     assert result["noop_run_s"] > 0 and result["direct_s"] > 0
-    assert "no-op run" in bench_recipe.render(result)
+    assert "no-op run" in bench_recipe.render(result) and "plan of 200" in bench_recipe.render(result)

@@ -28,8 +28,9 @@ def folder(tmp_path, monkeypatch):
     return tmp_path
 
 
-@pytest.mark.parametrize("content", ["null", "[]", "42", '{"format": 2, "files": {}, '
-                                     '"products": {"n": "text"}}', "[" * 5000 + "]" * 5000,
+@pytest.mark.parametrize("content", ["null", "[]", "42",
+                                     ('{"format": 2, "files": {}, '
+                                      '"products": {"n": "text"}}'), "[" * 5000 + "]" * 5000,
                                      "{not json", '{"format": 2, "files": [], "products": {}}',
                                      '{"format": 2, "files": {"a": "b"}, "products": {}}'])
 def test_a_state_of_any_shape_is_set_aside_and_the_run_goes_on(folder, run_cli, content):

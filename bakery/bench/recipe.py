@@ -5,7 +5,11 @@
 * a no-op run of a 20-product recipe that is up to date (a fresh process:
   load, validate, hash memo, plan), against the same process doing nothing;
 * the runner's overhead: baking those 20 small products through the recipe
-  against calling the same :mod:`bakery.bakes` functions directly (through the registry).
+  against calling the same :mod:`bakery.bakes` functions directly (through the registry);
+* scale (``--products N``, default 100,000): ``bakery plan`` of an N-product recipe as a
+  fresh process, against the same at N / 10 (linear means a ratio near 10); and the
+  runner's overhead per product for batches of 200 and 2,000 tiny bakes (the state's
+  update cost must not grow with the recipe).
 """
 
 from __future__ import annotations
@@ -50,7 +54,39 @@ def _make_recipe(folder: Path) -> Path:
     return path
 
 
-def run(repeat: int = 5, progress=None) -> dict:
+def _big_recipe(folder: Path, n: int) -> Path:
+    from bakery.io import images
+
+    images.write_image(folder / "h.png", np.zeros((4, 4, 1), np.float32))
+    path = folder / f"big{n}.yaml"
+    with open(path, "w") as f:
+        f.write("version: 1\ninputs: {h: h.png}\nproducts:\n")
+        f.writelines(f"  p{i}: {{op: normal, height: h, output: out/p{i}.png}}\n"
+                     for i in range(n))
+    return path
+
+
+def _scale(products: int, say) -> dict:
+    exe = [sys.executable, "-m", "bakery"]
+    out = {"products": products}
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        for n in (products // 10, products):
+            recipe = _big_recipe(folder, n)
+            t = time.perf_counter()
+            subprocess.run(exe + ["plan", str(recipe)], check=True, capture_output=True)
+            out[f"plan_{n}_s"] = time.perf_counter() - t
+            say(f"plan of {n} products {out[f'plan_{n}_s']:.2f}s")
+        for n in (200, 2000):
+            recipe = _big_recipe(folder, n)
+            t = time.perf_counter()
+            subprocess.run(exe + ["bake", str(recipe), "-q"], check=True, capture_output=True)
+            out[f"bake_{n}_per_product_ms"] = (time.perf_counter() - t) / n * 1e3
+            say(f"bake of {n} tiny products: {out[f'bake_{n}_per_product_ms']:.2f} ms each")
+    return out
+
+
+def run(repeat: int = 5, progress=None, products: int = 100_000) -> dict:
     say = progress or (lambda _m: None)
     exe = [sys.executable, "-m", "bakery"]
     bare = _process_time([sys.executable, "-c", "pass"], repeat)
@@ -83,10 +119,11 @@ def run(repeat: int = 5, progress=None) -> dict:
             runner.append(time.perf_counter() - t)
     d, r = statistics.median(direct), statistics.median(runner)
     say(f"20 bakes: runner {r:.3f}s vs direct {d:.3f}s")
+    scale = _scale(products, say) if products else None
     return {"benchmark": "recipe", "repeat": repeat,
             "help_s": helper, "python_s": bare, "import_s": import_only,
             "noop_run_s": noop, "first_run_s": first,
-            "runner_s": r, "direct_s": d, "overhead_ratio": r / d}
+            "runner_s": r, "direct_s": d, "overhead_ratio": r / d, "scale": scale}
 
 
 def render(result: dict) -> str:
@@ -98,7 +135,18 @@ def render(result: dict) -> str:
         f"(first bake {result['first_run_s']:.3f}s)"),
         (f"{N_PRODUCTS} bakes via the runner {result['runner_s']:.3f}s  vs direct calls "
         f"{result['direct_s']:.3f}s  (ratio {result['overhead_ratio']:.2f})"),
-    ])
+    ] + _render_scale(result.get("scale")))
+
+
+def _render_scale(scale: dict | None) -> list[str]:
+    if not scale:
+        return []
+    n = scale["products"]
+    small, big = scale[f"plan_{n // 10}_s"], scale[f"plan_{n}_s"]
+    return [(f"plan of {n} products    {big:.2f}s  ({n // 10}: {small:.2f}s, ratio "
+             f"{big / small:.1f} for 10x the products)"),
+            (f"bake per tiny product     {scale['bake_200_per_product_ms']:.2f} ms at 200, "
+             f"{scale['bake_2000_per_product_ms']:.2f} ms at 2000")]
 
 
 def plot(result: dict, path: str) -> bool:
