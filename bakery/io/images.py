@@ -390,11 +390,18 @@ _LOSSY_FORMATS = ("jpeg", "webp", "hdr")
 JPEG_QUALITY = 98   # hdr: RGBE shares one exponent per texel
 
 
+#: Formats whose OpenImageIO writer can report success on a failed write (a full disk): their
+#: files are decoded in full and compared with what was meant before they replace anything.
+#: The others report write errors; their files are checked by header (parts, sizes, channels).
+_READ_BACK_FORMATS = ("png",)
+
+
 def _verify_written(tmp: str, path: Path, fmt: str, parts: list[tuple[np.ndarray, object]],
                     lossless: bool) -> None:
-    """Read back what was written to ``tmp``: every part's size and channels, every pixel
-    decodable, and (for lossless formats) equal to what was meant. OpenImageIO's PNG and
-    JPEG writers can report success on a full disk; this is where such a file is caught."""
+    """Read back what was written to ``tmp``: every part's size and channels, and for the
+    formats of :data:`_READ_BACK_FORMATS` every pixel, equal to what was meant. OpenImageIO's
+    PNG writer reports success on a full disk; this is where such a file is caught."""
+    full = fmt in _READ_BACK_FORMATS
     oiio = _oiio()
     config = oiio.ImageSpec()
     config.attribute("oiio:UnassociatedAlpha", 1)
@@ -413,6 +420,8 @@ def _verify_written(tmp: str, path: Path, fmt: str, parts: list[tuple[np.ndarray
                                                           spec.nchannels):
                 raise OutputError(f"cannot write {path}: the file reads back as "
                                   f"{got.width}x{got.height}x{got.nchannels}")
+            if not full:
+                continue
             back = inp.read_image(i, 0, 0, spec.nchannels, str(data.dtype) if lossless
                                   else "float")
             if back is None or inp.has_error:
