@@ -1,6 +1,10 @@
-"""The command line: parse, call one function of :mod:`bakery.bakes`, report, exit.
+"""The command line: parse, call one op (or one recipe function), report, exit.
 
-Exit codes are owned by :mod:`bakery.errors` and listed in README.md.
+The bake commands (``normal``, ``unwrap``, ``displace``, ``cubemap``, ``equirect``,
+``preview``) are generated from the op registry (:mod:`bakery.registry.ops`): their
+options, types, choices, defaults and help come from the declarations, and a mode
+option (``--space``) chooses among ops that share a command. Exit codes are owned by
+:mod:`bakery.errors` and listed in README.md.
 Heavy packages (OpenImageIO, trimesh, xatlas, numba) are imported inside the
 functions that need them, so ``bakery --help`` answers fast.
 """
@@ -32,7 +36,7 @@ def cli(verbose: bool, max_samples: int | None) -> None:
     """bakery: offline texture baking (normal maps, cube maps, mesh bakes).
 
     Exit codes: 0 ok, 1 internal error, 2 usage, 3 recipe, 4 input, 5 bake,
-    6 output, 7 expectation failed (bakery test).
+    6 output, 7 expectation failed (bakery test), 130 interrupted, 143 terminated.
     """
     _State.verbose = verbose
     if max_samples is not None:

@@ -20,21 +20,28 @@ class CliResult:
     err: str
 
 
+def invoke(capture, *args) -> CliResult:
+    """Run the CLI in-process with ``args``; ``capture`` is pytest's capsys or capfd."""
+    capture.readouterr()
+    try:
+        main([str(a) for a in args])
+        code = 0
+    except SystemExit as exc:
+        code = exc.code if isinstance(exc.code, int) else 1
+    captured = capture.readouterr()
+    return CliResult(code, captured.out, captured.err)
+
+
 @pytest.fixture
 def run_cli(capsys):
     """``run_cli("normal", "h.png", "-o", "n.png")`` -> CliResult(code, out, err)."""
+    return lambda *args: invoke(capsys, *args)
 
-    def run(*args) -> CliResult:
-        capsys.readouterr()
-        try:
-            main([str(a) for a in args])
-            code = 0
-        except SystemExit as exc:
-            code = exc.code if isinstance(exc.code, int) else 1
-        captured = capsys.readouterr()
-        return CliResult(code, captured.out, captured.err)
 
-    return run
+@pytest.fixture
+def run_cli_fd(capfd):
+    """As ``run_cli``, capturing what native libraries print on the file descriptors too."""
+    return lambda *args: invoke(capfd, *args)
 
 
 @pytest.fixture

@@ -39,6 +39,22 @@ def assets_or_skip(*parts: str) -> Path:
     return path
 
 
+def slow_batch(folder: Path, count: int, prefix: str, name: str) -> Path:
+    """A batch recipe of ``count`` normal maps that each take about a second (1536^2 16-bit
+    heights, presmooth 48): for tests that interrupt runs."""
+    from bakery.io import images
+
+    rng = np.random.default_rng(0)
+    for i in range(count):
+        images.write_image(folder / f"{prefix}{i}.png",
+                           rng.random((1536, 1536, 1), dtype=np.float32), depth="uint16")
+    path = folder / name
+    path.write_text(f"version: 1\nproducts:\n  n:\n    op: normal\n    for_each: {{glob: "
+                    f"'{prefix}*.png'}}\n    height: '{{item}}'\n    presmooth: 48\n"
+                    "    output: out/{stem}_n.png\n")
+    return path
+
+
 # ------------------------------------------------------------------ analytic height fields
 
 def texel_uv(h: int, w: int) -> tuple[np.ndarray, np.ndarray]:

@@ -27,7 +27,6 @@ import numpy as np
 import pytest
 from support import uv_sphere
 
-from bakery.cli import main
 from bakery.io import images
 from bakery.io.files import is_temp_name
 from bakery.io.meshes import save_mesh
@@ -87,6 +86,7 @@ class Case:
     argv: list
     codes: tuple           # allowed exit codes
     names: str | None = None   # a refusal must name this file
+    may_change: tuple = ()     # files the case may legitimately move or rewrite
 
 
 def _cases(seed_dir: Path) -> list[Case]:
@@ -248,6 +248,26 @@ def _recipe_cases(imgs) -> list[Case]:
         if name == "mips-onto-input":
             files = {"o_mip1.png": imgs["h8.png"], "r.yaml": text}
         cases.append(Case(f"recipe/{name}", files, ["bake", "r.yaml"], (3,), "r.yaml"))
+    recipe_ok = _recipe(base + "  a: {op: normal, height: h, output: out/a.png}\n")
+    for name, content in (("null", b"null"), ("list", b"[]"), ("number", b"42"),
+                          ("string-entry", b'{"format": 2, "files": {}, "products": {"a": "x"}}'),
+                          ("deep", b"[" * 20000 + b"]" * 20000), ("binary", bytes(range(256)))):
+        state = ".r.yaml.bakery-state.json"
+        cases.append(Case(f"state/{name}", {**h, "r.yaml": recipe_ok, state: content},
+                          ["bake", "r.yaml"], (0,), may_change=(state,)))
+    cases.append(Case("recipe/two-spellings", {**h, "r.yaml": _recipe(
+        base + "  a: {op: normal, height: h, output: out/x.png}\n"
+               "  b: {op: normal, height: h, scale: 2, output: out/../out/x.png}\n")},
+        ["bake", "r.yaml"], (3,), "r.yaml"))
+    cases.append(Case("recipe/outside", {**h, "r.yaml": _recipe(
+        base + "  a: {op: normal, height: h, output: ../x.png}\n")}, ["bake", "r.yaml"], (3,),
+        "r.yaml"))
+    cases.append(Case("recipe/set-outside", {**h, "r.yaml": _recipe(
+        "vars: {d: out}\n" + base + "  a: {op: normal, height: h, output: '${d}/x.png'}\n")},
+        ["bake", "r.yaml", "--set", "d=../.."], (3,), "r.yaml"))
+    cases.append(Case("recipe/quiet-failure", {"h.png": b"not a png", "r.yaml": _recipe(
+        base + "  a: {op: normal, height: h, output: out/a.png}\n")},
+        ["bake", "r.yaml", "-q"], (4,), "h.png"))
     cases.append(Case("recipe/nul-bytes", {"r.yaml": b"version: 1\x00\nproducts: {}\n"},
                       ["bake", "r.yaml"], (3,), "r.yaml"))
     cases.append(Case("recipe/binary", {"r.yaml": bytes(range(256)) * 4}, ["bake", "r.yaml"],
@@ -283,6 +303,10 @@ def _clobber_cases(imgs, meshes) -> list[Case]:
              "o.png"),
         Case("output-under-file", {**h, "f": b"x"}, ["normal", "h.png", "-o", "f/o.png"], (6,),
              "f"),
+        Case("name-250-bytes", h, ["normal", "h.png", "-o", "n" * 246 + ".png"], (0,)),
+        Case("name-256-bytes", h, ["normal", "h.png", "-o", "n" * 252 + ".png"], (2,), "256"),
+        Case("unwrap-degenerate", {"d.obj": b"v 0 0 0\nv 0 0 0\nv 0 0 0\nf 1 2 3\n"},
+             ["unwrap", "d.obj", "-o", "u.obj"], (0, 4, 5), "d.obj"),
     ]
 
 
@@ -296,17 +320,6 @@ def _snapshot(folder: Path) -> dict:
     return out
 
 
-def _run(argv, capfd) -> tuple[int, str]:
-    capfd.readouterr()
-    try:
-        main([str(a) for a in argv])
-        code = 0
-    except SystemExit as exc:
-        code = exc.code if isinstance(exc.code, int) else 1
-    captured = capfd.readouterr()
-    return code, captured.err
-
-
 SEEDS: list[Case] = []
 
 
@@ -316,7 +329,7 @@ def _all_cases(tmp_path_factory) -> list[Case]:
     return SEEDS
 
 
-def test_corpus(tmp_path_factory, capfd, monkeypatch):
+def test_corpus(tmp_path_factory, run_cli_fd, monkeypatch):
     """Every case of the corpus (one test, so the seeds are made once; failures are listed)."""
     cases = _all_cases(tmp_path_factory)
     assert len(cases) >= 500
@@ -333,7 +346,8 @@ def test_corpus(tmp_path_factory, capfd, monkeypatch):
         before = _snapshot(work)
         monkeypatch.chdir(work)
         monkeypatch.delenv("BAKERY_MAX_SAMPLES", raising=False)
-        code, err = _run(case.argv, capfd)
+        res = run_cli_fd(*case.argv)
+        code, err = res.code, res.err
         what = f"{case.name}: exit {code}"
         if code not in case.codes:
             problems.append(f"{what}, expected {case.codes}: {err.strip()[:300]}")
@@ -346,7 +360,7 @@ def test_corpus(tmp_path_factory, capfd, monkeypatch):
             problems.append(f"{what}: temporary files left: {left}")
         after = _snapshot(work)
         for rel, data in before.items():
-            if after.get(rel) != data:
+            if after.get(rel) != data and rel not in case.may_change:
                 problems.append(f"{what}: {rel} changed")
         refused += code != 0
         completed += code == 0

@@ -11,9 +11,8 @@ import textwrap
 import time
 from pathlib import Path
 
-import numpy as np
 import pytest
-from support import run_subprocess
+from support import run_subprocess, slow_batch
 
 from bakery.errors import RecipeError
 from bakery.io import images
@@ -380,13 +379,7 @@ def test_a_signal_stops_the_run_and_its_workers(tmp_path, signame, jobs, delay):
     from bakery.io.files import is_temp_name
     from bakery.recipe.state import state_path
 
-    rng = np.random.default_rng(0)
-    for i in range(6):
-        images.write_image(tmp_path / f"h{i}.png", rng.random((1536, 1536, 1), dtype=np.float32),
-                           depth="uint16")
-    (tmp_path / "r.yaml").write_text(
-        "version: 1\nproducts:\n  n:\n    op: normal\n    for_each: {glob: 'h*.png'}\n"
-        "    height: '{item}'\n    presmooth: 48\n    output: out/{stem}_n.png\n")
+    slow_batch(tmp_path, 6, "h", "r.yaml")
     proc = subprocess.Popen([sys.executable, "-m", "bakery", "bake", "r.yaml", "-j", str(jobs)],
                             cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             start_new_session=True, text=True)
@@ -413,5 +406,10 @@ def test_a_signal_stops_the_run_and_its_workers(tmp_path, signame, jobs, delay):
         for out in entry["outputs"]:
             images.read_image(out)
     done = {Path(o).name for e in state["products"].values() for o in e["outputs"]}
-    assert done == {p.name for p in (tmp_path / "out").glob("*.png")} if \
-        (tmp_path / "out").exists() else not done
+    on_disk = {p.name for p in (tmp_path / "out").glob("*")} if (tmp_path / "out").exists() \
+        else set()
+    # every recorded product is on disk; a product whose write completed just as the signal
+    # came may be on disk unrecorded (the next run rebuilds it): whole either way
+    assert done <= on_disk
+    for name in on_disk:
+        images.read_image(tmp_path / "out" / name)

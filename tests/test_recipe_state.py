@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from support import slow_batch
 
 from bakery.errors import RecipeError
 from bakery.io import images
@@ -185,13 +186,7 @@ def test_a_killed_run_leaves_what_finished_and_the_next_run_skips_it(folder, run
     import subprocess
     import sys
 
-    rng = np.random.default_rng(0)
-    for i in range(4):
-        images.write_image(folder / f"b{i}.png", rng.random((1536, 1536, 1), dtype=np.float32),
-                           depth="uint16")
-    (folder / "k.yaml").write_text(
-        "version: 1\nproducts:\n  n:\n    op: normal\n    for_each: {glob: 'b*.png'}\n"
-        "    height: '{item}'\n    presmooth: 48\n    output: out/{stem}_n.png\n")
+    slow_batch(folder, 4, "b", "k.yaml")
     proc = subprocess.Popen([sys.executable, "-m", "bakery", "bake", "k.yaml"], cwd=folder,
                             stderr=subprocess.PIPE, text=True)
     deadline = time.time() + 60

@@ -153,13 +153,14 @@ def load_mesh(path, report: Report):
     return mesh
 
 
-def unwrapped(mesh, options, report: Report):
-    """``mesh`` with xatlas UVs (positions and normals follow the vertex map)."""
+def unwrapped(mesh, options, report: Report, source):
+    """``mesh`` (read from the file ``source``) with xatlas UVs; positions and normals follow
+    the vertex map."""
     from bakery.io.meshes import Mesh
     from bakery.ops.unwrap import unwrap
 
     with report.timed("unwrap"):
-        res = unwrap(mesh.positions, mesh.faces, options, name=mesh.name or "mesh")
+        res = unwrap(mesh.positions, mesh.faces, options, name=str(source))
     report.figures.update({k: v for k, v in res.stats.items()
                            if k in ("charts", "utilization", "stretch_mean", "stretch_max",
                                     "padding_texels")})

@@ -31,7 +31,7 @@ def bake_unwrap(*, output: Path, mesh, resolution, padding, texels_per_unit, rot
     if preview is not None:
         images.resolve_depth(preview, None)
     report = Report("unwrap")
-    result = unwrapped(load_mesh(mesh, report), options, report)
+    result = unwrapped(load_mesh(mesh, report), options, report, mesh)
     with report.timed("write"):
         report.outputs.append(save_mesh(output, result))
         if preview is not None:

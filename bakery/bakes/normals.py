@@ -116,7 +116,7 @@ def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_te
                              hint="unwrap it first (bakery unwrap) or pass --if-no-uvs unwrap")
         from bakery.ops.unwrap import UnwrapOptions
 
-        model = unwrapped(model, UnwrapOptions(), report)
+        model = unwrapped(model, UnwrapOptions(), report, mesh)
         report.warnings.append(f"{mesh} had no UVs: unwrapped with xatlas first")
     tangent_normals = None
     source_size = None

@@ -80,6 +80,8 @@ def _xatlas_run(positions: np.ndarray, faces: np.ndarray, options: dict) -> dict
     start = time.perf_counter()
     atlas.generate(chart, pack)
     seconds = time.perf_counter() - start
+    if atlas.atlas_count < 1 or atlas.chart_count < 1:
+        raise ValueError("xatlas made no chart: no face of the mesh has an area to unwrap")
     vmap, idx, uvs = atlas[0]
     return {"vmap": np.asarray(vmap, np.int64), "faces": np.asarray(idx, np.int64),
             "uvs": np.asarray(uvs, np.float64), "width": int(atlas.width),
