@@ -24,6 +24,10 @@ from bakery.recipe.schema import Product, Recipe
 from bakery.recipe.state import State, file_stamp, state_path
 
 
+#: A temporary file untouched this long before a run starts counts as a killed run's leftover.
+LEFTOVER_GRACE_S = 30.0
+
+
 class Status(StrEnum):
     """How a product's run ended."""
 
@@ -146,7 +150,9 @@ def run(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False
     # whatever state they were, and can deadlock in them
     executor = ProcessPoolExecutor(jobs, mp_context=_spawn_context(),
                                    initializer=_worker_init) if jobs > 1 else None
-    remove_leftovers(recipe, [s.name for s in to_run], time.time())
+    # leftovers of killed runs: older than this run, and untouched for a while (a file that
+    # another bakery is writing right now is modified as it goes, and is left alone)
+    remove_leftovers(recipe, [s.name for s in to_run], time.time() - LEFTOVER_GRACE_S)
     try:
         while queue or running:
             waiting = []
