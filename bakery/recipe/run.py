@@ -23,7 +23,6 @@ from bakery.recipe.plan import Action, input_path, plan
 from bakery.recipe.schema import Product, Recipe
 from bakery.recipe.state import State, file_stamp, state_path
 
-
 #: A temporary file untouched this long before a run starts counts as a killed run's leftover.
 LEFTOVER_GRACE_S = 30.0
 
