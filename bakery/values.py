@@ -78,6 +78,21 @@ MESH_READ_EXTENSIONS = (".obj", ".ply", ".gltf", ".glb", ".stl", ".off")
 
 AXES = ("x", "y", "z", "-x", "-y", "-z")
 
+# ----------------------------------------------------------------------------- limits
+# Bounds that both the registry (CLI, recipes) and the ops (direct Python callers) enforce,
+# declared here once.
+#: Largest cube face, bake or atlas side (texels): 6 x 16384^2 float32 RGB is 19 GB.
+MAX_SIDE = 16384
+#: Largest Gaussian presmooth sigma (texels).
+MAX_PRESMOOTH = 256.0
+#: Samples per axis: lat-long -> cube supersampling, and cube -> lat-long.
+MAX_CUBE_SAMPLES = 32
+MAX_LATLONG_SAMPLES = 16
+#: Preview image side (texels).
+MIN_PREVIEW, MAX_PREVIEW = 8, 8192
+#: Texels between UV charts.
+MAX_CHART_PADDING = 64
+
 
 def parse_face_names(text) -> tuple[str, ...]:
     """Six distinct, non-empty face names from ``"px,nx,py,ny,pz,nz"`` or a sequence."""

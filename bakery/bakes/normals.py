@@ -100,7 +100,7 @@ def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_te
     from bakery.ops.meshgeom import vertex_normals
     from bakery.ops.padding import pad
     from bakery.ops.tangents import compute_tangents
-    from bakery.values import parse_axes
+    from bakery.values import MAX_SIDE, parse_axes
 
     options = normal_options(scale=scale, per_texel_strength=per_texel_strength, kernel=kernel,
                              border=border, convention=convention, presmooth=presmooth)
@@ -132,9 +132,9 @@ def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_te
         tangent_normals = read_normal_map(tangent_map, green=convention, report=report)
         source_size = (tangent_normals.shape[1], tangent_normals.shape[0])
     width, height_px = (size, size) if size else (source_size or (1024, 1024))
-    if not (1 <= width <= 16384 and 1 <= height_px <= 16384):
+    if not (1 <= width <= MAX_SIDE and 1 <= height_px <= MAX_SIDE):
         raise InputError(f"bake size {width}x{height_px} (from the input map) is out of range",
-                         hint="give --size from 1 to 16384")
+                         hint=f"give --size from 1 to {MAX_SIDE}")
     k = supersample
     with report.timed("frames"):
         normals = model.normals if model.normals is not None else vertex_normals(

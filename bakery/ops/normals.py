@@ -47,7 +47,17 @@ from bakery.errors import BakeError, UsageError
 from bakery.ops.fill import fill_nonfinite
 from bakery.ops.parallel import run_blocks
 from bakery.validate import check_choice
-from bakery.values import BORDERS, CHANNELS, GREENS, KERNELS, Border, Channel, Green, Kernel
+from bakery.values import (
+    BORDERS,
+    CHANNELS,
+    GREENS,
+    KERNELS,
+    MAX_PRESMOOTH,
+    Border,
+    Channel,
+    Green,
+    Kernel,
+)
 
 DEFAULT_KERNEL: Kernel = "central"
 DEFAULT_BORDER: Border = "clamp"
@@ -98,9 +108,10 @@ class NormalOptions:
             value = getattr(self, name)
             if value is not None and not math.isfinite(value):
                 raise UsageError(f"{name} must be a finite number, not {value}")
-        if self.presmooth < 0 or self.presmooth > 256:
+        if self.presmooth < 0 or self.presmooth > MAX_PRESMOOTH:
             raise UsageError(f"presmooth sigma {self.presmooth} is out of range",
-                             hint="use 0 (off) up to 256 texels; 0.5 to 1.5 cures 8-bit banding")
+                             hint=f"use 0 (off) up to {MAX_PRESMOOTH:g} texels; 0.5 to 1.5 "
+                                  "cures 8-bit banding")
         if self.kernel == "spectral" and self.border != "wrap":
             raise UsageError("the spectral kernel treats the map as tiling",
                              hint="use --border wrap with --kernel spectral, or another kernel")

@@ -23,6 +23,7 @@ import numpy as np
 from bakery.contain import run_contained
 from bakery.errors import BakeError, UsageError
 from bakery.ops.meshgeom import normalise_to_unit_box
+from bakery.values import MAX_CHART_PADDING, MAX_SIDE
 
 DEFAULT_TIMEOUT_S = 600.0
 
@@ -41,11 +42,12 @@ class UnwrapOptions:
     timeout_s: float = DEFAULT_TIMEOUT_S
 
     def validate(self) -> None:
-        if not 0 <= self.resolution <= 16384:
+        if not 0 <= self.resolution <= MAX_SIDE:
             raise UsageError(f"atlas resolution {self.resolution} is out of range",
-                             hint="use 0 (automatic) up to 16384")
-        if not 0 <= self.padding <= 64:
-            raise UsageError(f"padding {self.padding} is out of range", hint="use 0 to 64")
+                             hint=f"use 0 (automatic) up to {MAX_SIDE}")
+        if not 0 <= self.padding <= MAX_CHART_PADDING:
+            raise UsageError(f"padding {self.padding} is out of range",
+                             hint=f"use 0 to {MAX_CHART_PADDING}")
         if not (self.texels_per_unit >= 0 and self.max_chart_area >= 0 and self.timeout_s > 0):
             raise UsageError("texels_per_unit and max_chart_area must be >= 0, timeout > 0")
 

@@ -89,7 +89,7 @@ HEIGHT_PARAMS = (
           "weights of the stored values)", choices=V.CHANNELS),
     Param("invert", bool, False, "negate the height (depth maps)"),
     Param("presmooth", float, 0.0, "Gaussian sigma applied to the height first: the remedy "
-          "for 8-bit banding", min=0.0, max=256.0, unit="texels"),
+          "for 8-bit banding", min=0.0, max=V.MAX_PRESMOOTH, unit="texels"),
     Param("on_nonfinite", str, "fill", "NaN/Inf heights: fill from the nearest finite texel "
           "and count, or fail (exit 4)", choices=V.ON_NONFINITE),
 )
@@ -186,7 +186,7 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
                Slot("tangent_map", "image", required=False, positional=False,
                     help="convert this tangent-space normal map instead of a height")),
         params=HEIGHT_PARAMS + (
-            Param("size", int, None, "bake size", min=1, max=16384, unit="texels",
+            Param("size", int, None, "bake size", min=1, max=V.MAX_SIDE, unit="texels",
                   nullable=True, default_text="the input map's, else 1024"),
             Param("padding", int, 8, "edge padding around charts (-1: fill all background)",
                   min=-1, max=4096, unit="texels"),
@@ -210,8 +210,9 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
         slots=(Slot("mesh", "mesh", help="mesh to unwrap"),),
         params=(
             Param("resolution", int, 1024, "atlas size; UVs are expressed in exactly this size",
-                  min=0, max=16384, unit="texels"),
-            Param("padding", int, 2, "texels between charts", min=0, max=64, unit="texels"),
+                  min=0, max=V.MAX_SIDE, unit="texels"),
+            Param("padding", int, 2, "texels between charts", min=0, max=V.MAX_CHART_PADDING,
+                  unit="texels"),
             Param("texels_per_unit", float, 0.0, "texel density in the mesh's unit box "
                   "(0: fit the resolution)", min=0.0, max=1e9),
             Param("rotate", bool, True, "rotate charts for a tighter pack"),
@@ -247,13 +248,13 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
         "cubemap", "lat-long panorama -> cube map",
         slots=(Slot("equirect", "image", help="lat-long (equirectangular) panorama, 2:1"),),
         params=(
-            Param("size", int, REQUIRED, "face size N", min=1, max=16384, unit="texels"),
+            Param("size", int, REQUIRED, "face size N", min=1, max=V.MAX_SIDE, unit="texels"),
             Param("layout", str, "faces", "faces: OUT_px.ext ... OUT_nz.ext; crosses, strips, "
                   "or one multi-part EXR", choices=V.LAYOUTS),
             Param("filter", str, "auto", "auto picks by the source/face size ratio and says "
                   "which", choices=V.FILTERS),
             Param("samples", int, None, "samples per axis for filter supersample", min=1,
-                  max=32, nullable=True, default_text="from the ratio, or 4"),
+                  max=V.MAX_CUBE_SAMPLES, nullable=True, default_text="from the ratio, or 4"),
             Param("mips", bool, False, "also write the mip chain (solid-angle weighted)"),
             Param("depth", str, None, "PNG 8/16 (sRGB), EXR half/float (linear)",
                   choices=V.DEPTH_CHOICES, nullable=True, default_text="PNG 8, EXR half"),
@@ -268,9 +269,10 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
         slots=(Slot("cube", "cube", help="cube map in any layout"),),
         params=(
             READ_LAYOUT,
-            Param("width", int, None, "output width", min=2, max=65536, unit="texels",
+            Param("width", int, None, "output width", min=2, max=4 * V.MAX_SIDE, unit="texels",
                   nullable=True, default_text="4 x face size"),
-            Param("samples", int, 2, "samples per axis in each output texel", min=1, max=16),
+            Param("samples", int, 2, "samples per axis in each output texel", min=1,
+                  max=V.MAX_LATLONG_SAMPLES),
             DEPTH, COMPRESSION) + ENV_PARAMS,
         rules=(_image_output("lat-long"),) + IMAGE_RULES,
         run="bakery.bakes.environment:bake_equirect",
@@ -282,7 +284,8 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
                     help="tangent-space normal map to bump the sphere with")),
         params=(
             READ_LAYOUT,
-            Param("size", int, 512, "image size", min=8, max=8192, unit="texels"),
+            Param("size", int, 512, "image size", min=V.MIN_PREVIEW, max=V.MAX_PREVIEW,
+                  unit="texels"),
             Param("normal_convention", str, "opengl", "green sign of the normal map",
                   choices=V.GREENS),
             Param("tiles", int, 4, "repeats of the normal map around the sphere", min=1, max=64),

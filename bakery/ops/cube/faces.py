@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from bakery.values import MAX_SIDE as MAX_FACE_SIZE  # noqa: F401 -- largest face accepted
+
 FACES = ("+X", "-X", "+Y", "-Y", "+Z", "-Z")
-#: Largest face accepted (6 x 16384^2 float32 RGB is 19 GB: beyond this machine).
-MAX_FACE_SIZE = 16384
 
 
 def face_directions(face: int, n: int, sc: np.ndarray | None = None,

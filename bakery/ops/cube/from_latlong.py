@@ -28,7 +28,7 @@ from bakery.ops.cube.latlong import (
 )
 from bakery.ops.parallel import default_threads, run_blocks
 from bakery.validate import check_choice
-from bakery.values import CONVENTIONS, FILTERS, Convention, Filter
+from bakery.values import CONVENTIONS, FILTERS, MAX_CUBE_SAMPLES, Convention, Filter
 
 _ROWS_PER_BLOCK_TEXELS = 1 << 16
 
@@ -211,8 +211,9 @@ def equirect_to_cube(image: np.ndarray, size: int, *, convention: Convention = D
         image = image[:, :, None]
     h, w, c = image.shape
     check_latlong_shape(h, w)
-    if samples is not None and not 1 <= samples <= 32:
-        raise UsageError(f"samples {samples} per axis is out of range", hint="use 1 to 32")
+    if samples is not None and not 1 <= samples <= MAX_CUBE_SAMPLES:
+        raise UsageError(f"samples {samples} per axis is out of range",
+                         hint=f"use 1 to {MAX_CUBE_SAMPLES}")
     chosen, auto_samples = auto_filter(w, size) if filter == "auto" else (filter, 0)
     if chosen == "supersample":
         samples = samples or auto_samples or 4

@@ -13,6 +13,7 @@ from bakery.errors import UsageError
 from bakery.ops.cube.sampler import CubeSampler
 from bakery.ops.normals import renormalise
 from bakery.ops.sampling import bilinear_uv
+from bakery.values import MAX_PREVIEW, MIN_PREVIEW
 
 
 def reflect(v: np.ndarray, n: np.ndarray) -> np.ndarray:
@@ -49,8 +50,9 @@ def render_preview(faces: np.ndarray, size: int = 512, *, normal_map: np.ndarray
     perturbs n through the sphere's tangent frames (n = nx T + ny B + nz N);
     the map wraps in both directions.
     """
-    if size < 8 or size > 8192:
-        raise UsageError(f"preview size {size} is out of range", hint="use 8 to 8192")
+    if size < MIN_PREVIEW or size > MAX_PREVIEW:
+        raise UsageError(f"preview size {size} is out of range",
+                         hint=f"use {MIN_PREVIEW} to {MAX_PREVIEW}")
     sampler = CubeSampler(faces)
     t = (np.arange(size) + 0.5) / size * 2.0 - 1.0
     px, py = np.meshgrid(t, -t)

@@ -14,6 +14,7 @@ import numpy as np
 from bakery.errors import BakeError, UsageError
 from bakery.ops.cube import faces as cf
 from bakery.ops.cube import latlong as ll
+from bakery.values import MAX_LATLONG_SAMPLES
 
 
 class CubeSampler:
@@ -77,8 +78,9 @@ def cube_to_equirect(faces: np.ndarray, width: int, *,
     """
     if width < 2 or width % 2 or width > 4 * cf.MAX_FACE_SIZE:
         raise UsageError(f"lat-long width {width} must be even, from 2 to {4 * cf.MAX_FACE_SIZE}")
-    if not 1 <= samples <= 16:
-        raise UsageError(f"samples {samples} per axis is out of range", hint="use 1 to 16")
+    if not 1 <= samples <= MAX_LATLONG_SAMPLES:
+        raise UsageError(f"samples {samples} per axis is out of range",
+                         hint=f"use 1 to {MAX_LATLONG_SAMPLES}")
     sampler = CubeSampler(faces)
     h = width // 2
     out = np.empty((h, width, sampler.c), np.float32)
