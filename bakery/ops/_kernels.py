@@ -1,0 +1,86 @@
+"""The numba kernels of the UV rasteriser, compiled once per machine.
+
+Imported only by mesh bakes (through :mod:`bakery.ops.raster`), never by texture bakes or
+``bakery --help``. ``cache=True`` keeps the compiled machine code on disk (numba's cache
+beside this file, or its user-wide cache where this folder is not writable), so a fresh
+process does not recompile: numba checks the source's time stamp and recompiles when
+it changes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+
+@njit(cache=True, nogil=True)
+def raster_kernel(p, width, height, conservative, tri, bary, kind):
+    n = p.shape[0]
+    for f in range(n):
+        x0, y0 = p[f, 0, 0], p[f, 0, 1]
+        x1, y1 = p[f, 1, 0], p[f, 1, 1]
+        x2, y2 = p[f, 2, 0], p[f, 2, 1]
+        area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
+        if not (abs(area) > 1e-12):
+            continue
+        s = 1.0 if area > 0 else -1.0
+        inv = 1.0 / area
+        lo_x = int(np.floor(min(x0, x1, x2) - 0.5))
+        hi_x = int(np.ceil(max(x0, x1, x2) + 0.5))
+        lo_y = int(np.floor(min(y0, y1, y2) - 0.5))
+        hi_y = int(np.ceil(max(y0, y1, y2) + 0.5))
+        lo_x = max(lo_x, 0)
+        lo_y = max(lo_y, 0)
+        hi_x = min(hi_x, width - 1)
+        hi_y = min(hi_y, height - 1)
+        # edge functions e_k(c) = a_k cx + b_k cy + c_k, positive inside for s > 0
+        a0, b0 = y1 - y2, x2 - x1
+        a1, b1 = y2 - y0, x0 - x2
+        h0 = 0.5 * (abs(a0) + abs(b0))
+        h1 = 0.5 * (abs(a1) + abs(b1))
+        a2, b2 = y0 - y1, x1 - x0
+        h2 = 0.5 * (abs(a2) + abs(b2))
+        for py in range(lo_y, hi_y + 1):
+            cy = py + 0.5
+            for px in range(lo_x, hi_x + 1):
+                cx = px + 0.5
+                e0 = a0 * (cx - x1) + b0 * (cy - y1)
+                e1 = a1 * (cx - x2) + b1 * (cy - y2)
+                e2 = a2 * (cx - x0) + b2 * (cy - y0)
+                w0 = e0 * inv
+                w1 = e1 * inv
+                w2 = 1.0 - w0 - w1
+                if w0 >= -1e-7 and w1 >= -1e-7 and w2 >= -1e-7:
+                    tri[py, px] = f
+                    bary[py, px, 0] = w0
+                    bary[py, px, 1] = w1
+                    bary[py, px, 2] = w2
+                    kind[py, px] = 2
+                elif (conservative and kind[py, px] == 0 and s * e0 + h0 >= 0
+                      and s * e1 + h1 >= 0 and s * e2 + h2 >= 0):
+                    c0 = max(w0, 0.0)
+                    c1 = max(w1, 0.0)
+                    c2 = max(w2, 0.0)
+                    tot = c0 + c1 + c2
+                    if tot <= 0:
+                        c0 = c1 = c2 = 1.0 / 3.0
+                        tot = 1.0
+                    tri[py, px] = f
+                    bary[py, px, 0] = c0 / tot
+                    bary[py, px, 1] = c1 / tot
+                    bary[py, px, 2] = c2 / tot
+                    kind[py, px] = 1
+
+
+@njit(cache=True, nogil=True, parallel=True)
+def interp_kernel(tri, bary, cv, out):
+    h, w = tri.shape
+    d = cv.shape[2]
+    for y in prange(h):
+        for x in range(w):
+            t = tri[y, x]
+            if t < 0:
+                continue
+            b0, b1, b2 = bary[y, x, 0], bary[y, x, 1], bary[y, x, 2]
+            for k in range(d):
+                out[y, x, k] = b0 * cv[t, 0, k] + b1 * cv[t, 1, k] + b2 * cv[t, 2, k]
