@@ -37,8 +37,9 @@ def read_height(path, *, channel: str, invert: bool, on_nonfinite: str, report: 
     del pixels
     if invert:
         np.negative(height, out=height)
-    bad = int(np.count_nonzero(~np.isfinite(height)))
-    if bad and on_nonfinite == "error":
+    if on_nonfinite == "error" and not (np.isfinite(height.min()) and
+                                        np.isfinite(height.max())):
+        bad = int(np.count_nonzero(~np.isfinite(height)))
         raise InputError(f"{path}: {bad} height texels are NaN or Inf",
                          hint="fix the file, or pass --on-nonfinite fill to fill them "
                               "from the nearest finite texel")

@@ -16,6 +16,8 @@ def fill_nonfinite(pixels: np.ndarray) -> tuple[np.ndarray, int]:
     input is returned unchanged (not copied) when every texel is finite. A map
     with no finite texel is refused with :class:`BakeError`.
     """
+    if pixels.size and np.isfinite(pixels.min()) and np.isfinite(pixels.max()):
+        return pixels, 0   # two reductions (NaN propagates through min): 10x cheaper
     finite = np.isfinite(pixels)
     if pixels.ndim == 3:
         finite = finite.all(axis=2)
