@@ -47,9 +47,9 @@ def cli(verbose: bool, max_samples: int | None) -> None:
 
 def _emit_report(report, report_path: str | None, quiet: bool) -> None:
     if report_path:
-        from bakery.io.files import write_text_atomic
+        from bakery.io.files import write_text
 
-        write_text_atomic(report_path, report.to_json() + "\n")
+        write_text(report_path, report.to_json() + "\n")
     if not quiet:
         click.echo(report.render(), err=True)
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import os
 import re
+from pathlib import Path
 from typing import Literal, get_args
 
 # ----------------------------------------------------------------------------- heights, normals
@@ -77,6 +78,40 @@ MESH_WRITE_EXTENSIONS = (".obj", ".ply", ".glb")
 MESH_READ_EXTENSIONS = (".obj", ".ply", ".gltf", ".glb", ".stl", ".off")
 
 AXES = ("x", "y", "z", "-x", "-y", "-z")
+
+# ----------------------------------------------------------------------------- file names
+# The names of the files one output becomes (mip levels, cube faces), declared once: io writes
+# them, the registry lists them before any work, recipes check them against each other.
+
+_MIP_NAME = re.compile(r"^(?P<stem>.+)_mip(?P<level>[1-9][0-9]*)(?P<ext>\.[^.]*)?$")
+
+
+def mip_path(path, level: int) -> Path:
+    """The file of mip ``level`` beside ``path``: ``{stem}_mip{level}{ext}`` (level 0: path)."""
+    path = Path(path)
+    return path if level == 0 else path.with_name(f"{path.stem}_mip{level}{path.suffix}")
+
+
+def mip_base(path) -> Path | None:
+    """The level-0 file whose mip level ``path`` is named as (None for other names)."""
+    path = Path(path)
+    m = _MIP_NAME.match(path.name)
+    return path.with_name(m.group("stem") + (m.group("ext") or "")) if m else None
+
+
+def face_path(path, face: str, level: int = 0) -> Path:
+    """The file of cube face ``face`` (and mip ``level``) of ``path``: ``{stem}_{face}{ext}``."""
+    path = Path(path)
+    return mip_path(path.with_name(f"{path.stem}_{face}{path.suffix}"), level)
+
+
+def cube_files(path, layout: str, levels: int, face_names=FACE_SUFFIXES) -> list[Path]:
+    """Every file a cube write of ``levels`` mip levels produces in ``layout``, in write order."""
+    if layout == "faces":
+        return [face_path(path, nm, lv) for lv in range(levels) for nm in face_names]
+    if layout == "exr-parts":
+        return [Path(path)]
+    return [mip_path(path, lv) for lv in range(levels)]
 
 # ----------------------------------------------------------------------------- limits
 # Bounds that both the registry (CLI, recipes) and the ops (direct Python callers) enforce,

@@ -15,6 +15,7 @@ from bakery.bakes.common import load_mesh, read_height, read_normal_map, unwrapp
 from bakery.errors import InputError
 from bakery.io import images
 from bakery.report import Report
+from bakery.values import mip_path
 
 
 def normal_options(*, scale, per_texel_strength, kernel, border, convention, presmooth):
@@ -65,7 +66,7 @@ def bake_normal(*, output: Path, height, scale, per_texel_strength, kernel, bord
         for level_index, level in enumerate([normals] + (nm.normal_mips(normals) if mips else [])):
             data, names = nm.pack_normals(level, unsigned=unsigned, xy=xy,
                                           two_channels=two_channels)
-            report.add_write(images.write_image(images.mip_path(output, level_index), data,
+            report.add_write(images.write_image(mip_path(output, level_index), data,
                                                 depth=depth, compression=compression,
                                                 channel_names=names, alpha=False))
     with report.timed("error estimate"):

@@ -26,9 +26,9 @@ def first_time(fn) -> float:
 
 
 def write_json(result: dict, path: str) -> None:
-    from bakery.io.files import write_text_atomic
+    from bakery.io.files import write_text
 
-    write_text_atomic(path, json.dumps(result, indent=2) + "\n")
+    write_text(path, json.dumps(result, indent=2) + "\n")
 
 
 def pyplot():

@@ -40,22 +40,14 @@ def parse_face_names(text: str | Sequence[str] | None) -> tuple[str, ...]:
         raise UsageError(str(exc), hint="use --face-names px,nx,py,ny,pz,nz or similar") from None
 
 
-def face_path(path: Path, name: str, level: int = 0) -> Path:
-    return images.mip_path(path.with_name(f"{path.stem}_{name}{path.suffix}"), level)
-
-
-level_path = images.mip_path
+face_path = values.face_path
+level_path = values.mip_path
 
 
 def output_paths(path: str | os.PathLike, layout: str, levels: int = 1,
                  face_names: Sequence[str] = DEFAULT_FACE_NAMES) -> list[Path]:
     """Every file a cube write will produce (for checks before any work is done)."""
-    path = Path(path)
-    if layout == "faces":
-        return [face_path(path, nm, lv) for lv in range(levels) for nm in face_names]
-    if layout == "exr-parts":
-        return [path]
-    return [level_path(path, lv) for lv in range(levels)]
+    return values.cube_files(path, layout, levels, face_names)
 
 
 def write_cube(path: str | os.PathLike, levels: list[np.ndarray], layout: str, *,

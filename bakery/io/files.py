@@ -251,8 +251,6 @@ def write_text(path: str | os.PathLike, text: str) -> bool:
     return write_bytes_atomic(path, data)
 
 
-write_text_atomic = write_text
-
 
 def identity(path: str | os.PathLike) -> tuple:
     """One key per file, whatever its spelling: ``(device, inode)`` for an existing file

@@ -521,12 +521,6 @@ def _lossless(fmt: str, compression: str | None) -> bool:
     return fmt not in _LOSSY_FORMATS
 
 
-def mip_path(path: str | os.PathLike, level: int) -> Path:
-    """The file of mip ``level`` beside ``path``: ``{stem}_mip{level}{ext}`` (level 0: path)."""
-    path = Path(path)
-    return path if level == 0 else path.with_name(f"{path.stem}_mip{level}{path.suffix}")
-
-
 def write_image(path: str | os.PathLike, pixels: np.ndarray, *, depth: str | None = None,
                 compression: str | None = None, colorspace: ColorTag = "data",
                 channel_names: Sequence[str] | None = None,

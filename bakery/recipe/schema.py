@@ -307,14 +307,12 @@ def _real_folder(folder: str) -> str:
     return os.path.realpath(folder)
 
 
-_MIP_NAME = re.compile(r"^(?P<stem>.+)_mip(?P<level>[1-9][0-9]*)(?P<ext>\.[^.]*)?$")
+def _mip_key(path) -> str | None:
+    """The level-0 file a file named like a mip level belongs to (``{stem}_mip{N}{ext}``)."""
+    from bakery.values import mip_base
 
-
-def _mip_key(path) -> tuple | None:
-    """``(folder, stem, ext)`` of a file named like a mip level (``{stem}_mip{N}{ext}``)."""
-    folder, name = os.path.split(os.fspath(path))
-    m = _MIP_NAME.match(name)
-    return (folder, m.group("stem"), m.group("ext") or "") if m else None
+    base = mip_base(path)
+    return str(base) if base is not None else None
 
 
 def _clash(doc, keys, name: str, other: str | None, shown) -> None:
@@ -338,15 +336,14 @@ def _check_outputs(doc, expanded, products, inputs) -> list:
                                                        f"an input of product '{name}'"))
     read_mips = {k: v for v in reads.values() if (k := _mip_key(v[0])) is not None}
     exact: dict = {}          # identity -> (canonical path, product)
-    exact_mips: dict = {}     # mip-like (folder, stem, ext) -> product
-    families: dict = {}       # (folder, stem, ext) of a family -> product
+    exact_mips: dict = {}     # level-0 file of an exact output named like a mip -> product
+    families: dict = {}       # canonical level-0 file of a mip family -> product
     for name, product in products.items():
         keys = expanded[name][1] + ("output",)
         for out in product.all_outputs:
             if isinstance(out, MipFamily):
                 _check_path_text(doc, keys, name, str(out.base))
-                base = canonical(out.base)
-                fam = (str(base.parent), base.stem, base.suffix)
+                fam = str(canonical(out.base))
                 _clash(doc, keys, name, families.get(fam) or exact_mips.get(fam), out)
                 families[fam] = name
                 if fam in read_mips:
@@ -367,8 +364,7 @@ def _check_outputs(doc, expanded, products, inputs) -> list:
             exact[key] = (path, name)
             if mip is not None:
                 exact_mips.setdefault(mip, name)
-    written = list(exact.values()) + [(os.path.join(folder, f"{stem}{ext}"), name)
-                                      for (folder, stem, ext), name in families.items()]
+    written = list(exact.values()) + [(base, name) for base, name in families.items()]
     for path, name in written:
         _check_writable(doc, expanded[name][1] + ("output",), name, path)
     return written

@@ -148,9 +148,9 @@ class State:
 
     def save(self) -> None:
         """Write the whole state atomically and drop the journal it now contains."""
-        from bakery.io.files import write_text_atomic
+        from bakery.io.files import write_text
 
-        write_text_atomic(self.path, json.dumps({"format": STATE_FORMAT, "files": self.files,
+        write_text(self.path, json.dumps({"format": STATE_FORMAT, "files": self.files,
                                                  "products": self.products},
                                                 indent=1, sort_keys=True) + "\n")
         try:

@@ -55,12 +55,12 @@ def depfile_text(result: RunResult, target: str | None = None) -> str:
 
 
 def write_depfile(path, result: RunResult, target: str | None = None) -> None:
-    from bakery.io.files import write_text_atomic
+    from bakery.io.files import write_text
 
-    write_text_atomic(path, depfile_text(result, target))
+    write_text(path, depfile_text(result, target))
 
 
 def write_run_report(path, result: RunResult) -> None:
-    from bakery.io.files import write_text_atomic
+    from bakery.io.files import write_text
 
-    write_text_atomic(path, json.dumps(run_report(result), indent=2, sort_keys=True) + "\n")
+    write_text(path, json.dumps(run_report(result), indent=2, sort_keys=True) + "\n")

@@ -125,21 +125,9 @@ def cube_levels(size: int, mips: bool) -> int:
     return int(size).bit_length() if mips else 1
 
 
-def cube_files(output: Path, layout: str, levels: int, face_names) -> list[Path]:
-    """Every file a cube write produces, in write order (docs/conventions.md section 6)."""
-    def mip(p: Path, lv: int) -> Path:
-        return p if lv == 0 else p.with_name(f"{p.stem}_mip{lv}{p.suffix}")
-    if layout == "faces":
-        return [mip(output.with_name(f"{output.stem}_{nm}{output.suffix}"), lv)
-                for lv in range(levels) for nm in face_names]
-    if layout == "exr-parts":
-        return [output]
-    return [mip(output, lv) for lv in range(levels)]
-
-
 def _cube_outputs(output: Path, params: dict) -> list:
-    return cube_files(output, params["layout"], cube_levels(params["size"], params["mips"]),
-                      V.parse_face_names(params["face_names"]))
+    return V.cube_files(output, params["layout"], cube_levels(params["size"], params["mips"]),
+                        V.parse_face_names(params["face_names"]))
 
 
 def _parts_need_exr(params: dict, inputs: set, output: Path) -> str | None:

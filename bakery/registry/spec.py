@@ -17,7 +17,7 @@ import importlib
 import math
 import os
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 from bakery.errors import UsageError
@@ -175,12 +175,9 @@ class MipFamily:
     base: Path
 
     def matches(self, path: Path) -> bool:
-        name, stem, ext = path.name, self.base.stem, self.base.suffix
-        if path.parent != self.base.parent or not name.startswith(stem + "_mip") or \
-                not name.endswith(ext):
-            return False
-        middle = name[len(stem) + 4:len(name) - len(ext)]
-        return middle.isdigit() and int(middle) > 0
+        from bakery.values import mip_base
+
+        return mip_base(path) == self.base
 
     def __str__(self) -> str:
         return str(self.base.with_name(f"{self.base.stem}_mipN{self.base.suffix}"))
@@ -215,23 +212,10 @@ class OpSpec:
     version: int = 1
     command: str = ""
     mode: tuple[str, str] | None = None
-    doc: str = field(default="", compare=False)
 
     @functools.cached_property
     def param_names(self) -> tuple[str, ...]:
         return tuple(p.name for p in self.params)
-
-    def param(self, name: str) -> Param:
-        for p in self.params:
-            if p.name == name:
-                return p
-        raise KeyError(name)
-
-    def slot(self, name: str) -> Slot:
-        for s in self.slots:
-            if s.name == name:
-                return s
-        raise KeyError(name)
 
     def validate(self, given: dict, inputs: set, output: Path) -> dict:
         """Every parameter's value (given or default), all rules checked, or ParamError.
@@ -283,10 +267,10 @@ class OpSpec:
             path = Path(path)
             reads[f"input {s.metavar} {path}"] = path
             if s.kind == "cube" and not path.exists():
-                from bakery.values import parse_face_names
+                from bakery.values import face_path, parse_face_names
 
                 for face in parse_face_names(params.get("face_names")):
-                    face_file = path.with_name(f"{path.stem}_{face}{path.suffix}")
+                    face_file = face_path(path, face)
                     reads[f"input {s.metavar} face {face_file}"] = face_file
         return reads
 
@@ -313,8 +297,9 @@ class OpSpec:
         seen: dict = {}
         for label, item in writes:
             if isinstance(item, MipFamily):
-                hit = next((lab for lab, p in reads.items() if item.matches(Path(p))
-                            or item.matches(Path(os.path.realpath(p)))), None)
+                real = MipFamily(Path(os.path.realpath(item.base)))
+                hit = next((lab for lab, p in reads.items()
+                            if real.matches(Path(os.path.realpath(p)))), None)
                 if hit:
                     raise ParamError("output", f"a mip level of {item.base} would overwrite "
                                      f"the {hit}", hint="choose another output name")
