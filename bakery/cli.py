@@ -135,6 +135,11 @@ def slot_parameter(slot, required: bool) -> click.Parameter:
                         metavar=slot.metavar, help=slot.help[:1].upper() + slot.help[1:] + ".")
 
 
+def _cli_name(item) -> str:
+    """How the command line spells a parameter or slot: ``--flag``, or ``METAVAR``."""
+    return item.metavar if getattr(item, "positional", False) else item.flag
+
+
 def _mode_text(op) -> str:
     return f"--{op.mode[0]} {op.mode[1]}" if op.mode else ""
 
@@ -181,8 +186,7 @@ def _op_command(command: str, ops: list) -> click.Command:
             if name not in names and ctx.get_parameter_source(name) is not ParameterSource.DEFAULT:
                 owner = next(o for o in ops if name in set(o.param_names) |
                              {s.name for s in o.slots})
-                item = seen[name]
-                flag = item.flag if not getattr(item, "positional", False) else item.metavar
+                flag = _cli_name(seen[name])
                 raise UsageError(f"{flag} applies to {_mode_text(owner)} only",
                                  hint=f"add {_mode_text(owner)} or leave {flag} out")
         for slot in op.slots:
@@ -198,10 +202,8 @@ def _op_command(command: str, ops: list) -> click.Command:
                         also_writes={"--report": report_path})
         except ParamError as exc:
             if exc.param and exc.where is None:
-                item = seen.get(exc.param)
                 exc.where = "-o/--output" if exc.param == "output" else \
-                    (item.flag if item is not None and not getattr(item, "positional", False)
-                     else exc.param.upper())
+                    _cli_name(seen[exc.param]) if exc.param in seen else exc.param.upper()
             raise
         _emit_report(report, report_path, quiet)
 
