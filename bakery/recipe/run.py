@@ -95,10 +95,10 @@ def run(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False
     if state.warning and on_warning is not None:
         on_warning(state.warning)
     steps = plan(recipe, targets, force=force, state=state)
-    files_read = sorted({str(recipe.path.resolve())} | {
-        str(input_path(recipe, recipe.products[s.name], slot).resolve())
-        for s in steps if s.action is not Action.LEFT_OUT
-        for slot in recipe.products[s.name].inputs})
+    read = {recipe.path} | {input_path(recipe, recipe.products[s.name], slot)
+                             for s in steps if s.action is not Action.LEFT_OUT
+                             for slot in recipe.products[s.name].inputs}
+    files_read = sorted({str(p.resolve()) for p in read})   # each file resolved once
     outcomes: dict[str, Outcome] = {}
     for s in steps:
         if s.action is not Action.RUN or dry_run:
