@@ -1,32 +1,38 @@
-"""Per-vertex tangent frames in the manner of MikkTSpace.
+"""MikkTSpace tangent frames, to the bit.
 
-Conventions (docs/conventions.md section 4): a unit tangent T orthogonal to the
-vertex normal N, a handedness w in {+1, -1}, and the bitangent
-``B = w * (N x T)`` (as Blender, Unity, Unreal and glTF use it).
+Conventions (docs/conventions.md section 4): a unit tangent T in the plane of the vertex
+normal N, a sign w in {+1, -1}, and the bitangent ``B = w (N x T)``, as Blender, Unity,
+Unreal, Substance, xNormal and glTF build them. bakery computes T and w with its own port
+of the reference algorithm (Morten S. Mikkelsen's ``mikktspace.c``, the one those tools
+share); the kernels are in :mod:`bakery.ops._mikktspace`. Its rules, each tested by a
+fixture in ``tests/test_ops_tangents.py``:
 
-What is computed, following MikkTSpace's steps:
+1. Corners are welded by value: corners with the same float32 position, normal and UV are
+   one vertex, whatever indices the file gave them (files with one UV index per corner
+   get the same frames as indexed ones).
+2. Per triangle, the UV derivatives ``dP/du``, ``dP/dv`` and the orientation (the sign
+   of the doubled UV area). Triangles whose UV area or derivatives are zero "group with
+   anything": they take the side of the first group that reaches them and add nothing.
+3. Quads stay quads: each is split along its shorter UV diagonal (positions break a tie)
+   and both halves are forced to one orientation; at the two shared corners the halves'
+   spaces are averaged.
+4. Around each welded vertex, triangles connected through shared edges with the same
+   orientation form a group (a fan); a vertex where UV islands touch at a point, or where
+   the orientation alternates, gets one frame per fan.
+5. A group's tangent is the sum of its triangles' ``dP/du`` projected onto the plane of
+   the vertex normal, each weighted by the corner angle measured between the two edges
+   projected onto that plane (``acos``, computed in double and rounded to float, as the
+   reference does; Blender 3.4 and later use a fast polynomial ``acos`` instead, which
+   moves tangents by well under 0.01 degree), normalised.
+6. Degenerate triangles (two equal positions) are set aside and copy the frame of the
+   first good corner on the same welded vertex; a quad with one degenerate half copies
+   into its fourth corner the frame of the corner at the same position. Corners that no
+   group reaches keep the reference's default: tangent (1, 0, 0), sign -1.
 
-1. Per face, the UV-derivative tangent and bitangent
-   ``dP/du``, ``dP/dv`` from the triangle's positions and UVs, and the
-   face's handedness ``sign(((dP/du) x (dP/dv)) . n_face)`` (mirrored UVs give -1).
-2. Corners are grouped as MikkTSpace groups them: corners of one vertex
-   index (vertices are already split at UV seams and hard edges by the
-   loader) with the same handedness. A vertex whose faces disagree in
-   handedness is split: its corners of each sign get their own frame.
-3. Within a group, face tangents are projected onto the plane of the
-   vertex normal and summed with the corner angle as weight (MikkTSpace
-   weights by angle too), then normalised.
-4. T is orthogonalised against N (Gram-Schmidt) and w is the group's sign.
-
-Fallbacks, never NaN: a face with zero UV area contributes no direction; a
-zero-area 3D face contributes nothing; a group left without a direction gets
-a tangent perpendicular to N built from the axis least aligned with N, and
-w = +1.
-
-This is not a bit-exact port of MikkTSpace (whose welding of identical
-corners and exact float order differ), but agrees with it on the frames'
-directions for the meshes tested: T along +u, B along +v, w from the UV
-winding.
+All arithmetic is float32 in the reference's order, so each corner's tangent and sign are
+bit-identical to the reference's for the same float32 inputs. N-gons (more than four
+corners) are not MikkTSpace faces: the loader triangulates them as a fan first, as the
+tools that read them do before computing tangents.
 """
 
 from __future__ import annotations
@@ -35,81 +41,155 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bakery.ops.meshgeom import TOL, corner_angles, face_normals_and_areas
-
 
 @dataclass
 class TangentFrames:
-    """Per-corner frames ``(F, 3, 3)`` (T, B, N per corner) and per-vertex-group data.
+    """Frames per triangle corner: ``tangent``, ``normal`` ``(F, 3, 3)`` and ``sign`` ``(F, 3)``.
 
-    Frames are stored per face corner because a vertex with corners of both
-    handedness has two frames.
+    Stored per corner because one vertex may have several frames (one per fan).
+    ``bitangent`` is ``sign * (N x T)`` at each corner (the per-vertex bitangent).
     """
 
-    tangent: np.ndarray   # (F, 3, 3) unit, orthogonal to normal
-    normal: np.ndarray    # (F, 3, 3) unit
-    sign: np.ndarray      # (F, 3) +1 / -1
+    tangent: np.ndarray
+    normal: np.ndarray
+    sign: np.ndarray
+    counts: dict | None = None
 
     @property
     def bitangent(self) -> np.ndarray:
         return self.sign[..., None] * np.cross(self.normal, self.tangent)
 
 
-def face_uv_derivatives(positions, faces, uvs) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """dP/du, dP/dv ``(F, 3)`` per face and a validity mask (UV area not degenerate)."""
-    p = positions[faces]
-    t = uvs[faces]
-    e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
-    d1, d2 = t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]
-    det = d1[:, 0] * d2[:, 1] - d2[:, 0] * d1[:, 1]
-    ok = np.abs(det) > TOL.degenerate_uv_area
-    inv = np.zeros_like(det)
-    inv[ok] = 1.0 / det[ok]
-    dpdu = (e1 * d2[:, 1:2] - e2 * d1[:, 1:2]) * inv[:, None]
-    dpdv = (e2 * d1[:, 0:1] - e1 * d2[:, 0:1]) * inv[:, None]
-    return dpdu, dpdv, ok
+@dataclass
+class PolygonTangents:
+    """MikkTSpace's output per polygon corner: ``tangent`` ``(P, 4, 3)`` float32 and
+    ``sign`` ``(P, 4)`` float32 (+1 or -1); the fourth slot of a triangle is unused."""
+
+    tangent: np.ndarray
+    sign: np.ndarray
+    counts: dict
 
 
-def _perpendicular(n: np.ndarray) -> np.ndarray:
-    """A unit vector perpendicular to each unit n, from the axis least aligned with it."""
-    axis = np.zeros_like(n)
-    axis[np.arange(len(n)), np.argmin(np.abs(n), axis=1)] = 1.0
-    t = axis - n * np.einsum("ij,ij->i", axis, n)[:, None]
-    return t / np.linalg.norm(t, axis=1, keepdims=True)
+def as_polygons(faces: np.ndarray) -> np.ndarray:
+    """Triangles ``(F, 3)`` as MikkTSpace faces ``(F, 4)`` (-1 in the fourth slot)."""
+    out = np.full((len(faces), 4), -1, np.int64)
+    out[:, :3] = faces
+    return out
+
+
+def _initial_triangles(polygons, pos, tex):
+    """``GenerateInitialVerticesIndexList``: triangles (vertex ids), their polygon and
+    corner numbers; quads split along the shorter UV diagonal (positions break ties)."""
+    quad = polygons[:, 3] >= 0
+    n_tri = np.where(quad, 2, 1)
+    org = np.repeat(np.arange(len(polygons)), n_tri)
+    first = np.concatenate([[0], np.cumsum(n_tri)[:-1]])
+    vert_num = np.zeros((len(org), 3), np.int64)
+    vert_num[:] = (0, 1, 2)
+    q = np.flatnonzero(quad)
+    if len(q):
+        t = tex[polygons[q]]                                  # (Q, 4, 2) float32
+        p = pos[polygons[q]]
+        d02 = _length_sq(t[:, 2] - t[:, 0])
+        d13 = _length_sq(t[:, 3] - t[:, 1])
+        pd02 = _length_sq(p[:, 2] - p[:, 0], 3)
+        pd13 = _length_sq(p[:, 3] - p[:, 1], 3)
+        diag02 = np.where(d02 < d13, True, np.where(d13 < d02, False, ~(pd13 < pd02)))
+        a, b = first[q], first[q] + 1
+        vert_num[a] = np.where(diag02[:, None], [0, 1, 2], [0, 1, 3])
+        vert_num[b] = np.where(diag02[:, None], [0, 2, 3], [1, 2, 3])
+    tri = np.take_along_axis(polygons[org], vert_num, axis=1)
+    return tri, org, vert_num
+
+
+def _length_sq(v, dims=2):
+    # the reference's LengthSquared, float32, summed left to right; UVs are (u, v, 1), so
+    # their difference has z = 0
+    z = v[..., 2] * v[..., 2] if dims == 3 else np.float32(0.0) * np.float32(0.0)
+    return (v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1]) + z
+
+
+def mikktspace(positions: np.ndarray, normals: np.ndarray, uvs: np.ndarray,
+               polygons: np.ndarray) -> PolygonTangents:
+    """MikkTSpace tangents and signs per polygon corner.
+
+    ``positions``, ``normals`` ``(V, 3)`` and ``uvs`` ``(V, 2)`` per vertex (any float type;
+    computed in float32; normals unit length); ``polygons`` ``(P, 4)`` vertex indices, -1 in
+    the fourth slot of a triangle. Inputs must be finite (the loader sees to it).
+    ``counts``: degenerate triangles, corners no group reached, zero tangents.
+    """
+    from bakery.ops import _mikktspace as mk
+
+    polygons = np.asarray(polygons, np.int64)
+    pos = np.ascontiguousarray(positions, np.float32)
+    nrm = np.ascontiguousarray(normals, np.float32)
+    tex = np.ascontiguousarray(uvs, np.float32)
+    n_poly = len(polygons)
+    n_slots = 4 * n_poly
+    tri, org, vert_num = _initial_triangles(polygons, pos, tex)
+    # the reference names a corner by the code 4 face + corner and reads its attributes
+    corner_vertex = np.where(polygons >= 0, polygons, polygons[:, :1]).reshape(-1)
+    pos_c, nrm_c, tex_c = pos[corner_vertex], nrm[corner_vertex], tex[corner_vertex]
+    tri = mk.weld_corners((4 * org[:, None] + vert_num).reshape(-1), pos_c, nrm_c,
+                          tex_c).reshape(-1, 3)
+    p = pos_c[tri]
+    degenerate = ((p[:, 0] == p[:, 1]).all(1) | (p[:, 0] == p[:, 2]).all(1)
+                  | (p[:, 1] == p[:, 2]).all(1))
+    flags = np.where(degenerate, mk.MARK_DEGENERATE, 0).astype(np.int64)
+    pair = np.zeros(len(tri), bool)
+    one_bad = (org[1:] == org[:-1]) & (degenerate[1:] ^ degenerate[:-1])
+    pair[1:] |= one_bad
+    pair[:-1] |= one_bad
+    flags[pair] |= mk.QUAD_ONE_DEGEN_TRI
+    # good triangles first, in their order (the reference's DegenPrologue)
+    order = np.concatenate([np.flatnonzero(~degenerate), np.flatnonzero(degenerate)])
+    tri, org, vert_num, flags = tri[order], org[order], vert_num[order], flags[order]
+    n_good = int((~degenerate).sum())
+    offs = 4 * org
+    good_tri = np.ascontiguousarray(tri[:n_good])
+    good_flags = flags[:n_good].copy()
+    v_os, v_ot, mag_s, mag_t = mk.tri_info(pos_c, tex_c, good_tri, good_flags, org[:n_good])
+    a = good_tri.ravel()
+    b = good_tri[:, [1, 2, 0]].ravel()
+    edges = np.stack([np.minimum(a, b), np.maximum(a, b),
+                      np.repeat(np.arange(n_good), 3)], axis=1)
+    neighbours = mk.pair_edges(good_tri, mk.sort_edges(edges))
+    assigned, g_vert, g_orient, g_start, members = mk.build_groups(good_tri, good_flags,
+                                                                   neighbours)
+    ts, counter, orient = mk.generate_tspaces(
+        n_slots, pos_c, nrm_c, good_tri, good_flags, org[:n_good], offs[:n_good],
+        vert_num[:n_good], v_os, v_ot, mag_s, mag_t, assigned, g_vert, g_orient, g_start,
+        members)
+    flags[:n_good] = good_flags
+    corner_pos = pos_c.reshape(n_poly, 4, 3)
+    mk.degen_epilogue(ts, counter, orient, tri, flags, offs, vert_num, org, n_good,
+                      corner_pos)
+    tangent = ts[:, 0:3].reshape(n_poly, 4, 3)
+    sign = np.where(orient, np.float32(1.0), np.float32(-1.0)).reshape(n_poly, 4)
+    used = np.ones((n_poly, 4), bool)
+    used[:, 3] = polygons[:, 3] >= 0
+    unreached = (counter.reshape(n_poly, 4) == 0) & used
+    zero = ~(np.abs(tangent) > 0).any(axis=2) & used
+    counts = {"degenerate_triangles": int(degenerate.sum()),
+              "corners_unreached": int(unreached.sum()),
+              "tangents_zero": int(zero.sum())}
+    return PolygonTangents(tangent, sign, counts)
 
 
 def compute_tangents(positions: np.ndarray, faces: np.ndarray, uvs: np.ndarray,
-                     normals: np.ndarray) -> TangentFrames:
-    """Tangent frames per face corner; see the module docstring for the rules."""
-    n_faces = len(faces)
-    fn, _ = face_normals_and_areas(positions, faces)
-    dpdu, dpdv, uv_ok = face_uv_derivatives(positions, faces, uvs)
-    handed = np.einsum("ij,ij->i", np.cross(dpdu, dpdv), fn)
-    face_sign = np.where(handed < 0, -1.0, 1.0)
-    angles = corner_angles(positions, faces)
-    # group = (vertex, sign): index 2 v + (sign < 0)
-    group = 2 * faces + (face_sign[:, None] < 0)
-    n_groups = 2 * len(positions)
-    acc = np.zeros((n_groups, 3))
-    vn = normals[faces]                                   # (F, 3, 3)
-    for k in range(3):
-        n_k = vn[:, k]
-        t = dpdu - n_k * np.einsum("ij,ij->i", dpdu, n_k)[:, None]
-        length = np.linalg.norm(t, axis=1)
-        good = uv_ok & (length > 0)
-        t[good] /= length[good, None]
-        t[~good] = 0.0
-        np.add.at(acc, group[:, k], t * angles[:, k:k + 1])
-    tangent = acc[group]                                  # (F, 3, 3)
-    # Gram-Schmidt against the corner's normal, fallback where nothing accumulated
-    flat_t = tangent.reshape(-1, 3)
-    flat_n = vn.reshape(-1, 3)
-    flat_t = flat_t - flat_n * np.einsum("ij,ij->i", flat_t, flat_n)[:, None]
-    length = np.linalg.norm(flat_t, axis=1)
-    bad = ~(length > 1e-12)
-    flat_t[~bad] /= length[~bad, None]
-    if bad.any():
-        flat_t[bad] = _perpendicular(flat_n[bad])
-    sign = np.repeat(face_sign[:, None], 3, axis=1)
-    sign = np.where(bad.reshape(n_faces, 3), 1.0, sign)
-    return TangentFrames(flat_t.reshape(n_faces, 3, 3), vn.copy(), sign)
+                     normals: np.ndarray, polygons: np.ndarray | None = None,
+                     triangle_corners: np.ndarray | None = None) -> TangentFrames:
+    """MikkTSpace frames at the corners of the triangles ``faces`` ``(F, 3)``.
+
+    ``polygons`` ``(P, 4)`` are the faces MikkTSpace sees (quads kept whole) and
+    ``triangle_corners`` ``(F, 3)`` the polygon corner slot (``4 p + k``) of each triangle
+    corner; without them the triangles are the faces. Normals are float64 unit vectors.
+    """
+    if polygons is None:
+        polygons = as_polygons(faces)
+        triangle_corners = 4 * np.arange(len(faces))[:, None] + np.arange(3)
+    out = mikktspace(positions, normals, uvs, polygons)
+    tangent = out.tangent.reshape(-1, 3)[triangle_corners].astype(np.float64)
+    sign = out.sign.reshape(-1)[triangle_corners].astype(np.float64)
+    normal = np.asarray(normals, np.float64)[faces]
+    return TangentFrames(tangent, normal, sign, out.counts)

@@ -1,0 +1,648 @@
+"""The numba kernels of bakery's MikkTSpace (see :mod:`bakery.ops.tangents` for the rules).
+
+Written from the reference algorithm (Morten S. Mikkelsen's ``mikktspace.c``, the one every
+mainstream tool uses), step for step and in float32 where it computes in float32, so that
+each corner's tangent and sign are the reference's to the bit. The float order of every sum,
+product and normalisation follows the reference's (``a.x*b.x + a.y*b.y + a.z*b.z`` is
+``((a.x*b.x) + (a.y*b.y)) + (a.z*b.z)``); literals are float32, numba's fastmath is off, so
+no operation is reassociated or contracted.
+
+Input: welded vertices (``pos``, ``nrm`` float32 ``(W, 3)``, ``tex`` float32 ``(W, 2)``) and
+the triangle list of welded indices with, per triangle, its polygon, tangent-space slot
+offset and corner numbers within the polygon (the reference's ``vert_num``).
+Output: one tangent space per polygon corner slot.
+
+Cached on disk (``cache=True``), like :mod:`bakery.ops._kernels`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+F0 = np.float32(0.0)
+F1 = np.float32(1.0)
+FHALF = np.float32(0.5)
+FLT_MIN = np.float32(1.17549435e-38)
+
+MARK_DEGENERATE = 1
+QUAD_ONE_DEGEN_TRI = 2
+GROUP_WITH_ANY = 4
+ORIENT_PRESERVING = 8
+
+
+@njit(cache=True, inline="always")
+def _not_zero(x):
+    return abs(x) > FLT_MIN
+
+
+@njit(cache=True, inline="always")
+def _dot(ax, ay, az, bx, by, bz):
+    return ax * bx + ay * by + az * bz
+
+
+@njit(cache=True, inline="always")
+def _normalize(x, y, z):
+    """The reference's ``Normalize``: scale by ``1 / sqrtf(|v|^2)`` (only if not zero)."""
+    if _not_zero(x) or _not_zero(y) or _not_zero(z):
+        s = F1 / np.sqrt(x * x + y * y + z * z)
+        return s * x, s * y, s * z
+    return x, y, z
+
+
+@njit(cache=True, inline="always")
+def _project(n, v):
+    """``normalize(v - (n.v) n)`` as the reference spells it."""
+    d = _dot(n[0], n[1], n[2], v[0], v[1], v[2])
+    return _normalize(v[0] - d * n[0], v[1] - d * n[1], v[2] - d * n[2])
+
+
+@njit(cache=True)
+def tri_info(pos, tex, tri, flags, org):
+    """``InitTriInfo``'s first-order derivatives, flags and the quads' forced orientation.
+
+    ``tri`` holds the good triangles only (the degenerate ones are after them).
+    Returns vOs, vOt ``(T, 3)`` and fMagS, fMagT ``(T,)``.
+    """
+    n = tri.shape[0]
+    v_os = np.zeros((n, 3), np.float32)
+    v_ot = np.zeros((n, 3), np.float32)
+    mag_s = np.zeros(n, np.float32)
+    mag_t = np.zeros(n, np.float32)
+    for f in range(n):
+        flags[f] |= GROUP_WITH_ANY
+    for f in range(n):
+        a, b, c = tri[f, 0], tri[f, 1], tri[f, 2]
+        t21x = tex[b, 0] - tex[a, 0]
+        t21y = tex[b, 1] - tex[a, 1]
+        t31x = tex[c, 0] - tex[a, 0]
+        t31y = tex[c, 1] - tex[a, 1]
+        d1x, d1y, d1z = pos[b, 0] - pos[a, 0], pos[b, 1] - pos[a, 1], pos[b, 2] - pos[a, 2]
+        d2x, d2y, d2z = pos[c, 0] - pos[a, 0], pos[c, 1] - pos[a, 1], pos[c, 2] - pos[a, 2]
+        area = t21x * t31y - t21y * t31x
+        osx, osy, osz = t31y * d1x - t21y * d2x, t31y * d1y - t21y * d2y, t31y * d1z - t21y * d2z
+        ntx = -t31x
+        otx, oty, otz = ntx * d1x + t21x * d2x, ntx * d1y + t21x * d2y, ntx * d1z + t21x * d2z
+        if area > F0:
+            flags[f] |= ORIENT_PRESERVING
+        if _not_zero(area):
+            abs_area = abs(area)
+            len_os = np.sqrt(osx * osx + osy * osy + osz * osz)
+            len_ot = np.sqrt(otx * otx + oty * oty + otz * otz)
+            s = F1 if (flags[f] & ORIENT_PRESERVING) != 0 else -F1
+            if _not_zero(len_os):
+                k = s / len_os
+                v_os[f, 0], v_os[f, 1], v_os[f, 2] = k * osx, k * osy, k * osz
+            if _not_zero(len_ot):
+                k = s / len_ot
+                v_ot[f, 0], v_ot[f, 1], v_ot[f, 2] = k * otx, k * oty, k * otz
+            mag_s[f] = len_os / abs_area
+            mag_t[f] = len_ot / abs_area
+            if _not_zero(mag_s[f]) and _not_zero(mag_t[f]):
+                flags[f] &= ~GROUP_WITH_ANY
+    # force otherwise healthy quads to one orientation
+    t = 0
+    while t < n - 1:
+        if org[t] == org[t + 1]:
+            deg = (flags[t] & MARK_DEGENERATE) != 0 or (flags[t + 1] & MARK_DEGENERATE) != 0
+            if not deg:
+                orient_a = (flags[t] & ORIENT_PRESERVING) != 0
+                orient_b = (flags[t + 1] & ORIENT_PRESERVING) != 0
+                if orient_a != orient_b:
+                    first = False
+                    if (flags[t + 1] & GROUP_WITH_ANY) != 0:
+                        first = True
+                    elif _tex_area(tex, tri, t) >= _tex_area(tex, tri, t + 1):
+                        first = True
+                    t0 = t if first else t + 1
+                    t1 = t + 1 if first else t
+                    flags[t1] &= ~ORIENT_PRESERVING
+                    flags[t1] |= flags[t0] & ORIENT_PRESERVING
+            t += 2
+        else:
+            t += 1
+    return v_os, v_ot, mag_s, mag_t
+
+
+@njit(cache=True, inline="always")
+def _tex_area(tex, tri, f):
+    a, b, c = tri[f, 0], tri[f, 1], tri[f, 2]
+    t21x = tex[b, 0] - tex[a, 0]
+    t21y = tex[b, 1] - tex[a, 1]
+    t31x = tex[c, 0] - tex[a, 0]
+    t31y = tex[c, 1] - tex[a, 1]
+    return abs(t21x * t31y - t21y * t31x)
+
+
+@njit(cache=True, inline="always")
+def _get_edge(tri, f, i0, i1):
+    """``GetEdge``: the edge number of (i0, i1) in triangle f and its two ends in winding order."""
+    a, b, c = tri[f, 0], tri[f, 1], tri[f, 2]
+    if a == i0 or a == i1:
+        if b == i0 or b == i1:
+            return 0, a, b
+        return 2, c, a
+    return 1, b, c
+
+
+@njit(cache=True)
+def pair_edges(tri, edges):
+    """``BuildNeighborsFast``'s pairing over the edges as :func:`sort_edges` leaves them
+    (rows: low, high, triangle): each edge pairs with the first of the following rows with
+    the same two indices, wound the other way, whose triangle edge is still unpaired."""
+    n = tri.shape[0]
+    neighbours = np.full((n, 3), -1, np.int64)
+    m = edges.shape[0]
+    for i in range(m):
+        lo, hi, f = edges[i, 0], edges[i, 1], edges[i, 2]
+        k, a0, a1 = _get_edge(tri, f, lo, hi)
+        if neighbours[f, k] != -1:
+            continue
+        j = i + 1
+        while j < m and edges[j, 0] == lo and edges[j, 1] == hi:
+            g = edges[j, 2]
+            k2, b1, b0 = _get_edge(tri, g, lo, hi)
+            if a0 == b0 and a1 == b1 and neighbours[g, k2] == -1:
+                neighbours[f, k] = g
+                neighbours[g, k2] = f
+                break
+            j += 1
+    return neighbours
+
+
+@njit(cache=True)
+def _corner_of(tri, f, vert):
+    if tri[f, 0] == vert:
+        return 0
+    if tri[f, 1] == vert:
+        return 1
+    return 2
+
+
+@njit(cache=True)
+def build_groups(tri, flags, neighbours):
+    """``Build4RuleGroups`` with ``AssignRecur`` as an explicit stack (same visiting order).
+
+    Returns the per-corner group ``(T, 3)`` (-1: none), each group's vertex, orientation,
+    and its triangles as ranges of one buffer.
+    """
+    n = tri.shape[0]
+    assigned = np.full((n, 3), -1, np.int64)
+    g_vert = np.empty(3 * n, np.int64)
+    g_orient = np.empty(3 * n, np.bool_)
+    g_start = np.empty(3 * n + 1, np.int64)
+    members = np.empty(3 * n, np.int64)
+    stack = np.empty(3 * n + 2, np.int64)
+    n_groups = 0
+    offset = 0
+    for f in range(n):
+        for i in range(3):
+            if (flags[f] & GROUP_WITH_ANY) != 0 or assigned[f, i] != -1:
+                continue
+            g = n_groups
+            n_groups += 1
+            vert = tri[f, i]
+            orient = (flags[f] & ORIENT_PRESERVING) != 0
+            g_vert[g] = vert
+            g_orient[g] = orient
+            g_start[g] = offset
+            assigned[f, i] = g
+            members[offset] = f
+            count = 1
+            # the two neighbours around the vertex: left is pushed last so it runs first
+            top = 0
+            right = neighbours[f, i - 1 if i > 0 else 2]
+            left = neighbours[f, i]
+            if right >= 0:
+                stack[top] = right
+                top += 1
+            if left >= 0:
+                stack[top] = left
+                top += 1
+            while top > 0:
+                top -= 1
+                t = stack[top]
+                c = _corner_of(tri, t, vert)
+                if assigned[t, c] != -1:
+                    continue
+                if (flags[t] & GROUP_WITH_ANY) != 0:
+                    # the first group to reach a group-with-anything triangle sets its side
+                    if assigned[t, 0] == -1 and assigned[t, 1] == -1 and assigned[t, 2] == -1:
+                        flags[t] &= ~ORIENT_PRESERVING
+                        if orient:
+                            flags[t] |= ORIENT_PRESERVING
+                if ((flags[t] & ORIENT_PRESERVING) != 0) != orient:
+                    continue
+                members[offset + count] = t
+                count += 1
+                assigned[t, c] = g
+                right = neighbours[t, c - 1 if c > 0 else 2]
+                left = neighbours[t, c]
+                if right >= 0:
+                    stack[top] = right
+                    top += 1
+                if left >= 0:
+                    stack[top] = left
+                    top += 1
+            offset += count
+    g_start[n_groups] = offset
+    return assigned, g_vert[:n_groups], g_orient[:n_groups], g_start[:n_groups + 1], members
+
+
+@njit(cache=True)
+def _eval_tspace(sub, pos, nrm, tri, flags, v_os, v_ot, mag_s, mag_t, vert, out):
+    """``EvalTspace``: the angle-weighted mean of a subgroup's face derivatives at ``vert``.
+
+    ``out`` gets (vOs.xyz, fMagS, vOt.xyz, fMagT)."""
+    rsx, rsy, rsz = F0, F0, F0
+    rtx, rty, rtz = F0, F0, F0
+    res_ms, res_mt, angle_sum = F0, F0, F0
+    n = np.empty(3, np.float32)
+    for f in sub:
+        if (flags[f] & GROUP_WITH_ANY) != 0:
+            continue
+        i = _corner_of(tri, f, vert)
+        index = tri[f, i]
+        n[0], n[1], n[2] = nrm[index, 0], nrm[index, 1], nrm[index, 2]
+        osx, osy, osz = _project(n, v_os[f])
+        otx, oty, otz = _project(n, v_ot[f])
+        i2 = tri[f, i + 1 if i < 2 else 0]
+        i1 = tri[f, i]
+        i0 = tri[f, i - 1 if i > 0 else 2]
+        v1 = np.empty(3, np.float32)
+        v2 = np.empty(3, np.float32)
+        for k in range(3):
+            v1[k] = pos[i0, k] - pos[i1, k]
+            v2[k] = pos[i2, k] - pos[i1, k]
+        ax, ay, az = _project(n, v1)
+        bx, by, bz = _project(n, v2)
+        cos = _dot(ax, ay, az, bx, by, bz)
+        cos = F1 if cos > F1 else (-F1 if cos < -F1 else cos)
+        angle = np.float32(math.acos(np.float64(cos)))
+        rsx, rsy, rsz = rsx + angle * osx, rsy + angle * osy, rsz + angle * osz
+        rtx, rty, rtz = rtx + angle * otx, rty + angle * oty, rtz + angle * otz
+        res_ms += angle * mag_s[f]
+        res_mt += angle * mag_t[f]
+        angle_sum += angle
+    rsx, rsy, rsz = _normalize(rsx, rsy, rsz)
+    rtx, rty, rtz = _normalize(rtx, rty, rtz)
+    if angle_sum > F0:
+        res_ms /= angle_sum
+        res_mt /= angle_sum
+    out[0], out[1], out[2], out[3] = rsx, rsy, rsz, res_ms
+    out[4], out[5], out[6], out[7] = rtx, rty, rtz, res_mt
+
+
+@njit(cache=True)
+def generate_tspaces(n_slots, pos, nrm, tri, flags, org, offs, vert_num, v_os, v_ot,
+                     mag_s, mag_t, assigned, g_vert, g_orient, g_start, members):
+    """``GenerateTSpaces`` (threshold 180 degrees, ``fThresCos = -1``): per group, subgroups
+    of triangles, one tangent space each, written to the corner slots (quads' shared corners
+    averaged with ``AvgTSpace``). Returns spaces ``(S, 8)``, counters and orientations."""
+    thres_cos = -F1
+    ts = np.zeros((n_slots, 8), np.float32)
+    for s in range(n_slots):
+        ts[s, 0] = F1
+        ts[s, 3] = F1
+        ts[s, 5] = F1
+        ts[s, 7] = F1
+    counter = np.zeros(n_slots, np.int64)
+    orient_out = np.zeros(n_slots, np.bool_)
+    n_groups = g_vert.shape[0]
+    n_vec = np.empty(3, np.float32)
+    cur = np.empty(8, np.float32)
+    for g in range(n_groups):
+        lo, hi = g_start[g], g_start[g + 1]
+        m = hi - lo
+        vert = g_vert[g]
+        n_vec[0], n_vec[1], n_vec[2] = nrm[vert, 0], nrm[vert, 1], nrm[vert, 2]
+        sub_members = np.empty((m, m), np.int64)
+        sub_sizes = np.zeros(m, np.int64)
+        sub_spaces = np.empty((m, 8), np.float32)
+        n_sub = 0
+        tmp = np.empty(m, np.int64)
+        for ii in range(m):
+            f = members[lo + ii]
+            if assigned[f, 0] == g:
+                index = 0
+            elif assigned[f, 1] == g:
+                index = 1
+            else:
+                index = 2
+            osx, osy, osz = _project(n_vec, v_os[f])
+            otx, oty, otz = _project(n_vec, v_ot[f])
+            count = 0
+            for jj in range(m):
+                t = members[lo + jj]
+                o2x, o2y, o2z = _project(n_vec, v_os[t])
+                p2x, p2y, p2z = _project(n_vec, v_ot[t])
+                any_ = ((flags[f] | flags[t]) & GROUP_WITH_ANY) != 0
+                same = org[f] == org[t]
+                cos_s = _dot(osx, osy, osz, o2x, o2y, o2z)
+                cos_t = _dot(otx, oty, otz, p2x, p2y, p2z)
+                if any_ or same or (cos_s > thres_cos and cos_t > thres_cos):
+                    tmp[count] = t
+                    count += 1
+            sub = np.sort(tmp[:count])
+            found = -1
+            for s in range(n_sub):
+                if sub_sizes[s] == count:
+                    same_list = True
+                    for k in range(count):
+                        if sub_members[s, k] != sub[k]:
+                            same_list = False
+                            break
+                    if same_list:
+                        found = s
+                        break
+            if found < 0:
+                found = n_sub
+                sub_sizes[n_sub] = count
+                sub_members[n_sub, :count] = sub
+                _eval_tspace(sub, pos, nrm, tri, flags, v_os, v_ot, mag_s, mag_t, vert, cur)
+                sub_spaces[n_sub] = cur
+                n_sub += 1
+            slot = offs[f] + vert_num[f, index]
+            if counter[slot] == 1:
+                _average(ts[slot], sub_spaces[found])
+                counter[slot] = 2
+            else:
+                ts[slot] = sub_spaces[found]
+                counter[slot] = 1
+            orient_out[slot] = g_orient[g]
+    return ts, counter, orient_out
+
+
+@njit(cache=True)
+def _average(a, b):
+    """``AvgTSpace`` into ``a``: kept as it is when both are equal, else the normalised sums."""
+    if (a[3] == b[3] and a[7] == b[7] and a[0] == b[0] and a[1] == b[1] and a[2] == b[2]
+            and a[4] == b[4] and a[5] == b[5] and a[6] == b[6]):
+        return
+    a[3] = FHALF * (a[3] + b[3])
+    a[7] = FHALF * (a[7] + b[7])
+    a[0], a[1], a[2] = _normalize(a[0] + b[0], a[1] + b[1], a[2] + b[2])
+    a[4], a[5], a[6] = _normalize(a[4] + b[4], a[5] + b[5], a[6] + b[6])
+
+
+@njit(cache=True)
+def degen_epilogue(ts, counter, orient, tri_all, flags_all, offs_all, vert_num_all, org_all,
+                   n_good, corner_pos):
+    """``DegenEpilogue``: a degenerate triangle's corners copy the space of the first good
+    corner with the same welded vertex; a quad with one good triangle copies the space of
+    the corner at the same position into its missing corner. ``corner_pos`` ``(P, 4, 3)``."""
+    n_all = tri_all.shape[0]
+    n_vert = 0
+    for t in range(n_all):
+        for i in range(3):
+            n_vert = max(n_vert, tri_all[t, i] + 1)
+    first = np.full(n_vert, -1, np.int64)
+    for j in range(3 * n_good - 1, -1, -1):
+        first[tri_all[j // 3, j % 3]] = j
+    for t in range(n_good, n_all):
+        if (flags_all[t] & QUAD_ONE_DEGEN_TRI) != 0:
+            continue
+        for i in range(3):
+            j = first[tri_all[t, i]]
+            if j >= 0:
+                src = offs_all[j // 3] + vert_num_all[j // 3, j % 3]
+                dst = offs_all[t] + vert_num_all[t, i]
+                ts[dst] = ts[src]
+                counter[dst] = counter[src]
+                orient[dst] = orient[src]
+    for t in range(n_good):
+        if (flags_all[t] & QUAD_ONE_DEGEN_TRI) == 0:
+            continue
+        bits = (1 << vert_num_all[t, 0]) | (1 << vert_num_all[t, 1]) | (1 << vert_num_all[t, 2])
+        missing = 0
+        if (bits & 2) == 0:
+            missing = 1
+        elif (bits & 4) == 0:
+            missing = 2
+        elif (bits & 8) == 0:
+            missing = 3
+        p = org_all[t]
+        for i in range(3):
+            v = vert_num_all[t, i]
+            if (corner_pos[p, v, 0] == corner_pos[p, missing, 0]
+                    and corner_pos[p, v, 1] == corner_pos[p, missing, 1]
+                    and corner_pos[p, v, 2] == corner_pos[p, missing, 2]):
+                dst = offs_all[t] + missing
+                src = offs_all[t] + v
+                ts[dst] = ts[src]
+                counter[dst] = counter[src]
+                orient[dst] = orient[src]
+                break
+
+
+# --- the reference's welding and edge sorting, replicated so index values and orders match
+
+_CELLS = 2048
+
+
+@njit(cache=True, inline="always")
+def _grid_cell(lo, hi, value):
+    """``FindGridCell``: float32 cell of ``value`` in [lo, hi]; NaN (an empty range) is 0,
+    as the C cast gives INT_MIN on x86 and the clamp makes it 0."""
+    x = np.float32(_CELLS) * ((value - lo) / (hi - lo))
+    if not (x == x):
+        return 0
+    if x >= np.float32(_CELLS):
+        return _CELLS - 1
+    i = int(x)
+    return i if i >= 0 else 0
+
+
+@njit(cache=True)
+def weld_corners(corners, pos, nrm, tex):
+    """``GenerateSharedVerticesIndexList`` on the flat triangle list of corner codes
+    (``4 face + corner``), in place: each corner becomes the code of the first corner with
+    the same position, normal and UV in the order the reference's hash grid and
+    ``MergeVertsFast`` partitioning visit them."""
+    m = corners.shape[0]
+    lo = pos[corners[0]].copy()
+    hi = lo.copy()
+    for i in range(1, m):
+        p = pos[corners[i]]
+        for c in range(3):
+            if lo[c] > p[c]:
+                lo[c] = p[c]
+            elif hi[c] < p[c]:
+                hi[c] = p[c]
+    dx, dy, dz = hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]
+    ch = 0
+    if dy > dx and dy > dz:
+        ch = 1
+    elif dz > dx:
+        ch = 2
+    f_min, f_max = lo[ch], hi[ch]
+    count = np.zeros(_CELLS, np.int64)
+    cells = np.empty(m, np.int64)
+    for i in range(m):
+        cells[i] = _grid_cell(f_min, f_max, pos[corners[i], ch])
+        count[cells[i]] += 1
+    offsets = np.zeros(_CELLS, np.int64)
+    for k in range(1, _CELLS):
+        offsets[k] = offsets[k - 1] + count[k - 1]
+    table = np.empty(m, np.int64)
+    fill = np.zeros(_CELLS, np.int64)
+    for i in range(m):
+        k = cells[i]
+        table[offsets[k] + fill[k]] = i
+        fill[k] += 1
+    tmp_p = np.empty((m, 3), np.float32)
+    tmp_i = np.empty(m, np.int64)
+    stack = np.empty((2 * m + 64, 2), np.int64)
+    for k in range(_CELLS):
+        n = count[k]
+        if n < 2:
+            continue
+        for e in range(n):
+            i = table[offsets[k] + e]
+            tmp_p[e] = pos[corners[i]]
+            tmp_i[e] = i
+        top = 0
+        stack[0, 0], stack[0, 1] = 0, n - 1
+        top = 1
+        while top > 0:
+            top -= 1
+            left, right = stack[top, 0], stack[top, 1]
+            top = _merge_step(corners, pos, nrm, tex, tmp_p, tmp_i, left, right, stack, top)
+    return corners
+
+
+@njit(cache=True)
+def _merge_step(corners, pos, nrm, tex, tmp_p, tmp_i, left, right, stack, top):
+    """One call of ``MergeVertsFast``: weld a leaf, or split the range and push both halves."""
+    v_min = tmp_p[left].copy()
+    v_max = v_min.copy()
+    for j in range(left + 1, right + 1):
+        for c in range(3):
+            if v_min[c] > tmp_p[j, c]:
+                v_min[c] = tmp_p[j, c]
+            if v_max[c] < tmp_p[j, c]:
+                v_max[c] = tmp_p[j, c]
+    dx, dy, dz = v_max[0] - v_min[0], v_max[1] - v_min[1], v_max[2] - v_min[2]
+    ch = 0
+    if dy > dx and dy > dz:
+        ch = 1
+    elif dz > dx:
+        ch = 2
+    sep = FHALF * (v_max[ch] + v_min[ch])
+    if not np.isfinite(sep):
+        return top
+    if sep >= v_max[ch] or sep <= v_min[ch]:
+        for j in range(left, right + 1):
+            i = tmp_i[j]
+            a = corners[i]
+            for j2 in range(left, j):
+                b = corners[tmp_i[j2]]
+                if (pos[a, 0] == pos[b, 0] and pos[a, 1] == pos[b, 1] and pos[a, 2] == pos[b, 2]
+                        and nrm[a, 0] == nrm[b, 0] and nrm[a, 1] == nrm[b, 1]
+                        and nrm[a, 2] == nrm[b, 2]
+                        and tex[a, 0] == tex[b, 0] and tex[a, 1] == tex[b, 1]):
+                    corners[i] = b
+                    break
+        return top
+    il, ir = left, right
+    while il < ir:
+        ready_l = False
+        ready_r = False
+        while not ready_l and il < ir:
+            ready_l = not (tmp_p[il, ch] < sep)
+            if not ready_l:
+                il += 1
+        while not ready_r and il < ir:
+            ready_r = tmp_p[ir, ch] < sep
+            if not ready_r:
+                ir -= 1
+        if ready_l and ready_r:
+            for c in range(3):
+                tmp_p[il, c], tmp_p[ir, c] = tmp_p[ir, c], tmp_p[il, c]
+            tmp_i[il], tmp_i[ir] = tmp_i[ir], tmp_i[il]
+            il += 1
+            ir -= 1
+    if il == ir:
+        if tmp_p[ir, ch] < sep:
+            il += 1
+        else:
+            ir -= 1
+    if left < ir:
+        stack[top, 0], stack[top, 1] = left, ir
+        top += 1
+    if il < right:
+        stack[top, 0], stack[top, 1] = il, right
+        top += 1
+    return top
+
+
+_SEED = 39871946
+_MASK = 0xFFFFFFFF
+
+
+@njit(cache=True)
+def _quicksort_edges(edges, left, right, ch, seed, stack):
+    """``QuickSortEdges`` on ``edges[:, ch]`` over [left, right], with the reference's
+    pseudo-random pivots (an unstable sort: the order of equal keys is the reference's)."""
+    stack[0, 0], stack[0, 1], stack[0, 2] = left, right, seed
+    top = 1
+    while top > 0:
+        top -= 1
+        lo, hi, s = stack[top, 0], stack[top, 1], stack[top, 2]
+        n = hi - lo + 1
+        if n < 2:
+            continue
+        if n == 2:
+            if edges[lo, ch] > edges[hi, ch]:
+                for c in range(3):
+                    edges[lo, c], edges[hi, c] = edges[hi, c], edges[lo, c]
+            continue
+        t = s & 31
+        # x86 masks a shift count of 32 to 0, so (s >> 32) is s there
+        t = ((s << t) & _MASK) | (s >> ((32 - t) & 31))
+        s = (s + t + 3) & _MASK
+        il, ir = lo, hi
+        mid = edges[(s % n) + il, ch]
+        while True:
+            while edges[il, ch] < mid:
+                il += 1
+            while edges[ir, ch] > mid:
+                ir -= 1
+            if il <= ir:
+                for c in range(3):
+                    edges[il, c], edges[ir, c] = edges[ir, c], edges[il, c]
+                il += 1
+                ir -= 1
+            if not (il <= ir):
+                break
+        if lo < ir:
+            stack[top, 0], stack[top, 1], stack[top, 2] = lo, ir, s
+            top += 1
+        if il < hi:
+            stack[top, 0], stack[top, 1], stack[top, 2] = il, hi, s
+            top += 1
+
+
+@njit(cache=True)
+def sort_edges(edges):
+    """``BuildNeighborsFast``'s three sorts of (low, high, triangle) rows, in place: by low;
+    then by high within each run of equal low; then by triangle within each run of equal
+    (low, high). As in the reference, the last run is left out of each sub-sort."""
+    m = edges.shape[0]
+    stack = np.empty((2 * m + 64, 3), np.int64)
+    if m == 0:
+        return edges
+    _quicksort_edges(edges, 0, m - 1, 0, _SEED, stack)
+    start = 0
+    for i in range(1, m):
+        if edges[start, 0] != edges[i, 0]:
+            _quicksort_edges(edges, start, i - 1, 1, _SEED, stack)
+            start = i
+    start = 0
+    for i in range(1, m):
+        if edges[start, 0] != edges[i, 0] or edges[start, 1] != edges[i, 1]:
+            _quicksort_edges(edges, start, i - 1, 2, _SEED, stack)
+            start = i
+    return edges
