@@ -29,8 +29,12 @@ OnNonfinite = Literal["fill", "error"]
 ON_NONFINITE: tuple[str, ...] = get_args(OnNonfinite)
 Space = Literal["tangent", "object"]
 SPACES: tuple[str, ...] = get_args(Space)
-IfNoUvs = Literal["unwrap", "refuse"]
+IfNoUvs = Literal["unwrap", "skip", "refuse"]
 IF_NO_UVS: tuple[str, ...] = get_args(IfNoUvs)
+#: How the bitangent is rebuilt between vertices: ``pixel``: B = w (N x T) from the
+#: interpolated N and T (Blender, Unreal, glTF, Unity); ``vertex``: B interpolated.
+Bitangent = Literal["pixel", "vertex"]
+BITANGENTS: tuple[str, ...] = get_args(Bitangent)
 
 # ----------------------------------------------------------------------------- environments
 Convention = Literal["unity", "gltf", "openexr", "cmft"]

@@ -137,14 +137,21 @@ def test_real_meshes(tmp_path, run_cli, name):
                        "--scale", "0.01").code == 0
 
 
-def test_texture_bakes_do_not_import_mesh_packages_but_mesh_bakes_do(tmp_path, sphere_obj):
+@pytest.mark.parametrize("ext, expected", [(".obj", "['numba']"),
+                                           (".ply", "['numba', 'trimesh']")])
+def test_mesh_bakes_import_only_what_their_file_needs(tmp_path, sphere_obj, ext, expected):
+    # OBJ has bakery's own reader (quads kept); other formats go through trimesh
+    src = sphere_obj
+    if ext != ".obj":
+        src = tmp_path / f"s{ext}"
+        save_mesh(src, load_mesh(sphere_obj))
     code = ("import sys; from bakery.cli import main\n"
-            f"try:\n    main(['normal', '--space', 'object', '--mesh', {str(sphere_obj)!r}, "
+            f"try:\n    main(['normal', '--space', 'object', '--mesh', {str(src)!r}, "
             f"'-o', {str(tmp_path / 'o.png')!r}, '--size', '16', '-q'])\n"
             "except SystemExit as e:\n    assert e.code == 0, e.code\n"
             "print(sorted(m for m in ('trimesh', 'numba') if m in sys.modules))")
     res = run_subprocess("-c", code)
-    assert res.stdout.strip().splitlines()[-1] == "['numba', 'trimesh']", res.stderr
+    assert res.stdout.strip().splitlines()[-1] == expected, res.stderr
 
 
 

@@ -30,18 +30,18 @@ def test_plane_tangents_follow_u_and_mirroring_flips_handedness():
         m = plane(mirrored=mirrored)
         f = compute_tangents(m.positions, m.faces, m.uvs, m.normals)
         np.testing.assert_allclose(f.tangent.reshape(-1, 3), np.tile(t_expected, (f.tangent.size // 3, 1)),
-                                   atol=1e-12)
+                                   atol=1e-6)   # MikkTSpace computes in float32
         assert (f.sign == sign).all()
         # B = w (N x T) points along +v (+y) in both cases
-        np.testing.assert_allclose(f.bitangent.reshape(-1, 3)[:, 1], 1.0, atol=1e-12)
+        np.testing.assert_allclose(f.bitangent.reshape(-1, 3)[:, 1], 1.0, atol=1e-6)
 
 
 def test_uv_sphere_frames_are_orthonormal_and_match_the_analytic_frame():
     m = uv_sphere()
     f = compute_tangents(m.positions, m.faces, m.uvs, m.normals)
     t, b, n = f.tangent.reshape(-1, 3), f.bitangent.reshape(-1, 3), f.normal.reshape(-1, 3)
-    np.testing.assert_allclose(np.linalg.norm(t, axis=1), 1, atol=1e-12)
-    np.testing.assert_allclose(np.einsum("ij,ij->i", t, n), 0, atol=1e-12)
+    np.testing.assert_allclose(np.linalg.norm(t, axis=1), 1, atol=1e-6)
+    np.testing.assert_allclose(np.einsum("ij,ij->i", t, n), 0, atol=1e-6)
     assert (f.sign == 1).all()
     uv = m.uvs[m.faces].reshape(-1, 2)
     at, ab, _ = sphere_frames_at(uv)
@@ -58,7 +58,7 @@ def test_degenerate_uvs_and_triangles_get_finite_frames():
     positions[4] = positions[0]  # and a collapsed 3D triangle or two
     f = compute_tangents(positions, m.faces, uvs, m.normals)
     assert np.isfinite(f.tangent).all() and np.isfinite(f.bitangent).all()
-    np.testing.assert_allclose(np.einsum("fki,fki->fk", f.tangent, f.normal), 0, atol=1e-12)
+    np.testing.assert_allclose(np.einsum("fki,fki->fk", f.tangent, f.normal), 0, atol=1e-6)
 
 
 # ------------------------------------------------------------------ raster

@@ -150,8 +150,60 @@ def load_mesh(path, report: Report):
     report.counts.update(mesh.counts)
     if mesh.counts.get("normals_invalid"):
         report.warnings.append(f"{path}: {mesh.counts['normals_invalid']} vertex normals are NaN "
-                               "or zero: the mesh's normals were recomputed")
+                               "or zero: those were recomputed from the faces")
+    if mesh.counts.get("normals_renormalised"):
+        report.warnings.append(f"{path}: {mesh.counts['normals_renormalised']} vertex normals "
+                               "were not unit length: normalised")
     return mesh
+
+
+def mesh_with_uvs(path, *, part: str | None, if_no_uvs: str, report: Report):
+    """The mesh a bake needs UVs on: its parts named ``part`` (a glob; all when None),
+    with the UVs the file has.
+
+    Where no chosen part has UVs, ``if_no_uvs`` ``unwrap`` unwraps the whole mesh with
+    xatlas; ``skip`` and ``refuse`` refuse it. Where only some parts have UVs, those
+    keep theirs and the others are, by ``if_no_uvs``: ``unwrap``: unwrapped on their own
+    with xatlas into the UV tile to the right of the file's (u from 1 to 2, so they
+    overlap nothing; a bake covers only the [0, 1] square: choose them with ``part`` to
+    bake them), ``skip``: left out, ``refuse``: an error. The report names those parts.
+    """
+    from bakery.io.meshes import combine, select_parts, subset
+
+    model = load_mesh(path, report)
+    if part is not None:
+        model = select_parts(model, part, str(path))
+        report.settings["part"] = part
+    lacking = [i for i, p in enumerate(model.parts)
+               if not p.has_uvs and (model.triangle_part == i).any()]
+    names = ", ".join(model.parts[i].name for i in lacking)
+    with_uv = ~np.isin(model.triangle_part, lacking)
+    if model.uvs is None or not with_uv.any():
+        if if_no_uvs != "unwrap":
+            raise InputError(f"{path} has no UVs" + (f" (part {names})" if part else ""),
+                             hint="unwrap it first (bakery unwrap) or pass --if-no-uvs unwrap")
+        from bakery.ops.unwrap import UnwrapOptions
+
+        report.warnings.append(f"{path} had no UVs: unwrapped with xatlas first")
+        return unwrapped(model, UnwrapOptions(), report, path)
+    if not lacking:
+        return model
+    report.counts["parts_without_uvs"] = len(lacking)
+    if if_no_uvs == "refuse":
+        raise InputError(f"{path}: these parts have no UVs: {names}",
+                         hint="pass --if-no-uvs skip (leave them out) or unwrap, or choose "
+                              "parts with --part")
+    keep = subset(model, with_uv)
+    if if_no_uvs == "skip":
+        report.warnings.append(f"{path}: parts without UVs left out: {names}")
+        return keep
+    from bakery.ops.unwrap import UnwrapOptions
+
+    extra = unwrapped(subset(model, ~with_uv), UnwrapOptions(), report, path)
+    extra.uvs[:, 0] += 1.0
+    report.warnings.append(f"{path}: parts without UVs unwrapped on their own into the UV "
+                           f"tile u 1..2 (outside the baked square): {names}")
+    return combine(keep, extra)
 
 
 def unwrapped(mesh, options, report: Report, source):
@@ -171,4 +223,8 @@ def unwrapped(mesh, options, report: Report, source):
         report.warnings.append(f"xatlas made {res.stats['atlases']} atlases; only the first is "
                                "used: raise the resolution or lower texels_per_unit")
     normals = mesh.normals[res.vertex_map] if mesh.normals is not None else None
-    return Mesh(mesh.positions[res.vertex_map], res.faces, res.uvs, normals, mesh.name)
+    part = None
+    if mesh.triangle_part is not None and len(res.faces) == mesh.n_faces:
+        part = mesh.triangle_part      # xatlas keeps the faces in their order
+    return Mesh(mesh.positions[res.vertex_map], res.faces, res.uvs, normals, mesh.name,
+                dict(mesh.counts), triangle_part=part, parts=list(mesh.parts))

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bakery.bakes.common import load_mesh, read_height, read_normal_map, unwrapped
+from bakery.bakes.common import mesh_with_uvs, read_height, read_normal_map
 from bakery.errors import InputError
 from bakery.io import images
 from bakery.report import Report
@@ -80,8 +80,8 @@ def bake_normal(*, output: Path, height, scale, per_texel_strength, kernel, bord
 
 def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_texel_strength,
                        kernel, border, convention, channel, invert, presmooth, on_nonfinite,
-                       size, padding, axes, supersample, if_no_uvs, coverage, depth,
-                       compression) -> Report:
+                       size, padding, axes, supersample, if_no_uvs, part, bitangent,
+                       coverage, depth, compression) -> Report:
     """``bakery normal --space object``: an object-space normal map of a mesh.
 
     With a height map, its tangent-space normals (scale, kernel, border,
@@ -93,14 +93,14 @@ def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_te
     ``padding`` texels (nearest covered texel; -1 fills every background
     texel); the remaining background is 0 (black), outside any valid normal.
     ``coverage`` also writes the coverage mask (1 where a triangle covers the
-    texel, before padding) as a one-channel image.
+    texel, before padding) as a one-channel image. Frames are MikkTSpace's
+    (:mod:`bakery.ops.tangents`), the bitangent rebuilt per ``bitangent``; ``part``
+    and ``if_no_uvs`` choose the mesh's parts (:func:`mesh_with_uvs`).
     """
     from bakery.ops import normals as nm
     from bakery.ops import objectspace as osp
     from bakery.ops import raster as rs
-    from bakery.ops.meshgeom import vertex_normals
     from bakery.ops.padding import pad
-    from bakery.ops.tangents import compute_tangents
     from bakery.values import MAX_SIDE, parse_axes
 
     options = normal_options(scale=scale, per_texel_strength=per_texel_strength, kernel=kernel,
@@ -110,15 +110,7 @@ def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_te
     if coverage is not None:
         images.resolve_depth(coverage, None)
     report = Report("normal (object space)")
-    model = load_mesh(mesh, report)
-    if model.uvs is None:
-        if if_no_uvs == "refuse":
-            raise InputError(f"{mesh} has no UVs",
-                             hint="unwrap it first (bakery unwrap) or pass --if-no-uvs unwrap")
-        from bakery.ops.unwrap import UnwrapOptions
-
-        model = unwrapped(model, UnwrapOptions(), report, mesh)
-        report.warnings.append(f"{mesh} had no UVs: unwrapped with xatlas first")
+    model, frames = mesh_frames(mesh, part=part, if_no_uvs=if_no_uvs, report=report)
     tangent_normals = None
     source_size = None
     if height is not None:
@@ -137,15 +129,11 @@ def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_te
         raise InputError(f"bake size {width}x{height_px} (from the input map) is out of range",
                          hint=f"give --size from 1 to {MAX_SIDE}")
     k = supersample
-    with report.timed("frames"):
-        normals = model.normals if model.normals is not None else vertex_normals(
-            model.positions, model.faces, weld=True)
-        frames = compute_tangents(model.positions, model.faces, model.uvs, normals)
-    report.timings["numba compile"] = rs.compile_kernels()
+    report.timings["numba compile"] += rs.compile_kernels()
     with report.timed("raster"):
         r = rs.rasterize(model.uvs, model.faces, width * k, height_px * k)
     with report.timed("bake"):
-        t, b, n = osp.texel_frames(r, frames)
+        t, b, n = osp.texel_frames(r, frames, bitangent)
         cov = r.coverage
         if tangent_normals is None:
             ts = np.zeros(n.shape, np.float32)
@@ -167,9 +155,34 @@ def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_te
             report.add_write(images.write_image(coverage, cov.astype(np.float32)))
     report.settings.update({"size": f"{width}x{height_px}", "supersample": k,
                             "padding": padding, "axes": ",".join(axes), "depth": depth,
+                            "bitangent": bitangent,
                             "source": ("height" if height else "tangent map"
                                        if tangent_map else "mesh normals")})
     report.figures["coverage"] = covered / float(width * height_px)
     report.counts["covered_texels"] = covered
     report.counts["conservative_texels"] = int((r.kind == 1).sum())
     return report
+
+
+def mesh_frames(mesh, *, part, if_no_uvs, report: Report):
+    """The mesh (its chosen parts, with UVs: :func:`mesh_with_uvs`) and its MikkTSpace
+    frames per triangle corner; degenerate, unreached and zero-tangent corners counted."""
+    from bakery.ops.meshgeom import vertex_normals
+    from bakery.ops.tangents import compute_tangents
+
+    from bakery.ops.tangents import compile_kernels
+
+    model = mesh_with_uvs(mesh, part=part, if_no_uvs=if_no_uvs, report=report)
+    report.timings["numba compile"] = compile_kernels()
+    with report.timed("frames"):
+        normals = model.normals if model.normals is not None else vertex_normals(
+            model.positions, model.faces, weld=True)
+        frames = compute_tangents(model.positions, model.faces, model.uvs, normals,
+                                  model.polygons, model.triangle_corners)
+    report.counts.update({k: v for k, v in frames.counts.items() if v})
+    if frames.counts["corners_unreached"]:
+        report.warnings.append(f"{mesh}: {frames.counts['corners_unreached']} corners lie only "
+                               "on faces with no UV area or no area: MikkTSpace gives them "
+                               "tangent (1, 0, 0), sign -1")
+    model.normals = normals
+    return model, frames

@@ -7,12 +7,19 @@ Conventions (docs/conventions.md sections 1 and 4):
   (``uv[:, 1] = 1 - uv[:, 1]`` in its glTF code), so no flip happens here;
   a test checks it on a glTF written by hand.
 * UV seams are kept: vertices are the file's unique (position, uv, normal)
-  corners (trimesh ``process=False``), never welded here. Code that needs
-  a welded mesh (normals for displacement) welds by position itself.
-* Quads and polygons are triangulated by trimesh; files with no triangles
-  (empty, points or lines only) are refused.
-* Scenes (glTF nodes, OBJ groups) are flattened with their node transforms
-  (normals through the inverse transpose); the files' normals are kept.
+  corners, never welded here. Code that needs a welded mesh (normals for
+  displacement) welds by position itself; MikkTSpace welds by value itself.
+* OBJ goes through bakery's own reader (:mod:`bakery.io.obj`), which keeps quads:
+  ``Mesh.polygons`` are the faces tangent frames are computed on (quads whole,
+  n-gons as a fan of triangles) and ``Mesh.faces`` the triangles rasterised (a quad
+  0-1-2-3 as 0-1-2 and 0-2-3). Other formats go through trimesh (``process=False``)
+  and are triangles. Files with no faces (empty, points or lines only) are refused.
+* Parts (OBJ ``o``/``g``, glTF nodes) are kept apart in ``Mesh.parts``, each saying
+  whether it has UVs and normals: a file where only some parts have UVs keeps them
+  (the bake decides what happens to the others). Scenes are flattened with their node
+  transforms (normals through the inverse transpose).
+* Normals are normalised; those that were not unit length are counted
+  (``normals_renormalised``), NaN or zero ones dropped and recomputed (``normals_invalid``).
 """
 
 from __future__ import annotations
@@ -34,11 +41,25 @@ MAX_COORDINATE = 1e15
 
 
 @dataclass
+class Part:
+    """One part of a mesh file (an OBJ object or group, a glTF node)."""
+
+    name: str
+    has_uvs: bool
+    has_normals: bool
+
+
+@dataclass
 class Mesh:
     """A triangle mesh: float64 positions ``(V, 3)``, int64 faces ``(F, 3)``.
 
     ``uvs`` ``(V, 2)`` (v up) and ``normals`` ``(V, 3)`` (unit) are per
-    vertex, vertices split at UV seams and hard edges; either may be None.
+    vertex, vertices split at UV seams and hard edges; either may be None
+    (``uvs`` rows of parts without UVs are 0). ``polygons`` ``(P, 4)`` (-1 in the
+    fourth slot of a triangle) are the faces tangent frames see, and
+    ``triangle_corners`` ``(F, 3)`` the polygon corner slot ``4 p + k`` of each
+    triangle corner; None means the triangles are the polygons. ``triangle_part``
+    ``(F,)`` indexes ``parts``.
     """
 
     positions: np.ndarray
@@ -47,6 +68,10 @@ class Mesh:
     normals: np.ndarray | None = None
     name: str = ""
     counts: dict = field(default_factory=dict)   # repairs made while loading, for the report
+    polygons: np.ndarray | None = None
+    triangle_corners: np.ndarray | None = None
+    triangle_part: np.ndarray | None = None
+    parts: list = field(default_factory=list)
 
     @property
     def n_vertices(self) -> int:
@@ -73,6 +98,8 @@ def load_mesh(path: str | os.PathLike) -> Mesh:
     if path.suffix.lower() not in READ_EXTENSIONS:
         raise InputError(f"{path}: unknown mesh extension '{path.suffix}'",
                          hint=f"bakery reads {', '.join(READ_EXTENSIONS)}")
+    if path.suffix.lower() == ".obj":
+        return _load_obj(path)
     trimesh = _trimesh()
     try:
         loaded = trimesh.load(str(path), process=False)
@@ -89,12 +116,12 @@ def load_mesh(path: str | os.PathLike) -> Mesh:
             transform, name = loaded.graph[node]
             geom = loaded.geometry.get(name)
             if isinstance(geom, trimesh.Trimesh):
-                parts.append((geom, np.asarray(transform, np.float64)))
+                parts.append((geom, np.asarray(transform, np.float64), str(node)))
     elif isinstance(loaded, trimesh.Trimesh):
-        parts = [(loaded, np.eye(4))]
+        parts = [(loaded, np.eye(4), path.stem)]
     else:
         parts = []
-    parts = [(g, t) for g, t in parts if len(g.faces)]
+    parts = [(g, t, n) for g, t, n in parts if len(g.faces)]
     if not parts:
         raise InputError(f"{path} has no triangles (it is empty, or holds only points or lines)",
                          hint="bakery bakes onto triangle or polygon meshes")
@@ -106,12 +133,14 @@ def load_mesh(path: str | os.PathLike) -> Mesh:
 
 
 def _concatenate(parts, name: str, path: Path) -> Mesh:
-    """One mesh from (geometry, 4x4 node transform) pairs; normals by the inverse transpose."""
-    positions, faces, uvs, normals = [], [], [], []
+    """One mesh from (geometry, 4x4 node transform, name) triples; normals by the inverse
+    transpose. Parts without UVs or normals are marked as such in ``Mesh.parts``."""
+    positions, faces, uvs, normals, part_of, infos, missing = [], [], [], [], [], [], []
     offset = 0
-    all_uv = all(_uv(g) is not None for g, _ in parts)
-    all_n = all("vertex_normals" in g._cache for g, _ in parts)
-    for g, t in parts:
+    off_unit = 0          # the file's normals that are not unit length (before transforms)
+    any_uv = any(_uv(g) is not None for g, _, _ in parts)
+    any_n = any("vertex_normals" in g._cache for g, _, _ in parts)
+    for index, (g, t, part_name) in enumerate(parts):
         v = np.asarray(g.vertices, np.float64)
         identity = np.array_equal(t, np.eye(4))
         positions.append(v if identity else v @ t[:3, :3].T + t[:3, 3])  # keep file values exact
@@ -119,20 +148,142 @@ def _concatenate(parts, name: str, path: Path) -> Mesh:
         if np.linalg.det(t[:3, :3]) < 0:
             f = f[:, ::-1]  # a mirroring node transform flips the winding
         faces.append(f + offset)
-        if all_uv:
-            uvs.append(_uv(g)[:, :2].astype(np.float64))
-        if all_n:
-            n = np.asarray(g.vertex_normals, np.float64)
-            if not identity:
-                n = n @ np.linalg.inv(t[:3, :3])
-            length = np.linalg.norm(n, axis=1, keepdims=True)
-            normals.append(n / np.where(length > 0, length, 1.0))
+        part_of.append(np.full(len(f), index, np.int64))
+        uv = _uv(g)
+        if any_uv:
+            uvs.append(uv[:, :2].astype(np.float64) if uv is not None else np.zeros((len(v), 2)))
+        has_n = "vertex_normals" in g._cache
+        if any_n:
+            if has_n:
+                n = np.asarray(g.vertex_normals, np.float64)
+                raw = np.linalg.norm(n, axis=1)
+                off_unit += int((np.isfinite(raw) & (raw > 1e-12)
+                                 & (np.abs(raw - 1.0) > 1e-4)).sum())
+                if not identity:
+                    n = n @ np.linalg.inv(t[:3, :3])
+            else:
+                n = np.zeros((len(v), 3))       # filled in by _complete_normals
+            normals.append(n)
+            missing.append(np.full(len(v), not has_n))
+        infos.append(Part(part_name, uv is not None, has_n))
         offset += len(v)
     mesh = Mesh(np.concatenate(positions), np.concatenate(faces),
-                np.concatenate(uvs) if all_uv else None,
-                np.concatenate(normals) if all_n else None, name)
+                np.concatenate(uvs) if any_uv else None,
+                np.concatenate(normals) if any_n else None, name,
+                triangle_part=np.concatenate(part_of), parts=infos)
+    _complete_normals(mesh, np.concatenate(missing) if any_n else None, off_unit)
     check_mesh(mesh, str(path))
     return mesh
+
+
+def _load_obj(path: Path) -> Mesh:
+    """An OBJ file through :func:`bakery.io.obj.read_obj`, quads kept."""
+    from bakery.io.obj import ObjError, read_obj
+
+    try:
+        data = read_obj(path.read_bytes())
+    except ObjError as exc:
+        raise InputError(f"cannot read {path} as a mesh: {exc}",
+                         hint="is it a valid, complete OBJ file?") from None
+    except OSError as exc:
+        raise InputError(f"cannot read {path}: {exc.strerror or exc}",
+                         hint="check the mesh path and its permissions") from None
+    sizes = data.sizes
+    usable = sizes >= 3
+    if not usable.any():
+        raise InputError(f"{path} has no triangles (it is empty, or holds only points or lines)",
+                         hint="bakery bakes onto triangle or polygon meshes")
+    counts = {}
+    if (~usable).any():
+        counts["faces_skipped_fewer_than_3_corners"] = int((~usable).sum())
+    # vertices: the file's distinct (position, uv, normal) corners, ordered by the file's
+    # position index (a file without seams keeps its vertex order; unused ones are dropped)
+    keys = data.corners
+    unique, inverse = np.unique(keys, axis=0, return_inverse=True)
+    vertex_of_corner = inverse.ravel()
+    positions = data.positions[unique[:, 0]]
+    start = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+    tri_face, tri_k, poly_rows, tri_poly, tri_slots = _triangulate(sizes, usable)
+    corner = start[tri_face][:, None] + np.stack([np.zeros_like(tri_k), tri_k + 1, tri_k + 2], 1)
+    faces = vertex_of_corner[corner]
+    polygons = np.full((len(poly_rows), 4), -1, np.int64)
+    face, step = poly_rows[:, 0], poly_rows[:, 1]
+    whole = step < 0
+    n_corner = np.where(whole & (sizes[face] == 4), 4, 3)
+    for k in range(4):
+        take = k < n_corner
+        off = np.where(whole, k, np.where(k == 0, 0, step + k))
+        polygons[take, k] = vertex_of_corner[start[face][take] + off[take]]
+    face_part = data.face_part
+    corner_part = np.repeat(face_part, sizes)
+    infos = []
+    for index, part_name in enumerate(data.part_names):
+        mine = corner_part == index
+        infos.append(Part(part_name or path.stem, bool(mine.any() and (keys[mine, 1] >= 0).all()),
+                          bool(mine.any() and (keys[mine, 2] >= 0).all())))
+    any_uv = any(p.has_uvs for p in infos)
+    any_n = (unique[:, 2] >= 0).any()
+    uvs = None
+    if any_uv:
+        uvs = np.where(unique[:, 1:2] >= 0, data.uvs[np.maximum(unique[:, 1], 0)], 0.0) \
+            if len(data.uvs) else None
+    normals = None
+    if any_n:
+        normals = data.normals[np.maximum(unique[:, 2], 0)]
+    mesh = Mesh(positions, faces, uvs, normals, path.stem, counts, polygons, tri_slots,
+                face_part[tri_face], infos)
+    _complete_normals(mesh, unique[:, 2] < 0)
+    check_mesh(mesh, str(path))
+    return mesh
+
+
+def _triangulate(sizes: np.ndarray, usable: np.ndarray):
+    """Triangles of faces of ``sizes`` corners (a fan 0-k-(k+1)), and MikkTSpace's faces.
+
+    Returns per triangle its face and fan step ``k``; the polygon rows (face, -1 for a
+    triangle or quad kept whole, else the fan step of an n-gon's triangle); per triangle
+    its polygon row; and its corner slots ``4 p + c``.
+    """
+    n_tri = np.where(usable, sizes - 2, 0)
+    tri_face = np.repeat(np.arange(len(sizes)), n_tri)
+    first_tri = np.concatenate([[0], np.cumsum(n_tri)[:-1]])
+    tri_k = np.arange(len(tri_face)) - first_tri[tri_face]
+    whole = sizes[tri_face] <= 4
+    # one polygon per triangle or quad, one per fan triangle of an n-gon
+    new_poly = ~whole | (tri_k == 0)
+    tri_poly = np.cumsum(new_poly) - 1
+    rows = np.flatnonzero(new_poly)
+    poly_rows = np.stack([tri_face[rows], np.where(whole[rows], -1, tri_k[rows])], 1)
+    base = 4 * tri_poly[:, None]
+    quad_second = whole & (tri_k == 1)
+    slots = np.where(quad_second[:, None], base + np.array([0, 2, 3]), base + np.arange(3))
+    return tri_face, tri_k, poly_rows, tri_poly, slots
+
+
+def _complete_normals(mesh: Mesh, missing, off_unit: int | None = None) -> None:
+    """Normalise the file's normals, counting those that were not unit length
+    (``normals_renormalised``); compute from the faces (angle-weighted) those the file
+    does not give (``missing``: parts without normals, ``normals_computed``) and those
+    that are NaN, infinite or zero (``normals_invalid``)."""
+    if mesh.normals is None:
+        return
+    n = mesh.normals
+    length = np.linalg.norm(n, axis=1)
+    invalid = ~np.isfinite(length) | (length < 1e-12)
+    redo = invalid | missing
+    if invalid.any() and (invalid & ~missing).any():
+        mesh.counts["normals_invalid"] = int((invalid & ~missing).sum())
+    if missing.any():
+        mesh.counts["normals_computed"] = int(missing.sum())
+    if off_unit is None:    # counted on the file's values (a node transform scales normals)
+        off_unit = int((~redo & (np.abs(length - 1.0) > 1e-4)).sum())
+    if off_unit:
+        mesh.counts["normals_renormalised"] = off_unit
+    n[~redo] /= length[~redo, None]
+    if redo.any():
+        from bakery.ops.meshgeom import vertex_normals
+
+        n[redo] = vertex_normals(mesh.positions, mesh.faces, weld=True)[redo]
 
 
 def check_mesh(mesh: Mesh, name: str) -> None:
@@ -205,3 +356,66 @@ def save_mesh(path: str | os.PathLike, mesh: Mesh) -> str:
 
     write_bytes_atomic(path, data)
     return str(path)
+
+
+def subset(mesh: Mesh, keep: np.ndarray) -> Mesh:
+    """The triangles ``keep`` (a boolean mask) of ``mesh`` with the vertices they use and
+    their polygons (a quad is kept when either half is); parts keep their indices."""
+    keep = np.asarray(keep, bool)
+    faces = mesh.faces[keep]
+    used = np.zeros(mesh.n_vertices, bool)
+    used[faces.ravel()] = True
+    new_index = np.cumsum(used) - 1
+    polygons = corners = None
+    if mesh.polygons is not None:
+        poly_of = mesh.triangle_corners[:, 0] // 4
+        keep_poly = np.zeros(len(mesh.polygons), bool)
+        keep_poly[poly_of[keep]] = True
+        poly_index = np.cumsum(keep_poly) - 1
+        kept = mesh.polygons[keep_poly]
+        polygons = np.where(kept >= 0, new_index[np.maximum(kept, 0)], -1)
+        c = mesh.triangle_corners[keep]
+        corners = 4 * poly_index[c // 4] + c % 4
+    return Mesh(mesh.positions[used], new_index[faces],
+                None if mesh.uvs is None else mesh.uvs[used],
+                None if mesh.normals is None else mesh.normals[used], mesh.name,
+                dict(mesh.counts), polygons, corners,
+                None if mesh.triangle_part is None else mesh.triangle_part[keep],
+                list(mesh.parts))
+
+
+def combine(a: Mesh, b: Mesh) -> Mesh:
+    """``a`` then ``b`` as one mesh (both with UVs; normals kept where both have them)."""
+    def polys(m):
+        if m.polygons is not None:
+            return m.polygons, m.triangle_corners
+        from bakery.ops.tangents import as_polygons
+
+        return as_polygons(m.faces), 4 * np.arange(m.n_faces)[:, None] + np.arange(3)
+
+    pa, ca = polys(a)
+    pb, cb = polys(b)
+    off = a.n_vertices
+    normals = (np.concatenate([a.normals, b.normals])
+               if a.normals is not None and b.normals is not None else None)
+    part = None
+    if a.triangle_part is not None and b.triangle_part is not None:
+        part = np.concatenate([a.triangle_part, b.triangle_part])
+    return Mesh(np.concatenate([a.positions, b.positions]),
+                np.concatenate([a.faces, b.faces + off]),
+                np.concatenate([a.uvs, b.uvs]), normals, a.name, {**b.counts, **a.counts},
+                np.concatenate([pa, np.where(pb >= 0, pb + off, -1)]),
+                np.concatenate([ca, cb + 4 * len(pa)]), part, list(a.parts))
+
+
+def select_parts(mesh: Mesh, pattern: str, source: str) -> Mesh:
+    """The parts whose name matches ``pattern`` (a glob: ``wheel*``); :class:`InputError`
+    naming the parts the file has when none does."""
+    from fnmatch import fnmatchcase
+
+    names = [p.name for p in mesh.parts]
+    chosen = np.array([fnmatchcase(n, pattern) for n in names], bool)
+    if not chosen.any():
+        raise InputError(f"{source} has no part named '{pattern}'",
+                         hint=f"its parts are: {', '.join(names) or '(none)'}")
+    return subset(mesh, chosen[mesh.triangle_part])

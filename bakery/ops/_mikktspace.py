@@ -12,7 +12,8 @@ the triangle list of welded indices with, per triangle, its polygon, tangent-spa
 offset and corner numbers within the polygon (the reference's ``vert_num``).
 Output: one tangent space per polygon corner slot.
 
-Cached on disk (``cache=True``), like :mod:`bakery.ops._kernels`.
+Cached on disk (``cache=True``), like :mod:`bakery.ops._kernels`; ``error_model="numpy"``
+so a float division by zero gives IEEE infinities or NaN, as in C, not an exception.
 """
 
 from __future__ import annotations
@@ -33,17 +34,17 @@ GROUP_WITH_ANY = 4
 ORIENT_PRESERVING = 8
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _not_zero(x):
     return abs(x) > FLT_MIN
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _dot(ax, ay, az, bx, by, bz):
     return ax * bx + ay * by + az * bz
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _normalize(x, y, z):
     """The reference's ``Normalize``: scale by ``1 / sqrtf(|v|^2)`` (only if not zero)."""
     if _not_zero(x) or _not_zero(y) or _not_zero(z):
@@ -52,14 +53,14 @@ def _normalize(x, y, z):
     return x, y, z
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _project(n, v):
     """``normalize(v - (n.v) n)`` as the reference spells it."""
     d = _dot(n[0], n[1], n[2], v[0], v[1], v[2])
     return _normalize(v[0] - d * n[0], v[1] - d * n[1], v[2] - d * n[2])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def tri_info(pos, tex, tri, flags, org):
     """``InitTriInfo``'s first-order derivatives, flags and the quads' forced orientation.
 
@@ -126,7 +127,7 @@ def tri_info(pos, tex, tri, flags, org):
     return v_os, v_ot, mag_s, mag_t
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _tex_area(tex, tri, f):
     a, b, c = tri[f, 0], tri[f, 1], tri[f, 2]
     t21x = tex[b, 0] - tex[a, 0]
@@ -136,7 +137,7 @@ def _tex_area(tex, tri, f):
     return abs(t21x * t31y - t21y * t31x)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _get_edge(tri, f, i0, i1):
     """``GetEdge``: the edge number of (i0, i1) in triangle f and its two ends in winding order."""
     a, b, c = tri[f, 0], tri[f, 1], tri[f, 2]
@@ -147,7 +148,7 @@ def _get_edge(tri, f, i0, i1):
     return 1, b, c
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def pair_edges(tri, edges):
     """``BuildNeighborsFast``'s pairing over the edges as :func:`sort_edges` leaves them
     (rows: low, high, triangle): each edge pairs with the first of the following rows with
@@ -172,7 +173,7 @@ def pair_edges(tri, edges):
     return neighbours
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _corner_of(tri, f, vert):
     if tri[f, 0] == vert:
         return 0
@@ -181,7 +182,7 @@ def _corner_of(tri, f, vert):
     return 2
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def build_groups(tri, flags, neighbours):
     """``Build4RuleGroups`` with ``AssignRecur`` as an explicit stack (same visiting order).
 
@@ -251,7 +252,7 @@ def build_groups(tri, flags, neighbours):
     return assigned, g_vert[:n_groups], g_orient[:n_groups], g_start[:n_groups + 1], members
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _eval_tspace(sub, pos, nrm, tri, flags, v_os, v_ot, mag_s, mag_t, vert, out):
     """``EvalTspace``: the angle-weighted mean of a subgroup's face derivatives at ``vert``.
 
@@ -295,7 +296,7 @@ def _eval_tspace(sub, pos, nrm, tri, flags, v_os, v_ot, mag_s, mag_t, vert, out)
     out[4], out[5], out[6], out[7] = rtx, rty, rtz, res_mt
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def generate_tspaces(n_slots, pos, nrm, tri, flags, org, offs, vert_num, v_os, v_ot,
                      mag_s, mag_t, assigned, g_vert, g_orient, g_start, members):
     """``GenerateTSpaces`` (threshold 180 degrees, ``fThresCos = -1``): per group, subgroups
@@ -375,7 +376,7 @@ def generate_tspaces(n_slots, pos, nrm, tri, flags, org, offs, vert_num, v_os, v
     return ts, counter, orient_out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _average(a, b):
     """``AvgTSpace`` into ``a``: kept as it is when both are equal, else the normalised sums."""
     if (a[3] == b[3] and a[7] == b[7] and a[0] == b[0] and a[1] == b[1] and a[2] == b[2]
@@ -387,7 +388,7 @@ def _average(a, b):
     a[4], a[5], a[6] = _normalize(a[4] + b[4], a[5] + b[5], a[6] + b[6])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def degen_epilogue(ts, counter, orient, tri_all, flags_all, offs_all, vert_num_all, org_all,
                    n_good, corner_pos):
     """``DegenEpilogue``: a degenerate triangle's corners copy the space of the first good
@@ -442,7 +443,7 @@ def degen_epilogue(ts, counter, orient, tri_all, flags_all, offs_all, vert_num_a
 _CELLS = 2048
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _grid_cell(lo, hi, value):
     """``FindGridCell``: float32 cell of ``value`` in [lo, hi]; NaN (an empty range) is 0,
     as the C cast gives INT_MIN on x86 and the clamp makes it 0."""
@@ -455,7 +456,7 @@ def _grid_cell(lo, hi, value):
     return i if i >= 0 else 0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def weld_corners(corners, pos, nrm, tex):
     """``GenerateSharedVerticesIndexList`` on the flat triangle list of corner codes
     (``4 face + corner``), in place: each corner becomes the code of the first corner with
@@ -513,7 +514,7 @@ def weld_corners(corners, pos, nrm, tex):
     return corners
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _merge_step(corners, pos, nrm, tex, tmp_p, tmp_i, left, right, stack, top):
     """One call of ``MergeVertsFast``: weld a leaf, or split the range and push both halves."""
     v_min = tmp_p[left].copy()
@@ -582,7 +583,7 @@ _SEED = 39871946
 _MASK = 0xFFFFFFFF
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _quicksort_edges(edges, left, right, ch, seed, stack):
     """``QuickSortEdges`` on ``edges[:, ch]`` over [left, right], with the reference's
     pseudo-random pivots (an unstable sort: the order of equal keys is the reference's)."""
@@ -625,7 +626,7 @@ def _quicksort_edges(edges, left, right, ch, seed, stack):
             top += 1
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def sort_edges(edges):
     """``BuildNeighborsFast``'s three sorts of (low, high, triangle) rows, in place: by low;
     then by high within each run of equal low; then by triangle within each run of equal
@@ -646,3 +647,34 @@ def sort_edges(edges):
             _quicksort_edges(edges, start, i - 1, 2, _SEED, stack)
             start = i
     return edges
+
+
+@njit(cache=True, error_model="numpy")
+def solve(n_slots, pos, nrm, tex, tri, flags, org, vert_num, n_good, corner_pos):
+    """Everything after welding and DegenPrologue, in one compiled call (one cache entry to
+    load in a fresh process): triangle info, neighbours, groups, spaces, degenerate copies.
+
+    ``tri``, ``flags``, ``org``, ``vert_num``: all triangles, the ``n_good`` good ones first.
+    Returns spaces ``(S, 8)``, counters and orientations per slot.
+    """
+    good_tri = tri[:n_good].copy()
+    good_flags = flags[:n_good].copy()
+    good_org = org[:n_good].copy()
+    v_os, v_ot, mag_s, mag_t = tri_info(pos, tex, good_tri, good_flags, good_org)
+    edges = np.empty((3 * n_good, 3), np.int64)
+    for f in range(n_good):
+        for k in range(3):
+            a, b = good_tri[f, k], good_tri[f, (k + 1) % 3]
+            edges[3 * f + k, 0] = min(a, b)
+            edges[3 * f + k, 1] = max(a, b)
+            edges[3 * f + k, 2] = f
+    neighbours = pair_edges(good_tri, sort_edges(edges))
+    assigned, g_vert, g_orient, g_start, members = build_groups(good_tri, good_flags, neighbours)
+    offs = 4 * org
+    ts, counter, orient = generate_tspaces(n_slots, pos, nrm, good_tri, good_flags, good_org,
+                                           offs[:n_good].copy(), vert_num[:n_good].copy(),
+                                           v_os, v_ot, mag_s, mag_t, assigned, g_vert, g_orient,
+                                           g_start, members)
+    flags[:n_good] = good_flags
+    degen_epilogue(ts, counter, orient, tri, flags, offs, vert_num, org, n_good, corner_pos)
+    return ts, counter, orient

@@ -27,11 +27,24 @@ def swizzle(n: np.ndarray, axes) -> np.ndarray:
     return out
 
 
-def texel_frames(raster: Raster, frames: TangentFrames) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Interpolated (T, B, N) ``(H, W, 3)`` float32 at every covered texel (not renormalised)."""
-    stacked = np.concatenate([frames.tangent, frames.bitangent, frames.normal], axis=-1)
-    tbn = interpolate(raster, stacked)                   # one gather for all three
-    return tbn[..., 0:3], tbn[..., 3:6], tbn[..., 6:9]
+def texel_frames(raster: Raster, frames: TangentFrames, bitangent: str = "pixel"
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Interpolated (T, B, N) ``(H, W, 3)`` float32 at every covered texel (not renormalised).
+
+    ``bitangent`` ``pixel`` (the default of Blender, Unreal, Unity and glTF): B = w (N x T)
+    from the interpolated N and T, w the sign of the interpolated handedness; ``vertex``
+    (an option in Substance and Marmoset): B = w (N x T) built at the corners and
+    interpolated.
+    """
+    if bitangent == "vertex":
+        stacked = np.concatenate([frames.tangent, frames.bitangent, frames.normal], axis=-1)
+        tbn = interpolate(raster, stacked)               # one gather for all three
+        return tbn[..., 0:3], tbn[..., 3:6], tbn[..., 6:9]
+    stacked = np.concatenate([frames.tangent, frames.normal, frames.sign[..., None]], axis=-1)
+    tnw = interpolate(raster, stacked)
+    t, n = tnw[..., 0:3], tnw[..., 3:6]
+    w = np.where(tnw[..., 6:7] < 0, np.float32(-1.0), np.float32(1.0))
+    return t, (w * np.cross(n, t)).astype(np.float32, copy=False), n
 
 
 def tangent_to_object(tangent_normals: np.ndarray, t, b, n, coverage) -> np.ndarray:

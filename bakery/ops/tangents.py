@@ -145,25 +145,9 @@ def mikktspace(positions: np.ndarray, normals: np.ndarray, uvs: np.ndarray,
     order = np.concatenate([np.flatnonzero(~degenerate), np.flatnonzero(degenerate)])
     tri, org, vert_num, flags = tri[order], org[order], vert_num[order], flags[order]
     n_good = int((~degenerate).sum())
-    offs = 4 * org
-    good_tri = np.ascontiguousarray(tri[:n_good])
-    good_flags = flags[:n_good].copy()
-    v_os, v_ot, mag_s, mag_t = mk.tri_info(pos_c, tex_c, good_tri, good_flags, org[:n_good])
-    a = good_tri.ravel()
-    b = good_tri[:, [1, 2, 0]].ravel()
-    edges = np.stack([np.minimum(a, b), np.maximum(a, b),
-                      np.repeat(np.arange(n_good), 3)], axis=1)
-    neighbours = mk.pair_edges(good_tri, mk.sort_edges(edges))
-    assigned, g_vert, g_orient, g_start, members = mk.build_groups(good_tri, good_flags,
-                                                                   neighbours)
-    ts, counter, orient = mk.generate_tspaces(
-        n_slots, pos_c, nrm_c, good_tri, good_flags, org[:n_good], offs[:n_good],
-        vert_num[:n_good], v_os, v_ot, mag_s, mag_t, assigned, g_vert, g_orient, g_start,
-        members)
-    flags[:n_good] = good_flags
-    corner_pos = pos_c.reshape(n_poly, 4, 3)
-    mk.degen_epilogue(ts, counter, orient, tri, flags, offs, vert_num, org, n_good,
-                      corner_pos)
+    ts, counter, orient = mk.solve(n_slots, pos_c, nrm_c, tex_c, np.ascontiguousarray(tri),
+                                   flags, org, np.ascontiguousarray(vert_num), n_good,
+                                   pos_c.reshape(n_poly, 4, 3))
     tangent = ts[:, 0:3].reshape(n_poly, 4, 3)
     sign = np.where(orient, np.float32(1.0), np.float32(-1.0)).reshape(n_poly, 4)
     used = np.ones((n_poly, 4), bool)
@@ -174,6 +158,25 @@ def mikktspace(positions: np.ndarray, normals: np.ndarray, uvs: np.ndarray,
               "corners_unreached": int(unreached.sum()),
               "tangents_zero": int(zero.sum())}
     return PolygonTangents(tangent, sign, counts)
+
+
+_COMPILED = False
+
+
+def compile_kernels() -> float:
+    """Load (or, the first time on a machine, compile) the MikkTSpace kernels; seconds spent."""
+    global _COMPILED
+    if _COMPILED:
+        return 0.0
+    import time
+
+    start = time.perf_counter()
+    quad = np.array([[0, 1, 2, 3]])
+    p = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], np.float32)
+    mikktspace(p, np.tile(np.float32([0, 0, 1]), (4, 1)), p[:, :2], quad)
+    mikktspace(p, np.tile(np.float32([0, 0, 1]), (4, 1)), p[:, :2], np.array([[0, 1, 1, -1]]))
+    _COMPILED = True
+    return time.perf_counter() - start
 
 
 def compute_tangents(positions: np.ndarray, faces: np.ndarray, uvs: np.ndarray,

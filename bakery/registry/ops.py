@@ -74,6 +74,16 @@ COMPRESSION = Param("compression", str, None,
                     default_text="EXR zip, PNG 6")
 SCALE = Param("scale", float, 1.0, "bump scale s: n = normalize(-s dh/du, -s dh/dv, 1)",
               min=-1e30, max=1e30, unit="height units per UV unit")
+MESH_PARAMS = (
+    Param("if_no_uvs", str, "unwrap", "a mesh without UVs is unwrapped first (parts without "
+          "UVs: on their own, into the UV tile u 1..2), skipped (parts) or refused",
+          choices=V.IF_NO_UVS),
+    Param("part", str, None, "bake only the parts (OBJ o/g, glTF nodes) named so; a glob "
+          "like wheel*", nullable=True, default_text="all"),
+    Param("bitangent", str, "pixel", "pixel: B = w N x T from interpolated N and T "
+          "(Blender, Unreal, glTF); vertex: B interpolated (Substance, Marmoset option)",
+          choices=V.BITANGENTS),
+)
 HEIGHT_PARAMS = (
     SCALE,
     Param("per_texel_strength", float, None,
@@ -181,8 +191,7 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
             Param("axes", str, "x,y,z", "the mesh axes stored as R,G,B, e.g. x,z,-y",
                   parse=V.parse_axes),
             Param("supersample", int, 1, "K x K samples per texel", min=1, max=8),
-            Param("if_no_uvs", str, "unwrap", "a mesh without UVs is unwrapped first, or "
-                  "refused", choices=V.IF_NO_UVS),
+            *MESH_PARAMS,
             Param("coverage", str, None, "also write the coverage mask (1 = covered texel) "
                   "to this image", nullable=True, writes=True),
             DEPTH, COMPRESSION),

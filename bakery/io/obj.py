@@ -1,0 +1,167 @@
+"""A Wavefront OBJ reader that keeps what tangent frames need: quads, seams, parts.
+
+bakery's own reader (numpy, no per-vertex Python loop) instead of trimesh's for ``.obj``:
+trimesh triangulates quads on load, and MikkTSpace takes quads whole (a quad's two halves
+share their frames). It reads ``v`` (x y z, a fourth weight or vertex colours ignored),
+``vt`` (u v, a third coordinate ignored), ``vn``, ``f`` with ``v``, ``v/vt``, ``v//vn`` or
+``v/vt/vn`` corners (negative indices count back from the last element read), and ``o`` /
+``g`` names, which start a new part. Lines of other kinds (``usemtl``, ``s``, ``l``, ``p``,
+comments) are skipped.
+
+Output: per corner of each face, its position, UV and normal indices (0-based; -1 where
+the file gives none), the face sizes and each face's part.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+import numpy as np
+
+
+class ObjError(ValueError):
+    """The file is not valid OBJ text (the message says which line)."""
+
+
+@dataclass
+class ObjData:
+    positions: np.ndarray      # (Vp, 3) float64
+    uvs: np.ndarray            # (Vt, 2) float64
+    normals: np.ndarray        # (Vn, 3) float64
+    corners: np.ndarray        # (C, 3) int64: position, uv, normal index per corner (-1: none)
+    sizes: np.ndarray          # (P,) corners per face
+    face_part: np.ndarray      # (P,) part index of each face
+    part_names: list
+
+
+def _floats(rows: list, width: int, kind: str) -> np.ndarray:
+    """(N, width) numbers from the text after the keyword of each line (extra numbers,
+    such as a vertex weight or colour, are ignored)."""
+    if not rows:
+        return np.zeros((0, width))
+    try:
+        flat = np.array(" ".join(rows).split(), dtype=np.float64)
+        if flat.size == width * len(rows):
+            return flat.reshape(-1, width)
+        parts = [r.split() for r in rows]
+        short = [r for r in parts if len(r) < width]
+        if short:
+            raise ObjError(f"a '{kind}' line has fewer than {width} numbers: "
+                           f"{' '.join(short[0])[:60]!r}")
+        return np.array([r[:width] for r in parts], dtype=np.float64)
+    except ValueError:
+        raise ObjError(f"a '{kind}' line holds something other than numbers") from None
+
+
+_LINE = {kind: re.compile(rf"^{kind}[ \t]+([^\n]*)", re.M) for kind in ("v", "vt", "vn", "f")}
+_PART = re.compile(r"^[og](?:[ \t]+([^\n]*))?$", re.M)
+
+
+def read_obj(data: bytes) -> ObjData:
+    """Parse OBJ text; :class:`ObjError` for damaged content."""
+    text = data.decode("utf-8", errors="replace").replace("\r\n", "\n").replace("\r", "\n")
+    v_rows = _LINE["v"].findall(text)
+    vt_rows = _LINE["vt"].findall(text)
+    vn_rows = _LINE["vn"].findall(text)
+    positions = _floats(v_rows, 3, "v")
+    uvs = _floats(vt_rows, 2, "vt")
+    normals = _floats(vn_rows, 3, "vn")
+    has_parts = _PART.search(text) is not None
+    if has_parts:
+        face_matches = list(_LINE["f"].finditer(text))
+        f_rows = [m.group(1) for m in face_matches]
+        starts = np.array([m.start() for m in face_matches], np.int64)
+    else:
+        f_rows = _LINE["f"].findall(text)
+        starts = None
+    joined = " \n".join(f_rows)
+    tokens = joined.split()
+    sizes = _row_sizes(joined, len(f_rows))
+    corners = _corner_indices(tokens)
+    if has_parts:
+        part_names, face_part = _parts(text, starts)
+    else:
+        part_names, face_part = [""], np.zeros(len(f_rows), np.int64)
+    if len(corners) and corners.min() < 0:
+        if starts is None:
+            starts = np.array([m.start() for m in _LINE["f"].finditer(text)], np.int64)
+        # negative indices count back from the elements read before the face line
+        at = np.stack([_count_before(_LINE[k], text, starts) for k in ("v", "vt", "vn")], 1)
+        at = np.repeat(at, sizes, axis=0)
+        corners = np.where(corners < 0, corners + at + 1, corners)
+    corners = corners - 1            # 1-based -> 0-based; "none" (0) becomes -1
+    for k, (limit, kind) in enumerate([(len(positions), "vertex"), (len(uvs), "texture"),
+                                       (len(normals), "normal")]):
+        col = corners[:, k]
+        if len(col) and (col.max() >= limit or col.min() < -1 or (k == 0 and col.min() < 0)):
+            worst = int(col.max()) + 1 if col.max() >= limit else int(col.min()) + 1
+            raise ObjError(f"a face refers to {kind} {worst} of the {limit} the file has")
+    return ObjData(positions, uvs, normals, corners, sizes, face_part, part_names)
+
+
+def _row_sizes(joined: str, n_rows: int) -> np.ndarray:
+    """Tokens per row of ``joined`` (rows ended by " \\n"), counted without a Python loop."""
+    if n_rows == 0:
+        return np.zeros(0, np.int64)
+    raw = np.frombuffer((joined + " \n").encode("utf-8", "replace"), np.uint8)
+    blank = (raw == 32) | (raw == 9) | (raw == 10) | (raw == 13)
+    starts = np.flatnonzero(~blank[1:] & blank[:-1]) + 1       # a token begins
+    if raw.size and not blank[0]:
+        starts = np.concatenate([[0], starts])
+    rows = np.searchsorted(np.flatnonzero(raw == 10), starts)
+    return np.bincount(rows, minlength=n_rows)[:n_rows].astype(np.int64)
+
+
+def _count_before(pattern, text: str, starts: np.ndarray) -> np.ndarray:
+    where = np.array([m.start() for m in pattern.finditer(text)], np.int64)
+    return np.searchsorted(where, starts)
+
+
+def _parts(text: str, face_starts: np.ndarray) -> tuple[list, np.ndarray]:
+    """Part names (``o`` / ``g`` lines that have faces after them) and each face's part."""
+    marks = [(m.start(), (m.group(1) or "").strip()) for m in _PART.finditer(text)]
+    if not marks:
+        return [""], np.zeros(len(face_starts), np.int64)
+    where = np.array([0] + [p for p, _ in marks], np.int64)
+    names = [""] + [n for _, n in marks]
+    section = np.searchsorted(where, face_starts, side="right") - 1
+    used, face_part = np.unique(section, return_inverse=True)
+    return [names[i] for i in used], face_part.astype(np.int64)
+
+
+def _corner_indices(tokens: list) -> np.ndarray:
+    """(C, 3) 1-based indices from corner tokens; 0 where a slot is empty."""
+    if not tokens:
+        return np.zeros((0, 3), np.int64)
+    joined = " ".join(tokens)
+    slashes = joined.count("/")
+    first = tokens[0].count("/")
+    n = len(tokens)
+    try:
+        if slashes == first * n:
+            if first == 0:
+                out = np.zeros((n, 3), np.int64)
+                out[:, 0] = np.array(joined.split(), np.int64)
+                return out
+            if first == 1:
+                out = np.zeros((n, 3), np.int64)
+                out[:, :2] = np.array(joined.replace("/", " ").split(), np.int64).reshape(-1, 2)
+                return out
+            doubles = joined.count("//")
+            if first == 2 and doubles == 0:
+                return np.array(joined.replace("/", " ").split(), np.int64).reshape(-1, 3)
+            if first == 2 and doubles == n:
+                ac = np.array(joined.replace("//", " ").split(), np.int64).reshape(-1, 2)
+                out = np.zeros((n, 3), np.int64)
+                out[:, 0], out[:, 2] = ac[:, 0], ac[:, 1]
+                return out
+        # mixed forms: one token at a time
+        out = np.zeros((n, 3), np.int64)
+        for i, tok in enumerate(tokens):
+            for k, part in enumerate(tok.split("/")[:3]):
+                if part:
+                    out[i, k] = int(part)
+        return out
+    except ValueError:
+        raise ObjError("a face line holds something other than vertex indices") from None
