@@ -168,9 +168,7 @@ def mesh_frames(mesh, *, part, if_no_uvs, report: Report):
     """The mesh (its chosen parts, with UVs: :func:`mesh_with_uvs`) and its MikkTSpace
     frames per triangle corner; degenerate, unreached and zero-tangent corners counted."""
     from bakery.ops.meshgeom import vertex_normals
-    from bakery.ops.tangents import compute_tangents
-
-    from bakery.ops.tangents import compile_kernels
+    from bakery.ops.tangents import compile_kernels, compute_tangents
 
     model = mesh_with_uvs(mesh, part=part, if_no_uvs=if_no_uvs, report=report)
     report.timings["numba compile"] = compile_kernels()

@@ -203,7 +203,7 @@ def _load_obj(path: Path) -> Mesh:
     vertex_of_corner = inverse.ravel()
     positions = data.positions[unique[:, 0]]
     start = np.concatenate([[0], np.cumsum(sizes)[:-1]])
-    tri_face, tri_k, poly_rows, tri_poly, tri_slots = _triangulate(sizes, usable)
+    tri_face, tri_k, poly_rows, tri_slots = _triangulate(sizes, usable)
     corner = start[tri_face][:, None] + np.stack([np.zeros_like(tri_k), tri_k + 1, tri_k + 2], 1)
     faces = vertex_of_corner[corner]
     polygons = np.full((len(poly_rows), 4), -1, np.int64)
@@ -241,8 +241,8 @@ def _triangulate(sizes: np.ndarray, usable: np.ndarray):
     """Triangles of faces of ``sizes`` corners (a fan 0-k-(k+1)), and MikkTSpace's faces.
 
     Returns per triangle its face and fan step ``k``; the polygon rows (face, -1 for a
-    triangle or quad kept whole, else the fan step of an n-gon's triangle); per triangle
-    its polygon row; and its corner slots ``4 p + c``.
+    triangle or quad kept whole, else the fan step of an n-gon's triangle); and per
+    triangle its polygon corner slots ``4 p + c``.
     """
     n_tri = np.where(usable, sizes - 2, 0)
     tri_face = np.repeat(np.arange(len(sizes)), n_tri)
@@ -257,7 +257,7 @@ def _triangulate(sizes: np.ndarray, usable: np.ndarray):
     base = 4 * tri_poly[:, None]
     quad_second = whole & (tri_k == 1)
     slots = np.where(quad_second[:, None], base + np.array([0, 2, 3]), base + np.arange(3))
-    return tri_face, tri_k, poly_rows, tri_poly, slots
+    return tri_face, tri_k, poly_rows, slots
 
 
 def _complete_normals(mesh: Mesh, missing, off_unit: int | None = None) -> None:

@@ -54,8 +54,8 @@ def _floats(rows: list, width: int, kind: str) -> np.ndarray:
         raise ObjError(f"a '{kind}' line holds something other than numbers") from None
 
 
-_LINE = {kind: re.compile(rf"^{kind}[ \t]+([^\n]*)", re.M) for kind in ("v", "vt", "vn", "f")}
-_PART = re.compile(r"^[og](?:[ \t]+([^\n]*))?$", re.M)
+_LINE = {kind: re.compile(rf"^{kind}[ \t]+([^\n]*)", re.MULTILINE) for kind in ("v", "vt", "vn", "f")}
+_PART = re.compile(r"^[og](?:[ \t]+([^\n]*))?$", re.MULTILINE)
 
 
 def read_obj(data: bytes) -> ObjData:

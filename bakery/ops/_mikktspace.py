@@ -113,9 +113,7 @@ def tri_info(pos, tex, tri, flags, org):
                 orient_b = (flags[t + 1] & ORIENT_PRESERVING) != 0
                 if orient_a != orient_b:
                     first = False
-                    if (flags[t + 1] & GROUP_WITH_ANY) != 0:
-                        first = True
-                    elif _tex_area(tex, tri, t) >= _tex_area(tex, tri, t + 1):
+                    if (flags[t + 1] & GROUP_WITH_ANY) != 0 or _tex_area(tex, tri, t) >= _tex_area(tex, tri, t + 1):
                         first = True
                     t0 = t if first else t + 1
                     t1 = t + 1 if first else t
@@ -228,12 +226,12 @@ def build_groups(tri, flags, neighbours):
                 c = _corner_of(tri, t, vert)
                 if assigned[t, c] != -1:
                     continue
-                if (flags[t] & GROUP_WITH_ANY) != 0:
-                    # the first group to reach a group-with-anything triangle sets its side
-                    if assigned[t, 0] == -1 and assigned[t, 1] == -1 and assigned[t, 2] == -1:
-                        flags[t] &= ~ORIENT_PRESERVING
-                        if orient:
-                            flags[t] |= ORIENT_PRESERVING
+                # the first group to reach a group-with-anything triangle sets its side
+                if ((flags[t] & GROUP_WITH_ANY) != 0 and assigned[t, 0] == -1
+                        and assigned[t, 1] == -1 and assigned[t, 2] == -1):
+                    flags[t] &= ~ORIENT_PRESERVING
+                    if orient:
+                        flags[t] |= ORIENT_PRESERVING
                 if ((flags[t] & ORIENT_PRESERVING) != 0) != orient:
                     continue
                 members[offset + count] = t
@@ -280,7 +278,7 @@ def _eval_tspace(sub, pos, nrm, tri, flags, v_os, v_ot, mag_s, mag_t, vert, out)
         ax, ay, az = _project(n, v1)
         bx, by, bz = _project(n, v2)
         cos = _dot(ax, ay, az, bx, by, bz)
-        cos = F1 if cos > F1 else (-F1 if cos < -F1 else cos)
+        cos = F1 if cos > F1 else (max(cos, -F1))
         angle = np.float32(math.acos(np.float64(cos)))
         rsx, rsy, rsz = rsx + angle * osx, rsy + angle * osy, rsz + angle * osz
         rtx, rty, rtz = rtx + angle * otx, rty + angle * oty, rtz + angle * otz
@@ -448,12 +446,12 @@ def _grid_cell(lo, hi, value):
     """``FindGridCell``: float32 cell of ``value`` in [lo, hi]; NaN (an empty range) is 0,
     as the C cast gives INT_MIN on x86 and the clamp makes it 0."""
     x = np.float32(_CELLS) * ((value - lo) / (hi - lo))
-    if not (x == x):
+    if np.isnan(x):
         return 0
     if x >= np.float32(_CELLS):
         return _CELLS - 1
     i = int(x)
-    return i if i >= 0 else 0
+    return max(i, 0)
 
 
 @njit(cache=True, error_model="numpy")
@@ -521,10 +519,8 @@ def _merge_step(corners, pos, nrm, tex, tmp_p, tmp_i, left, right, stack, top):
     v_max = v_min.copy()
     for j in range(left + 1, right + 1):
         for c in range(3):
-            if v_min[c] > tmp_p[j, c]:
-                v_min[c] = tmp_p[j, c]
-            if v_max[c] < tmp_p[j, c]:
-                v_max[c] = tmp_p[j, c]
+            v_min[c] = min(v_min[c], tmp_p[j, c])
+            v_max[c] = max(v_max[c], tmp_p[j, c])
     dx, dy, dz = v_max[0] - v_min[0], v_max[1] - v_min[1], v_max[2] - v_min[2]
     ch = 0
     if dy > dx and dy > dz:

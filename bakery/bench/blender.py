@@ -1,0 +1,124 @@
+"""Blender's MikkTSpace as a development oracle (optional: never needed by the tests).
+
+Blender is on the package index as ``bpy``; it pins its own numpy, so it lives in a
+virtual environment of its own::
+
+    python -m venv .oracle && .oracle/bin/pip install bpy
+    export BAKERY_BPY_PYTHON=$PWD/.oracle/bin/python
+
+:func:`blender_tangents` sends a mesh (per-corner UVs and normals) to that interpreter,
+which builds it as a Blender mesh with those custom normals, runs ``Mesh.calc_tangents``
+and sends back, per corner, Blender's tangent, bitangent sign and the corner normal
+Blender used (its custom-normal encoding rounds them), so that bakery can be compared
+with Blender given exactly the same normals.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+_SCRIPT = r'''
+import sys
+import numpy as np
+import bpy
+
+d = np.load(sys.argv[1])
+sizes = d["sizes"]
+loops = d["loops"]
+starts = np.concatenate([[0], np.cumsum(sizes)[:-1]])
+faces = [tuple(int(v) for v in loops[s:s + n]) for s, n in zip(starts, sizes)]
+mesh = bpy.data.meshes.new("oracle")
+mesh.from_pydata(d["positions"].tolist(), [], faces)
+mesh.update(calc_edges=True)
+uv = mesh.uv_layers.new(name="UV")
+uv.data.foreach_set("uv", d["uvs"].astype(np.float32).ravel())
+mesh.shade_smooth()
+mesh.normals_split_custom_set(d["normals"].tolist())
+mesh.calc_tangents(uvmap="UV")
+n = len(loops)
+tangent = np.empty(3 * n, np.float32)
+sign = np.empty(n, np.float32)
+normal = np.empty(3 * n, np.float32)
+mesh.loops.foreach_get("tangent", tangent)
+mesh.loops.foreach_get("bitangent_sign", sign)
+mesh.corner_normals.foreach_get("vector", normal)
+np.savez(sys.argv[2], tangent=tangent.reshape(-1, 3), sign=sign, normal=normal.reshape(-1, 3),
+         version=np.array(bpy.app.version_string))
+'''
+
+
+def blender_python() -> str | None:
+    """The interpreter that has ``bpy`` (``BAKERY_BPY_PYTHON``, else this one), or None."""
+    path = os.environ.get("BAKERY_BPY_PYTHON")
+    if path:
+        return path if shutil.which(path) or Path(path).exists() else None
+    try:
+        import importlib.util
+
+        return sys.executable if importlib.util.find_spec("bpy") else None
+    except (ImportError, ValueError):
+        return None
+
+
+def blender_tangents(python: str, positions, loops, sizes, corner_uvs, corner_normals,
+                     timeout: float = 600.0) -> dict:
+    """Blender's per-corner ``tangent`` ``(C, 3)``, ``sign`` ``(C,)`` and ``normal``
+    ``(C, 3)`` for polygons given as ``loops`` (vertex index per corner) and ``sizes``
+    (3 or 4: Blender computes tangents on triangles and quads only)."""
+    with tempfile.TemporaryDirectory(prefix="bakery-blender-") as tmp:
+        src, out, script = Path(tmp, "in.npz"), Path(tmp, "out.npz"), Path(tmp, "oracle.py")
+        np.savez(src, positions=np.asarray(positions, np.float64), loops=np.asarray(loops),
+                 sizes=np.asarray(sizes), uvs=np.asarray(corner_uvs, np.float32),
+                 normals=np.asarray(corner_normals, np.float32))
+        script.write_text(_SCRIPT)
+        res = subprocess.run([python, str(script), str(src), str(out)], check=False,
+                             capture_output=True,
+                             text=True, timeout=timeout)
+        if res.returncode != 0 or not out.exists():
+            raise RuntimeError(f"Blender failed: {res.stderr.strip()[-2000:]}")
+        with np.load(out) as d:
+            return {k: d[k] for k in ("tangent", "sign", "normal")} | {
+                "version": str(np.load(out)["version"])}
+
+
+def compare_with_blender(python: str, positions, uvs, normals, polygons) -> dict:
+    """bakery's MikkTSpace against Blender's on one mesh (per-vertex arrays, ``polygons``
+    ``(P, 4)``), bakery given the corner normals Blender used. Angles in degrees."""
+    from bakery.ops.tangents import mikktspace
+
+    polygons = np.asarray(polygons)
+    sizes = np.where(polygons[:, 3] >= 0, 4, 3)
+    used = np.ones(polygons.shape, bool)
+    used[:, 3] = sizes == 4
+    corner_vertex = polygons[used]                    # row-major: corners in face order
+    # Blender's vertices: one per corner (a face may not repeat a vertex in Blender, and
+    # MikkTSpace welds corners by value, in Blender as in bakery)
+    positions = np.asarray(positions)
+    blender = blender_tangents(python, positions[corner_vertex], np.arange(len(corner_vertex)),
+                               sizes, np.asarray(uvs)[corner_vertex],
+                               np.asarray(normals)[corner_vertex])
+    # bakery on the same corners: each corner its own vertex (MikkTSpace welds by value)
+    c = len(corner_vertex)
+    corner_polys = np.full(polygons.shape, -1, np.int64)
+    corner_polys[used] = np.arange(c)
+    ours = mikktspace(np.asarray(positions)[corner_vertex], blender["normal"],
+                      np.asarray(uvs)[corner_vertex], corner_polys)
+    t = ours.tangent[used]
+    s = ours.sign[used]
+    a = t / np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-30)
+    b = blender["tangent"] / np.maximum(np.linalg.norm(blender["tangent"], axis=1,
+                                                       keepdims=True), 1e-30)
+    deg = np.degrees(np.arctan2(np.linalg.norm(np.cross(a, b), axis=1),
+                                np.einsum("ij,ij->i", a, b)))
+    return {"corners": c, "mean_deg": float(deg.mean()), "max_deg": float(deg.max()),
+            "p99_deg": float(np.percentile(deg, 99)),
+            "sign_agreement": float((s == blender["sign"]).mean()),
+            "bit_identical": float((t == blender["tangent"]).all(axis=1).mean()),
+            "blender": blender["version"]}

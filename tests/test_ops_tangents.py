@@ -1,0 +1,245 @@
+"""MikkTSpace (bakery.ops.tangents): each rule on a fixture with a known answer, then the
+reference and Blender as oracles when they are available (they skip cleanly otherwise)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import tangent_fixtures as tf
+from mikk_reference import library, reference_tangents
+from support import assets_or_skip
+
+from bakery.ops.tangents import as_polygons, compute_tangents, mikktspace
+
+
+def _used(polys):
+    used = np.ones(polys.shape, bool)
+    used[:, 3] = polys[:, 3] >= 0
+    return used
+
+
+def _tangents(name):
+    p, uv, n, polys = tf.ALL[name]()
+    return mikktspace(p, n, uv, polys), polys
+
+
+# ----------------------------------------------------------------------------- the rules
+
+@pytest.mark.parametrize("quads", [False, True])
+def test_flat_grid_frames_follow_u_with_positive_sign(quads):
+    p, uv, n, polys = tf.quad_grid(4, quads, 0.0)
+    out = mikktspace(p, n, uv, polys)
+    used = _used(polys)
+    np.testing.assert_allclose(out.tangent[used], np.tile([1, 0, 0], (used.sum(), 1)),
+                               atol=1e-6)
+    assert (out.sign[used] == 1).all()
+
+
+def test_one_uv_index_per_corner_gives_the_indexed_mesh_frames_bit_for_bit():
+    # rule 1: corners are welded by value, not by index
+    a, polys = _tangents("grid_quads")
+    b, _ = _tangents("per_corner_grid")
+    used = _used(polys)
+    assert np.array_equal(a.tangent[used].view(np.uint32), b.tangent[used].view(np.uint32))
+    assert np.array_equal(a.sign[used], b.sign[used])
+
+
+def test_islands_touching_at_a_point_get_one_frame_each():
+    out, _ = _tangents("touching_islands")
+    # the shared centre vertex (corner 0 of both) keeps each triangle's own tangent
+    np.testing.assert_allclose(out.tangent[0, 0], [1, 0, 0], atol=1e-6)
+    np.testing.assert_allclose(out.tangent[1, 0], [-1, 0, 0], atol=1e-6)
+
+
+def test_orientation_alternating_around_a_vertex_splits_the_fan():
+    out, _ = _tangents("alternating_fan")
+    signs = out.sign[:, 0]
+    assert list(signs) == [1, -1, 1, -1, 1, -1]
+    # mirrored triangles: dP/du = -x; others +x; each keeps its own at the centre
+    np.testing.assert_allclose(out.tangent[0::2, 0], np.tile([1, 0, 0], (3, 1)), atol=1e-6)
+    np.testing.assert_allclose(out.tangent[1::2, 0], np.tile([-1, 0, 0], (3, 1)), atol=1e-6)
+
+
+def test_zero_uv_area_faces_take_their_neighbours_frame():
+    out, polys = _tangents("zero_uv_strip")
+    assert out.counts["corners_unreached"] == 0
+    assert (out.sign[_used(polys)] == 1).all()
+    # each corner of the zero-area triangle 2 has the frame of a good corner on its vertex
+    for k in range(3):
+        v = polys[2, k]
+        others = [(f, j) for f in range(len(polys)) for j in range(3)
+                  if f != 2 and polys[f, j] == v]
+        assert any(np.array_equal(out.tangent[2, k], out.tangent[o]) for o in others), k
+
+
+def test_degenerate_faces_copy_a_good_corner_on_the_same_vertex():
+    p, uv, n, polys = tf.degenerate_faces()
+    out = mikktspace(p, n, uv, polys)
+    assert out.counts["degenerate_triangles"] == 2
+    # corner 2 of the first extra triangle is vertex 4, shared with good triangles
+    good = [(f, k) for f in range(len(polys) - 2) for k in range(3) if polys[f, k] == 4]
+    assert np.array_equal(out.tangent[-2, 2], out.tangent[good[0]])
+    assert np.isfinite(out.tangent).all()
+
+
+def test_unreached_corners_get_the_reference_default():
+    p, uv, n, polys = tf.quad_grid(2, quads=False)
+    out = mikktspace(p, n, np.full_like(uv, 0.5), polys)      # no triangle has UV area
+    used = _used(polys)
+    assert out.counts["corners_unreached"] == used.sum()
+    np.testing.assert_array_equal(out.tangent[used], np.tile([1, 0, 0], (used.sum(), 1)))
+    assert (out.sign[used] == -1).all()
+
+
+def test_mirrored_halves_flip_the_sign_and_keep_the_bitangent_along_v():
+    p, uv, n, polys = tf.mirrored_halves()
+    out = mikktspace(p, n, uv, polys)
+    half = len(polys) // 2
+    right, left = slice(0, half), slice(half, None)
+    used = _used(polys)
+    assert (out.sign[right][used[right]] == 1).all() and (out.sign[left][used[left]] == -1).all()
+    np.testing.assert_allclose(out.tangent[left][used[left]][:, 0], -1, atol=1e-6)
+    frames = compute_tangents(p, polys[:, :3], uv, n)
+    np.testing.assert_allclose(frames.bitangent.reshape(-1, 3)[:, 1], 1, atol=1e-6)
+
+
+def test_quads_are_order_independent():
+    # rule 3: the split along the shorter UV diagonal makes a quad's frames independent of
+    # the corner it starts at; a fixed 0-2 split would not be
+    p, uv, n, polys = tf.skewed_quad()
+    base = mikktspace(p, n, uv, polys)
+    for shift in (1, 2, 3):
+        rolled = np.roll(polys[0], -shift)[None]
+        out = mikktspace(p, n, uv, rolled)
+        np.testing.assert_array_equal(np.roll(out.tangent[0], shift, axis=0), base.tangent[0])
+    as_triangles = mikktspace(p, n, uv, as_polygons(np.array([[0, 1, 2], [0, 2, 3]])))
+    assert not np.allclose(as_triangles.tangent[0, 1], base.tangent[0, 1], atol=1e-3) or \
+        not np.allclose(as_triangles.tangent[1, 2], base.tangent[0, 3], atol=1e-3)
+
+
+def test_quads_and_their_triangles_agree_where_the_uv_map_is_affine():
+    q = tf.quad_grid(4, True, 0.3)
+    t = tf.quad_grid(4, False, 0.3)
+    a = mikktspace(q[0], q[2], q[1], q[3])
+    b = mikktspace(t[0], t[2], t[1], t[3])
+    # per vertex, the quad mesh's tangent and the triangle mesh's agree to a few degrees
+    # (the quads average both halves at the shared corners)
+    va = np.zeros((len(q[0]), 3))
+    vb = np.zeros((len(q[0]), 3))
+    va[q[3][_used(q[3])]] = a.tangent[_used(q[3])]
+    vb[t[3][_used(t[3])]] = b.tangent[_used(t[3])]
+    cos = np.einsum("ij,ij->i", va, vb)
+    assert cos.min() > np.cos(np.radians(5))
+
+
+def test_torus_tangents_follow_the_major_circle():
+    p, uv, n, polys = tf.torus()
+    out = mikktspace(p, n, uv, polys)
+    used = _used(polys)
+    vert = polys[used]
+    a = 2 * np.pi * uv[vert, 0]
+    expected = np.stack([-np.sin(a), np.cos(a), np.zeros_like(a)], 1)
+    cos = np.einsum("ij,ij->i", out.tangent[used], expected)
+    assert cos.min() > np.cos(np.radians(8))                  # 24 segments: facets
+    assert (out.sign[used] == 1).all()
+
+
+def test_bad_input_gives_finite_frames():
+    # every face degenerate, non-manifold edges, repeated indices: finite, counted
+    rng = np.random.default_rng(3)
+    p = rng.integers(0, 2, (12, 3)).astype(float)
+    polys = np.full((30, 4), -1)
+    polys[:, :3] = rng.integers(0, 12, (30, 3))
+    n = np.tile([0.0, 0.0, 1.0], (12, 1))
+    out = mikktspace(p, n, rng.random((12, 2)), polys)
+    assert np.isfinite(out.tangent).all() and set(np.unique(out.sign)) <= {-1.0, 1.0}
+    same = mikktspace(np.zeros((3, 3)), n[:3], np.zeros((3, 2)), np.array([[0, 1, 2, -1]]))
+    assert same.counts["degenerate_triangles"] == 1 and np.isfinite(same.tangent).all()
+
+
+# ----------------------------------------------------------------------------- the reference
+
+REFERENCE = library()
+needs_reference = pytest.mark.skipif(REFERENCE is None, reason="set BAKERY_MIKKTSPACE_LIB to "
+                                     "a compiled mikktspace.c (tests/mikk_reference.py)")
+
+
+def _bit_identical(p, uv, n, polys):
+    ours = mikktspace(p, n, uv, polys)
+    ref_t, ref_s = reference_tangents(REFERENCE, p, n, uv, polys)
+    used = _used(polys)
+    return (np.array_equal(ours.tangent[used].view(np.uint32), ref_t[used].view(np.uint32))
+            and np.array_equal(ours.sign[used], ref_s[used]))
+
+
+@needs_reference
+@pytest.mark.parametrize("name", sorted(tf.ALL))
+def test_fixtures_are_bit_identical_to_the_reference(name):
+    assert _bit_identical(*tf.ALL[name]())
+
+
+@needs_reference
+def test_adversarial_random_meshes_are_bit_identical_to_the_reference():
+    # tiny value sets: welding, degenerate, zero-UV, non-manifold and quad cases all occur
+    for seed in range(150):
+        rng = np.random.default_rng(seed)
+        nv = int(rng.integers(3, 60))
+        p = (rng.integers(0, 4, (nv, 3)) * 0.5 * rng.choice([-1.0, 1.0], (nv, 3)))
+        uv = rng.integers(0, 3, (nv, 2)) * 0.25
+        n = rng.normal(size=(nv, 3))
+        n[rng.random(nv) < 0.5] = (0, 0, 1)
+        n /= np.linalg.norm(n, axis=1, keepdims=True)
+        polys = np.full((int(rng.integers(1, 80)), 4), -1)
+        for i in range(len(polys)):
+            k = 4 if rng.random() < 0.4 else 3
+            polys[i, :k] = rng.choice(nv, k, replace=nv < 4 or rng.random() < 0.1)
+        assert _bit_identical(p, uv, n, polys), seed
+
+
+@needs_reference
+@pytest.mark.parametrize("name", ["spot.obj", "fuze.obj", "Duck.glb"])
+def test_real_meshes_are_bit_identical_to_the_reference(name):
+    from bakery.io.meshes import load_mesh
+    from bakery.ops.meshgeom import vertex_normals
+
+    m = load_mesh(assets_or_skip("meshes", name))
+    n = m.normals if m.normals is not None else vertex_normals(m.positions, m.faces)
+    polys = m.polygons if m.polygons is not None else as_polygons(m.faces)
+    assert _bit_identical(m.positions, m.uvs, n, polys)
+
+
+# ----------------------------------------------------------------------------- Blender
+
+def _blender():
+    from bakery.bench.blender import blender_python
+
+    return blender_python()
+
+
+BLENDER = _blender()
+needs_blender = pytest.mark.skipif(BLENDER is None, reason="bpy not installed (set "
+                                   "BAKERY_BPY_PYTHON: bakery/bench/blender.py)")
+
+
+@needs_blender
+@pytest.mark.parametrize("name", sorted(tf.ALL))
+def test_fixtures_agree_with_blender(name):
+    from bakery.bench.blender import compare_with_blender
+
+    p, uv, n, polys = tf.ALL[name]()
+    res = compare_with_blender(BLENDER, p, uv, n, polys)
+    assert res["max_deg"] < 0.01 and res["sign_agreement"] == 1.0, res
+
+
+@needs_blender
+@pytest.mark.parametrize("name", ["spot.obj", "fuze.obj", "Duck.glb"])
+def test_real_meshes_agree_with_blender(name):
+    from bakery.bench.blender import compare_with_blender
+    from bakery.io.meshes import load_mesh
+    from bakery.ops.meshgeom import vertex_normals
+
+    m = load_mesh(assets_or_skip("meshes", name))
+    n = m.normals if m.normals is not None else vertex_normals(m.positions, m.faces)
+    polys = m.polygons if m.polygons is not None else as_polygons(m.faces)
+    res = compare_with_blender(BLENDER, m.positions, m.uvs, n, polys)
+    assert res["max_deg"] < 0.01 and res["sign_agreement"] == 1.0, res
