@@ -184,3 +184,80 @@ def mesh_frames(mesh, *, part, if_no_uvs, report: Report):
                                "tangent (1, 0, 0), sign -1")
     model.normals = normals
     return model, frames
+
+
+def bake_object_to_tangent(*, output: Path, object_map, mesh, axes, convention, padding, part,
+                           if_no_uvs, bitangent, depth, compression) -> Report:
+    """``bakery object-to-tangent``: an object-space normal map baked elsewhere becomes a
+    tangent-space map for this mesh's MikkTSpace frames (the inverse of
+    ``normal --space object``).
+
+    ``object_map`` stores the mesh axes named by ``axes`` as R, G, B (decoded as every
+    normal map is: PNG ``2c - 1``, EXR signed). At each texel a triangle covers, the
+    map's normal is expressed in the interpolated frame (``[T B N] m = n_obj`` solved and
+    ``m`` normalised), written with the green sign of ``convention``; the output has the
+    object map's size, texel for texel. Background texels are flat (0, 0, 1), charts are
+    padded by ``padding`` texels.
+    """
+    from bakery.ops import normals as nm
+    from bakery.ops import objectspace as osp
+    from bakery.ops import raster as rs
+    from bakery.ops.padding import pad
+    from bakery.values import parse_axes
+
+    axes = parse_axes(axes)
+    depth = images.resolve_depth(output, depth)
+    report = Report("object to tangent")
+    obj = read_normal_map(object_map, green="opengl", report=report)
+    obj = osp.unswizzle(obj, axes)
+    height_px, width = obj.shape[:2]
+    model, frames = mesh_frames(mesh, part=part, if_no_uvs=if_no_uvs, report=report)
+    report.timings["numba compile"] += rs.compile_kernels()
+    with report.timed("raster"):
+        r = rs.rasterize(model.uvs, model.faces, width, height_px)
+    with report.timed("bake"):
+        t, b, n = osp.texel_frames(r, frames, bitangent)
+        ts = osp.object_to_tangent(obj, t, b, n, r.coverage)
+        del t, b, n
+        ts, filled = pad(ts, r.coverage, padding)
+        ts[~filled] = (0.0, 0.0, 1.0)
+        if convention == "directx":
+            ts[..., 1] *= -1
+    with report.timed("write"):
+        data = nm.encode_unsigned(ts) if depth in ("uint8", "uint16") else ts
+        report.add_write(images.write_image(output, data, depth=depth, compression=compression,
+                                            alpha=False))
+    covered = int(r.coverage.sum())
+    report.settings.update({"size": f"{width}x{height_px}", "axes": ",".join(axes),
+                            "convention": convention, "padding": padding, "depth": depth,
+                            "bitangent": bitangent})
+    report.figures["coverage"] = covered / float(width * height_px)
+    report.counts["covered_texels"] = covered
+    return report
+
+
+def bake_tangents(*, output: Path, mesh, part, if_no_uvs) -> Report:
+    """``bakery tangents``: the mesh as GLB with its MikkTSpace tangents (glTF ``TANGENT``,
+    xyz the tangent, w the bitangent sign), so engines need not recompute them.
+
+    Vertices are split only where a vertex's corners have different frames (fans, mirror
+    seams). UVs are written as glTF stores them (``v`` flipped to its top-left origin);
+    the tangents are computed on bakery's v-up UVs, as Blender computes and exports them,
+    so the bitangent ``w (N x T)`` points along +v of the texture's up direction.
+    """
+    from bakery.io.gltf import write_tangent_glb
+    from bakery.ops.tangents import corner_vertices
+
+    report = Report("tangents")
+    model, frames = mesh_frames(mesh, part=part, if_no_uvs=if_no_uvs, report=report)
+    with report.timed("split"):
+        vertex, corner, faces = corner_vertices(model.faces, frames)
+    with report.timed("write"):
+        report.outputs.append(write_tangent_glb(
+            output, positions=model.positions[vertex], normals=model.normals[vertex],
+            uvs=model.uvs[vertex], tangents=frames.tangent.reshape(-1, 3)[corner],
+            signs=frames.sign.reshape(-1)[corner], faces=faces, name=model.name))
+    report.settings.update({"vertices_out": len(vertex),
+                            "faces": len(faces)})
+    report.counts["vertices_split"] = int(len(vertex) - len(np.unique(vertex)))
+    return report

@@ -27,6 +27,15 @@ def swizzle(n: np.ndarray, axes) -> np.ndarray:
     return out
 
 
+def unswizzle(channels: np.ndarray, axes) -> np.ndarray:
+    """The inverse of :func:`swizzle`: the mesh-axis vector ``(..., 3)`` from the channels."""
+    out = np.empty_like(channels)
+    for i, a in enumerate(axes):
+        k = "xyz".index(a.lstrip("-"))
+        out[..., k] = -channels[..., i] if a.startswith("-") else channels[..., i]
+    return out
+
+
 def texel_frames(raster: Raster, frames: TangentFrames, bitangent: str = "pixel"
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Interpolated (T, B, N) ``(H, W, 3)`` float32 at every covered texel (not renormalised).

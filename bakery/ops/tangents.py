@@ -196,3 +196,19 @@ def compute_tangents(positions: np.ndarray, faces: np.ndarray, uvs: np.ndarray,
     sign = out.sign.reshape(-1)[triangle_corners].astype(np.float64)
     normal = np.asarray(normals, np.float64)[faces]
     return TangentFrames(tangent, normal, sign, out.counts)
+
+
+def corner_vertices(faces: np.ndarray, frames: TangentFrames
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Vertices for a mesh that stores one tangent per vertex (glTF): a vertex is split only
+    where its corners' frames (tangent bits and sign) differ.
+
+    Returns, per new vertex, its source vertex and one triangle corner (flat index into
+    ``faces``) that has its frame, and the faces over the new vertices. Ordered by source
+    vertex, so a mesh whose frames never differ keeps its vertices and order.
+    """
+    t = np.ascontiguousarray(frames.tangent.reshape(-1, 3), np.float32).view(np.uint32)
+    key = np.concatenate([faces.reshape(-1, 1), t.astype(np.int64),
+                          (frames.sign.reshape(-1, 1) < 0).astype(np.int64)], axis=1)
+    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    return faces.reshape(-1)[first], first, inverse.reshape(faces.shape)

@@ -47,6 +47,12 @@ def _mesh_output(params: dict, inputs: set, output: Path) -> str | None:
     return None
 
 
+def _glb_output(params: dict, inputs: set, output: Path) -> str | None:
+    if output.suffix.lower() != ".glb":
+        return f"tangents are written as glTF binary: name the output .glb, not {output.name}"
+    return None
+
+
 def _spectral_wraps(params: dict, inputs: set, output: Path) -> str | None:
     if params["kernel"] == "spectral" and params["border"] != "wrap":
         return "the spectral kernel treats the map as tiling: it needs border wrap"
@@ -78,7 +84,7 @@ MESH_PARAMS = (
     Param("if_no_uvs", str, "unwrap", "a mesh without UVs is unwrapped first (parts without "
           "UVs: on their own, into the UV tile u 1..2), skipped (parts) or refused",
           choices=V.IF_NO_UVS),
-    Param("part", str, None, "bake only the parts (OBJ o/g, glTF nodes) named so; a glob "
+    Param("part", str, None, "use only the parts (OBJ o/g, glTF nodes) named so; a glob "
           "like wheel*", nullable=True, default_text="all"),
     Param("bitangent", str, "pixel", "pixel: B = w N x T from interpolated N and T "
           "(Blender, Unreal, glTF); vertex: B interpolated (Substance, Marmoset option)",
@@ -202,6 +208,30 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
         outputs=_with_extra("coverage"), run="bakery.bakes.normals:bake_object_normal",
         output_help="normal map: .png unsigned (n+1)/2, .exr signed, .tif, ...",
         command="normal", mode=("space", "object")),
+    OpSpec(
+        "object_to_tangent", "object-space normal map -> tangent-space map for a mesh",
+        slots=(Slot("object_map", "image", help="object-space normal map in the mesh's UVs"),
+               Slot("mesh", "mesh", positional=False,
+                    help="mesh (OBJ, PLY, glTF/GLB, STL, OFF)")),
+        params=(
+            Param("axes", str, "x,y,z", "the mesh axes the map stores as R,G,B, e.g. x,z,-y",
+                  parse=V.parse_axes),
+            Param("convention", str, "opengl", "green sign of the output: opengl (+Y up) or "
+                  "directx (-Y)", choices=V.GREENS),
+            Param("padding", int, 8, "edge padding around charts (-1: fill all background)",
+                  min=-1, max=4096, unit="texels"),
+            *MESH_PARAMS, DEPTH, COMPRESSION),
+        rules=(_image_output("normal map"),) + IMAGE_RULES,
+        run="bakery.bakes.normals:bake_object_to_tangent",
+        output_help="tangent-space normal map (the object map's size)",
+        command="object-to-tangent"),
+    OpSpec(
+        "tangents", "the mesh as GLB with its MikkTSpace tangents (glTF TANGENT)",
+        slots=(Slot("mesh", "mesh", help="mesh (OBJ, PLY, glTF/GLB, STL, OFF)"),),
+        params=MESH_PARAMS[:2],
+        rules=(Rule("output", _glb_output, error=OutputParamError),),
+        run="bakery.bakes.normals:bake_tangents",
+        output_help="mesh with tangents (.glb)", command="tangents"),
     OpSpec(
         "unwrap", "UV atlas with xatlas",
         slots=(Slot("mesh", "mesh", help="mesh to unwrap"),),
