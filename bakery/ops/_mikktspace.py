@@ -53,13 +53,6 @@ def _normalize(x, y, z):
     return x, y, z
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def _project(n, v):
-    """``normalize(v - (n.v) n)`` as the reference spells it."""
-    d = _dot(n[0], n[1], n[2], v[0], v[1], v[2])
-    return _normalize(v[0] - d * n[0], v[1] - d * n[1], v[2] - d * n[2])
-
-
 @njit(cache=True, error_model="numpy")
 def tri_info(pos, tex, tri, flags, org):
     """``InitTriInfo``'s first-order derivatives, flags and the quads' forced orientation.
@@ -250,35 +243,39 @@ def build_groups(tri, flags, neighbours):
     return assigned, g_vert[:n_groups], g_orient[:n_groups], g_start[:n_groups + 1], members
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _project3(nx, ny, nz, vx, vy, vz):
+    """``normalize(v - (n.v) n)`` as the reference spells it, on scalars."""
+    d = _dot(nx, ny, nz, vx, vy, vz)
+    return _normalize(vx - d * nx, vy - d * ny, vz - d * nz)
+
+
 @njit(cache=True, error_model="numpy")
-def _eval_tspace(sub, pos, nrm, tri, flags, v_os, v_ot, mag_s, mag_t, vert, out):
+def _eval_tspace(sub, count, pos, nrm, tri, flags, v_os, v_ot, mag_s, mag_t, vert, out):
     """``EvalTspace``: the angle-weighted mean of a subgroup's face derivatives at ``vert``.
 
     ``out`` gets (vOs.xyz, fMagS, vOt.xyz, fMagT)."""
     rsx, rsy, rsz = F0, F0, F0
     rtx, rty, rtz = F0, F0, F0
     res_ms, res_mt, angle_sum = F0, F0, F0
-    n = np.empty(3, np.float32)
-    for f in sub:
+    for s in range(count):
+        f = sub[s]
         if (flags[f] & GROUP_WITH_ANY) != 0:
             continue
         i = _corner_of(tri, f, vert)
         index = tri[f, i]
-        n[0], n[1], n[2] = nrm[index, 0], nrm[index, 1], nrm[index, 2]
-        osx, osy, osz = _project(n, v_os[f])
-        otx, oty, otz = _project(n, v_ot[f])
+        nx, ny, nz = nrm[index, 0], nrm[index, 1], nrm[index, 2]
+        osx, osy, osz = _project3(nx, ny, nz, v_os[f, 0], v_os[f, 1], v_os[f, 2])
+        otx, oty, otz = _project3(nx, ny, nz, v_ot[f, 0], v_ot[f, 1], v_ot[f, 2])
         i2 = tri[f, i + 1 if i < 2 else 0]
         i1 = tri[f, i]
         i0 = tri[f, i - 1 if i > 0 else 2]
-        v1 = np.empty(3, np.float32)
-        v2 = np.empty(3, np.float32)
-        for k in range(3):
-            v1[k] = pos[i0, k] - pos[i1, k]
-            v2[k] = pos[i2, k] - pos[i1, k]
-        ax, ay, az = _project(n, v1)
-        bx, by, bz = _project(n, v2)
+        ax, ay, az = _project3(nx, ny, nz, pos[i0, 0] - pos[i1, 0], pos[i0, 1] - pos[i1, 1],
+                               pos[i0, 2] - pos[i1, 2])
+        bx, by, bz = _project3(nx, ny, nz, pos[i2, 0] - pos[i1, 0], pos[i2, 1] - pos[i1, 1],
+                               pos[i2, 2] - pos[i1, 2])
         cos = _dot(ax, ay, az, bx, by, bz)
-        cos = F1 if cos > F1 else (max(cos, -F1))
+        cos = F1 if cos > F1 else (-F1 if cos < -F1 else cos)  # noqa: FURB136 -- as in C, NaN stays
         angle = np.float32(math.acos(np.float64(cos)))
         rsx, rsy, rsz = rsx + angle * osx, rsy + angle * osy, rsz + angle * osz
         rtx, rty, rtz = rtx + angle * otx, rty + angle * oty, rtz + angle * otz
@@ -299,7 +296,10 @@ def generate_tspaces(n_slots, pos, nrm, tri, flags, org, offs, vert_num, v_os, v
                      mag_s, mag_t, assigned, g_vert, g_orient, g_start, members):
     """``GenerateTSpaces`` (threshold 180 degrees, ``fThresCos = -1``): per group, subgroups
     of triangles, one tangent space each, written to the corner slots (quads' shared corners
-    averaged with ``AvgTSpace``). Returns spaces ``(S, 8)``, counters and orientations."""
+    averaged with ``AvgTSpace``). Returns spaces ``(S, 8)``, counters and orientations.
+
+    Each member's projected derivatives are computed once per group (the reference
+    recomputes them per pair, with the same operations, so the values are the same)."""
     thres_cos = -F1
     ts = np.zeros((n_slots, 8), np.float32)
     for s in range(n_slots):
@@ -310,18 +310,30 @@ def generate_tspaces(n_slots, pos, nrm, tri, flags, org, offs, vert_num, v_os, v
     counter = np.zeros(n_slots, np.int64)
     orient_out = np.zeros(n_slots, np.bool_)
     n_groups = g_vert.shape[0]
-    n_vec = np.empty(3, np.float32)
+    m_max = 1
+    for g in range(n_groups):
+        m_max = max(m_max, g_start[g + 1] - g_start[g])
+    proj = np.empty((m_max, 6), np.float32)
+    # the subgroups' sorted member lists, one after another (grown when needed: a group has
+    # one subgroup unless two derivatives are exactly opposite)
+    sub_buf = np.empty(4 * m_max, np.int64)
+    sub_start = np.zeros(m_max + 1, np.int64)
+    sub_sizes = np.zeros(m_max, np.int64)
+    sub_spaces = np.empty((m_max, 8), np.float32)
+    tmp = np.empty(m_max, np.int64)
     cur = np.empty(8, np.float32)
     for g in range(n_groups):
         lo, hi = g_start[g], g_start[g + 1]
         m = hi - lo
         vert = g_vert[g]
-        n_vec[0], n_vec[1], n_vec[2] = nrm[vert, 0], nrm[vert, 1], nrm[vert, 2]
-        sub_members = np.empty((m, m), np.int64)
-        sub_sizes = np.zeros(m, np.int64)
-        sub_spaces = np.empty((m, 8), np.float32)
+        nx, ny, nz = nrm[vert, 0], nrm[vert, 1], nrm[vert, 2]
+        for jj in range(m):
+            t = members[lo + jj]
+            proj[jj, 0], proj[jj, 1], proj[jj, 2] = _project3(nx, ny, nz, v_os[t, 0],
+                                                              v_os[t, 1], v_os[t, 2])
+            proj[jj, 3], proj[jj, 4], proj[jj, 5] = _project3(nx, ny, nz, v_ot[t, 0],
+                                                              v_ot[t, 1], v_ot[t, 2])
         n_sub = 0
-        tmp = np.empty(m, np.int64)
         for ii in range(m):
             f = members[lo + ii]
             if assigned[f, 0] == g:
@@ -330,27 +342,30 @@ def generate_tspaces(n_slots, pos, nrm, tri, flags, org, offs, vert_num, v_os, v
                 index = 1
             else:
                 index = 2
-            osx, osy, osz = _project(n_vec, v_os[f])
-            otx, oty, otz = _project(n_vec, v_ot[f])
             count = 0
             for jj in range(m):
                 t = members[lo + jj]
-                o2x, o2y, o2z = _project(n_vec, v_os[t])
-                p2x, p2y, p2z = _project(n_vec, v_ot[t])
                 any_ = ((flags[f] | flags[t]) & GROUP_WITH_ANY) != 0
                 same = org[f] == org[t]
-                cos_s = _dot(osx, osy, osz, o2x, o2y, o2z)
-                cos_t = _dot(otx, oty, otz, p2x, p2y, p2z)
+                cos_s = _dot(proj[ii, 0], proj[ii, 1], proj[ii, 2],
+                             proj[jj, 0], proj[jj, 1], proj[jj, 2])
+                cos_t = _dot(proj[ii, 3], proj[ii, 4], proj[ii, 5],
+                             proj[jj, 3], proj[jj, 4], proj[jj, 5])
                 if any_ or same or (cos_s > thres_cos and cos_t > thres_cos):
-                    tmp[count] = t
+                    # insertion into the sorted list (the reference sorts after)
+                    k = count
+                    while k > 0 and tmp[k - 1] > t:
+                        tmp[k] = tmp[k - 1]
+                        k -= 1
+                    tmp[k] = t
                     count += 1
-            sub = np.sort(tmp[:count])
             found = -1
             for s in range(n_sub):
                 if sub_sizes[s] == count:
                     same_list = True
+                    base = sub_start[s]
                     for k in range(count):
-                        if sub_members[s, k] != sub[k]:
+                        if sub_buf[base + k] != tmp[k]:
                             same_list = False
                             break
                     if same_list:
@@ -359,8 +374,15 @@ def generate_tspaces(n_slots, pos, nrm, tri, flags, org, offs, vert_num, v_os, v
             if found < 0:
                 found = n_sub
                 sub_sizes[n_sub] = count
-                sub_members[n_sub, :count] = sub
-                _eval_tspace(sub, pos, nrm, tri, flags, v_os, v_ot, mag_s, mag_t, vert, cur)
+                base = sub_start[n_sub]
+                if base + count > sub_buf.shape[0]:
+                    grown = np.empty(2 * sub_buf.shape[0] + count, np.int64)
+                    grown[:base] = sub_buf[:base]
+                    sub_buf = grown
+                sub_buf[base:base + count] = tmp[:count]
+                sub_start[n_sub + 1] = base + count
+                _eval_tspace(tmp, count, pos, nrm, tri, flags, v_os, v_ot, mag_s, mag_t, vert,
+                             cur)
                 sub_spaces[n_sub] = cur
                 n_sub += 1
             slot = offs[f] + vert_num[f, index]
