@@ -449,6 +449,21 @@ def bench_mesh(size, repeat, json_path, plot_path):
     _finish_bench(mod, result, json_path, plot_path)
 
 
+@bench.command("tangents")
+@click.option("--size", default=2048, show_default=True, help="Object-space map size.")
+@click.option("--repeat", default=3, show_default=True, help="Runs per timing.")
+@click.option("--json", "json_path", type=click.Path())
+@click.option("--plot", "plot_path", type=click.Path())
+def bench_tangents(size, repeat, json_path, plot_path):
+    """MikkTSpace: speed, agreement with the reference and Blender, a fresh-process bake."""
+    from bakery.bench import tangents as mod
+
+    if size < 16:
+        raise UsageError(f"--size must be at least 16, not {size}")
+    result = mod.run(repeat, size, progress=lambda m: click.echo(m, err=True))
+    _finish_bench(mod, result, json_path, plot_path)
+
+
 @bench.command("recipe")
 @click.option("--repeat", default=5, show_default=True, help="Runs per timing.")
 @click.option("--products", default=100_000, show_default=True,

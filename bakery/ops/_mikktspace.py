@@ -275,7 +275,7 @@ def _eval_tspace(sub, count, pos, nrm, tri, flags, v_os, v_ot, mag_s, mag_t, ver
         bx, by, bz = _project3(nx, ny, nz, pos[i2, 0] - pos[i1, 0], pos[i2, 1] - pos[i1, 1],
                                pos[i2, 2] - pos[i1, 2])
         cos = _dot(ax, ay, az, bx, by, bz)
-        cos = F1 if cos > F1 else (-F1 if cos < -F1 else cos)  # noqa: FURB136 -- as in C, NaN stays
+        cos = F1 if cos > F1 else (-F1 if cos < -F1 else cos)
         angle = np.float32(math.acos(np.float64(cos)))
         rsx, rsy, rsz = rsx + angle * osx, rsy + angle * osy, rsz + angle * osz
         rtx, rty, rtz = rtx + angle * otx, rty + angle * oty, rtz + angle * otz
@@ -537,22 +537,36 @@ def weld_corners(corners, pos, nrm, tex):
 @njit(cache=True, error_model="numpy")
 def _merge_step(corners, pos, nrm, tex, tmp_p, tmp_i, left, right, stack, top):
     """One call of ``MergeVertsFast``: weld a leaf, or split the range and push both halves."""
-    v_min = tmp_p[left].copy()
-    v_max = v_min.copy()
+    x0 = x1 = tmp_p[left, 0]
+    y0 = y1 = tmp_p[left, 1]
+    z0 = z1 = tmp_p[left, 2]
     for j in range(left + 1, right + 1):
-        for c in range(3):
-            v_min[c] = min(v_min[c], tmp_p[j, c])
-            v_max[c] = max(v_max[c], tmp_p[j, c])
-    dx, dy, dz = v_max[0] - v_min[0], v_max[1] - v_min[1], v_max[2] - v_min[2]
+        x, y, z = tmp_p[j, 0], tmp_p[j, 1], tmp_p[j, 2]
+        if x0 > x:
+            x0 = x
+        if x1 < x:
+            x1 = x
+        if y0 > y:
+            y0 = y
+        if y1 < y:
+            y1 = y
+        if z0 > z:
+            z0 = z
+        if z1 < z:
+            z1 = z
+    dx, dy, dz = x1 - x0, y1 - y0, z1 - z0
     ch = 0
+    lo_c, hi_c = x0, x1
     if dy > dx and dy > dz:
         ch = 1
+        lo_c, hi_c = y0, y1
     elif dz > dx:
         ch = 2
-    sep = FHALF * (v_max[ch] + v_min[ch])
+        lo_c, hi_c = z0, z1
+    sep = FHALF * (hi_c + lo_c)
     if not np.isfinite(sep):
         return top
-    if sep >= v_max[ch] or sep <= v_min[ch]:
+    if sep >= hi_c or sep <= lo_c:
         for j in range(left, right + 1):
             i = tmp_i[j]
             a = corners[i]
@@ -696,3 +710,40 @@ def solve(n_slots, pos, nrm, tex, tri, flags, org, vert_num, n_good, corner_pos)
     flags[:n_good] = good_flags
     degen_epilogue(ts, counter, orient, tri, flags, offs, vert_num, org, n_good, corner_pos)
     return ts, counter, orient
+
+
+@njit(cache=True, error_model="numpy")
+def degen_prologue(pos, tri, org):
+    """Mark degenerate triangles (two equal positions), flag quads with exactly one good
+    half, and order the good triangles first, keeping their order (``DegenPrologue``).
+    Returns the order and the flags in it, and the number of good triangles."""
+    n = tri.shape[0]
+    flags = np.zeros(n, np.int64)
+    for t in range(n):
+        a, b, c = tri[t, 0], tri[t, 1], tri[t, 2]
+        ab = pos[a, 0] == pos[b, 0] and pos[a, 1] == pos[b, 1] and pos[a, 2] == pos[b, 2]
+        ac = pos[a, 0] == pos[c, 0] and pos[a, 1] == pos[c, 1] and pos[a, 2] == pos[c, 2]
+        bc = pos[b, 0] == pos[c, 0] and pos[b, 1] == pos[c, 1] and pos[b, 2] == pos[c, 2]
+        if ab or ac or bc:
+            flags[t] = MARK_DEGENERATE
+    t = 0
+    while t < n - 1:
+        if org[t] == org[t + 1]:
+            if ((flags[t] & MARK_DEGENERATE) != 0) != ((flags[t + 1] & MARK_DEGENERATE) != 0):
+                flags[t] |= QUAD_ONE_DEGEN_TRI
+                flags[t + 1] |= QUAD_ONE_DEGEN_TRI
+            t += 2
+        else:
+            t += 1
+    order = np.empty(n, np.int64)
+    k = 0
+    for t in range(n):
+        if (flags[t] & MARK_DEGENERATE) == 0:
+            order[k] = t
+            k += 1
+    n_good = k
+    for t in range(n):
+        if (flags[t] & MARK_DEGENERATE) != 0:
+            order[k] = t
+            k += 1
+    return order, flags[order], n_good

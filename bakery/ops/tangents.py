@@ -132,19 +132,8 @@ def mikktspace(positions: np.ndarray, normals: np.ndarray, uvs: np.ndarray,
     pos_c, nrm_c, tex_c = pos[corner_vertex], nrm[corner_vertex], tex[corner_vertex]
     tri = mk.weld_corners((4 * org[:, None] + vert_num).reshape(-1), pos_c, nrm_c,
                           tex_c).reshape(-1, 3)
-    p = pos_c[tri]
-    degenerate = ((p[:, 0] == p[:, 1]).all(1) | (p[:, 0] == p[:, 2]).all(1)
-                  | (p[:, 1] == p[:, 2]).all(1))
-    flags = np.where(degenerate, mk.MARK_DEGENERATE, 0).astype(np.int64)
-    pair = np.zeros(len(tri), bool)
-    one_bad = (org[1:] == org[:-1]) & (degenerate[1:] ^ degenerate[:-1])
-    pair[1:] |= one_bad
-    pair[:-1] |= one_bad
-    flags[pair] |= mk.QUAD_ONE_DEGEN_TRI
-    # good triangles first, in their order (the reference's DegenPrologue)
-    order = np.concatenate([np.flatnonzero(~degenerate), np.flatnonzero(degenerate)])
-    tri, org, vert_num, flags = tri[order], org[order], vert_num[order], flags[order]
-    n_good = int((~degenerate).sum())
+    order, flags, n_good = mk.degen_prologue(pos_c, tri, org)
+    tri, org, vert_num = tri[order], org[order], vert_num[order]
     ts, counter, orient = mk.solve(n_slots, pos_c, nrm_c, tex_c, np.ascontiguousarray(tri),
                                    flags, org, np.ascontiguousarray(vert_num), n_good,
                                    pos_c.reshape(n_poly, 4, 3))
@@ -154,7 +143,7 @@ def mikktspace(positions: np.ndarray, normals: np.ndarray, uvs: np.ndarray,
     used[:, 3] = polygons[:, 3] >= 0
     unreached = (counter.reshape(n_poly, 4) == 0) & used
     zero = ~(np.abs(tangent) > 0).any(axis=2) & used
-    counts = {"degenerate_triangles": int(degenerate.sum()),
+    counts = {"degenerate_triangles": int(len(tri) - n_good),
               "corners_unreached": int(unreached.sum()),
               "tangents_zero": int(zero.sum())}
     return PolygonTangents(tangent, sign, counts)
@@ -186,14 +175,15 @@ def compute_tangents(positions: np.ndarray, faces: np.ndarray, uvs: np.ndarray,
 
     ``polygons`` ``(P, 4)`` are the faces MikkTSpace sees (quads kept whole) and
     ``triangle_corners`` ``(F, 3)`` the polygon corner slot (``4 p + k``) of each triangle
-    corner; without them the triangles are the faces. Normals are float64 unit vectors.
+    corner; without them the triangles are the faces. Normals are unit vectors; tangents
+    and signs are float32 (MikkTSpace's precision), normals keep their type.
     """
     if polygons is None:
         polygons = as_polygons(faces)
         triangle_corners = 4 * np.arange(len(faces))[:, None] + np.arange(3)
     out = mikktspace(positions, normals, uvs, polygons)
-    tangent = out.tangent.reshape(-1, 3)[triangle_corners].astype(np.float64)
-    sign = out.sign.reshape(-1)[triangle_corners].astype(np.float64)
+    tangent = out.tangent.reshape(-1, 3)[triangle_corners]      # float32, as computed
+    sign = out.sign.reshape(-1)[triangle_corners]
     normal = np.asarray(normals, np.float64)[faces]
     return TangentFrames(tangent, normal, sign, out.counts)
 
