@@ -243,3 +243,18 @@ def test_real_meshes_agree_with_blender(name):
     polys = m.polygons if m.polygons is not None else as_polygons(m.faces)
     res = compare_with_blender(BLENDER, m.positions, m.uvs, n, polys)
     assert res["max_deg"] < 0.01 and res["sign_agreement"] == 1.0, res
+
+
+# ----------------------------------------------------------------------------- compile once
+
+def test_every_kernel_is_cached_on_disk():
+    # a fresh process (and every -j worker) loads the compiled kernels instead of compiling
+    from numba.core.dispatcher import Dispatcher
+
+    from bakery.ops import _kernels, _mikktspace
+
+    for module in (_mikktspace, _kernels):
+        kernels = [v for v in vars(module).values() if isinstance(v, Dispatcher)]
+        assert kernels
+        for k in kernels:
+            assert type(k._cache).__name__ != "NullCache", k.__name__

@@ -47,6 +47,20 @@ def _work(recipe: Recipe, name: str) -> tuple:
     return product, {slot: input_path(recipe, product, slot) for slot in product.inputs}
 
 
+def _reads_meshes(product: Product) -> bool:
+    return any(slot.kind == "mesh" for slot in product.op.slots)
+
+
+def warm_mesh_kernels() -> float:
+    """Compile (the first time on a machine) or load the mesh bakes' numba kernels in this
+    process; seconds spent. Before ``-j`` workers start, so that they find them on disk
+    instead of each compiling them."""
+    from bakery.ops import raster
+    from bakery.ops.tangents import compile_kernels
+
+    return raster.compile_kernels() + compile_kernels()
+
+
 def _bake_in_child(product: Product, paths: dict):
     """Worker entry: never raises, returns ("ok", report) or ("error", code, text)."""
     try:
@@ -147,6 +161,8 @@ def run(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False
 
     # spawn, not fork: a forked child inherits OpenImageIO's and numpy's thread pools in
     # whatever state they were, and can deadlock in them
+    if jobs > 1 and any(_reads_meshes(recipe.products[s.name]) for s in to_run):
+        warm_mesh_kernels()      # fills numba's disk cache once, so workers load it
     executor = ProcessPoolExecutor(jobs, mp_context=_spawn_context(),
                                    initializer=_worker_init) if jobs > 1 else None
     # leftovers of killed runs: older than this run, and untouched for a while (a file that
