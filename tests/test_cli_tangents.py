@@ -290,3 +290,81 @@ def test_saved_meshes_round_trip_through_the_obj_reader(tmp_path):
     back = load_mesh(tmp_path / "s.obj")
     np.testing.assert_allclose(back.positions[back.faces], m.positions[m.faces], atol=1e-6)
     np.testing.assert_allclose(back.uvs[back.faces], m.uvs[m.faces], atol=1e-6)
+
+
+def _hand_made_glb(path):
+    """Two nodes: 'cab' (a quad as a triangle strip, TEXCOORD_0 as float, TEXCOORD_1 as
+    normalised uint16, positions and normals interleaved in one strided view, under a
+    parent node that translates and turns it), and 'wheel' (one triangle, no UVs)."""
+    pos = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], np.float32)
+    nrm = np.tile(np.float32([0, 0, 1]), (4, 1))
+    interleaved = np.concatenate([pos, nrm], 1).astype(np.float32)      # stride 24
+    uv0 = np.array([[0, 1], [1, 1], [0, 0], [1, 0]], np.float32)         # glTF: v down
+    uv1 = (np.array([[0, 0.5], [0.5, 0.5], [0, 0], [0.5, 0]]) * 65535).astype(np.uint16)
+    wheel = np.array([[5, 0, 0], [6, 0, 0], [5, 1, 0]], np.float32)
+    chunks = [interleaved.tobytes(), uv0.tobytes(), uv1.tobytes(), wheel.tobytes()]
+    offsets = np.cumsum([0] + [len(c) for c in chunks])
+    blob = b"".join(chunks)
+    views = [{"buffer": 0, "byteOffset": int(offsets[0]), "byteLength": len(chunks[0]),
+              "byteStride": 24},
+             {"buffer": 0, "byteOffset": int(offsets[1]), "byteLength": len(chunks[1])},
+             {"buffer": 0, "byteOffset": int(offsets[2]), "byteLength": len(chunks[2])},
+             {"buffer": 0, "byteOffset": int(offsets[3]), "byteLength": len(chunks[3])}]
+    accessors = [{"bufferView": 0, "componentType": 5126, "count": 4, "type": "VEC3"},
+                 {"bufferView": 0, "byteOffset": 12, "componentType": 5126, "count": 4,
+                  "type": "VEC3"},
+                 {"bufferView": 1, "componentType": 5126, "count": 4, "type": "VEC2"},
+                 {"bufferView": 2, "componentType": 5123, "normalized": True, "count": 4,
+                  "type": "VEC2"},
+                 {"bufferView": 3, "componentType": 5126, "count": 3, "type": "VEC3"}]
+    doc = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0, 2]}],
+           "nodes": [{"name": "body", "translation": [0, 0, 2],
+                      "rotation": [0, 0, 0.7071068, 0.7071068], "children": [1]},
+                     {"name": "cab", "mesh": 0}, {"name": "wheel", "mesh": 1}],
+           "meshes": [{"primitives": [{"mode": 5, "attributes": {
+               "POSITION": 0, "NORMAL": 1, "TEXCOORD_0": 2, "TEXCOORD_1": 3}}]},
+               {"primitives": [{"attributes": {"POSITION": 4}}]}],
+           "buffers": [{"byteLength": len(blob)}], "bufferViews": views,
+           "accessors": accessors}
+    text = json.dumps(doc).encode()
+    text += b" " * (-len(text) % 4)
+    blob += b"\0" * (-len(blob) % 4)
+    path.write_bytes(struct.pack("<III", 0x46546C67, 2, 28 + len(text) + len(blob))
+                     + struct.pack("<II", len(text), 0x4E4F534A) + text
+                     + struct.pack("<II", len(blob), 0x004E4942) + blob)
+    return path
+
+
+def test_gltf_parts_uv_sets_transforms_strips_and_strides(tmp_path, run_cli):
+    path = _hand_made_glb(tmp_path / "truck.glb")
+    m = load_mesh(path)
+    assert [(p.name, p.has_uvs, p.has_normals) for p in m.parts] == [
+        ("cab", True, True), ("wheel", False, False)]
+    assert m.n_faces == 3                                  # a strip of 4 is 2 triangles
+    cab = m.triangle_part == 0
+    # turned 90 degrees about z, then moved up by 2: (1, 0, 0) -> (0, 1, 2)
+    np.testing.assert_allclose(m.positions[1], [0, 1, 2], atol=1e-6)
+    np.testing.assert_allclose(m.normals[:4], np.tile([0, 0, 1], (4, 1)), atol=1e-6)
+    np.testing.assert_allclose(m.uvs[:4], [[0, 0], [1, 0], [0, 1], [1, 1]], atol=1e-7)
+    # the strip keeps one winding: both triangles face +z like the normals
+    e = m.positions[m.faces[cab]]
+    assert (np.cross(e[:, 1] - e[:, 0], e[:, 2] - e[:, 0])[:, 2] > 0).all()
+    one = load_mesh(path, uv_set=1)
+    np.testing.assert_allclose(one.uvs[:4], [[0, 0.5], [0.5, 0.5], [0, 1], [0.5, 1]],
+                               atol=1e-4)
+    res = run_cli("tangents", path, "-o", tmp_path / "t.glb", "--uv-set", "2")
+    assert res.code == 4 and "TEXCOORD_2" in res.err and "0, 1" in res.err
+    res = run_cli("tangents", path, "-o", tmp_path / "t.glb", "--uv-set", "1",
+                  "--if-no-uvs", "skip")
+    assert res.code == 0 and "left out: wheel" in res.out + res.err, res.err
+    g = _glb(tmp_path / "t.glb")
+    assert len(g["indices"]) == 2
+    np.testing.assert_allclose(np.sort(g["TEXCOORD_0"][:, 0]), [0, 0, 0.5, 0.5], atol=1e-4)
+    res = run_cli("tangents", path, "-o", tmp_path / "x.glb", "--part", "wheel",
+                  "--if-no-uvs", "refuse")
+    assert res.code == 4 and "no UVs" in res.err
+
+
+def test_formats_with_one_uv_set_refuse_another(tmp_path, run_cli, sphere_obj):
+    res = run_cli("tangents", sphere_obj, "-o", tmp_path / "t.glb", "--uv-set", "1")
+    assert res.code == 4 and "one UV set" in res.err

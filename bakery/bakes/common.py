@@ -139,12 +139,12 @@ def encode_for(path: Path, depth: str | None, levels):
     return list(levels), "linear", depth
 
 
-def load_mesh(path, report: Report):
+def load_mesh(path, report: Report, uv_set: int = 0):
     """A mesh file through :func:`bakery.io.meshes.load_mesh`, timed and noted in ``report``."""
     from bakery.io.meshes import load_mesh as load
 
     with report.timed("read mesh"):
-        mesh = load(path)
+        mesh = load(path, uv_set)
     report.inputs.append(str(path))
     report.settings.update({"vertices": mesh.n_vertices, "faces": mesh.n_faces})
     report.counts.update(mesh.counts)
@@ -157,9 +157,9 @@ def load_mesh(path, report: Report):
     return mesh
 
 
-def mesh_with_uvs(path, *, part: str | None, if_no_uvs: str, report: Report):
+def mesh_with_uvs(path, *, part: str | None, if_no_uvs: str, report: Report, uv_set: int = 0):
     """The mesh a bake needs UVs on: its parts named ``part`` (a glob; all when None),
-    with the UVs the file has.
+    with the UVs of set ``uv_set`` the file has.
 
     Where no chosen part has UVs, ``if_no_uvs`` ``unwrap`` unwraps the whole mesh with
     xatlas; ``skip`` and ``refuse`` refuse it. Where only some parts have UVs, those
@@ -170,7 +170,9 @@ def mesh_with_uvs(path, *, part: str | None, if_no_uvs: str, report: Report):
     """
     from bakery.io.meshes import combine, select_parts, subset
 
-    model = load_mesh(path, report)
+    model = load_mesh(path, report, uv_set)
+    if uv_set:
+        report.settings["uv_set"] = uv_set
     if part is not None:
         model = select_parts(model, part, str(path))
         report.settings["part"] = part

@@ -80,8 +80,8 @@ def bake_normal(*, output: Path, height, scale, per_texel_strength, kernel, bord
 
 def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_texel_strength,
                        kernel, border, convention, channel, invert, presmooth, on_nonfinite,
-                       size, padding, axes, supersample, if_no_uvs, part, bitangent,
-                       coverage, depth, compression) -> Report:
+                       size, padding, axes, supersample, if_no_uvs, part, uv_set,
+                       bitangent, coverage, depth, compression) -> Report:
     """``bakery normal --space object``: an object-space normal map of a mesh.
 
     With a height map, its tangent-space normals (scale, kernel, border,
@@ -110,7 +110,8 @@ def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_te
     if coverage is not None:
         images.resolve_depth(coverage, None)
     report = Report("normal (object space)")
-    model, frames = mesh_frames(mesh, part=part, if_no_uvs=if_no_uvs, report=report)
+    model, frames = mesh_frames(mesh, part=part, if_no_uvs=if_no_uvs, uv_set=uv_set,
+                                report=report)
     tangent_normals = None
     source_size = None
     if height is not None:
@@ -164,13 +165,13 @@ def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_te
     return report
 
 
-def mesh_frames(mesh, *, part, if_no_uvs, report: Report):
+def mesh_frames(mesh, *, part, if_no_uvs, uv_set, report: Report):
     """The mesh (its chosen parts, with UVs: :func:`mesh_with_uvs`) and its MikkTSpace
     frames per triangle corner; degenerate, unreached and zero-tangent corners counted."""
     from bakery.ops.meshgeom import vertex_normals
     from bakery.ops.tangents import compile_kernels, compute_tangents
 
-    model = mesh_with_uvs(mesh, part=part, if_no_uvs=if_no_uvs, report=report)
+    model = mesh_with_uvs(mesh, part=part, if_no_uvs=if_no_uvs, uv_set=uv_set, report=report)
     report.timings["numba compile"] = compile_kernels()
     with report.timed("frames"):
         normals = model.normals if model.normals is not None else vertex_normals(
@@ -187,7 +188,7 @@ def mesh_frames(mesh, *, part, if_no_uvs, report: Report):
 
 
 def bake_object_to_tangent(*, output: Path, object_map, mesh, axes, convention, padding, part,
-                           if_no_uvs, bitangent, depth, compression) -> Report:
+                           if_no_uvs, uv_set, bitangent, depth, compression) -> Report:
     """``bakery object-to-tangent``: an object-space normal map baked elsewhere becomes a
     tangent-space map for this mesh's MikkTSpace frames (the inverse of
     ``normal --space object``).
@@ -211,7 +212,8 @@ def bake_object_to_tangent(*, output: Path, object_map, mesh, axes, convention, 
     obj = read_normal_map(object_map, green="opengl", report=report)
     obj = osp.unswizzle(obj, axes)
     height_px, width = obj.shape[:2]
-    model, frames = mesh_frames(mesh, part=part, if_no_uvs=if_no_uvs, report=report)
+    model, frames = mesh_frames(mesh, part=part, if_no_uvs=if_no_uvs, uv_set=uv_set,
+                                report=report)
     report.timings["numba compile"] += rs.compile_kernels()
     with report.timed("raster"):
         r = rs.rasterize(model.uvs, model.faces, width, height_px)
@@ -236,7 +238,7 @@ def bake_object_to_tangent(*, output: Path, object_map, mesh, axes, convention, 
     return report
 
 
-def bake_tangents(*, output: Path, mesh, part, if_no_uvs) -> Report:
+def bake_tangents(*, output: Path, mesh, part, uv_set, if_no_uvs) -> Report:
     """``bakery tangents``: the mesh as GLB with its MikkTSpace tangents (glTF ``TANGENT``,
     xyz the tangent, w the bitangent sign), so engines need not recompute them.
 
@@ -249,7 +251,8 @@ def bake_tangents(*, output: Path, mesh, part, if_no_uvs) -> Report:
     from bakery.ops.tangents import corner_vertices
 
     report = Report("tangents")
-    model, frames = mesh_frames(mesh, part=part, if_no_uvs=if_no_uvs, report=report)
+    model, frames = mesh_frames(mesh, part=part, if_no_uvs=if_no_uvs, uv_set=uv_set,
+                                report=report)
     with report.timed("split"):
         vertex, corner, faces = corner_vertices(model.faces, frames)
     with report.timed("write"):

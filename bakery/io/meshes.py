@@ -88,8 +88,11 @@ def _trimesh():
     return trimesh
 
 
-def load_mesh(path: str | os.PathLike) -> Mesh:
-    """Read a mesh file; :class:`InputError` for a missing, empty or non-triangle file."""
+def load_mesh(path: str | os.PathLike, uv_set: int = 0) -> Mesh:
+    """Read a mesh file; :class:`InputError` for a missing, empty or non-triangle file.
+
+    ``uv_set`` chooses the texture coordinates (glTF ``TEXCOORD_n``; OBJ, PLY, STL and
+    OFF hold one set, 0)."""
     path = Path(path)
     if not path.exists():
         raise InputError(f"no such file: {path}", hint="check the mesh path")
@@ -98,7 +101,13 @@ def load_mesh(path: str | os.PathLike) -> Mesh:
     if path.suffix.lower() not in READ_EXTENSIONS:
         raise InputError(f"{path}: unknown mesh extension '{path.suffix}'",
                          hint=f"bakery reads {', '.join(READ_EXTENSIONS)}")
-    if path.suffix.lower() == ".obj":
+    suffix = path.suffix.lower()
+    if suffix in (".glb", ".gltf"):
+        return _load_gltf(path, uv_set)
+    if uv_set != 0:
+        raise InputError(f"{path} has one UV set; there is no UV set {uv_set}",
+                         hint="only glTF files hold several UV sets (TEXCOORD_n)")
+    if suffix == ".obj":
         return _load_obj(path)
     trimesh = _trimesh()
     try:
@@ -172,6 +181,56 @@ def _concatenate(parts, name: str, path: Path) -> Mesh:
                 np.concatenate(normals) if any_n else None, name,
                 triangle_part=np.concatenate(part_of), parts=infos)
     _complete_normals(mesh, np.concatenate(missing) if any_n else None, off_unit)
+    check_mesh(mesh, str(path))
+    return mesh
+
+
+def _load_gltf(path: Path, uv_set: int) -> Mesh:
+    """A glTF file through :func:`bakery.io.gltf.read_gltf`: one part per primitive."""
+    from bakery.io.gltf import GltfError, read_gltf
+
+    try:
+        parts = read_gltf(path)
+    except GltfError as exc:
+        raise InputError(f"cannot read {path} as a mesh: {exc}",
+                         hint="is it a valid, complete glTF file?") from None
+    except (KeyError, IndexError, TypeError, ValueError, AttributeError) as exc:
+        raise InputError(f"cannot read {path} as a mesh: its glTF is damaged "
+                         f"({type(exc).__name__}: {str(exc)[:200]})",
+                         hint="re-export the mesh") from None
+    except OSError as exc:
+        raise InputError(f"cannot read {path}: {exc.strerror or exc}",
+                         hint="check the mesh path and its permissions") from None
+    parts = [p for p in parts if len(p.faces)]
+    if not parts:
+        raise InputError(f"{path} has no triangles (it is empty, or holds only points or lines)",
+                         hint="bakery bakes onto triangle or polygon meshes")
+    if uv_set and not any(uv_set in p.uvs for p in parts):
+        sets = sorted({k for p in parts for k in p.uvs})
+        raise InputError(f"{path} has no UV set {uv_set} (TEXCOORD_{uv_set})",
+                         hint=f"its UV sets are: {', '.join(map(str, sets)) or 'none'}")
+    offset = 0
+    positions, faces, uvs, normals, part_of, infos, missing = [], [], [], [], [], [], []
+    any_uv = any(uv_set in p.uvs for p in parts)
+    any_n = any(p.normals is not None for p in parts)
+    for index, part in enumerate(parts):
+        n_vert = len(part.positions)
+        positions.append(part.positions)
+        faces.append(part.faces + offset)
+        part_of.append(np.full(len(part.faces), index, np.int64))
+        if any_uv:
+            uvs.append(part.uvs.get(uv_set, np.zeros((n_vert, 2))))
+        if any_n:
+            normals.append(part.normals if part.normals is not None else np.zeros((n_vert, 3)))
+            missing.append(np.full(n_vert, part.normals is None))
+        infos.append(Part(part.name, uv_set in part.uvs, part.normals is not None))
+        offset += n_vert
+    mesh = Mesh(np.concatenate(positions), np.concatenate(faces),
+                np.concatenate(uvs) if any_uv else None,
+                np.concatenate(normals) if any_n else None, path.stem,
+                triangle_part=np.concatenate(part_of), parts=infos)
+    _complete_normals(mesh, np.concatenate(missing) if any_n else None,
+                      sum(p.normals_off_unit for p in parts))
     check_mesh(mesh, str(path))
     return mesh
 

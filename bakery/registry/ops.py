@@ -86,6 +86,8 @@ MESH_PARAMS = (
           choices=V.IF_NO_UVS),
     Param("part", str, None, "use only the parts (OBJ o/g, glTF nodes) named so; a glob "
           "like wheel*", nullable=True, default_text="all"),
+    Param("uv_set", int, 0, "the UV set baked to (glTF TEXCOORD_n; other formats hold one)",
+          min=0, max=15),
     Param("bitangent", str, "pixel", "pixel: B = w N x T from interpolated N and T "
           "(Blender, Unreal, glTF); vertex: B interpolated (Substance, Marmoset option)",
           choices=V.BITANGENTS),
@@ -228,7 +230,7 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
     OpSpec(
         "tangents", "the mesh as GLB with its MikkTSpace tangents (glTF TANGENT)",
         slots=(Slot("mesh", "mesh", help="mesh (OBJ, PLY, glTF/GLB, STL, OFF)"),),
-        params=MESH_PARAMS[:2],
+        params=MESH_PARAMS[:3],
         rules=(Rule("output", _glb_output, error=OutputParamError),),
         run="bakery.bakes.normals:bake_tangents",
         output_help="mesh with tangents (.glb)", command="tangents"),
