@@ -31,9 +31,9 @@ Space = Literal["tangent", "object"]
 SPACES: tuple[str, ...] = get_args(Space)
 IfNoUvs = Literal["unwrap", "skip", "refuse"]
 IF_NO_UVS: tuple[str, ...] = get_args(IfNoUvs)
-#: How the bitangent is rebuilt between vertices: ``pixel``: B = w (N x T) from the
-#: interpolated N and T (Blender, Unreal, glTF, Unity); ``vertex``: B interpolated.
-Bitangent = Literal["pixel", "vertex"]
+#: How the bitangent is rebuilt between vertices: ``vertex`` (docs/conventions.md section
+#: 4): B = w (N x T) at the corners, interpolated; ``pixel``: from the interpolated N and T.
+Bitangent = Literal["vertex", "pixel"]
 BITANGENTS: tuple[str, ...] = get_args(Bitangent)
 
 # ----------------------------------------------------------------------------- environments

@@ -36,14 +36,15 @@ def unswizzle(channels: np.ndarray, axes) -> np.ndarray:
     return out
 
 
-def texel_frames(raster: Raster, frames: TangentFrames, bitangent: str = "pixel"
+def texel_frames(raster: Raster, frames: TangentFrames, bitangent: str = "vertex"
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Interpolated (T, B, N) ``(H, W, 3)`` float32 at every covered texel (not renormalised).
 
-    ``bitangent`` ``pixel`` (the default of Blender, Unreal, Unity and glTF): B = w (N x T)
-    from the interpolated N and T, w the sign of the interpolated handedness; ``vertex``
-    (an option in Substance and Marmoset): B = w (N x T) built at the corners and
-    interpolated.
+    ``bitangent`` ``vertex`` (docs/conventions.md section 4: T, B and N interpolated; what
+    Unity's and Unreal's vertex shaders and glTF viewers do): B = w (N x T) built at the
+    corners and interpolated; ``pixel`` (Blender's Cycles normal map node, an option in
+    Substance and Marmoset): B = w (N x T) from the interpolated N and T, w the sign of the
+    interpolated handedness.
     """
     if bitangent == "vertex":
         stacked = np.concatenate([frames.tangent, frames.bitangent, frames.normal], axis=-1)

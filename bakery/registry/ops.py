@@ -88,8 +88,9 @@ MESH_PARAMS = (
           "like wheel*", nullable=True, default_text="all"),
     Param("uv_set", int, 0, "the UV set baked to (glTF TEXCOORD_n; other formats hold one)",
           min=0, max=15),
-    Param("bitangent", str, "pixel", "pixel: B = w N x T from interpolated N and T "
-          "(Blender, Unreal, glTF); vertex: B interpolated (Substance, Marmoset option)",
+    Param("bitangent", str, "vertex", "vertex: B = w N x T at the corners, interpolated "
+          "(the conventions; Unity, Unreal, glTF viewers); pixel: from the interpolated N and "
+          "T (Blender's Cycles; a Substance/Marmoset option)",
           choices=V.BITANGENTS),
 )
 HEIGHT_PARAMS = (
