@@ -434,34 +434,37 @@ def bench_cubemap(sizes, repeat, json_path, plot_path):
     _finish_bench(mod, result, json_path, plot_path)
 
 
+def _size_bench_options(f):
+    f = click.option("--size", default=2048, show_default=True,
+                     help="Object-space map size.")(f)
+    f = click.option("--repeat", default=3, show_default=True, help="Runs per timing.")(f)
+    f = click.option("--json", "json_path", type=click.Path())(f)
+    return click.option("--plot", "plot_path", type=click.Path())(f)
+
+
+def _run_size_bench(module, size, repeat, json_path, plot_path) -> None:
+    if size < 16:
+        raise UsageError(f"--size must be at least 16, not {size}")
+    result = module.run(size=size, repeat=repeat, progress=lambda m: click.echo(m, err=True))
+    _finish_bench(module, result, json_path, plot_path)
+
+
 @bench.command("mesh")
-@click.option("--size", default=2048, show_default=True, help="Object-space map size.")
-@click.option("--repeat", default=3, show_default=True, help="Runs per timing.")
-@click.option("--json", "json_path", type=click.Path())
-@click.option("--plot", "plot_path", type=click.Path())
+@_size_bench_options
 def bench_mesh(size, repeat, json_path, plot_path):
     """Unwrap vs bare xatlas; raster + object-space bake of a 100k-triangle sphere."""
     from bakery.bench import mesh as mod
 
-    if size < 16:
-        raise UsageError(f"--size must be at least 16, not {size}")
-    result = mod.run(size, repeat, progress=lambda m: click.echo(m, err=True))
-    _finish_bench(mod, result, json_path, plot_path)
+    _run_size_bench(mod, size, repeat, json_path, plot_path)
 
 
 @bench.command("tangents")
-@click.option("--size", default=2048, show_default=True, help="Object-space map size.")
-@click.option("--repeat", default=3, show_default=True, help="Runs per timing.")
-@click.option("--json", "json_path", type=click.Path())
-@click.option("--plot", "plot_path", type=click.Path())
+@_size_bench_options
 def bench_tangents(size, repeat, json_path, plot_path):
     """MikkTSpace: speed, agreement with the reference and Blender, a fresh-process bake."""
     from bakery.bench import tangents as mod
 
-    if size < 16:
-        raise UsageError(f"--size must be at least 16, not {size}")
-    result = mod.run(repeat, size, progress=lambda m: click.echo(m, err=True))
-    _finish_bench(mod, result, json_path, plot_path)
+    _run_size_bench(mod, size, repeat, json_path, plot_path)
 
 
 @bench.command("recipe")

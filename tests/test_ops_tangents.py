@@ -196,16 +196,24 @@ def test_adversarial_random_meshes_are_bit_identical_to_the_reference():
         assert _bit_identical(p, uv, n, polys), seed
 
 
-@needs_reference
-@pytest.mark.parametrize("name", ["spot.obj", "fuze.obj", "Duck.glb"])
-def test_real_meshes_are_bit_identical_to_the_reference(name):
+def _asset(name):
+    """A shared asset as (positions, uvs, normals, polygons)."""
     from bakery.io.meshes import load_mesh
     from bakery.ops.meshgeom import vertex_normals
 
     m = load_mesh(assets_or_skip("meshes", name))
     n = m.normals if m.normals is not None else vertex_normals(m.positions, m.faces)
     polys = m.polygons if m.polygons is not None else as_polygons(m.faces)
-    assert _bit_identical(m.positions, m.uvs, n, polys)
+    return m.positions, m.uvs, n, polys
+
+
+REAL = ["spot.obj", "fuze.obj", "Duck.glb"]
+
+
+@needs_reference
+@pytest.mark.parametrize("name", REAL)
+def test_real_meshes_are_bit_identical_to_the_reference(name):
+    assert _bit_identical(*_asset(name))
 
 
 # ----------------------------------------------------------------------------- Blender
@@ -232,16 +240,11 @@ def test_fixtures_agree_with_blender(name):
 
 
 @needs_blender
-@pytest.mark.parametrize("name", ["spot.obj", "fuze.obj", "Duck.glb"])
+@pytest.mark.parametrize("name", REAL)
 def test_real_meshes_agree_with_blender(name):
     from bakery.bench.blender import compare_with_blender
-    from bakery.io.meshes import load_mesh
-    from bakery.ops.meshgeom import vertex_normals
 
-    m = load_mesh(assets_or_skip("meshes", name))
-    n = m.normals if m.normals is not None else vertex_normals(m.positions, m.faces)
-    polys = m.polygons if m.polygons is not None else as_polygons(m.faces)
-    res = compare_with_blender(BLENDER, m.positions, m.uvs, n, polys)
+    res = compare_with_blender(BLENDER, *_asset(name))
     assert res["max_deg"] < 0.01 and res["sign_agreement"] == 1.0, res
 
 

@@ -240,8 +240,8 @@ def render(result: dict) -> str:
     lines = [f"tangents benchmark (median of {result['repeat']})",
              (f"frames, {fr['corners']:,} corners: MikkTSpace {fr['mikktspace_s']:.3f}s vs "
               f"previous frames {fr['previous_s']:.3f}s (ratio {fr['ratio']:.2f}); the two "
-              f"differ by {fr['vs_previous_mean_deg']:.2f} deg mean, "
-              f"{fr['vs_previous_max_deg']:.1f} max"),
+              f"differ by {fr['vs_previous_mean_deg']:.5f} deg mean, "
+              f"{fr['vs_previous_max_deg']:.4f} max"),
              (f"object-space bake {fresh['size']}^2, {fresh['faces']:,} triangles, fresh "
               f"process: {fresh['wall_s']:.2f}s wall (first run {fresh['first_wall_s']:.2f}s); "
               + ", ".join(f"{k} {v:.3f}s" for k, v in fresh["parts_s"].items())),

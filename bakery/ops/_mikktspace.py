@@ -173,6 +173,21 @@ def _corner_of(tri, f, vert):
     return 2
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _push_neighbours(stack, top, neighbours, f, i):
+    """Push the two neighbours of triangle f around its corner i, the right one first, so
+    that the left one is visited first, as ``AssignRecur`` recurses left then right."""
+    right = neighbours[f, i - 1 if i > 0 else 2]
+    left = neighbours[f, i]
+    if right >= 0:
+        stack[top] = right
+        top += 1
+    if left >= 0:
+        stack[top] = left
+        top += 1
+    return top
+
+
 @njit(cache=True, error_model="numpy")
 def build_groups(tri, flags, neighbours):
     """``Build4RuleGroups`` with ``AssignRecur`` as an explicit stack (same visiting order).
@@ -203,16 +218,7 @@ def build_groups(tri, flags, neighbours):
             assigned[f, i] = g
             members[offset] = f
             count = 1
-            # the two neighbours around the vertex: left is pushed last so it runs first
-            top = 0
-            right = neighbours[f, i - 1 if i > 0 else 2]
-            left = neighbours[f, i]
-            if right >= 0:
-                stack[top] = right
-                top += 1
-            if left >= 0:
-                stack[top] = left
-                top += 1
+            top = _push_neighbours(stack, 0, neighbours, f, i)
             while top > 0:
                 top -= 1
                 t = stack[top]
@@ -230,14 +236,7 @@ def build_groups(tri, flags, neighbours):
                 members[offset + count] = t
                 count += 1
                 assigned[t, c] = g
-                right = neighbours[t, c - 1 if c > 0 else 2]
-                left = neighbours[t, c]
-                if right >= 0:
-                    stack[top] = right
-                    top += 1
-                if left >= 0:
-                    stack[top] = left
-                    top += 1
+                top = _push_neighbours(stack, top, neighbours, t, c)
             offset += count
     g_start[n_groups] = offset
     return assigned, g_vert[:n_groups], g_orient[:n_groups], g_start[:n_groups + 1], members
