@@ -56,6 +56,16 @@ def test_mesh_benchmark_runs():
     assert "unwrap" in bench_mesh.render(result)
 
 
+def test_tangents_benchmark_runs():
+    from bakery.bench import tangents as bench_tangents
+
+    result = bench_tangents.run(repeat=1, size=32, sphere=(16, 8))
+    assert result["frames"]["ratio"] > 0 and result["frames"]["vs_previous_max_deg"] < 1.0
+    assert len(result["agreement"]["meshes"]) >= 3
+    assert result["fresh"]["wall_s"] > 0 and "frames" in result["fresh"]["parts_s"]
+    assert "fresh process" in bench_tangents.render(result)
+
+
 def test_recipe_benchmark_runs():
     from bakery.bench import recipe as bench_recipe
 

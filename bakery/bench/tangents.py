@@ -76,11 +76,11 @@ def _angle(a, b):
                                  np.einsum("...i,...i->...", a, b)))
 
 
-def _bench_frames(repeat: int, say) -> dict:
+def _bench_frames(repeat: int, sphere, say) -> dict:
     from bakery.ops.tangents import compile_kernels, compute_tangents
 
     compile_kernels()
-    p, f, uv, n = uv_sphere(224, 224)
+    p, f, uv, n = uv_sphere(*sphere)
     ours = median_time(lambda: compute_tangents(p, f, uv, n), repeat)
     before = median_time(lambda: previous_frames(p, f, uv, n), repeat)
     new = compute_tangents(p, f, uv, n)
@@ -192,12 +192,12 @@ def _reference_agreement(ref, p, uv, n, polys) -> float:
     return float(same.mean())
 
 
-def _bench_fresh(size: int, repeat: int, say) -> dict:
+def _bench_fresh(size: int, repeat: int, sphere, say) -> dict:
     """The object-space bake as a user runs it, in a new process each time."""
     from bakery.io import images
     from bakery.io.meshes import Mesh, save_mesh
 
-    p, f, uv, n = uv_sphere(224, 224)
+    p, f, uv, n = uv_sphere(*sphere)
     with tempfile.TemporaryDirectory(prefix="bakery-bench-") as tmp:
         mesh = Path(tmp, "sphere.obj")
         save_mesh(mesh, Mesh(p, f, uv, n))
@@ -229,10 +229,13 @@ def _bench_fresh(size: int, repeat: int, say) -> dict:
             "obj_bytes": len(data)}
 
 
-def run(repeat: int = 3, size: int = 2048, progress=None) -> dict:
+def run(repeat: int = 3, size: int = 2048, progress=None, sphere=(224, 224)) -> dict:
+    """``sphere``: the UV sphere of the frame timing and the fresh-process bake (224 x 224:
+    99,904 triangles, 299,712 corners)."""
     say = progress or (lambda _m: None)
-    return {"benchmark": "tangents", "repeat": repeat, "frames": _bench_frames(repeat, say),
-            "agreement": _bench_agreement(say), "fresh": _bench_fresh(size, repeat, say)}
+    return {"benchmark": "tangents", "repeat": repeat,
+            "frames": _bench_frames(repeat, sphere, say), "agreement": _bench_agreement(say),
+            "fresh": _bench_fresh(size, repeat, sphere, say)}
 
 
 def render(result: dict) -> str:
