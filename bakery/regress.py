@@ -10,7 +10,8 @@ ldr         8/16-bit images: per-texel max absolute difference on     ``max_abs`
 hdr         float images: ``|log(1 + a) - log(1 + b)|`` (negative     ``max_log`` (1e-3),
             values clamped to 0) per channel                          ``max_percent`` (0)
 mesh        meshes: vertex count, face count, largest vertex and      ``max_distance`` (1e-6
-            UV distance                                               x diagonal), 1e-6 UV
+            UV distance; glTF TANGENTs (largest angle, signs) when    x diagonal), 1e-6 UV,
+            the golden stores them                                    ``max_tangent_deg`` (0.01)
 ==========  ========================================================  =====================
 
 The default metric follows the op (normal maps: angle) and the file (mesh
@@ -130,7 +131,38 @@ def _compare_meshes(output: Path, golden: Path, expect: dict) -> Comparison:
     ok = dist <= tol and uv <= uv_tol
     msg = "" if ok else f"vertices move up to {dist:.3g} (allowed {tol:.3g}), UVs up to " \
                         f"{uv:.3g} (allowed {uv_tol:g})"
-    return Comparison(ok, "mesh", {"max_distance": dist, "max_uv_distance": uv}, msg)
+    figures = {"max_distance": dist, "max_uv_distance": uv}
+    tangent = _compare_tangents(output, golden, expect)
+    if tangent is not None:
+        t_ok, t_figures, t_msg = tangent
+        figures.update(t_figures)
+        ok = ok and t_ok
+        msg = "; ".join(m for m in (msg, t_msg) if m)
+    return Comparison(ok, "mesh", figures, msg)
+
+
+def _compare_tangents(output: Path, golden: Path, expect: dict):
+    """glTF TANGENTs of two meshes: the largest angle and the signs that differ; None when
+    the golden stores none."""
+    if golden.suffix.lower() not in (".glb", ".gltf"):
+        return None
+    from bakery.io.gltf import read_tangents
+
+    b = read_tangents(golden)
+    if b is None:
+        return None
+    a = read_tangents(output) if output.suffix.lower() in (".glb", ".gltf") else None
+    if a is None or len(a) != len(b):
+        return False, {}, "the golden stores tangents and the output does not (or fewer)"
+    cos = np.einsum("ij,ij->i", a[:, :3], b[:, :3]) / np.maximum(
+        np.linalg.norm(a[:, :3], axis=1) * np.linalg.norm(b[:, :3], axis=1), 1e-30)
+    deg = float(np.degrees(np.arccos(np.clip(cos, -1, 1))).max()) if len(a) else 0.0
+    signs = int((np.sign(a[:, 3]) != np.sign(b[:, 3])).sum())
+    tol = float(expect.get("max_tangent_deg", 0.01))
+    ok = deg <= tol and signs == 0
+    msg = "" if ok else (f"tangents turn up to {deg:.3g} deg (allowed {tol:g}), "
+                         f"{signs} signs differ")
+    return ok, {"max_tangent_deg": deg, "tangent_signs_differ": signs}, msg
 
 
 def write_diff(path: Path, diff: np.ndarray) -> str:

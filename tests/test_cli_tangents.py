@@ -368,3 +368,24 @@ def test_gltf_parts_uv_sets_transforms_strips_and_strides(tmp_path, run_cli):
 def test_formats_with_one_uv_set_refuse_another(tmp_path, run_cli, sphere_obj):
     res = run_cli("tangents", sphere_obj, "-o", tmp_path / "t.glb", "--uv-set", "1")
     assert res.code == 4 and "one UV set" in res.err
+
+
+def test_regression_checks_compare_glb_tangents(tmp_path, run_cli, sphere_obj):
+    from bakery.regress import compare
+
+    golden = tmp_path / "golden.glb"
+    assert run_cli("tangents", sphere_obj, "-o", golden).code == 0
+    assert compare(golden, {"golden": golden}, "tangents").ok
+    # the same mesh with its tangents turned: the mesh metric now fails on them
+    data = bytearray(golden.read_bytes())
+    g = _glb(golden)
+    length = struct.unpack("<I", data[12:16])[0]
+    doc = json.loads(data[20:20 + length])
+    acc = doc["accessors"][doc["meshes"][0]["primitives"][0]["attributes"]["TANGENT"]]
+    start = 20 + length + 8 + doc["bufferViews"][acc["bufferView"]]["byteOffset"]
+    turned = g["TANGENT"].copy()
+    turned[0, 3] *= -1
+    data[start:start + turned.nbytes] = turned.tobytes()
+    (tmp_path / "turned.glb").write_bytes(bytes(data))
+    res = compare(tmp_path / "turned.glb", {"golden": golden}, "tangents")
+    assert not res.ok and "1 signs differ" in res.message

@@ -99,6 +99,7 @@ class GltfPart:
     normals: np.ndarray | None
     uvs: dict                        # UV set index -> (V, 2) float64, v up
     normals_off_unit: int = 0        # the file's normals that are not unit length
+    tangents: np.ndarray | None = None   # (V, 4) TANGENT as stored (w the sign)
 
 
 _COMPONENTS = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16,
@@ -169,6 +170,15 @@ def read_gltf(path: Path) -> list[GltfPart]:
                 parts.append(reader.primitive(prim, world, part_name))
         stack.extend((int(c), world) for c in reversed(node.get("children", [])))
     return parts
+
+
+def read_tangents(path: Path) -> np.ndarray | None:
+    """The ``TANGENT`` attributes of a glTF file's parts, in part order (local space, as
+    stored), or None when a part has none."""
+    parts = [p for p in read_gltf(Path(path)) if len(p.faces)]
+    if not parts or any(p.tangents is None for p in parts):
+        return None
+    return np.concatenate([p.tangents for p in parts])
 
 
 def _local(node: dict) -> np.ndarray:
@@ -303,4 +313,6 @@ class _Reader:
             if arr is not None and len(arr) != n_vert:
                 raise GltfError(f"part {name}: {what} has {len(arr)} entries for {n_vert} "
                                 "vertices")
-        return GltfPart(name, pos, faces, normals, uvs, off_unit)
+        tangents = self.accessor(attrs["TANGENT"])[:, :4].astype(np.float64) \
+            if "TANGENT" in attrs else None
+        return GltfPart(name, pos, faces, normals, uvs, off_unit, tangents)

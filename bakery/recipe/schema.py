@@ -48,6 +48,7 @@ EXPECT_KEYS = {
     "max_log": (float, "hdr metric: largest |log(1 + a) - log(1 + b)|"),
     "max_distance": (float, "mesh metric: largest vertex distance (mesh units)"),
     "max_uv_distance": (float, "mesh metric: largest UV distance"),
+    "max_tangent_deg": (float, "mesh metric: largest angle between glTF TANGENTs (degrees)"),
 }
 PRODUCT_KEYS = ("op", "output", "expect", "for_each")
 TOP_KEYS = ("version", "vars", "inputs", "products", "allow_outside")

@@ -1,4 +1,5 @@
-# Meshes: unwrap, object-space normals of the mesh itself, displacement.
+# Meshes: unwrap, object-space normals of the mesh itself, displacement, MikkTSpace
+# tangents written into a GLB, and an object-space map brought back to tangent space.
 version: 1
 inputs:
   pebble: ../demo/pebble.obj
@@ -26,3 +27,24 @@ products:
     midlevel: 0.5
     output: out/pebble_displaced.glb
     expect: {golden: ../goldens/examples/pebble_displaced.glb}
+  tangent_mesh:
+    op: tangents
+    mesh: uv
+    output: out/pebble_tangents.glb
+    expect: {golden: ../goldens/examples/pebble_tangents.glb}
+  bumped_object:
+    op: normal_object
+    mesh: uv
+    height: height
+    scale: 2.0
+    border: wrap
+    size: 64
+    depth: float
+    output: out/pebble_bumped_object.exr
+  back_to_tangent:
+    op: object_to_tangent
+    object_map: bumped_object
+    mesh: uv
+    depth: half
+    output: out/pebble_back_to_tangent.exr
+    expect: {golden: ../goldens/examples/pebble_back_to_tangent.exr, max_deg: 0.1}
