@@ -321,7 +321,7 @@ def _hand_made_glb(path):
            "nodes": [{"name": "body", "translation": [0, 0, 2],
                       "rotation": [0, 0, 0.7071068, 0.7071068], "children": [1]},
                      {"name": "cab", "mesh": 0}, {"name": "wheel", "mesh": 1}],
-           "meshes": [{"primitives": [{"mode": 5, "attributes": {
+           "meshes": [{"name": "cab_mesh", "primitives": [{"mode": 5, "attributes": {
                "POSITION": 0, "NORMAL": 1, "TEXCOORD_0": 2, "TEXCOORD_1": 3}}]},
                {"primitives": [{"attributes": {"POSITION": 4}}]}],
            "buffers": [{"byteLength": len(blob)}], "bufferViews": views,
@@ -363,6 +363,11 @@ def test_gltf_parts_uv_sets_transforms_strips_and_strides(tmp_path, run_cli):
     res = run_cli("tangents", path, "-o", tmp_path / "x.glb", "--part", "wheel",
                   "--if-no-uvs", "refuse")
     assert res.code == 4 and "no UVs" in res.err
+    # a part answers to its node's name and to its mesh's
+    res = run_cli("tangents", path, "-o", tmp_path / "c.glb", "--part", "cab_mesh")
+    assert res.code == 0 and len(_glb(tmp_path / "c.glb")["indices"]) == 2
+    res = run_cli("tangents", path, "-o", tmp_path / "c.glb", "--part", "door")
+    assert res.code == 4 and "cab (mesh cab_mesh), wheel" in res.err
 
 
 def test_formats_with_one_uv_set_refuse_another(tmp_path, run_cli, sphere_obj):

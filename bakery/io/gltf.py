@@ -100,6 +100,7 @@ class GltfPart:
     uvs: dict                        # UV set index -> (V, 2) float64, v up
     normals_off_unit: int = 0        # the file's normals that are not unit length
     tangents: np.ndarray | None = None   # (V, 4) TANGENT as stored (w the sign)
+    mesh_name: str = ""              # the glTF mesh's own name (a part answers to both)
 
 
 _COMPONENTS = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16,
@@ -167,7 +168,9 @@ def read_gltf(path: Path) -> list[GltfPart]:
             prims = [p for p in mesh.get("primitives", []) if int(p.get("mode", 4)) in (4, 5, 6)]
             for k, prim in enumerate(prims):
                 part_name = name if len(prims) == 1 else f"{name}.{k}"
-                parts.append(reader.primitive(prim, world, part_name))
+                part = reader.primitive(prim, world, part_name)
+                part.mesh_name = str(mesh.get("name") or "")
+                parts.append(part)
         stack.extend((int(c), world) for c in reversed(node.get("children", [])))
     return parts
 

@@ -47,6 +47,7 @@ class Part:
     name: str
     has_uvs: bool
     has_normals: bool
+    mesh_name: str = ""        # glTF: the node's mesh's name, which --part also matches
 
 
 @dataclass
@@ -223,7 +224,8 @@ def _load_gltf(path: Path, uv_set: int) -> Mesh:
         if any_n:
             normals.append(part.normals if part.normals is not None else np.zeros((n_vert, 3)))
             missing.append(np.full(n_vert, part.normals is None))
-        infos.append(Part(part.name, uv_set in part.uvs, part.normals is not None))
+        infos.append(Part(part.name, uv_set in part.uvs, part.normals is not None,
+                          part.mesh_name))
         offset += n_vert
     mesh = Mesh(np.concatenate(positions), np.concatenate(faces),
                 np.concatenate(uvs) if any_uv else None,
@@ -481,12 +483,14 @@ def combine(a: Mesh, b: Mesh) -> Mesh:
 
 
 def select_parts(mesh: Mesh, pattern: str, source: str) -> Mesh:
-    """The parts whose name matches ``pattern`` (a glob: ``wheel*``); :class:`InputError`
-    naming the parts the file has when none does."""
+    """The parts whose name (or glTF mesh name) matches ``pattern`` (a glob: ``wheel*``);
+    :class:`InputError` naming the parts the file has when none does."""
     from fnmatch import fnmatchcase
 
-    names = [p.name for p in mesh.parts]
-    chosen = np.array([fnmatchcase(n, pattern) for n in names], bool)
+    names = [p.name + (f" (mesh {p.mesh_name})" if p.mesh_name and p.mesh_name != p.name
+                       else "") for p in mesh.parts]
+    chosen = np.array([fnmatchcase(p.name, pattern) or bool(p.mesh_name) and
+                       fnmatchcase(p.mesh_name, pattern) for p in mesh.parts], bool)
     if not chosen.any():
         raise InputError(f"{source} has no part named '{pattern}'",
                          hint=f"its parts are: {', '.join(names) or '(none)'}")
