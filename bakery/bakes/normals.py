@@ -154,6 +154,7 @@ def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_te
                                             alpha=False))
         if coverage is not None:
             report.add_write(images.write_image(coverage, cov.astype(np.float32)))
+    _written_error(report, obj, filled, depth)
     report.settings.update({"size": f"{width}x{height_px}", "supersample": k,
                             "padding": padding, "axes": ",".join(axes), "depth": depth,
                             "bitangent": bitangent,
@@ -163,6 +164,20 @@ def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_te
     report.counts["covered_texels"] = covered
     report.counts["conservative_texels"] = int((r.kind == 1).sum())
     return report
+
+
+def _written_error(report: Report, normals: np.ndarray, filled: np.ndarray, depth: str) -> None:
+    """The angle the file's encoding adds at the texels it fills (degrees), as the report's
+    ``encoding_error_mean_deg`` / ``_max_deg``: the figures describe the file as written."""
+    from bakery.ops import normals as nm
+
+    with report.timed("error estimate"):
+        values = normals[filled]
+        values = values[::max(1, len(values) // (1 << 20))]
+        if len(values):
+            enc = nm.encoding_error(values[None], depth)
+            report.figures.update({"encoding_error_mean_deg": enc["mean_deg"],
+                                   "encoding_error_max_deg": enc["max_deg"]})
 
 
 def mesh_frames(mesh, *, part, if_no_uvs, uv_set, report: Report):
@@ -229,6 +244,7 @@ def bake_object_to_tangent(*, output: Path, object_map, mesh, axes, convention, 
         data = nm.encode_unsigned(ts) if depth in ("uint8", "uint16") else ts
         report.add_write(images.write_image(output, data, depth=depth, compression=compression,
                                             alpha=False))
+    _written_error(report, ts, filled, depth)
     covered = int(r.coverage.sum())
     report.settings.update({"size": f"{width}x{height_px}", "axes": ",".join(axes),
                             "convention": convention, "padding": padding, "depth": depth,
