@@ -77,6 +77,31 @@ EXTENSION_FORMATS = {".png": "png", ".exr": "openexr", ".tif": "tiff", ".tiff": 
 EXR_LOSSLESS = ("none", "rle", "zips", "zip", "piz")
 #: Lossy EXR compressions (``dwaa``/``dwab`` take an optional ``:level``).
 EXR_LOSSY = ("pxr24", "b44", "b44a", "dwaa", "dwab")
+#: Formats that change every value they store (JPEG and WebP: blocks of frequencies).
+LOSSY_FORMATS = ("jpeg", "webp")
+
+
+def data_format_problem(path, compression, *, signed: bool, allow_lossy: bool) -> str | None:
+    """Why the file ``path`` cannot hold a data map (normals, masks), or None.
+
+    Radiance HDR stores no negative values (signed maps lose every negative component);
+    JPEG, WebP and lossy EXR compressions change every texel and are refused unless
+    ``allow_lossy`` (the report then gives the error of the file as written).
+    """
+    ext = os.path.splitext(str(path))[1].lower()
+    fmt = EXTENSION_FORMATS.get(ext)
+    if fmt == "hdr" and signed:
+        return (f"{ext} (Radiance HDR) stores no negative values and this map is signed: "
+                "write .exr (signed float) or .png (unsigned, (n + 1) / 2)")
+    lossy_exr = fmt == "openexr" and compression is not None and \
+        str(compression).split(":")[0].lower() in EXR_LOSSY
+    if (fmt in LOSSY_FORMATS or lossy_exr) and not allow_lossy:
+        what = f"EXR compression {compression}" if lossy_exr else f"{ext} ({fmt})"
+        return (f"{what} is lossy and changes every texel of a data map (JPEG about 50 "
+                "degrees on normal maps): write .png, .tif or .exr with a lossless "
+                "compression, or pass --allow-lossy to accept it (the report gives the error "
+                "of the file as written)")
+    return None
 DEFAULT_EXR_COMPRESSION = "zip"
 MESH_WRITE_EXTENSIONS = (".obj", ".ply", ".glb")
 MESH_READ_EXTENSIONS = (".obj", ".ply", ".gltf", ".glb", ".stl", ".off")

@@ -412,7 +412,7 @@ def full_disk(tmp_path):
     ["normal", "{src}/h.png", "-o", "{disk}/out.png"],
     ["normal", "{src}/h.png", "-o", "{disk}/out.png", "--depth", "16", "--mips"],
     ["normal", "{src}/h.png", "-o", "{disk}/out.exr", "--depth", "float"],
-    ["normal", "{src}/h.png", "-o", "{disk}/out.jpg"],
+    ["normal", "{src}/h.png", "-o", "{disk}/out.jpg", "--allow-lossy"],
     ["normal", "{src}/h.png", "-o", "{disk}/out.tif", "--depth", "16"],
     ["cubemap", "{src}/e.exr", "-o", "{disk}/out.hdr", "--size", "96", "--layout", "hcross"],
     ["cubemap", "{src}/e.exr", "-o", "{disk}/out.exr", "--size", "96", "--layout", "exr-parts"],

@@ -76,6 +76,36 @@ def read_normal_map(path, *, green: str, report: Report) -> np.ndarray:
     return normals
 
 
+def written_normal_error(path, normals: np.ndarray, *, depth: str, compression, xy: bool = False,
+                         mask: np.ndarray | None = None, max_texels: int = 1 << 20) -> dict:
+    """The angle (degrees, mean and max) between the float ``normals`` ``(H, W, 3)`` and the
+    file written at ``path`` as a reader decodes it, over ``mask`` (all texels by default).
+
+    Lossless formats: the writer's own quantisation applied to the values (exact, no read);
+    lossy ones (JPEG, WebP, lossy EXR compressions): the file decoded as every normal map is
+    (:func:`bakery.ops.normals.decode_normal_map`). Either way the figure is the file's.
+    """
+    from bakery.ops.normals import decode_normal_map, encoding_error, unit_angle_deg
+
+    if images.is_lossless(path, compression):
+        values = normals if mask is None else normals[mask][None]
+        if mask is not None:
+            values = values[:, ::max(1, values.shape[1] // max_texels)]
+        if values.size == 0:
+            return {"mean_deg": 0.0, "max_deg": 0.0, "texels": 0}
+        return encoding_error(values, depth, xy=xy, max_texels=max_texels)
+    pixels, info = images.read_image(path)
+    decoded, _ = decode_normal_map(pixels, is_integer=info.is_integer)
+    a, b = (normals, decoded) if mask is None else (normals[mask], decoded[mask])
+    a, b = a.reshape(-1, 3), b.reshape(-1, 3)
+    step = max(1, len(a) // max_texels)
+    ang = unit_angle_deg(a[::step], b[::step])
+    if ang.size == 0:
+        return {"mean_deg": 0.0, "max_deg": 0.0, "texels": 0}
+    return {"mean_deg": float(ang.mean(dtype=np.float64)), "max_deg": float(ang.max()),
+            "texels": int(ang.size), "decoded": True}
+
+
 def is_srgb_encoded(info: images.ImageInfo, colorspace: str) -> bool:
     """Whether stored values are sRGB-encoded: ``auto`` trusts integer files tagged sRGB."""
     if colorspace == "srgb":

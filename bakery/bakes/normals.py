@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bakery.bakes.common import mesh_with_uvs, read_height, read_normal_map
+from bakery.bakes.common import mesh_with_uvs, read_height, read_normal_map, written_normal_error
 from bakery.errors import InputError
 from bakery.io import images
 from bakery.report import Report
@@ -38,7 +38,8 @@ def _height_settings(report: Report, options, channel: str, invert: bool, stats)
 
 
 def bake_normal(*, output: Path, height, scale, per_texel_strength, kernel, border, convention,
-                channel, invert, presmooth, on_nonfinite, xy, mips, depth, compression) -> Report:
+                channel, invert, presmooth, on_nonfinite, xy, mips, depth, compression,
+                allow_lossy) -> Report:
     """``bakery normal``: a height file to a tangent-space normal map file.
 
     Unsigned outputs (PNG, 8/16-bit TIFF) store ``(n + 1) / 2``; float
@@ -62,26 +63,43 @@ def bake_normal(*, output: Path, height, scale, per_texel_strength, kernel, bord
     unsigned = depth in ("uint8", "uint16")
     two_channels = images.format_for_path(output) != "png"
 
-    with report.timed("write"):
-        for level_index, level in enumerate([normals] + (nm.normal_mips(normals) if mips else [])):
+    errors = []
+    for level_index, level in enumerate([normals] + (nm.normal_mips(normals) if mips else [])):
+        path = mip_path(output, level_index)
+        with report.timed("write"):
             data, names = nm.pack_normals(level, unsigned=unsigned, xy=xy,
                                           two_channels=two_channels)
-            report.add_write(images.write_image(mip_path(output, level_index), data,
-                                                depth=depth, compression=compression,
+            report.add_write(images.write_image(path, data, depth=depth,
+                                                compression=compression,
                                                 channel_names=names, alpha=False))
-    with report.timed("error estimate"):
-        enc = nm.encoding_error(normals, depth, xy=xy)
+            del data
+        with report.timed("error estimate"):
+            errors.append(written_normal_error(path, level, depth=depth,
+                                               compression=compression, xy=xy))
     _height_settings(report, options, channel, invert, stats)
     report.settings.update({"depth": depth, "xy": xy})
-    report.figures.update({"encoding_error_mean_deg": enc["mean_deg"],
-                           "encoding_error_max_deg": enc["max_deg"]})
+    _error_figures(report, errors, output, allow_lossy)
     return report
+
+
+def _error_figures(report: Report, errors: list, output, allow_lossy: bool) -> None:
+    """The written files' error in the report: the first level's, and the worst mip's."""
+    report.figures.update({"encoding_error_mean_deg": errors[0]["mean_deg"],
+                           "encoding_error_max_deg": errors[0]["max_deg"]})
+    if len(errors) > 1:
+        report.figures["mips_encoding_error_max_deg"] = max(e["max_deg"] for e in errors[1:])
+    if any(e.get("decoded") for e in errors):
+        report.settings["error_measured_on"] = "the decoded file"
+        if allow_lossy:
+            report.warnings.append(f"{output} is lossy: the files as written are "
+                                   f"{errors[0]['mean_deg']:.2f} deg mean, "
+                                   f"{errors[0]['max_deg']:.1f} deg max off the baked normals")
 
 
 def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_texel_strength,
                        kernel, border, convention, channel, invert, presmooth, on_nonfinite,
                        size, padding, axes, supersample, if_no_uvs, part, uv_set,
-                       bitangent, coverage, depth, compression) -> Report:
+                       bitangent, coverage, depth, compression, allow_lossy) -> Report:
     """``bakery normal --space object``: an object-space normal map of a mesh.
 
     With a height map, its tangent-space normals (scale, kernel, border,
@@ -154,7 +172,7 @@ def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_te
                                             alpha=False))
         if coverage is not None:
             report.add_write(images.write_image(coverage, cov.astype(np.float32)))
-    _written_error(report, obj, filled, depth)
+    _written_error(report, output, obj, filled, depth, compression, allow_lossy)
     report.settings.update({"size": f"{width}x{height_px}", "supersample": k,
                             "padding": padding, "axes": ",".join(axes), "depth": depth,
                             "bitangent": bitangent,
@@ -166,18 +184,14 @@ def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_te
     return report
 
 
-def _written_error(report: Report, normals: np.ndarray, filled: np.ndarray, depth: str) -> None:
-    """The angle the file's encoding adds at the texels it fills (degrees), as the report's
-    ``encoding_error_mean_deg`` / ``_max_deg``: the figures describe the file as written."""
-    from bakery.ops import normals as nm
-
+def _written_error(report: Report, output, normals: np.ndarray, filled: np.ndarray, depth: str,
+                   compression, allow_lossy: bool) -> None:
+    """The angle the written file differs by at the texels it fills (degrees), as the
+    report's ``encoding_error_mean_deg`` / ``_max_deg``: the figures describe the file."""
     with report.timed("error estimate"):
-        values = normals[filled]
-        values = values[::max(1, len(values) // (1 << 20))]
-        if len(values):
-            enc = nm.encoding_error(values[None], depth)
-            report.figures.update({"encoding_error_mean_deg": enc["mean_deg"],
-                                   "encoding_error_max_deg": enc["max_deg"]})
+        err = written_normal_error(output, normals, depth=depth, compression=compression,
+                                   mask=filled)
+    _error_figures(report, [err], output, allow_lossy)
 
 
 def mesh_frames(mesh, *, part, if_no_uvs, uv_set, report: Report):
@@ -203,7 +217,8 @@ def mesh_frames(mesh, *, part, if_no_uvs, uv_set, report: Report):
 
 
 def bake_object_to_tangent(*, output: Path, object_map, mesh, axes, convention, padding, part,
-                           if_no_uvs, uv_set, bitangent, depth, compression) -> Report:
+                           if_no_uvs, uv_set, bitangent, depth, compression,
+                           allow_lossy) -> Report:
     """``bakery object-to-tangent``: an object-space normal map baked elsewhere becomes a
     tangent-space map for this mesh's MikkTSpace frames (the inverse of
     ``normal --space object``).
@@ -244,7 +259,7 @@ def bake_object_to_tangent(*, output: Path, object_map, mesh, axes, convention, 
         data = nm.encode_unsigned(ts) if depth in ("uint8", "uint16") else ts
         report.add_write(images.write_image(output, data, depth=depth, compression=compression,
                                             alpha=False))
-    _written_error(report, ts, filled, depth)
+    _written_error(report, output, ts, filled, depth, compression, allow_lossy)
     covered = int(r.coverage.sum())
     report.settings.update({"size": f"{width}x{height_px}", "axes": ",".join(axes),
                             "convention": convention, "padding": padding, "depth": depth,

@@ -515,6 +515,12 @@ def _error_text(source) -> str:
     return " ".join(text.split())
 
 
+def is_lossless(path: str | os.PathLike, compression: str | None = None) -> bool:
+    """Whether ``path``'s format (with ``compression``) stores values exactly, up to the
+    sample type's quantisation (JPEG, WebP, Radiance HDR and lossy EXR codecs do not)."""
+    return _lossless(format_for_path(path), compression)
+
+
 def _lossless(fmt: str, compression: str | None) -> bool:
     if fmt == "openexr" and compression is not None:
         return compression.split(":")[0].lower() in EXR_LOSSLESS

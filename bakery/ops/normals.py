@@ -416,7 +416,9 @@ def reconstruct_z(xy: np.ndarray) -> np.ndarray:
 
 def encoding_error(normals: np.ndarray, depth: str, *, xy: bool = False,
                    max_texels: int = 1 << 20) -> dict:
-    """Mean and max angle (degrees) that storing ``normals`` at ``depth`` adds.
+    """Mean and max angle (degrees) that storing ``normals`` at ``depth`` adds: the stored
+    values decoded as :func:`decode_normal_map` decodes a file (z rebuilt for X/Y maps,
+    else renormalised), so the figure is the file's.
 
     Measured on every texel up to ``max_texels``, on an even row subsample above
     that (reported as ``texels``).
@@ -428,8 +430,8 @@ def encoding_error(normals: np.ndarray, depth: str, *, xy: bool = False,
         stored = decode_unsigned(quantise(encode_unsigned(sample), depth))
     else:
         stored = quantise(sample, depth)
-    if xy:
-        stored = reconstruct_z(stored)
+    # as a reader decodes the file (decode_normal_map): rebuilt z or renormalised
+    stored = reconstruct_z(stored) if xy else renormalise(stored)
     ang = unit_angle_deg(sample, stored)
     return {"mean_deg": float(ang.mean(dtype=np.float64)), "max_deg": float(ang.max()),
             "texels": int(ang.size)}

@@ -59,11 +59,25 @@ def _spectral_wraps(params: dict, inputs: set, output: Path) -> str | None:
     return None
 
 
+def _data_output(signed: bool):
+    def check(params: dict, inputs: set, output: Path) -> str | None:
+        return V.data_format_problem(output, params.get("compression"), signed=signed,
+                                     allow_lossy=params.get("allow_lossy", False))
+    return Rule("output", check)
+
+
+ALLOW_LOSSY = Param("allow_lossy", bool, False, "accept a lossy file (JPEG, WebP, lossy EXR "
+                    "compression) for a data map; the report gives the error as written")
+
+
 def _png_path(name: str):
     def check(params: dict, inputs: set, output: Path) -> str | None:
         path = params.get(name)
         if path and Path(path).suffix.lower() not in V.EXTENSION_FORMATS:
             return f"'{name}' is written as an image: name it .png or .exr, not {path}"
+        if path and name == "coverage":
+            return V.data_format_problem(path, None, signed=False,
+                                         allow_lossy=params.get("allow_lossy", False))
         return None
     return Rule(name, check, error=OutputParamError)
 
@@ -178,9 +192,10 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
                   "two colour channels, so B is 0 there"),
             Param("mips", bool, False, "also write OUT_mip1.ext ... down to 1x1, each level "
                   "averaged 2x2 and renormalised"),
-            DEPTH, COMPRESSION),
+            DEPTH, COMPRESSION, ALLOW_LOSSY),
         rules=(Rule("kernel", _spectral_wraps, "use border wrap with the spectral kernel, or "
-                    "another kernel"), _image_output("normal map")) + IMAGE_RULES,
+                    "another kernel"), _image_output("normal map"), _data_output(True))
+        + IMAGE_RULES,
         outputs=_normal_outputs, run="bakery.bakes.normals:bake_normal",
         output_help="normal map: .png unsigned (n+1)/2, .exr signed, .tif, ...",
         command="normal", mode=("space", "tangent")),
@@ -203,11 +218,11 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
             *MESH_PARAMS,
             Param("coverage", str, None, "also write the coverage mask (1 = covered texel) "
                   "to this image", nullable=True, writes=True),
-            DEPTH, COMPRESSION),
+            DEPTH, COMPRESSION, ALLOW_LOSSY),
         rules=(Rule("tangent_map", _one_normal_source),
                Rule("kernel", _spectral_wraps, "use border wrap with the spectral kernel, or "
-                    "another kernel"), _image_output("normal map"), _png_path("coverage"))
-        + IMAGE_RULES,
+                    "another kernel"), _image_output("normal map"), _data_output(True),
+               _png_path("coverage")) + IMAGE_RULES,
         outputs=_with_extra("coverage"), run="bakery.bakes.normals:bake_object_normal",
         output_help="normal map: .png unsigned (n+1)/2, .exr signed, .tif, ...",
         command="normal", mode=("space", "object")),
@@ -223,8 +238,8 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
                   "directx (-Y)", choices=V.GREENS),
             Param("padding", int, 8, "edge padding around charts (-1: fill all background)",
                   min=-1, max=4096, unit="texels"),
-            *MESH_PARAMS, DEPTH, COMPRESSION),
-        rules=(_image_output("normal map"),) + IMAGE_RULES,
+            *MESH_PARAMS, DEPTH, COMPRESSION, ALLOW_LOSSY),
+        rules=(_image_output("normal map"), _data_output(True)) + IMAGE_RULES,
         run="bakery.bakes.normals:bake_object_to_tangent",
         output_help="tangent-space normal map (the object map's size)",
         command="object-to-tangent"),
