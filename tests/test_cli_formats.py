@@ -69,7 +69,7 @@ def test_lossless_reports_match_the_files_too(tmp_path, run_cli, height):
     worst_mip = 0.0
     for level in range(1, 8):
         png = tmp_path / f"n_mip{level}.png"
-        px, info = images.read_image(png)
+        px, _ = images.read_image(png)
         ex, _ = images.read_image(tmp_path / f"n_mip{level}.exr")
         dec, _ = decode_normal_map(px, is_integer=True)
         worst_mip = max(worst_mip, float(unit_angle_deg(ex.reshape(-1, 3),
