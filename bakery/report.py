@@ -23,6 +23,8 @@ class Report:
     counts: dict = field(default_factory=dict)
     timings: dict = field(default_factory=dict)
     warnings: list[str] = field(default_factory=list)
+    #: per mip level of a texture file: its size, the error of its stored blocks, encode time
+    levels: list[dict] = field(default_factory=list)
 
     @contextmanager
     def timed(self, stage: str):
@@ -59,6 +61,11 @@ class Report:
         if self.timings:
             parts = ", ".join(f"{k} {v:.3f}s" for k, v in self.timings.items())
             lines.append(f"  time:     {total:.3f}s ({parts})")
+        if self.levels:
+            lines.append("  levels:   " + "; ".join(
+                f"{lv['level']}: {lv['size']} " + " ".join(
+                    f"{k}={_fmt(v)}" for k, v in lv.items() if k not in ("level", "size"))
+                for lv in self.levels))
         lines.extend(f"  warning:  {w}" for w in self.warnings)
         return "\n".join(lines)
 

@@ -77,6 +77,36 @@ EXTENSION_FORMATS = {".png": "png", ".exr": "openexr", ".tif": "tiff", ".tiff": 
 EXR_LOSSLESS = ("none", "rle", "zips", "zip", "piz")
 #: Lossy EXR compressions (``dwaa``/``dwab`` take an optional ``:level``).
 EXR_LOSSY = ("pxr24", "b44", "b44a", "dwaa", "dwab")
+#: GPU texture containers bakery writes and reads itself (bakery.io.textures): one file holds
+#: a 2D texture or a cube map with its whole mip chain.
+TEXTURE_EXTENSIONS = (".ktx2", ".dds")
+TextureFormat = Literal["auto", "rgba8", "rgba8_srgb", "rgba16f", "rgba32f", "bc4", "bc5", "bc6h",
+                        "bc7", "bc7_srgb"]
+TEXTURE_FORMATS: tuple[str, ...] = get_args(TextureFormat)
+#: The texture formats each kind of data may be stored in, the first the default.
+NORMAL_TEXTURE_FORMATS = ("bc5", "rgba8", "rgba16f", "rgba32f")
+CUBE_TEXTURE_FORMATS = ("bc6h", "rgba16f", "rgba32f", "bc7_srgb", "rgba8_srgb")
+EncoderQuality = Literal["fast", "default", "best"]
+ENCODER_QUALITIES: tuple[str, ...] = get_args(EncoderQuality)
+
+
+def is_texture_container(path) -> bool:
+    """Whether ``path`` names a KTX2 or DDS file."""
+    return os.path.splitext(str(path))[1].lower() in TEXTURE_EXTENSIONS
+
+
+def texture_format_problem(path, fmt: str, allowed: tuple, kind: str) -> str | None:
+    """Why ``fmt`` cannot be written to ``path`` for ``kind`` data, or None."""
+    if not is_texture_container(path):
+        if fmt != "auto":
+            return (f"--format {fmt} is a GPU texture format: it needs a .ktx2 or .dds "
+                    f"output, not {os.path.basename(str(path))}")
+        return None
+    if fmt != "auto" and fmt not in allowed:
+        return f"{kind} are stored as {', '.join(allowed)} in KTX2 and DDS, not {fmt}"
+    return None
+
+
 #: Formats that change every value they store (JPEG and WebP: blocks of frequencies).
 LOSSY_FORMATS = ("jpeg", "webp")
 
@@ -135,7 +165,10 @@ def face_path(path, face: str, level: int = 0) -> Path:
 
 
 def cube_files(path, layout: str, levels: int, face_names=FACE_SUFFIXES) -> list[Path]:
-    """Every file a cube write of ``levels`` mip levels produces in ``layout``, in write order."""
+    """Every file a cube write of ``levels`` mip levels produces in ``layout``, in write order
+    (a KTX2 or DDS file holds the six faces and every level)."""
+    if is_texture_container(path):
+        return [Path(path)]
     if layout == "faces":
         return [face_path(path, nm, lv) for lv in range(levels) for nm in face_names]
     if layout == "exr-parts":

@@ -20,7 +20,8 @@ from bakery.report import Report
 
 
 def bake_cubemap(*, output: Path, equirect, size, layout, filter, samples, mips, depth,
-                 compression, convention, rotate, face_names, colorspace) -> Report:
+                 compression, convention, rotate, face_names, colorspace, format, quality,
+                 zstd) -> Report:
     """``bakery cubemap``: a lat-long panorama to a cube map file (or files)."""
     from bakery.io import cubes
     from bakery.values import parse_face_names
@@ -40,11 +41,15 @@ def bake_cubemap(*, output: Path, equirect, size, layout, filter, samples, mips,
     if mips:
         with report.timed("mips"):
             levels += cm.cube_mips(faces)
-    with report.timed("write"):
-        encoded, tag, depth = encode_for(output, depth, levels)
-        for r in cubes.write_cube(output, encoded, layout, depth=depth, compression=compression,
-                                  colorspace=tag, face_names=names):
-            report.add_write(r)
+    if images.resolve_depth(output, depth) == "texture":
+        tag, depth = _write_cube_texture(report, output, levels, format, quality, zstd)
+    else:
+        with report.timed("write"):
+            encoded, tag, depth = encode_for(output, depth, levels)
+            for r in cubes.write_cube(output, encoded, layout, depth=depth,
+                                      compression=compression, colorspace=tag,
+                                      face_names=names):
+                report.add_write(r)
     report.settings.update({"size": size, "convention": convention, "rotate": rotate,
                             "filter": ran["filter"], "samples": ran["samples"],
                             "layout": layout, "mips": len(levels), "depth": depth,
@@ -52,6 +57,63 @@ def bake_cubemap(*, output: Path, equirect, size, layout, filter, samples, mips,
     if ran["filter"] == "area":
         report.settings["area_reduce"] = ran["area_reduce"]
     return report
+
+
+def _write_cube_texture(report: Report, output, levels: list, fmt: str, quality: str,
+                        zstd: int) -> tuple[str, str]:
+    """Cube mip ``levels`` as one KTX2 or DDS file of ``fmt`` (``auto``: BC6H unsigned,
+    linear HDR; bc7_srgb / rgba8_srgb sRGB-encoded). Per level, the stored blocks are
+    decoded and their error against the float faces is reported: relative error (mean, and
+    the 99th percentile) over texels above 1e-3, and PSNR over the level's peak."""
+    import time
+
+    from bakery.io import cubes
+    from bakery.io.textures import decode_texture, encode_texture
+    from bakery.ops.color import linear_to_srgb, srgb_to_linear
+
+    fmt = "bc6h" if fmt == "auto" else fmt
+    srgb = fmt.endswith("_srgb")
+    stored = [np.stack([linear_to_srgb(f) for f in lv]) if srgb else lv for lv in levels]
+    texture = None
+    for index, level in enumerate(stored):
+        start = time.perf_counter()
+        one = encode_texture(fmt, [list(level)], quality=quality)
+        elapsed = time.perf_counter() - start
+        report.timings["encode"] = report.timings.get("encode", 0.0) + elapsed
+        texture = one if texture is None else texture
+        if index:
+            texture.levels.append(one.levels[0])
+        report.levels.append({"level": index, "size": f"{level.shape[2]}x{level.shape[1]}",
+                              "encode_s": elapsed})
+    with report.timed("write"):
+        images.write_texture(output, texture, zstd_level=zstd or None)
+        report.outputs.append(str(output))
+    with report.timed("error estimate"):
+        for index, faces in enumerate(decode_texture(texture)):
+            back = np.stack([f[..., :3] for f in faces])
+            if srgb:
+                back = srgb_to_linear(back)
+            report.levels[index].update(_hdr_error(levels[index][..., :3], back))
+    report.figures.update({k: v for k, v in report.levels[0].items()
+                           if k.startswith(("relative", "psnr"))})
+    report.settings.update({"format": fmt, "quality": quality, "zstd": zstd,
+                            "error_measured_on": "the decoded blocks"})
+    del cubes
+    return ("srgb" if srgb else "linear"), "texture"
+
+
+def _hdr_error(exact: np.ndarray, stored: np.ndarray) -> dict:
+    """Relative error (mean, 99th percentile) where the exact value is above 1e-3, and the
+    PSNR (dB) against the level's peak, of stored RGB against exact RGB."""
+    exact = exact.astype(np.float32, copy=False)
+    big = exact > np.float32(1e-3)
+    rel = np.abs(stored - exact)[big] / exact[big]
+    mse = float(np.mean((stored - exact) ** 2, dtype=np.float64))
+    peak = float(exact.max())
+    psnr = float("inf") if mse == 0 else 10.0 * np.log10(max(peak, 1e-12) ** 2 / mse)
+    return {"relative_error_mean": float(rel.mean()) if rel.size else 0.0,
+            "relative_error_p99": float(np.percentile(rel, 99)) if rel.size else 0.0,
+            "psnr_db": psnr}
 
 
 def bake_equirect(*, output: Path, cube, layout, width, samples, depth, compression,

@@ -7,6 +7,7 @@ a :class:`bakery.report.Report`.
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 
 import numpy as np
@@ -39,7 +40,7 @@ def _height_settings(report: Report, options, channel: str, invert: bool, stats)
 
 def bake_normal(*, output: Path, height, scale, per_texel_strength, kernel, border, convention,
                 channel, invert, presmooth, on_nonfinite, xy, mips, depth, compression,
-                allow_lossy) -> Report:
+                allow_lossy, format, quality, zstd) -> Report:
     """``bakery normal``: a height file to a tangent-space normal map file.
 
     Unsigned outputs (PNG, 8/16-bit TIFF) store ``(n + 1) / 2``; float
@@ -60,6 +61,11 @@ def bake_normal(*, output: Path, height, scale, per_texel_strength, kernel, bord
     with report.timed("normals"):
         normals, stats = nm.height_to_normals(hgt, options)
         del hgt
+    _height_settings(report, options, channel, invert, stats)
+    if depth == "texture":
+        levels = [normals] + (nm.normal_mips(normals) if mips else [])
+        write_normal_texture(report, output, levels, format, quality, zstd)
+        return report
     unsigned = depth in ("uint8", "uint16")
     two_channels = images.format_for_path(output) != "png"
 
@@ -76,10 +82,57 @@ def bake_normal(*, output: Path, height, scale, per_texel_strength, kernel, bord
         with report.timed("error estimate"):
             errors.append(written_normal_error(path, level, depth=depth,
                                                compression=compression, xy=xy))
-    _height_settings(report, options, channel, invert, stats)
     report.settings.update({"depth": depth, "xy": xy})
     _error_figures(report, errors, output, allow_lossy)
     return report
+
+
+def write_normal_texture(report: Report, output, levels: list, fmt: str, quality: str,
+                         zstd: int) -> None:
+    """Normal-map mip ``levels`` as one KTX2 or DDS file of ``fmt`` (``auto``: BC5, X and Y
+    as (n + 1) / 2, Z rebuilt by the engine; rgba8 (n + 1) / 2; rgba16f / rgba32f signed).
+    The error of every level is measured on its stored blocks, decoded."""
+    from bakery.io.textures import Texture, decode_texture, encode_texture
+    from bakery.ops import normals as nm
+
+    fmt = "bc5" if fmt == "auto" else fmt
+    stored = []
+    for level in levels:
+        if fmt == "bc5":
+            stored.append([nm.encode_unsigned(level[..., :2])])
+        elif fmt == "rgba8":
+            stored.append([nm.encode_unsigned(level)])
+        else:
+            stored.append([level])
+    tex = Texture(fmt, levels[0].shape[1], levels[0].shape[0], 1)
+    for index, level in enumerate(stored):
+        start = time.perf_counter()
+        one = encode_texture(fmt, [level], quality=quality)
+        tex.levels.append(one.levels[0])
+        report.timings["encode"] = report.timings.get("encode", 0.0) + \
+            time.perf_counter() - start
+        report.levels.append({"level": index, "size": f"{level[0].shape[1]}x{level[0].shape[0]}",
+                              "encode_s": time.perf_counter() - start})
+    with report.timed("write"):
+        images.write_texture(output, tex, zstd_level=zstd or None)
+        report.outputs.append(str(output))
+    errors = []
+    with report.timed("error estimate"):
+        for index, (images_back,) in enumerate(decode_texture(tex)):
+            if fmt == "bc5":
+                back = nm.reconstruct_z(nm.decode_unsigned(images_back[..., :2]))
+            elif fmt == "rgba8":
+                back = nm.renormalise(nm.decode_unsigned(images_back[..., :3]))
+            else:
+                back = nm.renormalise(images_back[..., :3])
+            ang = nm.unit_angle_deg(levels[index].reshape(-1, 3), back.reshape(-1, 3))
+            err = {"mean_deg": float(ang.mean(dtype=np.float64)), "max_deg": float(ang.max())}
+            errors.append(err)
+            report.levels[index].update({"error_mean_deg": err["mean_deg"],
+                                         "error_max_deg": err["max_deg"]})
+    report.settings.update({"format": fmt, "quality": quality, "mips": len(levels),
+                            "zstd": zstd, "error_measured_on": "the decoded blocks"})
+    _error_figures(report, errors, output, False)
 
 
 def _error_figures(report: Report, errors: list, output, allow_lossy: bool) -> None:

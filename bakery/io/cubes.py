@@ -50,6 +50,17 @@ def output_paths(path: str | os.PathLike, layout: str, levels: int = 1,
     return values.cube_files(path, layout, levels, face_names)
 
 
+def write_cube_texture(path: str | os.PathLike, levels: list[np.ndarray], fmt: str, *,
+                       quality: str = "default", zstd_level: int | None = None):
+    """Write cube mip levels (each ``(6, N, N, C)``, already encoded for ``fmt``) as one
+    KTX2 or DDS file: six faces, every level. Returns the :class:`Texture` written."""
+    from bakery.io.textures import encode_texture
+
+    tex = encode_texture(fmt, [list(faces) for faces in levels], quality=quality)
+    images.write_texture(path, tex, zstd_level=zstd_level)
+    return tex
+
+
 def write_cube(path: str | os.PathLike, levels: list[np.ndarray], layout: str, *,
                depth: str | None = None, compression: str | None = None,
                colorspace: images.ColorTag = "linear",
@@ -78,6 +89,20 @@ def write_cube(path: str | os.PathLike, levels: list[np.ndarray], layout: str, *
     return reports
 
 
+def _read_cube_texture(path: Path) -> tuple[np.ndarray, images.ImageInfo, list[str]]:
+    """The six faces of level 0 of a KTX2 or DDS cube map, RGB float32 (sRGB formats as
+    stored: the caller decodes them as it does sRGB-tagged files)."""
+    from bakery.io.textures import Texture, decode_texture
+
+    tex = images.read_texture(path)
+    if tex.faces != 6:
+        raise InputError(f"{path} is a 2D texture, not a cube map (it has {tex.faces} face)",
+                         hint="give a KTX2 or DDS cube map (six faces)")
+    faces = decode_texture(Texture(tex.format, tex.width, tex.height, 6, tex.levels[:1]))[0]
+    faces = np.stack([f[..., :3] for f in faces])
+    return faces, images.read_info(path), [str(path)]
+
+
 def read_cube(path: str | os.PathLike, layout: str = "auto",
               face_names: Sequence[str] = DEFAULT_FACE_NAMES
               ) -> tuple[np.ndarray, images.ImageInfo, list[str]]:
@@ -91,6 +116,8 @@ def read_cube(path: str | os.PathLike, layout: str = "auto",
     if layout not in cm.LAYOUTS + ("auto",):
         raise UsageError(f"unknown layout '{layout}'",
                          hint=f"use auto or one of {', '.join(cm.LAYOUTS)}")
+    if values.is_texture_container(path):
+        return _read_cube_texture(path)
     if layout == "auto":
         if not path.exists() and face_path(path, face_names[0]).exists():
             layout = "faces"

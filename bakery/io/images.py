@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import os
 import re
+import struct
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,12 +36,14 @@ import numpy as np
 from bakery.errors import InputError, OutputError, UsageError
 from bakery.io.files import AtomicFile
 from bakery.io.native import quiet_native
+from bakery.io.textures import Texture
 from bakery.values import (
     DEFAULT_EXR_COMPRESSION,
     DEPTH_ALIASES,
     EXR_LOSSLESS,
     EXR_LOSSY,
     FORMAT_DEPTHS,
+    is_texture_container,
 )
 
 Depth = Literal["uint8", "uint16", "half", "float"]
@@ -201,6 +204,8 @@ def _count_subimages(inp) -> tuple[int, tuple[str, ...]]:
 
 def read_info(path: str | os.PathLike) -> ImageInfo:
     """Read only the header of ``path``."""
+    if is_texture_container(path):
+        return _texture_info(Path(path), read_texture(path))
     with quiet_native():
         return _read_info(Path(path))
 
@@ -228,6 +233,15 @@ def read_image(path: str | os.PathLike, *, subimage: int = 0) -> tuple[np.ndarra
     stored (NaN and Inf included: callers count and treat them). Raises
     :class:`InputError` for a missing, empty, truncated or unknown file.
     """
+    if is_texture_container(path):
+        tex = read_texture(path)
+        from bakery.io.textures import decode_texture
+
+        if subimage >= tex.faces:
+            raise InputError(f"{path} has no face {subimage} (it has {tex.faces})")
+        level0 = decode_texture(Texture(tex.format, tex.width, tex.height, tex.faces,
+                                        tex.levels[:1]))[0]
+        return level0[subimage], _texture_info(Path(path), tex)
     with quiet_native():
         return _read_image(Path(path), subimage)
 
@@ -270,6 +284,56 @@ def read_subimages(path: str | os.PathLike) -> list[tuple[str, np.ndarray]]:
              read_image(path, subimage=i)[0]) for i in range(info.subimages)]
 
 
+# --------------------------------------------------------------------------- GPU containers
+
+def read_texture(path: str | os.PathLike) -> Texture:
+    """A KTX2 or DDS file (:mod:`bakery.io.textures`); :class:`InputError` when damaged."""
+    from bakery.io.textures import TextureError, read_dds, read_ktx2
+
+    path = Path(path)
+    _check_readable(path)
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise InputError(f"cannot read {path}: {exc.strerror or exc}",
+                         hint="check the path and its permissions") from None
+    try:
+        return read_ktx2(data) if path.suffix.lower() == ".ktx2" else read_dds(data)
+    except (TextureError, ValueError, struct.error) as exc:
+        raise InputError(f"cannot read {path} as a texture: {exc}",
+                         hint="is it a complete KTX2 / DDS file?") from None
+
+
+def _texture_info(path: Path, tex: Texture) -> ImageInfo:
+    from bakery.io.textures import FORMATS
+
+    channels = FORMATS[tex.format][4]
+    names = ("R", "G", "B", "A")[:channels]
+    depth = {"rgba8": "uint8", "rgba8_srgb": "uint8", "rgba16f": "half",
+             "rgba32f": "float"}.get(tex.format, "uint8" if tex.format != "bc6h" else "half")
+    colorspace = "srgb_rec709_scene" if tex.format.endswith("_srgb") else "Raw"
+    return ImageInfo(str(path), f"{path.suffix.lstrip('.').lower()}:{tex.format}", tex.width,
+                     tex.height, channels, names, depth, colorspace, tex.faces,
+                     tuple(f"mips={len(tex.levels)}" for _ in range(1)))
+
+
+def write_texture(path: str | os.PathLike, tex: Texture, *, zstd_level: int | None = None) -> str:
+    """Write ``tex`` as KTX2 or DDS (by the extension) atomically; the bytes are parsed back
+    before they replace anything."""
+    from bakery.io.files import write_bytes_atomic
+    from bakery.io.textures import dds_bytes, ktx2_bytes, read_dds, read_ktx2
+
+    path = Path(path)
+    ktx2 = path.suffix.lower() == ".ktx2"
+    data = ktx2_bytes(tex, zstd_level=zstd_level) if ktx2 else dds_bytes(tex)
+    back = read_ktx2(data) if ktx2 else read_dds(data)
+    if back.levels != tex.levels:
+        raise OutputError(f"cannot write {path}: the texture does not parse back",
+                          hint="this is a bug; please report it")
+    write_bytes_atomic(path, data)
+    return str(path)
+
+
 # --------------------------------------------------------------------------- writing
 
 def format_for_path(path: str | os.PathLike) -> str:
@@ -291,7 +355,13 @@ def format_for_path(path: str | os.PathLike) -> str:
 
 
 def resolve_depth(path: str | os.PathLike, depth: str | None) -> str:
-    """The sample type to write ``path`` with: the asked ``depth`` or the format's default."""
+    """The sample type to write ``path`` with: the asked ``depth`` or the format's default
+    (``texture`` for KTX2 and DDS, whose ``--format`` says what they store)."""
+    if is_texture_container(path):
+        if depth is not None:
+            raise UsageError(f"{Path(path).suffix} files take --format, not --depth",
+                             hint="e.g. --format bc5 (normal maps) or rgba16f")
+        return "texture"
     fmt = format_for_path(path)
     allowed = FORMAT_DEPTHS.get(fmt, DEPTHS)
     if depth is None:

@@ -66,6 +66,29 @@ def _data_output(signed: bool):
     return Rule("output", check)
 
 
+TEXTURE_PARAMS = (
+    Param("format", str, "auto", "GPU texture format of a .ktx2 / .dds output (auto: bc5 for "
+          "normal maps, bc6h for cube maps)", choices=V.TEXTURE_FORMATS),
+    Param("quality", str, "default", "block encoder profile (BC7 partitions, BC6H "
+          "refinement): fast, default or best", choices=V.ENCODER_QUALITIES),
+    Param("zstd", int, 0, "Zstandard supercompression level of a .ktx2 output (0: none)",
+          min=0, max=22),
+)
+
+
+def _texture_fits(allowed: tuple, kind: str):
+    def check(params: dict, inputs: set, output: Path) -> str | None:
+        problem = V.texture_format_problem(output, params["format"], allowed, kind)
+        if problem is None and params["zstd"] and output.suffix.lower() != ".ktx2":
+            return "--zstd supercompresses KTX2 files only"
+        if problem is None and V.is_texture_container(output) and \
+                params.get("layout", "faces") != "faces":
+            return ("a .ktx2 / .dds file holds the six faces itself: leave --layout at "
+                    "faces")
+        return problem
+    return Rule("format", check)
+
+
 ALLOW_LOSSY = Param("allow_lossy", bool, False, "accept a lossy file (JPEG, WebP, lossy EXR "
                     "compression) for a data map; the report gives the error as written")
 
@@ -144,6 +167,8 @@ READ_LAYOUT = Param("layout", str, "auto", "layout of the cube input (faces: CUB
 
 
 def _normal_outputs(output: Path, params: dict) -> list:
+    if V.is_texture_container(output):
+        return [output]                  # one KTX2 / DDS file holds the whole chain
     return [output] + ([MipFamily(output)] if params.get("mips") else [])
 
 
@@ -192,10 +217,10 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
                   "two colour channels, so B is 0 there"),
             Param("mips", bool, False, "also write OUT_mip1.ext ... down to 1x1, each level "
                   "averaged 2x2 and renormalised"),
-            DEPTH, COMPRESSION, ALLOW_LOSSY),
+            DEPTH, COMPRESSION, ALLOW_LOSSY, *TEXTURE_PARAMS),
         rules=(Rule("kernel", _spectral_wraps, "use border wrap with the spectral kernel, or "
-                    "another kernel"), _image_output("normal map"), _data_output(True))
-        + IMAGE_RULES,
+                    "another kernel"), _image_output("normal map"), _data_output(True),
+               _texture_fits(V.NORMAL_TEXTURE_FORMATS, "normal maps")) + IMAGE_RULES,
         outputs=_normal_outputs, run="bakery.bakes.normals:bake_normal",
         output_help="normal map: .png unsigned (n+1)/2, .exr signed, .tif, ...",
         command="normal", mode=("space", "tangent")),
@@ -303,9 +328,10 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
             Param("mips", bool, False, "also write the mip chain (solid-angle weighted)"),
             Param("depth", str, None, "PNG 8/16 (sRGB), EXR half/float (linear)",
                   choices=V.DEPTH_CHOICES, nullable=True, default_text="PNG 8, EXR half"),
-            COMPRESSION) + ENV_PARAMS,
+            COMPRESSION, *TEXTURE_PARAMS) + ENV_PARAMS,
         rules=(Rule("layout", _parts_need_exr), Rule("samples", _samples_need_supersample),
-               _image_output("cube map")) + IMAGE_RULES,
+               _image_output("cube map"), _texture_fits(V.CUBE_TEXTURE_FORMATS, "cube maps"))
+        + IMAGE_RULES,
         outputs=_cube_outputs, run="bakery.bakes.environment:bake_cubemap",
         output_help="cube map; with layout faces, OUT_px.ext ... OUT_nz.ext",
         command="cubemap"),

@@ -1,0 +1,266 @@
+"""KTX2 and DDS files, checked by readers that are not bakery's: the KTX2 layout parsed
+here field by field from the specifications, DDS and BCn blocks decoded by imagecodecs
+(bcdec), which shares no code with bakery's writer or its decoder."""
+
+from __future__ import annotations
+
+import json
+import math
+import struct
+from pathlib import Path
+
+import numpy as np
+import pytest
+from support import sines
+
+from bakery.io import images
+from bakery.ops.normals import decode_unsigned, reconstruct_z, unit_angle_deg
+
+imagecodecs = pytest.importorskip("imagecodecs")
+
+VK = {"bc4": 139, "bc5": 141, "bc6h": 143, "bc7": 145, "bc7_srgb": 146, "rgba8": 37,
+      "rgba16f": 97, "rgba32f": 109}
+BLOCK = {"bc4": 8, "bc5": 16, "bc6h": 16, "bc7": 16, "bc7_srgb": 16}
+
+
+def parse_ktx2(data: bytes) -> dict:
+    """The KTX 2.0 file layout, read as the specification lays it out (not bakery's code)."""
+    assert data[:12] == bytes([0xAB, 0x4B, 0x54, 0x58, 0x20, 0x32, 0x30, 0xBB, 0x0D, 0x0A,
+                               0x1A, 0x0A])
+    keys = ("vkFormat", "typeSize", "pixelWidth", "pixelHeight", "pixelDepth", "layerCount",
+            "faceCount", "levelCount", "supercompressionScheme")
+    out = dict(zip(keys, struct.unpack_from("<9I", data, 12), strict=True))
+    (out["dfdByteOffset"], out["dfdByteLength"], out["kvdByteOffset"],
+     out["kvdByteLength"]) = struct.unpack_from("<4I", data, 48)
+    out["sgdByteOffset"], out["sgdByteLength"] = struct.unpack_from("<2Q", data, 64)
+    out["levels"] = [dict(zip(("byteOffset", "byteLength", "uncompressedByteLength"),
+                              struct.unpack_from("<3Q", data, 80 + 24 * i), strict=True))
+                     for i in range(out["levelCount"])]
+    d = out["dfdByteOffset"]
+    total, = struct.unpack_from("<I", data, d)
+    word0, version, block_size = struct.unpack_from("<IHH", data, d + 4)
+    model, primaries, transfer, flags = struct.unpack_from("<4B", data, d + 12)
+    dims = struct.unpack_from("<4B", data, d + 16)
+    planes = struct.unpack_from("<8B", data, d + 20)
+    samples = []
+    for k in range((block_size - 24) // 16):
+        s = d + 28 + 16 * k
+        offset, length, channel = struct.unpack_from("<HBB", data, s)
+        lower, upper = struct.unpack_from("<II", data, s + 8)
+        samples.append({"bitOffset": offset, "bitLength": length, "channelType": channel,
+                        "lower": lower, "upper": upper})
+    out["dfd"] = {"totalSize": total, "vendorId": word0 & 0x1FFFF,
+                  "descriptorType": word0 >> 17, "versionNumber": version,
+                  "descriptorBlockSize": block_size, "colorModel": model,
+                  "colorPrimaries": primaries, "transferFunction": transfer, "flags": flags,
+                  "texelBlockDimension": dims, "bytesPlane": planes, "samples": samples}
+    kv, pos, end = {}, out["kvdByteOffset"], out["kvdByteOffset"] + out["kvdByteLength"]
+    while pos < end:
+        n, = struct.unpack_from("<I", data, pos)
+        key, _, value = data[pos + 4:pos + 4 + n].partition(b"\0")
+        kv[key.decode()] = value.rstrip(b"\0").decode()
+        pos += 4 + n + (-n % 4)
+    out["kvd"] = kv
+    out["kvd_keys_in_order"] = list(kv)
+    return out
+
+
+def _level_bytes(fmt, w, h):
+    if fmt in BLOCK:
+        return math.ceil(w / 4) * math.ceil(h / 4) * BLOCK[fmt]
+    return w * h * {"rgba8": 4, "rgba16f": 8, "rgba32f": 16}[fmt]
+
+
+def check_ktx2_layout(data: bytes, fmt: str, width: int, faces: int, levels: int):
+    k = parse_ktx2(data)
+    assert k["vkFormat"] == VK[fmt]
+    assert k["typeSize"] == {"rgba16f": 2, "rgba32f": 4}.get(fmt, 1)
+    assert (k["pixelWidth"], k["pixelHeight"], k["pixelDepth"]) == (width, width, 0)
+    assert k["layerCount"] == 0 and k["faceCount"] == faces and k["levelCount"] == levels
+    assert k["supercompressionScheme"] == 0
+    assert k["dfdByteOffset"] == 80 + 24 * levels
+    assert k["kvdByteOffset"] == k["dfdByteOffset"] + k["dfdByteLength"]
+    assert k["sgdByteOffset"] == 0 and k["sgdByteLength"] == 0
+    block = BLOCK.get(fmt, {"rgba8": 4, "rgba16f": 8, "rgba32f": 16}.get(fmt))
+    align = math.lcm(block, 4)
+    previous_end = k["kvdByteOffset"] + k["kvdByteLength"]
+    for level in range(levels - 1, -1, -1):              # smallest level first in the file
+        entry = k["levels"][level]
+        side = max(1, width >> level)
+        assert entry["byteOffset"] % align == 0 and entry["byteOffset"] >= previous_end
+        assert entry["byteLength"] == faces * _level_bytes(fmt, side, side)
+        assert entry["uncompressedByteLength"] == entry["byteLength"]
+        previous_end = entry["byteOffset"] + entry["byteLength"]
+    assert previous_end == len(data)
+    dfd = k["dfd"]
+    n_samples = {"bc5": 2, "bc4": 1, "bc6h": 1, "bc7": 1, "bc7_srgb": 1}.get(fmt, 4)
+    assert dfd["totalSize"] == k["dfdByteLength"] == 4 + 24 + 16 * n_samples
+    assert dfd["vendorId"] == 0 and dfd["descriptorType"] == 0 and dfd["versionNumber"] == 2
+    assert dfd["colorModel"] == {"bc4": 131, "bc5": 132, "bc6h": 133, "bc7": 134,
+                                 "bc7_srgb": 134}.get(fmt, 1)
+    assert dfd["colorPrimaries"] == 1
+    assert dfd["transferFunction"] == (2 if fmt.endswith("_srgb") else 1)
+    assert dfd["texelBlockDimension"] == ((3, 3, 0, 0) if fmt in BLOCK else (0, 0, 0, 0))
+    assert dfd["bytesPlane"] == (block, 0, 0, 0, 0, 0, 0, 0)
+    assert len(dfd["samples"]) == n_samples
+    if fmt == "bc5":
+        assert [(s["bitOffset"], s["bitLength"], s["channelType"]) for s in dfd["samples"]] \
+            == [(0, 63, 0), (64, 63, 1)]
+        assert all(s["lower"] == 0 and s["upper"] == 0xFFFFFFFF for s in dfd["samples"])
+    if fmt == "bc6h":
+        s, = dfd["samples"]
+        assert (s["bitOffset"], s["bitLength"], s["channelType"]) == (0, 127, 0x80)
+        assert (s["lower"], s["upper"]) == (0, 0x3F800000)           # 0.0f, 1.0f
+    assert k["kvd"]["KTXorientation"] == "rd" and k["kvd"]["KTXwriter"].startswith("bakery")
+    assert k["kvd_keys_in_order"] == sorted(k["kvd_keys_in_order"])
+    return k
+
+
+@pytest.fixture
+def height(tmp_path):
+    path = tmp_path / "h.exr"
+    images.write_image(path, sines(64, 64, amp=0.01)[0].astype(np.float32)[..., None],
+                       depth="float")
+    return path
+
+
+@pytest.fixture
+def sky(tmp_path):
+    x = np.linspace(0, 1, 128)
+    u, v = np.meshgrid(x, x[:64])
+    e = np.exp(3 * (u + v))[..., None] * np.array([1.0, 0.6, 0.3])
+    path = tmp_path / "sky.exr"
+    images.write_image(path, e.astype(np.float32), depth="float")
+    return path
+
+
+def _report(path):
+    return json.loads(path.read_text())
+
+
+@pytest.mark.parametrize("ext", [".ktx2", ".dds"])
+def test_bc5_normal_maps_decode_independently_to_the_reported_error(tmp_path, run_cli,
+                                                                     height, ext):
+    out = tmp_path / f"n{ext}"
+    res = run_cli("normal", height, "-o", out, "--mips", "--report", tmp_path / "r.json")
+    assert res.code == 0, res.err
+    assert run_cli("normal", height, "-o", tmp_path / "exact.exr", "--mips", "--depth",
+                   "float").code == 0
+    report = _report(tmp_path / "r.json")
+    assert report["settings"]["format"] == "bc5" and len(report["levels"]) == 7
+    data = out.read_bytes()
+    if ext == ".ktx2":
+        k = check_ktx2_layout(data, "bc5", 64, 1, 7)
+        offsets = [(e["byteOffset"], e["byteLength"]) for e in k["levels"]]
+    else:
+        assert data[:4] == b"DDS " and data[84:88] == b"DX10"
+        assert struct.unpack_from("<I", data, 128)[0] == 83               # DXGI BC5_UNORM
+        assert struct.unpack_from("<I", data, 28)[0] == 7                 # mip count
+        decoded = imagecodecs.dds_decode(data)                           # level 0
+        assert decoded.shape == (64, 64, 2)
+        offsets, pos = [], 148
+        for level in range(7):
+            n = _level_bytes("bc5", max(1, 64 >> level), max(1, 64 >> level))
+            offsets.append((pos, n))
+            pos += n
+    for level, (offset, length) in enumerate(offsets):
+        side = max(1, 64 >> level)
+        blocks = imagecodecs.bcn_decode(data[offset:offset + length], 5,
+                                        shape=(math.ceil(side / 4) * 4,) * 2 + (2,))
+        xy = decode_unsigned(np.asarray(blocks, np.float32)[:side, :side] / 255.0)
+        back = reconstruct_z(xy)
+        exact, _ = images.read_image(tmp_path / ("exact.exr" if level == 0 else
+                                                 f"exact_mip{level}.exr"))
+        ang = unit_angle_deg(exact.reshape(-1, 3), back.reshape(-1, 3))
+        assert abs(float(ang.max()) - report["levels"][level]["error_max_deg"]) < 0.05
+        assert abs(float(ang.mean()) - report["levels"][level]["error_mean_deg"]) < 0.05
+    assert report["levels"][0]["error_mean_deg"] < 2.0
+
+
+@pytest.mark.parametrize("ext", [".ktx2", ".dds"])
+def test_bc6h_cube_maps_hold_six_faces_and_the_whole_chain(tmp_path, run_cli, sky, ext):
+    out = tmp_path / f"sky{ext}"
+    res = run_cli("cubemap", sky, "-o", out, "--size", "32", "--mips", "--report",
+                  tmp_path / "r.json")
+    assert res.code == 0, res.err
+    assert not list(tmp_path.glob("sky_*"))             # one file, no _px / _mip files
+    report = _report(tmp_path / "r.json")
+    assert report["settings"]["format"] == "bc6h" and len(report["levels"]) == 6
+    data = out.read_bytes()
+    if ext == ".ktx2":
+        k = check_ktx2_layout(data, "bc6h", 32, 6, 6)
+        level0 = data[k["levels"][0]["byteOffset"]:][:6 * 8 * 8 * 16]
+    else:
+        assert struct.unpack_from("<I", data, 128)[0] == 95              # BC6H_UF16
+        assert struct.unpack_from("<I", data, 136)[0] & 0x4               # TEXTURECUBE
+        level0 = data[148:148 + 8 * 8 * 16]                              # face +X, level 0
+    face = np.asarray(imagecodecs.bcn_decode(level0[:8 * 8 * 16], 6, shape=(32, 32, 3)),
+                      np.float32)
+    ours, _ = images.read_image(out)                                     # face 0, level 0
+    np.testing.assert_array_equal(face, ours[..., :3])
+    assert report["levels"][0]["relative_error_mean"] < 0.02
+    # equirect reads the file back, close to the float cube's own round trip
+    assert run_cli("equirect", out, "-o", tmp_path / "back.exr", "--width", "128").code == 0
+    assert run_cli("cubemap", sky, "-o", tmp_path / "f.exr", "--size", "32", "--layout",
+                   "exr-parts", "--depth", "float").code == 0
+    assert run_cli("equirect", tmp_path / "f.exr", "-o", tmp_path / "ref.exr", "--width",
+                   "128").code == 0
+    a, _ = images.read_image(tmp_path / "back.exr")
+    b, _ = images.read_image(tmp_path / "ref.exr")
+    assert float(np.median(np.abs(a - b) / np.maximum(b, 1e-3))) < 0.02
+
+
+@pytest.mark.parametrize("args", [
+    ["normal", "{h}", "-o", "{t}/n.ktx2", "--format", "bc5", "--quality", "best"],
+    ["normal", "{h}", "-o", "{t}/n.ktx2", "--zstd", "9"],
+    ["normal", "{h}", "-o", "{t}/n.dds", "--format", "rgba8"],
+    ["normal", "{h}", "-o", "{t}/n.ktx2", "--format", "rgba32f", "--mips"],
+    ["cubemap", "{s}", "-o", "{t}/c.ktx2", "--size", "8", "--format", "bc7_srgb", "--mips"],
+    ["cubemap", "{s}", "-o", "{t}/c.dds", "--size", "8", "--format", "rgba16f"],
+])
+def test_every_container_and_encoder_setting_reruns_to_the_same_bytes(tmp_path, run_cli,
+                                                                      height, sky, args):
+    args = [a.format(h=height, s=sky, t=tmp_path) for a in args]
+    out = args[args.index("-o") + 1]
+    assert run_cli(*args).code == 0
+    first = Path(out).read_bytes()
+    assert run_cli(*args).code == 0
+    assert Path(out).read_bytes() == first
+    if out.endswith(".ktx2") and "--zstd" not in args:
+        fmt = args[args.index("--format") + 1]
+        check_ktx2_layout(first, fmt, 64 if "normal" in args else 8,
+                          6 if "cubemap" in args else 1,
+                          (7 if "normal" in args else 4) if "--mips" in args else 1)
+
+
+@pytest.mark.parametrize("args, message", [
+    (["normal", "{h}", "-o", "{t}/n.png", "--format", "bc5"], ".ktx2 or .dds"),
+    (["normal", "{h}", "-o", "{t}/n.ktx2", "--format", "bc6h"], "normal maps are stored"),
+    (["cubemap", "{s}", "-o", "{t}/c.ktx2", "--size", "8", "--format", "bc5"], "cube maps"),
+    (["normal", "{h}", "-o", "{t}/n.ktx2", "--depth", "16"], "--format"),
+    (["cubemap", "{s}", "-o", "{t}/c.ktx2", "--size", "8", "--layout", "hcross"], "faces"),
+    (["normal", "{h}", "-o", "{t}/n.dds", "--zstd", "3"], "KTX2 files only"),
+])
+def test_impossible_container_settings_are_refused(tmp_path, run_cli, height, sky, args,
+                                                   message):
+    res = run_cli(*[a.format(h=height, s=sky, t=tmp_path) for a in args])
+    assert res.code == 2 and message in res.err, res.err
+
+
+def test_damaged_containers_are_refused_with_exit_4(tmp_path, run_cli, sky):
+    assert run_cli("cubemap", sky, "-o", tmp_path / "c.ktx2", "--size", "16", "--mips").code == 0
+    assert run_cli("cubemap", sky, "-o", tmp_path / "c.dds", "--size", "16").code == 0
+    good = (tmp_path / "c.ktx2").read_bytes()
+    cases = {"truncated.ktx2": good[:len(good) // 2],
+             "header.ktx2": good[:40],
+             "offset.ktx2": good[:80] + struct.pack("<Q", 10 ** 9) + good[88:],
+             "format.ktx2": good[:12] + struct.pack("<I", 7) + good[16:],
+             "truncated.dds": (tmp_path / "c.dds").read_bytes()[:300],
+             "magic.dds": b"DDX " + (tmp_path / "c.dds").read_bytes()[4:]}
+    for name, data in cases.items():
+        (tmp_path / name).write_bytes(data)
+        for args in (["info", tmp_path / name],
+                     ["equirect", tmp_path / name, "-o", tmp_path / "o.exr"]):
+            res = run_cli(*args)
+            assert res.code == 4 and name in res.err, (name, res.err)
+    assert not (tmp_path / "o.exr").exists()
