@@ -264,3 +264,26 @@ def test_damaged_containers_are_refused_with_exit_4(tmp_path, run_cli, sky):
             res = run_cli(*args)
             assert res.code == 4 and name in res.err, (name, res.err)
     assert not (tmp_path / "o.exr").exists()
+
+
+def test_a_mipmapped_exr_holds_the_same_levels_as_the_separate_files(tmp_path, run_cli, height):
+    assert run_cli("normal", height, "-o", tmp_path / "chain.exr", "--mips", "--mips-in-file",
+                   "--depth", "float").code == 0
+    assert run_cli("normal", height, "-o", tmp_path / "sep.exr", "--mips", "--depth",
+                   "float").code == 0
+    assert not list(tmp_path.glob("chain_mip*"))
+    oiio = pytest.importorskip("OpenImageIO")
+    inp = oiio.ImageInput.open(str(tmp_path / "chain.exr"))      # OpenImageIO, not bakery
+    levels = 0
+    while inp.seek_subimage(0, levels):
+        spec = inp.spec()
+        assert spec.tile_width == 64 and (spec.width, spec.height) == (64 >> levels,) * 2
+        got = np.asarray(inp.read_image("float")).reshape(spec.height, spec.width, -1)
+        want, _ = images.read_image(tmp_path / ("sep.exr" if levels == 0 else
+                                                f"sep_mip{levels}.exr"))
+        np.testing.assert_array_equal(got, want)
+        levels += 1
+    inp.close()
+    assert levels == 7
+    res = run_cli("normal", height, "-o", tmp_path / "c.tif", "--mips", "--mips-in-file")
+    assert res.code == 2 and ".exr" in res.err

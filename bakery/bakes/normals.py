@@ -40,7 +40,7 @@ def _height_settings(report: Report, options, channel: str, invert: bool, stats)
 
 def bake_normal(*, output: Path, height, scale, per_texel_strength, kernel, border, convention,
                 channel, invert, presmooth, on_nonfinite, xy, mips, depth, compression,
-                allow_lossy, format, quality, zstd) -> Report:
+                allow_lossy, format, quality, zstd, mips_in_file) -> Report:
     """``bakery normal``: a height file to a tangent-space normal map file.
 
     Unsigned outputs (PNG, 8/16-bit TIFF) store ``(n + 1) / 2``; float
@@ -68,6 +68,10 @@ def bake_normal(*, output: Path, height, scale, per_texel_strength, kernel, bord
         return report
     unsigned = depth in ("uint8", "uint16")
     two_channels = images.format_for_path(output) != "png"
+    if mips and mips_in_file:
+        _write_normal_chain(report, output, [normals] + nm.normal_mips(normals), depth=depth,
+                            compression=compression, xy=xy, allow_lossy=allow_lossy)
+        return report
 
     errors = []
     for level_index, level in enumerate([normals] + (nm.normal_mips(normals) if mips else [])):
@@ -85,6 +89,42 @@ def bake_normal(*, output: Path, height, scale, per_texel_strength, kernel, bord
     report.settings.update({"depth": depth, "xy": xy})
     _error_figures(report, errors, output, allow_lossy)
     return report
+
+
+def _write_normal_chain(report: Report, output, levels: list, *, depth, compression, xy,
+                        allow_lossy) -> None:
+    """Normal-map mip ``levels`` as one tiled mipmapped EXR; each level's error is the
+    file's (lossy compressions: every level decoded from the file)."""
+    from bakery.ops import normals as nm
+    from bakery.ops.normals import decode_normal_map, unit_angle_deg
+
+    unsigned = depth in ("uint8", "uint16")
+    packed = []
+    names = None
+    for level in levels:
+        data, names = nm.pack_normals(level, unsigned=unsigned, xy=xy, two_channels=True)
+        packed.append(data)
+    with report.timed("write"):
+        report.add_write(images.write_image_chain(output, packed, depth=depth,
+                                                  compression=compression,
+                                                  channel_names=names, alpha=False))
+    del packed
+    errors = []
+    with report.timed("error estimate"):
+        if images.is_lossless(output, compression):
+            errors = [nm.encoding_error(level, depth, xy=xy) for level in levels]
+        else:
+            for level, back in zip(levels, images.read_mip_levels(output), strict=True):
+                decoded, _ = decode_normal_map(back, is_integer=False)
+                ang = unit_angle_deg(level.reshape(-1, 3), decoded.reshape(-1, 3))
+                errors.append({"mean_deg": float(ang.mean(dtype=np.float64)),
+                               "max_deg": float(ang.max()), "decoded": True})
+    report.levels.extend({"level": i, "size": f"{lv.shape[1]}x{lv.shape[0]}",
+                          "error_mean_deg": e["mean_deg"], "error_max_deg": e["max_deg"]}
+                         for i, (lv, e) in enumerate(zip(levels, errors, strict=True)))
+    report.settings.update({"depth": depth, "xy": xy, "mips": len(levels),
+                            "mips_in_file": True})
+    _error_figures(report, errors, output, allow_lossy)
 
 
 def write_normal_texture(report: Report, output, levels: list, fmt: str, quality: str,

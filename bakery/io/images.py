@@ -626,6 +626,87 @@ def write_image(path: str | os.PathLike, pixels: np.ndarray, *, depth: str | Non
     return report
 
 
+def write_image_chain(path: str | os.PathLike, levels: Sequence[np.ndarray], *,
+                      depth: str | None = None, compression: str | None = None,
+                      colorspace: ColorTag = "data",
+                      channel_names: Sequence[str] | None = None,
+                      alpha: bool | None = None) -> WriteReport:
+    """Write a mip chain ``levels`` (level 0 first, each half the size of the one before) as
+    one tiled, mipmapped OpenEXR file (64 x 64 tiles, levels rounded down), atomically;
+    every level is read back before the file replaces anything."""
+    path = Path(path)
+    fmt = format_for_path(path)
+    if fmt != "openexr":
+        raise UsageError(f"{path}: a mip chain in one file needs .exr (or .ktx2 / .dds)",
+                         hint="OpenImageIO writes mipmapped EXR; TIFF, PNG hold one level")
+    oiio = _oiio()
+    report = WriteReport(str(path), resolve_depth(path, depth))
+    parts = []
+    for level in levels:
+        pixels, depth = _prepare(path, level, depth)
+        data = _quantise(pixels, depth, report)
+        spec = _spec(oiio, pixels, depth, fmt, compression=compression, colorspace=colorspace,
+                     channel_names=channel_names, alpha=alpha)
+        spec.tile_width = spec.tile_height = 64
+        spec.attribute("textureformat", "Plain Texture")   # OpenEXR MIPMAP_LEVELS
+        spec.attribute("openexr:roundingmode", 0)           # ROUND_DOWN: N >> i
+        parts.append((data, spec))
+
+    def verify(tmp: str) -> None:
+        inp = oiio.ImageInput.open(tmp)
+        if inp is None:
+            _error_text(oiio)
+            raise OutputError(f"cannot write {path}: the written file does not read back",
+                              hint="is the disk full? The older file (if any) is intact")
+        try:
+            for index, (data, _) in enumerate(parts):
+                if not inp.seek_subimage(0, index):
+                    raise OutputError(f"cannot write {path}: level {index} is missing")
+                got = inp.spec()
+                if (got.height, got.width, got.nchannels) != data.shape:
+                    raise OutputError(f"cannot write {path}: level {index} reads back as "
+                                      f"{got.width}x{got.height}x{got.nchannels}")
+        finally:
+            inp.close()
+
+    with quiet_native(), AtomicFile(path, verify) as tmp:
+        out = oiio.ImageOutput.create(fmt)
+        try:
+            for index, (data, spec) in enumerate(parts):
+                mode = "Create" if index == 0 else "AppendMIPLevel"
+                if not out.open(tmp, spec, mode) or not out.write_image(data):
+                    raise OutputError(f"cannot write {path} (level {index}): "
+                                      f"{_oiio_message(out)}",
+                                      hint="is the disk full? The older file is intact")
+        finally:
+            if not out.close():
+                raise OutputError(f"cannot finish writing {path}: {_oiio_message(out)}",
+                                  hint="is the disk full? The older file (if any) is intact")
+            _error_text(oiio)
+    return report
+
+
+def read_mip_levels(path: str | os.PathLike) -> list[np.ndarray]:
+    """Every mip level of a mipmapped file (one level for others), float32 ``(H, W, C)``."""
+    path = Path(path)
+    with quiet_native():
+        inp = _open_input(path)
+        try:
+            out = []
+            while inp.seek_subimage(0, len(out)):
+                spec = inp.spec()
+                check_budget(path, spec.width, spec.height, spec.nchannels)
+                px = inp.read_image("float")
+                if px is None:
+                    raise InputError(f"cannot read level {len(out)} of {path}: "
+                                     f"{_error_text(inp) or 'damaged'}")
+                out.append(np.asarray(px, np.float32).reshape(spec.height, spec.width,
+                                                              spec.nchannels))
+            return out
+        finally:
+            inp.close()
+
+
 def write_parts(path: str | os.PathLike, parts: Sequence[tuple[str, np.ndarray]], *,
                 depth: str | None = None, compression: str | None = None,
                 colorspace: ColorTag = "linear") -> WriteReport:

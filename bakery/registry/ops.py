@@ -76,6 +76,15 @@ TEXTURE_PARAMS = (
 )
 
 
+def _chain_needs_exr(params: dict, inputs: set, output: Path) -> str | None:
+    if params["mips_in_file"] and not params["mips"]:
+        return "--mips-in-file goes with --mips"
+    if params["mips_in_file"] and output.suffix.lower() not in (".exr", ".ktx2", ".dds"):
+        return (f"a mip chain in one file needs .exr, .ktx2 or .dds, not {output.suffix} "
+                "(OpenImageIO writes no mipmapped TIFF or PNG)")
+    return None
+
+
 def _texture_fits(allowed: tuple, kind: str):
     def check(params: dict, inputs: set, output: Path) -> str | None:
         problem = V.texture_format_problem(output, params["format"], allowed, kind)
@@ -167,7 +176,7 @@ READ_LAYOUT = Param("layout", str, "auto", "layout of the cube input (faces: CUB
 
 
 def _normal_outputs(output: Path, params: dict) -> list:
-    if V.is_texture_container(output):
+    if V.is_texture_container(output) or params.get("mips_in_file"):
         return [output]                  # one KTX2 / DDS file holds the whole chain
     return [output] + ([MipFamily(output)] if params.get("mips") else [])
 
@@ -217,10 +226,13 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
                   "two colour channels, so B is 0 there"),
             Param("mips", bool, False, "also write OUT_mip1.ext ... down to 1x1, each level "
                   "averaged 2x2 and renormalised"),
+            Param("mips_in_file", bool, False, "with mips: the whole chain in OUT itself, a "
+                  "tiled mipmapped EXR (KTX2 and DDS outputs always hold it)"),
             DEPTH, COMPRESSION, ALLOW_LOSSY, *TEXTURE_PARAMS),
         rules=(Rule("kernel", _spectral_wraps, "use border wrap with the spectral kernel, or "
                     "another kernel"), _image_output("normal map"), _data_output(True),
-               _texture_fits(V.NORMAL_TEXTURE_FORMATS, "normal maps")) + IMAGE_RULES,
+               _texture_fits(V.NORMAL_TEXTURE_FORMATS, "normal maps"),
+               Rule("mips_in_file", _chain_needs_exr)) + IMAGE_RULES,
         outputs=_normal_outputs, run="bakery.bakes.normals:bake_normal",
         output_help="normal map: .png unsigned (n+1)/2, .exr signed, .tif, ...",
         command="normal", mode=("space", "tangent")),
