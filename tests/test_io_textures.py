@@ -208,6 +208,20 @@ def test_bc6h_cube_maps_hold_six_faces_and_the_whole_chain(tmp_path, run_cli, sk
     a, _ = images.read_image(tmp_path / "back.exr")
     b, _ = images.read_image(tmp_path / "ref.exr")
     assert float(np.median(np.abs(a - b) / np.maximum(b, 1e-3))) < 0.02
+    # the reported error is the error of the six faces as imagecodecs decodes them
+    exact = np.stack([images.read_image(tmp_path / "f.exr", subimage=i)[0] for i in range(6)])
+    if ext == ".ktx2":
+        blocks = data[k["levels"][0]["byteOffset"]:][:6 * 8 * 8 * 16]
+        faces = [blocks[i * 1024:(i + 1) * 1024] for i in range(6)]
+    else:
+        per_face = sum(_level_bytes("bc6h", max(1, 32 >> lv), max(1, 32 >> lv))
+                       for lv in range(6))
+        faces = [data[148 + i * per_face:148 + i * per_face + 1024] for i in range(6)]
+    decoded = np.stack([np.asarray(imagecodecs.bcn_decode(f, 6, shape=(32, 32, 3)), np.float32)
+                        for f in faces])
+    big = exact[..., :3] > 1e-3
+    rel = np.abs(decoded - exact[..., :3])[big] / exact[..., :3][big]
+    assert abs(float(rel.mean()) - report["levels"][0]["relative_error_mean"]) < 1e-4
 
 
 @pytest.mark.parametrize("args", [

@@ -50,6 +50,8 @@ def bake_cubemap(*, output: Path, equirect, size, layout, filter, samples, mips,
                                       compression=compression, colorspace=tag,
                                       face_names=names):
                 report.add_write(r)
+        with report.timed("error estimate"):
+            _stored_errors(report, output, levels, encoded, depth, tag, compression)
     report.settings.update({"size": size, "convention": convention, "rotate": rotate,
                             "filter": ran["filter"], "samples": ran["samples"],
                             "layout": layout, "mips": len(levels), "depth": depth,
@@ -100,6 +102,30 @@ def _write_cube_texture(report: Report, output, levels: list, fmt: str, quality:
                             "error_measured_on": "the decoded blocks"})
     del cubes
     return ("srgb" if srgb else "linear"), "texture"
+
+
+def _stored_errors(report: Report, output, levels: list, encoded: list, depth: str, tag: str,
+                   compression) -> None:
+    """Per level, the error of the values the files hold (the writer's quantisation applied,
+    sRGB decoded) against the float faces, in the report's ``levels``; level 0's in its
+    figures. Lossy files (JPEG, Radiance HDR's shared exponent, lossy EXR) are measured as
+    the quantisation alone would leave them: a lower bound, said in the settings."""
+    from bakery.ops.color import srgb_to_linear
+    from bakery.ops.normals import quantise
+
+    for index, (exact, stored) in enumerate(zip(levels, encoded, strict=True)):
+        if depth == "half":       # the writer clamps to the half range first
+            stored = np.clip(stored, -images.HALF_MAX, images.HALF_MAX)
+        held = quantise(stored, depth) if depth != "float" else stored
+        if tag == "srgb":
+            held = srgb_to_linear(held)
+        row = {"level": index, "size": f"{exact.shape[2]}x{exact.shape[1]}"}
+        row.update(_hdr_error(exact[..., :3], held[..., :3]))
+        report.levels.append(row)
+    report.figures.update({k: v for k, v in report.levels[0].items()
+                           if k.startswith(("relative", "psnr"))})
+    if not images.is_lossless(output, compression):
+        report.settings["error_measured_on"] = "the quantised values (the codec adds more)"
 
 
 def _hdr_error(exact: np.ndarray, stored: np.ndarray) -> dict:
