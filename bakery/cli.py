@@ -467,6 +467,15 @@ def bench_tangents(size, repeat, json_path, plot_path):
     _run_size_bench(mod, size, repeat, json_path, plot_path)
 
 
+@bench.command("containers")
+@_size_bench_options
+def bench_containers(size, repeat, json_path, plot_path):
+    """KTX2 block formats x encoder profiles: error and time per mip vs uncompressed."""
+    from bakery.bench import containers as mod
+
+    _run_size_bench(mod, size, repeat, json_path, plot_path)
+
+
 @bench.command("recipe")
 @click.option("--repeat", default=5, show_default=True, help="Runs per timing.")
 @click.option("--products", default=100_000, show_default=True,

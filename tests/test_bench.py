@@ -66,6 +66,17 @@ def test_tangents_benchmark_runs():
     assert "fresh process" in bench_tangents.render(result)
 
 
+def test_containers_benchmark_runs():
+    from bakery.bench import containers as bench_containers
+
+    result = bench_containers.run(size=32)
+    assert [r["format"] for r in result["normal"]][:2] == ["rgba8", "bc5"]
+    assert all(r["mean_deg"] < 3 for r in result["normal"])
+    assert all(r["relative_error_mean"] < 0.05 for r in result["hdr"])
+    assert result["zstd"][1]["bytes"] < result["zstd"][0]["bytes"]
+    assert "bc6h" in bench_containers.render(result)
+
+
 def test_recipe_benchmark_runs():
     from bakery.bench import recipe as bench_recipe
 
