@@ -301,3 +301,15 @@ def test_a_mipmapped_exr_holds_the_same_levels_as_the_separate_files(tmp_path, r
     assert levels == 7
     res = run_cli("normal", height, "-o", tmp_path / "c.tif", "--mips", "--mips-in-file")
     assert res.code == 2 and ".exr" in res.err
+
+
+def test_preview_and_info_read_containers(tmp_path, run_cli, sky, height):
+    assert run_cli("cubemap", sky, "-o", tmp_path / "c.ktx2", "--size", "16").code == 0
+    assert run_cli("normal", height, "-o", tmp_path / "n.dds").code == 0
+    res = run_cli("preview", tmp_path / "c.ktx2", "-o", tmp_path / "p.png", "--size", "32",
+                  "--normal-map", tmp_path / "n.dds")
+    assert res.code == 0, res.err
+    res = run_cli("info", tmp_path / "c.ktx2", "--json")
+    assert res.code == 0 and json.loads(res.out)["format"] == "ktx2:bc6h"
+    res = run_cli("equirect", tmp_path / "n.dds", "-o", tmp_path / "e.exr")
+    assert res.code == 4 and "not a cube map" in res.err

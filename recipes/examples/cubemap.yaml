@@ -1,4 +1,5 @@
-# Cube maps from a lat-long sky, back to lat-long, and a mirror-sphere preview.
+# Cube maps from a lat-long sky, back to lat-long, and a mirror-sphere preview; the same
+# cube as an engine-ready BC6H KTX2 with its whole mip chain, read back by equirect.
 version: 1
 inputs:
   sky: ../demo/sky.exr
@@ -30,3 +31,16 @@ products:
     size: 64
     output: out/sphere.png
     expect: {golden: ../goldens/examples/sphere.png, max_abs: 0.02, max_percent: 0.5}
+  engine_cube:
+    op: cubemap
+    equirect: sky
+    size: 16
+    mips: true
+    format: bc6h
+    output: out/sky_engine.ktx2
+    expect: {golden: ../goldens/examples/sky_engine.ktx2, max_log: 1.0e-3}
+  engine_back:
+    op: equirect
+    cube: engine_cube
+    width: 64
+    output: out/sky_engine_back.exr

@@ -27,3 +27,11 @@ products:
     scale: 0.02
     kernel: central4
     output: "out/batch/{stem}_normal.png"
+  engine_normal:
+    op: normal
+    height: height
+    scale: 0.05
+    border: wrap
+    mips: true
+    output: out/normal_bc5.ktx2
+    expect: {golden: ../goldens/examples/normal_bc5.ktx2, max_deg: 0.5}
