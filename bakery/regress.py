@@ -93,10 +93,13 @@ def _judge(metric, d, tol, max_percent) -> Comparison:
 
 
 def _angle(a, info, b, ginfo, expect) -> Comparison:
-    from bakery.ops.normals import angle_deg, decode_unsigned
+    from bakery.ops.normals import angle_deg, decode_unsigned, reconstruct_z
 
-    na = decode_unsigned(a[..., :3]) if info.is_integer else a[..., :3]
-    nb = decode_unsigned(b[..., :3]) if ginfo.is_integer else b[..., :3]
+    def normals(px, image_info):
+        n = decode_unsigned(px[..., :3]) if image_info.is_integer else px[..., :3]
+        return reconstruct_z(n[..., :2]) if n.shape[-1] == 2 else n   # X/Y maps (BC5)
+
+    na, nb = normals(a, info), normals(b, ginfo)
     valid = np.linalg.norm(nb, axis=-1) > 0.5
     if not valid.any():
         return Comparison(False, "angle", message="the golden holds no normals")
