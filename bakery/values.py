@@ -85,7 +85,7 @@ TextureFormat = Literal["auto", "rgba8", "rgba8_srgb", "rgba16f", "rgba32f", "bc
 TEXTURE_FORMATS: tuple[str, ...] = get_args(TextureFormat)
 #: The texture formats each kind of data may be stored in, the first the default.
 NORMAL_TEXTURE_FORMATS = ("bc5", "rgba8", "rgba16f", "rgba32f")
-CUBE_TEXTURE_FORMATS = ("bc6h", "rgba16f", "rgba32f", "bc7_srgb", "rgba8_srgb")
+CUBE_TEXTURE_FORMATS = ("bc6h", "rgba16f", "rgba32f", "bc7_srgb", "rgba8_srgb", "bc7")
 EncoderQuality = Literal["fast", "default", "best"]
 ENCODER_QUALITIES: tuple[str, ...] = get_args(EncoderQuality)
 
