@@ -75,6 +75,12 @@ def _write_cube_texture(report: Report, output, levels: list, fmt: str, quality:
 
     fmt = "bc6h" if fmt == "auto" else fmt
     srgb = fmt.endswith("_srgb")
+    if fmt in ("bc7", "bc7_srgb", "rgba8_srgb"):
+        over = int(sum(np.count_nonzero(lv[..., :3] > 1.0) for lv in levels))
+        if over:
+            report.counts["clipped_to_ldr"] = over
+            report.warnings.append(f"{over} values above 1 clipped: {fmt} holds [0, 1]; "
+                                   "use bc6h or rgba16f for HDR")
     stored = [np.stack([linear_to_srgb(f) for f in lv]) if srgb else lv for lv in levels]
     texture = None
     for index, level in enumerate(stored):

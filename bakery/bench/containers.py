@@ -155,32 +155,29 @@ def run(size: int = 1024, repeat: int = 1, progress=None) -> dict:
             "ldr": _ldr_rows(sky, say), "zstd": _zstd_rows(sky, say)}
 
 
+#: per table: its title, and the error columns (heading, key, format)
+_TABLES = (
+    ("normal", "normal map", (("mean deg", "mean_deg", ".3f"), ("max deg", "max_deg", ".2f"),
+                              ("mips max", "mips_max_deg", ".2f"))),
+    ("hdr", "HDR cube", (("rel mean", "relative_error_mean", ".4f"),
+                         ("rel p99", "relative_error_p99", ".4f"), ("PSNR dB", "psnr_db", ".1f"))),
+    ("ldr", "LDR colour", (("PSNR dB", "psnr_db", ".1f"),)),
+)
+
+
 def render(result: dict) -> str:
     lines = [(f"containers benchmark: {result['size']}^2 normal map, "
               f"{result['size'] // 4}^2 cube faces, whole mip chains; ratio = time / the "
               "uncompressed format's in the same run")]
-    base = result["normal"][0]["seconds"]
-    lines.append(f"{'normal map':<12} {'format':<11} {'quality':<8} {'time s':>7} {'ratio':>6} "
-                 f"{'KB':>7} {'mean deg':>9} {'max deg':>8} {'mips max':>9}")
-    for r in result["normal"]:
-        lines.append(f"{'':<12} {r['format']:<11} {r['quality']:<8} {r['seconds']:>7.3f} "
-                     f"{r['seconds'] / base:>6.2f} {r['bytes'] / 1024:>7.0f} "
-                     f"{r['mean_deg']:>9.3f} {r['max_deg']:>8.2f} {r['mips_max_deg']:>9.2f}")
-    base = result["hdr"][0]["seconds"]
-    lines.append(f"{'HDR cube':<12} {'format':<11} {'quality':<8} {'time s':>7} {'ratio':>6} "
-                 f"{'KB':>7} {'rel mean':>9} {'rel p99':>8} {'PSNR dB':>9}")
-    for r in result["hdr"]:
-        lines.append(f"{'':<12} {r['format']:<11} {r['quality']:<8} {r['seconds']:>7.3f} "
-                     f"{r['seconds'] / base:>6.2f} {r['bytes'] / 1024:>7.0f} "
-                     f"{r['relative_error_mean']:>9.4f} {r['relative_error_p99']:>8.4f} "
-                     f"{r['psnr_db']:>9.1f}")
-    base = result["ldr"][0]["seconds"]
-    lines.append(f"{'LDR colour':<12} {'format':<11} {'quality':<8} {'time s':>7} {'ratio':>6} "
-                 f"{'KB':>7} {'PSNR dB':>9}")
-    for r in result["ldr"]:
-        lines.append(f"{'':<12} {r['format']:<11} {r['quality']:<8} {r['seconds']:>7.3f} "
-                     f"{r['seconds'] / base:>6.2f} {r['bytes'] / 1024:>7.0f} "
-                     f"{r['psnr_db']:>9.1f}")
+    for key, title, columns in _TABLES:
+        rows = result[key]
+        base = rows[0]["seconds"]
+        lines.append(f"{title:<12} {'format':<11} {'quality':<8} {'time s':>7} {'ratio':>6} "
+                     f"{'KB':>7} " + " ".join(f"{head:>9}" for head, _, _ in columns))
+        for r in rows:
+            lines.append(f"{'':<12} {r['format']:<11} {r['quality']:<8} {r['seconds']:>7.3f} "
+                         f"{r['seconds'] / base:>6.2f} {r['bytes'] / 1024:>7.0f} "
+                         + " ".join(f"{r[field]:>9{fmt}}" for _, field, fmt in columns))
     lines.append("zstd (RGBA16F cube): " + ", ".join(
         f"level {r['zstd']}: {r['bytes'] / 1024:.0f} KB in {r['seconds']:.3f}s"
         for r in result["zstd"]))
