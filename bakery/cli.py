@@ -476,6 +476,22 @@ def bench_containers(size, repeat, json_path, plot_path):
     _run_size_bench(mod, size, repeat, json_path, plot_path)
 
 
+@bench.command("ibl")
+@click.option("--size", default=512, show_default=True, help="Source cube face size.")
+@click.option("--out", "out_size", default=128, show_default=True,
+              help="Specular cube face size.")
+@click.option("--json", "json_path", type=click.Path())
+@click.option("--plot", "plot_path", type=click.Path())
+def bench_ibl(size, out_size, json_path, plot_path):
+    """GGX prefilter: error and time over sample counts vs the brute-force reference."""
+    from bakery.bench import ibl as mod
+
+    if size < 8 or out_size < 2:
+        raise UsageError("--size must be at least 8 and --out at least 2")
+    result = mod.run(size=size, out=out_size, progress=lambda m: click.echo(m, err=True))
+    _finish_bench(mod, result, json_path, plot_path)
+
+
 @bench.command("recipe")
 @click.option("--repeat", default=5, show_default=True, help="Runs per timing.")
 @click.option("--products", default=100_000, show_default=True,

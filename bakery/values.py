@@ -86,6 +86,8 @@ TEXTURE_FORMATS: tuple[str, ...] = get_args(TextureFormat)
 #: The texture formats each kind of data may be stored in, the first the default.
 NORMAL_TEXTURE_FORMATS = ("bc5", "rgba8", "rgba16f", "rgba32f")
 CUBE_TEXTURE_FORMATS = ("bc6h", "rgba16f", "rgba32f", "bc7_srgb", "rgba8_srgb", "bc7")
+RoughnessMap = Literal["gltf", "filament", "unity", "unreal"]
+ROUGHNESS_MAPS: tuple[str, ...] = get_args(RoughnessMap)
 EncoderQuality = Literal["fast", "default", "best"]
 ENCODER_QUALITIES: tuple[str, ...] = get_args(EncoderQuality)
 

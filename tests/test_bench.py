@@ -83,3 +83,12 @@ def test_recipe_benchmark_runs():
     result = bench_recipe.run(repeat=1, products=200)
     assert result["noop_run_s"] > 0 and result["direct_s"] > 0
     assert "no-op run" in bench_recipe.render(result) and "plan of 200" in bench_recipe.render(result)
+
+
+def test_ibl_benchmark_runs():
+    from bakery.bench import ibl as bench_ibl
+
+    result = bench_ibl.run(size=16, out=8, sample_counts=(64, 256))
+    assert result["reference_s"] > 0 and len(result["rows"]) == 2
+    assert result["rows"][1]["worst_rms"] < 0.2
+    assert "x faster" in bench_ibl.render(result)

@@ -62,7 +62,7 @@ def bake_cubemap(*, output: Path, equirect, size, layout, filter, samples, mips,
 
 
 def _write_cube_texture(report: Report, output, levels: list, fmt: str, quality: str,
-                        zstd: int) -> tuple[str, str]:
+                        zstd: int, metadata: dict | None = None) -> tuple[str, str]:
     """Cube mip ``levels`` as one KTX2 or DDS file of ``fmt`` (``auto``: BC6H unsigned,
     linear HDR; bc7_srgb / rgba8_srgb sRGB-encoded). Per level, the stored blocks are
     decoded and their error against the float faces is reported: relative error (mean, and
@@ -85,7 +85,7 @@ def _write_cube_texture(report: Report, output, levels: list, fmt: str, quality:
     texture = None
     for index, level in enumerate(stored):
         start = time.perf_counter()
-        one = encode_texture(fmt, [list(level)], quality=quality)
+        one = encode_texture(fmt, [list(level)], quality=quality, metadata=metadata)
         elapsed = time.perf_counter() - start
         report.timings["encode"] = report.timings.get("encode", 0.0) + elapsed
         texture = one if texture is None else texture

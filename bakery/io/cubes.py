@@ -64,8 +64,10 @@ def write_cube_texture(path: str | os.PathLike, levels: list[np.ndarray], fmt: s
 def write_cube(path: str | os.PathLike, levels: list[np.ndarray], layout: str, *,
                depth: str | None = None, compression: str | None = None,
                colorspace: images.ColorTag = "linear",
-               face_names: Sequence[str] = DEFAULT_FACE_NAMES) -> list[images.WriteReport]:
-    """Write cube mip levels (each ``(6, N, N, C)``, already encoded) in ``layout``."""
+               face_names: Sequence[str] = DEFAULT_FACE_NAMES,
+               attributes: dict | None = None) -> list[images.WriteReport]:
+    """Write cube mip levels (each ``(6, N, N, C)``, already encoded) in ``layout``;
+    ``attributes`` (string metadata) go into every file's header."""
     check_choice("layout", layout, cm.LAYOUTS)
     path = Path(path)
     for p in output_paths(path, layout, len(levels), face_names):
@@ -75,17 +77,18 @@ def write_cube(path: str | os.PathLike, levels: list[np.ndarray], layout: str, *
         parts = [(nm if lv == 0 else f"{nm}_mip{lv}", faces[i])
                  for lv, faces in enumerate(levels) for i, nm in enumerate(face_names)]
         reports.append(images.write_parts(path, parts, depth=depth, compression=compression,
-                                          colorspace=colorspace))
+                                          colorspace=colorspace, attributes=attributes))
         return reports
     for lv, faces in enumerate(levels):
         if layout == "faces":
             for i, nm in enumerate(face_names):
                 reports.append(images.write_image(face_path(path, nm, lv), faces[i], depth=depth,
-                                                  compression=compression, colorspace=colorspace))
+                                                  compression=compression, colorspace=colorspace,
+                                                  attributes=attributes))
         else:
             reports.append(images.write_image(level_path(path, lv), cm.assemble(faces, layout),
                                               depth=depth, compression=compression,
-                                              colorspace=colorspace))
+                                              colorspace=colorspace, attributes=attributes))
     return reports
 
 

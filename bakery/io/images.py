@@ -427,7 +427,7 @@ def _prepare(path: Path, pixels: np.ndarray, depth: str | None) -> tuple[np.ndar
 
 def _spec(oiio, pixels: np.ndarray, depth: str, fmt: str, *, compression: str | None,
           colorspace: str, channel_names: Sequence[str] | None, name: str | None = None,
-          alpha: bool | None = None):
+          alpha: bool | None = None, attributes: dict | None = None):
     h, w, c = pixels.shape
     spec = oiio.ImageSpec(w, h, c, depth)
     if channel_names is not None:
@@ -452,6 +452,8 @@ def _spec(oiio, pixels: np.ndarray, depth: str, fmt: str, *, compression: str | 
         raise UsageError(f"compression '{compression}' applies to EXR and PNG files only")
     if name:
         spec.attribute("name", name)
+    for key, value in (attributes or {}).items():
+        spec.attribute(key, str(value))
     return spec
 
 
@@ -600,7 +602,7 @@ def _lossless(fmt: str, compression: str | None) -> bool:
 def write_image(path: str | os.PathLike, pixels: np.ndarray, *, depth: str | None = None,
                 compression: str | None = None, colorspace: ColorTag = "data",
                 channel_names: Sequence[str] | None = None,
-                alpha: bool | None = None) -> WriteReport:
+                alpha: bool | None = None, attributes: dict | None = None) -> WriteReport:
     """Write float ``pixels`` ``(H, W, C)`` (or ``(H, W)``) atomically to ``path``.
 
     The format comes from the extension; ``depth`` is one of ``uint8``,
@@ -621,7 +623,7 @@ def write_image(path: str | os.PathLike, pixels: np.ndarray, *, depth: str | Non
     report = WriteReport(str(path), depth)
     data = _quantise(pixels, depth, report)
     spec = _spec(_oiio(), pixels, depth, fmt, compression=compression, colorspace=colorspace,
-                 channel_names=channel_names, alpha=alpha)
+                 channel_names=channel_names, alpha=alpha, attributes=attributes)
     _write_subimages(path, fmt, [(data, spec)], lossless=_lossless(fmt, compression))
     return report
 
@@ -709,7 +711,7 @@ def read_mip_levels(path: str | os.PathLike) -> list[np.ndarray]:
 
 def write_parts(path: str | os.PathLike, parts: Sequence[tuple[str, np.ndarray]], *,
                 depth: str | None = None, compression: str | None = None,
-                colorspace: ColorTag = "linear") -> WriteReport:
+                colorspace: ColorTag = "linear", attributes: dict | None = None) -> WriteReport:
     """Write several named images as the parts (subimages) of one EXR file."""
     path = Path(path)
     fmt = format_for_path(path)
@@ -723,7 +725,7 @@ def write_parts(path: str | os.PathLike, parts: Sequence[tuple[str, np.ndarray]]
         report = report or WriteReport(str(path), d)
         data = _quantise(pixels, d, report)
         spec = _spec(oiio, pixels, d, fmt, compression=compression, colorspace=colorspace,
-                     channel_names=None, name=name)
+                     channel_names=None, name=name, attributes=attributes)
         if prepared:  # OpenEXR parts must share one display window: the first part's
             first = prepared[0][1]
             spec.full_x, spec.full_y = first.full_x, first.full_y

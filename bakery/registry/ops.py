@@ -85,6 +85,18 @@ def _chain_needs_exr(params: dict, inputs: set, output: Path) -> str | None:
     return None
 
 
+def _ibl_outputs(output: Path, params: dict) -> list:
+    files = V.cube_files(output, params["layout"], cube_levels(params["size"], True),
+                         V.parse_face_names(params["face_names"]))
+    return files + [Path(params[n]) for n in ("sh", "irradiance") if params.get(n)]
+
+
+def _lut_format(params: dict, inputs: set, output: Path) -> str | None:
+    if output.suffix.lower() in (".jpg", ".jpeg", ".webp", ".hdr"):
+        return f"a BRDF table is data: write .exr, .png (16-bit) or .ktx2, not {output.suffix}"
+    return None
+
+
 def _texture_fits(allowed: tuple, kind: str):
     def check(params: dict, inputs: set, output: Path) -> str | None:
         problem = V.texture_format_problem(output, params["format"], allowed, kind)
@@ -377,6 +389,55 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
         rules=(_image_output("preview"),),
         run="bakery.bakes.environment:bake_preview",
         output_help="image (.png tone-mapped sRGB, .exr linear radiance)", command="preview"),
+    OpSpec(
+        "ibl", "prefiltered specular cube map (GGX), SH and irradiance for image-based lighting",
+        slots=(Slot("source", "image", help="lat-long panorama (2:1) or a cube map in any "
+                    "layout bakery reads"),),
+        params=(
+            Param("size", int, REQUIRED, "face size N of the specular cube (mips to 1x1)",
+                  min=1, max=V.MAX_SIDE, unit="texels"),
+            Param("roughness_map", str, "gltf", "roughness of each mip: gltf r = m/(n-1), "
+                  "filament, unity, unreal; written into the metadata", choices=V.ROUGHNESS_MAPS),
+            Param("samples", int, 1024, "GGX samples per texel (filtered importance sampling)",
+                  min=1, max=65536),
+            Param("check", int, 32, "directions per mip checked against the brute-force "
+                  "reference (0: none); their error is in the report", min=0, max=100000),
+            Param("source_size", int, None, "face size the source is filtered at", min=1,
+                  max=V.MAX_SIDE, unit="texels", nullable=True,
+                  default_text="a lat-long's width / 4, a cube's own"),
+            Param("source_layout", str, "auto", "auto (2:1 is lat-long, else a cube), latlong, "
+                  "or a cube layout", choices=("latlong",) + V.READ_LAYOUTS),
+            Param("layout", str, "faces", "output layout, as for cubemap", choices=V.LAYOUTS),
+            Param("sh", str, None, "also write the order-2 spherical harmonics (radiance and "
+                  "irradiance) to this JSON file", nullable=True, writes=True),
+            Param("irradiance", str, None, "also write the irradiance cube E/pi (a cross, or "
+                  "KTX2/DDS faces) to this image", nullable=True, writes=True),
+            Param("irradiance_size", int, 16, "face size of the irradiance cube", min=1,
+                  max=1024, unit="texels"),
+            Param("depth", str, None, "PNG 8/16 (sRGB), EXR half/float (linear)",
+                  choices=V.DEPTH_CHOICES, nullable=True, default_text="PNG 8, EXR half"),
+            COMPRESSION, *TEXTURE_PARAMS) + ENV_PARAMS,
+        rules=(Rule("layout", _parts_need_exr), _image_output("cube map"),
+               _texture_fits(V.CUBE_TEXTURE_FORMATS, "cube maps")) + IMAGE_RULES,
+        outputs=_ibl_outputs, run="bakery.bakes.ibl:bake_ibl",
+        output_help="specular cube map with its mips; .ktx2 / .dds: one file",
+        command="ibl"),
+    OpSpec(
+        "brdf", "split-sum BRDF table (GGX, Smith height-correlated) for image-based lighting",
+        slots=(),
+        params=(
+            Param("size", int, 128, "table size", min=2, max=4096, unit="texels"),
+            Param("samples", int, 1024, "importance samples per texel", min=16, max=1 << 20),
+            Param("multiple_scattering", bool, False, "store (B, A + B) for Filament's "
+                  "energy compensation instead of (A, B)"),
+            Param("depth", str, None, "EXR half/float, PNG 16", choices=V.DEPTH_CHOICES,
+                  nullable=True, default_text="EXR half, PNG 8"),
+            COMPRESSION,
+            Param("format", str, "auto", "texture format of a .ktx2/.dds table (rgba16f)",
+                  choices=("auto", "rgba16f", "rgba32f"))),
+        rules=(_image_output("BRDF table"), Rule("output", _lut_format)) + IMAGE_RULES,
+        run="bakery.bakes.ibl:bake_brdf",
+        output_help="2-channel table: .exr, .png (16-bit, B = 0), .ktx2/.dds", command="brdf"),
 )}
 
 

@@ -44,3 +44,17 @@ products:
     cube: engine_cube
     width: 64
     output: out/sky_engine_back.exr
+  specular:
+    op: ibl
+    source: sky
+    size: 16
+    samples: 256
+    sh: out/sky_sh.json
+    output: out/sky_specular.ktx2
+    expect: {golden: ../goldens/examples/sky_specular.ktx2, max_log: 1.0e-3}
+  brdf_table:
+    op: brdf
+    size: 32
+    samples: 256
+    output: out/brdf.exr
+    expect: {golden: ../goldens/examples/brdf.exr, max_log: 1.0e-3}

@@ -1,0 +1,218 @@
+"""Image-based lighting bakes: ``ibl`` (specular cube, SH, irradiance cube) and ``brdf``.
+
+Declared in :mod:`bakery.registry.ops`; the filters are :mod:`bakery.ops.ibl`.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import numpy as np
+
+from bakery.bakes.common import read_cube_linear, read_environment
+from bakery.io import images
+from bakery.report import Report
+
+
+def _source_cube(source, *, source_layout, face_names, convention, rotate, colorspace,
+                 source_size, report: Report) -> np.ndarray:
+    """The environment as six linear faces: a lat-long image converted (face side
+    ``source_size``, else a quarter of its width), or a cube map in any layout."""
+    from bakery.ops import cube as cm
+
+    latlong = source_layout == "latlong"
+    if source_layout == "auto" and not images.is_texture_container(source):
+        try:
+            info = images.read_info(source)
+            latlong = info.width == 2 * info.height and info.subimages < 6
+        except Exception:  # noqa: BLE001 -- a faces layout has no file of its own name
+            latlong = False
+    if latlong:
+        pixels = read_environment(source, colorspace, report)
+        side = source_size or max(8, pixels.shape[1] // 4)
+        with report.timed("source cube"):
+            faces, _ = cm.equirect_to_cube(pixels, side, convention=convention, rotate=rotate,
+                                           filter="auto", samples=None)
+        return faces
+    layout = "auto" if source_layout in ("auto", "latlong") else source_layout
+    faces = read_cube_linear(source, layout, face_names, colorspace, report)
+    if source_size and source_size != faces.shape[1]:
+        from bakery.ops import ibl
+
+        faces = ibl.resample_cube(faces, source_size)
+    return faces
+
+
+def bake_ibl(*, output: Path, source, size, roughness_map, samples, check, source_size,
+             source_layout, layout, sh, irradiance, irradiance_size, depth, compression,
+             format, quality, zstd, convention, rotate, face_names, colorspace) -> Report:
+    """``bakery ibl``: a GGX-prefiltered specular cube map (mips always on), and on request
+    the irradiance as spherical harmonics (``sh`` JSON) and as a cube (``irradiance``)."""
+    from bakery.bakes.common import encode_for
+    from bakery.bakes.environment import _write_cube_texture
+    from bakery.io import cubes
+    from bakery.ops import ibl
+    from bakery.values import parse_face_names
+
+    names = parse_face_names(face_names)
+    for p in cubes.output_paths(output, layout, 1, names):
+        images.resolve_depth(p, depth)
+    report = Report("ibl")
+    faces = _source_cube(source, source_layout=source_layout, face_names=face_names,
+                         convention=convention, rotate=rotate, colorspace=colorspace,
+                         source_size=source_size, report=report)
+    with report.timed("specular"):
+        start = time.perf_counter()
+        levels, info = ibl.specular_cube(faces, size, convention=roughness_map,
+                                         samples=samples)
+        filter_s = time.perf_counter() - start
+    metadata = {"bakery.ibl.roughness_map": roughness_map,
+                "bakery.ibl.roughness": ",".join(f"{r:.6g}" for r in info["roughness"]),
+                "bakery.ibl.lobe": "ggx, n = v = r, alpha = roughness^2"}
+    if images.resolve_depth(output, depth) == "texture":
+        # auto is RGBA16F here: bakery's BC6H (one region) errs up to 10% on the small, high
+        # contrast mips of a sunlit sky; --format bc6h asks for it and reports that error
+        fmt = "rgba16f" if format == "auto" else format
+        _write_cube_texture(report, output, levels, fmt, quality, zstd, metadata=metadata)
+        held = _decoded_cube(output)
+    else:
+        with report.timed("write"):
+            encoded, tag, written_depth = encode_for(output, depth, levels)
+            for r in cubes.write_cube(output, encoded, layout, depth=written_depth,
+                                      compression=compression, colorspace=tag,
+                                      face_names=names, attributes=metadata):
+                report.add_write(r)
+        held = _held_values(encoded, written_depth, tag)
+        report.levels.extend({"level": i, "size": f"{lv.shape[1]}x{lv.shape[1]}"}
+                             for i, lv in enumerate(levels))
+    # the error against the brute-force reference, of the values the files hold
+    errors = _check_errors(faces, held, info["roughness"], check, report)
+    for row, err in zip(report.levels, errors, strict=False):
+        row.update(err)
+    for row, r in zip(report.levels, info["roughness"], strict=False):
+        row.setdefault("roughness", r)
+    if sh:
+        with report.timed("sh"):
+            radiance = ibl.sh9(faces)
+            irr = ibl.irradiance_sh(radiance)
+            doc = {"order": 2, "basis": "real SH, Y00 = 0.282095, Y1m = 0.488603 (y, z, x), "
+                   "Y2m = 1.092548 xy, 1.092548 yz, 0.315392 (3z^2 - 1), 1.092548 xz, "
+                   "0.546274 (x^2 - y^2)",
+                   "order_of_coefficients": ["00", "1-1", "10", "11", "2-2", "2-1", "20", "21",
+                                             "22"],
+                   "radiance": radiance.tolist(),
+                   "irradiance": irr.tolist(),
+                   "irradiance_is": "E(n) = sum irradiance[i] Y_i(n); the clamped cosine "
+                                    "applied (pi, 2 pi / 3, pi / 4 per band)",
+                   "axes": "the cube's: docs/conventions.md section 6"}
+            from bakery.io.files import write_text
+
+            write_text(sh, json.dumps(doc, indent=2) + "\n")
+        report.outputs.append(str(sh))
+    if irradiance:
+        with report.timed("irradiance"):
+            cube = ibl.irradiance_cube(faces, irradiance_size)
+            if images.is_texture_container(irradiance):
+                cubes.write_cube_texture(irradiance, [cube], "rgba16f")
+                report.outputs.append(str(irradiance))
+            else:           # one small image: a horizontal cross
+                encoded, tag, written_depth = encode_for(Path(irradiance), None, [cube])
+                for r in cubes.write_cube(irradiance, encoded, "hcross", depth=written_depth,
+                                          colorspace=tag, attributes=metadata):
+                    report.add_write(r)
+    report.settings.update({"size": size, "roughness_map": roughness_map, "samples": samples,
+                            "source_face": faces.shape[1], "bright_texels": info["bright_texels"],
+                            "bright_threshold": info["bright_threshold"], "mips": len(levels),
+                            "check_directions": check})
+    report.timings["filter"] = filter_s
+    if errors:
+        report.figures["worst_mip_rms_relative_error"] = max(e["rms_relative_error"]
+                                                             for e in errors)
+    return report
+
+
+def _decoded_cube(path) -> list:
+    """Every level of a KTX2 / DDS cube as its blocks decode, RGB float32 (6, n, n, 3)."""
+    from bakery.io.textures import decode_texture
+    from bakery.ops.color import srgb_to_linear
+
+    tex = images.read_texture(path)
+    out = []
+    for faces in decode_texture(tex):
+        level = np.stack([f[..., :3] for f in faces])
+        out.append(srgb_to_linear(level) if tex.format.endswith("_srgb") else level)
+    return out
+
+
+def _held_values(encoded: list, depth: str, tag: str) -> list:
+    """The values ordinary files hold: the writer's quantisation applied, sRGB decoded."""
+    from bakery.ops.color import srgb_to_linear
+    from bakery.ops.normals import quantise
+
+    out = []
+    for level in encoded:
+        if depth == "half":
+            level = np.clip(level, -images.HALF_MAX, images.HALF_MAX)
+        held = quantise(level, depth) if depth != "float" else level
+        out.append(srgb_to_linear(held) if tag == "srgb" else held)
+    return out
+
+
+def _check_errors(faces, levels, roughness, check: int, report: Report) -> list:
+    """Per mip, RMS and 99th-percentile relative error against the brute-force reference
+    at ``check`` directions (a fixed, evenly spread subset of the mip's texels)."""
+    from bakery.ops import ibl
+
+    if not check:
+        return []
+    out = []
+    with report.timed("error check"):
+        for index, level in enumerate(levels):
+            n = level.shape[1]
+            dirs = ibl.texel_directions(n)
+            pick = np.unique(np.linspace(0, len(dirs) - 1, min(check, len(dirs))).astype(int))
+            ref = ibl.reference(faces, dirs[pick], roughness[index])[:, :3]
+            got = level.reshape(-1, level.shape[-1])[pick][:, :3]
+            rel = np.abs(got - ref) / np.maximum(np.abs(ref), 1e-6)
+            lum = rel.max(axis=1)
+            out.append({"rms_relative_error": float(np.sqrt(np.mean(lum ** 2))),
+                        "p99_relative_error": float(np.percentile(lum, 99))})
+    return out
+
+
+def bake_brdf(*, output: Path, size, samples, multiple_scattering, depth, compression,
+              format) -> Report:
+    """``bakery brdf``: the split-sum BRDF table (GGX, height-correlated Smith), 2 channels:
+    (A, B), or (B, A + B) with ``multiple_scattering``."""
+    from bakery.io.textures import encode_texture
+    from bakery.ops import ibl
+
+    depth = images.resolve_depth(output, depth)
+    report = Report("brdf")
+    with report.timed("table"):
+        lut = ibl.brdf_lut(size, samples, multiple_scattering)
+    with report.timed("write"):
+        if depth == "texture":
+            fmt = "rgba16f" if format == "auto" else format
+            rgba = np.zeros((size, size, 4), np.float32)
+            rgba[..., :2] = lut
+            rgba[..., 3] = 1.0
+            images.write_texture(output, encode_texture(fmt, [[rgba]]))
+            report.outputs.append(str(output))
+        elif images.format_for_path(output) == "png":
+            rgb = np.zeros((size, size, 3), np.float32)
+            rgb[..., :2] = lut
+            report.add_write(images.write_image(output, rgb, depth=depth or "uint16",
+                                                compression=compression))
+        else:
+            report.add_write(images.write_image(output, lut, depth=depth,
+                                                compression=compression,
+                                                channel_names=("R", "G"), alpha=False))
+    report.settings.update({"size": size, "samples": samples,
+                            "channels": "B, A+B" if multiple_scattering else "A, B",
+                            "axes": "u = n.v, v = roughness (v up)"})
+    report.figures["max_scale_plus_bias"] = float((lut[..., 1] if multiple_scattering
+                                                   else lut.sum(-1)).max())
+    return report

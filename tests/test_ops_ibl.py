@@ -1,0 +1,198 @@
+"""Image-based lighting against analytic answers (bakery.ops.ibl), and the CLI end to end."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from bakery.io import images
+from bakery.ops import cube as cm
+from bakery.ops import ibl
+
+
+def _env(fn, n=16):
+    d = ibl.texel_directions(n)
+    return fn(d).reshape(6, n, n, -1).astype(np.float32)
+
+
+def test_white_furnace_every_mip_the_irradiance_and_sh():
+    faces = np.full((6, 16, 16, 3), 0.7, np.float32)
+    levels, _ = ibl.specular_cube(faces, 16, samples=64)
+    assert len(levels) == 5
+    for level in levels:
+        np.testing.assert_allclose(level, 0.7, rtol=1e-5)
+    np.testing.assert_allclose(ibl.irradiance_cube(faces, 8), 0.7, rtol=1e-5)
+    sh = ibl.sh9(faces)
+    np.testing.assert_allclose(sh[0], 0.7 * 0.282095 * 4 * math.pi, rtol=1e-5)
+    assert np.abs(sh[1:]).max() < 1e-6
+    # irradiance of a constant c is pi c: E = sum E_lm Y_lm
+    e = ibl.irradiance_sh(sh)
+    np.testing.assert_allclose(e[0] * 0.282095, math.pi * 0.7, rtol=1e-5)
+
+
+def test_the_mean_is_preserved_at_every_mip():
+    faces = _env(lambda d: (1.2 + d[:, 1] + 0.5 * d[:, 0] * d[:, 2])[:, None] * [1, 1, 1], 32)
+    levels, _ = ibl.specular_cube(faces, 16, samples=256)
+    mean = cm.cube_mean(faces)
+    for level in levels:
+        assert np.abs(cm.cube_mean(level) / mean - 1).max() < 0.005
+
+
+@pytest.mark.parametrize("convention", ["gltf", "filament"])
+def test_a_one_texel_sun_gives_the_analytic_ggx_lobe_without_fireflies(convention):
+    n = 32
+    faces = np.full((6, n, n, 3), 0.01, np.float32)
+    index = 4 * n * n + 10 * n + 12
+    faces.reshape(-1, 3)[index] = 5000.0
+    sun = ibl.texel_directions(n)[index]
+    omega = ibl.texel_weights(n)[index]
+    levels, info = ibl.specular_cube(faces, 16, convention=convention, samples=256)
+    assert info["bright_texels"] == 1
+    rough = ibl.mip_roughness(convention, 5)
+    assert info["roughness"] == rough
+    for k in range(1, 5):
+        alpha = rough[k] ** 2
+        d = ibl.texel_directions(levels[k].shape[1])
+        h = d + sun
+        h /= np.linalg.norm(h, axis=1, keepdims=True)
+        nh = (h * d).sum(1)
+        nl = np.clip(d @ sun, 0, None)
+        lobe = alpha ** 2 / (math.pi * (nh * nh * (alpha ** 2 - 1) + 1) ** 2) * nl
+        analytic = 0.01 + (5000.0 - 0.01) * omega * lobe / ibl.ggx_lobe_integral(alpha)
+        got = levels[k][..., 0].reshape(-1)
+        lit = analytic > 0.05
+        np.testing.assert_allclose(got[lit], analytic[lit], rtol=0.05)
+        assert got.max() <= 1.1 * analytic.max()            # no firefly above the peak
+
+
+def test_roughness_maps():
+    assert ibl.mip_roughness("gltf", 5) == [0, 0.25, 0.5, 0.75, 1.0]
+    f = ibl.mip_roughness("filament", 5)
+    np.testing.assert_allclose(f[2], 1 - math.sqrt(0.5))
+    u = ibl.mip_roughness("unity", 8)
+    # Unity: mip = 6 r (1.7 - 0.7 r)
+    for m in range(1, 7):
+        assert abs(6 * u[m] * (1.7 - 0.7 * u[m]) - m) < 1e-9
+    assert u[7] == pytest.approx(1.0)
+    ue = ibl.mip_roughness("unreal", 8)
+    assert ue[6] == 1.0 and abs(ue[5] - 2 ** ((1 - 2) / 1.2)) < 1e-12
+
+
+def test_sh_of_analytic_environments():
+    n = 64
+    z = ibl.sh9(_env(lambda d: d[:, 2:3], n))[:, 0]
+    expected = np.zeros(9)
+    expected[2] = 0.488603 * 4 * math.pi / 3
+    np.testing.assert_allclose(z, expected, atol=2e-3)
+    x2 = ibl.sh9(_env(lambda d: d[:, 0:1] ** 2, n))[:, 0]
+    expected = np.zeros(9)
+    expected[0] = 0.282095 * 4 * math.pi / 3
+    expected[6] = 0.315392 * 4 * math.pi * (1 / 5 - 1 / 3)
+    expected[8] = 0.546274 * 4 * math.pi * (2 / 15)
+    np.testing.assert_allclose(x2, expected, atol=2e-3)
+
+
+def test_irradiance_of_one_plus_z():
+    faces = _env(lambda d: 1 + d[:, 2:3], 32)
+    irr = ibl.irradiance_cube(faces, 8)
+    d = ibl.texel_directions(8)
+    np.testing.assert_allclose(irr.reshape(-1), 1 + 2 / 3 * d[:, 2], atol=5e-3)
+
+
+def test_brdf_table_against_a_numerical_integral_and_its_bounds():
+    lut = ibl.brdf_lut(16, 1024)
+    assert (lut.sum(-1) <= 1 + 1e-6).all() and (lut >= 0).all()
+    # spot value against a dense quadrature of the same integral (roughness 0.5, n.v 0.5)
+    a, b = ibl.split_sum(np.array([0.5]), 0.5, ibl.hammersley(1 << 16))
+    row = 16 - 1 - int(0.5 * 16)                 # v up: roughness 0.5 near row 7
+    r = 1 - (row + 0.5) / 16
+    a2, b2 = ibl.split_sum(np.array([(7 + 0.5) / 16]), r, ibl.hammersley(1 << 16))
+    col = 7
+    np.testing.assert_allclose(lut[row, col], [a2[0], b2[0]], atol=5e-3)
+    assert 0.4 < a[0] + b[0] < 1.0
+    ms = ibl.brdf_lut(16, 1024, multiple_scattering=True)
+    f0 = 1.0
+    single = ms[..., 0] + f0 * (ms[..., 1] - ms[..., 0])
+    np.testing.assert_allclose(single * (1 + f0 * (1 / ms[..., 1] - 1)), 1.0, rtol=1e-5)
+
+
+def test_no_seams_at_any_mip():
+    faces = _env(lambda d: (1.5 + d[:, 0] + 0.7 * d[:, 1] * d[:, 2])[:, None] * [1, 1, 1], 32)
+    levels, _ = ibl.specular_cube(faces, 32, samples=256)
+    for level in levels[1:-2]:
+        n = level.shape[1]
+        inner = max(np.abs(np.diff(level, axis=1)).max(), np.abs(np.diff(level, axis=2)).max())
+        # +X face's right edge (sc = 1, looking to -z) meets -Z's left edge
+        px, nz = level[0][:, -1], level[5][:, 0]
+        assert np.abs(px - nz).max() <= 1.5 * inner, n
+
+
+def test_extreme_inputs():
+    faces = np.zeros((6, 8, 8, 3), np.float32)
+    black, _ = ibl.specular_cube(faces, 8, samples=32)
+    assert all(np.all(lv == 0) for lv in black)
+    faces.reshape(-1, 3)[5] = 1e30
+    levels, info = ibl.specular_cube(faces, 1, samples=32)
+    assert len(levels) == 1 and np.isfinite(levels[0]).all()
+    levels, info = ibl.specular_cube(faces, 8, samples=32)
+    assert all(np.isfinite(lv).all() for lv in levels) and info["bright_texels"] == 1
+
+
+# ----------------------------------------------------------------------------- CLI
+
+
+@pytest.fixture
+def sky(tmp_path):
+    x = np.linspace(0, 1, 128)
+    u, v = np.meshgrid(x, x[:64])
+    e = (np.exp(3 * (u + v))[..., None] * np.array([1.0, 0.6, 0.3])).astype(np.float32)
+    e[20:22, 30:32] = 2000.0
+    e[5, 5] = np.nan                     # counted and filled, as for cube maps
+    import OpenImageIO as oiio  # bakery's writer refuses NaN; a user's file has one
+
+    path = tmp_path / "sky.exr"
+    out = oiio.ImageOutput.create(str(path))
+    out.open(str(path), oiio.ImageSpec(128, 64, 3, "float"))
+    out.write_image(e)
+    out.close()
+    return path
+
+
+def test_ibl_end_to_end_with_metadata_sh_and_irradiance(tmp_path, run_cli, sky):
+    out = tmp_path / "spec.ktx2"
+    res = run_cli("ibl", sky, "-o", out, "--size", "16", "--sh", tmp_path / "sh.json",
+                  "--irradiance", tmp_path / "irr.exr", "--roughness-map", "filament",
+                  "--report", tmp_path / "r.json")
+    assert res.code == 0, res.err
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert len(report["levels"]) == 5 and report["counts"]["nonfinite_texels_filled"] == 1
+    assert all("rms_relative_error" in row for row in report["levels"])
+    tex = images.read_texture(out)
+    assert tex.faces == 6 and len(tex.levels) == 5
+    assert tex.metadata["bakery.ibl.roughness_map"] == "filament"
+    assert tex.metadata["bakery.ibl.roughness"].startswith("0,")
+    sh = json.loads((tmp_path / "sh.json").read_text())
+    assert len(sh["irradiance"]) == 9 and len(sh["irradiance"][0]) == 3
+    assert images.read_info(tmp_path / "irr.exr").width == 4 * 16
+    # float files: the written error stays within 1 percent RMS at every mip
+    res = run_cli("ibl", sky, "-o", tmp_path / "f.exr", "--size", "16", "--layout",
+                  "exr-parts", "--depth", "float", "--report", tmp_path / "f.json")
+    assert res.code == 0, res.err
+    rows = json.loads((tmp_path / "f.json").read_text())["levels"]
+    assert max(r["rms_relative_error"] for r in rows) < 0.01
+    again = tmp_path / "again.ktx2"
+    assert run_cli("ibl", sky, "-o", again, "--size", "16", "--roughness-map",
+                   "filament").code == 0
+    assert again.read_bytes() == out.read_bytes()          # deterministic
+
+
+def test_brdf_end_to_end(tmp_path, run_cli):
+    for name in ("lut.exr", "lut.png", "lut.ktx2"):
+        res = run_cli("brdf", "-o", tmp_path / name, "--size", "32", "--samples", "256")
+        assert res.code == 0, res.err
+    px, info = images.read_image(tmp_path / "lut.exr")
+    assert px.shape == (32, 32, 2) and info.depth == "half"
+    assert run_cli("brdf", "-o", tmp_path / "lut.jpg").code == 2
