@@ -119,15 +119,36 @@ def test_brdf_table_against_a_numerical_integral_and_its_bounds():
     np.testing.assert_allclose(single * (1 + f0 * (1 / ms[..., 1] - 1)), 1.0, rtol=1e-5)
 
 
+def _edge_steps(level):
+    """The largest step across each of the 12 edges (every edge texel against the texel
+    of the neighbouring face just beyond it) and the largest step inside the faces."""
+    n = level.shape[1]
+    t = (2 * (np.arange(n) + 0.5) / n - 1).astype(np.float32)
+    beyond = np.float32(1 + 1 / n)
+    steps = {}
+    for f in range(6):
+        for side, (sc, tc, rows, cols) in enumerate([
+                (np.full(n, beyond), t, np.arange(n), np.full(n, n - 1)),
+                (np.full(n, -beyond), t, np.arange(n), np.zeros(n, int)),
+                (t, np.full(n, beyond), np.full(n, n - 1), np.arange(n)),
+                (t, np.full(n, -beyond), np.zeros(n, int), np.arange(n))]):
+            face, s2, t2 = cm.direction_to_face(cm.face_directions(f, n, sc, tc))
+            x = np.clip(((s2 + 1) * 0.5 * n).astype(int), 0, n - 1)
+            y = np.clip(((t2 + 1) * 0.5 * n).astype(int), 0, n - 1)
+            key = tuple(sorted((f, int(face[0]))))
+            step = np.abs(level[f, rows, cols] - level[face, y, x]).max()
+            steps[key] = max(steps.get(key, 0.0), float(step))
+    inner = max(np.abs(np.diff(level, axis=1)).max(), np.abs(np.diff(level, axis=2)).max())
+    return steps, float(inner)
+
+
 def test_no_seams_at_any_mip():
     faces = _env(lambda d: (1.5 + d[:, 0] + 0.7 * d[:, 1] * d[:, 2])[:, None] * [1, 1, 1], 32)
     levels, _ = ibl.specular_cube(faces, 32, samples=256)
-    for level in levels[1:-2]:
-        n = level.shape[1]
-        inner = max(np.abs(np.diff(level, axis=1)).max(), np.abs(np.diff(level, axis=2)).max())
-        # +X face's right edge (sc = 1, looking to -z) meets -Z's left edge
-        px, nz = level[0][:, -1], level[5][:, 0]
-        assert np.abs(px - nz).max() <= 1.5 * inner, n
+    for level in levels[1:-1]:
+        steps, inner = _edge_steps(level)
+        assert len(steps) == 12
+        assert max(steps.values()) <= 1.5 * inner + 1e-6, (level.shape, steps, inner)
 
 
 def test_extreme_inputs():
@@ -174,6 +195,7 @@ def test_ibl_end_to_end_with_metadata_sh_and_irradiance(tmp_path, run_cli, sky):
     assert tex.faces == 6 and len(tex.levels) == 5
     assert tex.metadata["bakery.ibl.roughness_map"] == "filament"
     assert tex.metadata["bakery.ibl.roughness"].startswith("0,")
+    assert len(json.loads(tex.metadata["bakery.ibl.sh_irradiance"])) == 9
     sh = json.loads((tmp_path / "sh.json").read_text())
     assert len(sh["irradiance"]) == 9 and len(sh["irradiance"][0]) == 3
     assert images.read_info(tmp_path / "irr.exr").width == 4 * 16

@@ -68,9 +68,13 @@ def bake_ibl(*, output: Path, source, size, roughness_map, samples, check, sourc
         levels, info = ibl.specular_cube(faces, size, convention=roughness_map,
                                          samples=samples)
         filter_s = time.perf_counter() - start
+    radiance_sh = ibl.sh9(faces)
+    irradiance_coefficients = ibl.irradiance_sh(radiance_sh)
     metadata = {"bakery.ibl.roughness_map": roughness_map,
                 "bakery.ibl.roughness": ",".join(f"{r:.6g}" for r in info["roughness"]),
-                "bakery.ibl.lobe": "ggx, n = v = r, alpha = roughness^2"}
+                "bakery.ibl.lobe": "ggx, n = v = r, alpha = roughness^2",
+                "bakery.ibl.sh_irradiance": json.dumps(
+                    [[round(float(v), 7) for v in row] for row in irradiance_coefficients])}
     if images.resolve_depth(output, depth) == "texture":
         # auto is RGBA16F here: bakery's BC6H (one region) errs up to 10% on the small, high
         # contrast mips of a sunlit sky; --format bc6h asks for it and reports that error
@@ -95,8 +99,7 @@ def bake_ibl(*, output: Path, source, size, roughness_map, samples, check, sourc
         row.setdefault("roughness", r)
     if sh:
         with report.timed("sh"):
-            radiance = ibl.sh9(faces)
-            irr = ibl.irradiance_sh(radiance)
+            radiance, irr = radiance_sh, irradiance_coefficients
             doc = {"order": 2, "basis": "real SH, Y00 = 0.282095, Y1m = 0.488603 (y, z, x), "
                    "Y2m = 1.092548 xy, 1.092548 yz, 0.315392 (3z^2 - 1), 1.092548 xz, "
                    "0.546274 (x^2 - y^2)",
