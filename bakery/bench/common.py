@@ -43,6 +43,20 @@ def pyplot():
     return plt
 
 
+def axes_plot(path: str, draw, size=(6, 4)) -> bool:
+    """One matplotlib axes drawn by ``draw(ax)`` saved to ``path`` (PNG); False without
+    matplotlib."""
+    plt = pyplot()
+    if plt is None:
+        return False
+    fig, ax = plt.subplots(figsize=size)
+    draw(ax)
+    fig.tight_layout()
+    fig.savefig(path, dpi=150)
+    plt.close(fig)
+    return True
+
+
 def error_time_plot(points, path: str, *, ylabel: str, title: str, floor: float) -> bool:
     """Log-log scatter of (time s, error, label, marker) points to a PNG; False without
     matplotlib. Errors below ``floor`` are drawn at ``floor``."""

@@ -20,7 +20,7 @@ import time
 
 import numpy as np
 
-from bakery.bench.common import pyplot, write_json
+from bakery.bench.common import axes_plot, write_json
 
 
 def _normals(size: int):
@@ -185,21 +185,16 @@ def render(result: dict) -> str:
 
 
 def plot(result: dict, path: str) -> bool:
-    plt = pyplot()
-    if plt is None:
-        return False
-    fig, ax = plt.subplots(figsize=(6, 4))
-    for r in result["normal"]:
-        ax.scatter(r["seconds"], max(r["mean_deg"], 1e-4))
-        ax.annotate(f"{r['format']} {r['quality']}", (r["seconds"], max(r["mean_deg"], 1e-4)),
-                    fontsize=6)
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("encode + file (s)")
-    ax.set_ylabel("normal map mean error (deg)")
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
-    return True
+    def draw(ax):
+        for r in result["normal"]:
+            y = max(r["mean_deg"], 1e-4)
+            ax.scatter(r["seconds"], y)
+            ax.annotate(f"{r['format']} {r['quality']}", (r["seconds"], y), fontsize=6)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        ax.set_xlabel("encode + file (s)")
+        ax.set_ylabel("normal map mean error (deg)")
+    return axes_plot(path, draw, (6, 4))
 
 
 __all__ = ["plot", "render", "run", "write_json"]

@@ -18,7 +18,7 @@ import time
 
 import numpy as np
 
-from bakery.bench.common import pyplot, write_json
+from bakery.bench.common import axes_plot, write_json
 
 
 def _sky(size: int) -> np.ndarray:
@@ -93,17 +93,12 @@ def render(result: dict) -> str:
 
 
 def plot(result: dict, path: str) -> bool:
-    plt = pyplot()
-    if plt is None:
-        return False
-    fig, ax = plt.subplots(figsize=(6, 4))
-    ax.loglog([r["seconds"] for r in result["rows"]], [r["worst_rms"] for r in result["rows"]],
-              "o-")
-    ax.set_xlabel("prefilter time (s)")
-    ax.set_ylabel("worst mip RMS relative error")
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
-    return True
+    def draw(ax):
+        ax.loglog([r["seconds"] for r in result["rows"]],
+                  [r["worst_rms"] for r in result["rows"]], "o-")
+        ax.set_xlabel("prefilter time (s)")
+        ax.set_ylabel("worst mip RMS relative error")
+    return axes_plot(path, draw, (6, 4))
 
 
 __all__ = ["plot", "render", "run", "write_json"]

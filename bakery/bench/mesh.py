@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bakery.bench.common import median_time, pyplot, write_json
+from bakery.bench.common import axes_plot, median_time, write_json
 from bakery.ops import normals as nm
 from bakery.ops import objectspace as osp
 from bakery.ops import raster as rs
@@ -148,17 +148,11 @@ def render(result: dict) -> str:
 
 
 def plot(result: dict, path: str) -> bool:
-    plt = pyplot()
-    if plt is None:
-        return False
-    fig, ax = plt.subplots(figsize=(6, 4))
-    names = [u["mesh"] for u in result["unwrap"]]
-    ax.bar(names, [u["ratio"] for u in result["unwrap"]])
-    ax.axhline(1.0, color="k", lw=0.5)
-    ax.set_ylabel("unwrap time / bare xatlas")
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
-    return True
+    def draw(ax):
+        ax.bar([u["mesh"] for u in result["unwrap"]], [u["ratio"] for u in result["unwrap"]])
+        ax.axhline(1.0, color="k", lw=0.5)
+        ax.set_ylabel("unwrap time / bare xatlas")
+    return axes_plot(path, draw, (6, 4))
 
 
 __all__ = ["plot", "render", "run", "write_json"]

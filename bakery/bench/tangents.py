@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bakery.bench.common import median_time, pyplot, write_json
+from bakery.bench.common import axes_plot, median_time, write_json
 from bakery.bench.mesh import ASSETS, uv_sphere
 
 
@@ -270,19 +270,13 @@ def render(result: dict) -> str:
 
 
 def plot(result: dict, path: str) -> bool:
-    plt = pyplot()
-    if plt is None:
-        return False
-    rows = [m for m in result["agreement"]["meshes"] if "blender_max_deg" in m]
-    fig, ax = plt.subplots(figsize=(7, 4))
-    ax.bar([m["mesh"] for m in rows], [max(m["blender_max_deg"], 1e-7) for m in rows])
-    ax.set_yscale("log")
-    ax.set_ylabel("max deg vs Blender")
-    ax.tick_params(axis="x", rotation=60, labelsize=6)
-    fig.tight_layout()
-    fig.savefig(path, dpi=150)
-    plt.close(fig)
-    return True
+    def draw(ax):
+        rows = [m for m in result["agreement"]["meshes"] if "blender_max_deg" in m]
+        ax.bar([m["mesh"] for m in rows], [max(m["blender_max_deg"], 1e-7) for m in rows])
+        ax.set_yscale("log")
+        ax.set_ylabel("max deg vs Blender")
+        ax.tick_params(axis="x", rotation=60, labelsize=6)
+    return axes_plot(path, draw, (7, 4))
 
 
 __all__ = ["plot", "render", "run", "write_json"]
