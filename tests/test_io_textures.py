@@ -313,3 +313,17 @@ def test_preview_and_info_read_containers(tmp_path, run_cli, sky, height):
     assert res.code == 0 and json.loads(res.out)["format"] == "ktx2:bc6h"
     res = run_cli("equirect", tmp_path / "n.dds", "-o", tmp_path / "e.exr")
     assert res.code == 4 and "not a cube map" in res.err
+
+
+def test_dds_files_without_the_dx10_header_still_read_through_openimageio(tmp_path, run_cli):
+    etcpak = pytest.importorskip("etcpak")
+    img = np.zeros((8, 8, 4), np.uint8)
+    img[..., 0], img[..., 3] = 200, 255
+    blocks = etcpak.compress_bc1(img.tobytes(), 8, 8)
+    header = (struct.pack("<7I", 124, 0x1 | 0x2 | 0x4 | 0x1000 | 0x80000, 8, 8, len(blocks), 0,
+                          1) + b"\0" * 44
+              + struct.pack("<2I4s5I", 32, 4, b"DXT1", 0, 0, 0, 0, 0)
+              + struct.pack("<5I", 0x1000, 0, 0, 0, 0))
+    (tmp_path / "legacy.dds").write_bytes(b"DDS " + header + blocks)
+    res = run_cli("info", tmp_path / "legacy.dds", "--json")
+    assert res.code == 0 and json.loads(res.out)["width"] == 8

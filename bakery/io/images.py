@@ -202,9 +202,24 @@ def _count_subimages(inp) -> tuple[int, tuple[str, ...]]:
     return max(n, 1), tuple(names)
 
 
+def _ours(path) -> bool:
+    """Whether bakery's own container reader takes ``path``: KTX2, and DDS with the DX10
+    header (older DDS files, BC1-BC3 with a FourCC, go through OpenImageIO as before)."""
+    if not is_texture_container(path):
+        return False
+    if Path(path).suffix.lower() == ".ktx2":
+        return True
+    try:
+        with open(path, "rb") as f:
+            head = f.read(88)
+    except OSError:
+        return True          # read_texture reports the error
+    return len(head) < 88 or head[:4] != b"DDS " or head[84:88] == b"DX10"
+
+
 def read_info(path: str | os.PathLike) -> ImageInfo:
     """Read only the header of ``path``."""
-    if is_texture_container(path):
+    if _ours(path):
         return _texture_info(Path(path), read_texture(path))
     with quiet_native():
         return _read_info(Path(path))
@@ -233,7 +248,7 @@ def read_image(path: str | os.PathLike, *, subimage: int = 0) -> tuple[np.ndarra
     stored (NaN and Inf included: callers count and treat them). Raises
     :class:`InputError` for a missing, empty, truncated or unknown file.
     """
-    if is_texture_container(path):
+    if _ours(path):
         tex = read_texture(path)
         from bakery.io.textures import decode_texture
 
