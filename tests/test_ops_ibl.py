@@ -218,3 +218,18 @@ def test_brdf_end_to_end(tmp_path, run_cli):
     px, info = images.read_image(tmp_path / "lut.exr")
     assert px.shape == (32, 32, 2) and info.depth == "half"
     assert run_cli("brdf", "-o", tmp_path / "lut.jpg").code == 2
+
+
+def test_ibl_takes_cube_maps_in_any_layout(tmp_path, run_cli, sky):
+    assert run_cli("cubemap", sky, "-o", tmp_path / "c.exr", "--size", "16", "--layout",
+                   "hcross", "--depth", "float").code == 0
+    assert run_cli("cubemap", sky, "-o", tmp_path / "c.ktx2", "--size", "16", "--format",
+                   "rgba32f").code == 0
+    outs = []
+    for source in ("c.exr", "c.ktx2"):
+        out = tmp_path / f"s_{source}.exr"
+        res = run_cli("ibl", tmp_path / source, "-o", out, "--size", "8", "--layout",
+                      "exr-parts", "--depth", "float", "--samples", "128")
+        assert res.code == 0, res.err
+        outs.append(np.stack([images.read_image(out, subimage=i)[0] for i in range(6)]))
+    np.testing.assert_allclose(outs[0], outs[1], rtol=1e-5)    # the same cube either way
