@@ -37,6 +37,8 @@ class Report:
 
     def add_write(self, write_report) -> None:
         self.outputs.append(write_report.path)
+        if getattr(write_report, "encoder", ""):
+            self.settings.setdefault("encoder", write_report.encoder)
         if write_report.clamped:
             self.counts["clamped_on_write"] = (self.counts.get("clamped_on_write", 0)
                                                + write_report.clamped)

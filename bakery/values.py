@@ -217,18 +217,29 @@ def parse_axes(text) -> tuple[str, str, str]:
     return parts  # type: ignore[return-value]
 
 
-def parse_compression(text) -> str:
-    """An EXR compression name (``zip``, ``dwaa:45``, ...) or a PNG zlib level ``0``-``9``.
+#: Compression by intent, for PNG and EXR alike (see :data:`COMPRESSION_PROFILES`).
+COMPRESSION_KEYWORDS = ("fast", "default", "small")
+#: keyword -> (PNG: encoder and zlib level, EXR: compression). PNG ``fast``/``default``: 8-bit
+#: RGB and RGBA through fpng (about 9x faster than zlib level 6, files about 1.3-5x larger);
+#: other PNGs through OpenImageIO at the level. EXR ``fast``: zips (scanline zip, same size
+#: as zip on a 4096^2 normal map, 1.3x faster); ``small``: zip at level 9.
+COMPRESSION_PROFILES = {"fast": (("fpng", 1), "zips"), "default": (("fpng", 6), "zip"),
+                        "small": (("zlib", 9), "zip:9")}
 
-    Which of the two applies depends on the output file: see
-    :func:`check_compression_for`.
+
+def parse_compression(text) -> str:
+    """``fast``, ``default`` or ``small``; an EXR compression name (``zip``, ``dwaa:45``, ...)
+    or a PNG zlib level ``0``-``9``.
+
+    Which applies depends on the output file: see :func:`check_compression_for`.
     """
     value = str(text).strip().lower()
-    if re.fullmatch(r"[0-9]", value):
+    if value in COMPRESSION_KEYWORDS or re.fullmatch(r"[0-9]", value):
         return value
     name, _, level = value.partition(":")
     if name not in EXR_LOSSLESS + EXR_LOSSY or (level and not re.fullmatch(r"\d+", level)):
-        raise ValueError(f"unknown compression '{text}': use a PNG zlib level 0 to 9, or an EXR "
+        raise ValueError(f"unknown compression '{text}': use fast, default or small, a PNG zlib "
+                         f"level 0 to 9, or an EXR "
                          f"compression: {', '.join(EXR_LOSSLESS)} (lossless), "
                          f"{', '.join(EXR_LOSSY)} (lossy)")
     return value
@@ -239,6 +250,8 @@ def check_compression_for(compression: str | None, path) -> str | None:
     if compression is None:
         return None
     fmt = EXTENSION_FORMATS.get(os.path.splitext(str(path))[1].lower())
+    if str(compression) in COMPRESSION_KEYWORDS and fmt in ("png", "openexr", None):
+        return None
     level = re.fullmatch(r"[0-9]", str(compression)) is not None
     if fmt == "png" and not level:
         return (f"PNG compression must be a zlib level 0 to 9, not '{compression}' "

@@ -38,6 +38,7 @@ from bakery.io.files import AtomicFile
 from bakery.io.native import quiet_native
 from bakery.io.textures import Texture
 from bakery.values import (
+    COMPRESSION_PROFILES,
     DEFAULT_EXR_COMPRESSION,
     DEPTH_ALIASES,
     EXR_LOSSLESS,
@@ -94,6 +95,7 @@ class WriteReport:
     depth: str
     clamped: int = 0   # finite values outside the representable range, clamped
     warnings: list[str] = field(default_factory=list)
+    encoder: str = ""  # what encoded the file (fpng, zlib 6, openexr, ...)
 
 
 def _oiio():
@@ -456,6 +458,9 @@ def _spec(oiio, pixels: np.ndarray, depth: str, fmt: str, *, compression: str | 
     if alpha:
         spec.alpha_channel = c - 1
         spec.attribute("oiio:UnassociatedAlpha", 1)
+    if compression in COMPRESSION_PROFILES:
+        png, exr = COMPRESSION_PROFILES[compression]
+        compression = exr if fmt == "openexr" else str(png[1]) if fmt == "png" else None
     if fmt == "openexr":
         spec.attribute("compression", check_compression(compression))
     elif fmt == "png" and compression is not None:
@@ -524,7 +529,7 @@ def _verify_written(tmp: str, path: Path, fmt: str, parts: list[tuple[np.ndarray
 
 
 def _write_subimages(path: Path, fmt: str, parts: list[tuple[np.ndarray, object]],
-                     lossless: bool = True) -> None:
+                     lossless: bool = True, encoder: str = "") -> None:
     """Encode ``parts`` (data, spec) into one file through :class:`AtomicFile`, checking the
     encoder's status at every step and reading the result back before it replaces ``path``."""
     lossless = lossless and fmt not in _LOSSY_FORMATS
@@ -535,6 +540,8 @@ def _write_subimages(path: Path, fmt: str, parts: list[tuple[np.ndarray, object]
     with quiet_native(), AtomicFile(path, verify) as tmp:
         if fmt == "jpeg":
             _encode_jpeg(tmp, path, parts)
+        elif encoder == "fpng":
+            _encode_fpng(tmp, path, parts)
         else:
             _encode(tmp, path, fmt, parts)
 
@@ -556,6 +563,34 @@ def _encode_jpeg(tmp: str, path: Path, parts: list[tuple[np.ndarray, object]]) -
     try:
         with open(tmp, "wb") as f:
             f.write(buf.getvalue())
+    except OSError as exc:
+        raise OutputError(f"cannot write {path}: {exc.strerror}",
+                          hint="is the disk full? The older file (if any) is intact") from exc
+
+
+def png_encoder(data: np.ndarray, compression: str | None) -> str:
+    """The PNG encoder for ``data`` (stored samples) at ``compression``: ``fpng`` for 8-bit
+    RGB and RGBA at ``fast``/``default`` (the default), else OpenImageIO's zlib."""
+    profile = COMPRESSION_PROFILES.get(compression or "default")
+    if (profile and profile[0][0] == "fpng" and data.dtype == np.uint8
+            and data.ndim == 3 and data.shape[2] in (3, 4)):
+        try:
+            import fpng  # noqa: F401 -- a dependency; a missing one falls back to zlib
+        except ImportError:
+            return "zlib"
+        return "fpng"
+    return "zlib"
+
+
+def _encode_fpng(tmp: str, path: Path, parts: list[tuple[np.ndarray, object]]) -> None:
+    """8-bit RGB(A) PNG through fpng, encoded in memory and written by Python."""
+    import fpng
+
+    (data, _), = parts
+    encoded = fpng.from_ndarray(np.ascontiguousarray(data))
+    try:
+        with open(tmp, "wb") as f:
+            f.write(encoded)
     except OSError as exc:
         raise OutputError(f"cannot write {path}: {exc.strerror}",
                           hint="is the disk full? The older file (if any) is intact") from exc
@@ -639,7 +674,11 @@ def write_image(path: str | os.PathLike, pixels: np.ndarray, *, depth: str | Non
     data = _quantise(pixels, depth, report)
     spec = _spec(_oiio(), pixels, depth, fmt, compression=compression, colorspace=colorspace,
                  channel_names=channel_names, alpha=alpha, attributes=attributes)
-    _write_subimages(path, fmt, [(data, spec)], lossless=_lossless(fmt, compression))
+    encoder = png_encoder(data, compression) if fmt == "png" else fmt
+    report.encoder = encoder if fmt != "png" or encoder == "fpng" else \
+        f"zlib {spec.get_int_attribute('png:compressionLevel', 6)}"
+    _write_subimages(path, fmt, [(data, spec)], lossless=_lossless(fmt, compression),
+                     encoder=encoder)
     return report
 
 

@@ -133,9 +133,10 @@ IMAGE_RULES = (Rule("depth", _depth_fits), Rule("compression", _compression_fits
 DEPTH = Param("depth", str, None, "sample type of the output", choices=V.DEPTH_CHOICES,
               nullable=True, default_text="PNG 8, EXR half")
 COMPRESSION = Param("compression", str, None,
-                    "EXR: none, rle, zips, zip, piz (lossless), pxr24, b44, b44a, dwaa, dwab; "
-                    "PNG: zlib level 0-9", nullable=True, parse=V.parse_compression,
-                    default_text="EXR zip, PNG 6")
+                    "fast, default or small; or EXR: none, rle, zips, zip, piz (lossless), "
+                    "pxr24, b44, b44a, dwaa, dwab; PNG: zlib level 0-9", nullable=True,
+                    parse=V.parse_compression,
+                    default_text="default: EXR zip, 8-bit RGB(A) PNG fpng, other PNG zlib 6")
 SCALE = Param("scale", float, 1.0, "bump scale s: n = normalize(-s dh/du, -s dh/dv, 1)",
               min=-1e30, max=1e30, unit="height units per UV unit")
 MESH_PARAMS = (
