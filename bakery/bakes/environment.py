@@ -120,13 +120,17 @@ def _stored_errors(report: Report, output, levels: list, encoded: list, depth: s
     from bakery.ops.normals import quantise
 
     for index, (exact, stored) in enumerate(zip(levels, encoded, strict=True)):
+        # the same even stride of texels from both, before any per-texel work
+        step = max(1, exact[..., 0].size // ERROR_TEXELS)
+        exact_s = exact.reshape(-1, exact.shape[-1])[::step]
+        stored_s = stored.reshape(-1, stored.shape[-1])[::step]
         if depth == "half":       # the writer clamps to the half range first
-            stored = np.clip(stored, -images.HALF_MAX, images.HALF_MAX)
-        held = quantise(stored, depth) if depth != "float" else stored
+            stored_s = np.clip(stored_s, -images.HALF_MAX, images.HALF_MAX)
+        held = quantise(stored_s, depth) if depth != "float" else stored_s
         if tag == "srgb":
             held = srgb_to_linear(held)
         row = {"level": index, "size": f"{exact.shape[2]}x{exact.shape[1]}"}
-        row.update(_hdr_error(exact[..., :3], held[..., :3]))
+        row.update(_hdr_error(exact_s[..., :3], held[..., :3]))
         report.levels.append(row)
     report.figures.update({k: v for k, v in report.levels[0].items()
                            if k.startswith(("relative", "psnr"))})
@@ -134,10 +138,20 @@ def _stored_errors(report: Report, output, levels: list, encoded: list, depth: s
         report.settings["error_measured_on"] = "the quantised values (the codec adds more)"
 
 
+#: the error figures of a level are measured on at most this many texels (an even stride)
+ERROR_TEXELS = 1 << 16
+
+
 def _hdr_error(exact: np.ndarray, stored: np.ndarray) -> dict:
     """Relative error (mean, 99th percentile) where the exact value is above 1e-3, and the
-    PSNR (dB) against the level's peak, of stored RGB against exact RGB."""
-    exact = exact.astype(np.float32, copy=False)
+    PSNR (dB) against the level's peak, of stored RGB against exact RGB; on an even stride
+    of at most :data:`ERROR_TEXELS` texels (every texel of smaller levels), so the figure
+    costs a few percent of the bake."""
+    exact = exact.reshape(-1, exact.shape[-1])
+    stored = stored.reshape(-1, stored.shape[-1])
+    step = max(1, len(exact) // ERROR_TEXELS)
+    exact = exact[::step].astype(np.float32, copy=False)
+    stored = stored[::step]
     big = exact > np.float32(1e-3)
     rel = np.abs(stored - exact)[big] / exact[big]
     mse = float(np.mean((stored - exact) ** 2, dtype=np.float64))
