@@ -426,10 +426,22 @@ def bench_normals(sizes, repeat, json_path, plot_path):
 
 @bench.command("cubemap")
 @_bench_options("64,256,1024")
-def bench_cubemap(sizes, repeat, json_path, plot_path):
+@click.option("--vs-cmft", "vs_cmft", is_flag=True,
+              help="Also run bakery and cmft (on PATH, or BAKERY_CMFT) whole-process on the "
+                   "same .hdr panorama: time and peak memory.")
+def bench_cubemap(sizes, repeat, json_path, plot_path, vs_cmft):
     """Filters x face sizes: time vs py360convert's e2c, RMS error vs analytic truth."""
+    import os
+
     from bakery.bench import cubemap as mod
 
+    if vs_cmft:
+        result = mod.vs_cmft(os.environ.get("BAKERY_CMFT"), repeat=repeat,
+                             progress=lambda m: click.echo(m, err=True))
+        click.echo(mod.render_vs_cmft(result))
+        if json_path:
+            mod.write_json(result, json_path)
+        return
     result = mod.run(_sizes(sizes), repeat, progress=lambda m: click.echo(m, err=True))
     _finish_bench(mod, result, json_path, plot_path)
 

@@ -92,3 +92,17 @@ def test_ibl_benchmark_runs():
     assert result["reference_s"] > 0 and len(result["rows"]) == 2
     assert result["rows"][1]["worst_rms"] < 0.2
     assert "x faster" in bench_ibl.render(result)
+
+
+def test_cubemap_vs_cmft_skips_cleanly_without_cmft(monkeypatch, run_cli):
+    import shutil
+
+    from bakery.bench import cubemap as bench_cubemap
+
+    if shutil.which("cmft") is None:
+        monkeypatch.delenv("BAKERY_CMFT", raising=False)
+        assert "skipped" in bench_cubemap.vs_cmft(None)
+        res = run_cli("bench", "cubemap", "--vs-cmft")
+        assert res.code == 0 and "skipped" in res.out
+    timed = bench_cubemap._timed_command(["true"])
+    assert timed["wall_s"] >= 0

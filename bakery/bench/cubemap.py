@@ -21,6 +21,7 @@ same run. Errors are RMS over all texels of all faces:
 
 from __future__ import annotations
 
+import os
 from functools import partial
 
 import numpy as np
@@ -158,6 +159,90 @@ def render(result: dict) -> str:
         box = f"{r['box_rms']:.2e}" if r["box_rms"] is not None else "-"
         lines.append(f"{r['size']:>5} {r['tool']:>17} {label:>22} {r['time_s']:>8.3f} "
                      f"{ratio:>6} {r['first_s']:>8.3f} {r['smooth_rms']:>11.2e} {box:>9}")
+    return "\n".join(lines)
+
+
+def _timed_command(cmd: list) -> dict:
+    """Wall time, CPU time (user + system) and peak resident memory of a whole command, as
+    a user runs it (GNU time when installed, else wall time alone)."""
+    import shutil
+    import subprocess
+    import time as clock
+
+    gnu = shutil.which("time") or ("/usr/bin/time" if os.path.exists("/usr/bin/time") else None)
+    start = clock.perf_counter()
+    if gnu:
+        res = subprocess.run([gnu, "-f", "%U %S %M"] + cmd, capture_output=True, text=True,
+                             check=False)
+        wall = clock.perf_counter() - start
+        last = res.stderr.strip().splitlines()[-1].split() if res.stderr.strip() else []
+        if res.returncode == 0 and len(last) == 3:
+            return {"wall_s": wall, "cpu_s": float(last[0]) + float(last[1]),
+                    "peak_mib": float(last[2]) / 1024}
+        raise RuntimeError(f"{cmd[0]} failed: {res.stderr[-500:]}")
+    subprocess.run(cmd, check=True, capture_output=True)
+    return {"wall_s": clock.perf_counter() - start, "cpu_s": None, "peak_mib": None}
+
+
+def vs_cmft(cmft: str | None, face: int = 1024, repeat: int = 3, progress=None) -> dict:
+    """bakery against cmft's plain conversion (``--filter none``) on the same 4096 x 2048
+    .hdr panorama to faces of ``face``: whole-process wall time, CPU time and peak memory,
+    median of ``repeat``; bakery bilinear and area. ``cmft`` None: skipped."""
+    import shutil
+    import statistics
+    import sys
+    import tempfile
+
+    say = progress or (lambda _m: None)
+    cmft = cmft or shutil.which("cmft")
+    if not cmft:
+        return {"skipped": "no cmft on PATH (build it: see README)"}
+    from bakery.io import images
+
+    with tempfile.TemporaryDirectory(prefix="bakery-cmft-") as tmp:
+        x = np.linspace(0, 1, 4 * face, dtype=np.float32)
+        u, v = np.meshgrid(x, x[:2 * face])
+        pano = np.stack([1 + u, 0.5 + v, 0.3 + 0.2 * np.sin(20 * u)], -1).astype(np.float32)
+        src = os.path.join(tmp, "pano.hdr")
+        images.write_image(src, pano)
+        del pano
+        runs = {
+            "cmft (none)": [cmft, "--input", src, "--filter", "none", "--dstFaceSize", str(face),
+                            "--outputNum", "1", "--output0", os.path.join(tmp, "cmft"),
+                            "--output0params", "hdr,rgbe,facelist"],
+            "bakery bilinear": [sys.executable, "-m", "bakery", "cubemap", src, "-o",
+                                os.path.join(tmp, "b.hdr"), "--size", str(face), "--filter",
+                                "bilinear", "-q"],
+            "bakery area": [sys.executable, "-m", "bakery", "cubemap", src, "-o",
+                            os.path.join(tmp, "a.hdr"), "--size", str(face), "--filter",
+                            "area", "-q"]}
+        rows = []
+        for name, cmd in runs.items():
+            results = [_timed_command(cmd) for _ in range(max(1, repeat))]
+            row = {"tool": name}
+            for key in ("wall_s", "cpu_s", "peak_mib"):
+                values = [r[key] for r in results if r[key] is not None]
+                row[key] = statistics.median(values) if values else None
+            rows.append(row)
+            say(f"{name}: {row}")
+    base = rows[0]
+    for row in rows:
+        row["wall_ratio"] = row["wall_s"] / base["wall_s"]
+        if row["cpu_s"] and base["cpu_s"]:
+            row["cpu_ratio"] = row["cpu_s"] / base["cpu_s"]
+    return {"face": face, "repeat": repeat, "rows": rows}
+
+
+def render_vs_cmft(result: dict) -> str:
+    if "skipped" in result:
+        return f"vs cmft: skipped ({result['skipped']})"
+    lines = [(f"vs cmft: 4096x2048 .hdr -> 6 x {result['face']}^2, whole process, median of "
+              f"{result['repeat']}; ratios against cmft"),
+             f"{'tool':>16} {'wall s':>7} {'ratio':>6} {'CPU s':>7} {'ratio':>6} {'peak MiB':>9}"]
+    for r in result["rows"]:
+        lines.append(f"{r['tool']:>16} {r['wall_s']:>7.2f} {r['wall_ratio']:>6.2f} "
+                     f"{(r['cpu_s'] or 0):>7.2f} {r.get('cpu_ratio', 0):>6.2f} "
+                     f"{(r['peak_mib'] or 0):>9.0f}")
     return "\n".join(lines)
 
 
