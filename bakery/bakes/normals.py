@@ -78,7 +78,7 @@ def bake_normal(*, output: Path, height, scale, per_texel_strength, kernel, bord
         path = mip_path(output, level_index)
         with report.timed("write"):
             data, names = nm.pack_normals(level, unsigned=unsigned, xy=xy,
-                                          two_channels=two_channels)
+                                          two_channels=two_channels, depth=depth)
             report.add_write(images.write_image(path, data, depth=depth,
                                                 compression=compression,
                                                 channel_names=names, alpha=False))

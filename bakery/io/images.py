@@ -404,18 +404,29 @@ def check_compression(compression: str | None) -> str:
     return compression.lower()
 
 
+#: values quantised at a time (a block of rows): bounds the float temporary to 16 MiB
+QUANTISE_BLOCK = 1 << 22
+
+
 def _quantise(pixels: np.ndarray, depth: str, report: WriteReport) -> np.ndarray:
     """Convert float32 pixels to the stored sample type (no float64 copies)."""
     if depth in ("uint8", "uint16"):
-        top = 255.0 if depth == "uint8" else 65535.0
-        outside = int(np.count_nonzero((pixels < 0.0) | (pixels > 1.0)))
-        if outside:
+        top = np.float32(255.0 if depth == "uint8" else 65535.0)
+        # two reductions decide whether anything is outside (the usual case: nothing)
+        if pixels.size and (pixels.min() < 0.0 or pixels.max() > 1.0):
+            outside = int(np.count_nonzero((pixels < 0.0) | (pixels > 1.0)))
             report.clamped += outside
             report.warnings.append(f"{outside} values outside [0, 1] clipped for {depth}")
-        work = np.clip(pixels, 0.0, 1.0, dtype=np.float32)
-        work *= np.float32(top)
-        np.rint(work, out=work)
-        return work.astype(np.uint8 if depth == "uint8" else np.uint16)
+        out = np.empty(pixels.shape, np.uint8 if depth == "uint8" else np.uint16)
+        rows = max(1, QUANTISE_BLOCK // max(1, pixels.shape[1] * pixels.shape[2]))
+        for start in range(0, pixels.shape[0], rows):
+            # scale, clip, round a block of rows at a time: the same values as clipping to
+            # [0, 1] first, without a full-size float copy
+            work = pixels[start:start + rows] * top
+            np.clip(work, np.float32(0.0), top, out=work)
+            np.rint(work, out=work)
+            out[start:start + rows] = work
+        return out
     if depth == "half":
         over = int(np.count_nonzero(np.abs(pixels) > HALF_MAX))
         if over:
@@ -433,10 +444,13 @@ def _prepare(path: Path, pixels: np.ndarray, depth: str | None) -> tuple[np.ndar
     if pixels.ndim != 3 or pixels.shape[0] < 1 or pixels.shape[1] < 1 or pixels.shape[2] < 1:
         raise OutputError(f"cannot write an array of shape {pixels.shape} to {path}",
                           hint="images are (height, width, channels)")
+    if pixels.dtype in (np.uint8, np.uint16):      # already the stored integers
+        return pixels, resolve_depth(path, depth)
     if pixels.dtype != np.float32:
         pixels = pixels.astype(np.float32)
-    bad = int(np.count_nonzero(~np.isfinite(pixels)))
-    if bad:
+    # NaN and Inf propagate through min and max: two reductions, no full boolean mask
+    if pixels.size and not (np.isfinite(pixels.min()) and np.isfinite(pixels.max())):
+        bad = int(np.count_nonzero(~np.isfinite(pixels)))
         raise OutputError(f"refusing to write {bad} NaN/Inf values to {path}",
                           hint="this is a bug in the op that produced them; please report it")
     return pixels, resolve_depth(path, depth)
@@ -671,7 +685,14 @@ def write_image(path: str | os.PathLike, pixels: np.ndarray, *, depth: str | Non
     if colorspace not in COLOR_TAGS:
         raise UsageError(f"unknown colour tag '{colorspace}'", hint=f"use one of {COLOR_TAGS}")
     report = WriteReport(str(path), depth)
-    data = _quantise(pixels, depth, report)
+    if pixels.dtype in (np.uint8, np.uint16):
+        stored = {"uint8": np.uint8, "uint16": np.uint16}.get(depth)
+        if pixels.dtype != stored:
+            raise OutputError(f"{path}: {pixels.dtype} samples given for depth {depth}",
+                              hint="this is a bug in the op; please report it")
+        data = np.ascontiguousarray(pixels)
+    else:
+        data = _quantise(pixels, depth, report)
     spec = _spec(_oiio(), pixels, depth, fmt, compression=compression, colorspace=colorspace,
                  channel_names=channel_names, alpha=alpha, attributes=attributes)
     encoder = png_encoder(data, compression) if fmt == "png" else fmt

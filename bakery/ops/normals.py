@@ -355,6 +355,23 @@ def height_to_normals(height: np.ndarray, options: NormalOptions = NormalOptions
 
 # ----------------------------------------------------------------------- encoding
 
+def quantise_unsigned(normals: np.ndarray, depth: str, block: int = 1 << 22) -> np.ndarray:
+    """``(n + 1) / 2`` stored as ``uint8`` or ``uint16``: bit for bit what
+    :func:`encode_unsigned` followed by the writer's quantisation gives (``(n + 1) * 0.5``
+    in float32, scaled, clipped, rounded to nearest), a block of rows at a time."""
+    top = np.float32(255.0 if depth == "uint8" else 65535.0)
+    out = np.empty(normals.shape, np.uint8 if depth == "uint8" else np.uint16)
+    rows = max(1, block // max(1, normals.shape[1] * normals.shape[2]))
+    for start in range(0, normals.shape[0], rows):
+        work = normals[start:start + rows] + np.float32(1.0)
+        work *= np.float32(0.5)
+        work *= top
+        np.clip(work, np.float32(0.0), top, out=work)
+        np.rint(work, out=work)
+        out[start:start + rows] = work
+    return out
+
+
 def encode_unsigned(normals: np.ndarray) -> np.ndarray:
     """``(n + 1) / 2`` for unsigned formats (quantisation rounds to nearest on write)."""
     enc = normals + np.float32(1.0)
@@ -491,14 +508,24 @@ def decode_normal_map(pixels: np.ndarray, *, is_integer: bool) -> tuple[np.ndarr
     return renormalise(data), fixed
 
 
-def pack_normals(normals: np.ndarray, *, unsigned: bool, xy: bool, two_channels: bool
-                 ) -> tuple[np.ndarray, tuple[str, ...] | None]:
+def pack_normals(normals: np.ndarray, *, unsigned: bool, xy: bool, two_channels: bool,
+                 depth: str | None = None) -> tuple[np.ndarray, tuple[str, ...] | None]:
     """The pixels a normal-map file stores, and their channel names (None: R, G, B).
 
     ``unsigned`` formats store ``(n + 1) / 2``; float formats ``n`` signed.
     ``xy`` keeps X and Y only: as two channels (R, G) where the format has
     them (``two_channels``), else with blue 0 (PNG has no two-colour mode).
+    With ``depth`` ``uint8`` / ``uint16`` the stored integers come back directly (the
+    writer's own rounding, in blocks of rows: no full-size float copy).
     """
+    if unsigned and depth in ("uint8", "uint16"):
+        data = quantise_unsigned(normals, depth)
+        if not xy:
+            return data, None
+        if two_channels:
+            return np.ascontiguousarray(data[..., :2]), ("R", "G")
+        data[..., 2] = 0
+        return data, None
     data = encode_unsigned(normals) if unsigned else normals
     if not xy:
         return data, None
