@@ -254,8 +254,8 @@ def check_compression_for(compression: str | None, path) -> str | None:
         return None
     level = re.fullmatch(r"[0-9]", str(compression)) is not None
     if fmt == "png" and not level:
-        return (f"PNG compression must be a zlib level 0 to 9, not '{compression}' "
-                "(1 writes fastest, 9 smallest; the default is 6)")
+        return (f"PNG compression must be fast, default, small or a zlib level 0 to 9, not "
+                f"'{compression}' (fast and default use fpng for 8-bit RGB(A), small zlib 9)")
     if fmt == "openexr" and level:
         return (f"EXR compression '{compression}' is a PNG zlib level; use one of "
                 f"{', '.join(EXR_LOSSLESS + EXR_LOSSY)}")

@@ -667,13 +667,16 @@ def write_image(path: str | os.PathLike, pixels: np.ndarray, *, depth: str | Non
                 compression: str | None = None, colorspace: ColorTag = "data",
                 channel_names: Sequence[str] | None = None,
                 alpha: bool | None = None, attributes: dict | None = None) -> WriteReport:
-    """Write float ``pixels`` ``(H, W, C)`` (or ``(H, W)``) atomically to ``path``.
+    """Write float ``pixels`` ``(H, W, C)`` (or ``(H, W)``) atomically to ``path``; pixels
+    already of the stored integer type (``uint8`` / ``uint16`` for that depth) are written
+    as they are.
 
     The format comes from the extension; ``depth`` is one of ``uint8``,
     ``uint16``, ``half``, ``float`` (or ``8``, ``16``, ``32``), defaulting to
     the format's first choice (PNG 8-bit, EXR half, TIFF 16-bit, HDR float).
-    ``compression`` is an EXR compression (default lossless ``zip``) or a
-    PNG zlib level ``0``-``9`` (default 6; 1 writes about 3x faster).
+    ``compression`` is ``fast``, ``default`` or ``small``
+    (:data:`bakery.values.COMPRESSION_PROFILES`: 8-bit RGB(A) PNG through fpng by default),
+    an EXR compression (default lossless ``zip``) or a PNG zlib level ``0``-``9``.
     ``colorspace`` tags the file: ``data`` (raw, no transform: normals,
     heights), ``srgb`` or ``linear``. ``alpha`` says whether the last channel
     is (unassociated) alpha; by default it is for 2 and 4 channels.
