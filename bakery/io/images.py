@@ -502,6 +502,17 @@ JPEG_QUALITY = 98   # hdr: RGBE shares one exponent per texel
 _READ_BACK_FORMATS = ("png",)
 
 
+def _open_written(oiio, tmp: str, path: Path, config=None):
+    """The just-written temporary file opened for reading, or :class:`OutputError`."""
+    inp = oiio.ImageInput.open(tmp, config) if config is not None else \
+        oiio.ImageInput.open(tmp)
+    if inp is None:
+        _error_text(oiio)
+        raise OutputError(f"cannot write {path}: the written file does not read back",
+                          hint="is the disk full? The older file (if any) is intact")
+    return inp
+
+
 def _verify_written(tmp: str, path: Path, fmt: str, parts: list[tuple[np.ndarray, object]],
                     lossless: bool) -> None:
     """Read back what was written to ``tmp``: every part's size and channels, and for the
@@ -511,11 +522,7 @@ def _verify_written(tmp: str, path: Path, fmt: str, parts: list[tuple[np.ndarray
     oiio = _oiio()
     config = oiio.ImageSpec()
     config.attribute("oiio:UnassociatedAlpha", 1)
-    inp = oiio.ImageInput.open(tmp, config)
-    if inp is None:
-        _error_text(oiio)
-        raise OutputError(f"cannot write {path}: the written file does not read back",
-                          hint="is the disk full? The older file (if any) is intact")
+    inp = _open_written(oiio, tmp, path, config)
     try:
         for i, (data, spec) in enumerate(parts):
             if not inp.seek_subimage(i, 0):
@@ -733,11 +740,7 @@ def write_image_chain(path: str | os.PathLike, levels: Sequence[np.ndarray], *,
         parts.append((data, spec))
 
     def verify(tmp: str) -> None:
-        inp = oiio.ImageInput.open(tmp)
-        if inp is None:
-            _error_text(oiio)
-            raise OutputError(f"cannot write {path}: the written file does not read back",
-                              hint="is the disk full? The older file (if any) is intact")
+        inp = _open_written(oiio, tmp, path)
         try:
             for index, (data, _) in enumerate(parts):
                 if not inp.seek_subimage(0, index):
