@@ -85,8 +85,41 @@ def _centre_taps(n: int, h: int, w: int, convention: str, rotate: float) -> dict
     return taps
 
 
+#: faces above this many texels (6 n^2) compute their taps block by block instead of
+#: caching them: the cache of a 1024^2 cube holds ~200 MB of taps, more than the source
+CACHED_TAPS_TEXELS = 6 * 512 * 512
+
+
 def _bilinear_centres(sampler: LatLongSampler, n: int, out: np.ndarray, threads: int) -> None:
-    """One bilinear tap at every face texel centre (taps from :func:`_centre_taps`)."""
+    """One bilinear tap at every face texel centre (taps from :func:`_centre_taps` for small
+    cubes; computed per block of rows for large ones, so memory stays near the output)."""
+    if 6 * n * n > CACHED_TAPS_TEXELS:
+        t = (2.0 * (np.arange(n, dtype=np.float64) + 0.5) / n - 1.0).astype(np.float32)
+
+        columns = {}
+        for face in (0, 1, 4, 5):   # side faces: longitude by column only
+            d = face_directions(face, n, t, np.zeros_like(t))
+            u, _ = direction_to_latlong(d, sampler.convention, float(sampler.rotate))
+            columns[face] = _col_taps(u[None, :], sampler.w)
+
+        def work_block(block):
+            face, r0, r1 = block
+            sc, tc = t[None, :], t[r0:r1, None]
+            if face in columns:     # the latitude of a side-face texel, as _centre_taps has it
+                v = np.arccos(np.clip(-tc / np.sqrt(np.float32(1.0) + sc * sc + tc * tc),
+                                      -1.0, 1.0))
+                v = (v * np.float32(1.0 / math.pi)).astype(np.float32)
+                row0, row1, fy = _row_taps(v, sampler.h, sampler.w)
+                x0, fx = columns[face]
+            else:
+                d = face_directions(face, n, sc, tc)
+                u, v = direction_to_latlong(d, sampler.convention, float(sampler.rotate))
+                row0, row1, fy = _row_taps(v, sampler.h, sampler.w)
+                x0, fx = _col_taps(u, sampler.w)
+            sampler.gather(row0, row1, fy, x0, fx, out=out[face, r0:r1])
+
+        run_blocks(work_block, _face_blocks(n), threads)
+        return
     taps = _centre_taps(n, sampler.h, sampler.w, sampler.convention, float(sampler.rotate))
 
     def work(block):
