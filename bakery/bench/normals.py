@@ -140,10 +140,32 @@ def _end_to_end(size: int, repeat: int, say) -> dict:
         normal = get_op("normal")
         bake = median_time(lambda: normal(output=out, inputs={"height": src}, params={}),
                            repeat)
-    say(f"end to end {size}: bake {bake:.3f}s, I/O floor {floor:.3f}s")
+        script = median_time(lambda: _plain_script(src, Path(tmp) / "script.png"), 1)
+    say(f"end to end {size}: bake {bake:.3f}s, I/O floor {floor:.3f}s, plain script "
+        f"{script:.3f}s")
     return {"size": size, "bake_s": bake, "io_floor_s": floor, "ratio": bake / floor,
+            "script_s": script, "script_ratio": bake / script,
             "what": "bakery normal on a 16-bit PNG -> 8-bit PNG, against reading that PNG "
-                    "and writing an RGB PNG of the same size"}
+                    "and writing an RGB PNG of the same size, and against a plain numpy + "
+                    "OpenImageIO script at OpenImageIO's default PNG settings"}
+
+
+def _plain_script(src: Path, out: Path) -> None:
+    """What a user would write: OpenImageIO read, np.gradient, normalise, (n + 1) / 2 to
+    8 bits, OpenImageIO write at its defaults."""
+    import OpenImageIO as oiio
+
+    inp = oiio.ImageInput.open(str(src))
+    h = inp.read_image("float")[..., 0]
+    inp.close()
+    dy, dx = np.gradient(h)
+    n = np.stack([-dx * h.shape[1], dy * h.shape[0], np.ones_like(h)], -1)
+    n /= np.linalg.norm(n, axis=-1, keepdims=True)
+    px = np.clip(np.rint((n + 1) * 127.5), 0, 255).astype(np.uint8)
+    o = oiio.ImageOutput.create(str(out))
+    o.open(str(out), oiio.ImageSpec(px.shape[1], px.shape[0], 3, "uint8"))
+    o.write_image(px)
+    o.close()
 
 
 def render(result: dict) -> str:
@@ -161,6 +183,9 @@ def render(result: dict) -> str:
     if e2e:
         lines.append(f"end to end at {e2e['size']}: bakery normal {e2e['bake_s']:.3f}s, "
                      f"I/O alone {e2e['io_floor_s']:.3f}s, ratio {e2e['ratio']:.2f}")
+        if "script_s" in e2e:
+            lines.append(f"  against a plain numpy + OpenImageIO script (OIIO's default PNG): "
+                         f"{e2e['script_s']:.3f}s, ratio {e2e['script_ratio']:.2f}")
     return "\n".join(lines)
 
 
