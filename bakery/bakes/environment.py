@@ -69,7 +69,6 @@ def _write_cube_texture(report: Report, output, levels: list, fmt: str, quality:
     the 99th percentile) over texels above 1e-3, and PSNR over the level's peak."""
     import time
 
-    from bakery.io import cubes
     from bakery.io.textures import decode_texture, encode_texture
     from bakery.ops.color import linear_to_srgb, srgb_to_linear
 
@@ -106,8 +105,19 @@ def _write_cube_texture(report: Report, output, levels: list, fmt: str, quality:
                            if k.startswith(("relative", "psnr"))})
     report.settings.update({"format": fmt, "quality": quality, "zstd": zstd,
                             "error_measured_on": "the decoded blocks"})
-    del cubes
     return ("srgb" if srgb else "linear"), "texture"
+
+
+def held_values(stored: np.ndarray, depth: str, tag: str) -> np.ndarray:
+    """The linear values an ordinary file holds for the encoded ``stored`` values: the
+    writer's quantisation applied (half clamped to its range first), sRGB decoded."""
+    from bakery.ops.color import srgb_to_linear
+    from bakery.ops.normals import quantise
+
+    if depth == "half":
+        stored = np.clip(stored, -images.HALF_MAX, images.HALF_MAX)
+    held = quantise(stored, depth) if depth != "float" else stored
+    return srgb_to_linear(held) if tag == "srgb" else held
 
 
 def _stored_errors(report: Report, output, levels: list, encoded: list, depth: str, tag: str,
@@ -116,19 +126,11 @@ def _stored_errors(report: Report, output, levels: list, encoded: list, depth: s
     sRGB decoded) against the float faces, in the report's ``levels``; level 0's in its
     figures. Lossy files (JPEG, Radiance HDR's shared exponent, lossy EXR) are measured as
     the quantisation alone would leave them: a lower bound, said in the settings."""
-    from bakery.ops.color import srgb_to_linear
-    from bakery.ops.normals import quantise
-
     for index, (exact, stored) in enumerate(zip(levels, encoded, strict=True)):
         # the same even stride of texels from both, before any per-texel work
         step = max(1, exact[..., 0].size // ERROR_TEXELS)
         exact_s = exact.reshape(-1, exact.shape[-1])[::step]
-        stored_s = stored.reshape(-1, stored.shape[-1])[::step]
-        if depth == "half":       # the writer clamps to the half range first
-            stored_s = np.clip(stored_s, -images.HALF_MAX, images.HALF_MAX)
-        held = quantise(stored_s, depth) if depth != "float" else stored_s
-        if tag == "srgb":
-            held = srgb_to_linear(held)
+        held = held_values(stored.reshape(-1, stored.shape[-1])[::step], depth, tag)
         row = {"level": index, "size": f"{exact.shape[2]}x{exact.shape[1]}"}
         row.update(_hdr_error(exact_s[..., :3], held[..., :3]))
         report.levels.append(row)

@@ -51,7 +51,7 @@ def bake_ibl(*, output: Path, source, size, roughness_map, samples, check, sourc
     """``bakery ibl``: a GGX-prefiltered specular cube map (mips always on), and on request
     the irradiance as spherical harmonics (``sh`` JSON) and as a cube (``irradiance``)."""
     from bakery.bakes.common import encode_for
-    from bakery.bakes.environment import _write_cube_texture
+    from bakery.bakes.environment import _write_cube_texture, held_values
     from bakery.io import cubes
     from bakery.ops import ibl
     from bakery.values import parse_face_names
@@ -88,7 +88,7 @@ def bake_ibl(*, output: Path, source, size, roughness_map, samples, check, sourc
                                       compression=compression, colorspace=tag,
                                       face_names=names, attributes=metadata):
                 report.add_write(r)
-        held = _held_values(encoded, written_depth, tag)
+        held = [held_values(level, written_depth, tag) for level in encoded]
         report.levels.extend({"level": i, "size": f"{lv.shape[1]}x{lv.shape[1]}"}
                              for i, lv in enumerate(levels))
     # the error against the brute-force reference, of the values the files hold
@@ -146,20 +146,6 @@ def _decoded_cube(path) -> list:
     for faces in decode_texture(tex):
         level = np.stack([f[..., :3] for f in faces])
         out.append(srgb_to_linear(level) if tex.format.endswith("_srgb") else level)
-    return out
-
-
-def _held_values(encoded: list, depth: str, tag: str) -> list:
-    """The values ordinary files hold: the writer's quantisation applied, sRGB decoded."""
-    from bakery.ops.color import srgb_to_linear
-    from bakery.ops.normals import quantise
-
-    out = []
-    for level in encoded:
-        if depth == "half":
-            level = np.clip(level, -images.HALF_MAX, images.HALF_MAX)
-        held = quantise(level, depth) if depth != "float" else level
-        out.append(srgb_to_linear(held) if tag == "srgb" else held)
     return out
 
 

@@ -43,6 +43,7 @@ from bakery.values import (
     DEPTH_ALIASES,
     EXR_LOSSLESS,
     EXR_LOSSY,
+    FACE_SUFFIXES,
     FORMAT_DEPTHS,
     is_texture_container,
 )
@@ -331,7 +332,7 @@ def _texture_info(path: Path, tex: Texture) -> ImageInfo:
     colorspace = "srgb_rec709_scene" if tex.format.endswith("_srgb") else "Raw"
     return ImageInfo(str(path), f"{path.suffix.lstrip('.').lower()}:{tex.format}", tex.width,
                      tex.height, channels, names, depth, colorspace, tex.faces,
-                     tuple(f"mips={len(tex.levels)}" for _ in range(1)))
+                     FACE_SUFFIXES if tex.faces == 6 else ())
 
 
 def write_texture(path: str | os.PathLike, tex: Texture, *, zstd_level: int | None = None) -> str:
