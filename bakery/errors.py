@@ -57,6 +57,18 @@ class RecipeError(BakeryError):
     kind = "recipe error"
 
 
+class RecipeErrors(RecipeError):
+    """Several problems found in one recipe, reported together (``errors``, in file order)."""
+
+    def __init__(self, errors: list, truncated: bool = False):
+        self.errors = list(errors)
+        more = " (stopped counting there)" if truncated else ""
+        lines = [f"{len(self.errors)} problems in the recipe{more}:"]
+        for e in self.errors:
+            lines.append("  " + str(e).replace("\n", "\n  "))
+        super().__init__("\n".join(lines))
+
+
 class InputError(BakeryError):
     """An input file is missing, unreadable, truncated or of the wrong kind."""
 

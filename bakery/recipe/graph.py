@@ -35,13 +35,29 @@ def check_cycles(recipe: Recipe) -> None:
             visit(name)
 
 
+def expand_targets(recipe: Recipe, targets: list[str] | None) -> list[str] | None:
+    """Targets as product names: a batch's name (a ``for_each`` product) stands for every
+    product it expanded into; an unknown name is refused with the nearest one."""
+    if not targets:
+        return targets
+    out: list[str] = []
+    for t in targets:
+        if t in recipe.products:
+            out.append(t)
+        elif t in recipe.batches:
+            out.extend(recipe.batches[t].products)
+        else:
+            names = list(recipe.products) + list(recipe.batches)
+            hint = _did_you_mean(t, names) or f"the recipe has {', '.join(names[:20])}" + \
+                (" ..." if len(names) > 20 else "")
+            raise RecipeError(f"{recipe.path}: no product or batch named '{t}'", hint=hint)
+    return out
+
+
 def needed(recipe: Recipe, targets: list[str] | None) -> list[str]:
-    """The targets (all products when none) and everything they need, dependencies first."""
-    for t in targets or []:
-        if t not in recipe.products:
-            hint = _did_you_mean(t, recipe.products) or \
-                f"the recipe has {', '.join(recipe.products)}"
-            raise RecipeError(f"{recipe.path}: no product named '{t}'", hint=hint)
+    """The targets (all products when none; a batch's name for all of its products) and
+    everything they need, dependencies first."""
+    targets = expand_targets(recipe, targets)
     order: list[str] = []
     seen: set[str] = set()
 

@@ -17,7 +17,7 @@ from pathlib import Path
 from bakery import __version__
 from bakery.errors import InputError
 from bakery.recipe.graph import check_cycles, dependencies, needed
-from bakery.recipe.schema import Product, Recipe
+from bakery.recipe.schema import MAX_PROBLEMS, Product, Recipe
 from bakery.recipe.state import State, file_stamp, state_path
 
 
@@ -132,9 +132,17 @@ def _plan(recipe: Recipe, targets, force: bool, state: State | None) -> list[Ste
     order = needed(recipe, targets)
     wanted = set(order)
     steps, keys, runs = [], {}, set()
+    missing: list[InputError] = []
     for name in order:
         product = recipe.products[name]
-        key, parts = content_key(recipe, product, state, keys)
+        try:
+            key, parts = content_key(recipe, product, state, keys)
+        except InputError as exc:   # every missing input of the run, in one message
+            missing.append(exc)
+            if len(missing) >= MAX_PROBLEMS:
+                break
+            keys[name] = ""
+            continue
         keys[name] = key
         reason = _why_run(state.products.get(name), parts,
                           any(d in runs for d in dependencies(recipe, name)), force)
@@ -144,6 +152,13 @@ def _plan(recipe: Recipe, targets, force: bool, state: State | None) -> list[Ste
         else:
             steps.append(Step(name, Action.UP_TO_DATE, "same inputs, parameters and outputs",
                               key, parts))
+    if len(missing) == 1:
+        raise missing[0]
+    if missing:
+        more = " (stopped counting there)" if len(missing) >= MAX_PROBLEMS else ""
+        raise InputError(f"{len(missing)} input files are missing{more}:\n" +
+                         "\n".join("  " + e.message for e in missing),
+                         hint=missing[0].hint)
     for name in recipe.products:
         if name not in wanted:
             steps.append(Step(name, Action.LEFT_OUT, "not needed by the targets"))

@@ -109,9 +109,10 @@ def run(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False
     if state.warning and on_warning is not None:
         on_warning(state.warning)
     steps = plan(recipe, targets, force=force, state=state)
-    read = {recipe.path} | {input_path(recipe, recipe.products[s.name], slot)
-                             for s in steps if s.action is not Action.LEFT_OUT
-                             for slot in recipe.products[s.name].inputs}
+    wanted = [s.name for s in steps if s.action is not Action.LEFT_OUT]
+    read = {recipe.path} | {input_path(recipe, recipe.products[name], slot)
+                             for name in wanted for slot in recipe.products[name].inputs}
+    read |= set(recipe.glob_folders(wanted))   # a file added to a globbed folder reruns make
     files_read = sorted({str(p.resolve()) for p in read})   # each file resolved once
     outcomes: dict[str, Outcome] = {}
     for s in steps:

@@ -16,10 +16,13 @@ A recipe (README, "Recipes")::
           golden: goldens/normal.png
           max_deg: 0.5
 
-A product with ``for_each`` (a list of paths or ``{glob: pattern}``) expands
-into one product per item, named ``name[stem]``; its strings may use
-``{item}``, ``{stem}``, ``{name}`` and ``{index}``, and its input slots may
-then hold path templates instead of names.
+A product with ``for_each`` (a list of paths, ``{glob: pattern}`` or
+``{items: [...]}``, optionally with ``as: TEMPLATE``) expands into one product
+per item, named ``name[stem]`` (or ``name[TEMPLATE]``); its strings, nested
+ones such as ``expect:`` included, may use ``{item}``, ``{stem}``, ``{name}``,
+``{parent}``, ``{dir}`` and ``{index}``, and its input slots may then hold
+path templates instead of names. The batch's own name stands for all of its
+products as a target.
 """
 
 from __future__ import annotations
@@ -72,6 +75,7 @@ class Product:
     extra_outputs: dict     # param -> Path (the op's ``writes`` parameters)
     expect: list = field(default_factory=list)
     where: str = ""
+    batch: str | None = None   # the for_each product it was expanded from
 
     @functools.cached_property
     def all_outputs(self) -> list:
@@ -99,6 +103,12 @@ class Recipe:
     inputs: dict            # name -> (Path, where)
     products: dict          # name -> Product
     document: Document
+    batches: dict = field(default_factory=dict)   # for_each name -> Batch
+
+    def glob_folders(self, names) -> list[Path]:
+        """The folders whose listings decide the batches of the products ``names``."""
+        wanted = {self.products[n].batch for n in names} - {None}
+        return sorted({f for b in wanted for f in self.batches[b].folders})
 
 
 def _err(doc: Document, keys, message: str, hint: str | None = None, product: str | None = None,
@@ -147,103 +157,245 @@ def _check_param(doc, keys, product, spec: Param, value):
         raise _err(doc, keys, exc.message, hint=exc.hint, product=product) from None
 
 
-def _expand_batches(doc, products: dict, root: Path) -> dict:
-    """``for_each`` products -> one product per item, with templates filled in."""
-    out = {}
+#: The most problems one validation reports before it stops counting.
+MAX_PROBLEMS = 20
+#: Fields a ``for_each`` template may use.
+TEMPLATE_FIELDS = ("item", "stem", "name", "parent", "dir", "index")
+FOR_EACH_KEYS = ("glob", "items", "as")
+
+
+class _Problems:
+    """The recipe errors of one validation, reported together (up to :data:`MAX_PROBLEMS`)."""
+
+    def __init__(self):
+        self.errors: list = []
+
+    def add(self, exc: RecipeError) -> None:
+        from bakery.errors import RecipeErrors
+
+        self.errors.extend(exc.errors if isinstance(exc, RecipeErrors) else [exc])
+        if len(self.errors) >= MAX_PROBLEMS:
+            raise RecipeErrors(self.errors[:MAX_PROBLEMS], truncated=True) from None
+
+    def check(self) -> None:
+        from bakery.errors import RecipeErrors
+
+        if len(self.errors) == 1:
+            raise self.errors[0]
+        if self.errors:
+            raise RecipeErrors(self.errors)
+
+
+@dataclass
+class Batch:
+    """A ``for_each`` product as written: the products it expanded into (in item order) and,
+    for a glob, the folders whose listing decides its items (a depfile names them, so Make
+    reruns when a file is added or removed there)."""
+
+    name: str
+    products: list
+    folders: list
+
+
+def _fill(value, fields: dict):
+    """``value`` with every string in it (nested mappings and lists included, so ``expect:``
+    too) formatted from the template ``fields``."""
+    if isinstance(value, str):
+        return value.format_map(fields)
+    if isinstance(value, dict):
+        return {k: _fill(v, fields) for k, v in value.items()}
+    if isinstance(value, list):
+        return [_fill(v, fields) for v in value]
+    return value
+
+
+def glob_folders(root: Path, pattern: str) -> list[Path]:
+    """The folders whose listings decide what ``pattern`` (relative to ``root``, as
+    :func:`glob.glob` reads it) matches: the folders the files are matched in, and every
+    folder whose entries a wildcard folder component is matched against."""
+    parts = Path(pattern).parts[:-1]
+    current = [root]
+    folders: set = set()
+    for comp in parts:
+        if globmod.has_magic(comp):
+            folders.update(current)
+            current = sorted({Path(p) for c in current
+                              for p in globmod.glob(os.path.join(globmod.escape(str(c)), comp))
+                              if os.path.isdir(p)})
+        else:
+            current = [c / comp for c in current if (c / comp).is_dir()]
+    folders.update(current)
+    return sorted(folders)
+
+
+def _batch_items(doc, name, spec, root: Path, keys):
+    """(items, name template, folders) of a ``for_each`` value."""
+    template = "{stem}"
+    if isinstance(spec, dict):
+        for k in spec:
+            if k not in FOR_EACH_KEYS:
+                raise _err(doc, keys + (k,), f"unknown for_each key '{k}'", product=name,
+                           at_key=True, hint=_did_you_mean(k, FOR_EACH_KEYS) or
+                           "for_each takes glob: or items:, and as:")
+        if "as" in spec:
+            template = spec["as"]
+            if not isinstance(template, str) or not template:
+                raise _err(doc, keys + ("as",), "for_each 'as' is a template such as "
+                           "'{parent}_{stem}'", product=name)
+        if ("glob" in spec) == ("items" in spec):
+            raise _err(doc, keys, "for_each takes either glob: or items:", product=name)
+        spec = spec.get("glob", spec.get("items"))
+        if isinstance(spec, str):
+            items = sorted(os.path.relpath(p, root) for p in globmod.glob(str(root / spec)))
+            if not items:
+                raise _err(doc, keys, f"glob '{spec}' matches no file", product=name,
+                           hint="check the pattern (relative to the recipe file)")
+            return items, template, glob_folders(root, spec)
+    if isinstance(spec, list) and spec and all(isinstance(i, str) and i and "\0" not in i
+                                               for i in spec):
+        return spec, template, []
+    raise _err(doc, keys, "for_each takes a non-empty list of paths, {glob: pattern} or "
+               "{items: [...]} (and optionally as: TEMPLATE)", product=name)
+
+
+def _expand_batches(doc, products: dict, root: Path, problems: _Problems):
+    """``for_each`` products -> one product per item, with templates filled in everywhere
+    (``expect:`` included). Two items that would make one product name are refused, both
+    named. Returns the expanded products and the batches."""
+    out: dict = {}
+    batches: dict = {}
+    made: dict = {}    # product name -> the item (or "a product of its own") that made it
     for name, body in products.items():
         if not isinstance(body, dict) or "for_each" not in body:
             out[name] = (body, ("products", name), None)
+            made[name] = None
+    for name, body in products.items():
+        if not isinstance(body, dict) or "for_each" not in body:
             continue
         keys = ("products", name, "for_each")
-        spec = body["for_each"]
-        if isinstance(spec, dict) and set(spec) == {"glob"} and isinstance(spec["glob"], str):
-            items = sorted(os.path.relpath(p, root) for p in globmod.glob(str(root / spec["glob"])))
-            if not items:
-                raise _err(doc, keys, f"glob '{spec['glob']}' matches no file", product=name)
-        elif isinstance(spec, list) and all(isinstance(i, str) and i and "\0" not in i
-                                            for i in spec) and spec:
-            items = spec
-        else:
-            raise _err(doc, keys, "for_each takes a non-empty list of strings or {glob: pattern}",
-                       product=name)
-        template = {k: v for k, v in body.items() if k != "for_each"}
-        for index, item in enumerate(items):
-            fields = {"item": item, "stem": Path(item).stem, "name": Path(item).name,
-                      "index": index}
-            filled = {}
-            for k, v in template.items():
+        try:
+            items, as_template, folders = _batch_items(doc, name, body["for_each"], root, keys)
+            template = {k: v for k, v in body.items() if k != "for_each"}
+            members = []
+            for index, item in enumerate(items):
+                path = Path(item)
+                fields = {"item": item, "stem": path.stem, "name": path.name,
+                          "parent": path.parent.name, "dir": path.parent.as_posix(),
+                          "index": index}
                 try:
-                    filled[k] = v.format_map(fields) if isinstance(v, str) else v
-                except (KeyError, ValueError, IndexError) as exc:
-                    raise _err(doc, ("products", name, k), f"bad template {v!r}: {exc}",
-                               hint="templates may use {item}, {stem}, {name}, {index}",
+                    key = f"{name}[{as_template.format_map(fields)}]"
+                    filled = {k: _fill(v, fields) for k, v in template.items()}
+                except (KeyError, ValueError, IndexError, AttributeError) as exc:
+                    raise _err(doc, ("products", name), f"bad template: {exc}",
+                               hint="templates may use " +
+                               ", ".join(f"{{{f}}}" for f in TEMPLATE_FIELDS),
                                product=name) from None
-            out[f"{name}[{fields['stem']}]"] = (filled, ("products", name), name)
-    return out
+                if key in made:
+                    first = made[key]
+                    other = "a product of that name" if first is None else f"item '{first}'"
+                    raise _err(doc, keys, f"items '{item}' and {other} both make product "
+                               f"'{key}'", product=name,
+                               hint="name the items by more than their stem: for_each: "
+                                    "{glob: ..., as: '{parent}_{stem}'} (and use {parent} "
+                                    "in the output path)")
+                made[key] = item
+                out[key] = (filled, ("products", name), name)
+                members.append(key)
+            batches[name] = Batch(name, members, folders)
+        except RecipeError as exc:
+            problems.add(exc)
+    return out, batches
 
 
 def validate(doc: Document, overrides: dict | None = None,
              allow_outside: list | None = None) -> Recipe:
     """Check everything that can be checked without reading inputs; apply defaults.
 
+    Every problem found is reported at once (up to :data:`MAX_PROBLEMS`, as one
+    :class:`~bakery.errors.RecipeErrors`); a single one as its own :class:`RecipeError`.
     Outputs must stay inside the recipe's folder tree, or inside a folder named by the
     recipe's ``allow_outside`` list (relative to the recipe) or by ``allow_outside`` (the
     CLI's ``--allow-outside DIR``, relative to the current folder)."""
     data = doc.data
     _real_folder.cache_clear()
     _nearest_writable_folder.cache_clear()
+    problems = _Problems()
     if not isinstance(data, dict):
         raise _err(doc, (), "a recipe is a mapping with version, inputs and products")
     for key in data:
         if key not in TOP_KEYS:
-            raise _err(doc, (key,), f"unknown top-level key '{key}'", at_key=True,
-                       hint=_did_you_mean(key, TOP_KEYS) or f"use {', '.join(TOP_KEYS)}")
+            problems.add(_err(doc, (key,), f"unknown top-level key '{key}'", at_key=True,
+                              hint=_did_you_mean(key, TOP_KEYS) or
+                              f"use {', '.join(TOP_KEYS)}"))
     if data.get("version") != SCHEMA_VERSION:
-        raise _err(doc, ("version",), f"version must be {SCHEMA_VERSION}, not "
-                   f"{data.get('version')!r}", hint="add 'version: 1' at the top")
+        problems.add(_err(doc, ("version",), f"version must be {SCHEMA_VERSION}, not "
+                          f"{data.get('version')!r}", hint="add 'version: 1' at the top"))
     variables = data.get("vars") or {}
     if not isinstance(variables, dict):
-        raise _err(doc, ("vars",), "vars must be a mapping of names to values")
+        problems.add(_err(doc, ("vars",), "vars must be a mapping of names to values"))
+        problems.check()
     variables = dict(variables)
     for k, v in (overrides or {}).items():
         variables[k] = v
-    data = _substitute({k: v for k, v in data.items() if k != "vars"}, variables, doc, ())
+    try:
+        data = _substitute({k: v for k, v in data.items() if k != "vars"}, variables, doc, ())
+    except RecipeError as exc:
+        problems.add(exc)
+        problems.check()
     root = doc.path.parent.resolve()
     raw_inputs = data.get("inputs") or {}
     if not isinstance(raw_inputs, dict):
-        raise _err(doc, ("inputs",), "inputs must be a mapping of names to file paths")
+        problems.add(_err(doc, ("inputs",), "inputs must be a mapping of names to file paths"))
+        raw_inputs = {}
     inputs = {}
     for name, value in raw_inputs.items():
-        if not isinstance(name, str) or not name:
-            raise _err(doc, ("inputs", name), f"input names are text, not {name!r}",
-                       at_key=True, hint="quote the name, or use letters, digits and _")
-        if not isinstance(value, str) or not value or "\0" in value:
-            raise _err(doc, ("inputs", name), f"input '{name}' must be a file path")
-        _check_path_text(doc, ("inputs", name), None, value)
+        try:
+            if not isinstance(name, str) or not name:
+                raise _err(doc, ("inputs", name), f"input names are text, not {name!r}",
+                           at_key=True, hint="quote the name, or use letters, digits and _")
+            if not isinstance(value, str) or not value or "\0" in value:
+                raise _err(doc, ("inputs", name), f"input '{name}' must be a file path")
+            _check_path_text(doc, ("inputs", name), None, value)
+        except RecipeError as exc:
+            problems.add(exc)
+            continue
         inputs[name] = (root / value, doc.where("inputs", name))
     raw_products = data.get("products")
     if not isinstance(raw_products, dict) or not raw_products:
-        raise _err(doc, ("products",), "a recipe needs a non-empty 'products' mapping")
-    for name in raw_products:
+        problems.add(_err(doc, ("products",), "a recipe needs a non-empty 'products' mapping"))
+        problems.check()
+    named = {}
+    for name, body in raw_products.items():
         if not isinstance(name, str) or not name or "\0" in name:
-            raise _err(doc, ("products", name), f"product names are text, not {name!r}",
-                       at_key=True, hint="quote the name, or use letters, digits and _")
-    expanded = _expand_batches(doc, raw_products, root)
-    names = set(expanded) | set(raw_products)
-    clash = set(inputs) & names
-    if clash:
-        name = min(clash)
-        raise _err(doc, ("products", name), f"'{name}' names both an input and a product",
-                   hint="rename one of them")
+            problems.add(_err(doc, ("products", name), f"product names are text, not {name!r}",
+                              at_key=True, hint="quote the name, or use letters, digits and _"))
+        else:
+            named[name] = body
+    expanded, batches = _expand_batches(doc, named, root, problems)
+    names = set(expanded) | set(named)
+    for name in sorted(set(inputs) & names):
+        problems.add(_err(doc, ("products", name), f"'{name}' names both an input and a "
+                          "product", hint="rename one of them"))
     products = {}
     product_names = set(expanded)
     for name, (body, keys, batch) in expanded.items():
-        products[name] = _product(doc, name, body, keys, batch, inputs, product_names, root)
-    written = _check_outputs(doc, expanded, products, inputs)
-    roots = [root] + _allowed_roots(doc, data.get("allow_outside"), root) + \
-        [Path(os.path.realpath(d)) for d in (allow_outside or [])]
-    _check_confined(doc, expanded, written, roots)
-    return Recipe(doc.path, root, inputs, products, doc)
+        try:
+            products[name] = _product(doc, name, body, keys, batch, inputs, product_names, root)
+        except RecipeError as exc:
+            problems.add(exc)
+    written = _check_outputs(doc, expanded, products, inputs, problems)
+    try:
+        roots = [root] + _allowed_roots(doc, data.get("allow_outside"), root) + \
+            [Path(os.path.realpath(d)) for d in (allow_outside or [])]
+    except RecipeError as exc:
+        problems.add(exc)
+        roots = [root]
+    _check_confined(doc, expanded, written, roots, problems)
+    problems.check()
+    for batch in batches.values():
+        for member in batch.products:
+            products[member].batch = batch.name
+    return Recipe(doc.path, root, inputs, products, doc, batches)
 
 
 def _allowed_roots(doc, value, root: Path) -> list[Path]:
@@ -260,18 +412,18 @@ def _inside(folder: Path, roots: list[Path]) -> bool:
     return any(folder == r or r in folder.parents for r in roots)
 
 
-def _check_confined(doc, expanded, written, roots: list[Path]) -> None:
+def _check_confined(doc, expanded, written, roots: list[Path], problems: _Problems) -> None:
     """Outputs (``written``: canonical path, product) stay under the recipe's folder (or an
     allowed one): someone else's recipe cannot write over ``../../`` or absolute paths
     without saying so."""
     inside = functools.lru_cache(maxsize=4096)(lambda folder: _inside(Path(folder), roots))
     for path, name in written:
         if not inside(os.path.dirname(path)):
-            raise _err(doc, expanded[name][1] + ("output",), f"writes {path}, outside the "
-                       f"recipe's folder {roots[0]}", product=name,
-                       hint="write under the recipe's folder, or allow the folder: "
-                            "allow_outside: [DIR] in the recipe, or bakery bake "
-                            "--allow-outside DIR")
+            problems.add(_err(doc, expanded[name][1] + ("output",), f"writes {path}, outside "
+                              f"the recipe's folder {roots[0]}", product=name,
+                              hint="write under the recipe's folder, or allow the folder: "
+                                   "allow_outside: [DIR] in the recipe, or bakery bake "
+                                   "--allow-outside DIR"))
 
 
 def canonical(path) -> Path:
@@ -322,7 +474,7 @@ def _clash(doc, keys, name: str, other: str | None, shown) -> None:
                    product=name, hint="give every product its own output path")
 
 
-def _check_outputs(doc, expanded, products, inputs) -> list:
+def _check_outputs(doc, expanded, products, inputs, problems: _Problems) -> list:
     """No two products write one file (mip families included); no product writes onto an
     input of the recipe or onto the recipe itself, whatever the spelling (links and hard
     links are one file); every output folder is writable. Linear in the outputs: files and
@@ -340,35 +492,48 @@ def _check_outputs(doc, expanded, products, inputs) -> list:
     exact_mips: dict = {}     # level-0 file of an exact output named like a mip -> product
     families: dict = {}       # canonical level-0 file of a mip family -> product
     for name, product in products.items():
-        keys = expanded[name][1] + ("output",)
-        for out in product.all_outputs:
-            if isinstance(out, MipFamily):
-                _check_path_text(doc, keys, name, str(out.base))
-                fam = str(canonical(out.base))
-                _clash(doc, keys, name, families.get(fam) or exact_mips.get(fam), out)
-                families[fam] = name
-                if fam in read_mips:
-                    hit = read_mips[fam]
-                    raise _err(doc, keys, f"a mip level would overwrite {hit[0]}, {hit[1]}",
-                               product=name, hint="choose another output name")
-                continue
-            _check_path_text(doc, keys, name, str(out))
-            path = _canon(out)
-            key = _identity(out, path)
-            if key in reads:
-                raise _err(doc, keys, f"would overwrite {reads[key][0]}, {reads[key][1]}",
-                           product=name, hint="write outputs to their own files, never onto "
-                                              "what a recipe reads")
-            mip = _mip_key(path)
-            _clash(doc, keys, name,
-                   exact[key][1] if key in exact else families.get(mip) if mip else None, out)
-            exact[key] = (path, name)
-            if mip is not None:
-                exact_mips.setdefault(mip, name)
+        try:
+            _product_outputs(doc, expanded, name, product, reads, read_mips, exact,
+                             exact_mips, families)
+        except RecipeError as exc:
+            problems.add(exc)
     written = list(exact.values()) + [(base, name) for base, name in families.items()]
     for path, name in written:
-        _check_writable(doc, expanded[name][1] + ("output",), name, path)
+        try:
+            _check_writable(doc, expanded[name][1] + ("output",), name, path)
+        except RecipeError as exc:
+            problems.add(exc)
     return written
+
+
+def _product_outputs(doc, expanded, name, product, reads, read_mips, exact, exact_mips,
+                     families) -> None:
+    """The checks of :func:`_check_outputs` for one product (raises its first problem)."""
+    keys = expanded[name][1] + ("output",)
+    for out in product.all_outputs:
+        if isinstance(out, MipFamily):
+            _check_path_text(doc, keys, name, str(out.base))
+            fam = str(canonical(out.base))
+            _clash(doc, keys, name, families.get(fam) or exact_mips.get(fam), out)
+            families[fam] = name
+            if fam in read_mips:
+                hit = read_mips[fam]
+                raise _err(doc, keys, f"a mip level would overwrite {hit[0]}, {hit[1]}",
+                           product=name, hint="choose another output name")
+            continue
+        _check_path_text(doc, keys, name, str(out))
+        path = _canon(out)
+        key = _identity(out, path)
+        if key in reads:
+            raise _err(doc, keys, f"would overwrite {reads[key][0]}, {reads[key][1]}",
+                       product=name, hint="write outputs to their own files, never onto "
+                                          "what a recipe reads")
+        mip = _mip_key(path)
+        _clash(doc, keys, name,
+               exact[key][1] if key in exact else families.get(mip) if mip else None, out)
+        exact[key] = (path, name)
+        if mip is not None:
+            exact_mips.setdefault(mip, name)
 
 
 def _check_path_text(doc, keys, name, path: str) -> None:

@@ -44,14 +44,18 @@ def run_report(result: RunResult) -> dict:
 
 def depfile_text(result: RunResult, target: str | None = None) -> str:
     """A Make-style depfile: the outputs of the products that ran or were up to date (or
-    ``target``, as gcc's -MT) depend on every file the run read (recipe and inputs)."""
+    ``target``, as gcc's -MT) depend on every file the run read (recipe and inputs) and on
+    the folders its globs listed; each of those has an empty rule of its own (gcc's -MP)."""
     def esc(p: str) -> str:
         return p.replace(" ", "\\ ").replace("#", "\\#").replace("$", "$$")
 
     targets = [target] if target else [os.path.realpath(p) for o in result.outcomes
                                        for p in result.outputs.get(o.name, [])]
+    # as gcc's -MP: an empty rule per prerequisite, so that a deleted input (a file taken out
+    # of a globbed folder) makes the target out of date instead of stopping make
+    phony = "".join(f"\n{esc(f)}:\n" for f in result.files_read)
     return " ".join(esc(t) for t in targets) + ": " + " \\\n  ".join(
-        esc(f) for f in result.files_read) + "\n"
+        esc(f) for f in result.files_read) + "\n" + phony
 
 
 def write_depfile(path, result: RunResult, target: str | None = None) -> None:
