@@ -258,11 +258,26 @@ def _recipe_options(f):
               help="Write a Make-style depfile of every file the run read.")
 @click.option("--depfile-target", default=None,
               help="The depfile's target (default: every output of the run), as gcc's -MT.")
+@click.option("--executor", type=click.Choice(["local", "dask"]), default="local",
+              show_default=True,
+              help="Where products bake: local processes (-j), or a Dask cluster (-j workers "
+                   "of a local one, unless --scheduler).")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="With --executor dask: the scheduler of an existing cluster "
+                   "(tcp://host:8786).")
+@click.option("--shared-fs", is_flag=True,
+              help="With --executor dask: workers see the recipe's folder at the same path, "
+                   "so they read inputs and write outputs in place instead of shipping bytes.")
+@click.option("--cache", "cache", default=None, metavar="DIR", envvar="BAKERY_CACHE",
+              help="A shared cache folder (for example on a network share): products whose "
+                   "entry is there are fetched instead of baked; baked ones are stored. "
+                   "Default: $BAKERY_CACHE.")
 @_recipe_options
 @_report_options
-def bake(recipe, products, force, jobs, keep_going, dry_run, depfile, depfile_target, sets,
-         allow_outside, report_path, quiet):
-    """Bake the PRODUCTS of a RECIPE (all when none are named) and what they need."""
+def bake(recipe, products, force, jobs, keep_going, dry_run, depfile, depfile_target,
+         executor, scheduler, shared_fs, cache, sets, allow_outside, report_path, quiet):
+    """Bake the PRODUCTS of a RECIPE (all when none are named; a batch's name stands for all
+    of its products) and what they need."""
     from bakery.recipe import load_recipe
     from bakery.recipe.run import Status, run
     from bakery.recipe.schema import check_run_files
@@ -276,8 +291,15 @@ def bake(recipe, products, force, jobs, keep_going, dry_run, depfile, depfile_ta
         if not quiet or outcome.status is Status.FAILED:
             click.echo(summary_line(outcome), err=True)
 
+    if executor == "local" and (scheduler or shared_fs):
+        raise UsageError("--scheduler and --shared-fs go with --executor dask")
+    if cache:
+        from bakery.io.cache import open_cache
+
+        cache = open_cache(cache)
     result = run(rec, list(products) or None, force=force, jobs=jobs, keep_going=keep_going,
-                 dry_run=dry_run, progress=progress,
+                 dry_run=dry_run, progress=progress, executor=executor, scheduler=scheduler,
+                 shared_fs=shared_fs, cache=cache or None,
                  on_start=(lambda n: click.echo(f"    baking  {n} ...", err=True))
                  if tty else None,
                  on_warning=None if quiet else (lambda w: click.echo(f"bakery: warning: {w}",
@@ -376,6 +398,47 @@ def schema():
     from bakery.recipe.schema import json_schema
 
     click.echo(json.dumps(json_schema(), indent=2))
+
+
+@cli.group()
+def cache() -> None:
+    """Look after a shared cache folder (bakery bake --cache DIR)."""
+
+
+@cache.command("info")
+@click.argument("location", type=click.Path())
+@click.option("--json", "as_json", is_flag=True, help="Print JSON for machines.")
+def cache_info(location, as_json):
+    """Entries, blobs and bytes in the cache at LOCATION, and the library versions keys hold."""
+    from bakery.io.cache import open_cache
+
+    _print_cache(open_cache(location).info(), as_json)
+
+
+@cache.command("gc")
+@click.argument("location", type=click.Path())
+@click.option("--max-size", required=True, metavar="SIZE",
+              help="Keep at most this much (500M, 10G): least recently used entries go first.")
+@click.option("--json", "as_json", is_flag=True, help="Print JSON for machines.")
+def cache_gc(location, max_size, as_json):
+    """Shrink the cache at LOCATION to --max-size; remove blobs no entry names."""
+    from bakery.io.cache import open_cache, parse_size
+
+    _print_cache(open_cache(location).gc(parse_size(max_size)), as_json)
+
+
+def _print_cache(info: dict, as_json: bool) -> None:
+    import json
+
+    if as_json:
+        click.echo(json.dumps(info, indent=2, sort_keys=True))
+        return
+    for k, v in info.items():
+        if k == "libraries":
+            v = ", ".join(f"{n} {ver}" for n, ver in v.items())
+        elif k.endswith("bytes"):
+            v = f"{v:,} ({v / 2**20:.1f} MiB)"
+        click.echo(f"{k.replace('_', ' '):>16}  {v}")
 
 
 @cli.group()

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from dataclasses import dataclass, field
 from enum import StrEnum
 from pathlib import Path
@@ -63,13 +64,19 @@ def content_key(recipe: Recipe, product: Product, state: State, keys: dict) -> t
                                  "(relative to the recipe file)")
             inputs[slot] = "file:" + state.file_hash(path)
     params = _params_json(product.params)
-    outputs = json.dumps([str(p) for p in product.all_outputs])
+    # outputs relative to the recipe's folder: a clone elsewhere (another machine, CI) has
+    # the same keys, so a shared cache serves it
+    outputs = json.dumps([_relative(recipe.root, p) for p in product.all_outputs])
     parts = {"op": f"{product.op.name}/{product.op.version}", "bakery": __version__,
              "params": hashlib.sha256((params + outputs).encode()).hexdigest()[:16],
              "inputs": hashlib.sha256(json.dumps(inputs, sort_keys=True).encode())
              .hexdigest()[:16]}
     key = hashlib.sha256(json.dumps(parts, sort_keys=True).encode()).hexdigest()
     return key, parts
+
+
+def _relative(root: Path, path) -> str:
+    return str(path).removeprefix(str(root) + os.sep)
 
 
 _PARAMS_JSON: dict = {}

@@ -10,9 +10,9 @@ it declares.
 
 from __future__ import annotations
 
+import os
 import time
 from collections import deque
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass, field
 from enum import StrEnum
 from pathlib import Path
@@ -31,6 +31,7 @@ class Status(StrEnum):
     """How a product's run ended."""
 
     RAN = "ran"
+    CACHED = "from cache"
     UP_TO_DATE = "up to date"
     FAILED = "failed"
     SKIPPED = "skipped"
@@ -62,14 +63,11 @@ def warm_mesh_kernels() -> float:
 
 
 def _bake_in_child(product: Product, paths: dict):
-    """Worker entry: never raises, returns ("ok", report) or ("error", code, text)."""
-    try:
-        return ("ok", product.op(output=product.output, inputs=paths,
-                                 params=product.resolved_params))
-    except BakeryError as exc:
-        return ("error", exc.exit_code, f"{exc.kind}: {exc}")
-    except Exception as exc:  # noqa: BLE001 -- a bug in one product must not kill the run
-        return ("error", 1, f"internal error: {type(exc).__name__}: {exc}")
+    """Worker entry (kept for callers of the earlier name): see
+    :func:`bakery.recipe.executors.bake_product`."""
+    from bakery.recipe.executors import bake_product
+
+    return bake_product(product, paths)
 
 
 @dataclass
@@ -97,17 +95,26 @@ class RunResult:
 def run(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False,
         jobs: int = 1, keep_going: bool = False, dry_run: bool = False,
         progress=None, state_dir: Path | None = None, on_start=None,
-        on_warning=None) -> RunResult:
+        on_warning=None, executor: str = "local", scheduler: str | None = None,
+        shared_fs: bool = False, cache=None) -> RunResult:
     """Bake what the targets need; see the module docstring.
 
     ``progress(outcome)`` is called as each product finishes, ``on_start(name)``
-    as each starts.
+    as each starts. ``executor`` is ``"local"`` (``jobs`` processes) or ``"dask"``
+    (:mod:`bakery.recipe.executors`); ``cache`` a :class:`bakery.io.cache.DirectoryCache`
+    (or its location): a product whose entry is there is fetched instead of baked
+    (``from cache``), and every product baked is stored.
     """
     say = progress or (lambda _o: None)
     started = on_start or (lambda _n: None)
+    warn = on_warning or (lambda _w: None)
     state = State(state_path(recipe.path, state_dir))
-    if state.warning and on_warning is not None:
-        on_warning(state.warning)
+    if state.warning:
+        warn(state.warning)
+    if cache is not None and not hasattr(cache, "lookup"):
+        from bakery.io.cache import open_cache
+
+        cache = open_cache(cache)
     steps = plan(recipe, targets, force=force, state=state)
     wanted = [s.name for s in steps if s.action is not Action.LEFT_OUT]
     read = {recipe.path} | {input_path(recipe, recipe.products[name], slot)
@@ -129,16 +136,21 @@ def run(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False
     stop = False
     running: dict = {}   # future -> (name, start time)
 
+    def record(name: str, status: Status, report, seconds: float) -> None:
+        step = by_name[name]
+        outs = {str(p): file_stamp(str(p)) for p in report.outputs}
+        outs = {p: st for p, st in outs.items() if st is not None}
+        state.record(name, {**step.parts, "key": step.key, "outputs": outs})
+        outcomes[name] = Outcome(name, status, step.reason, seconds, report)
+
     def finish(name: str, result, seconds: float) -> None:
         nonlocal stop
         unfinished.discard(name)
         step = by_name[name]
         if result[0] == "ok":
-            report = result[1]
-            outs = {str(p): file_stamp(str(p)) for p in report.outputs}
-            outs = {p: st for p, st in outs.items() if st is not None}
-            state.record(name, {**step.parts, "key": step.key, "outputs": outs})
-            outcomes[name] = Outcome(name, Status.RAN, step.reason, seconds, report)
+            record(name, Status.RAN, result[1], seconds)
+            if cache is not None:
+                _store(cache, recipe, step, result[1], warn)
         else:
             state.record(name, None)
             failed.add(name)
@@ -147,6 +159,16 @@ def run(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False
             if not keep_going:
                 stop = True
         say(outcomes[name])
+
+    def from_cache(name: str) -> bool:
+        start = time.perf_counter()
+        report = _fetch(cache, recipe, by_name[name])
+        if report is None:
+            return False
+        unfinished.discard(name)
+        record(name, Status.CACHED, report, time.perf_counter() - start)
+        say(outcomes[name])
+        return True
 
     def ready(name: str) -> bool:  # every dependency finished (or was not run at all)
         return all(d not in unfinished for d in dependencies(recipe, name))
@@ -160,19 +182,20 @@ def run(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False
         outcomes[name] = Outcome(name, Status.SKIPPED, why)
         say(outcomes[name])
 
-    # spawn, not fork: a forked child inherits OpenImageIO's and numpy's thread pools in
-    # whatever state they were, and can deadlock in them
-    if jobs > 1 and any(_reads_meshes(recipe.products[s.name]) for s in to_run):
+    from bakery.recipe.executors import make_executor
+
+    if to_run and (jobs > 1 or executor != "local") and \
+            any(_reads_meshes(recipe.products[s.name]) for s in to_run):
         warm_mesh_kernels()      # fills numba's disk cache once, so workers load it
-    executor = ProcessPoolExecutor(jobs, mp_context=_spawn_context(),
-                                   initializer=_worker_init) if jobs > 1 else None
+    pool = make_executor(executor, jobs, scheduler, shared_fs=shared_fs,
+                         file_hash=state.file_hash) if to_run else None
     # leftovers of killed runs: older than this run, and untouched for a while (a file that
     # another bakery is writing right now is modified as it goes, and is left alone)
     remove_leftovers(recipe, [s.name for s in to_run], time.time() - LEFTOVER_GRACE_S)
     try:
         while queue or running:
             waiting = []
-            while queue and (executor is None or len(running) < jobs):
+            while queue and (pool is None or len(running) < pool.capacity):
                 name = queue.popleft()
                 if stop:
                     skip(name, "an earlier product failed")
@@ -180,59 +203,78 @@ def run(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False
                     skip(name, "a dependency failed")
                 elif not ready(name):
                     waiting.append(name)
-                elif executor is None:
-                    started(name)
-                    start = time.perf_counter()
-                    finish(name, _bake_in_child(*_work(recipe, name)),
-                           time.perf_counter() - start)
+                elif cache is not None and from_cache(name):
+                    continue
                 else:
                     started(name)
-                    running[executor.submit(_bake_in_child, *_work(recipe, name))] = (
-                        name, time.perf_counter())
+                    product, paths = _work(recipe, name)
+                    related = {slot: list(state.products.get(ref.name, {}).get("outputs", {}))
+                               for slot, ref in product.inputs.items() if ref.kind == "product"}
+                    running[pool.submit(product, paths, related)] = (name, time.perf_counter())
             queue.extendleft(reversed(waiting))
             if running:
-                done, _ = wait(list(running), return_when=FIRST_COMPLETED)
-                for fut in done:
+                for fut in pool.wait(running):
                     name, start = running.pop(fut)
-                    finish(name, fut.result(), time.perf_counter() - start)
+                    finish(name, pool.result(fut), time.perf_counter() - start)
             elif queue and waiting and len(waiting) == len(queue):
                 break  # cannot happen in an acyclic plan; guard against a hang
     except BaseException:
         # interrupted (a signal) or failed: stop the workers now, not after their products,
         # and remove the temporary files they were writing
-        if executor is not None:
-            _stop_workers(executor)
-            executor = None
+        if pool is not None:
+            pool.stop()
+            pool = None
             remove_leftovers(recipe, [n for n, _ in running.values()], None)
         raise
     finally:
-        if executor is not None:
-            executor.shutdown()
+        if pool is not None:
+            pool.close()
         state.save()   # compacts the journal of what finished into the state file
     done = [outcomes[s.name] for s in steps if s.name in outcomes]
     outputs = {o.name: sorted(state.products[o.name].get("outputs", {}))
-               for o in done if o.status in (Status.RAN, Status.UP_TO_DATE)
+               for o in done if o.status in (Status.RAN, Status.CACHED, Status.UP_TO_DATE)
                and o.name in state.products}
     return RunResult(done, files_read, outputs)
 
 
-def _worker_init() -> None:
-    import signal
-
-    # the parent decides what a Ctrl-C does: it stops the workers itself
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+def _cacheable(recipe: Recipe, paths) -> bool:
+    """Only outputs under the recipe's folder are cached (entries hold relative paths)."""
+    root = str(recipe.root) + os.sep
+    return all(os.path.abspath(p).startswith(root) for p in paths)
 
 
-def _stop_workers(executor: ProcessPoolExecutor) -> None:
-    processes = list(getattr(executor, "_processes", {}).values())
-    for proc in processes:
-        proc.terminate()
-    for proc in processes:
-        proc.join(5)
-        if proc.is_alive():
-            proc.kill()
-    executor.shutdown(wait=False, cancel_futures=True)
+def _store(cache, recipe: Recipe, step, report, warn) -> None:
+    """Store a baked product in the cache; a cache that cannot be written is a warning, never
+    a failed product."""
+    from bakery.io.cache import cache_key
+
+    paths = [Path(os.path.abspath(p)) for p in report.outputs]
+    if not paths or not _cacheable(recipe, paths):
+        return
+    try:
+        cache.store(cache_key(step.key), paths, recipe.root, report.to_dict())
+    except (OSError, BakeryError) as exc:
+        warn(f"could not store '{step.name}' in the cache {cache}: {exc}")
+
+
+def _fetch(cache, recipe: Recipe, step):
+    """The report of a product restored from the cache, or None (a miss, or a corrupt entry:
+    then removed, and the product is baked)."""
+    from bakery.io.cache import cache_key
+    from bakery.report import Report
+
+    hit = cache.lookup(cache_key(step.key))
+    if hit is None:
+        return None
+    try:
+        if not cache.restore(hit, recipe.root):
+            return None
+    except (OSError, BakeryError):
+        return None
+    fields = {k: v for k, v in hit.report.items() if k in Report.__dataclass_fields__}
+    report = Report(**fields)
+    report.outputs = [str(recipe.root / f["path"]) for f in hit.files]
+    return report
 
 
 def remove_leftovers(recipe: Recipe, names: list[str], before: float | None, *,
@@ -256,9 +298,3 @@ def remove_leftovers(recipe: Recipe, names: list[str], before: float | None, *,
             remove_quietly(path)
             removed.append(str(path))
     return removed
-
-
-def _spawn_context():
-    import multiprocessing as mp
-
-    return mp.get_context("spawn")

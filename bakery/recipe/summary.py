@@ -17,7 +17,7 @@ SHOWN_AFTER = (Status.UP_TO_DATE, Status.LEFT_OUT, Status.WOULD_RUN)
 def summary_line(o) -> str:
     """One line per product: status, time, its main error figure, NaN texels fixed."""
     text = f"{o.status:>10}  {o.name}"
-    if o.status in (Status.RAN, Status.FAILED):
+    if o.status in (Status.RAN, Status.CACHED, Status.FAILED):
         text += f"  {o.seconds:.2f}s"
     if o.report is not None:
         figs = [f"{k}={o.report.figures[k]:.4g}" for k in MAIN_FIGURES if k in o.report.figures]
@@ -26,7 +26,7 @@ def summary_line(o) -> str:
         if figs:
             text += "  " + " ".join(figs)
     if o.status in (Status.UP_TO_DATE, Status.LEFT_OUT, Status.SKIPPED, Status.WOULD_RUN) or \
-            (o.status is Status.RAN and o.reason != "never built"):
+            (o.status in (Status.RAN, Status.CACHED) and o.reason != "never built"):
         text += f"  ({o.reason})"
     if o.error:
         text += "\n            " + o.error.replace("\n", "\n            ")

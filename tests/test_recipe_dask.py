@@ -1,0 +1,90 @@
+"""The Dask executor on a real local cluster (2 worker processes): same bytes as local runs
+and as the cache in a fresh clone, an existing cluster joined by address, a worker killed
+mid-product."""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+import threading
+
+import pytest
+from support import slow_batch
+from test_cache import outputs, project
+
+from bakery.recipe import load_recipe
+from bakery.recipe.run import Status, run
+
+distributed = pytest.importorskip("distributed")
+
+
+def test_local_dask_and_cache_in_a_fresh_clone_give_the_same_bytes(tmp_path, run_cli):
+    local = project(tmp_path / "local")
+    res = run_cli("bake", local, "-j", "2")
+    assert res.code == 0, res.err
+    dask = project(tmp_path / "dask")
+    res = run_cli("bake", dask, "--executor", "dask", "-j", "2", "--cache", tmp_path / "cache")
+    assert res.code == 0, res.err
+    # progress and summary as for local runs: one line per product, its figures
+    assert res.err.count("       ran  ") == 6 and "mean_radiance_rel_error=" in res.err
+    clone = project(tmp_path / "elsewhere" / "clone")
+    res = run_cli("bake", clone, "--cache", tmp_path / "cache")
+    assert res.code == 0 and res.err.count("from cache") == 6, res.err
+    want = outputs(tmp_path / "local")
+    assert len(want) == 11   # 4 normal maps, 6 cube faces, the lat-long image
+    assert outputs(tmp_path / "dask") == want
+    assert outputs(tmp_path / "elsewhere" / "clone") == want
+    again = run_cli("bake", dask, "--executor", "dask", "-j", "2")
+    assert again.code == 0 and again.err.count("up to date") == 6
+
+
+def test_an_existing_cluster_by_address_with_and_without_a_shared_file_system(tmp_path):
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        shipped = project(tmp_path / "shipped")
+        result = run(load_recipe(shipped), executor="dask", scheduler=cluster.scheduler_address)
+        assert {o.status for o in result.outcomes} == {Status.RAN}
+        shared = project(tmp_path / "shared")
+        result = run(load_recipe(shared), executor="dask", scheduler=cluster.scheduler_address,
+                     shared_fs=True)
+        assert {o.status for o in result.outcomes} == {Status.RAN}
+    assert outputs(tmp_path / "shipped") == outputs(tmp_path / "shared")
+    # the report names the client's files, not the worker's scratch folder
+    cube = next(o for o in result.outcomes if o.name == "cube")
+    assert all(p.startswith(str(tmp_path / "shared")) for p in cube.report.outputs)
+
+
+def test_failures_keep_going_and_unreachable_schedulers(tmp_path, run_cli, monkeypatch):
+    path = project(tmp_path / "p")
+    (tmp_path / "p" / "h" / "t3.png").write_bytes(b"\x89PNG\r\n\x1a\n broken")
+    res = run_cli("bake", path, "--executor", "dask", "-j", "2", "--keep-going")
+    assert res.code == 4, res.err
+    assert "failed  tiles[t3]" in res.err and res.err.count("       ran  ") == 5
+    monkeypatch.setenv("BAKERY_DASK_CONNECT_TIMEOUT", "1s")
+    res = run_cli("bake", path, "--executor", "dask", "--scheduler", "tcp://127.0.0.1:9")
+    assert res.code == 2 and "cannot reach tcp://127.0.0.1:9" in res.err
+    res = run_cli("bake", path, "--shared-fs")
+    assert res.code == 2 and "go with --executor dask" in res.err
+
+
+def test_a_worker_killed_mid_product_is_retried_and_nothing_partial_is_written(tmp_path):
+    recipe = slow_batch(tmp_path, 4, "k", "kill.yaml")
+    killed: list = []
+
+    def kill_one() -> None:
+        workers = [p for p in multiprocessing.active_children() if p.is_alive()]
+        if workers:
+            os.kill(workers[0].pid, signal.SIGKILL)
+            killed.append(workers[0].pid)
+
+    def on_start(name: str) -> None:
+        if not killed and name.endswith("[k0]"):
+            threading.Timer(0.6, kill_one).start()
+
+    result = run(load_recipe(recipe), executor="dask", jobs=2, on_start=on_start)
+    assert killed, "no worker process was found to kill"
+    assert {o.status for o in result.outcomes} == {Status.RAN}, \
+        [(o.name, o.status, o.error) for o in result.outcomes]
+    out = sorted(p.name for p in (tmp_path / "out").iterdir())
+    assert out == [f"k{i}_n.png" for i in range(4)]   # no temporary file left
