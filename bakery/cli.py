@@ -350,8 +350,9 @@ def clean(recipe, with_state, sets, allow_outside):
     rec = load_recipe(recipe, _parse_sets(sets), list(allow_outside))
     removed = remove_leftovers(rec, list(rec.products), None, every=True)
     if with_state:
-        for p in (state_path(rec.path), state_path(rec.path).with_name(
-                state_path(rec.path).name + ".bad")):
+        state = state_path(rec.path)
+        for p in [state] + [state.with_name(state.name + s) for s in (".bad", ".lock",
+                                                                       ".journal")]:
             if p.exists():
                 p.unlink()
                 removed.append(str(p))

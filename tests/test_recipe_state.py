@@ -203,3 +203,41 @@ def test_a_killed_run_leaves_what_finished_and_the_next_run_skips_it(folder, run
     status = {line.split("  ")[-2].strip(): line for line in res.out.splitlines()}
     for name in finished:                          # b0_n.png was baked by n[b0]
         assert "up to date" in status[f"n[{name.split('_')[0]}]"], res.out
+
+
+_CONCURRENT = """
+import sys
+from bakery.recipe import load_recipe
+from bakery.recipe.run import run
+r = run(load_recipe(sys.argv[1]), sys.argv[2:])
+sys.exit(r.exit_code)
+"""
+
+
+def test_two_concurrent_runs_keep_each_others_records(tmp_path):
+    import subprocess
+    import sys
+
+    import numpy as np
+
+    from bakery.io import images
+    from bakery.recipe import load_recipe
+    from bakery.recipe.run import Status, run
+
+    rng = np.random.default_rng(0)
+    inputs, products = ["inputs:"], ["products:"]
+    for i in range(40):
+        images.write_image(tmp_path / f"h{i}.png", rng.random((96, 96, 1), dtype=np.float32),
+                           depth="uint16")
+        inputs.append(f"  h{i}: h{i}.png")
+        products.append(f"  p{i}: {{op: normal, height: h{i}, output: out/p{i}.png}}")
+    lines = ["version: 1", *inputs, *products]
+    recipe = tmp_path / "r.yaml"
+    recipe.write_text("\n".join(lines) + "\n")
+    names = [f"p{i}" for i in range(40)]
+    a = subprocess.Popen([sys.executable, "-c", _CONCURRENT, str(recipe), *names[:20]])
+    b = subprocess.Popen([sys.executable, "-c", _CONCURRENT, str(recipe), *names[20:]])
+    assert a.wait(120) == 0 and b.wait(120) == 0
+    again = run(load_recipe(recipe))
+    assert {o.status for o in again.outcomes} == {Status.UP_TO_DATE}, \
+        [o.name for o in again.outcomes if o.status is not Status.UP_TO_DATE]

@@ -10,6 +10,7 @@ as if there were none; the cost is a rebuild.
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import os
@@ -46,12 +47,20 @@ class State:
     ``warning`` says what was set aside on load (None when the state was fine or absent).
     """
 
-    def __init__(self, path: Path):
+    def __init__(self, path: Path, *, lock: bool = True):
         self.path = path
         self.files: dict = {}
         self.products: dict = {}
         self.warning: str | None = None
         self._seen: dict[str, str] = {}
+        self._recorded: dict = {}   # what this object recorded (laid over the disk on save)
+        if lock:
+            with self._locked():
+                self._load(path)
+        else:
+            self._load(path)
+
+    def _load(self, path: Path) -> None:
         if not os.path.lexists(path):
             self._replay()
             return
@@ -111,6 +120,28 @@ class State:
             else:
                 self.products[name] = entry
 
+    @contextlib.contextmanager
+    def _locked(self):
+        """An exclusive lock on the state (``... .bakery-state.json.lock`` beside it) while
+        the journal is appended to or the state rewritten: two runs of one recipe at once
+        never lose each other's records. Where locks are unavailable, runs go unlocked."""
+        try:
+            import fcntl
+        except ImportError:   # pragma: no cover - not POSIX
+            yield
+            return
+        try:
+            fd = os.open(self.path.with_name(self.path.name + ".lock"),
+                         os.O_RDWR | os.O_CREAT, 0o644)
+        except OSError:
+            yield
+            return
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX)
+            yield
+        finally:
+            os.close(fd)   # releases the lock
+
     def record(self, name: str, entry: dict | None) -> None:
         """Note that product ``name`` finished (``entry``) or failed (None): kept in memory and
         appended to the journal at once, so a killed run still leaves what finished; the cost
@@ -119,9 +150,10 @@ class State:
             self.products.pop(name, None)
         else:
             self.products[name] = entry
+        self._recorded[name] = entry
         line = json.dumps({"product": name, "entry": entry}, sort_keys=True) + "\n"
         try:
-            with open(self.journal, "a", encoding="utf-8") as f:
+            with self._locked(), open(self.journal, "a", encoding="utf-8") as f:
                 f.write(line)
         except OSError:
             pass   # the state is saved whole at the end of the run anyway
@@ -147,16 +179,32 @@ class State:
         return digest
 
     def save(self) -> None:
-        """Write the whole state atomically and drop the journal it now contains."""
+        """Write the whole state atomically and drop the journal it now contains.
+
+        Under the lock, what is on disk now (another run of the recipe may have saved or
+        journalled meanwhile) is read again and this run's own records are laid over it, so
+        concurrent runs keep each other's products."""
         from bakery.io.files import write_text
 
-        write_text(self.path, json.dumps({"format": STATE_FORMAT, "files": self.files,
-                                                 "products": self.products},
-                                                indent=1, sort_keys=True) + "\n")
-        try:
-            os.unlink(self.journal)
-        except OSError:
-            pass
+        with self._locked():
+            disk = State(self.path, lock=False) if (self._recorded or self.files) else None
+            if disk is not None and disk.warning is None:
+                files = {**disk.files, **self.files}
+                products = dict(disk.products)
+                for name, entry in self._recorded.items():
+                    if entry is None:
+                        products.pop(name, None)
+                    else:
+                        products[name] = entry
+                self.files, self.products = files, products
+            write_text(self.path, json.dumps({"format": STATE_FORMAT, "files": self.files,
+                                              "products": self.products},
+                                             indent=1, sort_keys=True) + "\n")
+            try:
+                os.unlink(self.journal)
+            except OSError:
+                pass
+        self._recorded = {}
 
 
 def file_stamp(path: str) -> list | None:
