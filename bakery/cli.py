@@ -582,6 +582,24 @@ def bench_recipe(repeat, products, json_path, plot_path):
     _finish_bench(mod, result, json_path, plot_path)
 
 
+@bench.command("batch")
+@click.option("--products", default=40, show_default=True, type=click.IntRange(2),
+              help="Products of the batch recipe.")
+@click.option("--size", default=128, show_default=True, type=click.IntRange(8),
+              help="Height map size of each product.")
+@click.option("--scale", default=10_000, show_default=True, type=click.IntRange(0),
+              help="Products of the no-op/state scale run (0: skip it).")
+@click.option("--json", "json_path", type=click.Path())
+@click.option("--plot", "plot_path", type=click.Path())
+def bench_batch(products, size, scale, json_path, plot_path):
+    """A batch recipe through local -j1/-j2, Dask with 2 workers and the cache in a fresh
+    clone, against direct calls; a no-op run at scale."""
+    from bakery.bench import batch as mod
+
+    result = mod.run(products, size, scale, progress=lambda m: click.echo(m, err=True))
+    _finish_bench(mod, result, json_path, plot_path)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point: run the CLI and map exceptions to documented exit codes."""
     import os

@@ -106,3 +106,13 @@ def test_cubemap_vs_cmft_skips_cleanly_without_cmft(monkeypatch, run_cli):
         assert res.code == 0 and "skipped" in res.out
     timed = bench_cubemap._timed_command(["true"])
     assert timed["wall_s"] >= 0
+
+
+def test_batch_benchmark_runs():
+    from bakery.bench import batch as bench_batch
+
+    result = bench_batch.run(products=3, size=16, scale=0)
+    cases = [r["case"] for r in result["rows"]]
+    assert "cache hit, fresh clone" in cases and "local -j2" in cases
+    assert all(r["identical"] for r in result["rows"])
+    assert "cache hit / no-op run" in bench_batch.render(result)
