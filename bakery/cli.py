@@ -268,8 +268,9 @@ def _recipe_options(f):
 @click.option("--shared-fs", is_flag=True,
               help="With --executor dask: workers see the recipe's folder at the same path, "
                    "so they read inputs and write outputs in place instead of shipping bytes.")
-@click.option("--cache", "cache", default=None, metavar="DIR", envvar="BAKERY_CACHE",
-              help="A shared cache folder (for example on a network share): products whose "
+@click.option("--cache", "cache", default=None, metavar="DIR|URL", envvar="BAKERY_CACHE",
+              help="A shared cache: a folder (for example on a network share) or an HTTP "
+                   "cache URL (Bazel remote-cache protocol). Products whose "
                    "entry is there are fetched instead of baked; baked ones are stored. "
                    "Default: $BAKERY_CACHE.")
 @_recipe_options

@@ -251,3 +251,131 @@ def test_a_cache_that_cannot_be_written_is_a_warning(tmp_path, run_cli):
 def test_parse_size():
     assert parse_size("500M") == 500 << 20 and parse_size("1.5G") == int(1.5 * (1 << 30))
     assert parse_size("4096") == 4096 and parse_size("2GiB") == 2 << 30
+
+
+# ------------------------------------------------------------------ HTTP (Bazel protocol)
+
+class _Store:
+    """A minimal Bazel-protocol cache server on the loopback address, for these tests."""
+
+    def __init__(self, auth: str | None = None):
+        import http.server
+        import threading
+
+        self.data: dict = {}
+        self.requests: list = []
+        store = self
+
+        class Handler(http.server.BaseHTTPRequestHandler):
+            def log_message(self, *args):
+                pass
+
+            def _allowed(self) -> bool:
+                if auth is not None and self.headers.get("Authorization") != auth:
+                    self.send_response(401)
+                    self.end_headers()
+                    return False
+                return True
+
+            def do_GET(self):
+                store.requests.append(("GET", self.path))
+                if not self._allowed():
+                    return
+                body = store.data.get(self.path)
+                self.send_response(200 if body is not None else 404)
+                self.send_header("Content-Length", str(len(body or b"")))
+                self.end_headers()
+                self.wfile.write(body or b"")
+
+            def do_HEAD(self):
+                store.requests.append(("HEAD", self.path))
+                if not self._allowed():
+                    return
+                self.send_response(200 if self.path in store.data else 404)
+                self.end_headers()
+
+            def do_PUT(self):
+                store.requests.append(("PUT", self.path))
+                if not self._allowed():
+                    return
+                n = int(self.headers["Content-Length"])
+                store.data[self.path] = self.rfile.read(n)
+                self.send_response(200)
+                self.end_headers()
+
+        self.server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), Handler)
+        self.thread = threading.Thread(target=self.server.serve_forever, daemon=True)
+        self.thread.start()
+        self.url = f"http://127.0.0.1:{self.server.server_address[1]}/bakery"
+
+    def close(self):
+        self.server.shutdown()
+        self.server.server_close()
+
+
+@pytest.fixture
+def http_store():
+    store = _Store()
+    yield store
+    store.close()
+
+
+def test_an_http_cache_serves_a_fresh_clone(tmp_path, http_store, run_cli):
+    first = project(tmp_path / "a")
+    res = run_cli("bake", first, "--cache", http_store.url)
+    assert res.code == 0, res.err
+    assert any(p.startswith("/bakery/ac/") for p in http_store.data)
+    assert any(p.startswith("/bakery/cas/") for p in http_store.data)
+    clone = project(tmp_path / "b")
+    res = run_cli("bake", clone, "--cache", http_store.url)
+    assert res.code == 0 and res.err.count("from cache") == 6, res.err
+    assert outputs(tmp_path / "b") == outputs(tmp_path / "a")
+
+
+def test_a_corrupt_http_blob_is_never_served_and_is_replaced(tmp_path, http_store):
+    path = project(tmp_path / "a")
+    run(load_recipe(path), ["tiles[t0]"], cache=http_store.url)
+    good = (tmp_path / "a" / "out" / "t0_n.png").read_bytes()
+    blob = next(p for p in http_store.data if "/cas/" in p)
+    http_store.data[blob] = b"not the bytes"
+    clone = project(tmp_path / "b")
+    result = run(load_recipe(clone), ["tiles[t0]"], cache=http_store.url)
+    assert [o.status for o in result.outcomes if o.name == "tiles[t0]"] == [Status.RAN]
+    assert (tmp_path / "b" / "out" / "t0_n.png").read_bytes() == good
+    assert http_store.data[blob] == good          # the bad blob was sent again, whole
+    third = project(tmp_path / "c")
+    result = run(load_recipe(third), ["tiles[t0]"], cache=http_store.url)
+    assert [o.status for o in result.outcomes if o.name == "tiles[t0]"] == [Status.CACHED]
+    assert (tmp_path / "c" / "out" / "t0_n.png").read_bytes() == good
+
+
+def test_an_unreachable_http_cache_is_a_warning_not_a_failure(tmp_path, run_cli):
+    import socket
+
+    with socket.socket() as s:   # a port nothing listens on
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    path = project(tmp_path / "a")
+    res = run_cli("bake", path, "--cache", f"http://127.0.0.1:{port}/c")
+    assert res.code == 0, res.err
+    assert res.err.count("warning") == 1 and "cache was off" in res.err
+    assert len(outputs(tmp_path / "a")) == 11
+    res = run_cli("cache", "info", f"http://127.0.0.1:{port}/c")
+    assert res.code == 2 and "looked after by its server" in res.err
+
+
+def test_http_cache_basic_authentication(tmp_path):
+    import base64
+
+    store = _Store(auth="Basic " + base64.b64encode(b"ci:s3cret").decode())
+    try:
+        path = project(tmp_path / "a")
+        url = store.url.replace("http://", "http://ci:s3cret@")
+        run(load_recipe(path), ["tiles[t0]"], cache=url)
+        assert any("/ac/" in p for p in store.data)
+        warned = []
+        run(load_recipe(project(tmp_path / "b")), ["tiles[t0]"], cache=store.url,
+            on_warning=warned.append)
+        assert warned and "401" in warned[0]
+    finally:
+        store.close()

@@ -1,7 +1,8 @@
 """A shared cache of baked products: content-addressed, safe to share between machines.
 
-A cache is a folder (local, or on a network share that several machines and CI mount)
-laid out as Bazel's disk cache is:
+A cache is a folder (local, or on a network share that several machines and CI mount), or
+an HTTP server speaking Bazel's remote-cache protocol (:class:`HttpCache`); both are laid
+out as Bazel's disk cache is:
 
 * ``cas/ab/abcdef...`` holds file contents by their SHA-256 (the blob's name *is* its hash);
 * ``ac/12/1234...json`` holds one manifest per product key: the files the product wrote
@@ -286,11 +287,133 @@ def parse_size(text: str) -> int:
     return int(value * units[unit])
 
 
-def open_cache(location: str | os.PathLike) -> DirectoryCache:
-    """The cache at ``location`` (a folder)."""
+class HttpCache:
+    """A cache behind an HTTP server speaking the simple protocol of Bazel's remote caches:
+    ``GET``/``PUT``/``HEAD`` of ``/ac/<key>`` (here: the manifest, JSON) and
+    ``/cas/<sha256>`` (file contents). Servers: bazel-remote (with
+    ``--disable_http_ac_validation``, since bakery's manifests are not Bazel's
+    ``ActionResult`` messages), nginx with WebDAV ``PUT``, any object store behind such a
+    proxy. ``https://user:password@host/prefix`` sends basic authentication.
+
+    A cache that cannot be reached is never a failed build: the first network error turns
+    the cache off for the rest of the run (``problem`` says why) and products are baked.
+    Every blob is hashed as it is read; a bad one is never served (the product is baked and
+    stored again, replacing it).
+    """
+
+    def __init__(self, url: str, timeout: float = 30.0):
+        import base64
+        from urllib.parse import urlsplit, urlunsplit
+
+        parts = urlsplit(url)
+        if not parts.hostname:
+            raise UsageError(f"--cache {url}: not a URL with a host",
+                             hint="for example http://cache.example:8080/bakery")
+        self.headers = {}
+        if parts.username is not None:
+            token = f"{parts.username}:{parts.password or ''}".encode()
+            self.headers["Authorization"] = "Basic " + base64.b64encode(token).decode()
+        netloc = parts.hostname + (f":{parts.port}" if parts.port else "")
+        self.base = urlunsplit((parts.scheme, netloc, parts.path.rstrip("/"), "", ""))
+        self.timeout = timeout
+        self.problem: str | None = None
+        self.corrupt = 0
+        self.bad: set = set()   # blobs found corrupt in this run
+
+    def __str__(self) -> str:
+        return self.base
+
+    def _request(self, method: str, path: str, data=None, length: int | None = None):
+        """The response of one request (caller closes it), None for 404; a network error or
+        another status turns the cache off and raises OSError."""
+        import urllib.error
+        import urllib.request
+
+        if self.problem:
+            raise OSError(self.problem)
+        headers = dict(self.headers)
+        if length is not None:
+            headers["Content-Length"] = str(length)
+            headers["Content-Type"] = "application/octet-stream"
+        req = urllib.request.Request(f"{self.base}/{path}", data=data, method=method,
+                                     headers=headers)
+        try:
+            return urllib.request.urlopen(req, timeout=self.timeout)
+        except urllib.error.HTTPError as exc:
+            exc.close()
+            if exc.code == 404:
+                return None
+            self.problem = f"{method} {self.base}/{path}: HTTP {exc.code} {exc.reason}"
+        except (urllib.error.URLError, OSError, ValueError) as exc:
+            reason = getattr(exc, "reason", exc)
+            self.problem = f"{self.base} cannot be reached: {reason}"
+        raise OSError(self.problem)
+
+    def lookup(self, key: str) -> Hit | None:
+        resp = self._request("GET", f"ac/{key}")
+        if resp is None:
+            return None
+        with resp:
+            body = resp.read(MAX_MANIFEST_BYTES + 1)
+        try:
+            data = json.loads(body) if len(body) <= MAX_MANIFEST_BYTES else None
+        except (ValueError, RecursionError):
+            data = None
+        if not _valid_manifest(data, key):
+            self.corrupt += 1
+            return None
+        return Hit(key, data["files"], data["report"])
+
+    def restore(self, hit: Hit, root: Path) -> bool:
+        from bakery.io.files import AtomicFile
+
+        for f in hit.files:
+            def verify(tmp: str, f=f) -> None:
+                if os.path.getsize(tmp) != f["size"] or file_sha256(tmp) != f["sha256"]:
+                    raise _Corrupt()
+
+            resp = self._request("GET", f"cas/{f['sha256']}")
+            if resp is None:
+                self.corrupt += 1
+                return False
+            try:
+                with resp, AtomicFile(root / f["path"], verify=verify) as tmp, \
+                        open(tmp, "wb") as dst:
+                    dst.writelines(iter(lambda resp=resp: resp.read(1 << 20), b""))
+            except _Corrupt:
+                self.corrupt += 1
+                self.bad.add(f["sha256"])   # the next store sends it again, replacing it
+                return False
+        return True
+
+    def store(self, key: str, files: list[Path], root: Path, report: dict) -> None:
+        entries = []
+        for path in files:
+            sha = file_sha256(path)
+            size = path.stat().st_size
+            head = None if sha in self.bad else self._request("HEAD", f"cas/{sha}")
+            if head is not None:
+                head.close()
+            else:
+                with open(path, "rb") as body:
+                    self._request("PUT", f"cas/{sha}", body, size).close()
+            entries.append({"path": Path(os.path.relpath(path, root)).as_posix(),
+                            "sha256": sha, "size": size})
+        manifest = (json.dumps({"format": CACHE_FORMAT, "key": key, "files": entries,
+                                "report": report}, indent=1, sort_keys=True) + "\n").encode()
+        self._request("PUT", f"ac/{key}", manifest, len(manifest)).close()
+
+    def info(self) -> dict:
+        raise UsageError(f"bakery cache info works on cache folders; {self.base} is looked "
+                         "after by its server", hint="use the server's own tools")
+
+    gc = info
+
+
+def open_cache(location: str | os.PathLike):
+    """The cache at ``location``: a folder (:class:`DirectoryCache`) or an ``http(s)://``
+    URL (:class:`HttpCache`)."""
     text = os.fspath(location)
     if text.startswith(("http://", "https://")):
-        raise UsageError(f"--cache {text}: HTTP caches are not supported yet",
-                         hint="give a folder, for example on a network share every machine "
-                              "mounts")
+        return HttpCache(text)
     return DirectoryCache(text)

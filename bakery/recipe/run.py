@@ -101,9 +101,9 @@ def run(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False
 
     ``progress(outcome)`` is called as each product finishes, ``on_start(name)``
     as each starts. ``executor`` is ``"local"`` (``jobs`` processes) or ``"dask"``
-    (:mod:`bakery.recipe.executors`); ``cache`` a :class:`bakery.io.cache.DirectoryCache`
-    (or its location): a product whose entry is there is fetched instead of baked
-    (``from cache``), and every product baked is stored.
+    (:mod:`bakery.recipe.executors`); ``cache`` a :mod:`bakery.io.cache` cache (or its
+    location: a folder or an ``http(s)://`` URL): a product whose entry is there is fetched
+    instead of baked (``from cache``), and every product baked is stored.
     """
     say = progress or (lambda _o: None)
     started = on_start or (lambda _n: None)
@@ -230,6 +230,8 @@ def run(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False
         if pool is not None:
             pool.close()
         state.save()   # compacts the journal of what finished into the state file
+    if getattr(cache, "problem", None):
+        warn(f"the cache was off for the rest of the run after: {cache.problem}")
     done = [outcomes[s.name] for s in steps if s.name in outcomes]
     outputs = {o.name: sorted(state.products[o.name].get("outputs", {}))
                for o in done if o.status in (Status.RAN, Status.CACHED, Status.UP_TO_DATE)
@@ -254,7 +256,8 @@ def _store(cache, recipe: Recipe, step, report, warn) -> None:
     try:
         cache.store(cache_key(step.key), paths, recipe.root, report.to_dict())
     except (OSError, BakeryError) as exc:
-        warn(f"could not store '{step.name}' in the cache {cache}: {exc}")
+        if not hasattr(cache, "problem"):   # a remote cache says why once, after the run
+            warn(f"could not store '{step.name}' in the cache {cache}: {exc}")
 
 
 def _fetch(cache, recipe: Recipe, step):
@@ -263,13 +266,11 @@ def _fetch(cache, recipe: Recipe, step):
     from bakery.io.cache import cache_key
     from bakery.report import Report
 
-    hit = cache.lookup(cache_key(step.key))
-    if hit is None:
-        return None
     try:
-        if not cache.restore(hit, recipe.root):
+        hit = cache.lookup(cache_key(step.key))
+        if hit is None or not cache.restore(hit, recipe.root):
             return None
-    except (OSError, BakeryError):
+    except (OSError, BakeryError):   # an unreachable cache is a miss, never a failure
         return None
     fields = {k: v for k, v in hit.report.items() if k in Report.__dataclass_fields__}
     report = Report(**fields)
