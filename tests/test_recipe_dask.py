@@ -8,6 +8,7 @@ import multiprocessing
 import os
 import signal
 import threading
+from pathlib import Path
 
 import pytest
 from support import slow_batch
@@ -88,3 +89,60 @@ def test_a_worker_killed_mid_product_is_retried_and_nothing_partial_is_written(t
         [(o.name, o.status, o.error) for o in result.outcomes]
     out = sorted(p.name for p in (tmp_path / "out").iterdir())
     assert out == [f"k{i}_n.png" for i in range(4)]   # no temporary file left
+
+
+def _gltf_with_external_buffer(folder: Path, lift: float = 0.0) -> Path:
+    """A 4x4-quad grid as .gltf whose buffer lives in bin/grid.bin (as exporters write)."""
+    import json
+
+    import numpy as np
+
+    n = 5
+    u, v = np.meshgrid(np.linspace(0, 1, n), np.linspace(0, 1, n))
+    pos = np.stack([u.ravel(), v.ravel(), lift * (u * v).ravel()], 1).astype(np.float32)
+    tex = np.stack([u.ravel(), 1 - v.ravel()], 1).astype(np.float32)
+    quads = [(r * n + c, r * n + c + 1, (r + 1) * n + c + 1, (r + 1) * n + c)
+             for r in range(n - 1) for c in range(n - 1)]
+    idx = np.array([[a, b, c, a, c, d] for a, b, c, d in quads], np.uint16).ravel()
+    blob = pos.tobytes() + tex.tobytes() + idx.tobytes()
+    (folder / "bin").mkdir(parents=True, exist_ok=True)
+    (folder / "bin" / "grid.bin").write_bytes(blob)
+    doc = {"asset": {"version": "2.0"}, "scene": 0, "scenes": [{"nodes": [0]}],
+           "nodes": [{"mesh": 0}],
+           "meshes": [{"primitives": [{"attributes": {"POSITION": 0, "TEXCOORD_0": 1},
+                                       "indices": 2}]}],
+           "buffers": [{"byteLength": len(blob), "uri": "bin/grid.bin"}],
+           "bufferViews": [{"buffer": 0, "byteOffset": 0, "byteLength": pos.nbytes},
+                           {"buffer": 0, "byteOffset": pos.nbytes, "byteLength": tex.nbytes},
+                           {"buffer": 0, "byteOffset": pos.nbytes + tex.nbytes,
+                            "byteLength": idx.nbytes}],
+           "accessors": [{"bufferView": 0, "componentType": 5126, "count": n * n,
+                          "type": "VEC3", "min": pos.min(0).tolist(),
+                          "max": pos.max(0).tolist()},
+                         {"bufferView": 1, "componentType": 5126, "count": n * n,
+                          "type": "VEC2"},
+                         {"bufferView": 2, "componentType": 5123, "count": idx.size,
+                          "type": "SCALAR"}]}
+    path = folder / "grid.gltf"
+    path.write_text(json.dumps(doc))
+    return path
+
+
+def test_a_gltf_with_external_buffers_is_keyed_listed_and_shipped_whole(tmp_path, run_cli):
+    _gltf_with_external_buffer(tmp_path)
+    recipe = tmp_path / "r.yaml"
+    recipe.write_text("version: 1\ninputs: {grid: grid.gltf}\nproducts:\n"
+                      "  frames: {op: tangents, mesh: grid, output: out/grid.glb}\n")
+    res = run_cli("bake", recipe, "--executor", "dask", "-j", "1", "--depfile",
+                  tmp_path / "r.d")
+    assert res.code == 0, res.err
+    assert str((tmp_path / "bin" / "grid.bin").resolve()) in (tmp_path / "r.d").read_text()
+    shipped = (tmp_path / "out" / "grid.glb").read_bytes()
+    res = run_cli("bake", recipe, "--force")
+    assert res.code == 0 and (tmp_path / "out" / "grid.glb").read_bytes() == shipped
+    # the buffer is part of the input: changing it (not the .gltf) reruns the product
+    text = (tmp_path / "grid.gltf").read_text()
+    _gltf_with_external_buffer(tmp_path, lift=0.5)
+    (tmp_path / "grid.gltf").write_text(text)
+    res = run_cli("plan", recipe)
+    assert "input changed" in res.out, res.out

@@ -197,6 +197,30 @@ def _local(node: dict) -> np.ndarray:
     return m
 
 
+def companion_files(path: Path) -> list[Path]:
+    """The files a ``.gltf`` reads beside itself: its external buffers (relative URIs, as
+    the reader resolves them), so that they count as inputs too (content keys, depfiles,
+    shipping to Dask workers). Empty for anything else, and for a file that is not JSON
+    (the reader says what is wrong with it)."""
+    import json
+    from urllib.parse import unquote
+
+    path = Path(path)
+    if path.suffix.lower() != ".gltf":
+        return []
+    try:
+        doc = json.loads(path.read_bytes())
+        buffers = doc.get("buffers", []) if isinstance(doc, dict) else []
+    except (OSError, ValueError, RecursionError):
+        return []
+    out = []
+    for info in buffers if isinstance(buffers, list) else []:
+        uri = info.get("uri") if isinstance(info, dict) else None
+        if isinstance(uri, str) and uri and not uri.startswith("data:") and "://" not in uri:
+            out.append(path.parent / unquote(uri))
+    return sorted(set(out))
+
+
 class _Reader:
     def __init__(self, doc: dict, path: Path, binary: bytes | None):
         self.doc, self.path, self.binary = doc, path, binary

@@ -150,7 +150,8 @@ def bake_shipped(product, sources: dict, blobs: dict):
         for slot, files in blobs.items():
             folder = scratch / "in" / slot
             folder.mkdir(parents=True)
-            for name, data in files.items():
+            for name, data in files.items():   # names relative to the input's folder
+                (folder / name).parent.mkdir(parents=True, exist_ok=True)
                 (folder / name).write_bytes(data)
             paths[slot] = folder / Path(sources[slot]).name
         moved, back = _relocated(product, scratch / "out")
@@ -237,13 +238,17 @@ class DaskExecutor:
         key = f"bake-{product.name}-{secrets.token_hex(4)}"
         if self.shared_fs:
             return self.client.submit(bake_product, product, paths, key=key, pure=False)
+        from bakery.recipe.plan import companions
+
         blobs = {}
         for slot, p in paths.items():
+            p = Path(p)
             files = [Path(f) for f in (related or {}).get(slot, [])]
-            if Path(p).is_file() and Path(p) not in files:
-                files.append(Path(p))
-            blobs[slot] = {f.name: self._ship(f) for f in files
-                           if f.parent == Path(p).parent}
+            if p.is_file() and p not in files:
+                files.append(p)
+            files += [c for c in companions(p) if c.is_file()]   # a .gltf's buffers
+            blobs[slot] = {Path(os.path.relpath(f, p.parent)).as_posix(): self._ship(f)
+                           for f in files if not os.path.relpath(f, p.parent).startswith("..")}
         sources = {slot: str(p) for slot, p in paths.items()}
         return self.client.submit(bake_shipped, product, sources, blobs, key=key, pure=False)
 

@@ -49,6 +49,16 @@ def input_path(recipe: Recipe, product: Product, slot: str) -> Path:
     return Path(ref.name)
 
 
+def companions(path: Path) -> list[Path]:
+    """Files an input reads beside itself (a ``.gltf``'s external buffers): part of its
+    content key, of the depfile and of what is shipped to Dask workers."""
+    if path.suffix.lower() != ".gltf":
+        return []
+    from bakery.io.gltf import companion_files
+
+    return companion_files(path)
+
+
 def content_key(recipe: Recipe, product: Product, state: State, keys: dict) -> tuple[str, dict]:
     """``product``'s content key and its parts (``keys`` holds the keys of its dependencies)."""
     inputs = {}
@@ -62,7 +72,9 @@ def content_key(recipe: Recipe, product: Product, state: State, keys: dict) -> t
                 raise InputError(f"{where}: input file {path} of product '{product.name}' "
                                  "does not exist", hint="check the path in the recipe "
                                  "(relative to the recipe file)")
-            inputs[slot] = "file:" + state.file_hash(path)
+            inputs[slot] = "file:" + state.file_hash(path) + "".join(
+                f"+{os.path.relpath(c, path.parent)}:{state.file_hash(c)}"
+                for c in companions(path) if c.is_file())
     params = _params_json(product.params)
     # outputs relative to the recipe's folder: a clone elsewhere (another machine, CI) has
     # the same keys, so a shared cache serves it
