@@ -172,7 +172,13 @@ def _op_command(command: str, ops: list) -> click.Command:
                     raise AssertionError(f"ops of '{command}' declare '{param.name}' differently")
                 continue
             seen[param.name] = param
-            params.append(param_option(param))
+            if _names_outputs(op, param):
+                params.append(click.Option(
+                    [param.flag, param.name], multiple=True, metavar="NAME[=FILE]",
+                    help=_param_help(param) + f"; NAME one of {', '.join(param.choices)}; "
+                    "NAME alone: the map of -o/--output"))
+            else:
+                params.append(param_option(param))
     params += _report_params()
 
     def callback(output, report_path, quiet, **given):
@@ -197,6 +203,9 @@ def _op_command(command: str, ops: list) -> click.Command:
         inputs = {s.name: given[s.name] for s in op.slots}
         chosen = {p.name: given[p.name] for p in op.params
                   if ctx.get_parameter_source(p.name) is not ParameterSource.DEFAULT}
+        for p in op.params:
+            if p.name in chosen and _names_outputs(op, p):
+                chosen.update(_split_map_option(p, chosen.pop(p.name)))
         try:
             report = op(output=output, inputs=inputs, params=chosen,
                         also_writes={"--report": report_path})
@@ -211,6 +220,41 @@ def _op_command(command: str, ops: list) -> click.Command:
         f"Bake a normal map: {'; '.join(f'{_mode_text(o)}: {o.summary}' for o in ops)}."
     return click.Command(command, params=params, callback=callback, help=help_text,
                          context_settings={"help_option_names": ["-h", "--help"]})
+
+
+def _names_outputs(op, param) -> bool:
+    """A choice parameter whose every choice has a ``CHOICE_output`` path parameter
+    (``transfer --map``): on the command line it takes ``NAME`` or ``NAME=FILE``, repeated."""
+    return bool(param.choices) and all(f"{c.replace('-', '_')}_output" in op.param_names
+                                       for c in param.choices)
+
+
+def _split_map_option(param, values) -> dict:
+    """``--map ao=ao.png --map normal`` -> {"ao_output": "ao.png", "map": "normal"}."""
+    out: dict = {}
+    for item in values:
+        name, sep, path = item.partition("=")
+        if name not in param.choices:
+            import difflib
+
+            close = difflib.get_close_matches(name, param.choices, n=1)
+            raise UsageError(f"{param.flag} {item}: unknown map '{name}'",
+                             hint=f"did you mean '{close[0]}'?" if close else
+                             f"use one of {', '.join(param.choices)}", where=param.flag)
+        if sep:
+            if not path:
+                raise UsageError(f"{param.flag} {item}: no file after '='", where=param.flag)
+            key = f"{name.replace('-', '_')}_output"
+            if key in out:
+                raise UsageError(f"{param.flag} names map '{name}' twice", where=param.flag)
+            out[key] = path
+        elif param.name in out:
+            raise UsageError(f"{param.flag}: two maps for -o/--output ({out[param.name]}, "
+                             f"{name})", hint="give one NAME alone; the others as NAME=FILE",
+                             where=param.flag)
+        else:
+            out[param.name] = name
+    return out
 
 
 def _add_op_commands() -> None:

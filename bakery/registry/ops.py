@@ -228,6 +228,43 @@ def _one_normal_source(params: dict, inputs: set, output: Path) -> str | None:
     return None
 
 
+TRANSFER_MAPS = ("normal", "object-normal", "ao", "bent-normal", "thickness", "curvature",
+                 "height", "position")
+_SIGNED_TRANSFER = ("normal", "object-normal", "bent-normal", "curvature", "height",
+                    "position")
+
+
+def _transfer_param(m: str) -> str:
+    return m.replace("-", "_") + "_output"
+
+
+def _transfer_outputs(output: Path, params: dict) -> list:
+    return [output] + [Path(params[_transfer_param(m)]) for m in TRANSFER_MAPS
+                       if params.get(_transfer_param(m))]
+
+
+def _transfer_maps(params: dict, inputs: set, output: Path) -> str | None:
+    if params.get(_transfer_param(params["map"])):
+        return (f"map '{params['map']}' goes to the output already: leave "
+                f"{_transfer_param(params['map'])} out (or choose another --map)")
+    if "cage" in inputs and params["cage_offset"] is not None:
+        return "give a cage mesh or --cage-offset, not both"
+    files = {params["map"]: output}
+    files.update({m: Path(params[_transfer_param(m)]) for m in TRANSFER_MAPS
+                  if params.get(_transfer_param(m))})
+    for m, path in files.items():
+        if not path.suffix or path.suffix.lower() in _MESH_EXTENSIONS:
+            return f"map '{m}' output {path} needs an image extension (.png, .exr, .tif)"
+        if V.is_texture_container(path):
+            return f"map '{m}': write .png, .exr or .tif, not {path.suffix}"
+        problem = V.data_format_problem(path, params.get("compression"),
+                                        signed=m in _SIGNED_TRANSFER,
+                                        allow_lossy=params.get("allow_lossy", False))
+        if problem:
+            return f"map '{m}': {problem}"
+    return None
+
+
 # ----------------------------------------------------------------------------- the ops
 
 OPS: dict[str, OpSpec] = {op.name: op for op in (
@@ -423,6 +460,64 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
         outputs=_ibl_outputs, run="bakery.bakes.ibl:bake_ibl",
         output_help="specular cube map with its mips; .ktx2 / .dds: one file",
         command="ibl"),
+    OpSpec(
+        "transfer", "maps baked from a high mesh onto a low mesh's UVs by ray casting "
+                    "(normals, AO, bent normals, thickness, curvature, height, position)",
+        slots=(Slot("low", "mesh", help="low mesh with UVs (the maps' target)"),
+               Slot("high", "mesh", help="high mesh (the detail)"),
+               Slot("cage", "mesh", required=False, positional=False,
+                    help="cage mesh: the low mesh with its vertices pushed out")),
+        params=(
+            Param("map", str, "normal", "the map written to --output; more with --map "
+                  "NAME=FILE (or NAME_output: in a recipe), sharing the rays",
+                  choices=TRANSFER_MAPS),
+            *(Param(_transfer_param(m), str, None, f"also write the {m} map to this file",
+                    nullable=True, writes=True) for m in TRANSFER_MAPS),
+            Param("size", int, 1024, "map size", min=1, max=V.MAX_SIDE, unit="texels"),
+            Param("max_front", float, None, "how far outside the low surface rays look",
+                  min=0.0, max=1e30, unit="mesh units", nullable=True,
+                  default_text="2% of the low mesh's diagonal"),
+            Param("max_rear", float, None, "how far inside the low surface rays look",
+                  min=0.0, max=1e30, unit="mesh units", nullable=True,
+                  default_text="2% of the low mesh's diagonal"),
+            Param("cage_offset", float, None, "cast from a cage: the low mesh pushed out "
+                  "along its normals by this distance", min=0.0, max=1e30,
+                  unit="mesh units", nullable=True),
+            Param("ignore_backfaces", bool, True, "rays pass through high faces facing away "
+                  "from the low surface"),
+            Param("ao_rays", int, 64, "hemisphere rays per texel for AO and bent normals",
+                  min=1, max=4096),
+            Param("ao_distance", float, None, "how far AO rays look for occluders", min=1e-30,
+                  max=1e30, unit="mesh units", nullable=True,
+                  default_text="10% of the high mesh's diagonal"),
+            Param("thickness_rays", int, 32, "rays into the inside per texel for thickness",
+                  min=1, max=4096),
+            Param("thickness_distance", float, None, "how far thickness rays look (the "
+                  "map's 1)", min=1e-30, max=1e30, unit="mesh units", nullable=True,
+                  default_text="50% of the high mesh's diagonal"),
+            Param("curvature_range", float, None, "curvature stored as 1 (0 as 0.5) in "
+                  "integer files", min=1e-30, max=1e30, unit="1 / mesh unit", nullable=True,
+                  default_text="the largest |curvature| baked"),
+            Param("seam_threshold", float, 10.0, "texel pairs across UV seams whose normals "
+                  "differ more than this are counted", min=0.0, max=180.0, unit="degrees"),
+            Param("padding", int, 16, "texels each chart is grown by (-1: fill the "
+                  "background)", min=-1, max=4096, unit="texels"),
+            Param("axes", str, "x,y,z", "mesh axes stored as R,G,B in object-space maps",
+                  parse=V.parse_axes),
+            Param("convention", str, "opengl", "green sign of tangent-space maps",
+                  choices=V.GREENS),
+            Param("bitangent", str, "pixel", "pixel: B = w N x T from the interpolated N and "
+                  "T (Blender's Cycles, Substance, Marmoset bakers); vertex: interpolated from "
+                  "the corners", choices=V.BITANGENTS),
+            *MESH_PARAMS[:3],
+            Param("seed", int, 0, "shifts the hemisphere ray patterns (same seed, same "
+                  "bytes)", min=0, max=1 << 30),
+            Param("depth", str, None, "sample type of every map", choices=V.DEPTH_CHOICES,
+                  nullable=True, default_text="PNG 8, EXR half"),
+            COMPRESSION, ALLOW_LOSSY),
+        rules=(Rule("map", _transfer_maps),) + IMAGE_RULES,
+        outputs=_transfer_outputs, run="bakery.bakes.transfer:bake_transfer",
+        output_help="the --map map (.png, .exr, .tif)", command="transfer"),
     OpSpec(
         "brdf", "split-sum BRDF table (GGX, Smith height-correlated) for image-based lighting",
         slots=(),

@@ -1,0 +1,363 @@
+"""``bakery transfer``: maps baked from a high mesh onto a low mesh's UVs (files to files).
+
+The rays, their rules and what each map means: :mod:`bakery.ops.transfer`. Every map
+shares one projection; AO and bent normals share their hemisphere rays.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from bakery.bakes.common import load_mesh
+from bakery.bakes.normals import _error_figures, mesh_frames
+from bakery.errors import BakeError, InputError
+from bakery.io import images
+from bakery.report import Report
+
+#: Map names (``--map``), in the order they are baked and reported.
+MAPS = ("normal", "object-normal", "ao", "bent-normal", "thickness", "curvature", "height",
+        "position")
+#: The parameter naming each map's output file.
+OUTPUT_PARAM = {m: m.replace("-", "_") + "_output" for m in MAPS}
+#: Maps that hold normals (encoded as every normal map is).
+NORMAL_MAPS = ("normal", "object-normal", "bent-normal")
+#: Maps stored with a sign (EXR raw; PNG through a documented range).
+SIGNED_MAPS = ("normal", "object-normal", "bent-normal", "curvature", "height", "position")
+#: Default reach of the projection rays, as a fraction of the low mesh's diagonal.
+DEFAULT_REACH = 0.02
+#: Default distance of AO rays and of thickness rays, as fractions of the high diagonal.
+DEFAULT_AO_DISTANCE = 0.1
+DEFAULT_THICKNESS_DISTANCE = 0.5
+#: Ray start offset, as a fraction of the diagonal of both meshes together.
+OFFSET = 1e-5
+#: Miss rate above which the report warns.
+MISS_WARNING = 0.01
+
+
+def _wanted(output: Path, map_name: str, extra: dict) -> dict:
+    maps = {map_name: Path(output)}
+    for name in MAPS:
+        path = extra.get(OUTPUT_PARAM[name])
+        if path:
+            maps[name] = Path(path)
+    return {m: maps[m] for m in MAPS if m in maps}
+
+
+def bake_transfer(*, output: Path, low, high, cage, map, size, max_front, max_rear,
+                  cage_offset, ignore_backfaces, ao_rays, ao_distance, thickness_rays,
+                  thickness_distance, curvature_range, seam_threshold, padding, axes,
+                  convention, bitangent, part, if_no_uvs, uv_set, seed, depth, compression,
+                  allow_lossy, **outputs) -> Report:
+    """Bake the maps asked for (``map`` to ``output``, and each ``*_output`` given) from the
+    ``high`` mesh onto the UVs of the ``low`` mesh.
+
+    Each covered texel of the low mesh (``size`` x ``size``) sends rays onto the high mesh
+    (without a ``cage``: ``max_front`` out and ``max_rear`` in along the low normal, the
+    nearer hit; with a ``cage`` mesh or ``cage_offset``: from the cage point through the
+    low surface); the hit's interpolated high normal, position and curvature, and the
+    hemisphere rays from it, make the maps. Texels whose rays miss are filled by rule
+    (normals: the low surface's own normal, i.e. flat (0, 0, 1) in tangent space; AO 1;
+    bent normal: the normal; thickness: the distance; curvature 0; height 0; position: the
+    low surface point) and counted. Charts are padded by ``padding`` texels; the rest of
+    the background is flat (normal maps), 0 (others).
+    """
+    from bakery.bakes.common import mesh_with_uvs
+    from bakery.ops import objectspace as osp
+    from bakery.ops import raster as rs
+    from bakery.ops import transfer as tr
+    from bakery.ops.meshgeom import bbox_diagonal, vertex_normals, weld_by_position
+    from bakery.ops.raycast import RayScene
+    from bakery.values import parse_axes
+
+    maps = _wanted(output, map, outputs)
+    axes = parse_axes(axes)
+    report = Report("transfer")
+    tangent_needed = any(m in maps for m in ("normal", "bent-normal"))
+    if tangent_needed:
+        model, frames = mesh_frames(low, part=part, if_no_uvs=if_no_uvs, uv_set=uv_set,
+                                    report=report)
+    else:
+        model = mesh_with_uvs(low, part=part, if_no_uvs=if_no_uvs, uv_set=uv_set,
+                              report=report)
+        frames = None
+        if model.normals is None:
+            model.normals = vertex_normals(model.positions, model.faces, weld=True)
+    low_settings = dict(report.settings)
+    hi = load_mesh(high, report)
+    report.settings = {**low_settings, "high_vertices": hi.n_vertices, "high_faces": hi.n_faces,
+                       "vertices": model.n_vertices, "faces": model.n_faces}
+    with report.timed("high normals"):
+        high_normals = (hi.normals if hi.normals is not None else
+                        vertex_normals(hi.positions, hi.faces, weld=True)).astype(np.float32)
+    low_diag = bbox_diagonal(model.positions)
+    both = np.concatenate([model.positions.min(0)[None], model.positions.max(0)[None],
+                           hi.positions.min(0)[None], hi.positions.max(0)[None]])
+    offset = OFFSET * bbox_diagonal(both)
+    high_diag = bbox_diagonal(hi.positions)
+    front = max_front if max_front is not None else DEFAULT_REACH * low_diag
+    rear = max_rear if max_rear is not None else DEFAULT_REACH * low_diag
+    cage_positions = _cage(cage, cage_offset, model, report)
+
+    width = height_px = size
+    report.timings["numba compile"] = report.timings.get("numba compile", 0.0) + \
+        rs.compile_kernels()
+    with report.timed("raster"):
+        r = rs.rasterize(model.uvs, model.faces, width, height_px)
+    cov = r.coverage
+    texel = np.flatnonzero(cov.ravel())
+    if not len(texel):
+        raise BakeError(f"{low}: no triangle covers a texel of the {width}x{height_px} map",
+                        hint="check the low mesh's UVs (they should lie in the unit square)")
+    with report.timed("samples"):
+        fc = model.faces
+        p = rs.interpolate(r, model.positions.astype(np.float32)[fc]).reshape(-1, 3)[texel]
+        n = tr.unit(rs.interpolate(r, np.asarray(model.normals, np.float32)[fc])
+                    .reshape(-1, 3)[texel])
+        c = None
+        if cage_positions is not None:
+            c = rs.interpolate(r, cage_positions.astype(np.float32)[fc]).reshape(-1, 3)[texel]
+    with report.timed("build scene"):
+        scene = RayScene(hi.positions, hi.faces)
+    with report.timed("projection"):
+        proj = tr.project(scene, high_normals, p, n, front=front, rear=rear, offset=offset,
+                          cage=c, ignore_backfaces=ignore_backfaces)
+    hit = proj.hits.hit
+    misses = int((~hit).sum())
+    report.counts.update({"covered_texels": len(texel), "missed_texels": misses,
+                          "backfaces_passed": proj.passed})
+    report.figures["miss_rate"] = misses / float(len(texel))
+    report.figures["start_hit_fraction"] = float((hit & (np.abs(proj.distance) <= offset))
+                                                 .mean())
+    if misses == len(texel):
+        raise BakeError(f"no ray from {low} met {high}: every texel missed",
+                        hint="do the meshes overlap? raise --max-front / --max-rear (now "
+                             f"{front:.4g} / {rear:.4g} mesh units) or give a cage")
+    if report.figures["miss_rate"] > MISS_WARNING:
+        report.warnings.append(f"{misses} of {len(texel)} texels ({report.figures['miss_rate']:.1%}"
+                               ") found no high surface within the ray distances: filled by "
+                               "rule; raise --max-front / --max-rear or give a cage")
+    n_high = tr.unit(scene.interpolate(proj.hits, high_normals))
+    n_high[~hit] = n[~hit]
+    values: dict = {}
+    with report.timed("hemisphere"):
+        if "ao" in maps or "bent-normal" in maps:
+            dist = ao_distance if ao_distance is not None else DEFAULT_AO_DISTANCE * high_diag
+            hemi = _hemisphere(scene, tr, proj, n_high, texel, hit, rays=ao_rays, distance=dist,
+                               offset=offset, seed=seed, inward=False)
+            vis = np.ones(len(texel), np.float32)
+            vis[hit] = hemi.open
+            stderr = np.sqrt(np.maximum(vis * (1 - vis), 0.0) / ao_rays)
+            report.figures.update({"ao_mean": float(vis.mean()),
+                                   "ao_stderr_mean": float(stderr[hit].mean()),
+                                   "ao_stderr_max": float(stderr[hit].max()),
+                                   "ao_self_hit_fraction": hemi.self_hits / max(hemi.rays, 1)})
+            report.settings.update({"ao_rays": ao_rays, "ao_distance": dist})
+            values["ao"] = vis[:, None]
+            bent = n_high.copy()
+            bent[hit] = hemi.bent
+            values["bent-normal"] = bent
+        if "thickness" in maps:
+            dist = thickness_distance if thickness_distance is not None else \
+                DEFAULT_THICKNESS_DISTANCE * high_diag
+            hemi = _hemisphere(scene, tr, proj, n_high, texel, hit, rays=thickness_rays,
+                               distance=dist, offset=offset, seed=seed + 7, inward=True)
+            th = np.full(len(texel), dist, np.float32)
+            th[hit] = hemi.mean_distance
+            report.figures.update({"thickness_min": float(th[hit].min()),
+                                   "thickness_max": float(th[hit].max()),
+                                   "thickness_self_hit_fraction":
+                                       hemi.self_hits / max(hemi.rays, 1)})
+            report.settings.update({"thickness_rays": thickness_rays,
+                                    "thickness_distance": dist})
+            values["thickness"] = (th / dist)[:, None]
+    if "curvature" in maps:
+        with report.timed("curvature"):
+            k_vertex = tr.vertex_curvature(hi.positions, hi.faces, high_normals,
+                                           weld_by_position(hi.positions))
+            k = scene.interpolate(proj.hits, k_vertex[:, None])[:, 0]
+            k[~hit] = 0.0
+            values["curvature"] = k[:, None]
+            report.figures.update({"curvature_min": float(k[hit].min()),
+                                   "curvature_max": float(k[hit].max())})
+    values["object-normal"] = n_high
+    values["normal"] = n_high
+    values["height"] = proj.distance[:, None]
+    pos = proj.position.copy()
+    pos[~hit] = p[~hit]
+    values["position"] = pos
+    dmin, dmax = float(proj.distance[hit].min()), float(proj.distance[hit].max())
+    report.figures.update({"height_min": dmin, "height_max": dmax})
+
+    with report.timed("seams"):
+        _seam_figures(report, tr, model, width, height_px, texel, n_high, hit, seam_threshold,
+                      weld_by_position)
+    tbn = osp.texel_frames(r, frames, bitangent) if frames is not None else None
+    ranges = {"height": max(front, rear) if c is None else float(np.abs(proj.distance).max()
+                                                                  or 1.0),
+              "curvature": curvature_range or (float(np.abs(values["curvature"]).max())
+                                               if "curvature" in values else 1.0) or 1.0}
+    lo, hi_box = hi.positions.min(0).astype(np.float32), hi.positions.max(0).astype(np.float32)
+    for name, path in maps.items():
+        with report.timed(f"write {name}"):
+            _write_map(report, name, path, values[name], texel, cov, tbn, axes=axes,
+                       convention=convention, padding=padding, depth=depth,
+                       compression=compression, allow_lossy=allow_lossy, ranges=ranges,
+                       box=(lo, hi_box), osp=osp)
+    report.settings.update({
+        "size": f"{width}x{height_px}", "maps": ",".join(maps), "max_front": front,
+        "max_rear": rear, "cage": "mesh" if cage else ("offset" if cage_offset else "none"),
+        "ignore_backfaces": ignore_backfaces, "ray_offset": offset, "padding": padding,
+        "bitangent": bitangent, "convention": convention, "axes": ",".join(axes),
+        "height_range": ranges["height"]})
+    if "curvature" in maps:
+        report.settings["curvature_range"] = ranges["curvature"]
+    if "position" in maps:
+        report.settings["position_box"] = [lo.tolist(), hi_box.tolist()]
+    report.figures["coverage"] = len(texel) / float(width * height_px)
+    report.counts["rays"] = scene.rays
+    ray_time = sum(report.timings.get(k, 0.0) for k in ("projection", "hemisphere"))
+    if ray_time > 0:
+        report.figures["rays_per_second"] = scene.rays / ray_time
+    return report
+
+
+def _cage(cage, cage_offset, model, report: Report):
+    """Cage positions per low vertex: a cage mesh of the low mesh's topology, or the low mesh
+    pushed out along its welded normals by ``cage_offset``; None without a cage."""
+    from bakery.ops.meshgeom import vertex_normals
+
+    if cage is not None:
+        mesh = load_mesh(cage, Report("cage"))
+        report.inputs.append(str(cage))
+        if mesh.n_vertices != model.n_vertices or mesh.n_faces != model.n_faces or \
+                not np.array_equal(mesh.faces, model.faces):
+            raise InputError(f"the cage {cage} does not have the low mesh's topology "
+                             f"({mesh.n_vertices} vertices / {mesh.n_faces} faces against "
+                             f"{model.n_vertices} / {model.n_faces}, faces in the same order)",
+                             hint="export the cage from the low mesh with only its vertices "
+                                  "moved, or use --cage-offset")
+        return mesh.positions
+    if cage_offset:
+        welded = vertex_normals(model.positions, model.faces, weld=True)
+        return model.positions + welded * cage_offset
+    return None
+
+
+def _hemisphere(scene, tr, proj, n_high, texel, hit, *, rays, distance, offset, seed, inward):
+    """AO (outward) or thickness (inward) rays from the hits."""
+    tri = proj.hits.triangle[hit]
+    geo = tr.face_normals(scene.positions, scene.faces)[tri]
+    shading = n_high[hit]
+    geo = np.where((np.einsum("ij,ij->i", geo, shading) < 0)[:, None], -geo, geo)
+    if inward:
+        shading, geo = -shading, -geo
+    return tr.hemisphere(scene, proj.position[hit], shading, geo, texel[hit], rays=rays,
+                         distance=distance, offset=offset, seed=seed)
+
+
+def _seam_figures(report, tr, model, width, height, texel, n_high, hit, threshold,
+                  weld) -> None:
+    """Texel pairs across the low mesh's UV seams whose object-space normals differ by more
+    than ``threshold`` degrees."""
+    pairs, _ = tr.seam_samples(model.uvs, model.faces, weld(model.positions), width, height)
+    if not len(pairs):
+        report.counts.update({"seam_pairs": 0, "seam_disagreeing": 0})
+        report.figures["seam_disagree_fraction"] = 0.0
+        return
+    where = np.full(width * height, -1, np.int64)
+    where[texel] = np.arange(len(texel))
+    a, b = where[pairs[:, 0]], where[pairs[:, 1]]
+    ok = (a >= 0) & (b >= 0)
+    a, b = a[ok], b[ok]
+    ok = hit[a] & hit[b]
+    a, b = a[ok], b[ok]
+    cos = np.clip(np.einsum("ij,ij->i", n_high[a], n_high[b]), -1.0, 1.0)
+    bad = int((np.degrees(np.arccos(cos)) > threshold).sum())
+    report.counts.update({"seam_pairs": len(a), "seam_disagreeing": bad})
+    report.figures["seam_disagree_fraction"] = bad / max(len(a), 1)
+    report.settings["seam_threshold_deg"] = threshold
+
+
+def _image(values: np.ndarray, texel: np.ndarray, shape, background) -> np.ndarray:
+    img = np.empty((shape[0] * shape[1], values.shape[1]), np.float32)
+    img[:] = background
+    img[texel] = values
+    return img.reshape(shape[0], shape[1], values.shape[1])
+
+
+def _write_map(report: Report, name: str, path: Path, vals: np.ndarray, texel, cov, tbn, *,
+               axes, convention, padding, depth, compression, allow_lossy, ranges, box,
+               osp) -> None:
+    from bakery.bakes.common import written_normal_error
+    from bakery.ops import normals as nm
+    from bakery.ops.padding import pad
+
+    shape = cov.shape
+    d = images.resolve_depth(path, depth if _depth_fits(path, depth) else None)
+    integer = d in ("uint8", "uint16")
+    if name in NORMAL_MAPS:
+        img = _image(vals, texel, shape, (0.0, 0.0, 1.0))
+        if name == "object-normal":
+            img = osp.swizzle(img, axes)
+        else:
+            t, b, n = tbn
+            img = osp.object_to_tangent(img, t, b, n, cov)
+            if convention == "directx":
+                img[..., 1] *= -1
+        img, filled = pad(img, cov, padding)
+        img[~filled] = (0.0, 0.0, 1.0) if name != "object-normal" else 0.0
+        data = nm.encode_unsigned(img) if integer else img
+        report.add_write(images.write_image(path, data, depth=d, compression=compression,
+                                            alpha=False))
+        err = written_normal_error(path, img, depth=d, compression=compression, mask=filled)
+        sub = Report(name)
+        _error_figures(sub, [err], path, allow_lossy)
+        report.figures.update({f"{name}_{k}": v for k, v in sub.figures.items()})
+        report.warnings.extend(sub.warnings)
+        return
+    img = _image(vals, texel, shape, 0.0)
+    img, filled = pad(img, cov, padding)
+    img[~filled] = 0.0
+    if integer:
+        if name == "height":
+            img = 0.5 + 0.5 * img / ranges["height"]
+        elif name == "curvature":
+            img = 0.5 + 0.5 * img / ranges["curvature"]
+        elif name == "position":
+            lo, hi = box
+            img = (img - lo) / np.maximum(hi - lo, 1e-30)
+            img[~filled] = 0.0
+        img = np.clip(img, 0.0, 1.0)
+    report.add_write(images.write_image(path, img, depth=d, compression=compression,
+                                        alpha=False))
+    report.figures[f"{name}_value_error_max"] = _stored_error(path, img, filled, d, compression)
+
+
+def _depth_fits(path: Path, depth) -> bool:
+    from bakery.values import check_depth_for
+
+    return depth is None or check_depth_for(depth, path) is None
+
+
+def _stored_error(path: Path, img: np.ndarray, filled: np.ndarray, depth: str,
+                  compression) -> float:
+    """The largest difference between the values and the file as a reader gets them, at the
+    filled texels: the quantisation of lossless files, the decoded file otherwise."""
+    vals = img[filled]
+    if not vals.size:
+        return 0.0
+    if images.is_lossless(path, compression):
+        step = max(1, len(vals) // (1 << 20))
+        v = vals[::step].astype(np.float64)
+        if depth in ("uint8", "uint16"):
+            q = 255.0 if depth == "uint8" else 65535.0
+            stored = np.round(np.clip(v, 0.0, 1.0) * q) / q
+        elif depth == "half":
+            stored = v.astype(np.float16).astype(np.float64)
+        else:
+            stored = v.astype(np.float32).astype(np.float64)
+        return float(np.abs(stored - v).max())
+    pixels, _ = images.read_image(path)
+    return float(np.abs(pixels[..., :img.shape[-1]][filled] - vals).max())

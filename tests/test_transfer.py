@@ -1,0 +1,348 @@
+"""bakery transfer against analytic cases: a sphere on a sphere (normals), a ball over a
+plane (AO's closed form), a slab (thickness), curvature of planes and spheres, a displaced
+plane (height), rays that miss, meshes that do not overlap, degenerate and huge meshes."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from support import uv_sphere
+
+from bakery.io import images
+from bakery.io.meshes import Mesh, save_mesh
+
+pytest.importorskip("embreex")
+
+ICO_CACHE: dict = {}
+
+
+def icosphere(level: int, radius: float = 1.0, centre=(0.0, 0.0, 0.0)) -> Mesh:
+    """A subdivided icosahedron with exact radial normals."""
+    if level not in ICO_CACHE:
+        import trimesh
+
+        ico = trimesh.creation.icosphere(subdivisions=level)
+        ICO_CACHE[level] = (np.asarray(ico.vertices, np.float64), np.asarray(ico.faces))
+    v, f = ICO_CACHE[level]
+    v = v / np.linalg.norm(v, axis=1, keepdims=True)
+    return Mesh(v * radius + np.asarray(centre), f.astype(np.int64), None, v.copy(), "ico")
+
+
+def grid(n: int, half: float, height=None, z: float = 0.0) -> Mesh:
+    """The square [-half, half]^2 at z (or z = height(x, y)), UVs u = (x + half) / 2 half,
+    v likewise, normal +Z (or the surface's)."""
+    t = np.linspace(-half, half, n + 1)
+    xx, yy = np.meshgrid(t, t)
+    zz = np.full_like(xx, z) if height is None else height(xx, yy)
+    pos = np.stack([xx, yy, zz], -1).reshape(-1, 3)
+    uvs = np.stack([(xx + half) / (2 * half), (yy + half) / (2 * half)], -1).reshape(-1, 2)
+    faces = []
+    for j in range(n):
+        for i in range(n):
+            a = j * (n + 1) + i
+            faces += [(a, a + 1, a + n + 2), (a, a + n + 2, a + n + 1)]
+    return Mesh(pos, np.array(faces, np.int64), uvs, None, "grid")
+
+
+def merged(*meshes: Mesh) -> Mesh:
+    pos, faces, normals, offset = [], [], [], 0
+    for m in meshes:
+        pos.append(m.positions)
+        faces.append(m.faces + offset)
+        nm = m.normals if m.normals is not None else np.tile([0.0, 0.0, 1.0],
+                                                             (m.n_vertices, 1))
+        normals.append(nm)
+        offset += m.n_vertices
+    return Mesh(np.concatenate(pos), np.concatenate(faces), None, np.concatenate(normals), "m")
+
+
+def box(lo, hi) -> Mesh:
+    """A closed box with hard edges (each face its own vertices and normal)."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    pos, faces, normals = [], [], []
+    for axis in range(3):
+        for side in (0, 1):
+            n = np.zeros(3)
+            n[axis] = 1 if side else -1
+            u, v = (a for a in range(3) if a != axis)
+            corners = []
+            for cu, cv in [(0, 0), (1, 0), (1, 1), (0, 1)]:
+                p = np.zeros(3)
+                p[axis] = hi[axis] if side else lo[axis]
+                p[u] = hi[u] if cu else lo[u]
+                p[v] = hi[v] if cv else lo[v]
+                corners.append(p)
+            quad = [(0, 1, 2), (0, 2, 3)]
+            a, b, c = corners[0], corners[1], corners[2]
+            if np.dot(np.cross(b - a, c - a), n) < 0:    # wind outwards
+                quad = [(x, z, y) for x, y, z in quad]
+            base = len(pos)
+            pos += corners
+            normals += [n] * 4
+            faces += [(base + x, base + y, base + z) for x, y, z in quad]
+    return Mesh(np.array(pos), np.array(faces, np.int64), None, np.array(normals), "box")
+
+
+def run_transfer(run_cli, tmp_path, low: Mesh, high: Mesh, *args, low_name="low.obj",
+                 high_name="high.obj"):
+    save_mesh(tmp_path / low_name, low)
+    save_mesh(tmp_path / high_name, high)
+    res = run_cli("transfer", tmp_path / low_name, tmp_path / high_name, *args,
+                  "--report", tmp_path / "report.json", "-q")
+    report = json.loads((tmp_path / "report.json").read_text()) if res.code == 0 else None
+    return res, report
+
+
+def angle_deg(a, b):
+    cos = np.clip(np.sum(a * b, -1) / (np.linalg.norm(a, axis=-1) * np.linalg.norm(b, axis=-1)),
+                  -1, 1)
+    return np.degrees(np.arccos(cos))
+
+
+def test_sphere_normals_equal_the_analytic_normals_and_the_tangent_map_the_low_frames(
+        tmp_path, run_cli):
+    from bakery.bakes.normals import mesh_frames
+    from bakery.ops import objectspace as osp
+    from bakery.ops import raster as rs
+    from bakery.report import Report
+
+    low = uv_sphere(32, 16)
+    # normals that are not the sphere's (as exporters' smoothing groups give): the rays
+    # leave along them, and the tangent-space map is far from flat
+    x, y, _z = low.positions.T
+    tilt = low.positions + 0.25 * np.stack([np.sin(3 * y), np.zeros_like(x), np.cos(2 * x)], 1)
+    low.normals = tilt / np.linalg.norm(tilt, axis=1, keepdims=True)
+    res, rep = run_transfer(run_cli, tmp_path, low, icosphere(6), "-o", tmp_path / "t.exr",
+                            "--map", "normal", "--map", f"object-normal={tmp_path / 'o.exr'}",
+                            "--map", f"position={tmp_path / 'p.exr'}", "--size", "512",
+                            "--depth", "float")
+    assert res.code == 0, res.err
+    assert rep["figures"]["miss_rate"] == 0.0
+    obj, _ = images.read_image(tmp_path / "o.exr")
+    pos, _ = images.read_image(tmp_path / "p.exr")
+    tan, _ = images.read_image(tmp_path / "t.exr")
+    r = rs.rasterize(low.uvs, low.faces, 512, 512)
+    cov = r.coverage
+    radius = np.linalg.norm(pos[cov], axis=1)
+    assert radius.min() > 0.998 and radius.max() <= 1.0 + 1e-5   # on the high sphere
+    err = angle_deg(obj[cov], pos[cov])
+    assert err.mean() < 0.05 and err.max() < 0.2, (err.mean(), err.max())
+    # the tangent-space map is the object-space one through the low mesh's frames
+    model, frames = mesh_frames(tmp_path / "low.obj", part=None, if_no_uvs="refuse", uv_set=0,
+                                report=Report("t"))
+    t, b, n = osp.texel_frames(rs.rasterize(model.uvs, model.faces, 512, 512), frames, "pixel")
+    back = osp.tangent_to_object(tan, t, b, n, cov)
+    diff = angle_deg(back[cov], obj[cov])
+    assert diff.max() < 0.05, diff.max()
+    # and it is not trivially flat
+    assert angle_deg(tan[cov], np.array([0, 0, 1.0])).mean() > 5.0
+
+
+def test_ao_of_a_plane_under_a_ball_matches_the_closed_form(tmp_path, run_cli):
+    big_r, h = 0.5, 1.0
+    ground = grid(8, 2.0)
+    ball = icosphere(5, big_r, (0.0, 0.0, h))
+    res, rep = run_transfer(run_cli, tmp_path, ground, merged(ground, ball), "-o",
+                            tmp_path / "ao.exr", "--map", "ao", "--map",
+                            f"position={tmp_path / 'p.exr'}", "--size", "64", "--ao-rays",
+                            "256", "--ao-distance", "10", "--depth", "float", "--padding", "0")
+    assert res.code == 0, res.err
+    ao, _ = images.read_image(tmp_path / "ao.exr")
+    pos, _ = images.read_image(tmp_path / "p.exr")
+    d = np.sqrt(pos[..., 0] ** 2 + pos[..., 1] ** 2 + h ** 2)
+    expected = 1.0 - h * big_r ** 2 / d ** 3          # a sphere's form factor, fully above
+    err = ao[..., 0] - expected
+    sigma = np.sqrt(expected * (1 - expected) / 256)
+    assert abs(err.mean()) < 0.005, err.mean()
+    assert np.abs(err).max() < 4 * sigma.max() + 0.01, (np.abs(err).max(), sigma.max())
+    centre = ao[31:33, 31:33, 0].mean()
+    assert abs(centre - 0.75) < 0.03, centre
+    assert rep["figures"]["ao_stderr_max"] <= 0.5 / 16 + 1e-6
+    assert rep["figures"]["ao_self_hit_fraction"] == 0.0
+
+
+def test_thickness_of_a_slab_is_constant_within_sampling_error(tmp_path, run_cli):
+    t, dist = 0.2, 1.0
+    top = grid(4, 3.0)
+    slab = box((-3, -3, -t), (3, 3, 0))
+    res, _rep = run_transfer(run_cli, tmp_path, top, slab, "-o", tmp_path / "th.exr",
+                            "--map", "thickness", "--size", "64", "--thickness-rays", "128",
+                            "--thickness-distance", str(dist), "--depth", "float",
+                            "--padding", "0")
+    assert res.code == 0, res.err
+    th, _ = images.read_image(tmp_path / "th.exr")
+    inner = th[16:48, 16:48, 0] * dist        # |x|, |y| < 1.5: the walls are out of reach
+    expected = 2 * t - t * t / dist            # E[min(t / cos, D)] for cosine-weighted rays
+    assert abs(inner.mean() - expected) < 0.01, (inner.mean(), expected)
+    assert inner.std() < 0.02, inner.std()
+
+
+def test_curvature_is_zero_on_a_plane_and_one_over_r_on_a_sphere(tmp_path, run_cli):
+    res, rep = run_transfer(run_cli, tmp_path, uv_sphere(32, 16, 2.0), icosphere(5, 2.0),
+                            "-o", tmp_path / "k.exr", "--map", "curvature", "--size", "128",
+                            "--depth", "float")
+    assert res.code == 0, res.err
+    k, _ = images.read_image(tmp_path / "k.exr")
+    cov = k[..., 0] != 0
+    assert cov.mean() > 0.8
+    np.testing.assert_allclose(k[cov, 0], 0.5, rtol=0.01)
+    assert rep["figures"]["curvature_max"] == pytest.approx(0.5, rel=0.01)
+    (tmp_path / "plane").mkdir()
+    res, _rep = run_transfer(run_cli, tmp_path / "plane", grid(8, 1.0), grid(40, 1.0), "-o",
+                            tmp_path / "plane" / "k.exr", "--map", "curvature", "--size",
+                            "64", "--depth", "float")
+    assert res.code == 0, res.err
+    k, _ = images.read_image(tmp_path / "plane" / "k.exr")
+    assert np.abs(k).max() < 1e-5
+
+
+def test_height_of_a_displaced_plane_is_the_displacement(tmp_path, run_cli):
+    amp = 0.05
+
+    def f(x, y):
+        return amp * np.sin(np.pi * x) * np.cos(np.pi * y)
+
+    res, rep = run_transfer(run_cli, tmp_path, grid(8, 1.0), grid(200, 1.0, f), "-o",
+                            tmp_path / "h.exr", "--map", "height", "--size", "128",
+                            "--depth", "float", "--max-front", "0.1", "--max-rear", "0.1")
+    assert res.code == 0, res.err
+    h, _ = images.read_image(tmp_path / "h.exr")
+    c = (np.arange(128) + 0.5) / 128 * 2 - 1
+    xx, yy = np.meshgrid(c, c[::-1])
+    np.testing.assert_allclose(h[..., 0], f(xx, yy), atol=2e-4)
+    assert rep["figures"]["height_max"] == pytest.approx(amp, abs=2e-3)
+    assert rep["figures"]["height_min"] == pytest.approx(-amp, abs=2e-3)
+    # 8-bit PNG: 0.5 + 0.5 h / range, range the ray reach (in the report)
+    res = run_cli("transfer", tmp_path / "low.obj", tmp_path / "high.obj", "-o",
+                  tmp_path / "h.png", "--map", "height", "--size", "32", "--max-front", "0.1",
+                  "--max-rear", "0.1", "-q")
+    assert res.code == 0, res.err
+    png, _ = images.read_image(tmp_path / "h.png")
+    assert abs(png.max() - (0.5 + 0.5 * amp / 0.1)) < 0.02
+
+
+def test_rays_that_miss_are_counted_and_filled_by_the_rule(tmp_path, run_cli):
+    low = uv_sphere(32, 16)
+    upper = icosphere(5, 1.02)
+    keep = (upper.positions[upper.faces][:, :, 1] > 0).all(axis=1)   # the upper half only
+    upper = Mesh(upper.positions, upper.faces[keep], None, upper.normals, "half")
+    res, rep = run_transfer(run_cli, tmp_path, low, upper, "-o", tmp_path / "o.exr", "--map",
+                            "object-normal", "--map", f"ao={tmp_path / 'ao.png'}",
+                            "--map", f"height={tmp_path / 'h.exr'}", "--size", "128",
+                            "--depth", "float", "--padding", "0", "--ao-rays", "8")
+    assert res.code == 0, res.err
+    miss = rep["figures"]["miss_rate"]
+    assert 0.3 < miss < 0.7 and rep["counts"]["missed_texels"] > 0
+    assert any("found no high surface" in w for w in rep["warnings"])
+    obj, _ = images.read_image(tmp_path / "o.exr")
+    h, _ = images.read_image(tmp_path / "h.exr")
+    ao, _ = images.read_image(tmp_path / "ao.png")
+    assert np.isfinite(obj).all() and np.isfinite(h).all()
+    from bakery.ops import raster as rs
+
+    cov = rs.rasterize(low.uvs, low.faces, 128, 128).coverage
+    below = cov & (np.arange(128)[:, None] > 100)   # v near 0: the lower pole, all missed
+    np.testing.assert_allclose(np.linalg.norm(obj[below], axis=-1), 1.0, atol=1e-3)
+    assert obj[below][:, 1].max() < -0.5           # the low surface's own normal
+    assert np.all(h[below] == 0.0) and np.all(ao[below] == 1.0)
+    assert np.all(obj[~cov] == 0.0)                # background of object-space maps
+
+
+def test_a_high_mesh_that_does_not_overlap_is_a_clear_error(tmp_path, run_cli):
+    far = icosphere(3, 1.0, (10.0, 0.0, 0.0))
+    res, _ = run_transfer(run_cli, tmp_path, uv_sphere(16, 8), far, "-o", tmp_path / "n.png",
+                          "--size", "32")
+    assert res.code == 5
+    assert "every texel missed" in res.err and "--max-front" in res.err
+    assert not (tmp_path / "n.png").exists()
+
+
+def test_a_cage_too_small_misses_everything_and_a_large_one_hits(tmp_path, run_cli):
+    low, high = uv_sphere(24, 12), icosphere(5, 1.05)
+    res, _ = run_transfer(run_cli, tmp_path, low, high, "-o", tmp_path / "n.png", "--size",
+                          "32", "--cage-offset", "0.01", "--max-rear", "0")
+    assert res.code == 5 and "every texel missed" in res.err
+    res, rep = run_transfer(run_cli, tmp_path, low, high, "-o", tmp_path / "n.png", "--size",
+                            "32", "--cage-offset", "0.1", "--max-rear", "0")
+    assert res.code == 0 and rep["figures"]["miss_rate"] == 0.0, res.err
+    assert rep["settings"]["cage"] == "offset"
+    # a cage mesh: the low mesh pushed out, same topology
+    cage = uv_sphere(24, 12, 1.1)
+    save_mesh(tmp_path / "cage.obj", cage)
+    res = run_cli("transfer", tmp_path / "low.obj", tmp_path / "high.obj", "--cage",
+                  tmp_path / "cage.obj", "-o", tmp_path / "c.png", "--size", "32",
+                  "--max-rear", "0", "-q")
+    assert res.code == 0, res.err
+    assert images.read_image(tmp_path / "c.png")[0].shape == (32, 32, 3)
+    save_mesh(tmp_path / "other.obj", uv_sphere(8, 4, 1.1))
+    res = run_cli("transfer", tmp_path / "low.obj", tmp_path / "high.obj", "--cage",
+                  tmp_path / "other.obj", "-o", tmp_path / "d.png", "--size", "32")
+    assert res.code == 4 and "does not have the low mesh's topology" in res.err
+
+
+def test_degenerate_triangles_and_holes_in_the_high_mesh(tmp_path, run_cli):
+    high = icosphere(4, 1.01)
+    faces = high.faces.copy()
+    faces[::7, 1] = faces[::7, 0]                   # zero-area triangles
+    faces = faces[np.arange(len(faces)) % 11 != 0]  # holes
+    high = Mesh(high.positions, np.concatenate([faces, faces[:5]]), None, high.normals, "bad")
+    res, rep = run_transfer(run_cli, tmp_path, uv_sphere(24, 12), high, "-o",
+                            tmp_path / "n.png", "--size", "64", "--map",
+                            f"ao={tmp_path / 'ao.png'}", "--ao-rays", "4")
+    assert res.code == 0, res.err
+    assert 0.0 < rep["figures"]["miss_rate"] < 0.3   # the holes are counted misses
+    assert np.isfinite(images.read_image(tmp_path / "n.png")[0]).all()
+
+
+def test_a_two_million_triangle_high_mesh(tmp_path, run_cli):
+    n = 1000                                          # 2,000,000 triangles
+    res, rep = run_transfer(run_cli, tmp_path, grid(2, 1.0),
+                            grid(n, 1.0, lambda x, y: 0.01 * np.sin(9 * x) * np.sin(7 * y)),
+                            "-o", tmp_path / "h.exr", "--map", "height", "--size", "64",
+                            "--depth", "float", low_name="low.obj", high_name="high.ply")
+    assert res.code == 0, res.err
+    assert rep["settings"]["high_faces"] == 2 * n * n
+    assert rep["figures"]["miss_rate"] == 0.0
+
+
+def test_map_options_and_rules(tmp_path, run_cli):
+    low, high = uv_sphere(16, 8), icosphere(3, 1.01)
+    save_mesh(tmp_path / "low.obj", low)
+    save_mesh(tmp_path / "high.obj", high)
+    args = ["transfer", tmp_path / "low.obj", tmp_path / "high.obj", "-o", tmp_path / "n.png",
+            "--size", "16"]
+    res = run_cli(*args, "--map", "aoo=x.png")
+    assert res.code == 2 and "unknown map 'aoo'" in res.err and "did you mean 'ao'" in res.err
+    res = run_cli(*args, "--map", "normal", "--map", "ao")
+    assert res.code == 2 and "two maps for -o/--output" in res.err
+    res = run_cli(*args, "--map", f"normal={tmp_path / 'x.png'}")
+    assert res.code == 2 and "goes to the output already" in res.err
+    res = run_cli(*args, "--map", f"height={tmp_path / 'h.hdr'}")
+    assert res.code == 2 and "map 'height'" in res.err
+    res = run_cli(*args, "--map", f"ao={tmp_path / 'n.png'}")
+    assert res.code == 2 and "are one file" in res.err
+    res = run_cli(*args, "--cage-offset", "0.1", "--cage", tmp_path / "low.obj")
+    assert res.code == 2 and "not both" in res.err
+
+
+def test_same_inputs_same_bytes_and_a_recipe(tmp_path, run_cli):
+    low, high = uv_sphere(16, 8), icosphere(4, 1.02)
+    save_mesh(tmp_path / "low.obj", low)
+    save_mesh(tmp_path / "high.obj", high)
+    recipe = tmp_path / "r.yaml"
+    recipe.write_text(
+        "version: 1\ninputs: {low: low.obj, high: high.obj}\nproducts:\n"
+        "  maps:\n    op: transfer\n    low: low\n    high: high\n    size: 64\n"
+        "    ao_rays: 16\n    output: out/normal.png\n    ao_output: out/ao.png\n"
+        "    bent_normal_output: out/bent.png\n")
+    res = run_cli("bake", recipe)
+    assert res.code == 0, res.err
+    first = {p.name: p.read_bytes() for p in (tmp_path / "out").iterdir()}
+    assert sorted(first) == ["ao.png", "bent.png", "normal.png"]
+    res = run_cli("bake", recipe, "--force")
+    assert res.code == 0
+    assert {p.name: p.read_bytes() for p in (tmp_path / "out").iterdir()} == first
+    res = run_cli("plan", recipe)
+    assert "up to date" in res.out
