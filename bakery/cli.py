@@ -627,6 +627,23 @@ def bench_recipe(repeat, products, json_path, plot_path):
     _finish_bench(mod, result, json_path, plot_path)
 
 
+@bench.command("transfer")
+@click.option("--size", default=2048, show_default=True, type=click.IntRange(16),
+              help="Map size.")
+@click.option("--level", default=8, show_default=True, type=click.IntRange(2, 9),
+              help="Icosphere subdivisions of the high mesh (8: 1.3M triangles).")
+@click.option("--ao-rays", default=16, show_default=True, type=click.IntRange(1),
+              help="AO rays (Cycles samples) per texel.")
+@click.option("--json", "json_path", type=click.Path())
+@click.option("--plot", "plot_path", type=click.Path())
+def bench_transfer(size, level, ao_rays, json_path, plot_path):
+    """A normal + AO transfer bake against Blender's Cycles (where bpy is installed)."""
+    from bakery.bench import transfer as mod
+
+    result = mod.run(size, level, ao_rays, progress=lambda m: click.echo(m, err=True))
+    _finish_bench(mod, result, json_path, plot_path)
+
+
 @bench.command("batch")
 @click.option("--products", default=40, show_default=True, type=click.IntRange(2),
               help="Products of the batch recipe.")

@@ -5,6 +5,8 @@
 height.png: 256 x 256 16-bit tiling height (rounded tiles, a dome, fine ripples).
 sky.exr:    256 x 128 half-float lat-long sky (gradient, a sun of radiance 2000, ground).
 pebble.obj: a squashed UV sphere (32 x 16 quads, lat-long UVs with a seam) for mesh bakes.
+pebble_high.ply: the pebble's shape as a fine mesh (a 5-times subdivided icosahedron, 20,480
+    triangles) with bumps and a groove displaced into it: the high mesh of bakery transfer.
 """
 
 from pathlib import Path
@@ -65,6 +67,21 @@ def pebble(n_lon=32, n_lat=16):
     return Mesh(np.round(p, 6), np.array(faces), np.stack([uu, vv], -1).reshape(-1, 2))
 
 
+def pebble_high(level=5) -> bytes:
+    """Binary PLY of the high pebble (no UVs, no normals: bakery computes them)."""
+    import trimesh
+
+    ico = trimesh.creation.icosphere(subdivisions=level)
+    d = np.asarray(ico.vertices, np.float64)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    bumps = 0.025 * np.sin(11 * d[:, 0]) * np.sin(9 * d[:, 1] + 1.0) * np.cos(7 * d[:, 2])
+    groove = -0.04 * np.exp(-(d[:, 1] / 0.08) ** 2)
+    r = 1.0 + bumps + groove
+    p = d * r[:, None] * np.array([1.0, 0.6, 0.8])
+    mesh = trimesh.Trimesh(np.round(p, 6), ico.faces, process=False)
+    return mesh.export(file_type="ply")
+
+
 if __name__ == "__main__":
     HERE.mkdir(exist_ok=True)
     images.write_image(HERE / "height.png", height(), depth="uint16")
@@ -72,4 +89,5 @@ if __name__ == "__main__":
     from bakery.io.meshes import save_mesh
 
     save_mesh(HERE / "pebble.obj", pebble())
+    (HERE / "pebble_high.ply").write_bytes(pebble_high())
     print("wrote", *sorted(p.name for p in HERE.iterdir()))

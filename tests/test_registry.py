@@ -11,7 +11,7 @@ import click
 import numpy as np
 import pytest
 
-from bakery.cli import cli
+from bakery.cli import _names_outputs, cli
 from bakery.io import images
 from bakery.recipe.schema import json_schema
 from bakery.registry import OPS, MipFamily, commands, get_op
@@ -34,7 +34,9 @@ def test_cli_options_are_the_declarations(command):
             opt = by_name[p.name]
             assert opt.opts[0] == p.flag or opt.opts[0].startswith(p.flag + "/") or \
                 p.flag in opt.opts
-            if p.choices:
+            if p.choices and _names_outputs(op, p):   # transfer --map NAME[=FILE], repeated
+                assert opt.multiple
+            elif p.choices:
                 assert tuple(opt.type.choices) == p.choices
             elif p.type is bool:
                 assert opt.is_flag and opt.default == p.default

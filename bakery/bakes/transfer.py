@@ -45,11 +45,13 @@ def _wanted(output: Path, map_name: str, extra: dict) -> dict:
     return {m: maps[m] for m in MAPS if m in maps}
 
 
-def bake_transfer(*, output: Path, low, high, cage, map, size, max_front, max_rear,
+def bake_transfer(*, output: Path, low, high, cage, map, normal_output, object_normal_output,
+                  ao_output, bent_normal_output, thickness_output, curvature_output,
+                  height_output, position_output, size, max_front, max_rear,
                   cage_offset, ignore_backfaces, ao_rays, ao_distance, thickness_rays,
                   thickness_distance, curvature_range, seam_threshold, padding, axes,
                   convention, bitangent, part, if_no_uvs, uv_set, seed, depth, compression,
-                  allow_lossy, **outputs) -> Report:
+                  allow_lossy) -> Report:
     """Bake the maps asked for (``map`` to ``output``, and each ``*_output`` given) from the
     ``high`` mesh onto the UVs of the ``low`` mesh.
 
@@ -71,7 +73,11 @@ def bake_transfer(*, output: Path, low, high, cage, map, size, max_front, max_re
     from bakery.ops.raycast import RayScene
     from bakery.values import parse_axes
 
-    maps = _wanted(output, map, outputs)
+    maps = _wanted(output, map, {
+        "normal_output": normal_output, "object_normal_output": object_normal_output,
+        "ao_output": ao_output, "bent_normal_output": bent_normal_output,
+        "thickness_output": thickness_output, "curvature_output": curvature_output,
+        "height_output": height_output, "position_output": position_output})
     axes = parse_axes(axes)
     report = Report("transfer")
     tangent_needed = any(m in maps for m in ("normal", "bent-normal"))
@@ -152,7 +158,7 @@ def bake_transfer(*, output: Path, low, high, cage, map, size, max_front, max_re
             report.figures.update({"ao_mean": float(vis.mean()),
                                    "ao_stderr_mean": float(stderr[hit].mean()),
                                    "ao_stderr_max": float(stderr[hit].max()),
-                                   "ao_self_hit_fraction": hemi.self_hits / max(hemi.rays, 1)})
+                                   "ao_self_hit_fraction": hemi.self_hit_fraction})
             report.settings.update({"ao_rays": ao_rays, "ao_distance": dist})
             values["ao"] = vis[:, None]
             bent = n_high.copy()
@@ -167,8 +173,7 @@ def bake_transfer(*, output: Path, low, high, cage, map, size, max_front, max_re
             th[hit] = hemi.mean_distance
             report.figures.update({"thickness_min": float(th[hit].min()),
                                    "thickness_max": float(th[hit].max()),
-                                   "thickness_self_hit_fraction":
-                                       hemi.self_hits / max(hemi.rays, 1)})
+                                   "thickness_self_hit_fraction": hemi.self_hit_fraction})
             report.settings.update({"thickness_rays": thickness_rays,
                                     "thickness_distance": dist})
             values["thickness"] = (th / dist)[:, None]
@@ -254,7 +259,8 @@ def _hemisphere(scene, tr, proj, n_high, texel, hit, *, rays, distance, offset, 
     if inward:
         shading, geo = -shading, -geo
     return tr.hemisphere(scene, proj.position[hit], shading, geo, texel[hit], rays=rays,
-                         distance=distance, offset=offset, seed=seed)
+                         distance=distance, offset=offset, seed=seed,
+                         measure="distance" if inward else "occlusion")
 
 
 def _seam_figures(report, tr, model, width, height, texel, n_high, hit, threshold,

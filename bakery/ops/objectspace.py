@@ -70,15 +70,27 @@ def object_to_tangent(object_normals: np.ndarray, t, b, n, coverage) -> np.ndarr
     """The inverse of :func:`tangent_to_object`: solve ``[T B N] m = n_obj``, normalise m."""
     out = np.zeros_like(object_normals, dtype=np.float32)
     cov = coverage
-    m = np.stack([t[cov], b[cov], n[cov]], axis=-1).astype(np.float32)   # (N, 3, 3) columns
-    rhs = object_normals[cov].astype(np.float32)
-    det = np.linalg.det(m)
+    tc, bc, nc, rhs = (np.asarray(a[cov], np.float32).T for a in (t, b, n, object_normals))
+    # Cramer's rule with triple products, component by component (np.linalg.solve on
+    # (N, 3, 3) stacks was 10x slower): x_i = det(M with column i = rhs) / det(M)
+    bxn = _cross(bc, nc)
+    det = _dot(tc, bxn)
     ok = np.abs(det) > 1e-6
-    sol = np.zeros_like(rhs)
-    sol[ok] = np.linalg.solve(m[ok], rhs[ok][..., None])[..., 0]
+    safe = np.where(ok, det, np.float32(1.0))
+    sol = np.stack([_dot(rhs, bxn), _dot(tc, _cross(rhs, nc)), _dot(tc, _cross(bc, rhs))],
+                   axis=1) / safe[:, None]
     sol[~ok] = (0.0, 0.0, 1.0)
     out[cov] = renormalise(sol)
     return out
+
+
+def _cross(a, b):
+    """Cross products of component rows ``(3, N)``."""
+    return (a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0])
+
+
+def _dot(a, b):
+    return a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 
 
 def downsample_normals(n: np.ndarray, coverage: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:

@@ -13,6 +13,7 @@ the triangle is given by Embree's barycentrics ``(u, v)``: ``p = (1 - u - v) a +
 from __future__ import annotations
 
 import os
+import threading
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
@@ -60,6 +61,7 @@ class RayScene:
         self._scene = rtcs.EmbreeScene()
         self._mesh = TriangleMesh(self._scene, self.positions, self.faces)
         self.rays = 0
+        self._lock = threading.Lock()
 
     def intersect(self, origins: np.ndarray, directions: np.ndarray, tfar) -> Hits:
         """The nearest hit of each ray ``origins + t directions``, ``0 <= t <= tfar``
@@ -87,6 +89,10 @@ class RayScene:
             u[start:stop][got] = res["u"][got]
             v[start:stop][got] = res["v"][got]
 
+        self._map(n, cast)
+        return Hits(t, tri, u, v)
+
+    def _map(self, n: int, cast) -> None:
         starts = range(0, n, CHUNK)
         if THREADS > 1 and n > CHUNK:
             with ThreadPoolExecutor(THREADS) as pool:
@@ -94,8 +100,46 @@ class RayScene:
         else:
             for s in starts:
                 cast(s)
-        self.rays += n
-        return Hits(t, tri, u, v)
+        with self._lock:   # callers may cast from several threads at once
+            self.rays += n
+
+    def occluded(self, origins: np.ndarray, directions: np.ndarray, tfar) -> np.ndarray:
+        """Whether each ray meets the mesh within ``0 <= t <= tfar`` (bool): Embree's
+        occlusion query, which stops at any hit."""
+        n = len(origins)
+        out = np.zeros(n, bool)
+        o = np.ascontiguousarray(origins, np.float32)
+        d = np.ascontiguousarray(directions, np.float32)
+        far = np.broadcast_to(np.asarray(tfar, np.float32), (n,))
+
+        def cast(start: int) -> None:
+            stop = min(n, start + CHUNK)
+            res = self._scene.run(o[start:stop], d[start:stop],
+                                  dists=np.array(far[start:stop]), query="OCCLUDED")
+            out[start:stop] = res >= 0
+
+        if n:
+            self._map(n, cast)
+        return out
+
+    def distance(self, origins: np.ndarray, directions: np.ndarray, tfar) -> np.ndarray:
+        """The distance ``t`` to the nearest hit of each ray, ``tfar`` where it meets nothing
+        within it (float32)."""
+        n = len(origins)
+        out = np.empty(n, np.float32)
+        o = np.ascontiguousarray(origins, np.float32)
+        d = np.ascontiguousarray(directions, np.float32)
+        far = np.broadcast_to(np.asarray(tfar, np.float32), (n,))
+
+        def cast(start: int) -> None:
+            stop = min(n, start + CHUNK)
+            out[start:stop] = self._scene.run(o[start:stop], d[start:stop],
+                                              dists=np.array(far[start:stop]),
+                                              query="DISTANCE")
+
+        if n:
+            self._map(n, cast)
+        return out
 
     def interpolate(self, hits: Hits, vertex_values: np.ndarray, faces: np.ndarray | None = None
                     ) -> np.ndarray:

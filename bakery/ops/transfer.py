@@ -39,10 +39,10 @@ import numpy as np
 
 from bakery.ops.raycast import Hits, RayScene
 
-#: Rays (texels x directions) per batch of the hemisphere bakes.
-BATCH_RAYS = 1 << 20
 #: How many back faces a projection ray may pass through.
 MAX_PASSES = 8
+#: Points whose hemisphere rays are cast again to count hits at their start.
+SELF_HIT_SAMPLE = 4096
 
 
 def unit(v: np.ndarray, fallback=(0.0, 0.0, 1.0)) -> np.ndarray:
@@ -214,51 +214,77 @@ def cosine_directions(normals: np.ndarray, index: np.ndarray, k: int, seed: int)
 
 @dataclass
 class Hemisphere:
-    """Per sample point: ``open`` fraction (AO), ``bent`` (unit, or the normal where nothing
-    is open), ``mean_distance`` (thickness), and the rays that hit at their start."""
+    """Per sample point: ``open`` fraction (AO) and ``bent`` (unit, or the normal where nothing
+    is open) for occlusion rays, or ``mean_distance`` (thickness) for distance rays; and the
+    fraction of rays that hit at their start (within twice the offset), measured on the same
+    rays of an even subset of :data:`SELF_HIT_SAMPLE` points."""
 
     open: np.ndarray
     bent: np.ndarray
     mean_distance: np.ndarray
-    self_hits: int
+    self_hit_fraction: float
     rays: int
 
 
 def hemisphere(scene: RayScene, points: np.ndarray, normals: np.ndarray,
                surface_normals: np.ndarray, index: np.ndarray, *, rays: int, distance: float,
-               offset: float, seed: int = 0) -> Hemisphere:
+               offset: float, seed: int = 0, measure: str = "occlusion") -> Hemisphere:
     """Cosine-weighted rays about ``normals`` from ``points`` (moved ``offset`` along the
     geometric ``surface_normals``, which face the same side), each going at most
-    ``distance``. Directions below the surface count as occluded at distance 0."""
+    ``distance``: ``measure`` ``occlusion`` (AO, bent normals: Embree's occlusion query) or
+    ``distance`` (thickness). Directions below the surface count as met at distance 0.
+    Batches of texels run on :data:`bakery.ops.raycast.THREADS` threads, in texel order
+    (neighbouring rays are coherent)."""
+    from concurrent.futures import ThreadPoolExecutor
+
+    from bakery.ops.raycast import CHUNK, THREADS
+
     n = len(points)
     open_ = np.zeros(n, np.float32)
     bent = np.zeros((n, 3), np.float32)
     mean = np.zeros(n, np.float32)
-    self_hits = 0
-    step = max(1, BATCH_RAYS // rays)
-    for s in range(0, n, step):
+    step = max(1, CHUNK // rays)
+
+    def batch(s: int) -> None:
         sl = slice(s, min(n, s + step))
         nrm = normals[sl]
         dirs = cosine_directions(nrm, index[sl], rays, seed)             # (c, k, 3)
         geo = surface_normals[sl]
-        above = np.einsum("ckj,cj->ck", dirs, geo) > 0.0
-        origins = np.broadcast_to((points[sl] + geo * offset)[:, None, :], dirs.shape)
-        flat_o = origins[above]
-        flat_d = dirs[above]
-        h = scene.intersect(flat_o, flat_d, distance)
-        t = np.full(above.shape, 0.0, np.float32)
-        t[above] = np.where(h.hit, h.t, distance)
-        blocked = np.ones(above.shape, bool)
-        blocked[above] = h.hit
-        self_hits += int((h.hit & (h.t < 2.0 * offset)).sum())
-        free = ~blocked
-        open_[sl] = free.mean(axis=1)
-        mean[sl] = t.mean(axis=1)
-        summed = (dirs * free[..., None]).sum(axis=1)
-        bent[sl] = unit(summed)
-        none_open = ~free.any(axis=1)
-        bent[sl][none_open] = nrm[none_open]
-    return Hemisphere(open_, bent, mean, self_hits, n * rays)
+        below = np.einsum("ckj,cj->ck", dirs, geo) <= 0.0
+        origins = np.repeat(points[sl] + geo * offset, rays, axis=0)
+        flat = dirs.reshape(-1, 3)
+        if measure == "occlusion":
+            blocked = scene.occluded(origins, flat, distance).reshape(below.shape) | below
+            free = ~blocked
+            open_[sl] = free.mean(axis=1)
+            summed = np.einsum("ckj,ck->cj", dirs, free.astype(np.float32))
+            b = unit(summed)
+            none_open = ~free.any(axis=1)
+            b[none_open] = nrm[none_open]
+            bent[sl] = b
+        else:
+            t = scene.distance(origins, flat, distance).reshape(below.shape)
+            t[below] = 0.0
+            mean[sl] = t.mean(axis=1)
+
+    starts = range(0, n, step)
+    if THREADS > 1 and n > step:
+        with ThreadPoolExecutor(THREADS) as pool:
+            list(pool.map(batch, starts))
+    else:
+        for s in starts:
+            batch(s)
+    # rays that hit at their start: the same rays of an even subset of the points, cast
+    # again only as far as twice the offset
+    pick = np.unique(np.linspace(0, n - 1, min(n, SELF_HIT_SAMPLE)).astype(np.int64))
+    dirs = cosine_directions(normals[pick], index[pick], rays, seed)
+    geo = surface_normals[pick]
+    above = np.einsum("ckj,cj->ck", dirs, geo) > 0.0
+    origins = np.repeat(points[pick] + geo * offset, rays, axis=0)
+    near = scene.occluded(origins, dirs.reshape(-1, 3), 2.0 * offset).reshape(above.shape)
+    sampled = int(above.sum())
+    fraction = float((near & above).sum()) / max(sampled, 1)
+    return Hemisphere(open_, bent, mean, fraction, n * rays)
 
 
 # ----------------------------------------------------------------------------- curvature

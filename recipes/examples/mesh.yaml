@@ -1,8 +1,11 @@
 # Meshes: unwrap, object-space normals of the mesh itself, displacement, MikkTSpace
-# tangents written into a GLB, and an object-space map brought back to tangent space.
+# tangents written into a GLB, an object-space map brought back to tangent space, and
+# maps baked from a high mesh (the pebble subdivided, with bumps and a groove) onto the
+# pebble's UVs by ray casting.
 version: 1
 inputs:
   pebble: ../demo/pebble.obj
+  pebble_high: ../demo/pebble_high.ply
   height: ../demo/height.png
 products:
   uv:
@@ -48,3 +51,24 @@ products:
     depth: half
     output: out/pebble_back_to_tangent.exr
     expect: {golden: ../goldens/examples/pebble_back_to_tangent.exr, max_deg: 0.1}
+  from_high:
+    op: transfer
+    low: pebble
+    high: pebble_high
+    size: 128
+    ao_rays: 32
+    output: out/pebble_from_high_normal.png
+    ao_output: out/pebble_from_high_ao.png
+    curvature_output: out/pebble_from_high_curvature.png
+    expect: {golden: ../goldens/examples/pebble_from_high_normal.png, metric: angle,
+             max_deg: 1.0}
+  from_high_ao:
+    op: transfer
+    map: ao
+    low: pebble
+    high: pebble_high
+    size: 128
+    ao_rays: 32
+    output: out/pebble_ao.png
+    expect: {golden: ../goldens/examples/pebble_ao.png, metric: ldr, max_abs: 0.02,
+             max_percent: 0.5}

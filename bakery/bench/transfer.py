@@ -1,0 +1,227 @@
+"""Benchmark of ``bakery transfer``: rays per second and a normal + AO bake from a high mesh
+of about a million triangles, against Blender's Cycles selected-to-active bake of the same
+pair with the same settings, in the same run (when ``bpy`` is installed; skipped cleanly
+otherwise: see :mod:`bakery.bench.blender` for ``BAKERY_BPY_PYTHON``).
+
+The pair: the high mesh a sphere of radius 1 displaced by a sum of sines (amplitude 0.03),
+an icosphere of ``level`` subdivisions (8: 1,310,720 triangles) written as binary PLY; the
+low mesh a UV sphere (64 x 32) as OBJ. Both tools bake a tangent-space normal map (8-bit
+PNG, OpenGL green, per-pixel bitangent) and AO with ``ao_rays`` rays per texel out to 0.25,
+rays reaching 0.06 in front of and behind the low surface, on 2 threads, each as a fresh
+process timed whole (mesh import included). The two normal maps are compared where both
+cover the texel (mean and 99th-percentile angle).
+"""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from bakery.bench.common import write_json
+
+REACH = 0.06
+AO_DISTANCE = 0.25
+
+_CYCLES = r'''
+import json, sys, time
+import bpy
+low_path, high_path, size, ao_rays, reach, ao_dist, out_dir = sys.argv[sys.argv.index("--") + 1:]
+size, ao_rays, reach, ao_dist = int(size), int(ao_rays), float(reach), float(ao_dist)
+t0 = time.perf_counter()
+bpy.ops.wm.read_factory_settings(use_empty=True)
+# both files as stored (no axis conversion), so that they stay aligned
+bpy.ops.wm.obj_import(filepath=low_path, forward_axis="Y", up_axis="Z")
+low = bpy.context.selected_objects[0]
+bpy.ops.wm.ply_import(filepath=high_path, forward_axis="Y", up_axis="Z")
+high = bpy.context.selected_objects[0]
+for ob in (low, high):
+    ob.data.shade_smooth()
+scene = bpy.context.scene
+scene.render.engine = "CYCLES"
+scene.cycles.device = "CPU"
+scene.render.threads_mode = "FIXED"
+scene.render.threads = 2
+world = bpy.data.worlds.new("w")
+scene.world = world
+world.light_settings.distance = ao_dist
+images = {}
+mat = bpy.data.materials.new("bake")
+mat.use_nodes = True
+node = mat.node_tree.nodes.new("ShaderNodeTexImage")
+mat.node_tree.nodes.active = node
+low.data.materials.clear()          # the OBJ's own material would hold the faces
+low.data.materials.append(mat)
+bpy.ops.object.select_all(action="DESELECT")
+high.select_set(True)
+low.select_set(True)
+bpy.context.view_layer.objects.active = low
+bake = scene.render.bake
+bake.use_selected_to_active = True
+bake.cage_extrusion = reach
+bake.max_ray_distance = 2 * reach
+bake.margin = 16
+t_import = time.perf_counter() - t0
+times = {}
+for kind, samples in (("NORMAL", 1), ("AO", ao_rays)):
+    img = bpy.data.images.new(kind, size, size, float_buffer=False)
+    img.colorspace_settings.name = "Non-Color"
+    node.image = img
+    scene.cycles.samples = samples
+    t = time.perf_counter()
+    bpy.ops.object.bake(type=kind, normal_space="TANGENT")
+    times[kind] = time.perf_counter() - t
+    img.filepath_raw = f"{out_dir}/{kind.lower()}.png"
+    img.file_format = "PNG"
+    img.save()
+json.dump({"import_s": t_import, "normal_s": times["NORMAL"], "ao_s": times["AO"],
+           "version": bpy.app.version_string}, open(f"{out_dir}/cycles.json", "w"))
+'''
+
+
+def make_pair(folder: Path, level: int) -> tuple[Path, Path, int]:
+    """The low OBJ and high PLY of the module docstring; the high mesh's triangle count."""
+    import trimesh
+
+    from bakery.io.meshes import Mesh, save_mesh
+
+    u = np.linspace(0.0, 1.0, 65)
+    v = np.linspace(0.0, 1.0, 33)
+    uu, vv = np.meshgrid(u, v)
+    theta, phi = np.pi * (1.0 - vv), 2 * np.pi * uu
+    p = np.stack([np.sin(theta) * np.sin(phi), np.cos(theta), np.sin(theta) * np.cos(phi)], -1)
+    faces = []
+    for j in range(32):
+        for i in range(64):
+            a = j * 65 + i
+            if j:
+                faces.append((a, a + 1, a + 66))
+            if j != 31:
+                faces.append((a, a + 66, a + 65))
+    pos = p.reshape(-1, 3)
+    low = Mesh(pos, np.array(faces), np.stack([uu, vv], -1).reshape(-1, 2), pos.copy(), "low")
+    save_mesh(folder / "low.obj", low)
+    ico = trimesh.creation.icosphere(subdivisions=level)
+    d = np.asarray(ico.vertices)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    r = 1.0 + 0.03 * (np.sin(9 * d[:, 0]) * np.sin(7 * d[:, 1]) + 0.5 * np.sin(23 * d[:, 2]))
+    high = trimesh.Trimesh(d * r[:, None], ico.faces, process=False)
+    (folder / "high.ply").write_bytes(high.export(file_type="ply"))
+    return folder / "low.obj", folder / "high.ply", len(ico.faces)
+
+
+def _compare(ours: Path, theirs: Path) -> dict:
+    from bakery.io import images
+    from bakery.ops.normals import decode_normal_map
+
+    a, _info_a = images.read_image(ours)
+    b, _info_b = images.read_image(theirs)
+    na, _ = decode_normal_map(a[..., :3], is_integer=True)
+    nb, _ = decode_normal_map(b[..., :3], is_integer=True)
+    # both cover: neither is the background (bakery pads with flat normals, Blender's
+    # margin copies texels; compare the charts' interiors: not exactly flat in both)
+    flat = np.array([0.0, 0.0, 1.0], np.float32)
+    both = (np.abs(na - flat).sum(-1) > 1e-3) & (np.abs(nb - flat).sum(-1) > 1e-3)
+    cos = np.clip(np.einsum("...i,...i->...", na[both], nb[both]), -1.0, 1.0)
+    ang = np.degrees(np.arccos(cos))
+    return {"compared_texels": int(both.sum()), "mean_deg": float(ang.mean()),
+            "p99_deg": float(np.percentile(ang, 99))}
+
+
+def run(size: int = 2048, level: int = 8, ao_rays: int = 16, progress=None) -> dict:
+    from bakery.bench.blender import blender_python
+
+    say = progress or (lambda _m: None)
+    out: dict = {"benchmark": "transfer", "size": size, "ao_rays": ao_rays}
+    with tempfile.TemporaryDirectory(prefix="bakery-bench-transfer-") as tmp:
+        folder = Path(tmp)
+        t = time.perf_counter()
+        low, high, tris = make_pair(folder, level)
+        out["high_triangles"] = tris
+        say(f"made the pair ({tris:,} triangles) in {time.perf_counter() - t:.1f}s")
+        cmd = [sys.executable, "-m", "bakery", "transfer", str(low), str(high), "-o",
+               str(folder / "normal.png"), "--map", f"ao={folder / 'ao.png'}", "--size",
+               str(size), "--ao-rays", str(ao_rays), "--ao-distance", str(AO_DISTANCE),
+               "--max-front", str(REACH), "--max-rear", str(REACH), "--report",
+               str(folder / "report.json"), "-q"]
+        t = time.perf_counter()
+        subprocess.run(cmd, check=True, capture_output=True)
+        out["bakery_s"] = time.perf_counter() - t
+        rep = json.loads((folder / "report.json").read_text())
+        out["bakery_rays"] = rep["counts"]["rays"]
+        out["bakery_rays_per_second"] = rep["figures"]["rays_per_second"]
+        out["bakery_timings"] = rep["timings"]
+        out["bakery_miss_rate"] = rep["figures"]["miss_rate"]
+        out["bakery_ao_stderr_mean"] = rep["figures"]["ao_stderr_mean"]
+        say(f"bakery: {out['bakery_s']:.2f}s whole command, "
+            f"{out['bakery_rays_per_second'] / 1e6:.2f} M rays/s")
+        python = blender_python()
+        if python is None:
+            out["cycles"] = None
+            say("Blender (bpy) not installed: set BAKERY_BPY_PYTHON; Cycles column skipped")
+            return out
+        script = folder / "cycles_bake.py"
+        script.write_text(_CYCLES)
+        cyc = folder / "cycles"
+        cyc.mkdir()
+        t = time.perf_counter()
+        res = subprocess.run([python, str(script), "--", str(low), str(high), str(size),
+                              str(ao_rays), str(REACH), str(AO_DISTANCE), str(cyc)],
+                             capture_output=True, text=True, check=False)
+        wall = time.perf_counter() - t
+        if res.returncode != 0 or not (cyc / "cycles.json").exists():
+            out["cycles"] = {"error": res.stderr.strip()[-500:]}
+            say("Cycles failed: " + out["cycles"]["error"])
+            return out
+        c = json.loads((cyc / "cycles.json").read_text())
+        c["wall_s"] = wall
+        c["normal_vs_bakery"] = _compare(folder / "normal.png", cyc / "normal.png")
+        out["cycles"] = c
+        say(f"Cycles {c['version']}: {wall:.2f}s whole process (import {c['import_s']:.2f}, "
+            f"normal {c['normal_s']:.2f}, AO {c['ao_s']:.2f})")
+    return out
+
+
+def render(result: dict) -> str:
+    lines = [(f"transfer benchmark: {result['size']}^2 normal + AO ({result['ao_rays']} rays), "
+             f"high mesh {result['high_triangles']:,} triangles, 2 threads, fresh processes"),
+             (f"bakery   {result['bakery_s']:8.2f} s whole command  "
+             f"({result['bakery_rays']:,} rays, "
+             f"{result['bakery_rays_per_second'] / 1e6:.2f} M rays/s in the ray stages; "
+             f"AO standard error {result['bakery_ao_stderr_mean']:.3f} mean)")]
+    c = result.get("cycles")
+    if c is None:
+        lines.append("Cycles   skipped (bpy not installed: BAKERY_BPY_PYTHON)")
+    elif "error" in c:
+        lines.append(f"Cycles   failed: {c['error']}")
+    else:
+        cmp = c["normal_vs_bakery"]
+        lines.append(f"Cycles   {c['wall_s']:8.2f} s whole process ({c['version']}: import "
+                     f"{c['import_s']:.2f}, normal {c['normal_s']:.2f}, AO {c['ao_s']:.2f})  "
+                     f"ratio bakery/Cycles {result['bakery_s'] / c['wall_s']:.2f}")
+        lines.append(f"normal maps differ by {cmp['mean_deg']:.2f} deg mean, "
+                     f"{cmp['p99_deg']:.2f} deg p99 over {cmp['compared_texels']:,} texels")
+    return "\n".join(lines)
+
+
+def plot(result: dict, path: str) -> bool:
+    from bakery.bench.common import axes_plot
+
+    def draw(ax):
+        names, vals = ["bakery"], [result["bakery_s"]]
+        c = result.get("cycles")
+        if c and "wall_s" in c:
+            names.append("Cycles")
+            vals.append(c["wall_s"])
+        ax.barh(names, vals)
+        ax.set_xlabel("seconds (whole process)")
+
+    return axes_plot(path, draw, size=(6, 2.5))
+
+
+__all__ = ["plot", "render", "run", "write_json"]
