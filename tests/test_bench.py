@@ -116,3 +116,13 @@ def test_batch_benchmark_runs():
     assert "cache hit, fresh clone" in cases and "local -j2" in cases
     assert all(r["identical"] for r in result["rows"])
     assert "cache hit / no-op run" in bench_batch.render(result)
+
+
+def test_transfer_benchmark_runs(monkeypatch):
+    pytest.importorskip("embreex")
+    from bakery.bench import transfer as bench_transfer
+
+    monkeypatch.setenv("BAKERY_BPY_PYTHON", "/nonexistent/python")   # the Cycles row skips
+    result = bench_transfer.run(size=32, level=3, ao_rays=2)
+    assert result["bakery_rays"] > 0 and result["cycles"] is None
+    assert "Cycles   skipped" in bench_transfer.render(result)

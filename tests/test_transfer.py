@@ -346,3 +346,27 @@ def test_same_inputs_same_bytes_and_a_recipe(tmp_path, run_cli):
     assert {p.name: p.read_bytes() for p in (tmp_path / "out").iterdir()} == first
     res = run_cli("plan", recipe)
     assert "up to date" in res.out
+
+
+def test_seam_figures_find_the_seams_and_what_disagrees_across_them(tmp_path, run_cli):
+    # a smooth sphere: its UV seam (u = 0 / 1) is sampled and both sides agree
+    res, rep = run_transfer(run_cli, tmp_path, uv_sphere(32, 16), icosphere(5), "-o",
+                            tmp_path / "n.png", "--size", "128")
+    assert res.code == 0, res.err
+    assert rep["counts"]["seam_pairs"] > 50 and rep["counts"]["seam_disagreeing"] == 0
+    # a cube whose faces are UV islands, baked from itself with hard edges: across every
+    # seam (a cube edge) the normals differ by 90 degrees
+    cube = box((-1, -1, -1), (1, 1, 1))
+    uvs = np.zeros((24, 2))
+    for f in range(6):
+        col, row = f % 3, f // 3
+        quad = np.array([[0, 0], [1, 0], [1, 1], [0, 1]]) * 0.3 + [0.03 + col / 3, 0.1 + row / 2]
+        uvs[4 * f:4 * f + 4] = quad
+    low = Mesh(cube.positions, cube.faces, uvs, cube.normals, "cube")
+    (tmp_path / "cube").mkdir()
+    res, rep = run_transfer(run_cli, tmp_path / "cube", low, cube, "-o",
+                            tmp_path / "cube" / "n.png", "--size", "128",
+                            "--map", "object-normal")
+    assert res.code == 0, res.err
+    assert rep["counts"]["seam_pairs"] > 100
+    assert rep["figures"]["seam_disagree_fraction"] > 0.9
