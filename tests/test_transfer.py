@@ -370,3 +370,30 @@ def test_seam_figures_find_the_seams_and_what_disagrees_across_them(tmp_path, ru
     assert res.code == 0, res.err
     assert rep["counts"]["seam_pairs"] > 100
     assert rep["figures"]["seam_disagree_fraction"] > 0.9
+
+
+def test_a_texture_of_the_high_mesh_is_carried_over_to_the_low_uvs(tmp_path, run_cli):
+    # high: a plane whose UVs run with x; its texture a ramp in u (red) and v (green).
+    # low: the same plane with u mirrored: the carried texture is the ramp mirrored
+    high = grid(16, 1.0)
+    low = grid(4, 1.0)
+    low.uvs[:, 0] = 1.0 - low.uvs[:, 0]
+    c = (np.arange(64) + 0.5) / 64
+    u, v = np.meshgrid(c, c[::-1])
+    ramp = np.stack([u, v, np.full_like(u, 0.25)], -1).astype(np.float32)
+    images.write_image(tmp_path / "tex.exr", ramp, depth="float")
+    save_mesh(tmp_path / "low.obj", low)
+    save_mesh(tmp_path / "high.obj", high)
+    res = run_cli("transfer", tmp_path / "low.obj", tmp_path / "high.obj", "--texture",
+                  tmp_path / "tex.exr", "-o", tmp_path / "t.exr", "--map", "texture",
+                  "--size", "32", "--depth", "float", "-q")
+    assert res.code == 0, res.err
+    out, _ = images.read_image(tmp_path / "t.exr")
+    lc = (np.arange(32) + 0.5) / 32
+    lu, lv = np.meshgrid(lc, lc[::-1])
+    np.testing.assert_allclose(out[..., 0], 1.0 - lu, atol=0.01)   # high u at the same point
+    np.testing.assert_allclose(out[..., 1], lv, atol=0.01)
+    np.testing.assert_allclose(out[..., 2], 0.25, atol=1e-6)
+    res = run_cli("transfer", tmp_path / "low.obj", tmp_path / "high.obj", "-o",
+                  tmp_path / "t.png", "--map", "texture", "--size", "8")
+    assert res.code == 2 and "--texture" in res.err

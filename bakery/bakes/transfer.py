@@ -18,7 +18,7 @@ from bakery.report import Report
 
 #: Map names (``--map``), in the order they are baked and reported.
 MAPS = ("normal", "object-normal", "ao", "bent-normal", "thickness", "curvature", "height",
-        "position")
+        "position", "texture")
 #: The parameter naming each map's output file.
 OUTPUT_PARAM = {m: m.replace("-", "_") + "_output" for m in MAPS}
 #: Maps that hold normals (encoded as every normal map is).
@@ -45,9 +45,9 @@ def _wanted(output: Path, map_name: str, extra: dict) -> dict:
     return {m: maps[m] for m in MAPS if m in maps}
 
 
-def bake_transfer(*, output: Path, low, high, cage, map, normal_output, object_normal_output,
-                  ao_output, bent_normal_output, thickness_output, curvature_output,
-                  height_output, position_output, size, max_front, max_rear,
+def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
+                  object_normal_output, ao_output, bent_normal_output, thickness_output,
+                  curvature_output, height_output, position_output, texture_output, size, max_front, max_rear,
                   cage_offset, ignore_backfaces, ao_rays, ao_distance, thickness_rays,
                   thickness_distance, curvature_range, seam_threshold, padding, axes,
                   convention, bitangent, part, if_no_uvs, uv_set, seed, depth, compression,
@@ -77,7 +77,8 @@ def bake_transfer(*, output: Path, low, high, cage, map, normal_output, object_n
         "normal_output": normal_output, "object_normal_output": object_normal_output,
         "ao_output": ao_output, "bent_normal_output": bent_normal_output,
         "thickness_output": thickness_output, "curvature_output": curvature_output,
-        "height_output": height_output, "position_output": position_output})
+        "height_output": height_output, "position_output": position_output,
+        "texture_output": texture_output})
     axes = parse_axes(axes)
     report = Report("transfer")
     tangent_needed = any(m in maps for m in ("normal", "bent-normal"))
@@ -186,6 +187,10 @@ def bake_transfer(*, output: Path, low, high, cage, map, normal_output, object_n
             values["curvature"] = k[:, None]
             report.figures.update({"curvature_min": float(k[hit].min()),
                                    "curvature_max": float(k[hit].max())})
+    colour_tag = "data"
+    if "texture" in maps:
+        with report.timed("texture"):
+            values["texture"], colour_tag = _carried_texture(texture, hi, scene, proj, report)
     values["object-normal"] = n_high
     values["normal"] = n_high
     values["height"] = proj.distance[:, None]
@@ -209,7 +214,7 @@ def bake_transfer(*, output: Path, low, high, cage, map, normal_output, object_n
             _write_map(report, name, path, values[name], texel, cov, tbn, axes=axes,
                        convention=convention, padding=padding, depth=depth,
                        compression=compression, allow_lossy=allow_lossy, ranges=ranges,
-                       box=(lo, hi_box), osp=osp)
+                       box=(lo, hi_box), osp=osp, colour_tag=colour_tag)
     report.settings.update({
         "size": f"{width}x{height_px}", "maps": ",".join(maps), "max_front": front,
         "max_rear": rear, "cage": "mesh" if cage else ("offset" if cage_offset else "none"),
@@ -295,7 +300,7 @@ def _image(values: np.ndarray, texel: np.ndarray, shape, background) -> np.ndarr
 
 def _write_map(report: Report, name: str, path: Path, vals: np.ndarray, texel, cov, tbn, *,
                axes, convention, padding, depth, compression, allow_lossy, ranges, box,
-               osp) -> None:
+               osp, colour_tag: str = "data") -> None:
     from bakery.bakes.common import written_normal_error
     from bakery.ops import normals as nm
     from bakery.ops.padding import pad
@@ -336,9 +341,35 @@ def _write_map(report: Report, name: str, path: Path, vals: np.ndarray, texel, c
             img = (img - lo) / np.maximum(hi - lo, 1e-30)
             img[~filled] = 0.0
         img = np.clip(img, 0.0, 1.0)
-    report.add_write(images.write_image(path, img, depth=d, compression=compression,
-                                        alpha=False))
+    report.add_write(images.write_image(
+        path, img, depth=d, compression=compression,
+        colorspace=colour_tag if name == "texture" else "data",
+        alpha=name == "texture" and img.shape[-1] in (2, 4)))
     report.figures[f"{name}_value_error_max"] = _stored_error(path, img, filled, d, compression)
+
+
+def _carried_texture(texture, hi, scene, proj, report: Report):
+    """The ``texture`` (on the high mesh's UVs) at each hit, bilinear and tiling, its values
+    as stored (an sRGB texture stays sRGB-encoded, and its output is tagged so); 0 where a
+    ray missed. Returns (values, colour tag)."""
+    from bakery.ops.sampling import bilinear_uv
+
+    if hi.uvs is None:
+        raise InputError(f"the high mesh has no UVs: {texture} cannot be carried over",
+                         hint="give a high mesh with UVs (the texture's), or leave the "
+                              "texture map out")
+    pixels, info = images.read_image(texture)
+    report.inputs.append(str(texture))
+    if not np.isfinite(pixels).all():
+        bad = int((~np.isfinite(pixels)).sum())
+        report.counts["texture_nonfinite_zeroed"] = bad
+        pixels = np.nan_to_num(pixels, nan=0.0, posinf=0.0, neginf=0.0)
+    uv = scene.interpolate(proj.hits, hi.uvs.astype(np.float32))
+    vals = bilinear_uv(pixels, uv[:, 0], uv[:, 1], "wrap").astype(np.float32)
+    vals[~proj.hits.hit] = 0.0
+    report.settings["texture_channels"] = pixels.shape[-1]
+    srgb = getattr(info, "colorspace", "").lower().startswith("srgb")
+    return vals, ("srgb" if srgb else "data")
 
 
 def _depth_fits(path: Path, depth) -> bool:

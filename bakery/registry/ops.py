@@ -229,7 +229,7 @@ def _one_normal_source(params: dict, inputs: set, output: Path) -> str | None:
 
 
 TRANSFER_MAPS = ("normal", "object-normal", "ao", "bent-normal", "thickness", "curvature",
-                 "height", "position")
+                 "height", "position", "texture")
 _SIGNED_TRANSFER = ("normal", "object-normal", "bent-normal", "curvature", "height",
                     "position")
 
@@ -249,6 +249,11 @@ def _transfer_maps(params: dict, inputs: set, output: Path) -> str | None:
                 f"{_transfer_param(params['map'])} out (or choose another --map)")
     if "cage" in inputs and params["cage_offset"] is not None:
         return "give a cage mesh or --cage-offset, not both"
+    wants_texture = params["map"] == "texture" or params.get("texture_output")
+    if wants_texture and "texture" not in inputs:
+        return "the texture map carries a texture of the high mesh over: give it with --texture"
+    if "texture" in inputs and not wants_texture:
+        return "--texture goes with the texture map (--map texture=FILE)"
     files = {params["map"]: output}
     files.update({m: Path(params[_transfer_param(m)]) for m in TRANSFER_MAPS
                   if params.get(_transfer_param(m))})
@@ -466,7 +471,9 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
         slots=(Slot("low", "mesh", help="low mesh with UVs (the maps' target)"),
                Slot("high", "mesh", help="high mesh (the detail)"),
                Slot("cage", "mesh", required=False, positional=False,
-                    help="cage mesh: the low mesh with its vertices pushed out")),
+                    help="cage mesh: the low mesh with its vertices pushed out"),
+               Slot("texture", "image", required=False, positional=False,
+                    help="a texture on the high mesh's UVs, carried over by the texture map")),
         params=(
             Param("map", str, "normal", "the map written to --output; more with --map "
                   "NAME=FILE (or NAME_output: in a recipe), sharing the rays",
