@@ -25,6 +25,18 @@ CHUNK = 1 << 17
 THREADS = max(1, min(4, os.cpu_count() or 1))
 
 
+def run_blocks(work, n: int, step: int) -> None:
+    """``work(start)`` for every block ``start = 0, step, 2 step, ... < n``, on
+    :data:`THREADS` threads when there is more than one block."""
+    starts = range(0, n, step)
+    if THREADS > 1 and n > step:
+        with ThreadPoolExecutor(THREADS) as pool:
+            list(pool.map(work, starts))
+    else:
+        for s in starts:
+            work(s)
+
+
 @dataclass
 class Hits:
     """Per ray: ``t`` (float32, ``inf`` where the ray missed), ``triangle`` (int32, -1 on a
@@ -93,13 +105,7 @@ class RayScene:
         return Hits(t, tri, u, v)
 
     def _map(self, n: int, cast) -> None:
-        starts = range(0, n, CHUNK)
-        if THREADS > 1 and n > CHUNK:
-            with ThreadPoolExecutor(THREADS) as pool:
-                list(pool.map(cast, starts))
-        else:
-            for s in starts:
-                cast(s)
+        run_blocks(cast, n, CHUNK)
         with self._lock:   # callers may cast from several threads at once
             self.rays += n
 

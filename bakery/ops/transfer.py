@@ -235,9 +235,7 @@ def hemisphere(scene: RayScene, points: np.ndarray, normals: np.ndarray,
     ``distance`` (thickness). Directions below the surface count as met at distance 0.
     Batches of texels run on :data:`bakery.ops.raycast.THREADS` threads, in texel order
     (neighbouring rays are coherent)."""
-    from concurrent.futures import ThreadPoolExecutor
-
-    from bakery.ops.raycast import CHUNK, THREADS
+    from bakery.ops.raycast import CHUNK, run_blocks
 
     n = len(points)
     open_ = np.zeros(n, np.float32)
@@ -267,13 +265,7 @@ def hemisphere(scene: RayScene, points: np.ndarray, normals: np.ndarray,
             t[below] = 0.0
             mean[sl] = t.mean(axis=1)
 
-    starts = range(0, n, step)
-    if THREADS > 1 and n > step:
-        with ThreadPoolExecutor(THREADS) as pool:
-            list(pool.map(batch, starts))
-    else:
-        for s in starts:
-            batch(s)
+    run_blocks(batch, n, step)
     # rays that hit at their start: the same rays of an even subset of the points, cast
     # again only as far as twice the offset
     pick = np.unique(np.linspace(0, n - 1, min(n, SELF_HIT_SAMPLE)).astype(np.int64))
