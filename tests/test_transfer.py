@@ -397,3 +397,12 @@ def test_a_texture_of_the_high_mesh_is_carried_over_to_the_low_uvs(tmp_path, run
     res = run_cli("transfer", tmp_path / "low.obj", tmp_path / "high.obj", "-o",
                   tmp_path / "t.png", "--map", "texture", "--size", "8")
     assert res.code == 2 and "--texture" in res.err
+
+
+def test_a_bake_beyond_the_ray_budget_is_refused_up_front(tmp_path, run_cli, monkeypatch):
+    monkeypatch.setenv("BAKERY_MAX_RAYS", "10000")
+    res, _ = run_transfer(run_cli, tmp_path, uv_sphere(16, 8), icosphere(3, 1.01), "-o",
+                          tmp_path / "ao.png", "--map", "ao", "--size", "64",
+                          "--ao-rays", "64")
+    assert res.code == 5 and "rays" in res.err and "BAKERY_MAX_RAYS" in res.err
+    assert not (tmp_path / "ao.png").exists()

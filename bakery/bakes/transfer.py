@@ -12,7 +12,7 @@ import numpy as np
 
 from bakery.bakes.common import load_mesh
 from bakery.bakes.normals import _error_figures, mesh_frames
-from bakery.errors import BakeError, InputError
+from bakery.errors import BakeError, InputError, UsageError
 from bakery.io import images
 from bakery.report import Report
 
@@ -34,6 +34,20 @@ DEFAULT_THICKNESS_DISTANCE = 0.5
 OFFSET = 1e-5
 #: Miss rate above which the report warns.
 MISS_WARNING = 0.01
+#: The most rays a bake casts unless ``BAKERY_MAX_RAYS`` says otherwise (some 15 minutes
+#: at the 5 million rays per second measured on 2 cores): a bigger bake is refused up front.
+MAX_RAYS = 5_000_000_000
+
+
+def max_rays() -> int:
+    """The most rays one bake may cast: ``BAKERY_MAX_RAYS`` or :data:`MAX_RAYS`."""
+    import os
+
+    text = os.environ.get("BAKERY_MAX_RAYS", "")
+    try:
+        return int(float(text)) if text else MAX_RAYS
+    except ValueError:
+        raise UsageError(f"BAKERY_MAX_RAYS must be a number, not '{text}'") from None
 
 
 def _wanted(output: Path, map_name: str, extra: dict) -> dict:
@@ -117,6 +131,14 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
     if not len(texel):
         raise BakeError(f"{low}: no triangle covers a texel of the {width}x{height_px} map",
                         hint="check the low mesh's UVs (they should lie in the unit square)")
+    planned = len(texel) * (2 + (ao_rays if ("ao" in maps or "bent-normal" in maps) else 0)
+                            + (thickness_rays if "thickness" in maps else 0))
+    limit = max_rays()
+    if planned > limit:
+        raise BakeError(f"this bake would cast about {planned:,} rays ({len(texel):,} texels), "
+                        f"more than the limit of {limit:,} (hours of work)",
+                        hint="lower --ao-rays / --thickness-rays or --size, or raise the "
+                             "limit with BAKERY_MAX_RAYS")
     with report.timed("samples"):
         fc = model.faces
         p = rs.interpolate(r, model.positions.astype(np.float32)[fc]).reshape(-1, 3)[texel]
