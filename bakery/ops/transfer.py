@@ -121,7 +121,7 @@ def project(scene: RayScene, high_normals: np.ndarray, points: np.ndarray,
     hn = np.asarray(high_normals, np.float32)
     faces = scene.faces
 
-    def facing(sign_of_normal):
+    def facing():
         def accept(h: Hits, index: np.ndarray, got: np.ndarray) -> np.ndarray:
             if not ignore_backfaces:
                 return np.ones(int(got.sum()), bool)
@@ -135,9 +135,9 @@ def project(scene: RayScene, high_normals: np.ndarray, points: np.ndarray,
     passed = 0
     if cage is None:
         o = points - normals * offset
-        fwd, p1 = _first_accepted(scene, o, normals, front + offset, facing(1))
+        fwd, p1 = _first_accepted(scene, o, normals, front + offset, facing())
         o = points + normals * offset
-        back, p2 = _first_accepted(scene, o, -normals, rear + offset, facing(-1))
+        back, p2 = _first_accepted(scene, o, -normals, rear + offset, facing())
         passed = p1 + p2
         tf = np.where(fwd.hit, fwd.t - offset, np.inf)
         tb = np.where(back.hit, back.t - offset, np.inf)
@@ -154,7 +154,7 @@ def project(scene: RayScene, high_normals: np.ndarray, points: np.ndarray,
         origins = np.where(flat[:, None], points + normals * offset, cage)
         reach = np.where(flat, offset, length) + rear
         hits, passed = _first_accepted(scene, origins, dirs.astype(np.float32), reach,
-                                       facing(-1))
+                                       facing())
     pos = scene.interpolate(hits, scene.positions)
     dist = np.einsum("ij,ij->i", pos - points, normals).astype(np.float32)
     dist[~hits.hit] = 0.0

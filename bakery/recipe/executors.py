@@ -195,6 +195,8 @@ class DaskExecutor:
         self.shared_fs = shared_fs
         self.file_hash = file_hash or (lambda p: None)
         self.cluster = None
+        self._asked = -1e9
+        self._threads = 1
         self.shipped: dict = {}     # sha256 -> the future of those bytes on the cluster
         try:
             if scheduler:
@@ -215,8 +217,16 @@ class DaskExecutor:
 
     @property
     def capacity(self) -> int:
-        threads = sum(self.client.nthreads().values()) or 1
-        return 2 * threads   # one queued behind each running product keeps workers busy
+        """Products in flight: two per worker thread (one queued behind each running one
+        keeps workers busy); the count of threads asked of the scheduler at most every
+        few seconds (workers may join or leave during a run)."""
+        import time
+
+        now = time.monotonic()
+        if now - self._asked > 5.0:
+            self._threads = sum(self.client.nthreads().values()) or 1
+            self._asked = now
+        return 2 * self._threads
 
     def _ship(self, path: Path):
         """The future of a file's bytes on the cluster, once per content. Shipped as a task
