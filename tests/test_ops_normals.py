@@ -304,3 +304,30 @@ def test_select_channel_rules():
                                + 0.0722 * px[..., 2], rtol=1e-6)
     with pytest.raises(UsageError, match="channel 'g'"):
         nm.select_channel(px[..., :1], "g")
+
+
+@pytest.mark.parametrize("kernel,border", [("central", "clamp"), ("central", "wrap"),
+                                           ("central4", "wrap"), ("sobel", "clamp"),
+                                           ("scharr", "wrap"), ("forward", "clamp"),
+                                           ("spectral", "wrap")])
+@pytest.mark.parametrize("depth", ["uint8", "uint16"])
+def test_row_blocks_store_the_same_integers_as_the_whole_map(kernel, border, depth):
+    from bakery.ops.normals import (
+        NormalOptions,
+        encoding_error,
+        height_to_normals,
+        height_to_stored_normals,
+        quantise_unsigned,
+    )
+
+    rng = np.random.default_rng(5)
+    h = rng.random((300, 230), dtype=np.float32)     # several blocks, odd sizes
+    options = NormalOptions(scale=0.02, kernel=kernel, border=border)
+    whole, _ = height_to_normals(h, options)
+    stored, sample, _ = height_to_stored_normals(h, options, depth, sample_every=7)
+    assert stored.dtype == (np.uint8 if depth == "uint8" else np.uint16)
+    np.testing.assert_array_equal(stored, quantise_unsigned(whole, depth))
+    np.testing.assert_array_equal(sample, whole[::7])
+    texels = sample.shape[0] * sample.shape[1]
+    assert encoding_error(sample, depth, max_texels=texels) == \
+        encoding_error(whole, depth, max_texels=texels)

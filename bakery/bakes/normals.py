@@ -58,6 +58,10 @@ def bake_normal(*, output: Path, height, scale, per_texel_strength, kernel, bord
     report = Report("normal")
     hgt = read_height(height, channel=channel, invert=invert, on_nonfinite=on_nonfinite,
                       report=report)
+    if depth in ("uint8", "uint16") and not mips and images.is_lossless(output, compression):
+        _bake_stored(report, output, hgt, options, depth=depth, compression=compression,
+                     xy=xy, channel=channel, invert=invert)
+        return report
     with report.timed("normals"):
         normals, stats = nm.height_to_normals(hgt, options)
         del hgt
@@ -89,6 +93,42 @@ def bake_normal(*, output: Path, height, scale, per_texel_strength, kernel, bord
     report.settings.update({"depth": depth, "xy": xy})
     _error_figures(report, errors, output, allow_lossy)
     return report
+
+
+def _bake_stored(report: Report, output, hgt, options, *, depth, compression, xy, channel,
+                 invert) -> None:
+    """An 8/16-bit lossless normal map made a block of rows at a time straight into the
+    integers the file stores (:func:`bakery.ops.normals.height_to_stored_normals`): peak
+    memory is the height plus the output, with the same bytes and the same error figure
+    (the writer's quantisation on the rows :func:`encoding_error` samples) as the
+    whole-map path."""
+    import math
+
+    from bakery.ops import normals as nm
+
+    h, w = hgt.shape
+    every = max(1, math.ceil(h * w / nm.ERROR_SAMPLE_TEXELS))
+    with report.timed("normals"):
+        stored, sample, stats = nm.height_to_stored_normals(hgt, options, depth,
+                                                            sample_every=every)
+        del hgt
+    _height_settings(report, options, channel, invert, stats)
+    names = None
+    if xy:
+        if images.format_for_path(output) != "png":
+            stored, names = np.ascontiguousarray(stored[..., :2]), ("R", "G")
+        else:
+            stored[..., 2] = 0
+    with report.timed("write"):
+        report.add_write(images.write_image(output, stored, depth=depth,
+                                            compression=compression, channel_names=names,
+                                            alpha=False))
+        del stored
+    with report.timed("error estimate"):
+        err = nm.encoding_error(sample, depth, xy=xy,
+                                max_texels=sample.shape[0] * sample.shape[1])
+    report.settings.update({"depth": depth, "xy": xy, "rows_at_a_time": True})
+    _error_figures(report, [err], output, False)
 
 
 def _write_normal_chain(report: Report, output, levels: list, *, depth, compression, xy,

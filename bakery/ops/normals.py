@@ -293,13 +293,65 @@ def height_to_normals(height: np.ndarray, options: NormalOptions = NormalOptions
     length and have z >= 0 for every finite scale. Non-finite heights are
     filled (nearest finite texel) and counted in the returned stats.
     """
-    options.validate()
+    height = _checked_height(height)
+    out = np.empty((height.shape[0], height.shape[1], 3), np.float32)
+
+    def emit(r0: int, r1: int, block: np.ndarray) -> None:
+        out[r0:r1] = block
+
+    stats = _normal_blocks(height, options, emit, threads)
+    return out, stats
+
+
+def height_to_stored_normals(height: np.ndarray, options: NormalOptions, depth: str, *,
+                             sample_every: int = 1, threads: int | None = None
+                             ) -> tuple[np.ndarray, np.ndarray, NormalStats]:
+    """The integers an 8/16-bit normal-map file stores, ``(H, W, 3)`` ``uint8``/``uint16``
+    (bit for bit :func:`quantise_unsigned` of :func:`height_to_normals`), made a block of
+    rows at a time: no full-size float copy of the normals (or of the padded height) ever
+    exists, so peak memory is the height plus the output plus a few blocks.
+
+    Also returns the float normals of every ``sample_every``-th row (the rows
+    :func:`encoding_error` measures), for the report's error figure."""
+    height = _checked_height(height)
+    h, w = height.shape
+    out = np.empty((h, w, 3), np.uint8 if depth == "uint8" else np.uint16)
+    sample_rows = np.arange(0, h, max(1, sample_every))
+    sample = np.empty((len(sample_rows), w, 3), np.float32)
+
+    def emit(r0: int, r1: int, block: np.ndarray) -> None:
+        out[r0:r1] = quantise_unsigned(block, depth)
+        first = -(-r0 // sample_every) * sample_every
+        rows = np.arange(first, r1, sample_every)
+        if len(rows):
+            sample[rows // sample_every] = block[rows - r0]
+
+    stats = _normal_blocks(height, options, emit, threads)
+    return out, sample, stats
+
+
+def _checked_height(height) -> np.ndarray:
     height = np.asarray(height)
     if height.ndim != 2 or height.size == 0:
         raise BakeError(f"a height map must be a non-empty 2D array, not shape {height.shape}")
-    height = height.astype(np.float32, copy=False)
-    hgt, wid = height.shape
+    return height.astype(np.float32, copy=False)
 
+
+def _padded_rows(height: np.ndarray, r0: int, r1: int, r: int, wrap: bool) -> np.ndarray:
+    """Rows ``r0 - r .. r1 + r`` of the height padded by ``r`` texels on every side, as
+    ``np.pad`` (wrap or edge) would give them for the whole map: a block's own halo."""
+    h = height.shape[0]
+    rows = np.arange(r0 - r, r1 + r)
+    rows = rows % h if wrap else np.clip(rows, 0, h - 1)
+    slab = height[rows]
+    return np.pad(slab, ((0, 0), (r, r)), mode="wrap" if wrap else "edge")
+
+
+def _normal_blocks(height: np.ndarray, options: NormalOptions, emit, threads) -> NormalStats:
+    """The normals of ``height`` block by block of rows: ``emit(r0, r1, normals)`` per
+    block (any order, from several threads; each block's rows are its own)."""
+    options.validate()
+    hgt, wid = height.shape
     height, fixed = fill_nonfinite(height)
     lo, hi = float(height.min()), float(height.max())
     span = hi - lo
@@ -329,28 +381,30 @@ def height_to_normals(height: np.ndarray, options: NormalOptions = NormalOptions
     f_u = np.float32(fu / safe if safe else fu)
     f_v = np.float32(fv / safe if safe else fv)
 
-    out = np.empty((hgt, wid, 3), np.float32)
     kernel = options.kernel
+    wrap = options.border == "wrap"
     if kernel == "spectral":
         sx_all, sy_all = _spectral_slopes(height)
-        padded, r = None, 0
+        r = 0
     else:
         r = _KERNEL_RADIUS[kernel]
-        padded = np.pad(height, r, mode="wrap" if options.border == "wrap" else "edge")
 
     rows = max(1, _BLOCK_TEXELS // max(wid, 1))
     blocks = [(r0, min(hgt, r0 + rows)) for r0 in range(0, hgt, rows)]
 
     def work(block):
         r0, r1 = block
-        if padded is None:
+        if kernel == "spectral":
             sx, sy = sx_all[r0:r1], sy_all[r0:r1]
         else:
-            sx, sy = _local_slopes(padded, r0, r1, wid, r, kernel)
-        _assemble(sx, sy, out[r0:r1], f_u, f_v, safe)
+            slab = _padded_rows(height, r0, r1, r, wrap)
+            sx, sy = _local_slopes(slab, 0, r1 - r0, wid, r, kernel)
+        normals = np.empty((r1 - r0, wid, 3), np.float32)
+        _assemble(sx, sy, normals, f_u, f_v, safe)
+        emit(r0, r1, normals)
 
     run_blocks(work, blocks, threads)
-    return out, NormalStats(fixed, safe is not None, fu, fv)
+    return NormalStats(fixed, safe is not None, fu, fv)
 
 
 # ----------------------------------------------------------------------- encoding
@@ -431,8 +485,12 @@ def reconstruct_z(xy: np.ndarray) -> np.ndarray:
     return renormalise(n)
 
 
+#: Texels the error figures of normal maps are measured on (an even row subsample above).
+ERROR_SAMPLE_TEXELS = 1 << 20
+
+
 def encoding_error(normals: np.ndarray, depth: str, *, xy: bool = False,
-                   max_texels: int = 1 << 20) -> dict:
+                   max_texels: int = ERROR_SAMPLE_TEXELS) -> dict:
     """Mean and max angle (degrees) that storing ``normals`` at ``depth`` adds: the stored
     values decoded as :func:`decode_normal_map` decodes a file (z rebuilt for X/Y maps,
     else renormalised), so the figure is the file's.

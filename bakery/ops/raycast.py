@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import os
 import threading
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -22,19 +21,15 @@ import numpy as np
 #: Rays per call into Embree.
 CHUNK = 1 << 17
 #: Threads casting chunks at once.
-THREADS = max(1, min(4, os.cpu_count() or 1))
+THREADS = max(1, min(8, os.cpu_count() or 1))
 
 
 def run_blocks(work, n: int, step: int) -> None:
     """``work(start)`` for every block ``start = 0, step, 2 step, ... < n``, on
-    :data:`THREADS` threads when there is more than one block."""
-    starts = range(0, n, step)
-    if THREADS > 1 and n > step:
-        with ThreadPoolExecutor(THREADS) as pool:
-            list(pool.map(work, starts))
-    else:
-        for s in starts:
-            work(s)
+    :data:`THREADS` threads (:func:`bakery.ops.parallel.run_blocks`)."""
+    from bakery.ops.parallel import run_blocks as run
+
+    run(work, range(0, n, step), THREADS)
 
 
 @dataclass
