@@ -268,8 +268,11 @@ def test_bad_meshes_give_finite_frames_and_are_counted(tmp_path, run_cli, case):
     text = _write_obj(mesh, p, uv, n, polys).read_text().replace("nan", "nan")
     mesh.write_text(text)
     report = tmp_path / "r.json"
-    res = run_cli("normal", "--space", "object", "--mesh", mesh, "-o", tmp_path / "o.exr",
-                  "--size", "32", "--report", report)
+    # a (flat) height map, so that the bake goes through the tangent frames (the mesh's own
+    # normals alone need none)
+    images.write_image(tmp_path / "flat.png", np.full((8, 8, 1), 0.5, np.float32))
+    res = run_cli("normal", tmp_path / "flat.png", "--space", "object", "--mesh", mesh, "-o",
+                  tmp_path / "o.exr", "--size", "32", "--report", report)
     assert res.code == 0, res.err
     px, _ = images.read_image(tmp_path / "o.exr")
     assert np.isfinite(px).all()

@@ -226,3 +226,21 @@ def test_unusual_meshes_bake_finite(case):
     assert np.isfinite(obj).all()
     assert np.isfinite(displace(positions, faces, uvs, np.ones((4, 4), np.float32),
                                 scale=1e-3 * np.ptp(positions))[0]).all()
+
+
+def test_tiled_padding_fills_what_the_whole_map_transform_fills():
+    from scipy import ndimage
+
+    rng = np.random.default_rng(2)
+    cov = ndimage.binary_dilation(rng.random((700, 530)) > 0.9995, iterations=9)
+    yy, xx = np.mgrid[0:700, 0:530]
+    img = np.stack([yy, xx, np.zeros_like(yy)], -1).astype(np.float32)   # value = position
+    dist = ndimage.distance_transform_edt(~cov)
+    for texels in (1, 5, 16, 40):
+        out, filled = pad(img, cov, texels)
+        np.testing.assert_array_equal(filled, cov | (dist <= texels))
+        # every filled texel took a covered texel at exactly the nearest distance
+        ys, xs = np.nonzero(filled & ~cov)
+        sy, sx = out[ys, xs, 0].astype(int), out[ys, xs, 1].astype(int)
+        assert cov[sy, sx].all()
+        np.testing.assert_allclose(np.hypot(sy - ys, sx - xs), dist[ys, xs], atol=1e-9)

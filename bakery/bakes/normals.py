@@ -261,8 +261,18 @@ def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_te
     if coverage is not None:
         images.resolve_depth(coverage, None)
     report = Report("normal (object space)")
-    model, frames = mesh_frames(mesh, part=part, if_no_uvs=if_no_uvs, uv_set=uv_set,
-                                report=report)
+    if height is None and tangent_map is None:
+        # the mesh's own normals: no tangent frames needed (N interpolated is the frames' N)
+        from bakery.ops.meshgeom import vertex_normals
+
+        model = mesh_with_uvs(mesh, part=part, if_no_uvs=if_no_uvs, uv_set=uv_set,
+                              report=report)
+        if model.normals is None:
+            model.normals = vertex_normals(model.positions, model.faces, weld=True)
+        frames = None
+    else:
+        model, frames = mesh_frames(mesh, part=part, if_no_uvs=if_no_uvs, uv_set=uv_set,
+                                    report=report)
     tangent_normals = None
     source_size = None
     if height is not None:
@@ -281,19 +291,22 @@ def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_te
         raise InputError(f"bake size {width}x{height_px} (from the input map) is out of range",
                          hint=f"give --size from 1 to {MAX_SIDE}")
     k = supersample
-    report.timings["numba compile"] += rs.compile_kernels()
+    report.timings["numba compile"] = report.timings.get("numba compile", 0.0) + \
+        rs.compile_kernels()
     with report.timed("raster"):
         r = rs.rasterize(model.uvs, model.faces, width * k, height_px * k)
     with report.timed("bake"):
-        t, b, n = osp.texel_frames(r, frames, bitangent)
         cov = r.coverage
-        if tangent_normals is None:
-            ts = np.zeros(n.shape, np.float32)
-            ts[..., 2] = 1.0
+        if frames is None:
+            obj = nm.renormalise(rs.interpolate(r, np.asarray(model.normals, np.float32)
+                                                [model.faces]))
+            obj[~cov] = 0.0
         else:
+            t, b, n = osp.texel_frames(r, frames, bitangent)
             ts = osp.tangent_normals_at_texels(tangent_normals, r, model.uvs[model.faces],
                                                border if height is not None else "wrap")
-        obj = osp.tangent_to_object(ts, t, b, n, cov)
+            obj = osp.tangent_to_object(ts, t, b, n, cov)
+            del t, b, n, ts
         obj, cov = osp.downsample_normals(obj, cov, k)
         obj = osp.swizzle(obj, axes)
         covered = int(cov.sum())

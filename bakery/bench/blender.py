@@ -122,3 +122,87 @@ def compare_with_blender(python: str, positions, uvs, normals, polygons) -> dict
             "sign_agreement": float((s == blender["sign"]).mean()),
             "bit_identical": float((t == blender["tangent"]).all(axis=1).mean()),
             "blender": blender["version"]}
+
+_CYCLES = r"""
+import json, sys, time
+import bpy
+args = sys.argv[sys.argv.index("--") + 1:]
+low_path, high_path, size, ao_rays, reach, ao_dist, space, out_dir = args
+size, ao_rays, reach, ao_dist = int(size), int(ao_rays), float(reach), float(ao_dist)
+t0 = time.perf_counter()
+bpy.ops.wm.read_factory_settings(use_empty=True)
+# the files as stored (no axis conversion), so that they stay aligned
+def load(path):
+    if path.lower().endswith(".ply"):
+        bpy.ops.wm.ply_import(filepath=path, forward_axis="Y", up_axis="Z")
+    else:
+        bpy.ops.wm.obj_import(filepath=path, forward_axis="Y", up_axis="Z")
+    ob = bpy.context.selected_objects[0]
+    ob.data.shade_smooth()
+    return ob
+low = load(low_path)
+high = load(high_path) if high_path != "-" else None
+scene = bpy.context.scene
+scene.render.engine = "CYCLES"
+scene.cycles.device = "CPU"
+scene.render.threads_mode = "FIXED"
+scene.render.threads = 2
+world = bpy.data.worlds.new("w")
+scene.world = world
+world.light_settings.distance = ao_dist
+mat = bpy.data.materials.new("bake")
+mat.use_nodes = True
+node = mat.node_tree.nodes.new("ShaderNodeTexImage")
+mat.node_tree.nodes.active = node
+low.data.materials.clear()          # the OBJ's own material would hold the faces
+low.data.materials.append(mat)
+bpy.ops.object.select_all(action="DESELECT")
+if high is not None:
+    high.select_set(True)
+low.select_set(True)
+bpy.context.view_layer.objects.active = low
+bake = scene.render.bake
+bake.use_selected_to_active = high is not None
+bake.cage_extrusion = reach
+bake.max_ray_distance = 2 * reach
+bake.margin = 16
+t_import = time.perf_counter() - t0
+times = {}
+kinds = [("NORMAL", 1)] + ([("AO", ao_rays)] if ao_rays else [])
+for kind, samples in kinds:
+    img = bpy.data.images.new(kind, size, size, float_buffer=False)
+    img.colorspace_settings.name = "Non-Color"
+    node.image = img
+    scene.cycles.samples = samples
+    t = time.perf_counter()
+    bpy.ops.object.bake(type=kind, normal_space=space)
+    times[kind] = time.perf_counter() - t
+    img.filepath_raw = f"{out_dir}/{kind.lower()}.png"
+    img.file_format = "PNG"
+    img.save()
+json.dump({"import_s": t_import, "normal_s": times["NORMAL"], "ao_s": times.get("AO", 0.0),
+           "version": bpy.app.version_string}, open(f"{out_dir}/cycles.json", "w"))
+"""
+
+
+def cycles_bake(python: str, low, high, size: int, out_dir, *, ao_rays: int = 0,
+                reach: float = 0.0, ao_distance: float = 1.0, normal_space: str = "TANGENT",
+                timeout: float = 3600.0) -> dict:
+    """Blender's Cycles bake (CPU, 2 threads) of a normal map (``normal_space`` TANGENT or
+    OBJECT) and, with ``ao_rays``, AO, onto ``low``'s UVs: selected-to-active from ``high``
+    (cage extrusion ``reach``, rays up to twice that), or of ``low`` itself when ``high`` is
+    None. Writes ``normal.png`` (and ``ao.png``) into ``out_dir``; returns Blender's own
+    timings (import, each bake) and version. Raises RuntimeError when Blender fails."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    script = out_dir / "cycles_bake.py"
+    script.write_text(_CYCLES)
+    res = subprocess.run([python, str(script), "--", str(low), str(high or "-"), str(size),
+                          str(ao_rays), str(reach), str(ao_distance), normal_space,
+                          str(out_dir)], capture_output=True, text=True, check=False,
+                         timeout=timeout)
+    if res.returncode != 0 or not (out_dir / "cycles.json").exists():
+        raise RuntimeError(f"Blender failed: {res.stderr.strip()[-2000:]}")
+    import json
+
+    return json.loads((out_dir / "cycles.json").read_text())

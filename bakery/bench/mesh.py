@@ -103,10 +103,92 @@ def _bench_bake(size: int, n_lon: int, n_lat: int, repeat: int, say) -> dict:
             "mean_deg": float(err.mean()), "max_deg": float(err.max())}
 
 
-def run(size: int = 2048, repeat: int = 3, progress=None, sphere=(224, 224)) -> dict:
+def _child_run(args) -> dict:
+    """Wall time, CPU time (user + system of the child) and peak memory of one command."""
+    import resource
+    import subprocess
+    import time
+
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    t = time.perf_counter()
+    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    _, err = proc.communicate()
+    wall = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    if proc.returncode:
+        raise RuntimeError(err.strip()[-1000:])
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return {"wall_s": wall, "cpu_s": cpu, "peak_mib": after.ru_maxrss / 1024.0}
+
+
+def _bench_fresh(size: int, n_lon: int, n_lat: int, say) -> dict:
+    """``bakery normal --space object`` of a ~100k-triangle OBJ as a fresh process (wall,
+    CPU, peak memory), against Blender's Cycles object-space normal bake of the same mesh
+    at the same size (where ``bpy`` is installed), the two maps compared."""
+    import sys
+    import tempfile
+
+    from bakery.bench.blender import blender_python
+    from bakery.io.meshes import Mesh, save_mesh
+
+    p, f, uv, n = uv_sphere(n_lon, n_lat)
+    out: dict = {"size": size, "faces": len(f)}
+    with tempfile.TemporaryDirectory(prefix="bakery-bench-mesh-") as tmp:
+        folder = Path(tmp)
+        save_mesh(folder / "sphere.obj", Mesh(p, f, uv, n, "sphere"))
+        cmd = [sys.executable, "-m", "bakery", "normal", "--space", "object", "--mesh",
+               str(folder / "sphere.obj"), "-o", str(folder / "bakery.png"), "--size",
+               str(size), "--padding", "16", "-q"]
+        _child_run(cmd)            # the first run on a machine fills numba's cache
+        out["bakery"] = _child_run(cmd)
+        b = out["bakery"]
+        say(f"fresh process: bakery {b['wall_s']:.2f}s wall, {b['cpu_s']:.2f}s CPU, "
+            f"{b['peak_mib']:.0f} MiB")
+        python = blender_python()
+        if python is None:
+            out["cycles"] = None
+            say("Blender (bpy) not installed: set BAKERY_BPY_PYTHON; Cycles skipped")
+            return out
+        from bakery.bench import blender
+
+        cyc = folder / "cycles"
+        cyc.mkdir()
+        (cyc / "cycles_bake.py").write_text(blender._CYCLES)
+        c = _child_run([python, str(cyc / "cycles_bake.py"), "--", str(folder / "sphere.obj"),
+                        "-", str(size), "0", "0", "1", "OBJECT", str(cyc)])
+        import json
+
+        c.update(json.loads((cyc / "cycles.json").read_text()))
+        c["maps_differ"] = _object_maps_differ(folder / "bakery.png", cyc / "normal.png")
+        out["cycles"] = c
+        say(f"fresh process: Cycles {c['version']} {c['wall_s']:.2f}s wall, "
+            f"{c['cpu_s']:.2f}s CPU, {c['peak_mib']:.0f} MiB; maps differ by "
+            f"{c['maps_differ']['mean_deg']:.3f} deg mean")
+    return out
+
+
+def _object_maps_differ(a_path: Path, b_path: Path) -> dict:
+    from bakery.io import images
+
+    a, _ = images.read_image(a_path)
+    b, _ = images.read_image(b_path)
+    na, nb = a[..., :3] * 2 - 1, b[..., :3] * 2 - 1
+    la, lb = np.linalg.norm(na, axis=-1), np.linalg.norm(nb, axis=-1)
+    both = (la > 0.5) & (lb > 0.5)
+    cos = np.clip(np.einsum("...i,...i->...", na[both], nb[both]) / (la[both] * lb[both]),
+                  -1, 1)
+    ang = np.degrees(np.arccos(cos))
+    return {"texels": int(both.sum()), "mean_deg": float(ang.mean()),
+            "p99_deg": float(np.percentile(ang, 99))}
+
+
+def run(size: int = 2048, repeat: int = 3, progress=None, sphere=(224, 224),
+        fresh: bool = True) -> dict:
     say = progress or (lambda _m: None)
     result = {"benchmark": "mesh", "repeat": repeat,
               "bake": _bench_bake(size, sphere[0], sphere[1], repeat, say), "unwrap": []}
+    if fresh:
+        result["fresh"] = _bench_fresh(size, sphere[0], sphere[1], say)
     p, f, uv, _ = uv_sphere(64, 32)
     result["unwrap"].append(_bench_unwrap("uv sphere 4k", p, f, repeat, say))
     # the rasteriser's two implementations on the same small job
@@ -135,6 +217,20 @@ def render(result: dict) -> str:
              f"{b['max_deg']:.3f} deg max"),
              (f"{'mesh':>14} {'faces':>7} {'unwrap s':>9} {'xatlas s':>9} {'ratio':>6} "
              f"{'charts':>6} {'util':>5}")]
+    fr = result.get("fresh")
+    if fr:
+        b = fr["bakery"]
+        lines.insert(2, f"fresh process, {fr['size']}^2 from {fr['faces']:,} triangles: bakery "
+                        f"{b['wall_s']:.2f}s wall, {b['cpu_s']:.2f}s CPU, {b['peak_mib']:.0f} MiB")
+        c = fr.get("cycles")
+        if c:
+            lines.insert(3, f"  Cycles {c['version']}: {c['wall_s']:.2f}s wall, "
+                            f"{c['cpu_s']:.2f}s CPU ({c['cpu_s'] / b['cpu_s']:.1f}x bakery's), "
+                            f"{c['peak_mib']:.0f} MiB; maps differ by "
+                            f"{c['maps_differ']['mean_deg']:.3f} deg mean, "
+                            f"{c['maps_differ']['p99_deg']:.3f} p99")
+        else:
+            lines.insert(3, "  Cycles skipped (bpy not installed: BAKERY_BPY_PYTHON)")
     ri = result.get("raster_impl")
     if ri:
         lines.insert(2, f"rasteriser at {ri['size']}^2, {ri['faces']:,} faces: numba "

@@ -28,60 +28,6 @@ from bakery.bench.common import write_json
 REACH = 0.06
 AO_DISTANCE = 0.25
 
-_CYCLES = r'''
-import json, sys, time
-import bpy
-low_path, high_path, size, ao_rays, reach, ao_dist, out_dir = sys.argv[sys.argv.index("--") + 1:]
-size, ao_rays, reach, ao_dist = int(size), int(ao_rays), float(reach), float(ao_dist)
-t0 = time.perf_counter()
-bpy.ops.wm.read_factory_settings(use_empty=True)
-# both files as stored (no axis conversion), so that they stay aligned
-bpy.ops.wm.obj_import(filepath=low_path, forward_axis="Y", up_axis="Z")
-low = bpy.context.selected_objects[0]
-bpy.ops.wm.ply_import(filepath=high_path, forward_axis="Y", up_axis="Z")
-high = bpy.context.selected_objects[0]
-for ob in (low, high):
-    ob.data.shade_smooth()
-scene = bpy.context.scene
-scene.render.engine = "CYCLES"
-scene.cycles.device = "CPU"
-scene.render.threads_mode = "FIXED"
-scene.render.threads = 2
-world = bpy.data.worlds.new("w")
-scene.world = world
-world.light_settings.distance = ao_dist
-images = {}
-mat = bpy.data.materials.new("bake")
-mat.use_nodes = True
-node = mat.node_tree.nodes.new("ShaderNodeTexImage")
-mat.node_tree.nodes.active = node
-low.data.materials.clear()          # the OBJ's own material would hold the faces
-low.data.materials.append(mat)
-bpy.ops.object.select_all(action="DESELECT")
-high.select_set(True)
-low.select_set(True)
-bpy.context.view_layer.objects.active = low
-bake = scene.render.bake
-bake.use_selected_to_active = True
-bake.cage_extrusion = reach
-bake.max_ray_distance = 2 * reach
-bake.margin = 16
-t_import = time.perf_counter() - t0
-times = {}
-for kind, samples in (("NORMAL", 1), ("AO", ao_rays)):
-    img = bpy.data.images.new(kind, size, size, float_buffer=False)
-    img.colorspace_settings.name = "Non-Color"
-    node.image = img
-    scene.cycles.samples = samples
-    t = time.perf_counter()
-    bpy.ops.object.bake(type=kind, normal_space="TANGENT")
-    times[kind] = time.perf_counter() - t
-    img.filepath_raw = f"{out_dir}/{kind.lower()}.png"
-    img.file_format = "PNG"
-    img.save()
-json.dump({"import_s": t_import, "normal_s": times["NORMAL"], "ao_s": times["AO"],
-           "version": bpy.app.version_string}, open(f"{out_dir}/cycles.json", "w"))
-'''
 
 
 def make_pair(folder: Path, level: int) -> tuple[Path, Path, int]:
@@ -134,7 +80,7 @@ def _compare(ours: Path, theirs: Path) -> dict:
 
 
 def run(size: int = 2048, level: int = 8, ao_rays: int = 16, progress=None) -> dict:
-    from bakery.bench.blender import blender_python
+    from bakery.bench.blender import blender_python, cycles_bake
 
     say = progress or (lambda _m: None)
     out: dict = {"benchmark": "transfer", "size": size, "ao_rays": ao_rays}
@@ -165,20 +111,16 @@ def run(size: int = 2048, level: int = 8, ao_rays: int = 16, progress=None) -> d
             out["cycles"] = None
             say("Blender (bpy) not installed: set BAKERY_BPY_PYTHON; Cycles column skipped")
             return out
-        script = folder / "cycles_bake.py"
-        script.write_text(_CYCLES)
         cyc = folder / "cycles"
-        cyc.mkdir()
         t = time.perf_counter()
-        res = subprocess.run([python, str(script), "--", str(low), str(high), str(size),
-                              str(ao_rays), str(REACH), str(AO_DISTANCE), str(cyc)],
-                             capture_output=True, text=True, check=False)
-        wall = time.perf_counter() - t
-        if res.returncode != 0 or not (cyc / "cycles.json").exists():
-            out["cycles"] = {"error": res.stderr.strip()[-500:]}
+        try:
+            c = cycles_bake(python, low, high, size, cyc, ao_rays=ao_rays, reach=REACH,
+                            ao_distance=AO_DISTANCE)
+        except RuntimeError as exc:
+            out["cycles"] = {"error": str(exc)[-500:]}
             say("Cycles failed: " + out["cycles"]["error"])
             return out
-        c = json.loads((cyc / "cycles.json").read_text())
+        wall = time.perf_counter() - t
         c["wall_s"] = wall
         c["normal_vs_bakery"] = _compare(folder / "normal.png", cyc / "normal.png")
         out["cycles"] = c
