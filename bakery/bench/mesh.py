@@ -104,21 +104,24 @@ def _bench_bake(size: int, n_lon: int, n_lat: int, repeat: int, say) -> dict:
 
 
 def _child_run(args) -> dict:
-    """Wall time, CPU time (user + system of the child) and peak memory of one command."""
-    import resource
+    """Wall time, CPU time (user + system) and peak memory of one command, from that child's
+    own resource usage (``wait4``)."""
+    import os
     import subprocess
+    import tempfile
     import time
 
-    before = resource.getrusage(resource.RUSAGE_CHILDREN)
-    t = time.perf_counter()
-    proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
-    _, err = proc.communicate()
-    wall = time.perf_counter() - t
-    after = resource.getrusage(resource.RUSAGE_CHILDREN)
-    if proc.returncode:
-        raise RuntimeError(err.strip()[-1000:])
-    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
-    return {"wall_s": wall, "cpu_s": cpu, "peak_mib": after.ru_maxrss / 1024.0}
+    with tempfile.TemporaryFile("w+") as err:
+        t = time.perf_counter()
+        proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=err)
+        _, status, usage = os.wait4(proc.pid, 0)
+        wall = time.perf_counter() - t
+        proc.returncode = os.waitstatus_to_exitcode(status)
+        if proc.returncode:
+            err.seek(0)
+            raise RuntimeError(err.read().strip()[-1000:])
+    return {"wall_s": wall, "cpu_s": usage.ru_utime + usage.ru_stime,
+            "peak_mib": usage.ru_maxrss / 1024.0}
 
 
 def _bench_fresh(size: int, n_lon: int, n_lat: int, say) -> dict:
