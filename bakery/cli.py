@@ -644,6 +644,19 @@ def bench_transfer(size, level, ao_rays, json_path, plot_path):
     _finish_bench(mod, result, json_path, plot_path)
 
 
+@bench.command("memory")
+@click.option("--sizes", default="2048,8192", show_default=True,
+              help="Comma-separated sizes (normal and object-space maps; panorama width).")
+@click.option("--json", "json_path", type=click.Path())
+@click.option("--plot", "plot_path", type=click.Path())
+def bench_memory(sizes, json_path, plot_path):
+    """Peak memory per texel of the normal, cube map and object-space bakes."""
+    from bakery.bench import memory as mod
+
+    result = mod.run(_sizes(sizes), progress=lambda m: click.echo(m, err=True))
+    _finish_bench(mod, result, json_path, plot_path)
+
+
 @bench.command("batch")
 @click.option("--products", default=40, show_default=True, type=click.IntRange(2),
               help="Products of the batch recipe.")

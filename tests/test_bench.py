@@ -126,3 +126,12 @@ def test_transfer_benchmark_runs(monkeypatch):
     result = bench_transfer.run(size=32, level=3, ao_rays=2)
     assert result["bakery_rays"] > 0 and result["cycles"] is None
     assert "Cycles   skipped" in bench_transfer.render(result)
+
+
+def test_memory_benchmark_runs():
+    from bakery.bench import memory as bench_memory
+
+    result = bench_memory.run(sizes=(64,))
+    assert {r["bake"] for r in result["rows"]} == {"normal", "cubemap", "object-space"}
+    assert all(r["peak_mib"] > result["floor_mib"] for r in result["rows"])
+    assert "bytes/texel" in bench_memory.render(result)

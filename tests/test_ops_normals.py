@@ -331,3 +331,15 @@ def test_row_blocks_store_the_same_integers_as_the_whole_map(kernel, border, dep
     texels = sample.shape[0] * sample.shape[1]
     assert encoding_error(sample, depth, max_texels=texels) == \
         encoding_error(whole, depth, max_texels=texels)
+
+
+def test_masked_stride_picks_what_indexing_then_striding_picks():
+    from bakery.bakes.common import _masked_stride
+
+    rng = np.random.default_rng(1)
+    values = rng.random((1100, 1300, 3), dtype=np.float32)   # more than one block of rows
+    mask = rng.random((1100, 1300)) > 0.3
+    for max_texels in (1, 1000, 77_777, 10**9):
+        step = max(1, int(mask.sum()) // max_texels)
+        np.testing.assert_array_equal(_masked_stride(values, mask, max_texels),
+                                      values[mask][::step])

@@ -88,9 +88,7 @@ def written_normal_error(path, normals: np.ndarray, *, depth: str, compression, 
     from bakery.ops.normals import decode_normal_map, encoding_error, unit_angle_deg
 
     if images.is_lossless(path, compression):
-        values = normals if mask is None else normals[mask][None]
-        if mask is not None:
-            values = values[:, ::max(1, values.shape[1] // max_texels)]
+        values = normals if mask is None else _masked_stride(normals, mask, max_texels)[None]
         if values.size == 0:
             return {"mean_deg": 0.0, "max_deg": 0.0, "texels": 0}
         return encoding_error(values, depth, xy=xy, max_texels=max_texels)
@@ -104,6 +102,24 @@ def written_normal_error(path, normals: np.ndarray, *, depth: str, compression, 
         return {"mean_deg": 0.0, "max_deg": 0.0, "texels": 0}
     return {"mean_deg": float(ang.mean(dtype=np.float64)), "max_deg": float(ang.max()),
             "texels": int(ang.size), "decoded": True}
+
+
+def _masked_stride(values: np.ndarray, mask: np.ndarray, max_texels: int) -> np.ndarray:
+    """``values[mask][::step]`` with ``step = max(1, count // max_texels)``, found a block of
+    rows at a time: no copy of every masked texel (nor an index per texel) is made."""
+    count = int(np.count_nonzero(mask))
+    step = max(1, count // max_texels)
+    flat_mask = mask.reshape(-1)
+    flat = values.reshape(-1, values.shape[-1])
+    picked = []
+    seen = 0
+    block = 1 << 20
+    for start in range(0, len(flat_mask), block):
+        nz = np.flatnonzero(flat_mask[start:start + block])
+        first = (-seen) % step
+        picked.append(flat[start + nz[first::step]])
+        seen += len(nz)
+    return np.concatenate(picked) if picked else flat[:0]
 
 
 def is_srgb_encoded(info: images.ImageInfo, colorspace: str) -> bool:

@@ -295,11 +295,13 @@ def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_te
         rs.compile_kernels()
     with report.timed("raster"):
         r = rs.rasterize(model.uvs, model.faces, width * k, height_px * k)
+    conservative = int((r.kind == 1).sum())
+    r.kind = None                  # counted; the bake needs the triangles and barycentrics
     with report.timed("bake"):
         cov = r.coverage
         if frames is None:
             obj = nm.renormalise(rs.interpolate(r, np.asarray(model.normals, np.float32)
-                                                [model.faces]))
+                                                [model.faces]), in_place=True)
             obj[~cov] = 0.0
         else:
             t, b, n = osp.texel_frames(r, frames, bitangent)
@@ -307,15 +309,22 @@ def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_te
                                                border if height is not None else "wrap")
             obj = osp.tangent_to_object(ts, t, b, n, cov)
             del t, b, n, ts
+        del r                      # the raster's barycentrics: 12 bytes per texel
         obj, cov = osp.downsample_normals(obj, cov, k)
-        obj = osp.swizzle(obj, axes)
+        if tuple(axes) != ("x", "y", "z"):
+            obj = osp.swizzle(obj, axes)
         covered = int(cov.sum())
-        obj, filled = pad(obj, cov, padding)
+        obj, filled = pad(obj, cov, padding, in_place=True)
     with report.timed("write"):
-        data = nm.encode_unsigned(obj) if depth in ("uint8", "uint16") else obj
-        data[~filled] = 0.0
+        if depth in ("uint8", "uint16"):      # the stored integers, no float copy
+            data = nm.quantise_unsigned(obj, depth)
+            data[~filled] = 0
+        else:
+            data = obj
+            data[~filled] = 0.0
         report.add_write(images.write_image(output, data, depth=depth, compression=compression,
                                             alpha=False))
+        del data
         if coverage is not None:
             report.add_write(images.write_image(coverage, cov.astype(np.float32)))
     _written_error(report, output, obj, filled, depth, compression, allow_lossy)
@@ -326,7 +335,7 @@ def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_te
                                        if tangent_map else "mesh normals")})
     report.figures["coverage"] = covered / float(width * height_px)
     report.counts["covered_texels"] = covered
-    report.counts["conservative_texels"] = int((r.kind == 1).sum())
+    report.counts["conservative_texels"] = conservative
     return report
 
 

@@ -103,25 +103,34 @@ def _bench_bake(size: int, n_lon: int, n_lat: int, repeat: int, say) -> dict:
             "mean_deg": float(err.mean()), "max_deg": float(err.max())}
 
 
+_MEASURE = r"""
+import json, os, subprocess, sys, time
+t = time.perf_counter()
+proc = subprocess.Popen(sys.argv[1:], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+err = proc.stderr.read()
+_, status, usage = os.wait4(proc.pid, 0)
+print(json.dumps({"wall_s": time.perf_counter() - t, "cpu_s": usage.ru_utime + usage.ru_stime,
+                  "peak_mib": usage.ru_maxrss / 1024.0,
+                  "code": os.waitstatus_to_exitcode(status),
+                  "stderr": err.decode(errors="replace")[-1000:]}))
+"""
+
+
 def _child_run(args) -> dict:
     """Wall time, CPU time (user + system) and peak memory of one command, from that child's
-    own resource usage (``wait4``)."""
-    import os
+    own resource usage (``wait4``), launched by a bare interpreter: a child forked from a
+    large process starts with that process's resident set as its peak."""
+    import json
     import subprocess
-    import tempfile
-    import time
+    import sys
 
-    with tempfile.TemporaryFile("w+") as err:
-        t = time.perf_counter()
-        proc = subprocess.Popen(args, stdout=subprocess.DEVNULL, stderr=err)
-        _, status, usage = os.wait4(proc.pid, 0)
-        wall = time.perf_counter() - t
-        proc.returncode = os.waitstatus_to_exitcode(status)
-        if proc.returncode:
-            err.seek(0)
-            raise RuntimeError(err.read().strip()[-1000:])
-    return {"wall_s": wall, "cpu_s": usage.ru_utime + usage.ru_stime,
-            "peak_mib": usage.ru_maxrss / 1024.0}
+    res = subprocess.run([sys.executable, "-S", "-c", _MEASURE, *map(str, args)],
+                         capture_output=True, text=True, check=True)
+    out = json.loads(res.stdout)
+    if out.pop("code"):
+        raise RuntimeError(out["stderr"])
+    out.pop("stderr")
+    return out
 
 
 def _bench_fresh(size: int, n_lon: int, n_lat: int, say) -> dict:

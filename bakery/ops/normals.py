@@ -512,11 +512,25 @@ def encoding_error(normals: np.ndarray, depth: str, *, xy: bool = False,
             "texels": int(ang.size)}
 
 
-def renormalise(vectors: np.ndarray, fallback=(0.0, 0.0, 1.0)) -> np.ndarray:
-    """Unit vectors of ``(..., 3)``; vectors of (near) zero length become ``fallback``."""
+def renormalise(vectors: np.ndarray, fallback=(0.0, 0.0, 1.0), *,
+                in_place: bool = False) -> np.ndarray:
+    """Unit vectors of ``(..., 3)``; vectors of (near) zero length become ``fallback``.
+    ``in_place`` (float32 input): the result overwrites ``vectors``, a block of rows at a
+    time (no full-size copy or temporary)."""
+    if in_place and vectors.dtype == np.float32 and vectors.ndim == 3 and \
+            vectors.shape[0] * vectors.shape[1] > (1 << 20):
+        rows = max(1, (1 << 20) // vectors.shape[1])
+        for r0 in range(0, vectors.shape[0], rows):
+            renormalise(vectors[r0:r0 + rows], fallback, in_place=True)
+        return vectors
     length = np.sqrt(np.einsum("...i,...i->...", vectors, vectors))
     tiny = length < np.float32(1e-12)
-    out = vectors / np.where(tiny, np.float32(1.0), length)[..., None]
+    length[tiny] = np.float32(1.0)
+    if in_place and vectors.dtype == np.float32:
+        out = vectors
+        out /= length[..., None]
+    else:
+        out = vectors / length[..., None]
     if tiny.any():
         out[tiny] = np.asarray(fallback, np.float32)
     return out.astype(np.float32, copy=False)

@@ -9,16 +9,18 @@ import numpy as np
 TILE = 256
 
 
-def pad(image: np.ndarray, coverage: np.ndarray, texels: int) -> tuple[np.ndarray, np.ndarray]:
+def pad(image: np.ndarray, coverage: np.ndarray, texels: int, *,
+        in_place: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """Fill background texels within ``texels`` of a chart with their nearest covered texel.
 
     Distances are Euclidean in texels (scipy's exact distance transform, on
     :data:`TILE`-sized tiles grown by the padding; ties broken in its
     deterministic order). ``texels`` < 0 means fill every
-    background texel. Returns the padded image (a copy) and the mask of texels
-    that now hold a value.
+    background texel. Returns the padded image (a copy, or ``image`` itself with
+    ``in_place``: only background texels are written, from covered ones) and the
+    mask of texels that now hold a value.
     """
-    out = image.copy()
+    out = image if in_place else image.copy()
     if texels == 0 or coverage.all() or not coverage.any():
         return out, coverage.copy()
     from scipy import ndimage
