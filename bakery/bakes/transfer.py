@@ -341,9 +341,10 @@ def _write_map(report: Report, name: str, path: Path, vals: np.ndarray, texel, c
                 img[..., 1] *= -1
         img, filled = pad(img, cov, padding)
         img[~filled] = (0.0, 0.0, 1.0) if name != "object-normal" else 0.0
-        data = nm.encode_unsigned(img) if integer else img
+        data = nm.quantise_unsigned(img, d) if integer else img   # the stored integers
         report.add_write(images.write_image(path, data, depth=d, compression=compression,
                                             alpha=False))
+        del data
         err = written_normal_error(path, img, depth=d, compression=compression, mask=filled)
         sub = Report(name)
         _error_figures(sub, [err], path, allow_lossy)
