@@ -406,3 +406,22 @@ def test_a_bake_beyond_the_ray_budget_is_refused_up_front(tmp_path, run_cli, mon
                           "--ao-rays", "64")
     assert res.code == 5 and "rays" in res.err and "BAKERY_MAX_RAYS" in res.err
     assert not (tmp_path / "ao.png").exists()
+
+
+def test_bad_files_are_refused_cleanly(tmp_path, run_cli):
+    low, high = uv_sphere(16, 8), icosphere(3, 1.01)
+    save_mesh(tmp_path / "low.obj", low)
+    save_mesh(tmp_path / "high.ply", high)
+    (tmp_path / "trunc.ply").write_bytes((tmp_path / "high.ply").read_bytes()[:600])
+    res = run_cli("transfer", tmp_path / "low.obj", tmp_path / "trunc.ply", "-o",
+                  tmp_path / "n.png", "--size", "16")
+    assert res.code == 4 and "trunc.ply" in res.err
+    res = run_cli("transfer", tmp_path / "low.obj", tmp_path / "high.ply", "-o",
+                  tmp_path / "low.obj", "--size", "16")
+    assert res.code == 6 and "image extension" in res.err
+    before = (tmp_path / "low.obj").read_bytes()
+    res = run_cli("transfer", tmp_path / "low.obj", tmp_path / "high.ply", "-o",
+                  tmp_path / "n.png", "--map", f"ao={tmp_path / 'high.ply'}", "--size", "16")
+    assert res.code == 6 and (tmp_path / "low.obj").read_bytes() == before
+    assert not (tmp_path / "n.png").exists()
+    assert not [p for p in tmp_path.iterdir() if ".partial" in p.name]

@@ -243,6 +243,22 @@ def _transfer_outputs(output: Path, params: dict) -> list:
                        if params.get(_transfer_param(m))]
 
 
+def _transfer_files(params: dict, output: Path) -> dict:
+    files = {params["map"]: output}
+    files.update({m: Path(params[_transfer_param(m)]) for m in TRANSFER_MAPS
+                  if params.get(_transfer_param(m))})
+    return files
+
+
+def _transfer_extensions(params: dict, inputs: set, output: Path) -> str | None:
+    for m, path in _transfer_files(params, output).items():
+        if not path.suffix or path.suffix.lower() in _MESH_EXTENSIONS:
+            return f"map '{m}' output {path} needs an image extension (.png, .exr, .tif)"
+        if V.is_texture_container(path):
+            return f"map '{m}': write .png, .exr or .tif, not {path.suffix}"
+    return None
+
+
 def _transfer_maps(params: dict, inputs: set, output: Path) -> str | None:
     if params.get(_transfer_param(params["map"])):
         return (f"map '{params['map']}' goes to the output already: leave "
@@ -254,14 +270,7 @@ def _transfer_maps(params: dict, inputs: set, output: Path) -> str | None:
         return "the texture map carries a texture of the high mesh over: give it with --texture"
     if "texture" in inputs and not wants_texture:
         return "--texture goes with the texture map (--map texture=FILE)"
-    files = {params["map"]: output}
-    files.update({m: Path(params[_transfer_param(m)]) for m in TRANSFER_MAPS
-                  if params.get(_transfer_param(m))})
-    for m, path in files.items():
-        if not path.suffix or path.suffix.lower() in _MESH_EXTENSIONS:
-            return f"map '{m}' output {path} needs an image extension (.png, .exr, .tif)"
-        if V.is_texture_container(path):
-            return f"map '{m}': write .png, .exr or .tif, not {path.suffix}"
+    for m, path in _transfer_files(params, output).items():
         problem = V.data_format_problem(path, params.get("compression"),
                                         signed=m in _SIGNED_TRANSFER,
                                         allow_lossy=params.get("allow_lossy", False))
@@ -522,7 +531,8 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
             Param("depth", str, None, "sample type of every map", choices=V.DEPTH_CHOICES,
                   nullable=True, default_text="PNG 8, EXR half"),
             COMPRESSION, ALLOW_LOSSY),
-        rules=(Rule("map", _transfer_maps),) + IMAGE_RULES,
+        rules=(Rule("output", _transfer_extensions, error=OutputParamError),
+               Rule("map", _transfer_maps)) + IMAGE_RULES,
         outputs=_transfer_outputs, run="bakery.bakes.transfer:bake_transfer",
         output_help="the --map map (.png, .exr, .tif)", command="transfer"),
     OpSpec(
