@@ -261,3 +261,18 @@ def test_cube_to_equirect_recovers_a_direction_environment():
         img = cm.cube_to_equirect(faces, 128, convention=conv, samples=1)
         err = angle_deg(img.astype(np.float64), direction_env(128, 64, conv).astype(np.float64))
         assert err.max() < 0.1 * 90 / n
+
+
+@pytest.mark.parametrize("flt", ["bilinear", "supersample", "area"])
+def test_a_sampler_handed_over_gives_the_faces_of_the_image(flt):
+    from bakery.ops import cube as cm
+
+    rng = np.random.default_rng(4)
+    img = rng.random((64, 128, 3), dtype=np.float32)
+    want, _ = cm.equirect_to_cube(img, 16, convention="gltf", rotate=30.0, filter=flt)
+    sampler = cm.LatLongSampler(img.copy(), "gltf", 30.0)
+    got, _ = cm.equirect_to_cube(sampler, 16, convention="gltf", rotate=30.0, filter=flt)
+    np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(sampler.image, img)
+    with pytest.raises(UsageError, match="another convention"):
+        cm.equirect_to_cube(sampler, 16, convention="unity", rotate=30.0)

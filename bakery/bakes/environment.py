@@ -31,12 +31,17 @@ def bake_cubemap(*, output: Path, equirect, size, layout, filter, samples, mips,
         images.resolve_depth(p, depth)
     report = Report("cubemap")
     pixels = read_environment(equirect, colorspace, report)
+    with report.timed("error estimate"):
+        source_mean = cm.latlong_mean(pixels)
     with report.timed("cube"):
+        chosen = cm.auto_filter(pixels.shape[1], size)[0] if filter == "auto" else filter
+        if chosen != "area":   # the sampler's padded copy becomes the only copy held
+            pixels = cm.LatLongSampler(pixels, convention, rotate)
         faces, ran = cm.equirect_to_cube(pixels, size, convention=convention, rotate=rotate,
                                          filter=filter, samples=samples)
+        del pixels
     with report.timed("error estimate"):
-        report.figures.update(cm.energy_error(pixels, faces))
-    del pixels
+        report.figures.update(cm.energy_error(None, faces, source_mean=source_mean))
     levels = [faces]
     if mips:
         with report.timed("mips"):

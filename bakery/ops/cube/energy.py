@@ -32,13 +32,15 @@ def cube_mean(faces: np.ndarray) -> np.ndarray:
     return total / (4.0 * np.pi)
 
 
-def energy_error(image: np.ndarray, faces: np.ndarray) -> dict:
+def energy_error(image: np.ndarray | None, faces: np.ndarray, *,
+                 source_mean: np.ndarray | None = None) -> dict:
     """How far the cube's mean radiance is from the source's (relative, worst channel).
 
     The solid-angle weighted mean of the faces should equal the sin-weighted
     mean of the lat-long source; the gap estimates the filter's bias.
+    ``source_mean`` (:func:`latlong_mean` of the source) stands for ``image``.
     """
-    src = latlong_mean(image)
+    src = latlong_mean(image) if source_mean is None else source_mean
     cube = cube_mean(faces)
     scale = np.maximum(np.abs(src), 1e-300)
     rel = np.abs(cube - src) / scale

@@ -223,7 +223,9 @@ def _area_faces(image: np.ndarray, n: int, convention: str, rotate: float,
 def equirect_to_cube(image: np.ndarray, size: int, *, convention: Convention = DEFAULT_CONVENTION,
                      rotate: float = 0.0, filter: Filter = "auto", samples: int | None = None,
                      threads: int | None = None) -> tuple[np.ndarray, dict]:
-    """Six faces ``(6, N, N, C)`` float32 from a lat-long image ``(H, W, C)`` float32.
+    """Six faces ``(6, N, N, C)`` float32 from a lat-long image ``(H, W, C)`` float32 (or a
+    :class:`LatLongSampler` made from one with the same convention and rotation: a caller
+    that hands over a sampler and drops its image holds one copy of the source, not two).
 
     ``filter``: ``bilinear`` (one tap at each texel centre), ``supersample``
     (``samples x samples`` stratified taps per texel, default 4),
@@ -239,10 +241,17 @@ def equirect_to_cube(image: np.ndarray, size: int, *, convention: Convention = D
         raise UsageError(f"rotate must be a finite number of degrees, not {rotate}")
     if not isinstance(size, int) or size < 1 or size > MAX_FACE_SIZE:
         raise UsageError(f"face size {size} is out of range", hint=f"use 1 to {MAX_FACE_SIZE}")
-    image = np.asarray(image, np.float32)
-    if image.ndim == 2:
-        image = image[:, :, None]
-    h, w, c = image.shape
+    sampler = None
+    if isinstance(image, LatLongSampler):   # handed over: its padded copy is the source
+        sampler, image = image, None
+        if (sampler.convention, sampler.rotate) != (convention, rotate):
+            raise UsageError("the sampler was made for another convention or rotation")
+        h, w, c = sampler.h, sampler.w, sampler.c
+    else:
+        image = np.asarray(image, np.float32)
+        if image.ndim == 2:
+            image = image[:, :, None]
+        h, w, c = image.shape
     check_latlong_shape(h, w)
     if samples is not None and not 1 <= samples <= MAX_CUBE_SAMPLES:
         raise UsageError(f"samples {samples} per axis is out of range",
@@ -254,8 +263,9 @@ def equirect_to_cube(image: np.ndarray, size: int, *, convention: Convention = D
     threads = threads or default_threads()
     ran = {"filter": chosen, "samples": samples if chosen == "supersample" else 1}
     if chosen == "area":
-        ran.update(_area_faces(image, size, convention, rotate, out, threads))
+        ran.update(_area_faces(image if image is not None else sampler.image, size,
+                               convention, rotate, out, threads))
     else:
-        _bilinear_faces(LatLongSampler(image, convention, rotate), size, ran["samples"], out,
-                        threads)
+        _bilinear_faces(sampler or LatLongSampler(image, convention, rotate), size,
+                        ran["samples"], out, threads)
     return out, ran

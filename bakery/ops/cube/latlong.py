@@ -146,6 +146,9 @@ class LatLongSampler:
     and one below the last, each the mean of its neighbouring row, placed at
     the poles (half a texel beyond the row centres). This is exact at the
     poles (one value, whatever the longitude) and finite everywhere.
+
+    The sampler holds its own padded copy of the image: a caller that drops its
+    image afterwards keeps one copy in memory, not two (:attr:`image` views it).
     """
 
     def __init__(self, image: np.ndarray, convention: Convention = DEFAULT_CONVENTION,
@@ -160,6 +163,11 @@ class LatLongSampler:
         pad[:, w] = pad[:, 0]  # longitude wrap column
         self.flat = pad.reshape(-1, c)
         self.stride = w + 1
+
+    @property
+    def image(self) -> np.ndarray:
+        """The source image ``(H, W, C)`` (a view into the padded copy the sampler holds)."""
+        return self.flat.reshape(self.h + 2, self.w + 1, self.c)[1:-1, :self.w]
 
     def row_taps(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Offsets (into the flat padded image) of the two rows around ``v_img``, and the weight."""
