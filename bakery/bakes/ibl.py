@@ -33,6 +33,8 @@ def _source_cube(source, *, source_layout, face_names, convention, rotate, color
         pixels = read_environment(source, colorspace, report)
         side = source_size or max(8, pixels.shape[1] // 4)
         with report.timed("source cube"):
+            if cm.auto_filter(pixels.shape[1], side)[0] != "area":
+                pixels = cm.LatLongSampler(pixels, convention, rotate)   # one copy held
             faces, _ = cm.equirect_to_cube(pixels, side, convention=convention, rotate=rotate,
                                            filter="auto", samples=None)
         return faces
