@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from test_recipe import write_recipe as recipe
 
 from bakery.errors import RecipeError, RecipeErrors
 from bakery.io import images
@@ -27,12 +28,6 @@ def heights(folder: Path, names) -> None:
         path = folder / n
         path.parent.mkdir(parents=True, exist_ok=True)
         images.write_image(path, rng.random((16, 16, 1), dtype=np.float32), depth="uint16")
-
-
-def recipe(folder: Path, text: str, name="r.yaml") -> Path:
-    path = folder / name
-    path.write_text(textwrap.dedent(text))
-    return path
 
 
 BATCH = """\

@@ -173,7 +173,7 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
     with report.timed("hemisphere"):
         if "ao" in maps or "bent-normal" in maps:
             dist = ao_distance if ao_distance is not None else DEFAULT_AO_DISTANCE * high_diag
-            hemi = _hemisphere(scene, tr, proj, n_high, texel, hit, rays=ao_rays, distance=dist,
+            hemi = _hemisphere(scene, proj, n_high, texel, hit, rays=ao_rays, distance=dist,
                                offset=offset, seed=seed, inward=False)
             vis = np.ones(len(texel), np.float32)
             vis[hit] = hemi.open
@@ -190,7 +190,7 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
         if "thickness" in maps:
             dist = thickness_distance if thickness_distance is not None else \
                 DEFAULT_THICKNESS_DISTANCE * high_diag
-            hemi = _hemisphere(scene, tr, proj, n_high, texel, hit, rays=thickness_rays,
+            hemi = _hemisphere(scene, proj, n_high, texel, hit, rays=thickness_rays,
                                distance=dist, offset=offset, seed=seed + 7, inward=True)
             th = np.full(len(texel), dist, np.float32)
             th[hit] = hemi.mean_distance
@@ -223,8 +223,7 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
     report.figures.update({"height_min": dmin, "height_max": dmax})
 
     with report.timed("seams"):
-        _seam_figures(report, tr, model, width, height_px, texel, n_high, hit, seam_threshold,
-                      weld_by_position)
+        _seam_figures(report, model, width, height_px, texel, n_high, hit, seam_threshold)
     tbn = osp.texel_frames(r, frames, bitangent) if frames is not None else None
     ranges = {"height": max(front, rear) if c is None else float(np.abs(proj.distance).max()
                                                                   or 1.0),
@@ -236,7 +235,7 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
             _write_map(report, name, path, values[name], texel, cov, tbn, axes=axes,
                        convention=convention, padding=padding, depth=depth,
                        compression=compression, allow_lossy=allow_lossy, ranges=ranges,
-                       box=(lo, hi_box), osp=osp, colour_tag=colour_tag)
+                       box=(lo, hi_box), colour_tag=colour_tag)
     report.settings.update({
         "size": f"{width}x{height_px}", "maps": ",".join(maps), "max_front": front,
         "max_rear": rear, "cage": "mesh" if cage else ("offset" if cage_offset else "none"),
@@ -277,8 +276,10 @@ def _cage(cage, cage_offset, model, report: Report):
     return None
 
 
-def _hemisphere(scene, tr, proj, n_high, texel, hit, *, rays, distance, offset, seed, inward):
+def _hemisphere(scene, proj, n_high, texel, hit, *, rays, distance, offset, seed, inward):
     """AO (outward) or thickness (inward) rays from the hits."""
+    from bakery.ops import transfer as tr
+
     tri = proj.hits.triangle[hit]
     geo = tr.face_normals(scene.positions, scene.faces)[tri]
     shading = n_high[hit]
@@ -290,11 +291,14 @@ def _hemisphere(scene, tr, proj, n_high, texel, hit, *, rays, distance, offset, 
                          measure="distance" if inward else "occlusion")
 
 
-def _seam_figures(report, tr, model, width, height, texel, n_high, hit, threshold,
-                  weld) -> None:
+def _seam_figures(report, model, width, height, texel, n_high, hit, threshold) -> None:
     """Texel pairs across the low mesh's UV seams whose object-space normals differ by more
     than ``threshold`` degrees."""
-    pairs, _ = tr.seam_samples(model.uvs, model.faces, weld(model.positions), width, height)
+    from bakery.ops.meshgeom import weld_by_position
+    from bakery.ops.transfer import seam_samples
+
+    pairs, _ = seam_samples(model.uvs, model.faces, weld_by_position(model.positions), width,
+                            height)
     if not len(pairs):
         report.counts.update({"seam_pairs": 0, "seam_disagreeing": 0})
         report.figures["seam_disagree_fraction"] = 0.0
@@ -322,9 +326,10 @@ def _image(values: np.ndarray, texel: np.ndarray, shape, background) -> np.ndarr
 
 def _write_map(report: Report, name: str, path: Path, vals: np.ndarray, texel, cov, tbn, *,
                axes, convention, padding, depth, compression, allow_lossy, ranges, box,
-               osp, colour_tag: str = "data") -> None:
+               colour_tag: str = "data") -> None:
     from bakery.bakes.common import written_normal_error
     from bakery.ops import normals as nm
+    from bakery.ops import objectspace as osp
     from bakery.ops.padding import pad
 
     shape = cov.shape

@@ -192,17 +192,23 @@ def cycles_bake(python: str, low, high, size: int, out_dir, *, ao_rays: int = 0,
     OBJECT) and, with ``ao_rays``, AO, onto ``low``'s UVs: selected-to-active from ``high``
     (cage extrusion ``reach``, rays up to twice that), or of ``low`` itself when ``high`` is
     None. Writes ``normal.png`` (and ``ao.png``) into ``out_dir``; returns Blender's own
-    timings (import, each bake) and version. Raises RuntimeError when Blender fails."""
+    timings (import, each bake) and version, and the whole process's wall time, CPU time
+    and peak memory (:func:`bakery.bench.common.measure_child`). Raises RuntimeError when
+    Blender fails."""
+    import json
+
+    from bakery.bench.common import measure_child
+
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     script = out_dir / "cycles_bake.py"
     script.write_text(_CYCLES)
-    res = subprocess.run([python, str(script), "--", str(low), str(high or "-"), str(size),
-                          str(ao_rays), str(reach), str(ao_distance), normal_space,
-                          str(out_dir)], capture_output=True, text=True, check=False,
-                         timeout=timeout)
-    if res.returncode != 0 or not (out_dir / "cycles.json").exists():
-        raise RuntimeError(f"Blender failed: {res.stderr.strip()[-2000:]}")
-    import json
-
-    return json.loads((out_dir / "cycles.json").read_text())
+    try:
+        usage = measure_child([python, str(script), "--", str(low), str(high or "-"),
+                               str(size), str(ao_rays), str(reach), str(ao_distance),
+                               normal_space, str(out_dir)], timeout=timeout)
+    except RuntimeError as exc:
+        raise RuntimeError(f"Blender failed: {str(exc).strip()[-2000:]}") from None
+    if not (out_dir / "cycles.json").exists():
+        raise RuntimeError("Blender failed: it wrote no timings")
+    return {**usage, **json.loads((out_dir / "cycles.json").read_text())}

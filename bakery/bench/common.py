@@ -75,3 +75,33 @@ def error_time_plot(points, path: str, *, ylabel: str, title: str, floor: float)
     fig.savefig(path, dpi=150)
     plt.close(fig)
     return True
+
+
+_MEASURE = r"""
+import json, os, subprocess, sys, time
+t = time.perf_counter()
+proc = subprocess.Popen(sys.argv[1:], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+err = proc.stderr.read()
+_, status, usage = os.wait4(proc.pid, 0)
+print(json.dumps({"wall_s": time.perf_counter() - t, "cpu_s": usage.ru_utime + usage.ru_stime,
+                  "peak_mib": usage.ru_maxrss / 1024.0,
+                  "code": os.waitstatus_to_exitcode(status),
+                  "stderr": err.decode(errors="replace")[-1000:]}))
+"""
+
+
+def measure_child(args, timeout: float | None = None) -> dict:
+    """Wall time, CPU time (user + system) and peak memory of one command, from that child's
+    own resource usage (``wait4``), launched by a bare interpreter: a child forked from a
+    large process starts with that process's resident set as its peak."""
+    import json
+    import subprocess
+    import sys
+
+    res = subprocess.run([sys.executable, "-S", "-c", _MEASURE, *map(str, args)],
+                         capture_output=True, text=True, check=True, timeout=timeout)
+    out = json.loads(res.stdout)
+    if out.pop("code"):
+        raise RuntimeError(out["stderr"])
+    out.pop("stderr")
+    return out

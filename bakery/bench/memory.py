@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from bakery.bench.common import write_json
-from bakery.bench.mesh import _child_run, uv_sphere
+from bakery.bench.common import measure_child, write_json
+from bakery.bench.mesh import uv_sphere
 
 
 def _inputs(folder: Path, size: int) -> dict:
@@ -48,7 +48,7 @@ def _inputs(folder: Path, size: int) -> dict:
 def run(sizes=(2048, 8192), progress=None) -> dict:
     say = progress or (lambda _m: None)
     exe = [sys.executable, "-m", "bakery"]
-    floor = _child_run([sys.executable, "-c", "import numpy, OpenImageIO"])
+    floor = measure_child([sys.executable, "-c", "import numpy, OpenImageIO"])
     rows = []
     for size in sizes:
         with tempfile.TemporaryDirectory(prefix="bakery-bench-memory-") as tmp:
@@ -66,8 +66,8 @@ def run(sizes=(2048, 8192), progress=None) -> dict:
             ]
             for name, texels, cmd in cases:
                 if name == "object-space":
-                    _child_run(cmd[:-3] + ["--size", "64", "-q"])   # numba's cache, once
-                r = _child_run(cmd)
+                    measure_child(cmd[:-3] + ["--size", "64", "-q"])   # numba's cache, once
+                r = measure_child(cmd)
                 r.update({"bake": name, "size": size, "texels": texels,
                           "bytes_per_texel": r["peak_mib"] * 2**20 / texels})
                 rows.append(r)

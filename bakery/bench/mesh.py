@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bakery.bench.common import axes_plot, median_time, write_json
+from bakery.bench.common import axes_plot, measure_child, median_time, write_json
 from bakery.ops import normals as nm
 from bakery.ops import objectspace as osp
 from bakery.ops import raster as rs
@@ -103,36 +103,6 @@ def _bench_bake(size: int, n_lon: int, n_lat: int, repeat: int, say) -> dict:
             "mean_deg": float(err.mean()), "max_deg": float(err.max())}
 
 
-_MEASURE = r"""
-import json, os, subprocess, sys, time
-t = time.perf_counter()
-proc = subprocess.Popen(sys.argv[1:], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-err = proc.stderr.read()
-_, status, usage = os.wait4(proc.pid, 0)
-print(json.dumps({"wall_s": time.perf_counter() - t, "cpu_s": usage.ru_utime + usage.ru_stime,
-                  "peak_mib": usage.ru_maxrss / 1024.0,
-                  "code": os.waitstatus_to_exitcode(status),
-                  "stderr": err.decode(errors="replace")[-1000:]}))
-"""
-
-
-def _child_run(args) -> dict:
-    """Wall time, CPU time (user + system) and peak memory of one command, from that child's
-    own resource usage (``wait4``), launched by a bare interpreter: a child forked from a
-    large process starts with that process's resident set as its peak."""
-    import json
-    import subprocess
-    import sys
-
-    res = subprocess.run([sys.executable, "-S", "-c", _MEASURE, *map(str, args)],
-                         capture_output=True, text=True, check=True)
-    out = json.loads(res.stdout)
-    if out.pop("code"):
-        raise RuntimeError(out["stderr"])
-    out.pop("stderr")
-    return out
-
-
 def _bench_fresh(size: int, n_lon: int, n_lat: int, say) -> dict:
     """``bakery normal --space object`` of a ~100k-triangle OBJ as a fresh process (wall,
     CPU, peak memory), against Blender's Cycles object-space normal bake of the same mesh
@@ -140,7 +110,7 @@ def _bench_fresh(size: int, n_lon: int, n_lat: int, say) -> dict:
     import sys
     import tempfile
 
-    from bakery.bench.blender import blender_python
+    from bakery.bench.blender import blender_python, cycles_bake
     from bakery.io.meshes import Mesh, save_mesh
 
     p, f, uv, n = uv_sphere(n_lon, n_lat)
@@ -151,8 +121,8 @@ def _bench_fresh(size: int, n_lon: int, n_lat: int, say) -> dict:
         cmd = [sys.executable, "-m", "bakery", "normal", "--space", "object", "--mesh",
                str(folder / "sphere.obj"), "-o", str(folder / "bakery.png"), "--size",
                str(size), "--padding", "16", "-q"]
-        _child_run(cmd)            # the first run on a machine fills numba's cache
-        out["bakery"] = _child_run(cmd)
+        measure_child(cmd)            # the first run on a machine fills numba's cache
+        out["bakery"] = measure_child(cmd)
         b = out["bakery"]
         say(f"fresh process: bakery {b['wall_s']:.2f}s wall, {b['cpu_s']:.2f}s CPU, "
             f"{b['peak_mib']:.0f} MiB")
@@ -161,17 +131,10 @@ def _bench_fresh(size: int, n_lon: int, n_lat: int, say) -> dict:
             out["cycles"] = None
             say("Blender (bpy) not installed: set BAKERY_BPY_PYTHON; Cycles skipped")
             return out
-        from bakery.bench import blender
-
-        cyc = folder / "cycles"
-        cyc.mkdir()
-        (cyc / "cycles_bake.py").write_text(blender._CYCLES)
-        c = _child_run([python, str(cyc / "cycles_bake.py"), "--", str(folder / "sphere.obj"),
-                        "-", str(size), "0", "0", "1", "OBJECT", str(cyc)])
-        import json
-
-        c.update(json.loads((cyc / "cycles.json").read_text()))
-        c["maps_differ"] = _object_maps_differ(folder / "bakery.png", cyc / "normal.png")
+        c = cycles_bake(python, folder / "sphere.obj", None, size, folder / "cycles",
+                        normal_space="OBJECT")
+        c["maps_differ"] = _object_maps_differ(folder / "bakery.png",
+                                               folder / "cycles" / "normal.png")
         out["cycles"] = c
         say(f"fresh process: Cycles {c['version']} {c['wall_s']:.2f}s wall, "
             f"{c['cpu_s']:.2f}s CPU, {c['peak_mib']:.0f} MiB; maps differ by "

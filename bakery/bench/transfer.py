@@ -15,7 +15,6 @@ cover the texel (mean and 99th-percentile angle).
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 import tempfile
 import time
@@ -23,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bakery.bench.common import write_json
+from bakery.bench.common import measure_child, write_json
 
 REACH = 0.06
 AO_DISTANCE = 0.25
@@ -95,9 +94,7 @@ def run(size: int = 2048, level: int = 8, ao_rays: int = 16, progress=None) -> d
                str(size), "--ao-rays", str(ao_rays), "--ao-distance", str(AO_DISTANCE),
                "--max-front", str(REACH), "--max-rear", str(REACH), "--report",
                str(folder / "report.json"), "-q"]
-        t = time.perf_counter()
-        subprocess.run(cmd, check=True, capture_output=True)
-        out["bakery_s"] = time.perf_counter() - t
+        out["bakery_s"] = measure_child(cmd)["wall_s"]   # measured as Cycles' run is
         rep = json.loads((folder / "report.json").read_text())
         out["bakery_rays"] = rep["counts"]["rays"]
         out["bakery_rays_per_second"] = rep["figures"]["rays_per_second"]
@@ -112,7 +109,6 @@ def run(size: int = 2048, level: int = 8, ao_rays: int = 16, progress=None) -> d
             say("Blender (bpy) not installed: set BAKERY_BPY_PYTHON; Cycles column skipped")
             return out
         cyc = folder / "cycles"
-        t = time.perf_counter()
         try:
             c = cycles_bake(python, low, high, size, cyc, ao_rays=ao_rays, reach=REACH,
                             ao_distance=AO_DISTANCE)
@@ -120,8 +116,7 @@ def run(size: int = 2048, level: int = 8, ao_rays: int = 16, progress=None) -> d
             out["cycles"] = {"error": str(exc)[-500:]}
             say("Cycles failed: " + out["cycles"]["error"])
             return out
-        wall = time.perf_counter() - t
-        c["wall_s"] = wall
+        wall = c["wall_s"]
         c["normal_vs_bakery"] = _compare(folder / "normal.png", cyc / "normal.png")
         out["cycles"] = c
         say(f"Cycles {c['version']}: {wall:.2f}s whole process (import {c['import_s']:.2f}, "

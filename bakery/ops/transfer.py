@@ -46,12 +46,13 @@ SELF_HIT_SAMPLE = 4096
 
 
 def unit(v: np.ndarray, fallback=(0.0, 0.0, 1.0)) -> np.ndarray:
-    """Rows of ``v`` normalised (float32); zero or non-finite rows become ``fallback``."""
+    """Rows of ``v`` ``(N, 3)`` normalised (float32); zero or non-finite rows become
+    ``fallback``."""
     v = np.asarray(v, np.float32)
-    length = np.sqrt(np.einsum("...i,...i->...", v, v))
+    length = np.sqrt(np.einsum("ij,ij->i", v, v))
     ok = np.isfinite(length) & (length > 1e-20)
     out = np.empty_like(v)
-    out[ok] = v[ok] / length[ok][:, None] if v.ndim == 2 else v[ok] / length[ok, None]
+    out[ok] = v[ok] / length[ok][:, None]
     out[~ok] = fallback
     return out
 

@@ -62,14 +62,6 @@ def warm_mesh_kernels() -> float:
     return raster.compile_kernels() + compile_kernels()
 
 
-def _bake_in_child(product: Product, paths: dict):
-    """Worker entry (kept for callers of the earlier name): see
-    :func:`bakery.recipe.executors.bake_product`."""
-    from bakery.recipe.executors import bake_product
-
-    return bake_product(product, paths)
-
-
 @dataclass
 class Outcome:
     name: str
