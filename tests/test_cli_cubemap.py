@@ -178,3 +178,36 @@ def test_equirect_bad_cube(tmp_path, run_cli):
     assert res.code == 4 and "neither a cross" in res.err and "sq.exr" in res.err
     res = run_cli("equirect", tmp_path / "none.exr", "-o", tmp_path / "o.exr")
     assert res.code == 4
+
+
+@pytest.mark.parametrize("layout,source_depth", [("faces", "half"), ("hcross", "float")])
+def test_a_cube_made_face_by_face_equals_the_whole_cube(tmp_path, run_cli, layout,
+                                                        source_depth):
+    # without mips the faces are made, stored and (faces layout) written one at a time;
+    # with mips the whole float cube is made first: level 0 must be the same file content,
+    # clamps and error figures included. A half source is held as float16; the float one
+    # has a sun beyond the half range of the output.
+    rng = np.random.default_rng(11)
+    pano = (rng.random((64, 128, 3)) * 4).astype(np.float32)
+    pano[3:5, 10:12] = 60000.0 if source_depth == "half" else 1e6
+    src = tmp_path / "sky.exr"
+    images.write_image(src, pano, depth=source_depth)
+    streamed, whole = tmp_path / "s.exr", tmp_path / "w.exr"
+    common = ["--size", "24", "--layout", layout, "--filter", "bilinear", "--rotate", "15"]
+    for out, extra in ((streamed, []), (whole, ["--mips"])):
+        res = run_cli("cubemap", src, "-o", out, *common, *extra,
+                      "--report", tmp_path / f"{out.stem}.json")
+        assert res.code == 0, res.err
+    got = cubes.read_cube(streamed, layout)[0]
+    want = cubes.read_cube(whole, layout)[0]
+    np.testing.assert_array_equal(got, want)
+    reports = [json.loads((tmp_path / f"{n}.json").read_text()) for n in ("s", "w")]
+    for key in ("mean_radiance_rel_error", "relative_error_mean", "psnr_db"):
+        assert reports[0]["figures"][key] == reports[1]["figures"][key]
+    assert reports[0]["levels"][0] == reports[1]["levels"][0]
+    assert reports[0]["settings"]["source_depth"] == source_depth
+    if source_depth == "float":
+        assert got.max() == 65504.0
+        clamped = reports[0]["counts"]["clamped_on_write"]
+        assert clamped > 0
+        assert reports[1]["counts"]["clamped_on_write"] >= clamped   # mips clamp too

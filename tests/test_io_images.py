@@ -238,3 +238,35 @@ def test_unchanged_output_is_not_rewritten(tmp_path):
     images.write_image(target, 1 - pixels)
     assert target.stat().st_mtime != 1_000_000
     assert [p.name for p in tmp_path.iterdir()] == ["same.png"]
+
+
+@pytest.mark.parametrize("name,depth,dtype", [("a.exr", "half", np.float16),
+                                              ("a.exr", "float", np.float32),
+                                              ("a.png", "uint16", np.float32),
+                                              ("a.hdr", None, np.float32)])
+def test_read_into_a_callers_array_gives_the_same_values(tmp_path, name, depth, dtype):
+    rng = np.random.default_rng(9)
+    images.READ_BLOCK_VALUES, saved = 999, images.READ_BLOCK_VALUES   # many row blocks
+    try:
+        path = tmp_path / name
+        images.write_image(path, rng.random((37, 53, 3), dtype=np.float32), depth=depth)
+        want, _ = images.read_image(path)
+        padded = np.full((39, 54, 3), -1, dtype)
+        got, info = images.read_image(path, into=lambda i: padded[1:-1, :i.width])
+    finally:
+        images.READ_BLOCK_VALUES = saved
+    assert info.width == 53 and got.base is not None
+    np.testing.assert_array_equal(got.astype(np.float32), want)
+    np.testing.assert_array_equal(padded[0], -1)       # nothing written outside the view
+    np.testing.assert_array_equal(padded[:, 53], -1)
+    with pytest.raises(ValueError, match="int32"):
+        images.read_image(path, into=lambda i: np.empty((37, 53, 3), np.int32))
+
+
+def test_stored_halves_are_written_as_they_are(tmp_path):
+    report = images.WriteReport("x", "half")
+    stored = images.to_stored(np.array([[[1e6, -1e6, 0.5]]], np.float32), "half", report)
+    assert stored.dtype == np.float16 and report.clamped == 2
+    path = tmp_path / "s.exr"
+    images.write_image(path, stored, depth="half")
+    np.testing.assert_array_equal(images.read_image(path)[0], [[[65504, -65504, 0.5]]])

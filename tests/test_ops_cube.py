@@ -276,3 +276,49 @@ def test_a_sampler_handed_over_gives_the_faces_of_the_image(flt):
     np.testing.assert_array_equal(sampler.image, img)
     with pytest.raises(UsageError, match="another convention"):
         cm.equirect_to_cube(sampler, 16, convention="unity", rotate=30.0)
+
+
+@pytest.mark.parametrize("flt,n", [("bilinear", 16), ("bilinear", 520), ("supersample", 12),
+                                   ("area", 8)])
+def test_faces_made_one_at_a_time_equal_the_whole_cube(flt, n):
+    # n = 520 takes the block-by-block taps (beyond the cached-taps size), 16 the cache
+    rng = np.random.default_rng(5)
+    img = rng.random((64, 128, 3), dtype=np.float32)
+    want, ran_whole = cm.equirect_to_cube(img, n, convention="openexr", rotate=-20.0,
+                                          filter=flt)
+    ran, faces = cm.equirect_to_cube_faces(cm.LatLongSampler(img, "openexr", -20.0), n,
+                                           convention="openexr", rotate=-20.0, filter=flt)
+    got = list(faces)
+    assert ran == ran_whole and len(got) == 6
+    for f in range(6):
+        np.testing.assert_array_equal(got[f], want[f])
+    total = sum(cm.face_sum(face) for face in got) / (4 * np.pi)
+    np.testing.assert_allclose(total, cm.cube_mean(want), rtol=1e-12)
+
+
+def test_a_float16_sampler_samples_the_half_values_exactly():
+    rng = np.random.default_rng(6)
+    half = (rng.random((32, 64, 3)) * 100).astype(np.float16)
+    wide = cm.LatLongSampler(half.astype(np.float32))
+    narrow = cm.LatLongSampler.allocate(32, 64, 3, np.float16)
+    narrow.image[...] = half
+    narrow.finish()
+    assert narrow.flat.dtype == np.float16 and narrow.flat.nbytes * 2 == wide.flat.nbytes
+    # away from the pole rows (rounded to half in the narrow sampler) every tap is the same
+    u = rng.random(5000, dtype=np.float32)
+    v = (0.5 + rng.random(5000, dtype=np.float32) * 31) / 32
+    np.testing.assert_array_equal(narrow.sample_uv(u, v), wide.sample_uv(u, v))
+    # at the poles: the half-rounded row mean, the same at every longitude
+    top = narrow.sample_uv(np.linspace(0, 0.99, 7, dtype=np.float32), np.zeros(7, np.float32))
+    want = half[0].astype(np.float64).mean(axis=0).astype(np.float16).astype(np.float32)
+    np.testing.assert_array_equal(top, np.broadcast_to(want, top.shape))
+
+
+def test_texel_solid_angles_by_blocks_match_the_closed_form():
+    for n in (1, 127, 128, 129, 300):
+        e = 2.0 * np.arange(n + 1, dtype=np.float64) / n - 1.0
+        a, b = e[None, :], e[:, None]
+        f = np.arctan2(a * b, np.sqrt(a * a + b * b + 1.0))
+        want = f[1:, 1:] - f[1:, :-1] - f[:-1, 1:] + f[:-1, :-1]
+        np.testing.assert_array_equal(cm.texel_solid_angles(n), want)
+        assert cm.texel_solid_angles(n, np.float32).dtype == np.float32

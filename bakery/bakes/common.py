@@ -133,16 +133,56 @@ def is_srgb_encoded(info: images.ImageInfo, colorspace: str) -> bool:
 
 def read_environment(path, colorspace: str, report: Report):
     """A lat-long source as linear float32, NaN/Inf filled (counted)."""
+    with report.timed("read"):
+        pixels, info = images.read_image(path)
+    return _linear_filled(pixels, info, path, colorspace, report)
+
+
+def read_environment_sampler(path, colorspace: str, report: Report, convention: str,
+                             rotate: float):
+    """A lat-long source read straight into the padded buffer of a
+    :class:`~bakery.ops.cube.LatLongSampler` (the only copy held), linear, NaN/Inf filled
+    (counted). A half file is held as float16 (its values exactly, half the memory of
+    float32), anything else as float32."""
+    from bakery.ops import cube as cm
+
+    made = []
+
+    def into(info: images.ImageInfo) -> np.ndarray:
+        half = info.depth == "half" and not is_srgb_encoded(info, colorspace)
+        made.append(cm.LatLongSampler.allocate(info.height, info.width, info.channels,
+                                               np.float16 if half else np.float32,
+                                               convention, rotate))
+        return made[0].image
+
+    with report.timed("read"):
+        pixels, info = images.read_image(path, into=into)
+    _linear_filled(pixels, info, path, colorspace, report)
+    made[0].finish()
+    return made[0]
+
+
+#: rows of an image decoded from sRGB at a time (in place)
+_SRGB_BLOCK_VALUES = 1 << 20
+
+
+def _linear_filled(pixels: np.ndarray, info: images.ImageInfo, path, colorspace: str,
+                   report: Report) -> np.ndarray:
+    """``pixels`` in place: sRGB decoded (for sRGB-encoded files), NaN/Inf filled by the
+    one rule (counted, warned); the source is noted in ``report``."""
     from bakery.ops.color import srgb_to_linear
     from bakery.ops.fill import fill_nonfinite
 
-    with report.timed("read"):
-        pixels, info = images.read_image(path)
     report.inputs.append(str(path))
     srgb = is_srgb_encoded(info, colorspace)
     if srgb:
-        pixels = srgb_to_linear(pixels)
-    pixels, fixed = fill_nonfinite(pixels)
+        rows = max(1, _SRGB_BLOCK_VALUES // max(1, pixels[0].size))
+        for y0 in range(0, pixels.shape[0], rows):
+            pixels[y0:y0 + rows] = srgb_to_linear(pixels[y0:y0 + rows])
+    filled, fixed = fill_nonfinite(pixels)
+    if fixed:
+        pixels[...] = filled
+        del filled
     report.counts["nonfinite_texels_filled"] = fixed
     if fixed:
         report.warnings.append(f"{fixed} NaN/Inf texels of {path} filled from their nearest "

@@ -13,7 +13,12 @@ from pathlib import Path
 
 import numpy as np
 
-from bakery.bakes.common import encode_for, read_cube_linear, read_environment, read_normal_map
+from bakery.bakes.common import (
+    encode_for,
+    read_cube_linear,
+    read_environment_sampler,
+    read_normal_map,
+)
 from bakery.io import images
 from bakery.ops import cube as cm
 from bakery.report import Report
@@ -22,7 +27,12 @@ from bakery.report import Report
 def bake_cubemap(*, output: Path, equirect, size, layout, filter, samples, mips, depth,
                  compression, convention, rotate, face_names, colorspace, format, quality,
                  zstd) -> Report:
-    """``bakery cubemap``: a lat-long panorama to a cube map file (or files)."""
+    """``bakery cubemap``: a lat-long panorama to a cube map file (or files).
+
+    The panorama is read straight into the sampler's buffer (half files as float16). A
+    cube without mips, in an ordinary image format, is made a face at a time, each face
+    stored in the file's sample type as it comes: peak memory is the source plus the
+    stored cube plus one float32 face."""
     from bakery.io import cubes
     from bakery.values import parse_face_names
 
@@ -30,40 +40,113 @@ def bake_cubemap(*, output: Path, equirect, size, layout, filter, samples, mips,
     for p in cubes.output_paths(output, layout, 1, names):
         images.resolve_depth(p, depth)
     report = Report("cubemap")
-    pixels = read_environment(equirect, colorspace, report)
+    sampler = read_environment_sampler(equirect, colorspace, report, convention, rotate)
     with report.timed("error estimate"):
-        source_mean = cm.latlong_mean(pixels)
-    with report.timed("cube"):
-        chosen = cm.auto_filter(pixels.shape[1], size)[0] if filter == "auto" else filter
-        if chosen != "area":   # the sampler's padded copy becomes the only copy held
-            pixels = cm.LatLongSampler(pixels, convention, rotate)
-        faces, ran = cm.equirect_to_cube(pixels, size, convention=convention, rotate=rotate,
-                                         filter=filter, samples=samples)
-        del pixels
-    with report.timed("error estimate"):
-        report.figures.update(cm.energy_error(None, faces, source_mean=source_mean))
-    levels = [faces]
-    if mips:
-        with report.timed("mips"):
-            levels += cm.cube_mips(faces)
-    if images.resolve_depth(output, depth) == "texture":
-        tag, depth = _write_cube_texture(report, output, levels, format, quality, zstd)
-    else:
-        with report.timed("write"):
-            encoded, tag, depth = encode_for(output, depth, levels)
-            for r in cubes.write_cube(output, encoded, layout, depth=depth,
-                                      compression=compression, colorspace=tag,
-                                      face_names=names):
-                report.add_write(r)
+        source_mean = cm.latlong_mean(sampler.image)
+    options = {"convention": convention, "rotate": rotate, "filter": filter,
+               "samples": samples}
+    texture = images.resolve_depth(output, depth) == "texture"
+    n_levels = 1
+    if mips or texture:    # mips and block encoders take the whole float cube
+        with report.timed("cube"):
+            faces, ran = cm.equirect_to_cube(sampler, size, **options)
+            del sampler
         with report.timed("error estimate"):
-            _stored_errors(report, output, levels, encoded, depth, tag, compression)
+            report.figures.update(cm.energy_error(None, faces, source_mean=source_mean))
+        levels = [faces]
+        if mips:
+            with report.timed("mips"):
+                levels += cm.cube_mips(faces)
+        n_levels = len(levels)
+        if texture:
+            tag, depth = _write_cube_texture(report, output, levels, format, quality, zstd)
+        else:
+            with report.timed("write"):
+                encoded, tag, depth = encode_for(output, depth, levels)
+                for r in cubes.write_cube(output, encoded, layout, depth=depth,
+                                          compression=compression, colorspace=tag,
+                                          face_names=names):
+                    report.add_write(r)
+            with report.timed("error estimate"):
+                _stored_errors(report, output, levels, encoded, depth, tag, compression)
+    else:
+        from concurrent.futures import ThreadPoolExecutor
+
+        cube, writes = {}, []
+
+        def keep(index: int, face: np.ndarray, tag: str, depth: str) -> None:
+            if layout == "faces":       # each face file written while the next is made
+                writes.append(writer.submit(cubes.write_face, output, index, face,
+                                            depth=depth, compression=compression,
+                                            colorspace=tag, face_names=names))
+                return
+            if "stored" not in cube:
+                cube["stored"] = np.empty((6,) + face.shape, face.dtype)
+            cube["stored"][index] = face
+
+        with ThreadPoolExecutor(1) as writer:
+            ran, tag, depth = _faces_as_stored(report, sampler, size, options, output, depth,
+                                               source_mean, keep)
+            del sampler
+            with report.timed("write"):
+                for done in writes:
+                    report.add_write(done.result())
+        if layout != "faces":
+            with report.timed("write"):
+                for r in cubes.write_cube(output, [cube.pop("stored")], layout, depth=depth,
+                                          compression=compression, colorspace=tag,
+                                          face_names=names):
+                    report.add_write(r)
+        _note_lossy(report, output, compression)
     report.settings.update({"size": size, "convention": convention, "rotate": rotate,
                             "filter": ran["filter"], "samples": ran["samples"],
-                            "layout": layout, "mips": len(levels), "depth": depth,
+                            "layout": layout, "mips": n_levels, "depth": depth,
                             "output_encoding": tag})
     if ran["filter"] == "area":
         report.settings["area_reduce"] = ran["area_reduce"]
     return report
+
+
+def _faces_as_stored(report: Report, sampler, size: int, options: dict, output, depth,
+                     source_mean, keep) -> tuple[dict, str, str]:
+    """The six faces made one at a time, each turned at once into the file's sample type
+    (clamps counted as the writer counts them) and handed to ``keep(index, face, tag,
+    depth)``; the energy error and the written-value errors measured on the way, on the
+    same texels as for a whole cube. Returns what ran, the colour tag and the depth."""
+    ran, made = cm.equirect_to_cube_faces(sampler, size, **options)
+    per_face = size * size
+    step = max(1, 6 * per_face // ERROR_TEXELS)
+    picked = np.arange(0, 6 * per_face, step)
+    total = np.zeros(sampler.c, np.float64)
+    exact_s, held_s = [], []
+    clamps = images.WriteReport(str(output), "")
+    for index in range(6):
+        with report.timed("cube"):
+            face = next(made)
+        with report.timed("error estimate"):
+            total += cm.face_sum(face)
+        with report.timed("write"):
+            (encoded,), tag, depth = encode_for(output, depth, [face])
+            kept = images.to_stored(encoded, depth, clamps)
+            keep(index, kept, tag, depth)
+        with report.timed("error estimate"):
+            mine = picked[(picked >= index * per_face) & (picked < (index + 1) * per_face)]
+            mine = mine - index * per_face
+            exact_s.append(face.reshape(-1, face.shape[-1])[mine])
+            held_s.append(held_values(encoded.reshape(-1, face.shape[-1])[mine], depth, tag))
+        del face, encoded, kept
+    with report.timed("error estimate"):
+        report.figures.update(cm.energy_error(None, None, source_mean=source_mean,
+                                              faces_mean=total / (4.0 * np.pi)))
+        row = {"level": 0, "size": f"{size}x{size}"}
+        row.update(_hdr_error(np.concatenate(exact_s)[..., :3], np.concatenate(held_s)[..., :3]))
+        report.levels.append(row)
+        report.figures.update({k: v for k, v in row.items()
+                               if k.startswith(("relative", "psnr"))})
+    if clamps.clamped:
+        report.counts["clamped_on_write"] = clamps.clamped
+        report.warnings.extend(f"{output}: {w}" for w in clamps.warnings)
+    return ran, tag, depth
 
 
 def _write_cube_texture(report: Report, output, levels: list, fmt: str, quality: str,
@@ -141,6 +224,10 @@ def _stored_errors(report: Report, output, levels: list, encoded: list, depth: s
         report.levels.append(row)
     report.figures.update({k: v for k, v in report.levels[0].items()
                            if k.startswith(("relative", "psnr"))})
+    _note_lossy(report, output, compression)
+
+
+def _note_lossy(report: Report, output, compression) -> None:
     if not images.is_lossless(output, compression):
         report.settings["error_measured_on"] = "the quantised values (the codec adds more)"
 

@@ -81,15 +81,28 @@ def write_cube(path: str | os.PathLike, levels: list[np.ndarray], layout: str, *
         return reports
     for lv, faces in enumerate(levels):
         if layout == "faces":
-            for i, nm in enumerate(face_names):
-                reports.append(images.write_image(face_path(path, nm, lv), faces[i], depth=depth,
-                                                  compression=compression, colorspace=colorspace,
-                                                  attributes=attributes))
+            for i in range(6):
+                reports.append(write_face(path, i, faces[i], level=lv, depth=depth,
+                                          compression=compression, colorspace=colorspace,
+                                          face_names=face_names, attributes=attributes))
         else:
             reports.append(images.write_image(level_path(path, lv), cm.assemble(faces, layout),
                                               depth=depth, compression=compression,
                                               colorspace=colorspace, attributes=attributes))
     return reports
+
+
+def write_face(path: str | os.PathLike, index: int, face: np.ndarray, *, level: int = 0,
+               depth: str | None = None, compression: str | None = None,
+               colorspace: images.ColorTag = "linear",
+               face_names: Sequence[str] = DEFAULT_FACE_NAMES,
+               attributes: dict | None = None) -> images.WriteReport:
+    """Write face ``index`` ``(N, N, C)`` (already encoded) of mip ``level`` of a cube in the
+    ``faces`` layout, as its own file ``{stem}_{face}{ext}``: a caller can write each face
+    as it is made."""
+    return images.write_image(face_path(Path(path), face_names[index], level), face,
+                              depth=depth, compression=compression, colorspace=colorspace,
+                              attributes=attributes)
 
 
 def _read_cube_texture(path: Path) -> tuple[np.ndarray, images.ImageInfo, list[str]]:

@@ -26,7 +26,7 @@ from __future__ import annotations
 import os
 import re
 import struct
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -244,12 +244,26 @@ def _damaged_header(path: Path, exc: Exception) -> InputError:
                       f"(text that is not UTF-8: {exc.reason})", hint="re-export the file")
 
 
-def read_image(path: str | os.PathLike, *, subimage: int = 0) -> tuple[np.ndarray, ImageInfo]:
+#: rows read at a time into a caller's array (``read_image(into=...)``): at most this many
+#: values, so the reader's own buffer stays small
+READ_BLOCK_VALUES = 1 << 20
+
+#: ``into`` of :func:`read_image`: given the file's info, the array ``(H, W, C)`` (float32,
+#: or float16) its pixels go into (a view into a larger buffer, say)
+Destination = Callable[[ImageInfo], np.ndarray]
+
+
+def read_image(path: str | os.PathLike, *, subimage: int = 0,
+               into: Destination | None = None) -> tuple[np.ndarray, ImageInfo]:
     """Read one image as float32 ``(H, W, C)``.
 
     Integer files are normalised to [0, 1]; float files are returned as
     stored (NaN and Inf included: callers count and treat them). Raises
     :class:`InputError` for a missing, empty, truncated or unknown file.
+
+    ``into(info)``, when given, returns the array the pixels are written to (float32, or
+    float16, which holds a half file's values exactly); they are then read a block of rows
+    at a time straight into it, so no second full-size copy is made. It is returned.
     """
     if _ours(path):
         tex = read_texture(path)
@@ -259,12 +273,36 @@ def read_image(path: str | os.PathLike, *, subimage: int = 0) -> tuple[np.ndarra
             raise InputError(f"{path} has no face {subimage} (it has {tex.faces})")
         level0 = decode_texture(Texture(tex.format, tex.width, tex.height, tex.faces,
                                         tex.levels[:1]))[0]
-        return level0[subimage], _texture_info(Path(path), tex)
+        info = _texture_info(Path(path), tex)
+        if into is None:
+            return level0[subimage], info
+        out = into(info)
+        out[...] = level0[subimage].reshape(out.shape)
+        return out, info
     with quiet_native():
-        return _read_image(Path(path), subimage)
+        return _read_image(Path(path), subimage, into)
 
 
-def _read_image(path: Path, subimage: int) -> tuple[np.ndarray, ImageInfo]:
+def _read_rows_into(inp, spec, subimage: int, out: np.ndarray) -> bool:
+    """The pixels of the open ``inp`` into ``out`` ``(H, W, C)``, a block of rows at a time
+    in ``out``'s own sample type; False when the reader failed."""
+    if out.shape != (spec.height, spec.width, spec.nchannels) or \
+            out.dtype not in (np.float32, np.float16):
+        raise ValueError(f"read_image(into=...) gave a {out.dtype} array {out.shape} for a "
+                         f"{spec.width} x {spec.height} x {spec.nchannels} image")
+    fmt = "half" if out.dtype == np.float16 else "float"
+    rows = max(1, READ_BLOCK_VALUES // (spec.width * spec.nchannels))
+    for y0 in range(0, spec.height, rows):
+        y1 = min(spec.height, y0 + rows)
+        block = inp.read_scanlines(subimage, 0, spec.y + y0, spec.y + y1, 0, 0,
+                                   spec.nchannels, fmt)
+        if block is None or inp.has_error:
+            return False
+        out[y0:y1] = np.asarray(block).reshape(y1 - y0, spec.width, spec.nchannels)
+    return True
+
+
+def _read_image(path: Path, subimage: int, into=None) -> tuple[np.ndarray, ImageInfo]:
     inp = _open_input(path)
     try:
         n, names = _count_subimages(inp)
@@ -274,6 +312,14 @@ def _read_image(path: Path, subimage: int) -> tuple[np.ndarray, ImageInfo]:
         if spec.depth > 1:
             raise InputError(f"{path} is a volume image (depth {spec.depth}); bakery reads 2D images")
         check_budget(path, spec.width, spec.height, spec.nchannels)
+        if into is not None:
+            info = _info_from_spec(path, inp, spec, n, names)
+            out = into(info)
+            if not _read_rows_into(inp, spec, subimage, out):
+                msg = _error_text(inp) or _error_text(_oiio()) or "read failed"
+                raise InputError(f"cannot read the pixels of {path}: {msg}",
+                                 hint="the file looks truncated or corrupt; re-export it")
+            return out, info
         try:
             pixels = inp.read_image(subimage, 0, 0, spec.nchannels, "float")
         except MemoryError:
@@ -409,8 +455,18 @@ def check_compression(compression: str | None) -> str:
 QUANTISE_BLOCK = 1 << 22
 
 
+def to_stored(pixels: np.ndarray, depth: str, report: WriteReport) -> np.ndarray:
+    """Float32 ``pixels`` as the sample type a file of ``depth`` stores (uint8, uint16,
+    float16, float32), values outside its range clamped and counted in ``report``: what
+    the writers do, for a caller that keeps its outputs in that type until it writes them
+    (the writers take such arrays as they are)."""
+    return _quantise(pixels, depth, report)
+
+
 def _quantise(pixels: np.ndarray, depth: str, report: WriteReport) -> np.ndarray:
     """Convert float32 pixels to the stored sample type (no float64 copies)."""
+    if depth == "half" and pixels.dtype == np.float16:   # already the stored halves
+        return pixels
     if depth in ("uint8", "uint16"):
         top = np.float32(255.0 if depth == "uint8" else 65535.0)
         # two reductions decide whether anything is outside (the usual case: nothing)
@@ -429,7 +485,9 @@ def _quantise(pixels: np.ndarray, depth: str, report: WriteReport) -> np.ndarray
             out[start:start + rows] = work
         return out
     if depth == "half":
-        over = int(np.count_nonzero(np.abs(pixels) > HALF_MAX))
+        # two reductions decide whether anything is outside (the usual case: nothing)
+        outside = pixels.size and (pixels.min() < -HALF_MAX or pixels.max() > HALF_MAX)
+        over = int(np.count_nonzero(np.abs(pixels) > HALF_MAX)) if outside else 0
         if over:
             report.clamped += over
             report.warnings.append(f"{over} values beyond +-65504 clamped to the half range")
@@ -447,6 +505,11 @@ def _prepare(path: Path, pixels: np.ndarray, depth: str | None) -> tuple[np.ndar
                           hint="images are (height, width, channels)")
     if pixels.dtype in (np.uint8, np.uint16):      # already the stored integers
         return pixels, resolve_depth(path, depth)
+    if pixels.dtype == np.float16 and resolve_depth(path, depth) == "half":
+        if pixels.size and not (np.isfinite(pixels.min()) and np.isfinite(pixels.max())):
+            raise OutputError(f"refusing to write NaN/Inf values to {path}",
+                              hint="this is a bug in the op that produced them; please report it")
+        return pixels, "half"                        # already the stored halves
     if pixels.dtype != np.float32:
         pixels = pixels.astype(np.float32)
     # NaN and Inf propagate through min and max: two reductions, no full boolean mask

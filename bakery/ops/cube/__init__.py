@@ -37,7 +37,7 @@ energy error, mips), ``layouts`` (crosses and strips), ``preview`` (the
 mirror sphere). Their public names are gathered here.
 """
 
-from bakery.ops.cube.energy import cube_mean, cube_mips, energy_error, latlong_mean
+from bakery.ops.cube.energy import cube_mean, cube_mips, energy_error, face_sum, latlong_mean
 from bakery.ops.cube.faces import (
                                    FACES,
                                    MAX_FACE_SIZE,
@@ -45,7 +45,12 @@ from bakery.ops.cube.faces import (
                                    face_directions,
                                    texel_solid_angles,
 )
-from bakery.ops.cube.from_latlong import area_plan, auto_filter, equirect_to_cube
+from bakery.ops.cube.from_latlong import (
+    area_plan,
+    auto_filter,
+    equirect_to_cube,
+    equirect_to_cube_faces,
+)
 from bakery.ops.cube.latlong import (
                                    ASPECT_TOLERANCE,
                                    DEFAULT_CONVENTION,
@@ -65,5 +70,5 @@ __all__ = ["ASPECT_TOLERANCE", "CONVENTIONS", "DEFAULT_CONVENTION", "FACES", "FA
            "Filter", "LatLongSampler", "Layout", "area_plan", "assemble", "auto_filter",
            "check_latlong_shape", "cube_mean", "cube_mips", "cube_to_equirect", "detect_layout",
            "direction_to_face", "direction_to_latlong", "energy_error", "equirect_to_cube",
-           "face_directions", "latlong_mean", "latlong_texel_directions", "latlong_to_direction",
+           "equirect_to_cube_faces", "face_directions", "face_sum", "latlong_mean", "latlong_texel_directions", "latlong_to_direction",
            "reflect", "render_preview", "sample_cube", "split", "texel_solid_angles"]

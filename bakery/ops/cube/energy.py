@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from bakery.ops.cube.faces import texel_solid_angles
@@ -15,33 +17,59 @@ def _row_sums(image: np.ndarray, weights: np.ndarray) -> np.ndarray:
     return np.matmul(weights[:, None, :], image)[:, 0, :]
 
 
+#: rows of a lat-long image summed at a time by :func:`latlong_mean` (float32 temporaries
+#: of a block only, whatever the image's own type or layout)
+MEAN_BLOCK_VALUES = 1 << 21
+
+
 def latlong_mean(image: np.ndarray) -> np.ndarray:
-    """Solid-angle weighted mean (float64 per channel) of a lat-long image ``(H, W, C)``."""
-    wrow = _latlong_row_weights(image.shape[0])
-    ones = np.ones((image.shape[0], image.shape[1]), image.dtype)
-    row_means = _row_sums(image, ones).astype(np.float64) / image.shape[1]
-    return (row_means * wrow[:, None]).sum(axis=0) / wrow.sum()
+    """Solid-angle weighted mean (float64 per channel) of a lat-long image ``(H, W, C)``
+    (float32 or float16, contiguous or a view), a block of rows at a time."""
+    h, w, c = image.shape
+    wrow = _latlong_row_weights(h)
+    rows = max(1, MEAN_BLOCK_VALUES // (w * c))
+    ones = np.ones((min(rows, h), w), np.float32)
+    row_sums = np.empty((h, c), np.float64)
+    for y0 in range(0, h, rows):
+        block = image[y0:y0 + rows]
+        if block.dtype != np.float32 or not block.flags.c_contiguous:
+            block = np.ascontiguousarray(block, np.float32)
+        row_sums[y0:y0 + rows] = _row_sums(block, ones[:len(block)])
+    return (row_sums / w * wrow[:, None]).sum(axis=0) / wrow.sum()
+
+
+def face_sum(face: np.ndarray) -> np.ndarray:
+    """``sum omega x`` (float64 per channel) over one face ``(N, N, C)``: the solid-angle
+    integral :func:`cube_mean` adds up, for callers that make faces one at a time."""
+    return _row_sums(np.ascontiguousarray(face, np.float32),
+                     _solid_angles32(face.shape[0])).sum(axis=0, dtype=np.float64)
+
+
+@lru_cache(maxsize=2)
+def _solid_angles32(n: int) -> np.ndarray:
+    """:func:`texel_solid_angles` as float32, read-only, cached for the faces of a cube."""
+    omega = texel_solid_angles(n, np.float32)
+    omega.setflags(write=False)
+    return omega
 
 
 def cube_mean(faces: np.ndarray) -> np.ndarray:
     """Solid-angle weighted mean (float64 per channel) of six faces ``(6, N, N, C)``."""
-    omega = texel_solid_angles(faces.shape[1]).astype(faces.dtype)
-    total = np.zeros(faces.shape[3], np.float64)
-    for f in range(6):
-        total += _row_sums(faces[f], omega).sum(axis=0, dtype=np.float64)
-    return total / (4.0 * np.pi)
+    return sum(face_sum(face) for face in faces) / (4.0 * np.pi)
 
 
-def energy_error(image: np.ndarray | None, faces: np.ndarray, *,
-                 source_mean: np.ndarray | None = None) -> dict:
+def energy_error(image: np.ndarray | None, faces: np.ndarray | None, *,
+                 source_mean: np.ndarray | None = None,
+                 faces_mean: np.ndarray | None = None) -> dict:
     """How far the cube's mean radiance is from the source's (relative, worst channel).
 
     The solid-angle weighted mean of the faces should equal the sin-weighted
     mean of the lat-long source; the gap estimates the filter's bias.
-    ``source_mean`` (:func:`latlong_mean` of the source) stands for ``image``.
+    ``source_mean`` (:func:`latlong_mean` of the source) stands for ``image``, and
+    ``faces_mean`` (:func:`cube_mean`, or the sum of :func:`face_sum` over 4 pi) for ``faces``.
     """
     src = latlong_mean(image) if source_mean is None else source_mean
-    cube = cube_mean(faces)
+    cube = cube_mean(faces) if faces_mean is None else faces_mean
     scale = np.maximum(np.abs(src), 1e-300)
     rel = np.abs(cube - src) / scale
     return {"mean_radiance_rel_error": float(rel.max())}

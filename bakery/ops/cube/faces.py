@@ -68,13 +68,28 @@ def direction_to_face(d: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray
     return face, sc, tc
 
 
-def texel_solid_angles(n: int) -> np.ndarray:
-    """Solid angle (steradians, float64 ``(N, N)``) of each texel of an ``N x N`` face.
+#: rows of the corner function computed at a time by :func:`texel_solid_angles`
+_OMEGA_BLOCK_ROWS = 128
+
+
+def texel_solid_angles(n: int, dtype=np.float64) -> np.ndarray:
+    """Solid angle (steradians, ``(N, N)`` of ``dtype``) of each texel of an ``N x N`` face.
 
     Exact: the area on the unit sphere of the projected square, from
     ``f(a, b) = atan2(a b, sqrt(a^2 + b^2 + 1))``. The six faces sum to 4 pi.
+    Computed in float64 a block of rows at a time (temporaries of a block only), then
+    stored as ``dtype``.
     """
     e = 2.0 * np.arange(n + 1, dtype=np.float64) / n - 1.0
-    a, b = e[None, :], e[:, None]
-    f = np.arctan2(a * b, np.sqrt(a * a + b * b + 1.0))
-    return f[1:, 1:] - f[1:, :-1] - f[:-1, 1:] + f[:-1, :-1]
+    a = e[None, :]
+    out = np.empty((n, n), dtype)
+    prev = None
+    for r0 in range(0, n + 1, _OMEGA_BLOCK_ROWS):
+        b = e[r0:r0 + _OMEGA_BLOCK_ROWS, None]
+        f = np.arctan2(a * b, np.sqrt(a * a + b * b + 1.0))
+        rows = f if prev is None else np.concatenate([prev, f])
+        first = r0 - (0 if prev is None else 1)     # corner row index of rows[0]
+        d = rows[1:, 1:] - rows[1:, :-1] - rows[:-1, 1:] + rows[:-1, :-1]
+        out[first:first + len(d)] = d
+        prev = f[-1:]
+    return out

@@ -11,6 +11,7 @@ float64 per block only.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from functools import lru_cache
 
 import numpy as np
@@ -26,11 +27,17 @@ from bakery.ops.cube.latlong import (
     check_latlong_shape,
     direction_to_latlong,
 )
-from bakery.ops.parallel import default_threads, run_blocks
+from bakery.ops.parallel import run_blocks
 from bakery.validate import check_choice
 from bakery.values import CONVENTIONS, FILTERS, MAX_CUBE_SAMPLES, Convention, Filter
 
-_ROWS_PER_BLOCK_TEXELS = 1 << 16
+#: face texels per block of work: 16,384 keeps a block's float32 temporaries (~200 KB each)
+#: in cache; measured at 4096x2048 -> 6 x 1024^2, 0.29 s against 0.36 s with 65,536
+_ROWS_PER_BLOCK_TEXELS = 1 << 14
+#: threads that make the faces by default: measured on 2 cores, a second thread gave no
+#: gain (the gathers are bound by memory and the interpreter lock), so the faces take one
+#: core and a caller that writes them as they come (``bakery cubemap``) has the other
+DEFAULT_THREADS = 1
 
 
 def auto_filter(src_w: int, face: int) -> tuple[str, int]:
@@ -48,9 +55,11 @@ def auto_filter(src_w: int, face: int) -> tuple[str, int]:
     return "bilinear", 0
 
 
-def _face_blocks(n: int) -> list[tuple[int, int, int]]:
+def _face_blocks(n: int, faces: tuple[int, ...]) -> list[tuple[int, int, int, int]]:
+    """Blocks of rows ``(slot in out, face, first row, end row)`` of the faces made."""
     rows = max(1, _ROWS_PER_BLOCK_TEXELS // n)
-    return [(f, r0, min(n, r0 + rows)) for f in range(6) for r0 in range(0, n, rows)]
+    return [(slot, f, r0, min(n, r0 + rows)) for slot, f in enumerate(faces)
+            for r0 in range(0, n, rows)]
 
 
 @lru_cache(maxsize=2)
@@ -90,7 +99,8 @@ def _centre_taps(n: int, h: int, w: int, convention: str, rotate: float) -> dict
 CACHED_TAPS_TEXELS = 6 * 512 * 512
 
 
-def _bilinear_centres(sampler: LatLongSampler, n: int, out: np.ndarray, threads: int) -> None:
+def _bilinear_centres(sampler: LatLongSampler, n: int, out: np.ndarray, threads: int,
+                      faces: tuple[int, ...]) -> None:
     """One bilinear tap at every face texel centre (taps from :func:`_centre_taps` for small
     cubes; computed per block of rows for large ones, so memory stays near the output)."""
     if 6 * n * n > CACHED_TAPS_TEXELS:
@@ -103,7 +113,7 @@ def _bilinear_centres(sampler: LatLongSampler, n: int, out: np.ndarray, threads:
             columns[face] = _col_taps(u[None, :], sampler.w)
 
         def work_block(block):
-            face, r0, r1 = block
+            slot, face, r0, r1 = block
             sc, tc = t[None, :], t[r0:r1, None]
             if face in columns:     # the latitude of a side-face texel, as _centre_taps has it
                 v = np.arccos(np.clip(-tc / np.sqrt(np.float32(1.0) + sc * sc + tc * tc),
@@ -116,24 +126,24 @@ def _bilinear_centres(sampler: LatLongSampler, n: int, out: np.ndarray, threads:
                 u, v = direction_to_latlong(d, sampler.convention, float(sampler.rotate))
                 row0, row1, fy = _row_taps(v, sampler.h, sampler.w)
                 x0, fx = _col_taps(u, sampler.w)
-            sampler.gather(row0, row1, fy, x0, fx, out=out[face, r0:r1])
+            sampler.gather(row0, row1, fy, x0, fx, out=out[slot, r0:r1])
 
-        run_blocks(work_block, _face_blocks(n), threads)
+        run_blocks(work_block, _face_blocks(n, faces), threads)
         return
     taps = _centre_taps(n, sampler.h, sampler.w, sampler.convention, float(sampler.rotate))
 
     def work(block):
-        face, r0, r1 = block
+        slot, face, r0, r1 = block
         row0, row1, fy, x0, fx = taps[face]
         rows = slice(r0, r1)
         sampler.gather(row0[rows], row1[rows], fy[rows], x0[rows] if x0.shape[0] > 1 else x0,
-                       fx[rows] if fx.shape[0] > 1 else fx, out=out[face, r0:r1])
+                       fx[rows] if fx.shape[0] > 1 else fx, out=out[slot, r0:r1])
 
-    run_blocks(work, _face_blocks(n), threads)
+    run_blocks(work, _face_blocks(n, faces), threads)
 
 
 def _bilinear_faces(sampler: LatLongSampler, n: int, samples: int, out: np.ndarray,
-                    threads: int) -> None:
+                    threads: int, faces: tuple[int, ...]) -> None:
     """Each face texel from ``samples x samples`` stratified bilinear taps (1: the centre).
 
     Taps sit on a regular grid inside the texel and are weighted by the solid
@@ -142,11 +152,11 @@ def _bilinear_faces(sampler: LatLongSampler, n: int, samples: int, out: np.ndarr
     offsets = (np.arange(samples, dtype=np.float64) + 0.5) / samples
 
     if samples == 1:
-        _bilinear_centres(sampler, n, out, threads)
+        _bilinear_centres(sampler, n, out, threads, faces)
         return
 
     def work(block):
-        face, r0, r1 = block
+        slot, face, r0, r1 = block
         x = np.arange(n, dtype=np.float64)
         y = np.arange(r0, r1, dtype=np.float64)
         acc = np.zeros((r1 - r0, n, sampler.c), np.float64)
@@ -160,9 +170,9 @@ def _bilinear_faces(sampler: LatLongSampler, n: int, samples: int, out: np.ndarr
                                                      tc.astype(np.float32)))
                 acc += wgt[..., None] * val
                 wsum += wgt[..., None]
-        out[face, r0:r1] = acc / wsum
+        out[slot, r0:r1] = acc / wsum
 
-    run_blocks(work, _face_blocks(n), threads)
+    run_blocks(work, _face_blocks(n, faces), threads)
 
 
 def _box_reduce_latlong(image: np.ndarray, f: int) -> np.ndarray:
@@ -200,9 +210,9 @@ def area_plan(src_w: int, src_h: int, n: int) -> tuple[int, int]:
     return f, k
 
 
-def _area_faces(image: np.ndarray, n: int, convention: str, rotate: float,
-                out: np.ndarray, threads: int) -> dict:
-    """Integrate the source over each cube texel's solid angle.
+def _area_source(image: np.ndarray, n: int, convention: str, rotate: float
+                 ) -> tuple[LatLongSampler, dict]:
+    """The sampler the area filter taps, and what it ran.
 
     The source is first box-reduced by an integer factor ``f`` (an exact
     solid-angle weighted mean over each merged block), then each face texel
@@ -215,9 +225,44 @@ def _area_faces(image: np.ndarray, n: int, convention: str, rotate: float,
     h, w, _ = image.shape
     f, k = area_plan(w, h, n)
     src = _box_reduce_latlong(image, f) if f > 1 else image
-    sampler = LatLongSampler(src, convention, rotate)
-    _bilinear_faces(sampler, n, k, out, threads)
-    return {"area_reduce": f, "samples": k}
+    return LatLongSampler(src, convention, rotate), {"area_reduce": f, "samples": k}
+
+
+def _plan(image, size: int, convention: str, rotate: float, filter: str,
+          samples: int | None) -> tuple[LatLongSampler, dict]:
+    """Checks, the filter chosen, and the sampler its taps read (see :func:`equirect_to_cube`)."""
+    check_choice("filter", filter, FILTERS)
+    check_choice("convention", convention, CONVENTIONS)
+    if not math.isfinite(rotate):
+        raise UsageError(f"rotate must be a finite number of degrees, not {rotate}")
+    if not isinstance(size, int) or size < 1 or size > MAX_FACE_SIZE:
+        raise UsageError(f"face size {size} is out of range", hint=f"use 1 to {MAX_FACE_SIZE}")
+    sampler = None
+    if isinstance(image, LatLongSampler):   # handed over: its padded copy is the source
+        sampler, image = image, None
+        if (sampler.convention, sampler.rotate) != (convention, rotate):
+            raise UsageError("the sampler was made for another convention or rotation")
+        h, w = sampler.h, sampler.w
+    else:
+        image = np.asarray(image, np.float32)
+        if image.ndim == 2:
+            image = image[:, :, None]
+        h, w, _ = image.shape
+    check_latlong_shape(h, w)
+    if samples is not None and not 1 <= samples <= MAX_CUBE_SAMPLES:
+        raise UsageError(f"samples {samples} per axis is out of range",
+                         hint=f"use 1 to {MAX_CUBE_SAMPLES}")
+    chosen, auto_samples = auto_filter(w, size) if filter == "auto" else (filter, 0)
+    if chosen == "supersample":
+        samples = samples or auto_samples or 4
+    ran = {"filter": chosen, "samples": samples if chosen == "supersample" else 1}
+    if chosen == "area":
+        sampler, more = _area_source(image if image is not None else sampler.image, size,
+                                     convention, rotate)
+        ran.update(more)
+    elif sampler is None:
+        sampler = LatLongSampler(image, convention, rotate)
+    return sampler, ran
 
 
 def equirect_to_cube(image: np.ndarray, size: int, *, convention: Convention = DEFAULT_CONVENTION,
@@ -235,37 +280,29 @@ def equirect_to_cube(image: np.ndarray, size: int, *, convention: Convention = D
     Returns the faces and what ran: ``{"filter", "samples"}`` (taps per axis)
     and for ``area`` the source reduction factor ``area_reduce``.
     """
-    check_choice("filter", filter, FILTERS)
-    check_choice("convention", convention, CONVENTIONS)
-    if not math.isfinite(rotate):
-        raise UsageError(f"rotate must be a finite number of degrees, not {rotate}")
-    if not isinstance(size, int) or size < 1 or size > MAX_FACE_SIZE:
-        raise UsageError(f"face size {size} is out of range", hint=f"use 1 to {MAX_FACE_SIZE}")
-    sampler = None
-    if isinstance(image, LatLongSampler):   # handed over: its padded copy is the source
-        sampler, image = image, None
-        if (sampler.convention, sampler.rotate) != (convention, rotate):
-            raise UsageError("the sampler was made for another convention or rotation")
-        h, w, c = sampler.h, sampler.w, sampler.c
-    else:
-        image = np.asarray(image, np.float32)
-        if image.ndim == 2:
-            image = image[:, :, None]
-        h, w, c = image.shape
-    check_latlong_shape(h, w)
-    if samples is not None and not 1 <= samples <= MAX_CUBE_SAMPLES:
-        raise UsageError(f"samples {samples} per axis is out of range",
-                         hint=f"use 1 to {MAX_CUBE_SAMPLES}")
-    chosen, auto_samples = auto_filter(w, size) if filter == "auto" else (filter, 0)
-    if chosen == "supersample":
-        samples = samples or auto_samples or 4
-    out = np.empty((6, size, size, c), np.float32)
-    threads = threads or default_threads()
-    ran = {"filter": chosen, "samples": samples if chosen == "supersample" else 1}
-    if chosen == "area":
-        ran.update(_area_faces(image if image is not None else sampler.image, size,
-                               convention, rotate, out, threads))
-    else:
-        _bilinear_faces(sampler or LatLongSampler(image, convention, rotate), size,
-                        ran["samples"], out, threads)
+    sampler, ran = _plan(image, size, convention, rotate, filter, samples)
+    out = np.empty((6, size, size, sampler.c), np.float32)
+    _bilinear_faces(sampler, size, ran["samples"], out, threads or DEFAULT_THREADS,
+                    tuple(range(6)))
     return out, ran
+
+
+def equirect_to_cube_faces(image: np.ndarray, size: int, *,
+                           convention: Convention = DEFAULT_CONVENTION, rotate: float = 0.0,
+                           filter: Filter = "auto", samples: int | None = None,
+                           threads: int | None = None
+                           ) -> tuple[dict, Iterator[np.ndarray]]:
+    """:func:`equirect_to_cube` a face at a time: what runs, and the six faces ``(N, N, C)``
+    float32 in the face table's order, each made when asked for and identical to that face
+    of the whole cube. A caller that stores each face as it comes (say in the file's sample
+    type) never holds six float32 faces at once."""
+    sampler, ran = _plan(image, size, convention, rotate, filter, samples)
+    threads = threads or DEFAULT_THREADS
+
+    def faces() -> Iterator[np.ndarray]:
+        for face in range(6):
+            out = np.empty((1, size, size, sampler.c), np.float32)
+            _bilinear_faces(sampler, size, ran["samples"], out, threads, (face,))
+            yield out[0]
+
+    return ran, faces()

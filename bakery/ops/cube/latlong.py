@@ -140,7 +140,7 @@ def _col_taps(u: np.ndarray, w: int) -> tuple[np.ndarray, np.ndarray]:
 
 
 class LatLongSampler:
-    """Bilinear lookups in a lat-long image ``(H, W, C)`` float32.
+    """Bilinear lookups in a lat-long image ``(H, W, C)`` float32 (or float16, see below).
 
     Longitude wraps; latitude is padded with one virtual row above the first
     and one below the last, each the mean of its neighbouring row, placed at
@@ -149,20 +149,46 @@ class LatLongSampler:
 
     The sampler holds its own padded copy of the image: a caller that drops its
     image afterwards keeps one copy in memory, not two (:attr:`image` views it).
+    :meth:`allocate` makes a sampler whose image is filled afterwards (a reader
+    writes straight into :attr:`image`, then calls :meth:`finish`): no copy at all.
+    A float16 sampler holds a half source's values exactly in half the memory;
+    taps are widened to float32 before any arithmetic, so it samples the same
+    values as a float32 copy would (the pole rows, row means, are rounded to half).
     """
 
     def __init__(self, image: np.ndarray, convention: Convention = DEFAULT_CONVENTION,
                  rotate: float = 0.0):
         h, w, c = image.shape
+        self._setup(h, w, c, np.float32, convention, rotate)
+        self.image[...] = image
+        self.finish()
+
+    @classmethod
+    def allocate(cls, h: int, w: int, c: int, dtype=np.float32,
+                 convention: Convention = DEFAULT_CONVENTION,
+                 rotate: float = 0.0) -> LatLongSampler:
+        """A sampler of an ``(h, w, c)`` image of ``dtype`` (float32 or float16) not yet
+        filled: write the image into :attr:`image`, then call :meth:`finish`."""
+        sampler = cls.__new__(cls)
+        sampler._setup(h, w, c, np.dtype(dtype), convention, rotate)
+        return sampler
+
+    def _setup(self, h, w, c, dtype, convention, rotate) -> None:
+        if np.dtype(dtype) not in (np.float32, np.float16):
+            raise ValueError(f"a lat-long sampler holds float32 or float16, not {dtype}")
         self.h, self.w, self.c = h, w, c
         self.convention, self.rotate = convention, rotate
-        pad = np.empty((h + 2, w + 1, c), np.float32)
-        pad[1:-1, :w] = image
-        pad[0, :w] = image[0].mean(axis=0, dtype=np.float64).astype(np.float32)
-        pad[-1, :w] = image[-1].mean(axis=0, dtype=np.float64).astype(np.float32)
-        pad[:, w] = pad[:, 0]  # longitude wrap column
-        self.flat = pad.reshape(-1, c)
+        self.flat = np.empty(((h + 2) * (w + 1), c), dtype)
         self.stride = w + 1
+
+    def finish(self) -> None:
+        """Fill the pole rows (each the mean of its neighbouring row) and the wrap column
+        from :attr:`image`."""
+        pad = self.flat.reshape(self.h + 2, self.w + 1, self.c)
+        w = self.w
+        pad[0, :w] = pad[1, :w].mean(axis=0, dtype=np.float64)
+        pad[-1, :w] = pad[-2, :w].mean(axis=0, dtype=np.float64)
+        pad[:, w] = pad[:, 0]  # longitude wrap column
 
     @property
     def image(self) -> np.ndarray:
@@ -180,15 +206,20 @@ class LatLongSampler:
     def gather(self, row0, row1, fy, x0, fx, out: np.ndarray | None = None) -> np.ndarray:
         """Bilinear values from row and column taps (all broadcast together), into ``out``."""
         flat = self.flat
+        if flat.dtype == np.float32:
+            take = flat.take
+        else:                                 # widened before any arithmetic
+            def take(index, axis):
+                return flat.take(index, axis=axis).astype(np.float32)
         i = row0 + x0
-        a = flat.take(i, axis=0)
-        b = flat.take(i + 1, axis=0)
+        a = take(i, axis=0)
+        b = take(i + 1, axis=0)
         b -= a
         b *= fx[..., None]
         a += b                                # a + fx (b - a): exact for constants
         i = row1 + x0
-        c = flat.take(i, axis=0)
-        d = flat.take(i + 1, axis=0)
+        c = take(i, axis=0)
+        d = take(i + 1, axis=0)
         d -= c
         d *= fx[..., None]
         c += d

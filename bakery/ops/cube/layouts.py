@@ -21,11 +21,12 @@ _LAYOUT_CELLS = {
 
 
 def assemble(faces: np.ndarray, layout: str) -> np.ndarray:
-    """One image of ``faces`` ``(6, N, N, C)`` in a cross or strip layout (empty cells 0)."""
+    """One image of ``faces`` ``(6, N, N, C)`` in a cross or strip layout (empty cells 0), of
+    the faces' own sample type."""
     check_choice("layout", layout, tuple(_LAYOUT_CELLS))
     (cols, rows), cells = _LAYOUT_CELLS[layout]
     _, n, _, c = faces.shape
-    img = np.zeros((rows * n, cols * n, c), np.float32)
+    img = np.zeros((rows * n, cols * n, c), faces.dtype)
     for f, (cx, cy, rot) in enumerate(cells):
         face = faces[f, ::-1, ::-1] if rot else faces[f]
         img[cy * n:(cy + 1) * n, cx * n:(cx + 1) * n] = face
