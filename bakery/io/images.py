@@ -614,9 +614,12 @@ def _verify_written(tmp: str, path: Path, fmt: str, parts: list[tuple[np.ndarray
 
 
 def _write_subimages(path: Path, fmt: str, parts: list[tuple[np.ndarray, object]],
-                     lossless: bool = True, encoder: str = "") -> None:
+                     lossless: bool = True, encoder: str = "", png_level: int = 6,
+                     colorspace: str = "data") -> None:
     """Encode ``parts`` (data, spec) into one file through :class:`AtomicFile`, checking the
-    encoder's status at every step and reading the result back before it replaces ``path``."""
+    encoder's status at every step and reading the result back before it replaces ``path``.
+    ``encoder`` ``fpng`` / ``png`` take a PNG through fpng / bakery's encoder (at
+    ``png_level``), tagged ``colorspace``; anything else goes through OpenImageIO."""
     lossless = lossless and fmt not in _LOSSY_FORMATS
 
     def verify(tmp: str) -> None:
@@ -626,7 +629,9 @@ def _write_subimages(path: Path, fmt: str, parts: list[tuple[np.ndarray, object]
         if fmt == "jpeg":
             _encode_jpeg(tmp, path, parts)
         elif encoder == "fpng":
-            _encode_fpng(tmp, path, parts)
+            _encode_fpng(tmp, path, parts, colorspace)
+        elif encoder == "png":
+            _encode_png(tmp, path, parts, png_level, colorspace)
         else:
             _encode(tmp, path, fmt, parts)
 
@@ -655,7 +660,8 @@ def _encode_jpeg(tmp: str, path: Path, parts: list[tuple[np.ndarray, object]]) -
 
 def png_encoder(data: np.ndarray, compression: str | None) -> str:
     """The PNG encoder for ``data`` (stored samples) at ``compression``: ``fpng`` for 8-bit
-    RGB and RGBA at ``fast``/``default`` (the default), else OpenImageIO's zlib."""
+    RGB and RGBA at ``fast``/``default`` (the default), else ``zlib``: bakery's own
+    encoder (:mod:`bakery.io.png`, deflate on every core) at the profile's level."""
     profile = COMPRESSION_PROFILES.get(compression or "default")
     if (profile and profile[0][0] == "fpng" and data.dtype == np.uint8
             and data.ndim == 3 and data.shape[2] in (3, 4)):
@@ -667,18 +673,45 @@ def png_encoder(data: np.ndarray, compression: str | None) -> str:
     return "zlib"
 
 
-def _encode_fpng(tmp: str, path: Path, parts: list[tuple[np.ndarray, object]]) -> None:
-    """8-bit RGB(A) PNG through fpng, encoded in memory and written by Python."""
-    import fpng
+def _png_level(compression: str | None) -> int:
+    """The zlib level of a PNG ``compression`` (a keyword's profile, or the level itself)."""
+    if compression in COMPRESSION_PROFILES:
+        return int(COMPRESSION_PROFILES[compression][0][1])
+    return 6 if compression is None else int(compression)
 
-    (data, _), = parts
-    encoded = fpng.from_ndarray(np.ascontiguousarray(data))
+
+def _write_bytes(tmp: str, path: Path, encoded: bytes) -> None:
     try:
         with open(tmp, "wb") as f:
             f.write(encoded)
     except OSError as exc:
         raise OutputError(f"cannot write {path}: {exc.strerror}",
                           hint="is the disk full? The older file (if any) is intact") from exc
+
+
+def _encode_png(tmp: str, path: Path, parts: list[tuple[np.ndarray, object]], level: int,
+                colorspace: str) -> None:
+    """PNG through bakery's parallel encoder, in memory, written by Python."""
+    from bakery.io.png import encode_png
+    from bakery.ops.parallel import default_threads
+
+    (data, _), = parts
+    _write_bytes(tmp, path, encode_png(data, level=level, colorspace=colorspace,
+                                       threads=default_threads()))
+
+
+def _encode_fpng(tmp: str, path: Path, parts: list[tuple[np.ndarray, object]],
+                 colorspace: str) -> None:
+    """8-bit RGB(A) PNG through fpng, encoded in memory and written by Python, with the
+    colour chunks OpenImageIO would write put after the header."""
+    import fpng
+
+    from bakery.io.png import colour_chunks
+
+    (data, _), = parts
+    encoded = fpng.from_ndarray(np.ascontiguousarray(data))
+    header = 8 + 25                      # signature, IHDR (13 bytes + length, type, CRC)
+    _write_bytes(tmp, path, encoded[:header] + colour_chunks(colorspace) + encoded[header:])
 
 
 def _encode(tmp: str, path: Path, fmt: str, parts: list[tuple[np.ndarray, object]]) -> bool:
@@ -770,10 +803,15 @@ def write_image(path: str | os.PathLike, pixels: np.ndarray, *, depth: str | Non
     spec = _spec(_oiio(), pixels, depth, fmt, compression=compression, colorspace=colorspace,
                  channel_names=channel_names, alpha=alpha, attributes=attributes)
     encoder = png_encoder(data, compression) if fmt == "png" else fmt
-    report.encoder = encoder if fmt != "png" or encoder == "fpng" else \
-        f"zlib {spec.get_int_attribute('png:compressionLevel', 6)}"
+    level = _png_level(compression) if fmt == "png" else 6
+    if encoder == "zlib":
+        # bakery's parallel encoder; OpenImageIO's where the header carries attributes
+        encoder = "png" if not attributes else "oiio"
+        report.encoder = f"zlib {level}" + (" (OpenImageIO)" if attributes else "")
+    else:
+        report.encoder = encoder
     _write_subimages(path, fmt, [(data, spec)], lossless=_lossless(fmt, compression),
-                     encoder=encoder)
+                     encoder=encoder, png_level=level, colorspace=colorspace)
     return report
 
 
