@@ -219,12 +219,15 @@ def parse_axes(text) -> tuple[str, str, str]:
 
 #: Compression by intent, for PNG and EXR alike (see :data:`COMPRESSION_PROFILES`).
 COMPRESSION_KEYWORDS = ("fast", "default", "small")
-#: keyword -> (PNG: encoder and zlib level, EXR: compression). PNG ``fast``/``default``: 8-bit
-#: RGB and RGBA through fpng (about 9x faster than zlib level 6, files about 1.3-5x larger);
-#: other PNGs through OpenImageIO at the level. EXR ``fast``: zips (scanline zip, same size
-#: as zip on a 4096^2 normal map, 1.3x faster); ``small``: zip at level 9.
-COMPRESSION_PROFILES = {"fast": (("fpng", 1), "zips"), "default": (("fpng", 6), "zip"),
-                        "small": (("zlib", 9), "zip:9")}
+#: keyword -> (PNG: (encoder of 8-bit RGB / RGBA, deflate of other PNGs, its level), EXR:
+#: compression). 8-bit RGB(A) PNG ``fast``/``default``: fpng (about 9x faster than zlib
+#: level 6, files about 1.3-5x larger). Other PNGs: bakery's encoder with ISA-L's deflate
+#: (``isal``, levels 0-3; level 3 about the size of zlib 6 at a twentieth of the time)
+#: or zlib. EXR ``fast``: zips (scanline zip, same size as zip on a 4096^2 normal map,
+#: 1.3x faster); ``small``: zip at level 9.
+COMPRESSION_PROFILES = {"fast": (("fpng", "isal", 1), "zips"),
+                        "default": (("fpng", "isal", 3), "zip"),
+                        "small": (("zlib", "zlib", 9), "zip:9")}
 
 
 def parse_compression(text) -> str:

@@ -32,13 +32,16 @@ def _mixed_image(rng, h, w, c, dtype):
     return img
 
 
+@pytest.mark.parametrize("deflate,level", [("zlib", 6), ("isal", 3), ("isal", 0)])
 @pytest.mark.parametrize("dtype", [np.uint8, np.uint16])
 @pytest.mark.parametrize("channels", [1, 2, 3, 4])
-def test_every_layout_decodes_exactly_through_libpng(tmp_path, dtype, channels):
+def test_every_layout_decodes_exactly_through_libpng(tmp_path, dtype, channels, deflate,
+                                                     level, monkeypatch):
+    monkeypatch.setattr(png, "SEGMENT_BYTES", 1000)         # several segments
     rng = np.random.default_rng(channels)
     img = _mixed_image(rng, 61, 47, channels, dtype)
     path = tmp_path / "x.png"
-    path.write_bytes(png.encode_png(img, level=6))
+    path.write_bytes(png.encode_png(img, level=level, deflate=deflate))
     back, info = images.read_image(path)
     assert info.depth == ("uint8" if dtype == np.uint8 else "uint16")
     top = np.iinfo(dtype).max
@@ -51,6 +54,8 @@ def test_bytes_do_not_depend_on_threads_and_segments_join_into_one_stream(monkey
     one = png.encode_png(img, level=6, threads=1)
     two = png.encode_png(img, level=6, threads=2)
     assert one == two
+    assert png.encode_png(img, level=3, threads=1, deflate="isal") == \
+        png.encode_png(img, level=3, threads=2, deflate="isal")
     # the IDAT stream inflates to the filtered rows, with a valid Adler-32 (zlib checks it)
     i, stream = 8, b""
     while i < len(one):
@@ -65,27 +70,33 @@ def test_bytes_do_not_depend_on_threads_and_segments_join_into_one_stream(monkey
     assert len(stream) < 1.05 * len(zlib.compress(raw, 6))
 
 
-def test_every_filter_is_used_and_undone():
-    rng = np.random.default_rng(2)
-    img = _mixed_image(rng, 80, 64, 3, np.uint8)
-    raw = img.reshape(80, -1)
-    filtered = png.filter_rows(raw, np.zeros(raw.shape[1], np.uint8), 3)
-    assert set(np.unique(filtered[:, 0])) <= {0, 1, 2, 3, 4}
-    assert len(set(np.unique(filtered[:, 0]))) >= 3
-    # undo every row by PNG's rules, in Python
-    prev = np.zeros(raw.shape[1], np.int64)
-    for r in range(80):
+def _undo(filtered: np.ndarray, bpp: int) -> np.ndarray:
+    """PNG's unfiltering, in plain Python."""
+    prev = np.zeros(filtered.shape[1] - 1, np.int64)
+    rows = []
+    for r in range(len(filtered)):
         kind, data = filtered[r, 0], filtered[r, 1:].astype(np.int64)
         row = np.zeros_like(prev)
         for i in range(len(row)):
-            a = row[i - 3] if i >= 3 else 0
-            b, c = prev[i], prev[i - 3] if i >= 3 else 0
+            a = row[i - bpp] if i >= bpp else 0
+            b, c = prev[i], prev[i - bpp] if i >= bpp else 0
             p = a + b - c
             pa, pb, pc = abs(p - a), abs(p - b), abs(p - c)
             paeth = a if pa <= pb and pa <= pc else b if pb <= pc else c
             row[i] = (data[i] + (0, a, b, (a + b) // 2, paeth)[kind]) % 256
-        np.testing.assert_array_equal(row, raw[r])
+        rows.append(row)
         prev = row
+    return np.array(rows)
+
+
+@pytest.mark.parametrize("kind", [None, 0, 1, 2, 3, 4])
+def test_every_filter_is_undone(kind):
+    rng = np.random.default_rng(2)
+    raw = _mixed_image(rng, 80, 64, 3, np.uint8).reshape(80, -1)
+    filtered = png.filter_rows(raw, np.zeros(raw.shape[1], np.uint8), 3, kind)
+    kinds = set(np.unique(filtered[:, 0]))
+    assert len(kinds) >= 3 if kind is None else kinds == {kind}
+    np.testing.assert_array_equal(_undo(filtered, 3), raw)
 
 
 def test_adler32_combine_matches_zlib():
@@ -113,8 +124,10 @@ def test_colour_tags_read_back_as_openimageio_writes_them(tmp_path, tag, chunks,
 
 def test_the_report_names_the_encoder(tmp_path):
     img = np.random.default_rng(5).random((8, 8, 3)).astype(np.float32)
-    assert images.write_image(tmp_path / "a.png", img, depth="uint16").encoder == "zlib 6"
+    assert images.write_image(tmp_path / "a.png", img, depth="uint16").encoder == "isal 3"
     assert images.write_image(tmp_path / "b.png", img, depth="uint16",
-                              compression="fast").encoder == "zlib 1"
+                              compression="fast").encoder == "isal 1"
+    assert images.write_image(tmp_path / "b6.png", img, depth="uint16",
+                              compression="6").encoder == "zlib 6"
     assert images.write_image(tmp_path / "c.png", img).encoder == "fpng"
     assert images.write_image(tmp_path / "d.png", img, compression="small").encoder == "zlib 9"

@@ -37,7 +37,7 @@ from bakery.errors import UsageError
 CACHE_FORMAT = 1
 #: Libraries whose versions are part of every cache key (their bytes reach the outputs).
 KEY_LIBRARIES = ("numpy", "scipy", "scikit-image", "OpenImageIO", "xatlas", "trimesh", "numba",
-                 "etcpak", "zstandard", "fpng", "Pillow", "embreex")
+                 "etcpak", "zstandard", "fpng", "isal", "Pillow", "embreex")
 #: A blob younger than this is never removed by ``gc`` (a writer may be about to name it).
 GC_GRACE_S = 3600.0
 #: The largest manifest read (bytes); a larger one is corrupt.

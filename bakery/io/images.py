@@ -538,7 +538,7 @@ def _spec(oiio, pixels: np.ndarray, depth: str, fmt: str, *, compression: str | 
         spec.attribute("oiio:UnassociatedAlpha", 1)
     if compression in COMPRESSION_PROFILES:
         png, exr = COMPRESSION_PROFILES[compression]
-        compression = exr if fmt == "openexr" else str(png[1]) if fmt == "png" else None
+        compression = exr if fmt == "openexr" else str(png[2]) if fmt == "png" else None
     if fmt == "openexr":
         spec.attribute("compression", check_compression(compression))
     elif fmt == "png" and compression is not None:
@@ -562,8 +562,11 @@ JPEG_QUALITY = 98   # hdr: RGBE shares one exponent per texel
 
 #: Formats whose OpenImageIO writer can report success on a failed write (a full disk): their
 #: files are decoded in full and compared with what was meant before they replace anything.
-#: The others report write errors; their files are checked by header (parts, sizes, channels).
+#: The others report write errors; their files are checked by header (parts, sizes, channels),
+#: as are PNGs that bakery encodes in memory and Python writes (fpng, bakery's encoder):
+#: Python's writes and ``fsync`` raise on a full disk.
 _READ_BACK_FORMATS = ("png",)
+_PYTHON_WRITTEN = ("fpng", "png")
 
 
 def _open_written(oiio, tmp: str, path: Path, config=None):
@@ -578,11 +581,12 @@ def _open_written(oiio, tmp: str, path: Path, config=None):
 
 
 def _verify_written(tmp: str, path: Path, fmt: str, parts: list[tuple[np.ndarray, object]],
-                    lossless: bool) -> None:
+                    lossless: bool, encoder: str = "") -> None:
     """Read back what was written to ``tmp``: every part's size and channels, and for the
-    formats of :data:`_READ_BACK_FORMATS` every pixel, equal to what was meant. OpenImageIO's
-    PNG writer reports success on a full disk; this is where such a file is caught."""
-    full = fmt in _READ_BACK_FORMATS
+    formats of :data:`_READ_BACK_FORMATS` that OpenImageIO wrote every pixel, equal to what
+    was meant. OpenImageIO's PNG writer reports success on a full disk; this is where such
+    a file is caught."""
+    full = fmt in _READ_BACK_FORMATS and encoder not in _PYTHON_WRITTEN
     oiio = _oiio()
     config = oiio.ImageSpec()
     config.attribute("oiio:UnassociatedAlpha", 1)
@@ -614,16 +618,18 @@ def _verify_written(tmp: str, path: Path, fmt: str, parts: list[tuple[np.ndarray
 
 
 def _write_subimages(path: Path, fmt: str, parts: list[tuple[np.ndarray, object]],
-                     lossless: bool = True, encoder: str = "", png_level: int = 6,
+                     lossless: bool = True, encoder: str = "",
+                     png_deflate: tuple[str, int] = ("zlib", 6),
                      colorspace: str = "data") -> None:
     """Encode ``parts`` (data, spec) into one file through :class:`AtomicFile`, checking the
     encoder's status at every step and reading the result back before it replaces ``path``.
-    ``encoder`` ``fpng`` / ``png`` take a PNG through fpng / bakery's encoder (at
-    ``png_level``), tagged ``colorspace``; anything else goes through OpenImageIO."""
+    ``encoder`` ``fpng`` / ``png`` take a PNG through fpng / bakery's encoder (with
+    ``png_deflate``: the deflate and its level), tagged ``colorspace``; anything else
+    goes through OpenImageIO."""
     lossless = lossless and fmt not in _LOSSY_FORMATS
 
     def verify(tmp: str) -> None:
-        _verify_written(tmp, path, fmt, parts, lossless)
+        _verify_written(tmp, path, fmt, parts, lossless, encoder)
 
     with quiet_native(), AtomicFile(path, verify) as tmp:
         if fmt == "jpeg":
@@ -631,7 +637,7 @@ def _write_subimages(path: Path, fmt: str, parts: list[tuple[np.ndarray, object]
         elif encoder == "fpng":
             _encode_fpng(tmp, path, parts, colorspace)
         elif encoder == "png":
-            _encode_png(tmp, path, parts, png_level, colorspace)
+            _encode_png(tmp, path, parts, *png_deflate, colorspace)
         else:
             _encode(tmp, path, fmt, parts)
 
@@ -658,26 +664,29 @@ def _encode_jpeg(tmp: str, path: Path, parts: list[tuple[np.ndarray, object]]) -
                           hint="is the disk full? The older file (if any) is intact") from exc
 
 
-def png_encoder(data: np.ndarray, compression: str | None) -> str:
-    """The PNG encoder for ``data`` (stored samples) at ``compression``: ``fpng`` for 8-bit
-    RGB and RGBA at ``fast``/``default`` (the default), else ``zlib``: bakery's own
-    encoder (:mod:`bakery.io.png`, deflate on every core) at the profile's level."""
+def png_encoder(data: np.ndarray, compression: str | None) -> tuple[str, str, int]:
+    """How a PNG of ``data`` (stored samples) is encoded at ``compression``: ``(encoder,
+    deflate, level)``. The encoder is ``fpng`` for 8-bit RGB and RGBA at ``fast`` /
+    ``default`` (the default), else ``png``: bakery's own (:mod:`bakery.io.png`, deflate on
+    every core), with ISA-L's deflate (``isal``) by intent or zlib (``small``, or an
+    explicit zlib level). A missing optional encoder falls back to zlib at the level."""
     profile = COMPRESSION_PROFILES.get(compression or "default")
-    if (profile and profile[0][0] == "fpng" and data.dtype == np.uint8
-            and data.ndim == 3 and data.shape[2] in (3, 4)):
+    if profile is None:                      # an explicit zlib level
+        return "png", "zlib", int(compression)
+    rgb_encoder, deflate, level = profile[0]
+    if (rgb_encoder == "fpng" and data.dtype == np.uint8 and data.ndim == 3
+            and data.shape[2] in (3, 4)):
         try:
             import fpng  # noqa: F401 -- a dependency; a missing one falls back to zlib
         except ImportError:
-            return "zlib"
-        return "fpng"
-    return "zlib"
-
-
-def _png_level(compression: str | None) -> int:
-    """The zlib level of a PNG ``compression`` (a keyword's profile, or the level itself)."""
-    if compression in COMPRESSION_PROFILES:
-        return int(COMPRESSION_PROFILES[compression][0][1])
-    return 6 if compression is None else int(compression)
+            return "png", "zlib", 6
+        return "fpng", "", 0
+    if deflate == "isal":
+        try:
+            import isal  # noqa: F401 -- a dependency; a missing one falls back to zlib
+        except ImportError:
+            return "png", "zlib", 6 if level == 3 else level
+    return "png", deflate, level
 
 
 def _write_bytes(tmp: str, path: Path, encoded: bytes) -> None:
@@ -689,15 +698,15 @@ def _write_bytes(tmp: str, path: Path, encoded: bytes) -> None:
                           hint="is the disk full? The older file (if any) is intact") from exc
 
 
-def _encode_png(tmp: str, path: Path, parts: list[tuple[np.ndarray, object]], level: int,
-                colorspace: str) -> None:
+def _encode_png(tmp: str, path: Path, parts: list[tuple[np.ndarray, object]],
+                deflate: str, level: int, colorspace: str) -> None:
     """PNG through bakery's parallel encoder, in memory, written by Python."""
     from bakery.io.png import encode_png
     from bakery.ops.parallel import default_threads
 
     (data, _), = parts
     _write_bytes(tmp, path, encode_png(data, level=level, colorspace=colorspace,
-                                       threads=default_threads()))
+                                       threads=default_threads(), deflate=deflate))
 
 
 def _encode_fpng(tmp: str, path: Path, parts: list[tuple[np.ndarray, object]],
@@ -802,16 +811,13 @@ def write_image(path: str | os.PathLike, pixels: np.ndarray, *, depth: str | Non
         data = _quantise(pixels, depth, report)
     spec = _spec(_oiio(), pixels, depth, fmt, compression=compression, colorspace=colorspace,
                  channel_names=channel_names, alpha=alpha, attributes=attributes)
-    encoder = png_encoder(data, compression) if fmt == "png" else fmt
-    level = _png_level(compression) if fmt == "png" else 6
-    if encoder == "zlib":
-        # bakery's parallel encoder; OpenImageIO's where the header carries attributes
-        encoder = "png" if not attributes else "oiio"
-        report.encoder = f"zlib {level}" + (" (OpenImageIO)" if attributes else "")
-    else:
-        report.encoder = encoder
+    encoder, deflate, level = png_encoder(data, compression) if fmt == "png" else (fmt, "", 0)
+    report.encoder = f"{deflate} {level}" if encoder == "png" else encoder
+    if encoder == "png" and attributes:     # header attributes: OpenImageIO's writer
+        level = spec.get_int_attribute("png:compressionLevel", 6)
+        encoder, report.encoder = "oiio", f"zlib {level} (OpenImageIO)"
     _write_subimages(path, fmt, [(data, spec)], lossless=_lossless(fmt, compression),
-                     encoder=encoder, png_level=level, colorspace=colorspace)
+                     encoder=encoder, png_deflate=(deflate, level), colorspace=colorspace)
     return report
 
 

@@ -64,44 +64,76 @@ def _cost(filtered: np.ndarray) -> np.ndarray:
     return np.minimum(filtered, np.negative(filtered)).sum(axis=1, dtype=np.uint32)
 
 
-def filter_rows(raw: np.ndarray, above: np.ndarray, bpp: int) -> np.ndarray:
-    """Rows ``raw`` ``(R, S)`` uint8 filtered (``above``: the row before the first, zeros
-    for the image's first), each with its filter-type byte first: ``(R, S + 1)``. The
-    arithmetic is modulo 256 in uint8, as PNG's; Paeth's predictor in int16."""
-    up = np.concatenate([above[None], raw[:-1]])
+def _filtered(kind: int, raw: np.ndarray, up: np.ndarray, bpp: int) -> np.ndarray:
+    """Rows ``raw`` under PNG filter ``kind`` (0 None, 1 Sub, 2 Up, 3 Average, 4 Paeth),
+    ``up`` the rows above them; modulo 256 in uint8, Paeth's predictor in int16."""
+    if kind == 0:
+        return raw
+    if kind == 2:
+        return raw - up
     left = np.zeros_like(raw)
     left[:, bpp:] = raw[:, :-bpp]
-    upleft = np.zeros_like(raw)
-    upleft[:, bpp:] = up[:, :-bpp]
+    if kind == 1:
+        return raw - left
+    if kind == 3:
+        return raw - ((left.astype(np.uint16) + up) >> 1).astype(np.uint8)
+    a, b = left.astype(np.int16), up.astype(np.int16)
+    c = np.zeros_like(b)
+    c[:, bpp:] = b[:, :-bpp]
+    pa, pb, pc = np.abs(b - c), np.abs(a - c), np.abs(a + b - c - c)
+    predictor = np.where((pa <= pb) & (pa <= pc), a, np.where(pb <= pc, b, c))
+    return raw - predictor.astype(np.uint8)
+
+
+def filter_rows(raw: np.ndarray, above: np.ndarray, bpp: int, kind: int | None = None
+                ) -> np.ndarray:
+    """Rows ``raw`` ``(R, S)`` uint8 filtered (``above``: the row before the first, zeros
+    for the image's first), each with its filter-type byte first: ``(R, S + 1)``.
+
+    ``kind`` None: each row takes the filter of least cost (libpng's heuristic); else
+    every row takes filter ``kind``."""
+    up = np.concatenate([above[None], raw[:-1]])
     out = np.empty((raw.shape[0], raw.shape[1] + 1), np.uint8)
+    if kind is not None:
+        out[:, 0] = kind
+        out[:, 1:] = _filtered(kind, raw, up, bpp)
+        return out
     out[:, 0] = 0
     out[:, 1:] = raw
     best = _cost(raw)
-
-    def offer(kind: int, filtered: np.ndarray) -> None:
-        nonlocal best
+    for candidate in range(1, 5):
+        filtered = _filtered(candidate, raw, up, bpp)
         cost = _cost(filtered)
         take = cost < best
         if take.any():
             best = np.where(take, cost, best)
-            out[take, 0] = kind
+            out[take, 0] = candidate
             out[take, 1:] = filtered[take]
-
-    offer(1, raw - left)
-    offer(2, raw - up)
-    offer(3, raw - ((left.astype(np.uint16) + up) >> 1).astype(np.uint8))
-    a, b, c = left.astype(np.int16), up.astype(np.int16), upleft.astype(np.int16)
-    pa, pb, pc = np.abs(b - c), np.abs(a - c), np.abs(a + b - c - c)
-    predictor = np.where((pa <= pb) & (pa <= pc), a, np.where(pb <= pc, b, c))
-    offer(4, raw - predictor.astype(np.uint8))
     return out
 
 
+def _compressor(deflate: str, level: int, zdict: bytes | None):
+    """A raw-deflate compressor of ``deflate`` (``zlib``, or ``isal``: ISA-L's igzip,
+    levels 0-3, whose output is the same on every x86-64 with SSE4.2) at ``level``."""
+    if deflate == "isal":
+        from isal import isal_zlib as lib
+    elif deflate == "zlib":
+        lib = zlib
+    else:
+        raise ValueError(f"unknown deflate '{deflate}': zlib or isal")
+    if zdict is None:
+        return lib.compressobj(level, lib.DEFLATED, -15, 9, lib.Z_DEFAULT_STRATEGY)
+    return lib.compressobj(level, lib.DEFLATED, -15, 9, lib.Z_DEFAULT_STRATEGY, zdict=zdict)
+
+
 def encode_png(data: np.ndarray, *, level: int = 6, colorspace: str = "data",
-               threads: int = 2) -> bytes:
-    """PNG bytes of ``data`` ``(H, W, C)`` uint8 or uint16 (C 1 to 4) at zlib ``level``
-    (0 to 9), tagged ``colorspace`` (``data``, ``srgb``, ``linear``), deflated on
-    ``threads`` threads; the same bytes for any number of threads."""
+               threads: int = 2, deflate: str = "zlib") -> bytes:
+    """PNG bytes of ``data`` ``(H, W, C)`` uint8 or uint16 (C 1 to 4) at ``deflate``'s
+    ``level`` (zlib 0 to 9, isal 0 to 3), tagged ``colorspace`` (``data``, ``srgb``,
+    ``linear``), deflated on ``threads`` threads; the same bytes for any number of
+    threads. Each row is filtered by libpng's heuristic (see :func:`filter_rows`)."""
+    if deflate == "isal" and not 0 <= level <= 3:
+        raise ValueError(f"ISA-L's deflate has levels 0 to 3, not {level}")
     if data.ndim == 2:
         data = data[:, :, None]
     h, w, c = data.shape
@@ -113,20 +145,25 @@ def encode_png(data: np.ndarray, *, level: int = 6, colorspace: str = "data",
     bpp = c * data.dtype.itemsize
     per_segment = max(1, SEGMENT_BYTES // raw.shape[1])
     starts = list(range(0, h, per_segment))
+    zero_row = np.zeros(raw.shape[1], np.uint8)
+
+    def above(y: int) -> np.ndarray:
+        return raw[y - 1] if y else zero_row
+
+    def bounds(index: int) -> tuple[int, int]:
+        return starts[index], min(h, starts[index] + per_segment)
 
     def segment(index: int) -> tuple[bytes, int, int]:
-        y0 = starts[index]
-        y1 = min(h, y0 + per_segment)
-        above = raw[y0 - 1] if y0 else np.zeros(raw.shape[1], np.uint8)
-        filtered = filter_rows(raw[y0:y1], above, bpp).tobytes()
-        if index:   # the end of the previous segment's filtered rows: its dictionary
-            back = max(0, y0 - 1 - WINDOW // (raw.shape[1] + 1))
-            prev = filter_rows(raw[back:y0], raw[back - 1] if back else
-                               np.zeros(raw.shape[1], np.uint8), bpp).tobytes()[-WINDOW:]
-            comp = zlib.compressobj(level, zlib.DEFLATED, -15, 9, zlib.Z_DEFAULT_STRATEGY,
-                                    zdict=prev)
-        else:
-            comp = zlib.compressobj(level, zlib.DEFLATED, -15, 9, zlib.Z_DEFAULT_STRATEGY)
+        y0, y1 = bounds(index)
+        filtered = filter_rows(raw[y0:y1], above(y0), bpp).tobytes()
+        # the dictionary: the last 32 KiB of the filtered rows before this segment
+        tail, back = b"", index
+        while len(tail) < WINDOW and back > 0:
+            back -= 1
+            b0, b1 = bounds(back)
+            b0 = max(b0, b1 - (WINDOW - len(tail)) // (raw.shape[1] + 1) - 1)
+            tail = filter_rows(raw[b0:b1], above(b0), bpp).tobytes() + tail
+        comp = _compressor(deflate, level, tail[-WINDOW:] if index else None)
         last = index == len(starts) - 1
         body = comp.compress(filtered) + comp.flush(zlib.Z_FINISH if last else
                                                     zlib.Z_SYNC_FLUSH)

@@ -136,7 +136,7 @@ COMPRESSION = Param("compression", str, None,
                     "fast, default or small; or EXR: none, rle, zips, zip, piz (lossless), "
                     "pxr24, b44, b44a, dwaa, dwab; PNG: zlib level 0-9", nullable=True,
                     parse=V.parse_compression,
-                    default_text="default: EXR zip, 8-bit RGB(A) PNG fpng, other PNG zlib 6")
+                    default_text="default: EXR zip, 8-bit RGB(A) PNG fpng, other PNG isal 3")
 SCALE = Param("scale", float, 1.0, "bump scale s: n = normalize(-s dh/du, -s dh/dv, 1)",
               min=-1e30, max=1e30, unit="height units per UV unit")
 MESH_PARAMS = (
