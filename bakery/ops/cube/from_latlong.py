@@ -27,7 +27,7 @@ from bakery.ops.cube.latlong import (
     check_latlong_shape,
     direction_to_latlong,
 )
-from bakery.ops.parallel import run_blocks
+from bakery.ops.parallel import default_threads, run_blocks
 from bakery.validate import check_choice
 from bakery.values import CONVENTIONS, FILTERS, MAX_CUBE_SAMPLES, Convention, Filter
 
@@ -99,34 +99,51 @@ def _centre_taps(n: int, h: int, w: int, convention: str, rotate: float) -> dict
 CACHED_TAPS_TEXELS = 6 * 512 * 512
 
 
+def _side_columns(sampler: LatLongSampler, n: int, xs: np.ndarray) -> dict:
+    """Longitude taps of the four side faces at face coordinates ``xs`` (by column only:
+    y does not enter atan2, and rotation is about +Y)."""
+    columns = {}
+    for face in (0, 1, 4, 5):
+        d = face_directions(face, n, xs, np.zeros_like(xs))
+        u, _ = direction_to_latlong(d, sampler.convention, float(sampler.rotate))
+        columns[face] = _col_taps(u[None, :], sampler.w)
+    return columns
+
+
+def _grid_gather(sampler: LatLongSampler, n: int, face: int, sc: np.ndarray, tc: np.ndarray,
+                 columns: dict, out: np.ndarray | None = None) -> np.ndarray:
+    """Bilinear values of ``face`` at the face coordinates ``sc`` ``(1, W)`` x ``tc``
+    ``(R, 1)`` (``columns``: :func:`_side_columns` at ``sc``)."""
+    if face in columns:     # the latitude of a side-face texel, as _centre_taps has it
+        v = np.arccos(np.clip(-tc / np.sqrt(np.float32(1.0) + sc * sc + tc * tc), -1.0, 1.0))
+        v = (v * np.float32(1.0 / math.pi)).astype(np.float32)
+        row0, row1, fy = _row_taps(v, sampler.h, sampler.w)
+        x0, fx = columns[face]
+    else:
+        d = face_directions(face, n, sc, tc)
+        u, v = direction_to_latlong(d, sampler.convention, float(sampler.rotate))
+        row0, row1, fy = _row_taps(v, sampler.h, sampler.w)
+        x0, fx = _col_taps(u, sampler.w)
+    return sampler.gather(row0, row1, fy, x0, fx, out=out)
+
+
+def _coordinates(n: int, offset: float) -> np.ndarray:
+    """Face coordinates ``2 (i + offset) / n - 1`` of the ``n`` texels (float32)."""
+    return (2.0 * (np.arange(n, dtype=np.float64) + offset) / n - 1.0).astype(np.float32)
+
+
 def _bilinear_centres(sampler: LatLongSampler, n: int, out: np.ndarray, threads: int,
                       faces: tuple[int, ...]) -> None:
     """One bilinear tap at every face texel centre (taps from :func:`_centre_taps` for small
     cubes; computed per block of rows for large ones, so memory stays near the output)."""
     if 6 * n * n > CACHED_TAPS_TEXELS:
-        t = (2.0 * (np.arange(n, dtype=np.float64) + 0.5) / n - 1.0).astype(np.float32)
-
-        columns = {}
-        for face in (0, 1, 4, 5):   # side faces: longitude by column only
-            d = face_directions(face, n, t, np.zeros_like(t))
-            u, _ = direction_to_latlong(d, sampler.convention, float(sampler.rotate))
-            columns[face] = _col_taps(u[None, :], sampler.w)
+        t = _coordinates(n, 0.5)
+        columns = _side_columns(sampler, n, t)
 
         def work_block(block):
             slot, face, r0, r1 = block
-            sc, tc = t[None, :], t[r0:r1, None]
-            if face in columns:     # the latitude of a side-face texel, as _centre_taps has it
-                v = np.arccos(np.clip(-tc / np.sqrt(np.float32(1.0) + sc * sc + tc * tc),
-                                      -1.0, 1.0))
-                v = (v * np.float32(1.0 / math.pi)).astype(np.float32)
-                row0, row1, fy = _row_taps(v, sampler.h, sampler.w)
-                x0, fx = columns[face]
-            else:
-                d = face_directions(face, n, sc, tc)
-                u, v = direction_to_latlong(d, sampler.convention, float(sampler.rotate))
-                row0, row1, fy = _row_taps(v, sampler.h, sampler.w)
-                x0, fx = _col_taps(u, sampler.w)
-            sampler.gather(row0, row1, fy, x0, fx, out=out[slot, r0:r1])
+            _grid_gather(sampler, n, face, t[None, :], t[r0:r1, None], columns,
+                         out=out[slot, r0:r1])
 
         run_blocks(work_block, _face_blocks(n, faces), threads)
         return
@@ -143,36 +160,42 @@ def _bilinear_centres(sampler: LatLongSampler, n: int, out: np.ndarray, threads:
 
 
 def _bilinear_faces(sampler: LatLongSampler, n: int, samples: int, out: np.ndarray,
-                    threads: int, faces: tuple[int, ...]) -> None:
+                    threads: int | None, faces: tuple[int, ...]) -> None:
     """Each face texel from ``samples x samples`` stratified bilinear taps (1: the centre).
 
     Taps sit on a regular grid inside the texel and are weighted by the solid
-    angle they stand for, ``(1 + sc^2 + tc^2)^(-3/2)``.
+    angle they stand for, ``(1 + sc^2 + tc^2)^(-3/2)``. The weighted mean is taken
+    in float32 as the first tap plus the weighted mean of the others' deviations
+    from it, so a constant environment stays exactly constant.
+    ``threads`` None: one for centre taps (see :data:`DEFAULT_THREADS`), every core
+    for supersampling (heavier blocks, where a second thread pays: 0.85 -> 0.58 s).
     """
-    offsets = (np.arange(samples, dtype=np.float64) + 0.5) / samples
-
     if samples == 1:
-        _bilinear_centres(sampler, n, out, threads, faces)
+        _bilinear_centres(sampler, n, out, threads or DEFAULT_THREADS, faces)
         return
+    coords = [_coordinates(n, (k + 0.5) / samples) for k in range(samples)]
+    columns = [_side_columns(sampler, n, xs) for xs in coords]
 
     def work(block):
         slot, face, r0, r1 = block
-        x = np.arange(n, dtype=np.float64)
-        y = np.arange(r0, r1, dtype=np.float64)
-        acc = np.zeros((r1 - r0, n, sampler.c), np.float64)
-        wsum = np.zeros((r1 - r0, n, 1), np.float64)
-        for oy in offsets:
-            tc = (2.0 * (y + oy) / n - 1.0)[:, None]
-            for ox in offsets:
-                sc = (2.0 * (x + ox) / n - 1.0)[None, :]
-                wgt = (1.0 + sc * sc + tc * tc) ** -1.5
-                val = sampler.sample(face_directions(face, n, sc.astype(np.float32),
-                                                     tc.astype(np.float32)))
-                acc += wgt[..., None] * val
-                wsum += wgt[..., None]
-        out[slot, r0:r1] = acc / wsum
+        first = acc = wsum = None
+        for ys in coords:
+            tc = ys[r0:r1, None]
+            for xs, cols in zip(coords, columns, strict=True):
+                sc = xs[None, :]
+                wgt = (np.float32(1.0) + sc * sc + tc * tc) ** np.float32(-1.5)
+                val = _grid_gather(sampler, n, face, sc, tc, cols)
+                if first is None:
+                    first, acc, wsum = val, np.zeros_like(val), wgt
+                    continue
+                val -= first
+                val *= wgt[..., None]
+                acc += val
+                wsum = wsum + wgt
+        acc /= wsum[..., None]
+        np.add(first, acc, out=out[slot, r0:r1])
 
-    run_blocks(work, _face_blocks(n, faces), threads)
+    run_blocks(work, _face_blocks(n, faces), threads or default_threads())
 
 
 def _box_reduce_latlong(image: np.ndarray, f: int) -> np.ndarray:
@@ -257,9 +280,13 @@ def _plan(image, size: int, convention: str, rotate: float, filter: str,
         samples = samples or auto_samples or 4
     ran = {"filter": chosen, "samples": samples if chosen == "supersample" else 1}
     if chosen == "area":
-        sampler, more = _area_source(image if image is not None else sampler.image, size,
-                                     convention, rotate)
-        ran.update(more)
+        f, k = area_plan(w, h, size)
+        if f == 1 and sampler is not None:    # no reduction: tap the handed-over source
+            ran.update({"area_reduce": 1, "samples": k})
+        else:
+            sampler, more = _area_source(image if image is not None else sampler.image, size,
+                                         convention, rotate)
+            ran.update(more)
     elif sampler is None:
         sampler = LatLongSampler(image, convention, rotate)
     return sampler, ran
@@ -282,8 +309,7 @@ def equirect_to_cube(image: np.ndarray, size: int, *, convention: Convention = D
     """
     sampler, ran = _plan(image, size, convention, rotate, filter, samples)
     out = np.empty((6, size, size, sampler.c), np.float32)
-    _bilinear_faces(sampler, size, ran["samples"], out, threads or DEFAULT_THREADS,
-                    tuple(range(6)))
+    _bilinear_faces(sampler, size, ran["samples"], out, threads, tuple(range(6)))
     return out, ran
 
 
@@ -297,8 +323,6 @@ def equirect_to_cube_faces(image: np.ndarray, size: int, *,
     of the whole cube. A caller that stores each face as it comes (say in the file's sample
     type) never holds six float32 faces at once."""
     sampler, ran = _plan(image, size, convention, rotate, filter, samples)
-    threads = threads or DEFAULT_THREADS
-
     def faces() -> Iterator[np.ndarray]:
         for face in range(6):
             out = np.empty((1, size, size, sampler.c), np.float32)
