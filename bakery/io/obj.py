@@ -35,13 +35,31 @@ class ObjData:
     part_names: list
 
 
+def _numbers(text: str, dtype, count: int) -> np.ndarray:
+    """``count`` numbers of ``dtype`` from whitespace-separated ``text``, parsed in C
+    (``np.fromstring``: 5x faster than ``np.array(text.split())``); where the text holds
+    anything else, the slow path, which raises ValueError as before."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)   # a short read: checked below
+        try:
+            out = np.fromstring(text, dtype=dtype, sep=" ")
+        except ValueError:
+            out = None
+    if out is not None and out.size == count:
+        return out
+    return np.array(text.split(), dtype=dtype)
+
+
 def _floats(rows: list, width: int, kind: str) -> np.ndarray:
     """(N, width) numbers from the text after the keyword of each line (extra numbers,
     such as a vertex weight or colour, are ignored)."""
     if not rows:
         return np.zeros((0, width))
     try:
-        flat = np.array(" ".join(rows).split(), dtype=np.float64)
+        joined = " ".join(rows)
+        flat = _numbers(joined, np.float64, width * len(rows))
         if flat.size == width * len(rows):
             return flat.reshape(-1, width)
         parts = [r.split() for r in rows]
@@ -58,6 +76,7 @@ def _floats(rows: list, width: int, kind: str) -> np.ndarray:
 # (3x faster on large files); the text is given a leading "\n" so line 1 matches too
 _LINE = {kind: re.compile(rf"\n{kind}[ \t]+([^\n]*)") for kind in ("v", "vt", "vn", "f")}
 _PART = re.compile(r"^[og](?:[ \t]+([^\n]*))?$", re.MULTILINE)
+_ANY_PART = re.compile(r"\n[og][ \t\n]")
 
 
 def read_obj(data: bytes) -> ObjData:
@@ -69,7 +88,7 @@ def read_obj(data: bytes) -> ObjData:
     positions = _floats(v_rows, 3, "v")
     uvs = _floats(vt_rows, 2, "vt")
     normals = _floats(vn_rows, 3, "vn")
-    has_parts = any(f"\n{k}{c}" in text for k in "og" for c in " \t\n")
+    has_parts = _ANY_PART.search(text) is not None
     if has_parts:
         face_matches = list(_LINE["f"].finditer(text))
         f_rows = [m.group(1) for m in face_matches]
@@ -144,17 +163,17 @@ def _corner_indices(tokens: list) -> np.ndarray:
         if slashes == first * n:
             if first == 0:
                 out = np.zeros((n, 3), np.int64)
-                out[:, 0] = np.array(joined.split(), np.int64)
+                out[:, 0] = _numbers(joined, np.int64, n)
                 return out
             if first == 1:
                 out = np.zeros((n, 3), np.int64)
-                out[:, :2] = np.array(joined.replace("/", " ").split(), np.int64).reshape(-1, 2)
+                out[:, :2] = _numbers(joined.replace("/", " "), np.int64, 2 * n).reshape(-1, 2)
                 return out
             doubles = joined.count("//")
             if first == 2 and doubles == 0:
-                return np.array(joined.replace("/", " ").split(), np.int64).reshape(-1, 3)
+                return _numbers(joined.replace("/", " "), np.int64, 3 * n).reshape(-1, 3)
             if first == 2 and doubles == n:
-                ac = np.array(joined.replace("//", " ").split(), np.int64).reshape(-1, 2)
+                ac = _numbers(joined.replace("//", " "), np.int64, 2 * n).reshape(-1, 2)
                 out = np.zeros((n, 3), np.int64)
                 out[:, 0], out[:, 2] = ac[:, 0], ac[:, 1]
                 return out
