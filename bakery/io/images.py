@@ -689,10 +689,10 @@ def png_encoder(data: np.ndarray, compression: str | None) -> tuple[str, str, in
     return "png", deflate, level
 
 
-def _write_bytes(tmp: str, path: Path, encoded: bytes) -> None:
+def _write_bytes(tmp: str, path: Path, encoded: bytes | list[bytes]) -> None:
     try:
         with open(tmp, "wb") as f:
-            f.write(encoded)
+            f.writelines([encoded] if isinstance(encoded, bytes) else encoded)
     except OSError as exc:
         raise OutputError(f"cannot write {path}: {exc.strerror}",
                           hint="is the disk full? The older file (if any) is intact") from exc
@@ -701,12 +701,12 @@ def _write_bytes(tmp: str, path: Path, encoded: bytes) -> None:
 def _encode_png(tmp: str, path: Path, parts: list[tuple[np.ndarray, object]],
                 deflate: str, level: int, colorspace: str) -> None:
     """PNG through bakery's parallel encoder, in memory, written by Python."""
-    from bakery.io.png import encode_png
+    from bakery.io.png import encode_png_chunks
     from bakery.ops.parallel import default_threads
 
     (data, _), = parts
-    _write_bytes(tmp, path, encode_png(data, level=level, colorspace=colorspace,
-                                       threads=default_threads(), deflate=deflate))
+    _write_bytes(tmp, path, encode_png_chunks(data, level=level, colorspace=colorspace,
+                                              threads=default_threads(), deflate=deflate))
 
 
 def _encode_fpng(tmp: str, path: Path, parts: list[tuple[np.ndarray, object]],

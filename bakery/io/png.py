@@ -126,12 +126,19 @@ def _compressor(deflate: str, level: int, zdict: bytes | None):
     return lib.compressobj(level, lib.DEFLATED, -15, 9, lib.Z_DEFAULT_STRATEGY, zdict=zdict)
 
 
-def encode_png(data: np.ndarray, *, level: int = 6, colorspace: str = "data",
-               threads: int = 2, deflate: str = "zlib") -> bytes:
-    """PNG bytes of ``data`` ``(H, W, C)`` uint8 or uint16 (C 1 to 4) at ``deflate``'s
+def encode_png(data: np.ndarray, **options) -> bytes:
+    """PNG bytes of ``data``: :func:`encode_png_chunks` joined."""
+    return b"".join(encode_png_chunks(data, **options))
+
+
+def encode_png_chunks(data: np.ndarray, *, level: int = 6, colorspace: str = "data",
+                      threads: int = 2, deflate: str = "zlib") -> list[bytes]:
+    """A PNG of ``data`` ``(H, W, C)`` uint8 or uint16 (C 1 to 4) at ``deflate``'s
     ``level`` (zlib 0 to 9, isal 0 to 3), tagged ``colorspace`` (``data``, ``srgb``,
-    ``linear``), deflated on ``threads`` threads; the same bytes for any number of
-    threads. Each row is filtered by libpng's heuristic (see :func:`filter_rows`)."""
+    ``linear``), deflated on ``threads`` threads, as the byte strings that make the file
+    in order (one IDAT chunk per segment: no copy of the whole file is made); the same
+    bytes for any number of threads. Each row is filtered by libpng's heuristic (see
+    :func:`filter_rows`); 16-bit rows are made big-endian a segment at a time."""
     if deflate == "isal" and not 0 <= level <= 3:
         raise ValueError(f"ISA-L's deflate has levels 0 to 3, not {level}")
     if data.ndim == 2:
@@ -140,29 +147,34 @@ def encode_png(data: np.ndarray, *, level: int = 6, colorspace: str = "data",
     if data.dtype not in (np.uint8, np.uint16) or c not in _COLOUR_TYPE:
         raise ValueError(f"PNG holds 1-4 channels of uint8 or uint16, not {data.dtype} x {c}")
     bits = 8 * data.dtype.itemsize
-    rows = np.ascontiguousarray(data.astype(">u2", copy=False) if bits == 16 else data)
-    raw = rows.view(np.uint8).reshape(h, w * c * data.dtype.itemsize)
+    stride = w * c * data.dtype.itemsize
     bpp = c * data.dtype.itemsize
-    per_segment = max(1, SEGMENT_BYTES // raw.shape[1])
+    per_segment = max(1, SEGMENT_BYTES // stride)
     starts = list(range(0, h, per_segment))
-    zero_row = np.zeros(raw.shape[1], np.uint8)
 
-    def above(y: int) -> np.ndarray:
-        return raw[y - 1] if y else zero_row
+    def raw(y0: int, y1: int) -> np.ndarray:
+        """Rows y0..y1 as PNG stores their samples (uint8 ``(R, stride)``)."""
+        if y0 < 0:
+            return np.zeros((1, stride), np.uint8)
+        block = np.ascontiguousarray(data[y0:y1].astype(">u2") if bits == 16 else data[y0:y1])
+        return block.view(np.uint8).reshape(y1 - y0, stride)
 
     def bounds(index: int) -> tuple[int, int]:
         return starts[index], min(h, starts[index] + per_segment)
 
+    def filtered_rows(y0: int, y1: int) -> bytes:
+        return filter_rows(raw(y0, y1), raw(y0 - 1, y0)[0], bpp).tobytes()
+
     def segment(index: int) -> tuple[bytes, int, int]:
         y0, y1 = bounds(index)
-        filtered = filter_rows(raw[y0:y1], above(y0), bpp).tobytes()
+        filtered = filtered_rows(y0, y1)
         # the dictionary: the last 32 KiB of the filtered rows before this segment
         tail, back = b"", index
         while len(tail) < WINDOW and back > 0:
             back -= 1
             b0, b1 = bounds(back)
-            b0 = max(b0, b1 - (WINDOW - len(tail)) // (raw.shape[1] + 1) - 1)
-            tail = filter_rows(raw[b0:b1], above(b0), bpp).tobytes() + tail
+            b0 = max(b0, b1 - (WINDOW - len(tail)) // (stride + 1) - 1)
+            tail = filtered_rows(b0, b1) + tail
         comp = _compressor(deflate, level, tail[-WINDOW:] if index else None)
         last = index == len(starts) - 1
         body = comp.compress(filtered) + comp.flush(zlib.Z_FINISH if last else
@@ -178,10 +190,9 @@ def encode_png(data: np.ndarray, *, level: int = 6, colorspace: str = "data",
     for _, a, n in parts[1:]:
         adler = adler32_combine(adler, a, n)
     header = 0x7801 if level < 2 else 0x785E if level < 6 else 0x789C if level == 6 else 0x78DA
-    stream = (struct.pack(">H", header) + b"".join(p[0] for p in parts)
-              + struct.pack(">I", adler))
+    bodies = [p[0] for p in parts]
+    bodies[0] = struct.pack(">H", header) + bodies[0]
+    bodies[-1] = bodies[-1] + struct.pack(">I", adler)
     ihdr = struct.pack(">IIBBBBB", w, h, bits, _COLOUR_TYPE[c], 0, 0, 0)
-    idat = b"".join(_chunk(b"IDAT", stream[i:i + (1 << 24)])
-                    for i in range(0, len(stream), 1 << 24))
-    return (b"\x89PNG\r\n\x1a\n" + _chunk(b"IHDR", ihdr) + colour_chunks(colorspace) + idat
-            + _chunk(b"IEND", b""))
+    return ([b"\x89PNG\r\n\x1a\n" + _chunk(b"IHDR", ihdr) + colour_chunks(colorspace)]
+            + [_chunk(b"IDAT", body) for body in bodies] + [_chunk(b"IEND", b"")])
