@@ -131,13 +131,6 @@ def is_srgb_encoded(info: images.ImageInfo, colorspace: str) -> bool:
     return info.is_integer and "srgb" in info.colorspace.lower()
 
 
-def read_environment(path, colorspace: str, report: Report):
-    """A lat-long source as linear float32, NaN/Inf filled (counted)."""
-    with report.timed("read"):
-        pixels, info = images.read_image(path)
-    return _linear_filled(pixels, info, path, colorspace, report)
-
-
 def read_environment_sampler(path, colorspace: str, report: Report, convention: str,
                              rotate: float):
     """A lat-long source read straight into the padded buffer of a

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bakery.bakes.common import read_cube_linear, read_environment
+from bakery.bakes.common import read_cube_linear, read_environment_sampler
 from bakery.io import images
 from bakery.report import Report
 
@@ -29,13 +29,11 @@ def _source_cube(source, *, source_layout, face_names, convention, rotate, color
             latlong = info.width == 2 * info.height and info.subimages < 6
         except Exception:  # noqa: BLE001 -- a faces layout has no file of its own name
             latlong = False
-    if latlong:
-        pixels = read_environment(source, colorspace, report)
-        side = source_size or max(8, pixels.shape[1] // 4)
+    if latlong:   # read straight into the sampler's buffer: the one copy held
+        sampler = read_environment_sampler(source, colorspace, report, convention, rotate)
+        side = source_size or max(8, sampler.w // 4)
         with report.timed("source cube"):
-            if cm.auto_filter(pixels.shape[1], side)[0] != "area":
-                pixels = cm.LatLongSampler(pixels, convention, rotate)   # one copy held
-            faces, _ = cm.equirect_to_cube(pixels, side, convention=convention, rotate=rotate,
+            faces, _ = cm.equirect_to_cube(sampler, side, convention=convention, rotate=rotate,
                                            filter="auto", samples=None)
         return faces
     layout = "auto" if source_layout in ("auto", "latlong") else source_layout
