@@ -38,8 +38,15 @@ def test_demo_inputs_are_reproducible(tmp_path):
         import make_demo_inputs as mk
     finally:
         sys.path.pop(0)
-    images.write_image(tmp_path / "height.png", mk.height(), depth="uint16")
-    assert (tmp_path / "height.png").read_bytes() == (ROOT / "recipes/demo/height.png").read_bytes()
+    # the shipped file holds what the script makes (decoded pixels: the encoder's bytes may
+    # change with its library version), and the script writes the same bytes twice
+    for name in ("a.png", "b.png"):
+        images.write_image(tmp_path / name, mk.height(), depth="uint16")
+    assert (tmp_path / "a.png").read_bytes() == (tmp_path / "b.png").read_bytes()
+    made, _ = images.read_image(tmp_path / "a.png")
+    shipped, info = images.read_image(ROOT / "recipes/demo/height.png")
+    assert info.depth == "uint16"
+    np.testing.assert_array_equal(made, shipped)
 
 
 def test_readme_demo_recipe_bakes_and_is_then_up_to_date(tmp_path):
