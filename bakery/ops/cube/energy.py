@@ -30,10 +30,14 @@ def latlong_mean(image: np.ndarray) -> np.ndarray:
     rows = max(1, MEAN_BLOCK_VALUES // (w * c))
     ones = np.ones((min(rows, h), w), np.float32)
     row_sums = np.empty((h, c), np.float64)
+    buffer = None           # one block buffer, reused (fresh memory costs page faults)
     for y0 in range(0, h, rows):
         block = image[y0:y0 + rows]
         if block.dtype != np.float32 or not block.flags.c_contiguous:
-            block = np.ascontiguousarray(block, np.float32)
+            if buffer is None:
+                buffer = np.empty((min(rows, h), w, c), np.float32)
+            np.copyto(buffer[:len(block)], block)
+            block = buffer[:len(block)]
         row_sums[y0:y0 + rows] = _row_sums(block, ones[:len(block)])
     return (row_sums / w * wrow[:, None]).sum(axis=0) / wrow.sum()
 
