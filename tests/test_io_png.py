@@ -131,3 +131,16 @@ def test_the_report_names_the_encoder(tmp_path):
                               compression="6").encoder == "zlib 6"
     assert images.write_image(tmp_path / "c.png", img).encoder == "fpng"
     assert images.write_image(tmp_path / "d.png", img, compression="small").encoder == "zlib 9"
+
+
+def test_header_attributes_go_through_openimageios_writer(tmp_path):
+    img = np.random.default_rng(6).random((8, 8, 3)).astype(np.float32)
+    for depth in ("uint8", "uint16"):
+        path = tmp_path / f"{depth}.png"
+        report = images.write_image(path, img, depth=depth, attributes={"bakery:x": "0.5"})
+        assert report.encoder.endswith("(OpenImageIO)")
+        import OpenImageIO as oiio
+
+        inp = oiio.ImageInput.open(str(path))
+        assert inp.spec().get_string_attribute("bakery:x") == "0.5"
+        inp.close()

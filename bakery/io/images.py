@@ -813,7 +813,7 @@ def write_image(path: str | os.PathLike, pixels: np.ndarray, *, depth: str | Non
                  channel_names=channel_names, alpha=alpha, attributes=attributes)
     encoder, deflate, level = png_encoder(data, compression) if fmt == "png" else (fmt, "", 0)
     report.encoder = f"{deflate} {level}" if encoder == "png" else encoder
-    if encoder == "png" and attributes:     # header attributes: OpenImageIO's writer
+    if encoder in _PYTHON_WRITTEN and attributes:   # header attributes: OpenImageIO's writer
         level = spec.get_int_attribute("png:compressionLevel", 6)
         encoder, report.encoder = "oiio", f"zlib {level} (OpenImageIO)"
     _write_subimages(path, fmt, [(data, spec)], lossless=_lossless(fmt, compression),
