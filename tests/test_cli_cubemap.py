@@ -211,3 +211,23 @@ def test_a_cube_made_face_by_face_equals_the_whole_cube(tmp_path, run_cli, layou
         clamped = reports[0]["counts"]["clamped_on_write"]
         assert clamped > 0
         assert reports[1]["counts"]["clamped_on_write"] >= clamped   # mips clamp too
+
+
+def test_a_radiance_cube_reports_the_error_of_its_rgbe_values(tmp_path, run_cli):
+    rng = np.random.default_rng(13)
+    src = tmp_path / "sky.exr"
+    images.write_image(src, (rng.random((64, 128, 3)) * 8).astype(np.float32), depth="float")
+    out = tmp_path / "c.hdr"
+    res = run_cli("cubemap", src, "-o", out, "--size", "16", "--filter", "bilinear",
+                  "--report", tmp_path / "r.json")
+    assert res.code == 0, res.err
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert report["settings"]["error_measured_on"] == "the RGBE values the file holds"
+    # the figure from the files as read back, every texel (16^2 x 6 is under the stride)
+    exact, _ = cm.equirect_to_cube(images.read_image(src)[0], 16, filter="bilinear")
+    back = cubes.read_cube(out, "faces")[0]
+    big = exact > 1e-3
+    rel = np.abs(back - exact)[big] / exact[big]
+    assert report["figures"]["relative_error_mean"] == pytest.approx(float(rel.mean()),
+                                                                     rel=1e-6)
+    assert 1e-4 < report["figures"]["relative_error_mean"] < 1e-2

@@ -270,3 +270,15 @@ def test_stored_halves_are_written_as_they_are(tmp_path):
     path = tmp_path / "s.exr"
     images.write_image(path, stored, depth="half")
     np.testing.assert_array_equal(images.read_image(path)[0], [[[65504, -65504, 0.5]]])
+
+
+def test_rgbe_values_are_what_a_radiance_file_holds(tmp_path):
+    rng = np.random.default_rng(12)
+    img = (rng.random((40, 50, 3)) ** 3 * 100).astype(np.float32)
+    img[0, :6] = [[0, 0, 0], [1e-30, 0, 0], [1, 2, 3], [65504, 1, 1e-3], [1e30, 1e-5, 3],
+                  [0.5, 0.5, 0.5]]
+    path = tmp_path / "x.hdr"
+    images.write_image(path, img)
+    back, _ = images.read_image(path)
+    np.testing.assert_array_equal(images.rgbe_values(img), back)
+    assert not np.array_equal(back, img)            # the format does lose precision

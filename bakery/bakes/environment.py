@@ -133,7 +133,8 @@ def _faces_as_stored(report: Report, sampler, size: int, options: dict, output, 
             mine = picked[(picked >= index * per_face) & (picked < (index + 1) * per_face)]
             mine = mine - index * per_face
             exact_s.append(face.reshape(-1, face.shape[-1])[mine])
-            held_s.append(held_values(encoded.reshape(-1, face.shape[-1])[mine], depth, tag))
+            held_s.append(held_values(encoded.reshape(-1, face.shape[-1])[mine], depth, tag,
+                                      output))
         del face, encoded, kept
     with report.timed("error estimate"):
         report.figures.update(cm.energy_error(None, None, source_mean=source_mean,
@@ -196,12 +197,15 @@ def _write_cube_texture(report: Report, output, levels: list, fmt: str, quality:
     return ("srgb" if srgb else "linear"), "texture"
 
 
-def held_values(stored: np.ndarray, depth: str, tag: str) -> np.ndarray:
+def held_values(stored: np.ndarray, depth: str, tag: str, path=None) -> np.ndarray:
     """The linear values an ordinary file holds for the encoded ``stored`` values: the
-    writer's quantisation applied (half clamped to its range first), sRGB decoded."""
+    writer's quantisation applied (half clamped to its range first), sRGB decoded; for a
+    Radiance HDR ``path``, its RGBE values (:func:`bakery.io.images.rgbe_values`)."""
     from bakery.ops.color import srgb_to_linear
     from bakery.ops.normals import quantise
 
+    if path is not None and images.format_for_path(path) == "hdr":
+        return images.rgbe_values(stored)
     if depth == "half":
         stored = np.clip(stored, -images.HALF_MAX, images.HALF_MAX)
     held = quantise(stored, depth) if depth != "float" else stored
@@ -218,7 +222,7 @@ def _stored_errors(report: Report, output, levels: list, encoded: list, depth: s
         # the same even stride of texels from both, before any per-texel work
         step = max(1, exact[..., 0].size // ERROR_TEXELS)
         exact_s = exact.reshape(-1, exact.shape[-1])[::step]
-        held = held_values(stored.reshape(-1, stored.shape[-1])[::step], depth, tag)
+        held = held_values(stored.reshape(-1, stored.shape[-1])[::step], depth, tag, output)
         row = {"level": index, "size": f"{exact.shape[2]}x{exact.shape[1]}"}
         row.update(_hdr_error(exact_s[..., :3], held[..., :3]))
         report.levels.append(row)
@@ -228,7 +232,9 @@ def _stored_errors(report: Report, output, levels: list, encoded: list, depth: s
 
 
 def _note_lossy(report: Report, output, compression) -> None:
-    if not images.is_lossless(output, compression):
+    if images.format_for_path(output) == "hdr":
+        report.settings["error_measured_on"] = "the RGBE values the file holds"
+    elif not images.is_lossless(output, compression):
         report.settings["error_measured_on"] = "the quantised values (the codec adds more)"
 
 

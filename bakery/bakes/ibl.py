@@ -88,7 +88,7 @@ def bake_ibl(*, output: Path, source, size, roughness_map, samples, check, sourc
                                       compression=compression, colorspace=tag,
                                       face_names=names, attributes=metadata):
                 report.add_write(r)
-        held = [held_values(level, written_depth, tag) for level in encoded]
+        held = [held_values(level, written_depth, tag, output) for level in encoded]
         report.levels.extend({"level": i, "size": f"{lv.shape[1]}x{lv.shape[1]}"}
                              for i, lv in enumerate(levels))
     # the error against the brute-force reference, of the values the files hold

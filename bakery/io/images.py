@@ -764,6 +764,21 @@ def _error_text(source) -> str:
     return " ".join(text.split())
 
 
+def rgbe_values(pixels: np.ndarray) -> np.ndarray:
+    """The values a Radiance HDR file holds for RGB ``pixels`` (float32, ``(..., 3)``):
+    Ward's RGBE, one shared exponent per texel from the largest channel, mantissas
+    truncated to 8 bits, decoded as ``m * 2^(e - 136)``; exactly what OpenImageIO writes
+    and reads back (tested). Channels beyond three are dropped by the format."""
+    rgb = np.asarray(pixels, np.float32)[..., :3].astype(np.float64)
+    top = rgb.max(axis=-1)
+    mantissa, exponent = np.frexp(top)
+    shown = top > 1e-32
+    scale = np.where(shown, mantissa * 256.0 / np.where(shown, top, 1.0), 0.0)
+    codes = np.floor(rgb * scale[..., None])
+    step = np.ldexp(1.0, np.where(shown, exponent - 8, 0).astype(np.int32))
+    return np.where(shown[..., None], codes * step[..., None], 0.0).astype(np.float32)
+
+
 def is_lossless(path: str | os.PathLike, compression: str | None = None) -> bool:
     """Whether ``path``'s format (with ``compression``) stores values exactly, up to the
     sample type's quantisation (JPEG, WebP, Radiance HDR and lossy EXR codecs do not)."""
