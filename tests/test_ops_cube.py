@@ -322,3 +322,16 @@ def test_texel_solid_angles_by_blocks_match_the_closed_form():
         want = f[1:, 1:] - f[1:, :-1] - f[:-1, 1:] + f[:-1, :-1]
         np.testing.assert_array_equal(cm.texel_solid_angles(n), want)
         assert cm.texel_solid_angles(n, np.float32).dtype == np.float32
+
+
+def test_the_error_figures_percentile_is_numpys():
+    from bakery.ops.stats import percentile
+
+    rng = np.random.default_rng(14)
+    for n in (1, 2, 7, 1000, 65537):
+        values = rng.random(n, dtype=np.float32)
+        for q in (0, 50, 99, 100):
+            assert percentile(values, q) == pytest.approx(float(np.percentile(values, q)),
+                                                          rel=1e-7, abs=1e-12)
+    with pytest.raises(ValueError):
+        percentile(np.zeros(0), 99)

@@ -247,6 +247,8 @@ def _hdr_error(exact: np.ndarray, stored: np.ndarray) -> dict:
     PSNR (dB) against the level's peak, of stored RGB against exact RGB; on an even stride
     of at most :data:`ERROR_TEXELS` texels (every texel of smaller levels), so the figure
     costs a few percent of the bake."""
+    from bakery.ops.stats import percentile
+
     exact = exact.reshape(-1, exact.shape[-1])
     stored = stored.reshape(-1, stored.shape[-1])
     step = max(1, len(exact) // ERROR_TEXELS)
@@ -258,7 +260,7 @@ def _hdr_error(exact: np.ndarray, stored: np.ndarray) -> dict:
     peak = float(exact.max())
     psnr = float("inf") if mse == 0 else 10.0 * np.log10(max(peak, 1e-12) ** 2 / mse)
     return {"relative_error_mean": float(rel.mean()) if rel.size else 0.0,
-            "relative_error_p99": float(np.percentile(rel, 99)) if rel.size else 0.0,
+            "relative_error_p99": percentile(rel, 99) if rel.size else 0.0,
             "psnr_db": psnr}
 
 

@@ -35,3 +35,20 @@ def channel_stats(pixels: np.ndarray, names: tuple[str, ...] | None = None) -> d
                          "nan": int(nan.sum()), "inf": int(inf.sum())})
     return {"channel_stats": channels, "nan_texels": int(nan_any.sum()),
             "inf_texels": int(inf_any.sum())}
+
+
+def percentile(values: np.ndarray, q: float) -> float:
+    """The ``q``-th percentile of ``values`` (flattened), linearly interpolated between
+    closest ranks as ``np.percentile``'s default is, from one partition: the same figure
+    without ``np.percentile``'s set-up, which cost 20 ms in a fresh process (a report's
+    error figures come once per command)."""
+    flat = np.asarray(values).reshape(-1)
+    if flat.size == 0:
+        raise ValueError("the percentile of no values")
+    index = (q / 100.0) * (flat.size - 1)
+    lo = int(np.floor(index))
+    hi = min(lo + 1, flat.size - 1)
+    part = np.partition(flat, [lo, hi] if hi != lo else [lo])
+    a, b = float(part[lo]), float(part[hi])
+    t = index - lo
+    return a + (b - a) * t if t < 0.5 else b - (b - a) * (1.0 - t)

@@ -24,21 +24,26 @@ MEAN_BLOCK_VALUES = 1 << 21
 
 def latlong_mean(image: np.ndarray) -> np.ndarray:
     """Solid-angle weighted mean (float64 per channel) of a lat-long image ``(H, W, C)``
-    (float32 or float16, contiguous or a view), a block of rows at a time."""
+    (float32 or float16, contiguous or a view such as a sampler's padded buffer).
+
+    float32 rows that are contiguous in themselves go to one batched matrix product as
+    they are (the rows may lie anywhere: a padded view needs no copy); anything else is
+    widened a block of rows at a time into one reused buffer."""
     h, w, c = image.shape
     wrow = _latlong_row_weights(h)
-    rows = max(1, MEAN_BLOCK_VALUES // (w * c))
-    ones = np.ones((min(rows, h), w), np.float32)
-    row_sums = np.empty((h, c), np.float64)
-    buffer = None           # one block buffer, reused (fresh memory costs page faults)
-    for y0 in range(0, h, rows):
-        block = image[y0:y0 + rows]
-        if block.dtype != np.float32 or not block.flags.c_contiguous:
-            if buffer is None:
-                buffer = np.empty((min(rows, h), w, c), np.float32)
-            np.copyto(buffer[:len(block)], block)
-            block = buffer[:len(block)]
-        row_sums[y0:y0 + rows] = _row_sums(block, ones[:len(block)])
+    item = image.dtype.itemsize
+    if image.dtype == np.float32 and image.strides[1:] == (c * item, item):
+        ones = np.broadcast_to(np.ones((1, w), np.float32), (h, w))
+        row_sums = _row_sums(image, ones).astype(np.float64)
+    else:
+        rows = max(1, MEAN_BLOCK_VALUES // (w * c))
+        ones = np.broadcast_to(np.ones((1, w), np.float32), (min(rows, h), w))
+        row_sums = np.empty((h, c), np.float64)
+        buffer = np.empty((min(rows, h), w, c), np.float32)
+        for y0 in range(0, h, rows):
+            block = buffer[:len(image[y0:y0 + rows])]
+            np.copyto(block, image[y0:y0 + rows])
+            row_sums[y0:y0 + rows] = _row_sums(block, ones[:len(block)])
     return (row_sums / w * wrow[:, None]).sum(axis=0) / wrow.sum()
 
 
