@@ -189,20 +189,21 @@ def test_a_killed_run_leaves_what_finished_and_the_next_run_skips_it(folder, run
     slow_batch(folder, 4, "b", "k.yaml")
     proc = subprocess.Popen([sys.executable, "-m", "bakery", "bake", "k.yaml"], cwd=folder,
                             stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 60
-    while time.time() < deadline and not (folder / "out" / "b0_n.png").exists():
+    journal = State(state_path(folder / "k.yaml")).journal
+    deadline = time.time() + 60                # kill once a product is journalled as finished
+    while time.time() < deadline and not (journal.exists() and b'"n[b0]"' in journal.read_bytes()):
         time.sleep(0.05)
-    time.sleep(0.2)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    finished = {p.name for p in (folder / "out").glob("b*_n.png")}
-    if len(finished) == 4:
-        pytest.skip("the run finished before it was killed")
-    assert finished, "nothing finished before the kill"
+    if not journal.exists():
+        pytest.skip("the run finished (and compacted its journal) before it was killed")
+    # finished: journalled (an output renamed into place but not yet journalled is rebuilt)
+    finished = set(State(state_path(folder / "k.yaml")).products)
+    assert "n[b0]" in finished, "nothing finished before the kill"
     res = run_cli("plan", "k.yaml")
     status = {line.split("  ")[-2].strip(): line for line in res.out.splitlines()}
-    for name in finished:                          # b0_n.png was baked by n[b0]
-        assert "up to date" in status[f"n[{name.split('_')[0]}]"], res.out
+    for name in finished:
+        assert "up to date" in status[name], res.out
 
 
 _CONCURRENT = """
