@@ -19,7 +19,7 @@ from bakery.ops.normals import decode_unsigned, reconstruct_z, unit_angle_deg
 imagecodecs = pytest.importorskip("imagecodecs")
 
 VK = {"bc4": 139, "bc5": 141, "bc6h": 143, "bc7": 145, "bc7_srgb": 146, "rgba8": 37,
-      "rgba16f": 97, "rgba32f": 109}
+      "rgba8_srgb": 43, "rgba16f": 97, "rgba32f": 109}
 BLOCK = {"bc4": 8, "bc5": 16, "bc6h": 16, "bc7": 16, "bc7_srgb": 16}
 
 
@@ -68,27 +68,29 @@ def parse_ktx2(data: bytes) -> dict:
 def _level_bytes(fmt, w, h):
     if fmt in BLOCK:
         return math.ceil(w / 4) * math.ceil(h / 4) * BLOCK[fmt]
-    return w * h * {"rgba8": 4, "rgba16f": 8, "rgba32f": 16}[fmt]
+    return w * h * {"rgba8": 4, "rgba8_srgb": 4, "rgba16f": 8, "rgba32f": 16}[fmt]
 
 
-def check_ktx2_layout(data: bytes, fmt: str, width: int, faces: int, levels: int):
+def check_ktx2_layout(data: bytes, fmt: str, width: int, faces: int, levels: int,
+                      height: int | None = None):
+    height = width if height is None else height
     k = parse_ktx2(data)
     assert k["vkFormat"] == VK[fmt]
     assert k["typeSize"] == {"rgba16f": 2, "rgba32f": 4}.get(fmt, 1)
-    assert (k["pixelWidth"], k["pixelHeight"], k["pixelDepth"]) == (width, width, 0)
+    assert (k["pixelWidth"], k["pixelHeight"], k["pixelDepth"]) == (width, height, 0)
     assert k["layerCount"] == 0 and k["faceCount"] == faces and k["levelCount"] == levels
     assert k["supercompressionScheme"] == 0
     assert k["dfdByteOffset"] == 80 + 24 * levels
     assert k["kvdByteOffset"] == k["dfdByteOffset"] + k["dfdByteLength"]
     assert k["sgdByteOffset"] == 0 and k["sgdByteLength"] == 0
-    block = BLOCK.get(fmt, {"rgba8": 4, "rgba16f": 8, "rgba32f": 16}.get(fmt))
+    block = BLOCK.get(fmt, {"rgba8": 4, "rgba8_srgb": 4, "rgba16f": 8, "rgba32f": 16}.get(fmt))
     align = math.lcm(block, 4)
     previous_end = k["kvdByteOffset"] + k["kvdByteLength"]
     for level in range(levels - 1, -1, -1):              # smallest level first in the file
         entry = k["levels"][level]
-        side = max(1, width >> level)
+        lw, lh = max(1, width >> level), max(1, height >> level)
         assert entry["byteOffset"] % align == 0 and entry["byteOffset"] >= previous_end
-        assert entry["byteLength"] == faces * _level_bytes(fmt, side, side)
+        assert entry["byteLength"] == faces * _level_bytes(fmt, lw, lh)
         assert entry["uncompressedByteLength"] == entry["byteLength"]
         previous_end = entry["byteOffset"] + entry["byteLength"]
     assert previous_end == len(data)
@@ -327,3 +329,219 @@ def test_dds_files_without_the_dx10_header_still_read_through_openimageio(tmp_pa
     (tmp_path / "legacy.dds").write_bytes(b"DDS " + header + blocks)
     res = run_cli("info", tmp_path / "legacy.dds", "--json")
     assert res.code == 0 and json.loads(res.out)["width"] == 8
+
+
+# ------------------------------------------------------------- odd sizes, every format
+
+def _rule_sizes(w, h):
+    """Level sizes as the KTX 2.0 and DDS specifications state them: level i is
+    max(1, floor(W / 2^i)) x max(1, floor(H / 2^i)), down to 1 x 1."""
+    out = [(w, h)]
+    while out[-1] != (1, 1):
+        i = len(out)
+        out.append((max(1, w // 2 ** i), max(1, h // 2 ** i)))
+    return out
+
+
+BCDEC = {"bc4": 4, "bc5": 5, "bc6h": 6, "bc7": 7, "bc7_srgb": 7}
+
+
+def _decode_independently(blob: bytes, fmt: str, w: int, h: int) -> np.ndarray:
+    """float32 (h, w, C) of one image, decoded by imagecodecs (bcdec) or read as raw texels."""
+    if fmt in BCDEC:
+        ph, pw = math.ceil(h / 4) * 4, math.ceil(w / 4) * 4
+        channels = {"bc4": (), "bc5": (2,), "bc6h": (3,)}.get(fmt, (4,))
+        out = np.asarray(imagecodecs.bcn_decode(blob, BCDEC[fmt], shape=(ph, pw) + channels),
+                         np.float32)
+        out = out.reshape(ph, pw, -1)[:h, :w]
+        return out if fmt == "bc6h" else out / np.float32(255.0)
+    dtype = {"rgba8": np.uint8, "rgba8_srgb": np.uint8, "rgba16f": np.float16,
+             "rgba32f": np.float32}[fmt]
+    out = np.frombuffer(blob, dtype).reshape(h, w, 4).astype(np.float32)
+    return out / np.float32(255.0) if dtype is np.uint8 else out
+
+
+def _container_images(data: bytes, ext: str, fmt: str, w: int, h: int, faces: int) -> list:
+    """``images[level][face]`` bytes, cut from the file by the specification's layout and the
+    level sizes of :func:`_rule_sizes` (KTX2: the level index; DDS: faces, then levels)."""
+    sizes = _rule_sizes(w, h)
+    if ext == ".ktx2":
+        k = check_ktx2_layout(data, fmt, w, faces, len(sizes), height=h)
+        out = []
+        for level, (lw, lh) in enumerate(sizes):
+            n = _level_bytes(fmt, lw, lh)
+            start = k["levels"][level]["byteOffset"]
+            out.append([data[start + f * n:start + (f + 1) * n] for f in range(faces)])
+        return out
+    assert data[:4] == b"DDS " and data[84:88] == b"DX10"
+    assert struct.unpack_from("<2I", data, 12) == (h, w)
+    assert struct.unpack_from("<I", data, 28)[0] == len(sizes)            # dwMipMapCount
+    out = [[None] * faces for _ in sizes]
+    pos = 148
+    for f in range(faces):
+        for level, (lw, lh) in enumerate(sizes):
+            n = _level_bytes(fmt, lw, lh)
+            out[level][f] = data[pos:pos + n]
+            pos += n
+    assert pos == len(data)
+    return out
+
+
+ODD_SIZES = [(3, 5), (5, 3), (7, 7), (13, 1), (1, 13), (17, 9), (6, 10)]
+
+
+@pytest.fixture
+def odd_heights(tmp_path):
+    """A smooth analytic height field at each of :data:`ODD_SIZES` (width, height)."""
+    paths = {}
+    for w, h in ODD_SIZES:
+        y, x = np.mgrid[0:h, 0:w] + 0.5
+        hgt = 0.3 * np.sin(2.0 * x / max(w, 2)) * np.cos(1.5 * y / max(h, 2))
+        paths[w, h] = tmp_path / f"h{w}x{h}.exr"
+        images.write_image(paths[w, h], hgt.astype(np.float32)[..., None], depth="float")
+    return paths
+
+
+@pytest.mark.parametrize("ext", [".ktx2", ".dds"])
+@pytest.mark.parametrize("fmt", ["bc5", "rgba8", "rgba16f", "rgba32f"])
+def test_normal_maps_of_any_size_hold_the_rounded_down_chain(tmp_path, run_cli, odd_heights,
+                                                             fmt, ext):
+    for (w, h), src in odd_heights.items():
+        out = tmp_path / f"n{w}x{h}{ext}"
+        exact = tmp_path / f"e{w}x{h}.exr"
+        res = run_cli("normal", src, "-o", out, "--format", fmt, "--mips", "--report",
+                      tmp_path / "r.json")
+        assert res.code == 0, (w, h, res.err)
+        assert run_cli("normal", src, "-o", exact, "--depth", "float", "--mips").code == 0
+        report = _report(tmp_path / "r.json")
+        sizes = _rule_sizes(w, h)
+        assert [lv["size"] for lv in report["levels"]] == [f"{a}x{b}" for a, b in sizes]
+        levels = _container_images(out.read_bytes(), ext, fmt, w, h, 1)
+        for level, ((lw, lh), (blob,)) in enumerate(zip(sizes, levels, strict=True)):
+            want, _ = images.read_image(exact if level == 0 else
+                                        tmp_path / f"e{w}x{h}_mip{level}.exr")
+            assert want.shape[:2] == (lh, lw)
+            got = _decode_independently(blob, fmt, lw, lh)
+            if fmt == "bc5":
+                back = reconstruct_z(decode_unsigned(got[..., :2]))
+            elif fmt == "rgba8":
+                back = decode_unsigned(got[..., :3])
+            else:
+                back = got[..., :3]
+            back = back / np.linalg.norm(back, axis=-1, keepdims=True)
+            ang = unit_angle_deg(want.reshape(-1, 3), back.reshape(-1, 3))
+            assert abs(float(ang.max()) - report["levels"][level]["error_max_deg"]) < 0.05
+            # every level of this steep smooth field (measured worst: bc5 2.9 deg, rgba8
+            # 0.34, rgba16f 0.011, rgba32f 0)
+            bound = {"bc5": 3.5, "rgba8": 0.5, "rgba16f": 0.05, "rgba32f": 1e-3}[fmt]
+            assert float(ang.max()) < bound, (w, h, level, float(ang.max()))
+
+
+def _smooth_sky(path, w=64, h=32):
+    """A smooth, colourful lat-long panorama, every value in [0.05, 0.95]."""
+    x = (np.arange(w) + 0.5) / w
+    y = (np.arange(h) + 0.5) / h
+    u, v = np.meshgrid(x, y)
+    s = np.sin(np.pi * v)
+    rgb = np.stack([s * (0.5 + 0.5 * np.cos(2 * np.pi * u)), s * s, 1.0 - v], axis=-1)
+    images.write_image(path, (0.05 + 0.9 * rgb).astype(np.float32), depth="float")
+    return path
+
+
+#: worst relative error (mean over texels above 1e-3) of level 0 at face sizes 3 to 7 of
+#: :func:`_smooth_sky`, decoded by bcdec against the float bake (measured: see the README)
+CUBE_LEVEL0_BOUNDS = {"bc6h": 0.15, "bc7": 0.08, "bc7_srgb": 0.07, "rgba8_srgb": 0.01,
+                      "rgba16f": 1e-3, "rgba32f": 1e-6}
+
+
+@pytest.mark.parametrize("ext", [".ktx2", ".dds"])
+@pytest.mark.parametrize("fmt", list(CUBE_LEVEL0_BOUNDS))
+def test_cube_maps_of_any_face_size_hold_the_rounded_down_chain(tmp_path, run_cli, fmt, ext):
+    from bakery.ops.color import srgb_to_linear
+
+    sky = _smooth_sky(tmp_path / "sky.exr")
+    for n in (3, 5, 6, 7):
+        out = tmp_path / f"c{n}{ext}"
+        exact = tmp_path / f"f{n}.exr"
+        res = run_cli("cubemap", sky, "-o", out, "--size", str(n), "--format", fmt, "--mips",
+                      "--report", tmp_path / "r.json")
+        assert res.code == 0, (n, res.err)
+        assert run_cli("cubemap", sky, "-o", exact, "--size", str(n), "--layout", "exr-parts",
+                       "--depth", "float").code == 0
+        report = _report(tmp_path / "r.json")
+        sizes = _rule_sizes(n, n)
+        assert [lv["size"] for lv in report["levels"]] == [f"{a}x{b}" for a, b in sizes]
+        levels = _container_images(out.read_bytes(), ext, fmt, n, n, 6)
+        want = np.stack([images.read_image(exact, subimage=f)[0][..., :3] for f in range(6)])
+        got = np.stack([_decode_independently(levels[0][f], fmt, n, n)[..., :3]
+                        for f in range(6)])
+        if fmt.endswith("_srgb"):
+            got = srgb_to_linear(got)
+        big = want > 1e-3
+        rel = np.abs(got - want)[big] / want[big]
+        assert abs(float(rel.mean()) - report["levels"][0]["relative_error_mean"]) < 1e-4
+        assert float(rel.mean()) < CUBE_LEVEL0_BOUNDS[fmt], (n, float(rel.mean()))
+
+
+@pytest.mark.parametrize("fmt", ["bc4", "bc5", "bc6h", "bc7", "rgba8", "rgba16f", "rgba32f"])
+def test_textures_of_any_size_are_written_with_the_rule_and_read_back(fmt):
+    from bakery.io.textures import dds_bytes, encode_texture, ktx2_bytes, read_dds, read_ktx2
+    from bakery.ops.mips import downsample
+
+    for w, h in ODD_SIZES:
+        y, x = np.mgrid[0:h, 0:w] + 0.5
+        img = np.stack([0.5 + 0.4 * np.sin(x / 3.0), 0.5 + 0.4 * np.cos(y / 4.0),
+                        0.3 + 0.02 * x + 0.01 * y, np.ones_like(x)], -1).astype(np.float32)
+        chain = [img]
+        while chain[-1].shape[:2] != (1, 1):
+            chain.append(downsample(chain[-1]))
+        assert [(lv.shape[1], lv.shape[0]) for lv in chain] == _rule_sizes(w, h)
+        tex = encode_texture(fmt, [[lv] for lv in chain])
+        for ext, data, back in ((".ktx2", ktx2_bytes(tex), read_ktx2),
+                                (".dds", dds_bytes(tex), read_dds)):
+            assert back(data).levels == tex.levels
+            blobs = _container_images(data, ext, fmt, w, h, 1)
+            got = _decode_independently(blobs[0][0], fmt, w, h)
+            c = {"bc4": 1, "bc5": 2, "bc6h": 3}.get(fmt, 4)
+            err = float(np.abs(got[..., :c] - img[..., :c]).max())
+            # measured worst over these sizes and 4x4 to 16x16 (this field varies in two
+            # directions at once, which one-region BC6H cannot follow): bc4 / bc5 0.028,
+            # bc6h 0.24, bc7 0.072
+            assert err < {"bc4": 0.03, "bc5": 0.03, "bc6h": 0.25, "bc7": 0.08, "rgba8": 2.5e-3,
+                          "rgba16f": 1e-3, "rgba32f": 1e-7}[fmt], (fmt, w, h, err)
+
+
+def test_a_chain_that_breaks_the_rule_is_refused_by_the_writers():
+    from bakery.io.textures import Texture, TextureError, dds_bytes, encode_texture, ktx2_bytes
+
+    img = np.zeros((5, 3, 4), np.float32)
+    with pytest.raises(ValueError, match="not 1x2"):
+        encode_texture("rgba8", [[img], [np.zeros((3, 2, 4), np.float32)]])
+    tex = Texture("rgba8", 3, 5, 1, [[bytes(60)], [bytes(24)]])            # a 2x3 level 1
+    for write in (ktx2_bytes, dds_bytes):
+        with pytest.raises(TextureError, match="1x2"):
+            write(tex)
+
+
+def test_mipmapped_exrs_of_any_size_hold_the_rounded_down_chain(tmp_path, run_cli, odd_heights):
+    oiio = pytest.importorskip("OpenImageIO")
+    flat = tmp_path / "flat.exr"                     # a constant map: tiny compressed tiles
+    images.write_image(flat, np.zeros((8, 8, 1), np.float32), depth="float")
+    for src in [*odd_heights.values(), flat]:
+        res = run_cli("normal", src, "-o", tmp_path / "chain.exr", "--mips", "--mips-in-file",
+                      "--depth", "float")
+        assert res.code == 0, (src, res.err)
+        assert run_cli("normal", src, "-o", tmp_path / "sep.exr", "--mips", "--depth",
+                       "float").code == 0
+        h, w = images.read_image(src)[0].shape[:2]
+        inp = oiio.ImageInput.open(str(tmp_path / "chain.exr"))      # OpenImageIO, not bakery
+        for level, (lw, lh) in enumerate(_rule_sizes(w, h)):
+            assert inp.seek_subimage(0, level), (src, level)
+            spec = inp.spec()
+            assert (spec.width, spec.height) == (lw, lh)
+            got = np.asarray(inp.read_image("float")).reshape(lh, lw, -1)
+            want, _ = images.read_image(tmp_path / ("sep.exr" if level == 0 else
+                                                    f"sep_mip{level}.exr"))
+            np.testing.assert_array_equal(got, want)
+        assert not inp.seek_subimage(0, len(_rule_sizes(w, h)))
+        inp.close()

@@ -285,7 +285,7 @@ def test_mips_of_odd_and_thin_maps():
     n = nm.renormalise(np.random.default_rng(1).standard_normal((5, 3, 3)).astype(np.float32))
     n[..., 2] = np.abs(n[..., 2])
     shapes = [m.shape[:2] for m in nm.normal_mips(n)]
-    assert shapes == [(3, 2), (2, 1), (1, 1)]
+    assert shapes == [(2, 1), (1, 1)]              # max(1, N >> i), as KTX2 and DDS
 
 
 def test_mip_of_opposing_normals_falls_back_to_flat():

@@ -885,8 +885,13 @@ def write_image_chain(path: str | os.PathLike, levels: Sequence[np.ndarray], *,
                                       f"{_oiio_message(out)}",
                                       hint="is the disk full? The older file is intact")
         finally:
-            if not out.close():
-                raise OutputError(f"cannot finish writing {path}: {_oiio_message(out)}",
+            closed = out.close()
+            message = "" if closed else _oiio_message(out)
+            # OpenImageIO's OpenEXR writer finishes a small mipmapped file only when the
+            # writer itself is released: release it before the file is read back
+            del out
+            if not closed:
+                raise OutputError(f"cannot finish writing {path}: {message}",
                                   hint="is the disk full? The older file (if any) is intact")
             _error_text(oiio)
     return report

@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from bakery.io.bcn import BLOCK_BYTES, blocks_shape
+from bakery.ops import mips
 
 #: format -> (vkFormat, DXGI format, bytes per texel block, block side, channels)
 FORMATS = {
@@ -54,7 +55,11 @@ class TextureError(ValueError):
 
 @dataclass
 class Texture:
-    """``levels[l][f]``: the bytes of face ``f`` of mip level ``l`` (level 0 the largest)."""
+    """``levels[l][f]``: the bytes of face ``f`` of mip level ``l`` (level 0 the largest).
+
+    Level ``l`` is ``max(1, width >> l)`` x ``max(1, height >> l)`` texels, the rule of both
+    containers (:mod:`bakery.ops.mips`); a chain holds at most
+    ``floor(log2(max(width, height))) + 1`` levels."""
 
     format: str
     width: int
@@ -64,7 +69,20 @@ class Texture:
     metadata: dict = field(default_factory=dict)
 
     def level_size(self, level: int) -> tuple[int, int]:
-        return max(1, self.width >> level), max(1, self.height >> level)
+        """``(width, height)`` of ``level``, in texels."""
+        return mips.level_size(self.width, self.height, level)
+
+    def check(self) -> None:
+        """:class:`TextureError` unless every level holds ``faces`` images of its size."""
+        if not 1 <= len(self.levels) <= mips.level_count(self.width, self.height):
+            raise TextureError(f"{len(self.levels)} levels for {self.width}x{self.height} "
+                               f"(at most {mips.level_count(self.width, self.height)})")
+        for level, images in enumerate(self.levels):
+            w, h = self.level_size(level)
+            size = image_bytes(self.format, w, h)
+            if len(images) != self.faces or any(len(i) != size for i in images):
+                raise TextureError(f"level {level} of {self.width}x{self.height} is not "
+                                   f"{self.faces} face(s) of {w}x{h} ({size} bytes each)")
 
 
 def image_bytes(fmt: str, width: int, height: int) -> int:
@@ -134,6 +152,7 @@ def _type_size(fmt: str) -> int:
 def ktx2_bytes(tex: Texture, *, zstd_level: int | None = None) -> bytes:
     """The KTX2 file of ``tex`` (see the module docstring); ``zstd_level`` supercompresses
     each level with Zstandard (scheme 2)."""
+    tex.check()
     vk, _, block, _, _ = FORMATS[tex.format]
     type_size = _type_size(tex.format)
     n_levels = len(tex.levels)
@@ -197,8 +216,9 @@ def read_ktx2(data: bytes) -> Texture:
     if scheme not in (0, 2):
         raise TextureError(f"supercompression scheme {scheme} is not read (0 or 2: zstd)")
     n_levels = max(1, n_levels)
-    if n_levels > max(width, height).bit_length():
-        raise TextureError(f"{n_levels} levels for {width}x{height}")
+    if n_levels > mips.level_count(width, height):
+        raise TextureError(f"{n_levels} levels for {width}x{height} (at most "
+                           f"{mips.level_count(width, height)})")
     dfd_offset, dfd_length, kvd_offset, kvd_length = struct.unpack_from("<4I", data, 48)
     index = 80
     if index + 24 * n_levels > len(data):
@@ -256,6 +276,7 @@ _DIMENSION_2D, _MISC_TEXTURECUBE = 3, 0x4
 
 def dds_bytes(tex: Texture) -> bytes:
     """The DDS file of ``tex``: DDS_HEADER with the DX10 extension."""
+    tex.check()
     _, dxgi, block, side, _ = FORMATS[tex.format]
     flags = _DDSD["caps"] | _DDSD["height"] | _DDSD["width"] | _DDSD["pixelformat"]
     if side == 4:
@@ -307,8 +328,9 @@ def read_dds(data: bytes) -> Texture:
     if width < 1 or height < 1 or width > 65536 or height > 65536:
         raise TextureError(f"size {width}x{height}")
     n_levels = max(1, n_levels if flags & _DDSD["mipmapcount"] else 1)
-    if n_levels > max(width, height).bit_length():
-        raise TextureError(f"{n_levels} levels for {width}x{height}")
+    if n_levels > mips.level_count(width, height):
+        raise TextureError(f"mip count {n_levels} for {width}x{height} (at most "
+                           f"{mips.level_count(width, height)})")
     tex = Texture(fmt, width, height, faces, [[None] * faces for _ in range(n_levels)])
     offset = 148
     for face in range(faces):
@@ -327,15 +349,20 @@ def read_dds(data: bytes) -> Texture:
 
 def encode_texture(fmt: str, levels: list, *, quality: str = "default",
                    metadata: dict | None = None) -> Texture:
-    """A :class:`Texture` from float32 images: ``levels[l][f]`` ``(h, w, C)``."""
+    """A :class:`Texture` from float32 images: ``levels[l][f]`` ``(h, w, C)``, level ``l``
+    of the size :meth:`Texture.level_size` gives (else ``ValueError``)."""
     from bakery.io import bcn
 
     first = levels[0][0]
     tex = Texture(fmt, first.shape[1], first.shape[0], len(levels[0]), [],
                   dict(metadata or {}))
-    for level in levels:
+    for index, level in enumerate(levels):
         row = []
+        w, h = tex.level_size(index)
         for image in level:
+            if image.shape[:2] != (h, w):
+                raise ValueError(f"mip level {index} of {tex.width}x{tex.height} is "
+                                 f"{image.shape[1]}x{image.shape[0]}, not {w}x{h}")
             if fmt in bcn.BLOCK_BYTES:
                 row.append(bcn.encode(image, fmt, quality))
             else:

@@ -539,22 +539,18 @@ def renormalise(vectors: np.ndarray, fallback=(0.0, 0.0, 1.0), *,
 def normal_mips(normals: np.ndarray) -> list[np.ndarray]:
     """The mip chain below ``normals`` (level 1 down to 1x1), each level renormalised.
 
-    Each level averages 2x2 blocks of the level above (an odd last row or
-    column is averaged with a copy of itself) and renormalises, because plain
-    averaging shortens the vectors. A block whose normals cancel out becomes
-    (0, 0, 1).
+    Level sizes halve rounding down (``max(1, N >> i)``, the rule of KTX2, DDS and
+    mipmapped EXR: :mod:`bakery.ops.mips`); each level is the box average of its footprint
+    on the level above (2 x 2 texels; 3 texels weighted by their overlap along an odd
+    side), renormalised because plain averaging shortens the vectors. A footprint whose
+    normals cancel out becomes (0, 0, 1).
     """
+    from bakery.ops.mips import downsample
+
     levels = []
     level = normals
     while level.shape[0] > 1 or level.shape[1] > 1:
-        h, w, _ = level.shape
-        if h % 2 and h > 1 or w % 2 and w > 1:
-            level = np.pad(level, ((0, h % 2 if h > 1 else 0), (0, w % 2 if w > 1 else 0), (0, 0)),
-                           mode="edge")
-            h, w, _ = level.shape
-        fy, fx = (2 if h > 1 else 1), (2 if w > 1 else 1)
-        level = level.reshape(h // fy, fy, w // fx, fx, 3).mean(axis=(1, 3), dtype=np.float32)
-        level = renormalise(level)
+        level = renormalise(downsample(level))
         levels.append(level)
     return levels
 

@@ -202,7 +202,9 @@ def _with_extra(*names: str):
 
 def cube_levels(size: int, mips: bool) -> int:
     """Mip levels of a cube with faces of ``size``: down to 1x1 (``N >> i``) when mips."""
-    return int(size).bit_length() if mips else 1
+    from bakery.ops.mips import level_count
+
+    return level_count(size, size) if mips else 1
 
 
 def _cube_outputs(output: Path, params: dict) -> list:
@@ -288,8 +290,9 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
         params=HEIGHT_PARAMS + (
             Param("xy", bool, False, "store X and Y only (engines rebuild Z); PNG cannot hold "
                   "two colour channels, so B is 0 there"),
-            Param("mips", bool, False, "also write OUT_mip1.ext ... down to 1x1, each level "
-                  "averaged 2x2 and renormalised"),
+            Param("mips", bool, False, "also write OUT_mip1.ext ... down to 1x1 (level i: "
+                  "max(1, N >> i) per side), each level the box average of its footprint, "
+                  "renormalised"),
             Param("mips_in_file", bool, False, "with mips: the whole chain in OUT itself, a "
                   "tiled mipmapped EXR (KTX2 and DDS outputs always hold it)"),
             DEPTH, COMPRESSION, ALLOW_LOSSY, *TEXTURE_PARAMS),

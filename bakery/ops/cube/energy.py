@@ -85,26 +85,70 @@ def energy_error(image: np.ndarray | None, faces: np.ndarray | None, *,
 
 
 def cube_mips(faces: np.ndarray) -> list[np.ndarray]:
-    """Mip levels below ``faces`` ``(6, N, N, C)``: 2x2 means weighted by texel solid angle.
+    """Mip levels below ``faces`` ``(6, N, N, C)`` down to 1 x 1, each texel the mean of its
+    box footprint on the finer level weighted by exact solid angle.
 
-    Odd sizes round down (as graphics APIs do: level size ``max(1, N >> i)``);
-    the weights are the exact solid angles of the finer level's texels, so the
+    Level sizes follow :mod:`bakery.ops.mips` (``max(1, N >> i)``, as KTX2, DDS and
+    graphics APIs do). An even ``N`` averages 2 x 2 texels; an odd ``N = 2 m + 1`` covers
+    the face with ``m`` texels of ``N / m`` finer texels each, so the texels of the middle
+    row and column are shared between two coarser texels by the solid angle of each part.
+    The weights are the exact solid angles of the finer texels (or of their parts), so the
     solid-angle weighted mean of every level equals that of level 0.
     """
     levels = []
     level = faces
     while level.shape[1] > 1:
         n = level.shape[1]
-        m = n // 2
-        omega = texel_solid_angles(n)[: 2 * m, : 2 * m]
-        wgt = omega.reshape(m, 2, m, 2)
-        wsum = wgt.sum(axis=(1, 3))
-        nxt = np.empty((6, m, m, level.shape[3]), np.float32)
-        for f in range(6):
-            block = level[f, : 2 * m, : 2 * m].reshape(m, 2, m, 2, -1)
-            ref = block[:, :1, :, :1]  # deviations from one texel: constants stay exact
-            dev = ((block - ref) * wgt[..., None]).sum(axis=(1, 3)) / wsum[..., None]
-            nxt[f] = ref[:, 0, :, 0] + dev
-        levels.append(nxt)
-        level = nxt
+        level = _cube_down_even(level) if n % 2 == 0 else _cube_down_odd(level)
+        levels.append(level)
     return levels
+
+
+def _cube_down_even(level: np.ndarray) -> np.ndarray:
+    n = level.shape[1]
+    m = n // 2
+    omega = texel_solid_angles(n)
+    wgt = omega.reshape(m, 2, m, 2)
+    wsum = wgt.sum(axis=(1, 3))
+    nxt = np.empty((6, m, m, level.shape[3]), np.float32)
+    for f in range(6):
+        block = level[f].reshape(m, 2, m, 2, -1)
+        ref = block[:, :1, :, :1]  # deviations from one texel: constants stay exact
+        dev = ((block - ref) * wgt[..., None]).sum(axis=(1, 3)) / wsum[..., None]
+        nxt[f] = ref[:, 0, :, 0] + dev
+    return nxt
+
+
+#: refined cells (float64 values) summed at a time by :func:`_cube_down_odd`
+_ODD_BLOCK_VALUES = 1 << 22
+
+
+def _cube_down_odd(level: np.ndarray) -> np.ndarray:
+    """The next level of an odd face size: the face cut into the cells where finer and
+    coarser texels overlap (:func:`bakery.ops.mips.footprint_cells`), each cell weighted by
+    its exact solid angle, summed per coarser texel in float64."""
+    from bakery.ops.mips import footprint_cells
+
+    n, c = level.shape[1], level.shape[3]
+    edges, fine, coarse = footprint_cells(n)
+    m = int(coarse[-1]) + 1
+    e = 2.0 * edges - 1.0
+    corner = np.arctan2(e[:, None] * e[None, :], np.sqrt(e[:, None] ** 2 + e[None, :] ** 2 + 1.0))
+    cell = corner[1:, 1:] - corner[1:, :-1] - corner[:-1, 1:] + corner[:-1, :-1]   # (K, K)
+    starts = np.flatnonzero(np.diff(coarse, prepend=-1))
+    wsum = np.add.reduceat(np.add.reduceat(cell, starts, axis=0), starts, axis=1)
+    k = len(fine)
+    rows = max(1, _ODD_BLOCK_VALUES // max(1, 3 * k * c))      # coarser rows at a time
+    bounds = list(starts) + [k]
+    nxt = np.empty((6, m, m, c), np.float32)
+    for f in range(6):
+        face = level[f]
+        for j0 in range(0, m, rows):
+            j1 = min(m, j0 + rows)
+            p0, p1 = bounds[j0], bounds[j1]
+            values = face[fine[p0:p1]][:, fine].astype(np.float64)          # (P, K, C)
+            values *= cell[p0:p1, :, None]
+            sums = np.add.reduceat(np.add.reduceat(values, starts[j0:j1] - p0, axis=0),
+                                   starts, axis=1)
+            nxt[f, j0:j1] = sums / wsum[j0:j1, :, None]
+    return nxt
