@@ -13,7 +13,9 @@ and Rich Geldreich's bc7enc: fast, per-block, so the same input gives the same b
 thread count). No maintained package here encodes BC6H (ispc-texcomp is not on the package
 index), so bakery has its own BC6H encoder: mode 11 (one region, 10-bit endpoints, 4-bit
 indices), endpoints along the block's principal axis in the format's own interpolation
-space, refined by least squares, every texel's index chosen by its error. It is not the
+space, refined by least squares, every texel's index chosen by its error; the endpoints
+of a partial block (an image side not a multiple of 4) are fitted to its real texels
+alone, the edge copies that pad it get indices only. It is not the
 best BC6H there is (the two-region modes of a full encoder are sharper on hard edges);
 the report and ``bakery bench containers`` give its error.
 
@@ -37,7 +39,8 @@ def blocks_shape(width: int, height: int) -> tuple[int, int]:
 
 
 def _pad4(image: np.ndarray) -> np.ndarray:
-    """The image padded to whole blocks by repeating its last row and column."""
+    """The image padded to whole blocks by repeating its last row and column (copies of
+    real texels: the padding brings no colour of its own into a block's fit)."""
     h, w = image.shape[:2]
     ph, pw = (-h) % 4, (-w) % 4
     if ph or pw:
@@ -66,10 +69,11 @@ def encode(image: np.ndarray, fmt: str, quality: str = "default") -> bytes:
 
     if fmt not in BLOCK_BYTES:
         raise ValueError(f"unknown block format {fmt}")
-    padded = _pad4(np.asarray(image, np.float32))
+    image = np.asarray(image, np.float32)
+    padded = _pad4(image)
     h, w = padded.shape[:2]
     if fmt == "bc6h":
-        return encode_bc6h(padded, quality)
+        return encode_bc6h(padded, quality, size=image.shape[:2])
     data = _rgba8(padded).tobytes()
     if fmt == "bc4":
         return etcpak.compress_bc4(data, w, h)
@@ -130,43 +134,53 @@ def _interpolate(e0: np.ndarray, e1: np.ndarray) -> np.ndarray:
     return (c * 31) >> 6
 
 
-def encode_bc6h(image: np.ndarray, quality: str = "default") -> bytes:
+def encode_bc6h(image: np.ndarray, quality: str = "default",
+                size: tuple[int, int] | None = None) -> bytes:
     """BC6H unsigned (mode 11) blocks of an ``(H, W, >=3)`` float32 image, H and W multiples
-    of 4. Deterministic (integer arithmetic after the first, float32-exact step)."""
+    of 4. ``size`` ``(h, w)``: only the top-left ``h x w`` texels are real, the rest is
+    padding; the endpoints are fitted to the real texels alone (mean, principal axis,
+    extremes, least squares and the error that picks between fits), the padding only gets
+    indices. Deterministic (integer arithmetic after the first, float32-exact step)."""
     h, w = image.shape[:2]
     bh, bw = h // 4, w // 4
+    real = np.zeros((h, w), np.float64)
+    rh, rw = (h, w) if size is None else size
+    real[:rh, :rw] = 1.0
     hb = _half_bits(image[..., :3])                                   # (H, W, 3)
     texels = hb.reshape(bh, 4, bw, 4, 3).transpose(0, 2, 1, 3, 4).reshape(-1, 16, 3)
+    weight = real.reshape(bh, 4, bw, 4).transpose(0, 2, 1, 3).reshape(-1, 16)   # (B, 16)
     # the decoder interpolates c with h = (c * 31) >> 6: fit in c = h * 64 / 31
     target = texels.astype(np.float64) * (64.0 / 31.0)
-    mean = target.mean(axis=1, keepdims=True)
-    centred = target - mean
+    mean = (target * weight[..., None]).sum(axis=1, keepdims=True) / \
+        weight.sum(axis=1)[:, None, None]
+    centred = (target - mean) * weight[..., None]
     cov = np.einsum("bki,bkj->bij", centred, centred)
     axis = np.ones((len(cov), 3)) / np.sqrt(3.0)
     for _ in range(8):                       # power iteration: the principal axis
         axis = np.einsum("bij,bj->bi", cov, axis)
         norm = np.linalg.norm(axis, axis=1, keepdims=True)
         axis = np.where(norm > 0, axis / np.where(norm > 0, norm, 1.0), 1.0 / np.sqrt(3.0))
-    t = np.einsum("bki,bi->bk", centred, axis)
-    lo = mean[:, 0] + t.min(axis=1)[:, None] * axis
-    hi = mean[:, 0] + t.max(axis=1)[:, None] * axis
+    t = np.einsum("bki,bi->bk", target - mean, axis)
+    lo = mean[:, 0] + np.where(weight > 0, t, np.inf).min(axis=1)[:, None] * axis
+    hi = mean[:, 0] + np.where(weight > 0, t, -np.inf).max(axis=1)[:, None] * axis
     rounds = {"fast": 0, "default": 2, "best": 4}[quality]
     q0, q1, idx = _fit(texels, lo, hi)
     for _ in range(rounds):                  # least squares on the endpoints, given indices
         wgt = _WEIGHTS4[idx].astype(np.float64) / 64.0                # (B, 16)
         a, b = 1.0 - wgt, wgt
-        aa, ab, bb = (a * a).sum(1), (a * b).sum(1), (b * b).sum(1)
+        aa, ab, bb = (weight * a * a).sum(1), (weight * a * b).sum(1), (weight * b * b).sum(1)
         det = aa * bb - ab * ab
         ok = np.abs(det) > 1e-9
         safe = np.where(ok, det, 1.0)
-        ax = np.einsum("bk,bki->bi", a, target)
-        bx = np.einsum("bk,bki->bi", b, target)
+        ax = np.einsum("bk,bki->bi", weight * a, target)
+        bx = np.einsum("bk,bki->bi", weight * b, target)
         new_lo = (bb[:, None] * ax - ab[:, None] * bx) / safe[:, None]
         new_hi = (aa[:, None] * bx - ab[:, None] * ax) / safe[:, None]
         lo = np.where(ok[:, None], new_lo, lo)
         hi = np.where(ok[:, None], new_hi, hi)
         n0, n1, nidx = _fit(texels, lo, hi)
-        better = _block_error(texels, n0, n1, nidx) < _block_error(texels, q0, q1, idx)
+        better = _block_error(texels, n0, n1, nidx, weight) < \
+            _block_error(texels, q0, q1, idx, weight)
         q0 = np.where(better[:, None], n0, q0)
         q1 = np.where(better[:, None], n1, q1)
         idx = np.where(better[:, None], nidx, idx)
@@ -190,11 +204,12 @@ def _fit(texels, lo, hi):
     return q0, q1, idx
 
 
-def _block_error(texels, q0, q1, idx):
+def _block_error(texels, q0, q1, idx, weight):
+    """Squared error (half-float bit units) of each block over its real texels."""
     palette = _interpolate(_unquantize10(q0), _unquantize10(q1))
     got = np.take_along_axis(palette, idx[..., None], axis=1)
     d = (texels - got).astype(np.float64)
-    return np.einsum("bki,bki->b", d, d)
+    return np.einsum("bki,bki,bk->b", d, d, weight)
 
 
 def _pack_mode11(q0: np.ndarray, q1: np.ndarray, idx: np.ndarray) -> bytes:
