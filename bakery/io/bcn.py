@@ -16,7 +16,8 @@ indices), endpoints along the block's principal axis in the format's own interpo
 space, refined by least squares, every texel's index chosen by its error; the endpoints
 of a partial block (an image side not a multiple of 4) are fitted to its real texels
 alone, the edge copies that pad it get indices only. It is not the
-best BC6H there is (the two-region modes of a full encoder are sharper on hard edges);
+best BC6H there is (the two-region modes of a full encoder are sharper on hard edges and on
+blocks whose colour varies two ways at once, as on cube faces of a few texels);
 the report and ``bakery bench containers`` give its error.
 
 Decoding (for readers: ``equirect``, ``preview``, ``info`` and goldens accept the files)
