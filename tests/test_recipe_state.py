@@ -241,3 +241,20 @@ def test_two_concurrent_runs_keep_each_others_records(tmp_path):
     again = run(load_recipe(recipe))
     assert {o.status for o in again.outcomes} == {Status.UP_TO_DATE}, \
         [o.name for o in again.outcomes if o.status is not Status.UP_TO_DATE]
+
+
+@pytest.mark.parametrize("dangling", [True, False])
+def test_a_state_lock_that_is_a_link_is_refused_never_followed(folder, run_cli, dangling):
+    elsewhere = folder / "elsewhere"
+    elsewhere.mkdir()
+    if not dangling:
+        (elsewhere / "newlock").write_text("someone's file")
+    lock = state_path(folder / "r.yaml").with_name(".r.yaml.bakery-state.json.lock")
+    lock.symlink_to(elsewhere / "newlock")
+    res = run_cli("bake", "r.yaml")
+    assert res.code == 6 and lock.name in res.err and "symbolic link" in res.err, res.err
+    assert [p.name for p in elsewhere.iterdir()] == ([] if dangling else ["newlock"])
+    if not dangling:
+        assert (elsewhere / "newlock").read_text() == "someone's file"
+    lock.unlink()
+    assert run_cli("bake", "r.yaml").code == 0 and lock.is_file() and not lock.is_symlink()

@@ -124,18 +124,34 @@ class State:
     def _locked(self):
         """An exclusive lock on the state (``... .bakery-state.json.lock`` beside it) while
         the journal is appended to or the state rewritten: two runs of one recipe at once
-        never lose each other's records. Where locks are unavailable, runs go unlocked."""
+        never lose each other's records. A lock that is a symbolic link or not a regular
+        file is refused (:class:`OutputError`), never followed. Where locks are unavailable
+        (a read-only folder), runs go unlocked."""
+        import errno
+        import stat
+
+        from bakery.errors import OutputError
+
         try:
             import fcntl
         except ImportError:   # pragma: no cover - not POSIX
             yield
             return
+        path = self.path.with_name(self.path.name + ".lock")
+        refused = OutputError(f"the state lock {path} is a symbolic link or special file: "
+                              "bakery does not follow it", hint="remove it; bakery makes its "
+                              "own lock file there")
         try:
-            fd = os.open(self.path.with_name(self.path.name + ".lock"),
-                         os.O_RDWR | os.O_CREAT, 0o644)
-        except OSError:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_NONBLOCK
+                         | os.O_CLOEXEC, 0o644)
+        except OSError as exc:
+            if exc.errno == errno.ELOOP:
+                raise refused from None
             yield
             return
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            os.close(fd)
+            raise refused
         try:
             fcntl.flock(fd, fcntl.LOCK_EX)
             yield
