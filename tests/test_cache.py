@@ -3,6 +3,7 @@ served, concurrent writers are safe, gc keeps a size limit."""
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import shutil
@@ -186,7 +187,8 @@ def test_concurrent_writers_leave_only_whole_entries(tmp_path):
     c = DirectoryCache(cache)
     for i in range(5):
         hit = c.lookup("ab" + f"{i:062d}")
-        assert hit is not None and c.restore(hit, tmp_path / "restored")
+        assert hit is not None and c.restore(hit, tmp_path / "restored",
+                                             [tmp_path / "restored" / "out" / "data.bin"])
         assert (tmp_path / "restored" / "out" / "data.bin").read_bytes() == src.read_bytes()
     assert not [p for p in cache.rglob("*") if ".partial" in p.name]
     assert c.corrupt == 0
@@ -379,3 +381,340 @@ def test_http_cache_basic_authentication(tmp_path):
         assert warned and "401" in warned[0]
     finally:
         store.close()
+
+
+# ------------------------------------------------------------------ hostile entries
+
+def _plant(cache: Path, data: bytes) -> dict:
+    """A blob of ``data`` in the cache: its manifest fields."""
+    sha = hashlib.sha256(data).hexdigest()
+    blob = cache / "cas" / sha[:2] / sha
+    blob.parent.mkdir(parents=True, exist_ok=True)
+    blob.write_bytes(data)
+    return {"sha256": sha, "size": len(data)}
+
+
+def _entry(tmp_path, name="tiles[t0]"):
+    """A cache holding the entry of product ``name`` of project ``a``: (cache, manifest)."""
+    cache = tmp_path / "cache"
+    run(load_recipe(project(tmp_path / "a")), [name], cache=cache)
+    (manifest,) = (cache / "ac").rglob("*.json")
+    return cache, manifest
+
+
+def _edit(manifest: Path, change) -> None:
+    data = json.loads(manifest.read_text())
+    change(data["files"])
+    manifest.write_text(json.dumps(data))
+
+
+def _bounded(fn, seconds=120.0):
+    """``fn()`` in a thread; fails (instead of hanging the suite) when it does not return."""
+    import threading
+
+    out: list = []
+    thread = threading.Thread(target=lambda: out.append(fn()), daemon=True)
+    thread.start()
+    thread.join(seconds)
+    assert not thread.is_alive(), f"still running after {seconds} s"
+    return out[0] if out else None
+
+
+@pytest.mark.parametrize("hostile", ["recipe", "input", "new_file", "twice", "folder",
+                                     "through_link"])
+def test_an_entry_writes_only_the_files_the_product_declares(tmp_path, hostile):
+    cache, manifest = _entry(tmp_path)
+    clone = tmp_path / "b"
+    path = project(clone)
+    (tmp_path / "outside").mkdir()
+    (clone / "link").symlink_to("../outside")
+    before = {p: p.read_bytes() for p in (clone / "r.yaml", clone / "h" / "t0.png")}
+    evil = _plant(cache, b"not what the product writes")
+    if hostile == "recipe":
+        _edit(manifest, lambda files: files.append({"path": "r.yaml", **evil}))
+    elif hostile == "input":
+        _edit(manifest, lambda files: files.append({"path": "h/t0.png", **evil}))
+    elif hostile == "new_file":
+        _edit(manifest, lambda files: files.append({"path": "notes/README.txt", **evil}))
+    elif hostile == "twice":
+        _edit(manifest, lambda files: files.append({"path": "out/t0_n.png", **evil}))
+    elif hostile == "folder":
+        _edit(manifest, lambda files: files.__setitem__(0, {**files[0], "path": "out"}))
+    else:
+        _edit(manifest, lambda files: files.append({"path": "link/evil.png", **evil}))
+    result = run(load_recipe(path), ["tiles[t0]"], cache=cache)
+    assert [o.status for o in result.outcomes if o.name == "tiles[t0]"] == [Status.RAN]
+    assert {p: p.read_bytes() for p in before} == before
+    assert not (clone / "notes").exists() and not list((tmp_path / "outside").iterdir())
+    assert (clone / "out").is_dir()
+    assert outputs(clone) == {"out/t0_n.png": (tmp_path / "a" / "out" / "t0_n.png").read_bytes()}
+    # the refused entry is gone; the one stored in its place names the product's file only
+    assert [f["path"] for f in json.loads(manifest.read_text())["files"]] == ["out/t0_n.png"]
+
+
+MIP_RECIPE = """\
+    version: 1
+    inputs: {h: h/t0.png}
+    products:
+      m: {op: normal, height: h, mips: true, output: out/m.png}
+    """
+
+
+def _mip_project(folder: Path) -> Path:
+    project(folder)
+    path = folder / "m.yaml"
+    path.write_text(textwrap.dedent(MIP_RECIPE))
+    return path
+
+
+@pytest.mark.parametrize("hostile", ["none", "no_mips", "fewer_mips", "one_more_mip"])
+def test_an_entry_holds_every_mip_level_the_product_writes(tmp_path, hostile):
+    cache = tmp_path / "cache"
+    run(load_recipe(_mip_project(tmp_path / "a")), cache=cache)
+    baked = outputs(tmp_path / "a")
+    assert sorted(baked) == ["out/m.png"] + [f"out/m_mip{k}.png" for k in range(1, 6)]
+    (manifest,) = (cache / "ac").rglob("*.json")
+    if hostile == "no_mips":
+        _edit(manifest, lambda files: files.__setitem__(slice(None), [
+            f for f in files if "_mip" not in f["path"]]))
+    elif hostile == "fewer_mips":
+        _edit(manifest, lambda files: files.remove(
+            next(f for f in files if f["path"] == "out/m_mip5.png")))
+    elif hostile == "one_more_mip":
+        evil = _plant(cache, b"a sixth level")
+        _edit(manifest, lambda files: files.append({"path": "out/m_mip6.png", **evil}))
+    result = run(load_recipe(_mip_project(tmp_path / "b")), cache=cache)
+    want = Status.CACHED if hostile == "none" else Status.RAN
+    assert [o.status for o in result.outcomes] == [want]
+    assert outputs(tmp_path / "b") == baked
+
+
+@pytest.mark.parametrize("kind", ["link_to_zero", "fifo", "dangling_link", "folder"])
+def test_a_blob_that_is_not_a_file_is_corrupt(tmp_path, kind):
+    cache, manifest = _entry(tmp_path)
+    (blob,) = [p for p in (cache / "cas").rglob("*") if p.is_file()]
+    blob.unlink()
+    if kind == "link_to_zero":
+        blob.symlink_to("/dev/zero")
+    elif kind == "fifo":
+        os.mkfifo(blob)
+    elif kind == "dangling_link":
+        blob.symlink_to(tmp_path / "nowhere")
+    else:
+        blob.mkdir()
+    path = project(tmp_path / "b")
+    result = _bounded(lambda: run(load_recipe(path), ["tiles[t0]"], cache=cache))
+    assert [o.status for o in result.outcomes if o.name == "tiles[t0]"] == [Status.RAN]
+    assert outputs(tmp_path / "b") == outputs(tmp_path / "a")
+    assert not (tmp_path / "nowhere").exists()
+    if kind != "folder":   # stored again: a regular file in its place
+        assert blob.is_file() and not blob.is_symlink()
+        assert blob.read_bytes() == (tmp_path / "a" / "out" / "t0_n.png").read_bytes()
+
+
+@pytest.mark.parametrize("kind", ["link_to_zero", "fifo"])
+def test_a_manifest_that_is_not_a_file_is_a_miss(tmp_path, kind):
+    cache, manifest = _entry(tmp_path)
+    manifest.unlink()
+    if kind == "link_to_zero":
+        manifest.symlink_to("/dev/zero")
+    else:
+        os.mkfifo(manifest)
+    path = project(tmp_path / "b")
+    result = _bounded(lambda: run(load_recipe(path), ["tiles[t0]"], cache=cache))
+    assert [o.status for o in result.outcomes if o.name == "tiles[t0]"] == [Status.RAN]
+    assert manifest.is_file() and json.loads(manifest.read_text())["files"]
+
+
+def test_gc_removes_links_and_special_files_where_entries_go(tmp_path, run_cli):
+    cache, manifest = _entry(tmp_path)
+    (cache / "cas" / "ee").mkdir()
+    dangling = cache / "cas" / "ee" / ("e" * 64)
+    dangling.symlink_to(tmp_path / "nowhere")
+    (tmp_path / "precious").write_text("not the cache's")
+    linked = manifest.with_name("d" * 64 + ".json")
+    linked.symlink_to(tmp_path / "precious")
+    os.mkfifo(cache / "cas" / "ee" / ("c" * 64))
+    res = run_cli("cache", "gc", cache, "--max-size", "10G", "--json")
+    assert res.code == 0, res.err
+    assert json.loads(res.out)["entries"] == 1
+    assert not os.path.lexists(dangling) and not os.path.lexists(linked)
+    assert (tmp_path / "precious").read_text() == "not the cache's"
+    assert run_cli("cache", "info", cache).code == 0
+
+
+@pytest.mark.parametrize("size", ["inf", "nan", "1e400", "-inf", "1e308T"])
+def test_gc_refuses_a_size_that_is_not_a_finite_number(tmp_path, run_cli, size):
+    cache, _ = _entry(tmp_path)
+    res = run_cli("cache", "gc", cache, "--max-size", size)
+    assert res.code == 2 and "--max-size" in res.err and size in res.err, res.err
+    assert "internal error" not in res.err
+
+
+def test_gc_of_an_immutable_cache_is_an_error_naming_the_file(tmp_path, run_cli):
+    cache, manifest = _entry(tmp_path)
+    if subprocess.run(["chattr", "+i", str(manifest.parent)], capture_output=True).returncode:
+        pytest.skip("chattr +i is not available here")
+    try:
+        res = run_cli("cache", "gc", cache, "--max-size", "0")
+    finally:
+        subprocess.run(["chattr", "-i", str(manifest.parent)], check=True)
+    assert res.code == 6 and str(manifest) in res.err and "internal error" not in res.err, \
+        res.err
+
+
+def test_cache_commands_on_a_missing_folder_or_a_server_are_usage_errors(tmp_path, run_cli):
+    missing = tmp_path / "no-such-cache"
+    for args in (["info", missing], ["gc", missing, "--max-size", "1G"]):
+        res = run_cli("cache", *args)
+        assert res.code == 2 and str(missing) in res.err and "no such cache folder" in res.err
+    assert not missing.exists()
+    for args in (["info", "http://127.0.0.1:9/c"], ["gc", "http://127.0.0.1:9/c",
+                                                     "--max-size", "1G"]):
+        res = run_cli("cache", *args)
+        assert res.code == 2 and "looked after by its server" in res.err, res.err
+
+
+@pytest.mark.parametrize("url", ["http://127.0.0.1:99999/c", "http://[::1/x",
+                                 "http:///nohost"])
+def test_a_malformed_cache_url_is_a_usage_error(tmp_path, run_cli, url):
+    path = project(tmp_path / "a")
+    res = run_cli("bake", path, "tiles[t0]", "--cache", url)
+    assert res.code == 2 and url in res.err and "internal error" not in res.err, res.err
+
+
+class _RawServer:
+    """A tiny HTTP server on the loopback address that answers from ``data`` (path -> bytes,
+    as :class:`_Store` holds them) except for requests whose path contains ``target``:
+    those get ``misbehave(conn)``. Every connection has its own thread; ``close`` ends them."""
+
+    def __init__(self, data: dict, target: str, misbehave):
+        import socket
+        import threading
+
+        self.data, self.target, self.misbehave = dict(data), target, misbehave
+        self.closed = threading.Event()
+        self.sock = socket.create_server(("127.0.0.1", 0))
+        self.sock.settimeout(0.2)
+        self.url = f"http://127.0.0.1:{self.sock.getsockname()[1]}/bakery"
+        threading.Thread(target=self._accept, daemon=True).start()
+
+    def _accept(self):
+        import threading
+
+        while not self.closed.is_set():
+            try:
+                conn, _ = self.sock.accept()
+            except OSError:
+                continue
+            threading.Thread(target=self._serve, args=(conn,), daemon=True).start()
+
+    def _serve(self, conn):
+        conn.settimeout(30)
+        try:
+            with conn:
+                head = b""
+                while b"\r\n\r\n" not in head:
+                    chunk = conn.recv(65536)
+                    if not chunk:
+                        return
+                    head += chunk
+                head, body = head.split(b"\r\n\r\n", 1)
+                lines = head.decode("latin-1").split("\r\n")
+                method, path, _ = lines[0].split(" ", 2)
+                fields = dict(line.split(": ", 1) for line in lines[1:] if ": " in line)
+                if self.target in path and method == "GET":
+                    self.misbehave(conn, self.closed)
+                    return
+                if method == "PUT":
+                    n = int(fields["Content-Length"])
+                    while len(body) < n:
+                        body += conn.recv(65536)
+                    self.data[path] = body
+                    conn.sendall(b"HTTP/1.1 200 OK\r\nContent-Length: 0\r\n\r\n")
+                    return
+                found = self.data.get(path)
+                status = b"200 OK" if found is not None else b"404 Not Found"
+                payload = b"" if method == "HEAD" else (found or b"")
+                conn.sendall(b"HTTP/1.1 " + status + b"\r\nContent-Length: "
+                             + str(len(found or b"")).encode() + b"\r\n\r\n" + payload)
+        except OSError:
+            pass
+
+    def close(self):
+        self.closed.set()
+        self.sock.close()
+
+
+def _endless(conn, closed, head: bytes, piece: bytes):
+    conn.sendall(head)
+    while not closed.is_set():
+        conn.sendall(piece)
+
+
+def _trickle(conn, closed, text: bytes, pause=0.25):
+    for i in range(len(text)):
+        if closed.wait(pause):
+            return
+        conn.sendall(text[i:i + 1])
+
+
+MISBEHAVIOURS = {
+    "huge_length": lambda c, s: _endless(c, s, b"HTTP/1.1 200 OK\r\nContent-Length: 1e11\r\n\r\n",
+                                         b"\0" * 65536),
+    "endless_chunked": lambda c, s: _endless(
+        c, s, b"HTTP/1.1 200 OK\r\nTransfer-Encoding: chunked\r\n\r\n",
+        b"10000\r\n" + b"\0" * 65536 + b"\r\n"),
+    "trickled_headers": lambda c, s: _trickle(c, s, b"HTTP/1.1 200 OK\r\nContent-Length: 4\r\n"
+                                                    b"X-Slow: " + b"." * 200 + b"\r\n\r\nabcd"),
+    "trickled_body": lambda c, s: _trickle(c, s, b"HTTP/1.1 200 OK\r\nContent-Length: 300\r\n"
+                                                 b"\r\n" + b"." * 300),
+    "hello": lambda c, s: c.sendall(b"HELLO THERE\r\n\r\n"),
+    "icy": lambda c, s: c.sendall(b"ICY 200 OK\r\n\r\n"),
+    "many_headers": lambda c, s: c.sendall(b"HTTP/1.1 200 OK\r\n"
+                                           + b"".join(b"X-%d: y\r\n" % i for i in range(500))
+                                           + b"Content-Length: 0\r\n\r\n"),
+    "long_header": lambda c, s: c.sendall(b"HTTP/1.1 200 OK\r\nX-Long: " + b"y" * 200_000
+                                          + b"\r\nContent-Length: 0\r\n\r\n"),
+    "closed": lambda c, s: None,
+}
+
+
+@pytest.mark.parametrize("target", ["/ac/", "/cas/"])
+@pytest.mark.parametrize("misbehaviour", sorted(MISBEHAVIOURS))
+def test_a_misbehaving_http_cache_is_one_warning_and_a_local_bake(tmp_path, http_store,
+                                                                   target, misbehaviour):
+    from bakery.io.cache import HttpCache
+
+    run(load_recipe(project(tmp_path / "a")), ["tiles[t0]"], cache=http_store.url)
+    server = _RawServer(http_store.data, target, MISBEHAVIOURS[misbehaviour])
+    try:
+        warned: list = []
+        cache = HttpCache(server.url, timeout=1.0)
+        cache.deadline = 2.0   # seconds a request may last (beyond its size's share)
+        path = project(tmp_path / "b")
+        result = _bounded(lambda: run(load_recipe(path), ["tiles[t0]"], cache=cache,
+                                      on_warning=warned.append))
+    finally:
+        server.close()
+    assert [o.status for o in result.outcomes if o.name == "tiles[t0]"] == [Status.RAN]
+    assert outputs(tmp_path / "b") == outputs(tmp_path / "a")
+    if misbehaviour == "endless_chunked":   # well-formed, but not the bytes named: corrupt
+        assert warned == []
+    else:
+        assert len(warned) == 1 and "the cache was off" in warned[0], warned
+    assert not [p for p in (tmp_path / "b").rglob("*") if ".partial" in p.name]
+
+
+def test_an_http_cache_is_reached_through_the_environments_proxy(tmp_path, http_store,
+                                                                 monkeypatch):
+    proxy = http_store.url.removesuffix("/bakery")
+    monkeypatch.setenv("http_proxy", proxy)
+    monkeypatch.delenv("no_proxy", raising=False)
+    monkeypatch.delenv("NO_PROXY", raising=False)
+    url = "http://cache.invalid:8080/bakery"    # resolved by the proxy alone
+    warned: list = []
+    run(load_recipe(project(tmp_path / "a")), ["tiles[t0]"], cache=url, on_warning=warned.append)
+    assert warned == [] and any(p.startswith(f"{url}/ac/") for p in http_store.data)
+    result = run(load_recipe(project(tmp_path / "b")), ["tiles[t0]"], cache=url)
+    assert [o.status for o in result.outcomes if o.name == "tiles[t0]"] == [Status.CACHED]

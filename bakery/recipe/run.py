@@ -232,10 +232,16 @@ def run(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False
     return RunResult(done, files_read, outputs)
 
 
-def _cacheable(recipe: Recipe, paths) -> bool:
-    """Only outputs under the recipe's folder are cached (entries hold relative paths)."""
-    root = str(recipe.root) + os.sep
-    return all(os.path.abspath(p).startswith(root) for p in paths)
+def _cacheable(recipe: Recipe, step, paths) -> bool:
+    """Whether the files a product wrote (``paths``) can be cached: exactly the files its
+    declaration says (the only entry a restore accepts), each inside the recipe's folder
+    with its links followed (entries hold relative paths)."""
+    from bakery.io.cache import declared_files, entry_levels, inside
+
+    declared = declared_files(recipe.products[step.name].all_outputs, recipe.root)
+    rel = [Path(os.path.relpath(p, recipe.root)).as_posix() for p in paths]
+    return (declared is not None and entry_levels(rel, declared) is not None
+            and all(inside(p, recipe.root) for p in paths))
 
 
 def _store(cache, recipe: Recipe, step, report, warn) -> None:
@@ -244,7 +250,7 @@ def _store(cache, recipe: Recipe, step, report, warn) -> None:
     from bakery.io.cache import cache_key
 
     paths = [Path(os.path.abspath(p)) for p in report.outputs]
-    if not paths or not _cacheable(recipe, paths):
+    if not paths or not _cacheable(recipe, step, paths):
         return
     try:
         cache.store(cache_key(step.key), paths, recipe.root, report.to_dict())
@@ -261,7 +267,8 @@ def _fetch(cache, recipe: Recipe, step):
 
     try:
         hit = cache.lookup(cache_key(step.key))
-        if hit is None or not cache.restore(hit, recipe.root):
+        if hit is None or not cache.restore(hit, recipe.root,
+                                            recipe.products[step.name].all_outputs):
             return None
     except (OSError, BakeryError):   # an unreachable cache is a miss, never a failure
         return None
