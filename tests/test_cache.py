@@ -7,6 +7,7 @@ import hashlib
 import json
 import os
 import shutil
+import stat
 import subprocess
 import sys
 import textwrap
@@ -489,7 +490,8 @@ def test_an_entry_holds_every_mip_level_the_product_writes(tmp_path, hostile):
     assert outputs(tmp_path / "b") == baked
 
 
-@pytest.mark.parametrize("kind", ["link_to_zero", "fifo", "dangling_link", "folder"])
+@pytest.mark.parametrize("kind", ["link_to_zero", "fifo", "dangling_link", "folder",
+                                  "device"])
 def test_a_blob_that_is_not_a_file_is_corrupt(tmp_path, kind):
     cache, manifest = _entry(tmp_path)
     (blob,) = [p for p in (cache / "cas").rglob("*") if p.is_file()]
@@ -500,6 +502,11 @@ def test_a_blob_that_is_not_a_file_is_corrupt(tmp_path, kind):
         os.mkfifo(blob)
     elif kind == "dangling_link":
         blob.symlink_to(tmp_path / "nowhere")
+    elif kind == "device":
+        try:
+            os.mknod(blob, 0o600 | stat.S_IFCHR, os.makedev(1, 5))   # as /dev/zero
+        except OSError:
+            pytest.skip("cannot make a device node here")
     else:
         blob.mkdir()
     path = project(tmp_path / "b")

@@ -194,6 +194,8 @@ def _open_regular(path: Path) -> tuple[int, os.stat_result]:
     when it is missing."""
     flags = os.O_RDONLY | getattr(os, "O_NOFOLLOW", 0) | getattr(os, "O_NONBLOCK", 0) | \
         getattr(os, "O_CLOEXEC", 0)
+    if not stat.S_ISREG(os.lstat(path).st_mode):   # a device is never even opened
+        raise _Corrupt(f"{path}: not a regular file")
     try:
         fd = os.open(path, flags)
     except FileNotFoundError:
