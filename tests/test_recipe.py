@@ -327,6 +327,63 @@ def test_example_makefile_is_incremental(tmp_path):
     assert make("-q").returncode == 0
 
 
+#: File names GNU make reads specially, each quoted in the depfile.
+MAKE_NAMES = ["a b", "a\tb", "a#b", "a$b", "a:b", "a%b", "a=b", "a*b", "a?b", "a[b]", "a|b",
+              "a\\b", "a\\ b", "a\\#b", "a\\=b", "a~b", "a\rb"]
+
+
+def _make_q(folder: Path, goal: str) -> int:
+    return subprocess.run(["make", "-q", "-f", "Makefile", goal], cwd=folder,
+                          capture_output=True, text=True, check=False).returncode
+
+
+@pytest.mark.skipif(shutil.which("make") is None, reason="GNU make is not installed")
+@pytest.mark.parametrize("target", ["stamp", "out put:%#.png"])
+def test_depfile_quotes_every_name_make_reads_specially(tmp_path, target):
+    """make reads each prerequisite and the target back as the file it names: up to date
+    at first, out of date when that one file is touched, and when it is deleted (-MP)."""
+    from bakery.recipe.run import RunResult
+    from bakery.recipe.summary import depfile_text
+
+    for name in MAKE_NAMES:
+        (tmp_path / name).write_text("x")
+    old = time.time() - 100
+    for name in MAKE_NAMES:
+        os.utime(tmp_path / name, (old, old))
+    (tmp_path / target).write_text("x")
+    files = [str(tmp_path / n) for n in MAKE_NAMES]
+    (tmp_path / "dep.d").write_text(depfile_text(RunResult([], files), str(tmp_path / target)))
+    # a match-anything rule gives the target a recipe without spelling its name
+    (tmp_path / "Makefile").write_text("include dep.d\n%:\n\t@touch '$@'\n")
+    goal = str(tmp_path / target)
+    assert _make_q(tmp_path, goal) == 0
+    for name in MAKE_NAMES:
+        os.utime(tmp_path / name)
+        assert _make_q(tmp_path, goal) == 1, name
+        os.utime(tmp_path / name, (old, old))
+        assert _make_q(tmp_path, goal) == 0, name
+    os.unlink(tmp_path / MAKE_NAMES[2])
+    assert _make_q(tmp_path, goal) == 1
+
+
+@pytest.mark.parametrize("name,what", [("a\nb.png", "a newline"), ("a;b.png", "a ';'"),
+                                       ("a\\", "a trailing backslash")])
+def test_depfile_refuses_a_path_make_cannot_read(workdir, run_cli, name, what):
+    (workdir / "demo" / name).write_bytes((workdir / "demo" / "height.png").read_bytes())
+    path = write_recipe(workdir, f"""\
+        version: 1
+        inputs:
+          h: {json.dumps("demo/" + name)}
+        products:
+          n: {{op: normal, height: h, output: out/n.png}}
+        """)
+    res = run_cli("bake", path, "--depfile", workdir / "d.d", "-q")
+    assert res.code == 6, res.err
+    assert "--depfile" in res.err and what in res.err and repr(str(workdir / "demo" / name)) \
+        in res.err
+    assert not (workdir / "d.d").exists()
+
+
 def test_second_run_in_process_is_up_to_date(workdir):
     from bakery.recipe.run import run
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 
 from bakery.recipe.run import RunResult, Status
 
@@ -42,20 +43,49 @@ def run_report(result: RunResult) -> dict:
             "exit_code": result.exit_code}
 
 
-def depfile_text(result: RunResult, target: str | None = None) -> str:
-    """A Make-style depfile: the outputs of the products that ran or were up to date (or
-    ``target``, as gcc's -MT) depend on every file the run read (recipe and inputs) and on
-    the folders its globs listed; each of those has an empty rule of its own (gcc's -MP)."""
-    def esc(p: str) -> str:
-        return p.replace(" ", "\\ ").replace("#", "\\#").replace("$", "$$")
+#: Characters GNU make reads specially in a rule's targets and prerequisites, written with
+#: a backslash before them (and the backslashes just before one doubled): word separators,
+#: comments, the target separator, wildcards and the order-only bar; ``%`` too among targets,
+#: where it would make a pattern rule (among prerequisites make reads it as it is).
+_MAKE_QUOTED = re.compile(r"(\\*)([ \t#:*?\[\]|])")
+_MAKE_QUOTED_TARGET = re.compile(r"(\\*)([ \t#:*?\[\]|%])")
+_MAKE_PLAIN = re.compile(r"[^\s#:*?\[\]|%$=\\;]*")
 
+
+def make_word(path: str, *, target: bool = False) -> str:
+    """``path`` as one word of a GNU make rule (a target when ``target``, else a
+    prerequisite): special characters behind a backslash, ``$`` as ``$$``, ``=`` as
+    ``$(firstword =)`` (a bare one would make the line a variable assignment).
+
+    A path no quoting expresses is refused (:class:`OutputError`, naming it): a newline
+    ends a rule, a ``;`` starts its recipe, a trailing backslash joins the next word."""
+    if _MAKE_PLAIN.fullmatch(path):
+        return path
+    from bakery.errors import OutputError
+
+    what = "a newline" if "\n" in path else "a ';'" if ";" in path else \
+        "a trailing backslash" if path.endswith("\\") else None
+    if what:
+        raise OutputError(f"--depfile: the path {path!r} contains {what}, which a Make "
+                          "depfile cannot express",
+                          hint="rename the file, or bake without --depfile")
+    quoted = (_MAKE_QUOTED_TARGET if target else _MAKE_QUOTED).sub(
+        lambda m: m.group(1) * 2 + "\\" + m.group(2), path)
+    return quoted.replace("$", "$$").replace("=", "$(firstword =)")
+
+
+def depfile_text(result: RunResult, target: str | None = None) -> str:
+    """A GNU make depfile: the outputs of the products that ran or were up to date (or
+    ``target``, as gcc's -MT) depend on every file the run read (recipe and inputs) and on
+    the folders its globs listed; each of those has an empty rule of its own (gcc's -MP).
+    Paths are quoted by :func:`make_word`; one it cannot express is refused, naming it."""
     targets = [target] if target else [os.path.realpath(p) for o in result.outcomes
                                        for p in result.outputs.get(o.name, [])]
     # as gcc's -MP: an empty rule per prerequisite, so that a deleted input (a file taken out
     # of a globbed folder) makes the target out of date instead of stopping make
-    phony = "".join(f"\n{esc(f)}:\n" for f in result.files_read)
-    return " ".join(esc(t) for t in targets) + ": " + " \\\n  ".join(
-        esc(f) for f in result.files_read) + "\n" + phony
+    phony = "".join(f"\n{make_word(f, target=True)}:\n" for f in result.files_read)
+    return " ".join(make_word(t, target=True) for t in targets) + ": " + " \\\n  ".join(
+        make_word(f) for f in result.files_read) + "\n" + phony
 
 
 def write_depfile(path, result: RunResult, target: str | None = None) -> None:
