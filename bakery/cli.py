@@ -24,25 +24,67 @@ from bakery.registry.spec import ParamError
 
 class _State:
     verbose = False
+    quiet = False
+
+
+def _set_verbose(_ctx, _param, value) -> None:
+    if value:
+        _State.verbose = True
+
+
+def _set_quiet(_ctx, _param, value) -> None:
+    if value:
+        _State.quiet = True
+
+
+def _set_max_samples(_ctx, _param, value) -> None:
+    if value is not None:
+        import os
+
+        os.environ["BAKERY_MAX_SAMPLES"] = str(value)   # -j workers inherit it
+
+
+def _global_params(hidden: bool) -> list[click.Option]:
+    """The global options, accepted before the command and after it alike (``hidden`` in
+    the commands' own --help)."""
+    return [click.Option(["-v", "--verbose"], is_flag=True, expose_value=False, hidden=hidden,
+                         callback=_set_verbose, help="Show tracebacks of errors."),
+            click.Option(["-q", "--quiet"], is_flag=True, expose_value=False, hidden=hidden,
+                         callback=_set_quiet, help="Print no summary or progress (errors and "
+                         "warnings still go to stderr)."),
+            click.Option(["--max-samples"], type=click.IntRange(1), default=None, metavar="N",
+                         expose_value=False, hidden=hidden, callback=_set_max_samples,
+                         help="Largest width x height x channels of an input image (default "
+                              "16384 x 16384 x 4; also BAKERY_MAX_SAMPLES).")]
+
+
+def _add_global_options(group: click.Group) -> None:
+    """Give every command of ``group`` (nested groups included) the global options it does not
+    declare itself: ``bakery bake r.yaml --verbose`` is ``bakery --verbose bake r.yaml``."""
+    for command in group.commands.values():
+        taken = {o for p in command.params for o in getattr(p, "opts", ())}
+        command.params.extend(p for p in _global_params(hidden=True) if not taken & set(p.opts))
+        if isinstance(command, click.Group):
+            _add_global_options(command)
+
+
+def _quiet(quiet: bool) -> bool:
+    """A command's own -q, or the global one."""
+    return quiet or _State.quiet
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, "--version", prog_name="bakery")
-@click.option("-v", "--verbose", is_flag=True, help="Show tracebacks of errors.")
-@click.option("--max-samples", type=click.IntRange(1), default=None, metavar="N",
-              help="Largest width x height x channels of an input image (default "
-                   "16384 x 16384 x 4; also BAKERY_MAX_SAMPLES).")
-def cli(verbose: bool, max_samples: int | None) -> None:
+def cli() -> None:
     """bakery: offline texture baking (normal maps, cube maps, mesh bakes).
 
     Exit codes: 0 ok, 1 internal error, 2 usage, 3 recipe, 4 input, 5 bake,
     6 output, 7 expectation failed (bakery test), 130 interrupted, 143 terminated.
+    Global options (-v, -q, --max-samples) may also follow the command.
     """
-    _State.verbose = verbose
-    if max_samples is not None:
-        import os
 
-        os.environ["BAKERY_MAX_SAMPLES"] = str(max_samples)   # -j workers inherit it
+
+cli.params.extend(_global_params(hidden=False))
 
 
 def _emit_report(report, report_path: str | None, quiet: bool) -> None:
@@ -50,7 +92,7 @@ def _emit_report(report, report_path: str | None, quiet: bool) -> None:
         from bakery.io.files import write_text
 
         write_text(report_path, report.to_json() + "\n")
-    if not quiet:
+    if not _quiet(quiet):
         click.echo(report.render(), err=True)
 
 
@@ -94,9 +136,20 @@ def _report_options(f):
 # Every bake command is generated from its declaration in bakery.registry.ops: options,
 # types, choices, defaults and help come from there, and nowhere else.
 
+class _Choice(click.Choice):
+    """:class:`click.Choice` whose refusal says which choice was probably meant."""
+
+    def get_invalid_choice_message(self, value, ctx) -> str:
+        from bakery.values import did_you_mean
+
+        hint = did_you_mean(value, self.choices)
+        return super().get_invalid_choice_message(value, ctx) + \
+            (f" {hint[0].upper()}{hint[1:]}" if hint else "")   # click's own style
+
+
 def _click_type(param):
     if param.choices:
-        return click.Choice(param.choices)
+        return _Choice(param.choices)
     return {float: click.FLOAT, int: click.INT, str: click.STRING}[param.type]
 
 
@@ -162,7 +215,7 @@ def _op_command(command: str, ops: list) -> click.Command:
                                help=first.output_help[:1].upper() + first.output_help[1:] + "."))
     if mode_name:
         params.append(click.Option([f"--{mode_name}", mode_name],
-                                   type=click.Choice([o.mode[1] for o in ops]),
+                                   type=_Choice([o.mode[1] for o in ops]),
                                    default=first.mode[1], show_default=True,
                                    help="; ".join(f"{o.mode[1]}: {o.summary}" for o in ops)))
     for op in ops:
@@ -235,11 +288,10 @@ def _split_map_option(param, values) -> dict:
     for item in values:
         name, sep, path = item.partition("=")
         if name not in param.choices:
-            import difflib
+            from bakery.values import did_you_mean
 
-            close = difflib.get_close_matches(name, param.choices, n=1)
             raise UsageError(f"{param.flag} {item}: unknown map '{name}'",
-                             hint=f"did you mean '{close[0]}'?" if close else
+                             hint=did_you_mean(name, param.choices) or
                              f"use one of {', '.join(param.choices)}", where=param.flag)
         if sep:
             if not path:
@@ -268,14 +320,21 @@ _add_op_commands()
 
 
 def _parse_sets(values) -> dict:
+    """``--set NAME=VALUE`` options -> {NAME: value}, each VALUE read as a recipe reads a
+    YAML value (``1e-3`` a number); one that is not a value is a usage error naming it."""
+    from bakery.recipe.load import parse_value
+
     out = {}
     for item in values:
         name, sep, text = item.partition("=")
         if not sep or not name:
             raise UsageError(f"--set takes NAME=VALUE, not '{item}'")
-        import yaml
-
-        out[name] = yaml.safe_load(text) if text else ""
+        try:
+            out[name] = parse_value(text) if text.strip() else ""
+        except ValueError as exc:
+            raise UsageError(f"--set {name}: {exc}",
+                             hint="give one YAML value (quote it: --set 'NAME=\"text\"'); "
+                                  "--set sets a variable, never recipe keys") from None
     return out
 
 
@@ -302,7 +361,7 @@ def _recipe_options(f):
               help="Write a Make-style depfile of every file the run read.")
 @click.option("--depfile-target", default=None,
               help="The depfile's target (default: every output of the run), as gcc's -MT.")
-@click.option("--executor", type=click.Choice(["local", "dask"]), default="local",
+@click.option("--executor", type=_Choice(["local", "dask"]), default="local",
               show_default=True,
               help="Where products bake: local processes (-j), or a Dask cluster (-j workers "
                    "of a local one, unless --scheduler).")
@@ -330,6 +389,7 @@ def bake(recipe, products, force, jobs, keep_going, dry_run, depfile, depfile_ta
 
     rec = load_recipe(recipe, _parse_sets(sets), list(allow_outside))
     check_run_files(rec, {"--report": report_path, "--depfile": depfile})
+    quiet = _quiet(quiet)
     tty = sys.stderr.isatty() and not quiet
 
     def progress(outcome) -> None:   # -q silences progress, never errors
@@ -401,9 +461,10 @@ def clean(recipe, with_state, sets, allow_outside):
             if p.exists():
                 p.unlink()
                 removed.append(str(p))
-    for p in removed:
-        click.echo(f"removed {p}")
-    click.echo(f"{len(removed)} file(s) removed")
+    if not _State.quiet:
+        for p in removed:
+            click.echo(f"removed {p}")
+        click.echo(f"{len(removed)} file(s) removed")
 
 
 @cli.command("test")
@@ -675,6 +736,9 @@ def bench_batch(products, size, scale, json_path, plot_path):
     _finish_bench(mod, result, json_path, plot_path)
 
 
+_add_global_options(cli)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point: run the CLI and map exceptions to documented exit codes."""
     import os
@@ -683,6 +747,7 @@ def main(argv: list[str] | None = None) -> None:
 
     install_signal_handlers()
     budget = os.environ.get("BAKERY_MAX_SAMPLES")
+    _State.verbose = _State.quiet = False   # per command (callers may run several in-process)
     try:
         cli.main(args=argv, prog_name="bakery", standalone_mode=False)
     except Interrupted as exc:

@@ -16,6 +16,33 @@ import re
 from pathlib import Path
 from typing import Literal, get_args
 
+# ----------------------------------------------------------------------------- names
+
+
+def closest(word, options) -> str | None:
+    """The option nearest to ``word`` in spelling (:func:`difflib.get_close_matches`), or
+    None when none is close."""
+    import difflib
+
+    close = difflib.get_close_matches(str(word), [str(o) for o in options], n=1)
+    return close[0] if close else None
+
+
+def did_you_mean(word, options) -> str | None:
+    """``"did you mean 'X'?"`` for the option ``X`` nearest to ``word``, or None: the hint of
+    every unknown name, key, choice and option bakery refuses."""
+    close = closest(word, options)
+    return f"did you mean '{close}'?" if close else None
+
+
+class ValueProblem(ValueError):
+    """A :class:`ValueError` of a value parser that carries a ``hint`` (a did-you-mean)."""
+
+    def __init__(self, message: str, hint: str | None = None):
+        super().__init__(message)
+        self.hint = hint
+
+
 # ----------------------------------------------------------------------------- heights, normals
 Kernel = Literal["central", "forward", "sobel", "scharr", "central4", "spectral"]
 KERNELS: tuple[str, ...] = get_args(Kernel)
@@ -241,10 +268,12 @@ def parse_compression(text) -> str:
         return value
     name, _, level = value.partition(":")
     if name not in EXR_LOSSLESS + EXR_LOSSY or (level and not re.fullmatch(r"\d+", level)):
-        raise ValueError(f"unknown compression '{text}': use fast, default or small, a PNG zlib "
-                         f"level 0 to 9, or an EXR "
-                         f"compression: {', '.join(EXR_LOSSLESS)} (lossless), "
-                         f"{', '.join(EXR_LOSSY)} (lossy)")
+        raise ValueProblem(f"unknown compression '{text}': use fast, default or small, a PNG "
+                           f"zlib level 0 to 9, or an EXR "
+                           f"compression: {', '.join(EXR_LOSSLESS)} (lossless), "
+                           f"{', '.join(EXR_LOSSY)} (lossy)",
+                           hint=did_you_mean(name, COMPRESSION_KEYWORDS + EXR_LOSSLESS +
+                                             EXR_LOSSY))
     return value
 
 

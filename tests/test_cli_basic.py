@@ -98,3 +98,36 @@ def test_usage_error_exit_2(run_cli):
 def test_verbose_shows_traceback(tmp_path, run_cli):
     res = run_cli("--verbose", "info", tmp_path / "missing.png")
     assert res.code == 4 and "Traceback" in res.err
+
+
+@pytest.mark.parametrize("args", [
+    ("--verbose", "info", "{missing}"), ("info", "{missing}", "--verbose"),
+    ("info", "{missing}", "-v"), ("info", "-v", "{missing}")])
+def test_global_options_work_after_the_command_too(tmp_path, run_cli, args):
+    res = run_cli(*[a.format(missing=tmp_path / "missing.png") for a in args])
+    assert res.code == 4 and "Traceback" in res.err, res.err
+
+
+def test_quiet_and_max_samples_work_before_and_after_the_command(tmp_path, run_cli):
+    images.write_image(tmp_path / "h.png", np.zeros((8, 8, 1), np.float32))
+    for args in (("-q", "normal", tmp_path / "h.png", "-o", tmp_path / "n.png"),
+                 ("normal", tmp_path / "h.png", "-o", tmp_path / "n.png", "-q")):
+        res = run_cli(*args)
+        assert res.code == 0 and res.err == "", res.err
+    for args in (("--max-samples", "10", "info", tmp_path / "h.png"),
+                 ("info", tmp_path / "h.png", "--max-samples", "10")):
+        res = run_cli(*args)
+        assert res.code == 4 and "budget of 10 samples" in res.err, res.err
+    assert run_cli("info", tmp_path / "h.png").code == 0   # for that command only
+
+
+def test_choice_options_say_which_choice_was_meant(tmp_path, run_cli):
+    images.write_image(tmp_path / "h.png", np.zeros((8, 8, 1), np.float32))
+    res = run_cli("normal", tmp_path / "h.png", "-o", tmp_path / "n.png", "--kernel", "sobell")
+    assert res.code == 2 and "Did you mean 'sobel'?" in res.err, res.err
+    res = run_cli("normal", tmp_path / "h.png", "-o", tmp_path / "n.exr",
+                  "--compression", "zipp")
+    assert res.code == 2 and "did you mean 'zip'?" in res.err, res.err
+    assert "--compression: unknown compression 'zipp'" in res.err   # the label once
+    assert "'compression'" not in res.err
+    assert not (tmp_path / "n.exr").exists()

@@ -120,6 +120,119 @@ def test_unknown_variable(workdir):
         validate(doc)
 
 
+def test_every_problem_of_every_product_is_reported_in_one_run(workdir, run_cli):
+    path = write_recipe(workdir, """\
+        version: 1
+        inputs:
+          height: demo/height.png
+          sky: demo/sky.exr
+        products:
+          normal:
+            op: normal
+            height: height
+            scal: 0.05
+            boarder: wrap
+            output: out/normal.png
+          cube:
+            op: cubemap
+            equirect: skyy
+            size: -3
+            output: out/cube.exr
+        """)
+    res = run_cli("bake", path)
+    assert res.code == 3, res.err
+    assert "4 problems" in res.err
+    for where, text in [(":9:5", "did you mean 'scale'"), (":10:5", "did you mean 'border'"),
+                        (":14:15", "did you mean 'sky'"), (":15:11", "out of range")]:
+        assert f"r.yaml{where}" in res.err and text in res.err, (where, res.err)
+
+
+def test_set_of_an_unknown_variable_is_refused_with_the_nearest(workdir, run_cli):
+    path = write_recipe(workdir, """\
+        version: 1
+        vars: {bump: 0.05}
+        inputs: {height: demo/height.png}
+        products:
+          normal: {op: normal, height: height, scale: "${bump}", output: out/n.png}
+        """)
+    res = run_cli("plan", path, "--set", "bumpp=0.1")
+    assert res.code == 2 and "--set bumpp" in res.err and "did you mean 'bump'" in res.err
+    # a variable the recipe uses without a default under vars: is one it has
+    path.write_text(path.read_text().replace("vars: {bump: 0.05}\n", ""))
+    assert run_cli("plan", path, "--set", "bump=0.1").code == 0
+
+
+def test_variables_that_name_variables_are_expanded_or_refused(workdir):
+    text = "version: 1\nvars:\n  v0: ${v1}-${v1}\n  v1: ${v2}${v2}\n  v2: ab\n" \
+        "inputs: {h: demo/height.png}\nproducts:\n  n: {op: normal, height: h, " \
+        "output: 'out/${v0}.png'}\n"
+    recipe = validate(load_text(text, workdir / "r.yaml"))
+    assert recipe.products["n"].output.name == "abab-abab.png"
+    # 40 deep, each doubling: 2**40 characters, refused at the variable
+    deep = ["version: 1", "vars:"] + [f"  v{i}: ${{v{i + 1}}}${{v{i + 1}}}" for i in range(40)]
+    deep += ["  v40: ab", "inputs: {h: demo/height.png}", "products:",
+             "  n: {op: normal, height: h, output: 'out/${v0}.png'}", ""]
+    with pytest.raises(RecipeError, match=r"r\.yaml:\d+:\d+: variables expand the recipe "
+                                          r"beyond"):
+        validate(load_text("\n".join(deep), workdir / "r.yaml"))
+    cycle = text.replace("v2: ab", "v2: x${v0}")
+    with pytest.raises(RecipeError, match=r"r\.yaml:3:\d+: variables refer to themselves: "
+                                          r"v0 -> v1 -> v2 -> v0"):
+        validate(load_text(cycle, workdir / "r.yaml"))
+
+
+@pytest.mark.parametrize("output,message", [
+    ("out/{index:>5000000000}.png", "at most 4096 wide"),
+    ("out/{index:.999999999999999}.png", "at most 4096 wide"),
+    ("out/{index:>{index}}.png", "cannot hold a field"),
+    ("out/{indx}.png", "did you mean '{index}'"),
+    ("out/{item.__class__}.png", "unknown field"),
+])
+def test_for_each_templates_are_bounded_before_formatting(workdir, output, message):
+    doc = load_text("version: 1\nproducts:\n  n:\n    op: normal\n    for_each: "
+                    "[demo/height.png]\n    height: '{item}'\n    output: '" + output + "'\n",
+                    workdir / "r.yaml")
+    with pytest.raises(RecipeError, match=r"r\.yaml:7:13: product 'n': bad template") as info:
+        validate(doc)
+    assert message in str(info.value)
+
+
+@pytest.mark.parametrize("text,value", [("1e-3", 0.001), ("1E-3", 0.001), ("-2.5e-2", -0.025),
+                                        ("1e2", 100.0), ("0.05", 0.05), ("3", 3.0)])
+def test_numbers_are_read_as_users_write_them(workdir, text, value):
+    doc = load_text("version: 1\ninputs: {h: demo/height.png}\nproducts:\n  n: {op: normal, "
+                    f"height: h, scale: {text}, output: out/n.png}}\n", workdir / "r.yaml")
+    assert validate(doc).products["n"].params["scale"] == value
+
+
+def test_huge_numbers_are_recipe_errors_at_their_position(workdir, run_cli):
+    for digits, message in [(5000, "5,000 digits is longer"), (400, "beyond the range")]:
+        path = write_recipe(workdir, "version: 1\ninputs: {h: demo/height.png}\nproducts:\n"
+                            "  n:\n    op: normal\n    height: h\n    scale: " + "1" * digits +
+                            "\n    output: out/n.png\n")
+        res = run_cli("plan", path)
+        assert res.code == 3 and "r.yaml:7:12" in res.err and message in res.err, res.err
+
+
+@pytest.mark.parametrize("value,message", [
+    ("0.5\n    invert: true", "--set bump: YAML syntax error"),
+    ("[1, 2", "--set bump: YAML syntax error"),
+    ("1" * 5000, "--set bump: a number of 5,000 digits"),
+])
+def test_set_values_that_are_not_values_are_usage_errors(workdir, run_cli, value, message):
+    path = write_recipe(workdir, """\
+        version: 1
+        vars: {bump: 0.05}
+        inputs: {height: demo/height.png}
+        products:
+          normal: {op: normal, height: height, scale: "${bump}", output: out/n.png}
+        """)
+    res = run_cli("plan", path, "--set", f"bump={value}")
+    assert res.code == 2 and message in res.err and "internal" not in res.err, res.err
+    res = run_cli("plan", path, "--set", "bump=1e-3")
+    assert res.code == 0, res.err
+
+
 # ------------------------------------------------------------------ demand-driven runs
 
 def test_texture_only_bake_ignores_a_missing_mesh_and_imports_no_mesh_package(workdir):
@@ -173,8 +286,9 @@ def test_incremental_runs_and_plan_reasons(workdir, run_cli):
     assert "up to date  normal" in plan and "never built" in plan  # bumped was never built
     res = run_cli("bake", path, "normal", "cube")
     assert "up to date" in res.err and out.stat().st_mtime_ns == mtime
-    # an unused variable override changes nothing
-    assert "up to date  normal" in run_cli("plan", path, "normal", "--set", "x=1").out
+    # a variable the recipe does not have is refused, never ignored
+    res = run_cli("plan", path, "normal", "--set", "x=1")
+    assert res.code == 2 and "--set x" in res.err and "no variable 'x'" in res.err
     # a parameter change
     path.write_text(path.read_text().replace("scale: 0.05", "scale: 0.06"))
     assert "run  normal  (parameter changed)" in run_cli("plan", path, "normal").out

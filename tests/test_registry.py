@@ -18,7 +18,7 @@ from bakery.registry import OPS, MipFamily, commands, get_op
 from bakery.registry.docs import blocks, render
 
 ROOT = Path(__file__).resolve().parents[1]
-COMMON_OPTIONS = {"output", "report_path", "quiet"}
+COMMON_OPTIONS = {"output", "report_path", "quiet", "verbose", "max_samples"}   # + global
 
 
 @pytest.mark.parametrize("command", sorted(commands()))

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 from bakery.errors import RecipeError
-from bakery.recipe.schema import Recipe, _did_you_mean
+from bakery.recipe.schema import Recipe
+from bakery.values import did_you_mean
 
 
 def dependencies(recipe: Recipe, name: str) -> list[str]:
@@ -48,7 +49,7 @@ def expand_targets(recipe: Recipe, targets: list[str] | None) -> list[str] | Non
             out.extend(recipe.batches[t].products)
         else:
             names = list(recipe.products) + list(recipe.batches)
-            hint = _did_you_mean(t, names) or f"the recipe has {', '.join(names[:20])}" + \
+            hint = did_you_mean(t, names) or f"the recipe has {', '.join(names[:20])}" + \
                 (" ..." if len(names) > 20 else "")
             raise RecipeError(f"{recipe.path}: no product or batch named '{t}'", hint=hint)
     return out

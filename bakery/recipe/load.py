@@ -12,6 +12,8 @@ recipe error before anything is built from it.
 
 from __future__ import annotations
 
+import functools
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -57,7 +59,7 @@ def load_text(text: str, path: str | Path = "<recipe>") -> Document:
     if "\0" in text:
         raise RecipeError(f"{path}: the recipe contains a NUL character",
                           hint="is it a text file? Recipes are YAML text")
-    loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)(text)  # libyaml: ~10x faster
+    loader = _loader_class()(text)
     try:
         node = loader.get_single_node()
         if node is None:
@@ -92,6 +94,59 @@ def load_text(text: str, path: str | Path = "<recipe>") -> Document:
 
 
 _STR_TAG = "tag:yaml.org,2002:str"
+_INT_TAG = "tag:yaml.org,2002:int"
+#: Most digits of an integer in a recipe (Python's limit for converting text to int).
+MAX_INT_DIGITS = 4300
+#: Numbers with an exponent but no dot (``1e-3``, ``1e40``), which YAML 1.1 (PyYAML) reads
+#: as strings and YAML 1.2 and people read as numbers.
+_FLOAT_EXPONENT = r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"
+
+
+@functools.lru_cache(maxsize=1)
+def _loader_class():
+    """The safe loader (libyaml's where present: about 10x faster) reading numbers as users
+    write them: ``1e-3`` is a float, as ``1.0e-3`` is."""
+    import yaml
+
+    class RecipeLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
+        pass
+
+    RecipeLoader.add_implicit_resolver("tag:yaml.org,2002:float", re.compile(_FLOAT_EXPONENT),
+                                       list("-+0123456789."))
+    return RecipeLoader
+
+
+def parse_value(text: str):
+    """One YAML value as a recipe reads it (``--set NAME=VALUE``); :class:`ValueError` saying
+    what is wrong when it is not one (a syntax error, a mapping spread over lines, an integer
+    of more than :data:`MAX_INT_DIGITS` digits)."""
+    import yaml
+
+    try:
+        doc = load_text(text, "<value>")
+    except RecipeError as exc:
+        raise ValueError(exc.message.removeprefix("<value>:").lstrip("0123456789:").strip()
+                         ) from None
+    except yaml.YAMLError as exc:   # pragma: no cover - load_text turns these into RecipeError
+        raise ValueError(" ".join(str(exc).split())) from None
+    return doc.data
+
+
+def _scalar(loader, node, path):
+    """A scalar node's value; an integer too long to convert is refused at its position."""
+    if node.tag == _STR_TAG:
+        return node.value
+    if node.tag == _INT_TAG and len(node.value) > MAX_INT_DIGITS:
+        mark = node.start_mark
+        raise RecipeError(f"{path}:{mark.line + 1}:{mark.column + 1}: a number of "
+                          f"{len(node.value):,} digits is longer than a recipe takes "
+                          f"({MAX_INT_DIGITS:,})", hint="write a shorter number")
+    try:
+        return loader.construct_object(node, deep=True)
+    except (ValueError, OverflowError) as exc:
+        mark = node.start_mark
+        raise RecipeError(f"{path}:{mark.line + 1}:{mark.column + 1}: cannot read the value "
+                          f"{node.value[:40]!r}: {exc}") from None
 
 
 def _build(loader, node, keys, positions, path, key_positions):
@@ -105,7 +160,7 @@ def _build(loader, node, keys, positions, path, key_positions):
                           f"more than {MAX_DEPTH} levels deep", hint="flatten the recipe")
     positions[keys] = (mark.line + 1, mark.column + 1)
     if isinstance(node, yaml.ScalarNode):
-        return node.value if node.tag == _STR_TAG else loader.construct_object(node, deep=True)
+        return _scalar(loader, node, path)
     if isinstance(node, yaml.SequenceNode):
         return [_build(loader, child, keys + (i,), positions, path, key_positions)
                 for i, child in enumerate(node.value)]
@@ -115,8 +170,7 @@ def _build(loader, node, keys, positions, path, key_positions):
         for key_node, value_node in node.value:
             kmark = key_node.start_mark
             if isinstance(key_node, yaml.ScalarNode):
-                key = key_node.value if key_node.tag == _STR_TAG else \
-                    loader.construct_object(key_node, deep=True)
+                key = _scalar(loader, key_node, path)
             else:
                 raise RecipeError(f"{path}:{kmark.line + 1}:{kmark.column + 1}: a mapping key "
                                   "must be a plain value, not a list or mapping")

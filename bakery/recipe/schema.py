@@ -27,7 +27,6 @@ products as a target.
 
 from __future__ import annotations
 
-import difflib
 import functools
 import glob as globmod
 import os
@@ -36,8 +35,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from bakery.errors import RecipeError
-from bakery.recipe.load import Document
+from bakery.recipe.load import MAX_RECIPE_BYTES, Document
 from bakery.registry import OPS, MipFamily, OpSpec, Param, ParamError
+from bakery.values import closest, did_you_mean
 
 SCHEMA_VERSION = 1
 EXPECT_KEYS = {
@@ -118,36 +118,132 @@ def _err(doc: Document, keys, message: str, hint: str | None = None, product: st
     return RecipeError(f"{where}: {label}{message}", hint=hint)
 
 
-def _did_you_mean(word: str, options) -> str | None:
-    close = difflib.get_close_matches(str(word), list(options), n=1)
-    return f"did you mean '{close[0]}'?" if close else None
 
 
 _VAR = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)\}")
+#: The most characters ``${variable}`` substitution and ``for_each`` templates may add to a
+#: recipe, all strings together (a recipe file is at most this many bytes itself).
+MAX_EXPANSION = MAX_RECIPE_BYTES
+#: How deep variables may name variables (``a: ${b}``, ``b: ${c}``, ...).
+MAX_VARIABLE_DEPTH = 64
 
 
-def _substitute(value, variables, doc, keys):
+class _Budget:
+    """The characters substitution and templates have made so far, against
+    :data:`MAX_EXPANSION`: refused before a string beyond it is built."""
+
+    def __init__(self):
+        self.made = 0
+
+    def take(self, size: int, doc, keys, what: str, product: str | None = None) -> None:
+        self.made += size
+        if self.made > MAX_EXPANSION:
+            raise _err(doc, keys, f"{what} expand the recipe beyond {MAX_EXPANSION:,} "
+                       "characters", product=product,
+                       hint="variables and templates that double themselves grow "
+                            "exponentially; write the value out instead")
+
+
+def _used_variables(value, found: set) -> set:
+    """The names of every ``${name}`` in the strings of ``value`` (nested ones included)."""
+    stack = [value]
+    while stack:
+        v = stack.pop()
+        if isinstance(v, str):
+            if "${" in v:
+                found.update(_VAR.findall(v))
+        elif isinstance(v, dict):
+            stack.extend(v.values())
+        elif isinstance(v, list):
+            stack.extend(v)
+    return found
+
+
+def _check_overrides(doc, variables: dict, overrides: dict) -> None:
+    """Refuse a ``--set NAME`` the recipe neither defines under ``vars:`` nor uses as
+    ``${NAME}`` (a typo would be ignored otherwise): usage error, with the nearest name."""
+    from bakery.errors import UsageError
+
+    unknown = [k for k in overrides if k not in variables]
+    if not unknown:
+        return
+    used = _used_variables(doc.data, set())
+    for name in unknown:
+        if name not in used:
+            names = sorted(set(variables) | used)
+            raise UsageError(f"--set {name}: the recipe {doc.path} has no variable '{name}'",
+                             hint=did_you_mean(name, names) or
+                             (f"its variables: {', '.join(names[:20])}" if names else
+                              "it has no variables: define them under vars:"))
+
+
+def _resolve_variables(variables: dict, doc, budget: _Budget) -> dict:
+    """``variables`` with the ``${name}`` in their own values replaced, deepest first, within
+    :data:`MAX_EXPANSION` and :data:`MAX_VARIABLE_DEPTH`; a variable that names itself
+    (directly or not) is refused, naming the cycle."""
+    done: dict = {}
+
+    def resolve(name: str, chain: list):
+        if name in done:
+            return done[name]
+        keys = ("vars", name)
+        if name in chain:
+            cycle = " -> ".join(chain[chain.index(name):] + [name])
+            raise _err(doc, keys, f"variables refer to themselves: {cycle}",
+                       hint="a variable cannot name itself, directly or not")
+        if len(chain) >= MAX_VARIABLE_DEPTH:
+            raise _err(doc, keys, f"variables name variables more than {MAX_VARIABLE_DEPTH} "
+                       "deep", hint="write the value out instead")
+        lookup = _lookup(variables, doc, lambda n: resolve(n, chain + [name]))
+        done[name] = _expand(variables[name], lookup, doc, keys, budget)
+        return done[name]
+
+    for name in variables:
+        resolve(name, [])
+    return done
+
+
+def _lookup(variables, doc, get=None):
+    """``find(name, keys)``: the value of variable ``name`` (through ``get`` when given), or
+    the unknown-variable error at ``keys``."""
+    def find(name, keys):
+        if name not in variables:
+            raise _err(doc, keys, f"unknown variable '${{{name}}}'",
+                       hint=did_you_mean(name, variables) or "define it under vars:")
+        return get(name) if get else variables[name]
+    return find
+
+
+def _expand(value, lookup, doc, keys, budget: _Budget):
+    """``value`` with every ``${name}`` in its strings replaced by ``lookup(name, keys)``: a
+    whole string ``${name}`` by the value itself (any type), else by its text."""
     if isinstance(value, str):
+        if "${" not in value:
+            return value
         whole = _VAR.fullmatch(value)
         if whole:
-            name = whole.group(1)
-            if name not in variables:
-                raise _err(doc, keys, f"unknown variable '${{{name}}}'",
-                           hint=_did_you_mean(name, variables) or "define it under vars:")
-            return variables[name]
-
-        def repl(m):
-            if m.group(1) not in variables:
-                raise _err(doc, keys, f"unknown variable '${{{m.group(1)}}}'",
-                           hint=_did_you_mean(m.group(1), variables) or "define it under vars:")
-            return str(variables[m.group(1)])
-
-        return _VAR.sub(repl, value)
+            return lookup(whole.group(1), keys)
+        pieces = []
+        end = size = 0
+        for m in _VAR.finditer(value):
+            text = lookup(m.group(1), keys)
+            text = text if isinstance(text, str) else str(text)
+            pieces += [value[end:m.start()], text]
+            size += m.start() - end + len(text)
+            end = m.end()
+        pieces.append(value[end:])
+        budget.take(size + len(value) - end, doc, keys, "variables")
+        return "".join(pieces)
     if isinstance(value, dict):
-        return {k: _substitute(v, variables, doc, keys + (k,)) for k, v in value.items()}
+        return {k: _expand(v, lookup, doc, keys + (k,), budget) for k, v in value.items()}
     if isinstance(value, list):
-        return [_substitute(v, variables, doc, keys + (i,)) for i, v in enumerate(value)]
+        return [_expand(v, lookup, doc, keys + (i,), budget) for i, v in enumerate(value)]
     return value
+
+
+def _substitute(value, variables, doc, keys, budget: _Budget | None = None):
+    """``value`` with the (resolved) ``variables`` substituted; see :func:`_expand`."""
+    return _expand(value, _lookup(variables, doc), doc, keys, budget or _Budget())
 
 
 def _check_param(doc, keys, product, spec: Param, value):
@@ -197,16 +293,59 @@ class Batch:
     folders: list
 
 
-def _fill(value, fields: dict):
-    """``value`` with every string in it (nested mappings and lists included, so ``expect:``
-    too) formatted from the template ``fields``."""
-    if isinstance(value, str):
-        return value.format_map(fields)
-    if isinstance(value, dict):
-        return {k: _fill(v, fields) for k, v in value.items()}
-    if isinstance(value, list):
-        return [_fill(v, fields) for v in value]
-    return value
+#: Widest field a template may format (``{index:>N}``), and the most precision it may ask.
+MAX_TEMPLATE_WIDTH = 4096
+
+
+class _Templates:
+    """Fills ``for_each`` templates: each distinct string is checked once (only the
+    :data:`TEMPLATE_FIELDS`, no attribute or index lookups, no nested fields, widths and
+    precisions at most :data:`MAX_TEMPLATE_WIDTH`) and every filled string counts against
+    the recipe's expansion budget."""
+
+    def __init__(self, budget: _Budget):
+        self.budget = budget
+        self.checked: set = set()
+
+    def check(self, text: str) -> None:
+        if text in self.checked:
+            return
+        import string
+
+        for _, field_name, spec, _ in string.Formatter().parse(text):
+            if field_name is None:
+                continue
+            if field_name not in TEMPLATE_FIELDS:
+                close = closest(field_name, TEMPLATE_FIELDS)
+                raise ValueError(f"unknown field '{{{field_name}}}' in '{text}'" +
+                                 (f" (did you mean '{{{close}}}'?)" if close else ""))
+            if "{" in spec:
+                raise ValueError(f"a format spec cannot hold a field: '{text}'")
+            if any(len(n) > 4 or int(n) > MAX_TEMPLATE_WIDTH for n in re.findall(r"\d+", spec)):
+                raise ValueError(f"a field is at most {MAX_TEMPLATE_WIDTH} wide or precise, "
+                                 f"not '{{{field_name}:{spec}}}'")
+        self.checked.add(text)
+
+    def fill(self, value, fields: dict, doc, keys, product: str):
+        """``value`` with every string in it (nested mappings and lists included, so
+        ``expect:`` too) formatted from the template ``fields``."""
+        if isinstance(value, str):
+            if "{" not in value and "}" not in value:
+                return value
+            try:
+                self.check(value)
+                text = value.format_map(fields)
+            except (KeyError, ValueError, IndexError, AttributeError) as exc:
+                raise _err(doc, keys, f"bad template: {exc}", product=product,
+                           hint="templates may use " +
+                           ", ".join(f"{{{f}}}" for f in TEMPLATE_FIELDS)) from None
+            self.budget.take(len(text), doc, keys, "for_each templates", product)
+            return text
+        if isinstance(value, dict):
+            return {k: self.fill(v, fields, doc, keys + (k,), product) for k, v in value.items()}
+        if isinstance(value, list):
+            return [self.fill(v, fields, doc, keys + (i,), product) for i, v in enumerate(value)]
+        return value
 
 
 def glob_folders(root: Path, pattern: str) -> list[Path]:
@@ -235,7 +374,7 @@ def _batch_items(doc, name, spec, root: Path, keys):
         for k in spec:
             if k not in FOR_EACH_KEYS:
                 raise _err(doc, keys + (k,), f"unknown for_each key '{k}'", product=name,
-                           at_key=True, hint=_did_you_mean(k, FOR_EACH_KEYS) or
+                           at_key=True, hint=did_you_mean(k, FOR_EACH_KEYS) or
                            "for_each takes glob: or items:, and as:")
         if "as" in spec:
             template = spec["as"]
@@ -258,12 +397,13 @@ def _batch_items(doc, name, spec, root: Path, keys):
                "{items: [...]} (and optionally as: TEMPLATE)", product=name)
 
 
-def _expand_batches(doc, products: dict, root: Path, problems: _Problems):
+def _expand_batches(doc, products: dict, root: Path, problems: _Problems, budget: _Budget):
     """``for_each`` products -> one product per item, with templates filled in everywhere
     (``expect:`` included). Two items that would make one product name are refused, both
     named. Returns the expanded products and the batches."""
     out: dict = {}
     batches: dict = {}
+    templates = _Templates(budget)
     made: dict = {}    # product name -> the item (or "a product of its own") that made it
     for name, body in products.items():
         if not isinstance(body, dict) or "for_each" not in body:
@@ -282,14 +422,9 @@ def _expand_batches(doc, products: dict, root: Path, problems: _Problems):
                 fields = {"item": item, "stem": path.stem, "name": path.name,
                           "parent": path.parent.name, "dir": path.parent.as_posix(),
                           "index": index}
-                try:
-                    key = f"{name}[{as_template.format_map(fields)}]"
-                    filled = {k: _fill(v, fields) for k, v in template.items()}
-                except (KeyError, ValueError, IndexError, AttributeError) as exc:
-                    raise _err(doc, ("products", name), f"bad template: {exc}",
-                               hint="templates may use " +
-                               ", ".join(f"{{{f}}}" for f in TEMPLATE_FIELDS),
-                               product=name) from None
+                key = f"{name}[{templates.fill(as_template, fields, doc, keys + ('as',), name)}]"
+                filled = {k: templates.fill(v, fields, doc, ("products", name, k), name)
+                          for k, v in template.items()}
                 if key in made:
                     first = made[key]
                     other = "a product of that name" if first is None else f"item '{first}'"
@@ -325,7 +460,7 @@ def validate(doc: Document, overrides: dict | None = None,
     for key in data:
         if key not in TOP_KEYS:
             problems.add(_err(doc, (key,), f"unknown top-level key '{key}'", at_key=True,
-                              hint=_did_you_mean(key, TOP_KEYS) or
+                              hint=did_you_mean(key, TOP_KEYS) or
                               f"use {', '.join(TOP_KEYS)}"))
     if data.get("version") != SCHEMA_VERSION:
         problems.add(_err(doc, ("version",), f"version must be {SCHEMA_VERSION}, not "
@@ -335,10 +470,13 @@ def validate(doc: Document, overrides: dict | None = None,
         problems.add(_err(doc, ("vars",), "vars must be a mapping of names to values"))
         problems.check()
     variables = dict(variables)
-    for k, v in (overrides or {}).items():
-        variables[k] = v
+    _check_overrides(doc, variables, overrides or {})
+    variables.update(overrides or {})
+    budget = _Budget()
     try:
-        data = _substitute({k: v for k, v in data.items() if k != "vars"}, variables, doc, ())
+        variables = _resolve_variables(variables, doc, budget)
+        data = _substitute({k: v for k, v in data.items() if k != "vars"}, variables, doc, (),
+                           budget)
     except RecipeError as exc:
         problems.add(exc)
         problems.check()
@@ -371,7 +509,7 @@ def validate(doc: Document, overrides: dict | None = None,
                               at_key=True, hint="quote the name, or use letters, digits and _"))
         else:
             named[name] = body
-    expanded, batches = _expand_batches(doc, named, root, problems)
+    expanded, batches = _expand_batches(doc, named, root, problems, budget)
     names = set(expanded) | set(named)
     for name in sorted(set(inputs) & names):
         problems.add(_err(doc, ("products", name), f"'{name}' names both an input and a "
@@ -565,76 +703,108 @@ def _nearest_writable_folder(folder: str) -> str | None:
 
 
 def _product(doc, name, body, keys, batch, inputs, product_names, root) -> Product:
+    """The product ``name`` checked; every problem it has is raised together (a
+    :class:`RecipeErrors` when there are several), so one run shows them all."""
+    from bakery.errors import RecipeErrors
+
     if not isinstance(body, dict):
         raise _err(doc, keys, "a product is a mapping with an 'op' and its parameters",
                    product=name)
     op_name = body.get("op")
     if not isinstance(op_name, str) or op_name not in OPS:
         raise _err(doc, keys + ("op",), f"unknown op {op_name!r}", product=name,
-                   hint=_did_you_mean(op_name, OPS) or f"use one of {', '.join(OPS)}")
+                   hint=did_you_mean(op_name, OPS) or f"use one of {', '.join(OPS)}")
     spec = OPS[op_name]
+    errors: list = []
+
+    def problem(at, message, hint=None, at_key=False):
+        errors.append(_err(doc, at, message, hint=hint, product=name, at_key=at_key))
+
     slots = {slot.name: slot for slot in spec.slots}
     allowed = set(PRODUCT_KEYS) | set(slots) | set(spec.param_names)
     for key in body:
         if key not in allowed:
-            raise _err(doc, keys + (key,), f"unknown key '{key}' for op '{op_name}'",
-                       product=name, at_key=True, hint=_did_you_mean(key, allowed) or
-                       f"{op_name} takes {', '.join(sorted(allowed))}")
+            problem(keys + (key,), f"unknown key '{key}' for op '{op_name}'", at_key=True,
+                    hint=did_you_mean(key, allowed) or
+                    f"{op_name} takes {', '.join(sorted(allowed))}")
     refs = {}
     for slot in spec.slots:
         value = body.get(slot.name)
         if value is None:
             if slot.required:
-                raise _err(doc, keys, f"op '{op_name}' needs input '{slot.name}' ({slot.help})",
-                           product=name, hint=f"name an input or product: {slot.name}: NAME")
+                problem(keys, f"op '{op_name}' needs input '{slot.name}' ({slot.help})",
+                        hint=f"name an input or product: {slot.name}: NAME")
             continue
         if not isinstance(value, str):
-            raise _err(doc, keys + (slot.name,), f"input '{slot.name}' must name an input or "
-                       "product", product=name)
-        if value in inputs:
+            problem(keys + (slot.name,), f"input '{slot.name}' must name an input or product")
+        elif value in inputs:
             refs[slot.name] = Ref("input", value)
         elif value in product_names:
             refs[slot.name] = Ref("product", value)
         elif batch is not None:
             refs[slot.name] = Ref("path", str(root / value))
         else:
-            raise _err(doc, keys + (slot.name,), f"'{value}' is neither an input nor a product",
-                       product=name, hint=_did_you_mean(value, set(inputs) | product_names))
-    given = {p.name: _check_param(doc, keys + (p.name,), name, p, body[p.name])
-             for p in spec.params if p.name in body}
+            problem(keys + (slot.name,), f"'{value}' is neither an input nor a product",
+                    hint=did_you_mean(value, set(inputs) | product_names))
+    given = {}
+    for p in spec.params:
+        if p.name in body:
+            try:
+                given[p.name] = _check_param(doc, keys + (p.name,), name, p, body[p.name])
+            except RecipeError as exc:
+                errors.append(exc)
     output = body.get("output")
     if not isinstance(output, str) or not output or "\0" in output:
-        raise _err(doc, keys, "every product needs an 'output' path", product=name)
-    out_path = root / output
+        problem(keys, "every product needs an 'output' path")
+        out_path = None
+    else:
+        out_path = root / output
+    checked = _expect_entries(doc, name, body, keys, root, errors)
+    if errors:
+        raise errors[0] if len(errors) == 1 else RecipeErrors(errors)
     try:
         params = spec.validate(given, set(refs), out_path)
     except ParamError as exc:   # a rule tying parameters together, or a missing one
         at = keys + (exc.param,) if exc.param in body else keys
         raise _err(doc, at, exc.message, hint=exc.hint, product=name) from None
     extra = {p.name: root / params[p.name] for p in spec.params if p.writes and params[p.name]}
+    return Product(name, spec, params, refs, out_path, extra, checked, doc.where(*keys))
+
+
+def _expect_entries(doc, name, body, keys, root, errors: list) -> list:
+    """The product's ``expect:`` entries checked (goldens resolved against ``root``); each
+    problem is appended to ``errors``."""
     expect = body.get("expect") or []
     expect = [expect] if isinstance(expect, dict) else expect
     if not isinstance(expect, list):
-        raise _err(doc, keys + ("expect",), "expect is a mapping or a list of mappings",
-                   product=name)
+        errors.append(_err(doc, keys + ("expect",), "expect is a mapping or a list of "
+                           "mappings", product=name))
+        return []
     checked = []
     for i, e in enumerate(expect):
         ek = keys + ("expect",) + ((i,) if isinstance(body.get("expect"), list) else ())
         if not isinstance(e, dict) or "golden" not in e:
-            raise _err(doc, ek, "an expect entry needs a 'golden' file", product=name)
+            errors.append(_err(doc, ek, "an expect entry needs a 'golden' file", product=name))
+            continue
+        fine = True
         for k, v in e.items():
             if k not in EXPECT_KEYS:
-                raise _err(doc, ek + (k,), f"unknown expect key '{k}'", product=name, at_key=True,
-                           hint=_did_you_mean(k, EXPECT_KEYS))
+                errors.append(_err(doc, ek + (k,), f"unknown expect key '{k}'", product=name,
+                                   at_key=True, hint=did_you_mean(k, EXPECT_KEYS)))
+                fine = False
+                continue
             t = EXPECT_KEYS[k][0]
             if t is float and isinstance(v, int) and not isinstance(v, bool):
                 v = float(v)
             if not isinstance(v, t) or isinstance(v, bool):
-                raise _err(doc, ek + (k,), f"expect '{k}' must be {t.__name__}", product=name)
-        item = dict(e)
-        item["golden"] = root / e["golden"]
-        checked.append(item)
-    return Product(name, spec, params, refs, out_path, extra, checked, doc.where(*keys))
+                errors.append(_err(doc, ek + (k,), f"expect '{k}' must be {t.__name__}",
+                                   product=name))
+                fine = False
+        if fine:
+            item = dict(e)
+            item["golden"] = root / e["golden"]
+            checked.append(item)
+    return checked
 
 
 def json_schema() -> dict:

@@ -22,6 +22,9 @@ from pathlib import Path
 
 from bakery.errors import UsageError
 
+#: The largest integer a float parameter takes (float's largest finite value).
+MAX_FLOAT_INT = int(1.7976931348623157e308)
+
 REQUIRED = object()
 """The default of a parameter that must be given."""
 
@@ -99,6 +102,10 @@ class Param:
             raise ParamError(self.name, f"'{self.name}' needs a value")
         t = self.type
         if t is float and isinstance(value, int) and not isinstance(value, bool):
+            if abs(value) > MAX_FLOAT_INT:   # float() would raise OverflowError
+                raise ParamError(self.name, f"'{self.name}': an integer of "
+                                 f"{len(str(abs(value)))} digits is beyond the range of a "
+                                 "float")
             value = float(value)
         if t is str and isinstance(value, (int, float)) and not isinstance(value, bool):
             value = str(value)   # depth: 8, compression: 1 (YAML reads them as numbers)
@@ -110,12 +117,11 @@ class Param:
         if t is str and "\0" in value:
             raise ParamError(self.name, f"'{self.name}' contains a NUL character")
         if self.choices and value not in self.choices:
-            import difflib
+            from bakery.values import did_you_mean
 
-            close = difflib.get_close_matches(value, self.choices, n=1)
             raise ParamError(self.name, f"'{self.name}' must be one of "
                              f"{', '.join(self.choices)}, not '{value}'",
-                             hint=f"did you mean '{close[0]}'?" if close else None)
+                             hint=did_you_mean(value, self.choices))
         if (self.min is not None and value < self.min) or \
                 (self.max is not None and value > self.max):
             raise ParamError(self.name, f"'{self.name}' = {value} is out of range "
@@ -123,8 +129,8 @@ class Param:
         if self.parse is not None:
             try:
                 self.parse(value)
-            except ValueError as exc:
-                raise ParamError(self.name, f"'{self.name}': {exc}") from None
+            except ValueError as exc:   # its message names what it is about
+                raise ParamError(self.name, str(exc), hint=getattr(exc, "hint", None)) from None
         return value
 
 
