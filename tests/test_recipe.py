@@ -352,6 +352,24 @@ def test_depfile_and_report(workdir, run_cli):
     assert rep["products"][0]["report"]["figures"]["encoding_error_max_deg"] < 0.5
 
 
+@pytest.mark.parametrize("flag", ["--report", "--depfile"])
+@pytest.mark.parametrize("name,what", [
+    (".r.yaml.bakery-state.json", "the recipe's state"),
+    (".r.yaml.bakery-state.json.lock", "the recipe's state"),
+    (".r.yaml.bakery-state.json.journal", "the recipe's state"),
+    ("r.yaml", "the recipe"), ("demo/height.png", "input 'height'"),
+    ("out/normal.png", "the output of product 'normal'")])
+def test_run_files_never_overwrite_what_the_run_reads_or_keeps(workdir, run_cli, flag, name,
+                                                               what):
+    path = write_recipe(workdir, BASIC)
+    assert run_cli("bake", path, "normal", "-q").code == 0
+    before = {p: p.read_bytes() for p in workdir.rglob("*") if p.is_file()}
+    res = run_cli("bake", path, "normal", flag, workdir / name, "-q")
+    assert res.code == 2, res.err
+    assert f"{flag} {workdir / name} would overwrite {what}" in res.err
+    assert {p: p.read_bytes() for p in workdir.rglob("*") if p.is_file()} == before
+
+
 def test_batch_products_expand(workdir, run_cli):
     shutil.copy(workdir / "demo" / "height.png", workdir / "demo" / "second.png")
     path = write_recipe(workdir, """\

@@ -860,15 +860,25 @@ def json_schema() -> dict:
 
 
 def check_run_files(recipe: Recipe, writes: dict) -> None:
-    """Refuse a run's own files (``--report``, ``--depfile``) onto the recipe, an input or a
-    product's output (exit 2, both named)."""
+    """Refuse a run's own files (``--report``, ``--depfile``) onto the recipe, an input, a
+    product's output or the recipe's state (its file, lock, journal or set-aside copy):
+    exit 2, the option and the file named."""
     from bakery.errors import UsageError
     from bakery.io.files import identity
+    from bakery.recipe.state import state_path
 
+    if all(path is None or str(path) == "-" for path in writes.values()):
+        return
     taken = {identity(recipe.path): "the recipe"}   # io's identity: the flags' own spellings
+    state = state_path(recipe.path)
+    for p in (state, *(state.with_name(state.name + s) for s in (".lock", ".journal", ".bad"))):
+        taken.setdefault(identity(p), f"the recipe's state ({p.name})")
     for n, (path, _) in recipe.inputs.items():
         taken.setdefault(identity(path), f"input '{n}'")
     for name, product in recipe.products.items():
+        for ref in product.inputs.values():
+            if ref.kind == "path":
+                taken.setdefault(identity(ref.name), f"an input of product '{name}'")
         for out in product.all_outputs:
             if not isinstance(out, MipFamily):
                 taken.setdefault(identity(out), f"the output of product '{name}'")
