@@ -403,6 +403,25 @@ def test_schema_is_json_and_accepts_the_shipped_recipes(run_cli):
                             json_schema())
 
 
+def test_clean_leaves_the_files_a_running_bake_is_writing(workdir, run_cli):
+    """What a live writer holds stays (another bake's temporary file); a killed run's
+    leftover goes."""
+    from bakery.io.files import AtomicFile
+
+    path = write_recipe(workdir, BASIC)
+    (workdir / "out").mkdir()
+    leftover = workdir / "out" / ".normal.png.0123abcd.partial.png"
+    leftover.write_bytes(b"left by a killed run")
+    with AtomicFile(workdir / "out" / "normal.png") as tmp:
+        Path(tmp).write_bytes(b"being written")
+        res = run_cli("clean", path)
+        assert res.code == 0, res.err
+        assert Path(tmp).exists() and not leftover.exists()
+        assert "1 file(s) removed" in res.out
+    assert (workdir / "out" / "normal.png").read_bytes() == b"being written"
+    assert not Path(tmp).exists()
+
+
 def test_bakery_test_fails_with_a_difference_image(workdir, run_cli):
     path = write_recipe(workdir, """\
         version: 1

@@ -161,8 +161,11 @@ class AtomicFile:
         try:
             folder.mkdir(parents=True, exist_ok=True)
             self.tmp = str(folder / temp_name(self.target))
-            fd = os.open(self.tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
-            os.close(fd)
+            self._fd: int | None = os.open(self.tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL,
+                                           0o600)
+            if not _lock(self._fd, exclusive=True):   # no locks here: an open file would
+                os.close(self._fd)                     # only stand in the rename's way
+                self._fd = None
         except OSError as exc:
             raise OutputError(f"cannot write into folder {folder}: {exc.strerror}",
                               hint="choose an output path in a folder you can write") from exc
@@ -170,6 +173,13 @@ class AtomicFile:
 
     def __exit__(self, exc_type, exc, tb) -> None:
         assert self.tmp is not None
+        try:
+            self._finish(exc_type)
+        finally:
+            if self._fd is not None:
+                os.close(self._fd)   # releases the lock, after the rename or the removal
+
+    def _finish(self, exc_type) -> None:
         if exc_type is not None:
             remove_quietly(self.tmp)
             return
@@ -193,6 +203,39 @@ class AtomicFile:
         except BaseException:
             remove_quietly(self.tmp)
             raise
+
+
+def _lock(fd: int, *, exclusive: bool) -> bool:
+    """An advisory ``flock`` on ``fd`` without waiting; whether it was taken (False where
+    locks do not exist)."""
+    try:
+        import fcntl
+    except ImportError:   # pragma: no cover - not POSIX
+        return False
+    try:
+        fcntl.flock(fd, (fcntl.LOCK_EX if exclusive else fcntl.LOCK_SH) | fcntl.LOCK_NB)
+        return True
+    except OSError:
+        return False
+
+
+def temp_in_use(path: str | os.PathLike) -> bool:
+    """Whether a live process is writing the temporary file ``path``: its
+    :class:`AtomicFile` holds a lock on it until the file is renamed or removed (a killed
+    writer's lock goes with it). A file that cannot be opened counts as in use."""
+    try:
+        fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
+    except OSError:
+        return os.path.lexists(path)
+    try:
+        import fcntl
+    except ImportError:   # pragma: no cover - not POSIX: no locks, the age alone decides
+        os.close(fd)
+        return False
+    try:
+        return not _lock(fd, exclusive=False)
+    finally:
+        os.close(fd)
 
 
 def _hint(err: OSError) -> str | None:

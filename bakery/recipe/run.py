@@ -276,8 +276,9 @@ def remove_leftovers(recipe: Recipe, names: list[str], before: float | None, *,
     """Remove bakery's temporary files beside the outputs of products ``names``: all of them
     that are older than ``before`` (a run's start: what a killed run left), or, with None,
     those of exactly these outputs (a run being interrupted; ``every``: all of them, for
-    ``bakery clean``)."""
-    from bakery.io.files import leftover_temps, remove_quietly
+    ``bakery clean``). Older or all: a file a live process is still writing (another bake)
+    is left alone."""
+    from bakery.io.files import leftover_temps, remove_quietly, temp_in_use
     from bakery.registry import MipFamily
 
     removed = []
@@ -289,6 +290,8 @@ def remove_leftovers(recipe: Recipe, names: list[str], before: float | None, *,
     for folder, outputs in folders.items():
         for path in leftover_temps(folder, None if before is not None or every else outputs,
                                    before):
+            if (before is not None or every) and temp_in_use(path):
+                continue
             remove_quietly(path)
             removed.append(str(path))
     return removed
