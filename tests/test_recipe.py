@@ -532,7 +532,7 @@ def test_depfile_refuses_a_path_make_cannot_read(workdir, run_cli, name, what):
     assert res.code == 6, res.err
     assert "--depfile" in res.err and what in res.err and repr(str(workdir / "demo" / name)) \
         in res.err
-    assert not (workdir / "d.d").exists()
+    assert not (workdir / "d.d").exists() and not (workdir / "out").exists()   # nothing baked
 
 
 def test_second_run_in_process_is_up_to_date(workdir):

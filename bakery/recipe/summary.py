@@ -88,6 +88,27 @@ def depfile_text(result: RunResult, target: str | None = None) -> str:
         make_word(f) for f in result.files_read) + "\n" + phony
 
 
+def check_depfile_paths(recipe, targets: list[str] | None, target: str | None = None) -> None:
+    """Before a run: refuse (as :func:`make_word` does) a depfile that could not name the
+    recipe, an input or an output of the products ``targets`` need, so nothing is baked for
+    a depfile that cannot be written."""
+    from bakery.recipe.graph import needed
+    from bakery.recipe.plan import input_path
+    from bakery.registry import MipFamily
+
+    make_word(os.fspath(recipe.path))
+    if target is not None:
+        make_word(target, target=True)
+    for name in needed(recipe, targets):
+        product = recipe.products[name]
+        for slot in product.inputs:
+            make_word(os.fspath(input_path(recipe, product, slot)))
+        if target is None:
+            for out in product.all_outputs:
+                make_word(os.fspath(out.base if isinstance(out, MipFamily) else out),
+                          target=True)
+
+
 def write_depfile(path, result: RunResult, target: str | None = None) -> None:
     from bakery.io.files import write_text
 
