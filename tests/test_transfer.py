@@ -425,3 +425,24 @@ def test_bad_files_are_refused_cleanly(tmp_path, run_cli):
     assert res.code == 6 and (tmp_path / "low.obj").read_bytes() == before
     assert not (tmp_path / "n.png").exists()
     assert not [p for p in tmp_path.iterdir() if ".partial" in p.name]
+
+
+@pytest.mark.parametrize("value", ["inf", "nan", "-1", "0", "1e400", "abc", "2.5"])
+def test_a_bad_ray_limit_is_a_usage_error_naming_the_variable(tmp_path, run_cli, monkeypatch,
+                                                               value):
+    monkeypatch.setenv("BAKERY_MAX_RAYS", value)
+    res, _ = run_transfer(run_cli, tmp_path, uv_sphere(8, 4), icosphere(2, 1.01), "-o",
+                          tmp_path / "n.png", "--size", "8")
+    assert res.code == 2, (res.code, res.err)
+    assert "BAKERY_MAX_RAYS" in res.err and repr(value) in res.err.replace('"', "'")
+    assert "internal error" not in res.err
+    assert not (tmp_path / "n.png").exists()
+
+
+def test_a_ray_limit_in_float_notation_is_taken(tmp_path, run_cli, monkeypatch):
+    from bakery.bakes.transfer import max_rays
+
+    monkeypatch.setenv("BAKERY_MAX_RAYS", "2e10")
+    assert max_rays() == 20_000_000_000
+    monkeypatch.setenv("BAKERY_MAX_RAYS", " 1000 ")
+    assert max_rays() == 1000

@@ -40,14 +40,27 @@ MAX_RAYS = 5_000_000_000
 
 
 def max_rays() -> int:
-    """The most rays one bake may cast: ``BAKERY_MAX_RAYS`` or :data:`MAX_RAYS`."""
+    """The most rays one bake may cast: ``BAKERY_MAX_RAYS`` or :data:`MAX_RAYS`.
+
+    The variable holds a whole number of rays, 1 or more, in integer or float notation
+    (``20000000000``, ``2e10``); anything else (``inf``, ``nan``, ``-1``, ``0``, ``2.5``,
+    ``1e400``, a word) is a :class:`UsageError` naming the variable."""
+    import math
     import os
 
-    text = os.environ.get("BAKERY_MAX_RAYS", "")
+    text = os.environ.get("BAKERY_MAX_RAYS", "").strip()
+    if not text:
+        return MAX_RAYS
     try:
-        return int(float(text)) if text else MAX_RAYS
+        value = float(text)
     except ValueError:
-        raise UsageError(f"BAKERY_MAX_RAYS must be a number, not '{text}'") from None
+        value = math.nan
+    if not (math.isfinite(value) and value >= 1 and value == math.floor(value)):
+        raise UsageError(f"BAKERY_MAX_RAYS must be a whole number of rays, 1 or more, "
+                         f"not '{text}'",
+                         hint=f"e.g. BAKERY_MAX_RAYS=2e10, or unset it for the default "
+                              f"{MAX_RAYS:.0e}")
+    return int(value)
 
 
 def _wanted(output: Path, map_name: str, extra: dict) -> dict:
@@ -94,6 +107,7 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
         "height_output": height_output, "position_output": position_output,
         "texture_output": texture_output})
     axes = parse_axes(axes)
+    limit = max_rays()
     report = Report("transfer")
     tangent_needed = any(m in maps for m in ("normal", "bent-normal"))
     if tangent_needed:
@@ -133,7 +147,6 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
                         hint="check the low mesh's UVs (they should lie in the unit square)")
     planned = len(texel) * (2 + (ao_rays if ("ao" in maps or "bent-normal" in maps) else 0)
                             + (thickness_rays if "thickness" in maps else 0))
-    limit = max_rays()
     if planned > limit:
         raise BakeError(f"this bake would cast about {planned:,} rays ({len(texel):,} texels), "
                         f"more than the limit of {limit:,} (hours of work)",
