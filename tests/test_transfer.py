@@ -446,3 +446,80 @@ def test_a_ray_limit_in_float_notation_is_taken(tmp_path, run_cli, monkeypatch):
     assert max_rays() == 20_000_000_000
     monkeypatch.setenv("BAKERY_MAX_RAYS", " 1000 ")
     assert max_rays() == 1000
+
+
+def _no_raster(*_args, **_kwargs):
+    raise AssertionError("the map was rasterised before the ray budget was checked")
+
+
+def test_the_ray_budget_is_checked_before_the_map_is_rasterised(tmp_path, run_cli,
+                                                                monkeypatch):
+    import tracemalloc
+
+    from bakery.ops import raster as rs
+
+    save_mesh(tmp_path / "low.obj", uv_sphere(16, 8))
+    save_mesh(tmp_path / "high.obj", icosphere(3, 1.01))
+    monkeypatch.setattr(rs, "rasterize", _no_raster)
+    # 16384^2 texels x 4096 rays: refused from a count made a band of rows at a time (the
+    # full raster would hold some 4.5 GB), naming the count and the variable
+    tracemalloc.start()
+    try:
+        res = run_cli("transfer", tmp_path / "low.obj", tmp_path / "high.obj", "-o",
+                      tmp_path / "ao.png", "--map", "ao", "--size", "16384", "--ao-rays",
+                      "4096", "-q")
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert res.code == 5, res.err
+    assert "rays" in res.err and "BAKERY_MAX_RAYS" in res.err and "texels" in res.err
+    assert peak < 400e6, peak
+    assert not (tmp_path / "ao.png").exists()
+    # the exact count (the raster's, made a band of rows at a time) refuses what the lower
+    # bound lets through
+    monkeypatch.undo()
+    low = uv_sphere(16, 8)
+    covered = int(rs.rasterize(low.uvs, low.faces, 64, 64).coverage.sum())
+    bound = rs.covered_lower_bound(low.uvs, low.faces, 64, 64)
+    assert 0 < bound < covered
+    monkeypatch.setenv("BAKERY_MAX_RAYS", str((bound + covered) // 2 * 66))
+    monkeypatch.setattr(rs, "rasterize", _no_raster)
+    res = run_cli("transfer", tmp_path / "low.obj", tmp_path / "high.obj", "-o",
+                  tmp_path / "ao.png", "--map", "ao", "--size", "64", "--ao-rays", "64")
+    assert res.code == 5 and f"(about {covered:,} texels)" in res.err, res.err
+
+
+@pytest.mark.parametrize("size", [1, 7, 64, 300, 1024, 2500])
+def test_the_budget_counts_bound_and_equal_the_raster_coverage(size):
+    from bakery.ops import raster as rs
+
+    rng = np.random.default_rng(size)
+    sphere = uv_sphere(24, 12)
+    # overlapping charts (a mirrored copy), slivers, zero-area and non-finite triangles,
+    # triangles beyond the map
+    uvs = np.concatenate([sphere.uvs, sphere.uvs * [-1, 1] + [1, 0], rng.uniform(-0.5, 1.5,
+                                                                                 (60, 2))])
+    uvs[-1] = np.nan
+    n = len(sphere.uvs)
+    extra = rng.integers(2 * n, len(uvs), (20, 3))
+    faces = np.concatenate([sphere.faces, sphere.faces + n, extra, [[0, 0, 1]],
+                            [[0, 1, len(uvs) - 1]]])
+    covered = int(rs.rasterize(uvs, faces, size, size).coverage.sum())
+    assert rs.covered_count(uvs, faces, size, size) == covered
+    bound = rs.covered_lower_bound(uvs, faces, size, size)
+    assert bound <= covered
+    if size >= 300:
+        assert bound > 0.1 * covered
+
+
+def test_a_bake_under_the_ray_budget_runs_whatever_the_map_size(tmp_path, run_cli,
+                                                               monkeypatch):
+    # a low mesh covering a quarter of the map: size^2 x rays is over the limit, the covered
+    # texels x rays are not: the bake runs
+    low = grid(4, 1.0)
+    low.uvs = low.uvs * 0.5
+    monkeypatch.setenv("BAKERY_MAX_RAYS", "1000")
+    res, rep = run_transfer(run_cli, tmp_path, low, grid(16, 1.0), "-o", tmp_path / "h.exr",
+                            "--map", "height", "--size", "32", "--padding", "0")
+    assert res.code == 0, res.err
+    assert 32 * 32 * 2 > 1000 >= rep["counts"]["rays"], rep["counts"]

@@ -119,6 +119,20 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
         frames = None
         if model.normals is None:
             model.normals = vertex_normals(model.positions, model.faces, weld=True)
+    width = height_px = size
+    report.timings["numba compile"] = report.timings.get("numba compile", 0.0) + \
+        rs.compile_kernels()
+    per_texel = (2 + (ao_rays if ("ao" in maps or "bent-normal" in maps) else 0)
+                 + (thickness_rays if "thickness" in maps else 0))
+    if width * height_px * per_texel > limit:
+        # the limit could be passed: checked before the raster (17 bytes a texel) is built,
+        # from a lower bound of the covered texels (instant), then from their count (made a
+        # band of rows at a time)
+        with report.timed("budget count"):
+            _check_budget(rs.covered_lower_bound(model.uvs, model.faces, width, height_px),
+                          per_texel, limit, at_least=True)
+            _check_budget(rs.covered_count(model.uvs, model.faces, width, height_px),
+                          per_texel, limit)
     low_settings = dict(report.settings)
     hi = load_mesh(high, report)
     report.settings = {**low_settings, "high_vertices": hi.n_vertices, "high_faces": hi.n_faces,
@@ -135,9 +149,6 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
     rear = max_rear if max_rear is not None else DEFAULT_REACH * low_diag
     cage_positions = _cage(cage, cage_offset, model, report)
 
-    width = height_px = size
-    report.timings["numba compile"] = report.timings.get("numba compile", 0.0) + \
-        rs.compile_kernels()
     with report.timed("raster"):
         r = rs.rasterize(model.uvs, model.faces, width, height_px)
     cov = r.coverage
@@ -145,13 +156,7 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
     if not len(texel):
         raise BakeError(f"{low}: no triangle covers a texel of the {width}x{height_px} map",
                         hint="check the low mesh's UVs (they should lie in the unit square)")
-    planned = len(texel) * (2 + (ao_rays if ("ao" in maps or "bent-normal" in maps) else 0)
-                            + (thickness_rays if "thickness" in maps else 0))
-    if planned > limit:
-        raise BakeError(f"this bake would cast about {planned:,} rays ({len(texel):,} texels), "
-                        f"more than the limit of {limit:,} (hours of work)",
-                        hint="lower --ao-rays / --thickness-rays or --size, or raise the "
-                             "limit with BAKERY_MAX_RAYS")
+    _check_budget(len(texel), per_texel, limit)
     with report.timed("samples"):
         fc = model.faces
         p = rs.interpolate(r, model.positions.astype(np.float32)[fc]).reshape(-1, 3)[texel]
@@ -265,6 +270,19 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
     if ray_time > 0:
         report.figures["rays_per_second"] = scene.rays / ray_time
     return report
+
+
+def _check_budget(texels: int, per_texel: int, limit: int, at_least: bool = False) -> None:
+    """Refuse a bake of ``texels`` covered texels (``at_least``: a lower bound of them) at
+    ``per_texel`` rays each beyond ``limit`` rays (:func:`max_rays`)."""
+    planned = texels * per_texel
+    if planned > limit:
+        many = "at least" if at_least else "about"
+        raise BakeError(f"this bake would cast {many} {planned:,} rays ({many} {texels:,} "
+                        "texels), "
+                        f"more than the limit of {limit:,} (hours of work)",
+                        hint="lower --ao-rays / --thickness-rays or --size, or raise the "
+                             "limit with BAKERY_MAX_RAYS")
 
 
 def _cage(cage, cage_offset, model, report: Report):

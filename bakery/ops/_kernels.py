@@ -14,8 +14,11 @@ from numba import njit, prange
 
 
 @njit(cache=True, nogil=True)
-def raster_kernel(p, width, height, conservative, tri, bary, kind):
+def raster_kernel(p, width, height, conservative, tri, bary, kind, row0):
+    # tri, bary and kind hold the rows row0 .. row0 + tri.shape[0] - 1 of the map (all of it
+    # with row0 = 0); each texel's arithmetic is the same whichever band holds it
     n = p.shape[0]
+    last = min(height, row0 + tri.shape[0]) - 1
     for f in range(n):
         x0, y0 = p[f, 0, 0], p[f, 0, 1]
         x1, y1 = p[f, 1, 0], p[f, 1, 1]
@@ -30,9 +33,11 @@ def raster_kernel(p, width, height, conservative, tri, bary, kind):
         lo_y = int(np.floor(min(y0, y1, y2) - 0.5))
         hi_y = int(np.ceil(max(y0, y1, y2) + 0.5))
         lo_x = max(lo_x, 0)
-        lo_y = max(lo_y, 0)
+        lo_y = max(lo_y, row0)
         hi_x = min(hi_x, width - 1)
-        hi_y = min(hi_y, height - 1)
+        hi_y = min(hi_y, last)
+        if lo_x > hi_x or lo_y > hi_y:
+            continue
         # edge functions e_k(c) = a_k cx + b_k cy + c_k, positive inside for s > 0
         a0, b0 = y1 - y2, x2 - x1
         a1, b1 = y2 - y0, x0 - x2
@@ -51,12 +56,12 @@ def raster_kernel(p, width, height, conservative, tri, bary, kind):
                 w1 = e1 * inv
                 w2 = 1.0 - w0 - w1
                 if w0 >= -1e-7 and w1 >= -1e-7 and w2 >= -1e-7:
-                    tri[py, px] = f
-                    bary[py, px, 0] = w0
-                    bary[py, px, 1] = w1
-                    bary[py, px, 2] = w2
-                    kind[py, px] = 2
-                elif (conservative and kind[py, px] == 0 and s * e0 + h0 >= 0
+                    tri[py - row0, px] = f
+                    bary[py - row0, px, 0] = w0
+                    bary[py - row0, px, 1] = w1
+                    bary[py - row0, px, 2] = w2
+                    kind[py - row0, px] = 2
+                elif (conservative and kind[py - row0, px] == 0 and s * e0 + h0 >= 0
                       and s * e1 + h1 >= 0 and s * e2 + h2 >= 0):
                     c0 = max(w0, 0.0)
                     c1 = max(w1, 0.0)
@@ -65,11 +70,11 @@ def raster_kernel(p, width, height, conservative, tri, bary, kind):
                     if tot <= 0:
                         c0 = c1 = c2 = 1.0 / 3.0
                         tot = 1.0
-                    tri[py, px] = f
-                    bary[py, px, 0] = c0 / tot
-                    bary[py, px, 1] = c1 / tot
-                    bary[py, px, 2] = c2 / tot
-                    kind[py, px] = 1
+                    tri[py - row0, px] = f
+                    bary[py - row0, px, 0] = c0 / tot
+                    bary[py - row0, px, 1] = c1 / tot
+                    bary[py - row0, px, 2] = c2 / tot
+                    kind[py - row0, px] = 1
 
 
 @njit(cache=True, nogil=True, parallel=True)

@@ -74,7 +74,7 @@ def _numba_kernel():
     z = np.zeros((1, 3, 2))
     z[0, 1, 0] = z[0, 2, 1] = 1.0
     kernel(z, 1, 1, True, np.full((1, 1), -1, np.int32), np.zeros((1, 1, 3), np.float32),
-           np.zeros((1, 1), np.int8))
+           np.zeros((1, 1), np.int8), 0)
     _COMPILE_S = time.perf_counter() - start
     _KERNEL = kernel
     return kernel, _COMPILE_S
@@ -132,12 +132,9 @@ def _numpy_kernel(p, width, height, conservative, tri, bary, kind):
         win_k[inside] = COVER_CENTRE
 
 
-def rasterize(uvs: np.ndarray, faces: np.ndarray, width: int, height: int, *,
-              conservative: bool = True, use_numba: bool = True) -> Raster:
-    """Rasterise the UV triangles ``uvs[faces]`` into a ``width x height`` map."""
-    tri = np.full((height, width), -1, np.int32)
-    bary = np.zeros((height, width, 3), np.float32)
-    kind = np.zeros((height, width), np.int8)
+def _kernel_coords(uvs: np.ndarray, faces: np.ndarray, width: int, height: int) -> np.ndarray:
+    """The triangles' corners in pixel space as the kernels take them: non-finite and
+    absurdly far corners moved so that their triangles cover nothing."""
     p = _pixel_coords(np.asarray(uvs, np.float64), np.asarray(faces, np.int64), width, height)
     p = np.nan_to_num(p, nan=_OUTSIDE, posinf=_OUTSIDE, neginf=_OUTSIDE)
     # a corner absurdly far outside the map (|uv| ~ 1e34) would overflow the kernels' integer
@@ -145,14 +142,93 @@ def rasterize(uvs: np.ndarray, faces: np.ndarray, width: int, height: int, *,
     far = (np.abs(p) > MAX_PIXEL_COORD).any(axis=(1, 2))
     if far.any():
         p[far] = _OUTSIDE
-    p = np.ascontiguousarray(p)
+    return np.ascontiguousarray(p)
+
+
+def rasterize(uvs: np.ndarray, faces: np.ndarray, width: int, height: int, *,
+              conservative: bool = True, use_numba: bool = True) -> Raster:
+    """Rasterise the UV triangles ``uvs[faces]`` into a ``width x height`` map."""
+    tri = np.full((height, width), -1, np.int32)
+    bary = np.zeros((height, width, 3), np.float32)
+    kind = np.zeros((height, width), np.int8)
+    p = _kernel_coords(uvs, faces, width, height)
     compile_s = 0.0
     if use_numba:
         kernel, compile_s = _numba_kernel()
-        kernel(p, width, height, conservative, tri, bary, kind)
+        kernel(p, width, height, conservative, tri, bary, kind, 0)
     else:
         _numpy_kernel(p, width, height, conservative, tri, bary, kind)
     return Raster(tri, bary, kind, compile_s)
+
+
+#: Rows per band of :func:`covered_count` (a band holds 17 bytes per texel).
+COUNT_ROWS = 256
+
+
+def covered_count(uvs: np.ndarray, faces: np.ndarray, width: int, height: int, *,
+                  conservative: bool = True) -> int:
+    """How many texels :func:`rasterize` would cover, without holding its map: the same
+    kernel runs on bands of :data:`COUNT_ROWS` rows (the same arithmetic per texel, so the
+    same count), on the cores; memory is some 17 bytes x width x COUNT_ROWS per thread."""
+    from bakery.ops.parallel import run_blocks
+
+    kernel, _ = _numba_kernel()
+    p = _kernel_coords(uvs, faces, width, height)
+    starts = range(0, height, COUNT_ROWS)
+    counts = dict.fromkeys(starts, 0)
+
+    def band(row0: int) -> None:
+        rows = min(COUNT_ROWS, height - row0)
+        tri = np.full((rows, width), -1, np.int32)
+        kernel(p, width, height, conservative, tri, np.zeros((rows, width, 3), np.float32),
+               np.zeros((rows, width), np.int8), row0)
+        counts[row0] = int(np.count_nonzero(tri >= 0))
+
+    run_blocks(band, starts)
+    return sum(counts.values())
+
+
+#: Cells per side of the grid :func:`covered_lower_bound` counts on.
+BOUND_CELLS = 1024
+
+
+def covered_lower_bound(uvs: np.ndarray, faces: np.ndarray, width: int, height: int) -> int:
+    """A lower bound of the texels :func:`rasterize` covers, from the triangles' areas alone
+    (O(faces), no map): a texel centre inside a triangle is covered, so the cells of a grid
+    of at most :data:`BOUND_CELLS` per side that lie wholly inside the axis-aligned square
+    inscribed in some triangle's incircle each hold at least ``floor(W / cells) x
+    floor(H / cells)`` covered texels (cells are disjoint: overlapping triangles count once)."""
+    cells_x, cells_y = min(BOUND_CELLS, width), min(BOUND_CELLS, height)
+    t = np.asarray(uvs, np.float64)[np.asarray(faces, np.int64)]       # (F, 3, 2)
+    t = t[np.isfinite(t).all(axis=(1, 2))]
+    if not len(t):
+        return 0
+    a = np.linalg.norm(t[:, 1] - t[:, 2], axis=1)
+    b = np.linalg.norm(t[:, 2] - t[:, 0], axis=1)
+    c = np.linalg.norm(t[:, 0] - t[:, 1], axis=1)
+    perimeter = a + b + c
+    e1, e2 = t[:, 1] - t[:, 0], t[:, 2] - t[:, 0]
+    area = 0.5 * np.abs(e1[:, 0] * e2[:, 1] - e1[:, 1] * e2[:, 0])
+    ok = perimeter > 0
+    t, a, b, c, perimeter, area = t[ok], a[ok], b[ok], c[ok], perimeter[ok], area[ok]
+    centre = (a[:, None] * t[:, 0] + b[:, None] * t[:, 1] + c[:, None] * t[:, 2]) \
+        / perimeter[:, None]
+    half = 0.999 * (2.0 * area / perimeter) / np.sqrt(2.0)                # in UV units
+    i0 = np.clip(np.ceil((centre[:, 0] - half) * cells_x), 0, cells_x).astype(np.int64)
+    i1 = np.clip(np.floor((centre[:, 0] + half) * cells_x), 0, cells_x).astype(np.int64)
+    j0 = np.clip(np.ceil((centre[:, 1] - half) * cells_y), 0, cells_y).astype(np.int64)
+    j1 = np.clip(np.floor((centre[:, 1] + half) * cells_y), 0, cells_y).astype(np.int64)
+    keep = (i1 > i0) & (j1 > j0)
+    if not keep.any():
+        return 0
+    i0, i1, j0, j1 = i0[keep], i1[keep], j0[keep], j1[keep]
+    marks = np.zeros((cells_y + 1, cells_x + 1), np.int64)       # a 2D difference array
+    np.add.at(marks, (j0, i0), 1)
+    np.add.at(marks, (j0, i1), -1)
+    np.add.at(marks, (j1, i0), -1)
+    np.add.at(marks, (j1, i1), 1)
+    inside = np.cumsum(np.cumsum(marks, axis=0), axis=1)[:cells_y, :cells_x] > 0
+    return int(np.count_nonzero(inside)) * (width // cells_x) * (height // cells_y)
 
 
 def interpolate(raster: Raster, corner_values: np.ndarray) -> np.ndarray:
