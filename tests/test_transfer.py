@@ -523,3 +523,43 @@ def test_a_bake_under_the_ray_budget_runs_whatever_the_map_size(tmp_path, run_cl
                             "--map", "height", "--size", "32", "--padding", "0")
     assert res.code == 0, res.err
     assert 32 * 32 * 2 > 1000 >= rep["counts"]["rays"], rep["counts"]
+
+
+def test_the_maps_do_not_depend_on_the_meshes_scale(tmp_path, run_cli):
+    # the same spheres at radius 1e-12, 1, 1e6 and 1e12 (the low one with float32 positions
+    # in GLB, the high one float64 in PLY), the high one behind an inside-out shell whose
+    # back faces the rays pass through; without and with a cage: the same normal maps,
+    # heights and positions in proportion, the same AO and thickness
+    maps = {}
+    for radius in (1.0, 1e-12, 1e6, 1e12):
+        shell = icosphere(3, 1.005 * radius)
+        shell = Mesh(shell.positions, shell.faces[:, ::-1].copy(), None, -shell.normals, "in")
+        high = merged(shell, icosphere(4, 1.01 * radius))
+        for cage in ((), ("--cage-offset", str(0.1 * radius), "--max-rear", "0")):
+            d = tmp_path / f"r{radius:g}{'c' if cage else ''}"
+            d.mkdir()
+            res, rep = run_transfer(run_cli, d, uv_sphere(16, 8, radius), high, "-o",
+                                    d / "o.exr", "--map", "object-normal", "--map",
+                                    f"normal={d / 't.exr'}", "--map", f"height={d / 'h.exr'}",
+                                    "--map", f"position={d / 'p.exr'}", "--map",
+                                    f"ao={d / 'a.exr'}", "--map", f"thickness={d / 'k.exr'}",
+                                    "--ao-rays", "16", "--thickness-rays", "8", "--size", "64",
+                                    "--depth", "float", *cage, low_name="low.glb",
+                                    high_name="high.ply")
+            assert res.code == 0, res.err
+            assert rep["figures"]["miss_rate"] == 0.0, (radius, cage)
+            assert cage or rep["counts"]["backfaces_passed"] > 0
+            maps[radius, bool(cage)] = {k: images.read_image(d / f"{k}.exr")[0]
+                                        for k in "othpak"}
+    for (radius, cage), m in maps.items():
+        ref = maps[1.0, cage]
+        cov = np.linalg.norm(ref["o"], axis=-1) > 0.5
+        for k in "ot":
+            err = angle_deg(m[k][cov], ref[k][cov])
+            assert err.mean() < 0.01 and err.max() < 0.05, (radius, cage, k, err.mean(),
+                                                             err.max())
+        np.testing.assert_allclose(m["h"][cov] / radius, ref["h"][cov], atol=2e-5)
+        np.testing.assert_allclose(m["p"][cov] / radius, ref["p"][cov], atol=2e-5)
+        for k in "ak":      # AO and thickness (a fraction of its distance)
+            diff = np.abs(m[k][cov] - ref[k][cov])
+            assert diff.mean() < 1e-4 and diff.max() < 1e-2, (radius, cage, k, diff.max())

@@ -8,6 +8,13 @@ on the chunking or the threads: the same rays give the same hits.
 A hit is the nearest intersection with ``0 <= t <= tfar``, both faces of every triangle
 counted (a caller that wants only front faces filters with the normals); its position on
 the triangle is given by Embree's barycentrics ``(u, v)``: ``p = (1 - u - v) a + u b + v c``.
+
+**Scale.** Embree works in float32 and its barycentrics are wrong on small meshes (on a
+sphere of radius 1e-9 they are off by up to 0.99; its distances stay right). So the scene
+holds the mesh moved and scaled into a box of largest side 1 about the origin, and every
+query's origins and ``tfar`` are taken into that frame (in float64, a chunk at a time) and
+``t`` back out of it: callers give and get mesh units, and the hits do not depend on the
+mesh's size.
 """
 
 from __future__ import annotations
@@ -65,10 +72,23 @@ class RayScene:
 
         self.positions = np.ascontiguousarray(positions, np.float32)
         self.faces = np.ascontiguousarray(faces, np.int32)
+        p = np.asarray(positions, np.float64)
+        lo, hi = (p.min(axis=0), p.max(axis=0)) if len(p) else (np.zeros(3), np.zeros(3))
+        side = float((hi - lo).max())
+        #: The mesh length that is 1 in Embree's frame, and the point that is its origin.
+        self.scale = side if side > 0 else 1.0
+        self.centre = 0.5 * (lo + hi)
+        self._local = np.ascontiguousarray((p - self.centre) / self.scale, np.float32)
         self._scene = rtcs.EmbreeScene()
-        self._mesh = TriangleMesh(self._scene, self.positions, self.faces)
+        self._mesh = TriangleMesh(self._scene, self._local, self.faces)
         self.rays = 0
         self._lock = threading.Lock()
+
+    def _into(self, origins: np.ndarray, tfar: np.ndarray, start: int, stop: int):
+        """Origins and ``tfar`` of the rays ``start:stop`` in Embree's frame (float32)."""
+        o = ((np.asarray(origins[start:stop], np.float64) - self.centre) / self.scale)
+        return (np.ascontiguousarray(o, np.float32),
+                np.ascontiguousarray(tfar[start:stop] / np.float32(self.scale), np.float32))
 
     def intersect(self, origins: np.ndarray, directions: np.ndarray, tfar) -> Hits:
         """The nearest hit of each ray ``origins + t directions``, ``0 <= t <= tfar``
@@ -81,17 +101,16 @@ class RayScene:
         v = np.zeros(n, np.float32)
         if n == 0:
             return Hits(t, tri, u, v)
-        o = np.ascontiguousarray(origins, np.float32)
         d = np.ascontiguousarray(directions, np.float32)
-        far = np.ascontiguousarray(np.broadcast_to(np.asarray(tfar, np.float32), (n,)))
+        far = np.broadcast_to(np.asarray(tfar, np.float32), (n,))
 
         def cast(start: int) -> None:
             stop = min(n, start + CHUNK)
-            res = self._scene.run(o[start:stop], d[start:stop],
-                                  dists=far[start:stop].copy(), output=1)
+            o, dists = self._into(origins, far, start, stop)
+            res = self._scene.run(o, d[start:stop], dists=dists, output=1)
             prim = res["primID"]
             got = prim >= 0
-            t[start:stop][got] = res["tfar"][got]
+            t[start:stop][got] = res["tfar"][got] * np.float32(self.scale)
             tri[start:stop] = np.where(got, prim, -1)
             u[start:stop][got] = res["u"][got]
             v[start:stop][got] = res["v"][got]
@@ -109,14 +128,13 @@ class RayScene:
         occlusion query, which stops at any hit."""
         n = len(origins)
         out = np.zeros(n, bool)
-        o = np.ascontiguousarray(origins, np.float32)
         d = np.ascontiguousarray(directions, np.float32)
         far = np.broadcast_to(np.asarray(tfar, np.float32), (n,))
 
         def cast(start: int) -> None:
             stop = min(n, start + CHUNK)
-            res = self._scene.run(o[start:stop], d[start:stop],
-                                  dists=np.array(far[start:stop]), query="OCCLUDED")
+            o, dists = self._into(origins, far, start, stop)
+            res = self._scene.run(o, d[start:stop], dists=dists, query="OCCLUDED")
             out[start:stop] = res >= 0
 
         if n:
@@ -128,15 +146,16 @@ class RayScene:
         within it (float32)."""
         n = len(origins)
         out = np.empty(n, np.float32)
-        o = np.ascontiguousarray(origins, np.float32)
         d = np.ascontiguousarray(directions, np.float32)
         far = np.broadcast_to(np.asarray(tfar, np.float32), (n,))
 
         def cast(start: int) -> None:
             stop = min(n, start + CHUNK)
-            out[start:stop] = self._scene.run(o[start:stop], d[start:stop],
-                                              dists=np.array(far[start:stop]),
-                                              query="DISTANCE")
+            o, dists = self._into(origins, far, start, stop)
+            reach = dists.copy()                 # Embree shortens the array it is given
+            t = self._scene.run(o, d[start:stop], dists=dists, query="DISTANCE")
+            met = t < reach                      # a ray that meets nothing gives its tfar
+            out[start:stop] = np.where(met, t * np.float32(self.scale), far[start:stop])
 
         if n:
             self._map(n, cast)

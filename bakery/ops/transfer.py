@@ -58,10 +58,13 @@ def unit(v: np.ndarray, fallback=(0.0, 0.0, 1.0)) -> np.ndarray:
 
 
 def face_normals(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Unit geometric normals of the triangles (by winding), float32; (0, 0, 1) if degenerate."""
-    p = np.asarray(positions, np.float64)
-    a, b, c = p[faces[:, 0]], p[faces[:, 1]], p[faces[:, 2]]
-    return unit(np.cross(b - a, c - a))
+    """Unit geometric normals of the triangles (by winding), float32; (0, 0, 1) if degenerate
+    (doubled area below :data:`bakery.ops.meshgeom.TOL` of the diagonal squared: a rule
+    relative to the mesh's size, so a mesh of size 1e-12 has the normals of one of size 1)."""
+    from bakery.ops.meshgeom import face_normals_and_areas
+
+    normals, _ = face_normals_and_areas(np.asarray(positions, np.float64), faces)
+    return unit(normals)
 
 
 # ----------------------------------------------------------------------------- projection
@@ -106,8 +109,9 @@ def _first_accepted(scene: RayScene, origins, dirs, tfar, accept) -> tuple[Hits,
         again = got & ~ok
         passed += int(again.sum())
         nxt = todo[again]
-        # step just past the rejected hit: a relative nudge that cannot stall
-        start[nxt] += h.t[again] + np.maximum(1e-5 * (h.t[again] + 1.0), 1e-7)
+        # step just past the rejected hit: a nudge relative to the distance and to the
+        # scene's size (float32 positions are good to some 1e-7 of it), so it cannot stall
+        start[nxt] += h.t[again] + np.float32(1e-5) * (h.t[again] + np.float32(scene.scale))
         todo = nxt
     return out, passed
 
@@ -116,7 +120,9 @@ def project(scene: RayScene, high_normals: np.ndarray, points: np.ndarray,
             normals: np.ndarray, *, front: float, rear: float, offset: float,
             cage: np.ndarray | None = None, ignore_backfaces: bool = True) -> Projection:
     """Rays from the low samples ``points`` (unit ``normals``) onto the high mesh of
-    ``scene`` (``high_normals``: its unit vertex normals); see the module docstring."""
+    ``scene`` (``high_normals``: its unit vertex normals); see the module docstring.
+    Distances (``front``, ``rear``, ``offset``) are in mesh units; ``offset`` is a small
+    fraction of the meshes' size, not zero."""
     points = np.asarray(points, np.float32)
     normals = np.asarray(normals, np.float32)
     hn = np.asarray(high_normals, np.float32)
@@ -150,8 +156,9 @@ def project(scene: RayScene, high_normals: np.ndarray, points: np.ndarray,
         cage = np.asarray(cage, np.float32)
         d = points - cage
         length = np.sqrt(np.einsum("ij,ij->i", d, d))
-        flat = length < max(offset, 1e-12)
-        dirs = np.where(flat[:, None], -normals, d / np.maximum(length, 1e-30)[:, None])
+        flat = ~(length > offset)          # cage point on the surface: cast along -n
+        dirs = np.where(flat[:, None], -normals,
+                        d / np.where(flat, 1.0, length)[:, None])
         origins = np.where(flat[:, None], points + normals * offset, cage)
         reach = np.where(flat, offset, length) + rear
         hits, passed = _first_accepted(scene, origins, dirs.astype(np.float32), reach,
