@@ -563,3 +563,34 @@ def test_the_maps_do_not_depend_on_the_meshes_scale(tmp_path, run_cli):
         for k in "ak":      # AO and thickness (a fraction of its distance)
             diff = np.abs(m[k][cov] - ref[k][cov])
             assert diff.mean() < 1e-4 and diff.max() < 1e-2, (radius, cage, k, diff.max())
+
+
+@pytest.mark.parametrize("which", ["all", "one"])
+def test_non_finite_low_uvs_are_refused_naming_the_file(tmp_path, run_cli, which):
+    low = uv_sphere(16, 8)
+    if which == "all":
+        low.uvs = np.full_like(low.uvs, np.nan)
+    else:
+        low.uvs[5] = (np.inf, 0.5)
+    save_mesh(tmp_path / "low.obj", low)
+    save_mesh(tmp_path / "high.obj", icosphere(3, 1.01))
+    for args in (["transfer", tmp_path / "low.obj", tmp_path / "high.obj", "-o",
+                  tmp_path / "n.png", "--size", "16"],
+                 ["transfer", tmp_path / "low.obj", tmp_path / "high.obj", "-o",
+                  tmp_path / "n.png", "--map", "ao", "--size", "16"],
+                 ["normal", "--space", "object", "--mesh", tmp_path / "low.obj", "-o",
+                  tmp_path / "n.png", "--size", "16"]):
+        res = run_cli(*args)
+        assert res.code == 4, (args, res.code, res.err)
+        assert "low.obj" in res.err and "NaN or infinite" in res.err, res.err
+        assert not (tmp_path / "n.png").exists()
+
+
+def test_non_finite_high_uvs_are_named_when_a_texture_is_carried(tmp_path, run_cli):
+    high = grid(4, 1.0)
+    high.uvs[3] = np.nan
+    images.write_image(tmp_path / "tex.exr", np.ones((4, 4, 3), np.float32), depth="float")
+    res, _ = run_transfer(run_cli, tmp_path, grid(2, 1.0), high, "--texture",
+                          tmp_path / "tex.exr", "-o", tmp_path / "t.exr", "--map", "texture",
+                          "--size", "8")
+    assert res.code == 4 and "high.obj" in res.err and "NaN or infinite" in res.err, res.err

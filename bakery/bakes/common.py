@@ -240,6 +240,9 @@ def mesh_with_uvs(path, *, part: str | None, if_no_uvs: str, report: Report, uv_
     """The mesh a bake needs UVs on: its parts named ``part`` (a glob; all when None),
     with the UVs of set ``uv_set`` the file has.
 
+    A UV set holding a NaN or infinite coordinate (the reader drops such a set) is refused
+    (:class:`InputError`, exit 4, naming the file), whatever ``if_no_uvs``: a map baked to
+    part of it, or to an unwrap in its place, would not fit the UVs the file gives.
     Where no chosen part has UVs, ``if_no_uvs`` ``unwrap`` unwraps the whole mesh with
     xatlas; ``skip`` and ``refuse`` refuse it. Where only some parts have UVs, those
     keep theirs and the others are, by ``if_no_uvs``: ``unwrap``: unwrapped on their own
@@ -250,6 +253,10 @@ def mesh_with_uvs(path, *, part: str | None, if_no_uvs: str, report: Report, uv_
     from bakery.io.meshes import combine, select_parts, subset
 
     model = load_mesh(path, report, uv_set)
+    if model.counts.get("uv_sets_dropped_nonfinite"):
+        raise InputError(f"{path}: UV set {uv_set} holds NaN or infinite coordinates",
+                         hint="fix the UVs in the authoring tool (or remove them to have the "
+                              "mesh unwrapped)")
     if uv_set:
         report.settings["uv_set"] = uv_set
     if part is not None:

@@ -230,7 +230,8 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
     colour_tag = "data"
     if "texture" in maps:
         with report.timed("texture"):
-            values["texture"], colour_tag = _carried_texture(texture, hi, scene, proj, report)
+            values["texture"], colour_tag = _carried_texture(texture, hi, high, scene, proj,
+                                                                 report)
     values["object-normal"] = n_high
     values["normal"] = n_high
     values["height"] = proj.distance[:, None]
@@ -407,12 +408,16 @@ def _write_map(report: Report, name: str, path: Path, vals: np.ndarray, texel, c
     report.figures[f"{name}_value_error_max"] = _stored_error(path, img, filled, d, compression)
 
 
-def _carried_texture(texture, hi, scene, proj, report: Report):
+def _carried_texture(texture, hi, hi_path, scene, proj, report: Report):
     """The ``texture`` (on the high mesh's UVs) at each hit, bilinear and tiling, its values
     as stored (an sRGB texture stays sRGB-encoded, and its output is tagged so); 0 where a
     ray missed. Returns (values, colour tag)."""
     from bakery.ops.sampling import bilinear_uv
 
+    if hi.uvs is None and hi.counts.get("uv_sets_dropped_nonfinite"):
+        raise InputError(f"the high mesh's UVs hold NaN or infinite coordinates: {texture} "
+                         "cannot be carried over", where=hi_path,
+                         hint="fix the high mesh's UVs in the authoring tool")
     if hi.uvs is None:
         raise InputError(f"the high mesh has no UVs: {texture} cannot be carried over",
                          hint="give a high mesh with UVs (the texture's), or leave the "
