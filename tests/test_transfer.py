@@ -594,3 +594,14 @@ def test_non_finite_high_uvs_are_named_when_a_texture_is_carried(tmp_path, run_c
                           tmp_path / "tex.exr", "-o", tmp_path / "t.exr", "--map", "texture",
                           "--size", "8")
     assert res.code == 4 and "high.obj" in res.err and "NaN or infinite" in res.err, res.err
+
+
+@pytest.mark.parametrize("which", ["low", "high"])
+def test_a_mesh_of_no_size_is_refused_naming_the_file(tmp_path, run_cli, which):
+    low, high = uv_sphere(16, 8), icosphere(3, 1.01)
+    flat = low if which == "low" else high
+    flat.positions = np.zeros_like(flat.positions) + 0.5      # every vertex at one point
+    res, _ = run_transfer(run_cli, tmp_path, low, high, "-o", tmp_path / "n.png", "--size", "16")
+    assert res.code == 4, (res.code, res.err)
+    assert f"{which}.obj" in res.err and "has an area" in res.err, res.err
+    assert not (tmp_path / "n.png").exists()

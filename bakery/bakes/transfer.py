@@ -119,6 +119,7 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
         frames = None
         if model.normals is None:
             model.normals = vertex_normals(model.positions, model.faces, weld=True)
+    _check_area(model, low)
     width = height_px = size
     report.timings["numba compile"] = report.timings.get("numba compile", 0.0) + \
         rs.compile_kernels()
@@ -135,6 +136,7 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
                           per_texel, limit)
     low_settings = dict(report.settings)
     hi = load_mesh(high, report)
+    _check_area(hi, high)
     report.settings = {**low_settings, "high_vertices": hi.n_vertices, "high_faces": hi.n_faces,
                        "vertices": model.n_vertices, "faces": model.n_faces}
     with report.timed("high normals"):
@@ -271,6 +273,20 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
     if ray_time > 0:
         report.figures["rays_per_second"] = scene.rays / ray_time
     return report
+
+
+def _check_area(mesh, path) -> None:
+    """Refuse a mesh none of whose triangles has an area (every one degenerate by
+    :data:`bakery.ops.meshgeom.TOL`, relative to the mesh's size: a mesh whose vertices
+    all lie at one point, or on one line)."""
+    from bakery.ops.meshgeom import face_normals_and_areas
+
+    normals, _ = face_normals_and_areas(np.asarray(mesh.positions, np.float64), mesh.faces)
+    if not normals.any():
+        raise InputError(f"{path}: none of its {mesh.n_faces:,} triangles has an area "
+                         "(its vertices lie at one point or on one line)",
+                         hint="check the file (its scale, its export) and give a mesh with "
+                              "a surface")
 
 
 def _check_budget(texels: int, per_texel: int, limit: int, at_least: bool = False) -> None:
