@@ -91,6 +91,12 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
     bent normal: the normal; thickness: the distance; curvature 0; height 0; position: the
     low surface point) and counted. Charts are padded by ``padding`` texels; the rest of
     the background is flat (normal maps), 0 (others).
+
+    Refused before any ray: a low UV set with NaN or infinite coordinates and a mesh with
+    no triangle of any area (:class:`InputError`, naming the file); a bake of more than
+    :func:`max_rays` rays (:class:`BakeError`), checked before the raster is built.
+    Distances are in mesh units; every tolerance is relative to the meshes' size, so the
+    maps do not depend on it (:mod:`bakery.ops.raycast`).
     """
     from bakery.bakes.common import mesh_with_uvs
     from bakery.ops import objectspace as osp
