@@ -501,9 +501,12 @@ def test_the_budget_counts_bound_and_equal_the_raster_coverage(size):
                                                                                  (60, 2))])
     uvs[-1] = np.nan
     n = len(sphere.uvs)
-    extra = rng.integers(2 * n, len(uvs), (20, 3))
+    extra = rng.integers(2 * n, len(uvs) - 1, (20, 3))
+    # and a triangle over the whole map with a corner too far out for the kernels
+    uvs = np.concatenate([uvs, [[-1.0, -1.0], [3.0, -1.0], [-1.0, 1e5]]])
     faces = np.concatenate([sphere.faces, sphere.faces + n, extra, [[0, 0, 1]],
-                            [[0, 1, len(uvs) - 1]]])
+                            [[0, 1, len(uvs) - 4]], [[len(uvs) - 3, len(uvs) - 2,
+                                                      len(uvs) - 1]]])
     covered = int(rs.rasterize(uvs, faces, size, size).coverage.sum())
     assert rs.covered_count(uvs, faces, size, size) == covered
     bound = rs.covered_lower_bound(uvs, faces, size, size)

@@ -200,7 +200,8 @@ def covered_lower_bound(uvs: np.ndarray, faces: np.ndarray, width: int, height: 
     floor(H / cells)`` covered texels (cells are disjoint: overlapping triangles count once)."""
     cells_x, cells_y = min(BOUND_CELLS, width), min(BOUND_CELLS, height)
     t = np.asarray(uvs, np.float64)[np.asarray(faces, np.int64)]       # (F, 3, 2)
-    t = t[np.isfinite(t).all(axis=(1, 2))]
+    # the triangles the kernel takes (finite, not absurdly far outside the map)
+    t = t[(_kernel_coords(uvs, faces, width, height) != _OUTSIDE).all(axis=(1, 2))]
     if not len(t):
         return 0
     a = np.linalg.norm(t[:, 1] - t[:, 2], axis=1)
