@@ -425,3 +425,186 @@ def test_bad_files_are_refused_cleanly(tmp_path, run_cli):
     assert res.code == 6 and (tmp_path / "low.obj").read_bytes() == before
     assert not (tmp_path / "n.png").exists()
     assert not [p for p in tmp_path.iterdir() if ".partial" in p.name]
+
+
+@pytest.mark.parametrize("value", ["inf", "nan", "-1", "0", "1e400", "abc", "2.5"])
+def test_a_bad_ray_limit_is_a_usage_error_naming_the_variable(tmp_path, run_cli, monkeypatch,
+                                                               value):
+    monkeypatch.setenv("BAKERY_MAX_RAYS", value)
+    res, _ = run_transfer(run_cli, tmp_path, uv_sphere(8, 4), icosphere(2, 1.01), "-o",
+                          tmp_path / "n.png", "--size", "8")
+    assert res.code == 2, (res.code, res.err)
+    assert "BAKERY_MAX_RAYS" in res.err and repr(value) in res.err.replace('"', "'")
+    assert "internal error" not in res.err
+    assert not (tmp_path / "n.png").exists()
+
+
+def test_a_ray_limit_in_float_notation_is_taken(tmp_path, run_cli, monkeypatch):
+    from bakery.bakes.transfer import max_rays
+
+    monkeypatch.setenv("BAKERY_MAX_RAYS", "2e10")
+    assert max_rays() == 20_000_000_000
+    monkeypatch.setenv("BAKERY_MAX_RAYS", " 1000 ")
+    assert max_rays() == 1000
+
+
+def _no_raster(*_args, **_kwargs):
+    raise AssertionError("the map was rasterised before the ray budget was checked")
+
+
+def test_the_ray_budget_is_checked_before_the_map_is_rasterised(tmp_path, run_cli,
+                                                                monkeypatch):
+    import tracemalloc
+
+    from bakery.ops import raster as rs
+
+    save_mesh(tmp_path / "low.obj", uv_sphere(16, 8))
+    save_mesh(tmp_path / "high.obj", icosphere(3, 1.01))
+    monkeypatch.setattr(rs, "rasterize", _no_raster)
+    # 16384^2 texels x 4096 rays: refused from a count made a band of rows at a time (the
+    # full raster would hold some 4.5 GB), naming the count and the variable
+    tracemalloc.start()
+    try:
+        res = run_cli("transfer", tmp_path / "low.obj", tmp_path / "high.obj", "-o",
+                      tmp_path / "ao.png", "--map", "ao", "--size", "16384", "--ao-rays",
+                      "4096", "-q")
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    assert res.code == 5, res.err
+    assert "rays" in res.err and "BAKERY_MAX_RAYS" in res.err and "texels" in res.err
+    assert peak < 400e6, peak
+    assert not (tmp_path / "ao.png").exists()
+    # the exact count (the raster's, made a band of rows at a time) refuses what the lower
+    # bound lets through
+    monkeypatch.undo()
+    low = uv_sphere(16, 8)
+    covered = int(rs.rasterize(low.uvs, low.faces, 64, 64).coverage.sum())
+    bound = rs.covered_lower_bound(low.uvs, low.faces, 64, 64)
+    assert 0 < bound < covered
+    monkeypatch.setenv("BAKERY_MAX_RAYS", str((bound + covered) // 2 * 66))
+    monkeypatch.setattr(rs, "rasterize", _no_raster)
+    res = run_cli("transfer", tmp_path / "low.obj", tmp_path / "high.obj", "-o",
+                  tmp_path / "ao.png", "--map", "ao", "--size", "64", "--ao-rays", "64")
+    assert res.code == 5 and f"(about {covered:,} texels)" in res.err, res.err
+
+
+@pytest.mark.parametrize("size", [1, 7, 64, 300, 1024, 2500])
+def test_the_budget_counts_bound_and_equal_the_raster_coverage(size):
+    from bakery.ops import raster as rs
+
+    rng = np.random.default_rng(size)
+    sphere = uv_sphere(24, 12)
+    # overlapping charts (a mirrored copy), slivers, zero-area and non-finite triangles,
+    # triangles beyond the map
+    uvs = np.concatenate([sphere.uvs, sphere.uvs * [-1, 1] + [1, 0], rng.uniform(-0.5, 1.5,
+                                                                                 (60, 2))])
+    uvs[-1] = np.nan
+    n = len(sphere.uvs)
+    extra = rng.integers(2 * n, len(uvs) - 1, (20, 3))
+    # and a triangle over the whole map with a corner too far out for the kernels
+    uvs = np.concatenate([uvs, [[-1.0, -1.0], [3.0, -1.0], [-1.0, 1e5]]])
+    faces = np.concatenate([sphere.faces, sphere.faces + n, extra, [[0, 0, 1]],
+                            [[0, 1, len(uvs) - 4]], [[len(uvs) - 3, len(uvs) - 2,
+                                                      len(uvs) - 1]]])
+    covered = int(rs.rasterize(uvs, faces, size, size).coverage.sum())
+    assert rs.covered_count(uvs, faces, size, size) == covered
+    bound = rs.covered_lower_bound(uvs, faces, size, size)
+    assert bound <= covered
+    if size >= 300:
+        assert bound > 0.1 * covered
+
+
+def test_a_bake_under_the_ray_budget_runs_whatever_the_map_size(tmp_path, run_cli,
+                                                               monkeypatch):
+    # a low mesh covering a quarter of the map: size^2 x rays is over the limit, the covered
+    # texels x rays are not: the bake runs
+    low = grid(4, 1.0)
+    low.uvs = low.uvs * 0.5
+    monkeypatch.setenv("BAKERY_MAX_RAYS", "1000")
+    res, rep = run_transfer(run_cli, tmp_path, low, grid(16, 1.0), "-o", tmp_path / "h.exr",
+                            "--map", "height", "--size", "32", "--padding", "0")
+    assert res.code == 0, res.err
+    assert 32 * 32 * 2 > 1000 >= rep["counts"]["rays"], rep["counts"]
+
+
+def test_the_maps_do_not_depend_on_the_meshes_scale(tmp_path, run_cli):
+    # the same spheres at radius 1e-12, 1, 1e6 and 1e12 (the low one with float32 positions
+    # in GLB, the high one float64 in PLY), the high one behind an inside-out shell whose
+    # back faces the rays pass through; without and with a cage: the same normal maps,
+    # heights and positions in proportion, the same AO and thickness
+    maps = {}
+    for radius in (1.0, 1e-12, 1e6, 1e12):
+        shell = icosphere(3, 1.005 * radius)
+        shell = Mesh(shell.positions, shell.faces[:, ::-1].copy(), None, -shell.normals, "in")
+        high = merged(shell, icosphere(4, 1.01 * radius))
+        for cage in ((), ("--cage-offset", str(0.1 * radius), "--max-rear", "0")):
+            d = tmp_path / f"r{radius:g}{'c' if cage else ''}"
+            d.mkdir()
+            res, rep = run_transfer(run_cli, d, uv_sphere(16, 8, radius), high, "-o",
+                                    d / "o.exr", "--map", "object-normal", "--map",
+                                    f"normal={d / 't.exr'}", "--map", f"height={d / 'h.exr'}",
+                                    "--map", f"position={d / 'p.exr'}", "--map",
+                                    f"ao={d / 'a.exr'}", "--map", f"thickness={d / 'k.exr'}",
+                                    "--ao-rays", "16", "--thickness-rays", "8", "--size", "64",
+                                    "--depth", "float", *cage, low_name="low.glb",
+                                    high_name="high.ply")
+            assert res.code == 0, res.err
+            assert rep["figures"]["miss_rate"] == 0.0, (radius, cage)
+            assert cage or rep["counts"]["backfaces_passed"] > 0
+            maps[radius, bool(cage)] = {k: images.read_image(d / f"{k}.exr")[0]
+                                        for k in "othpak"}
+    for (radius, cage), m in maps.items():
+        ref = maps[1.0, cage]
+        cov = np.linalg.norm(ref["o"], axis=-1) > 0.5
+        for k in "ot":
+            err = angle_deg(m[k][cov], ref[k][cov])
+            assert err.mean() < 0.01 and err.max() < 0.05, (radius, cage, k, err.mean(),
+                                                             err.max())
+        np.testing.assert_allclose(m["h"][cov] / radius, ref["h"][cov], atol=2e-5)
+        np.testing.assert_allclose(m["p"][cov] / radius, ref["p"][cov], atol=2e-5)
+        for k in "ak":      # AO and thickness (a fraction of its distance)
+            diff = np.abs(m[k][cov] - ref[k][cov])
+            assert diff.mean() < 1e-4 and diff.max() < 1e-2, (radius, cage, k, diff.max())
+
+
+@pytest.mark.parametrize("which", ["all", "one"])
+def test_non_finite_low_uvs_are_refused_naming_the_file(tmp_path, run_cli, which):
+    low = uv_sphere(16, 8)
+    if which == "all":
+        low.uvs = np.full_like(low.uvs, np.nan)
+    else:
+        low.uvs[5] = (np.inf, 0.5)
+    save_mesh(tmp_path / "low.obj", low)
+    save_mesh(tmp_path / "high.obj", icosphere(3, 1.01))
+    for args in (["transfer", tmp_path / "low.obj", tmp_path / "high.obj", "-o",
+                  tmp_path / "n.png", "--size", "16"],
+                 ["transfer", tmp_path / "low.obj", tmp_path / "high.obj", "-o",
+                  tmp_path / "n.png", "--map", "ao", "--size", "16"],
+                 ["normal", "--space", "object", "--mesh", tmp_path / "low.obj", "-o",
+                  tmp_path / "n.png", "--size", "16"]):
+        res = run_cli(*args)
+        assert res.code == 4, (args, res.code, res.err)
+        assert "low.obj" in res.err and "NaN or infinite" in res.err, res.err
+        assert not (tmp_path / "n.png").exists()
+
+
+def test_non_finite_high_uvs_are_named_when_a_texture_is_carried(tmp_path, run_cli):
+    high = grid(4, 1.0)
+    high.uvs[3] = np.nan
+    images.write_image(tmp_path / "tex.exr", np.ones((4, 4, 3), np.float32), depth="float")
+    res, _ = run_transfer(run_cli, tmp_path, grid(2, 1.0), high, "--texture",
+                          tmp_path / "tex.exr", "-o", tmp_path / "t.exr", "--map", "texture",
+                          "--size", "8")
+    assert res.code == 4 and "high.obj" in res.err and "NaN or infinite" in res.err, res.err
+
+
+@pytest.mark.parametrize("which", ["low", "high"])
+def test_a_mesh_of_no_size_is_refused_naming_the_file(tmp_path, run_cli, which):
+    low, high = uv_sphere(16, 8), icosphere(3, 1.01)
+    flat = low if which == "low" else high
+    flat.positions = np.zeros_like(flat.positions) + 0.5      # every vertex at one point
+    res, _ = run_transfer(run_cli, tmp_path, low, high, "-o", tmp_path / "n.png", "--size", "16")
+    assert res.code == 4, (res.code, res.err)
+    assert f"{which}.obj" in res.err and "has an area" in res.err, res.err
+    assert not (tmp_path / "n.png").exists()

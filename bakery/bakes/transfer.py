@@ -40,14 +40,27 @@ MAX_RAYS = 5_000_000_000
 
 
 def max_rays() -> int:
-    """The most rays one bake may cast: ``BAKERY_MAX_RAYS`` or :data:`MAX_RAYS`."""
+    """The most rays one bake may cast: ``BAKERY_MAX_RAYS`` or :data:`MAX_RAYS`.
+
+    The variable holds a whole number of rays, 1 or more, in integer or float notation
+    (``20000000000``, ``2e10``); anything else (``inf``, ``nan``, ``-1``, ``0``, ``2.5``,
+    ``1e400``, a word) is a :class:`UsageError` naming the variable."""
+    import math
     import os
 
-    text = os.environ.get("BAKERY_MAX_RAYS", "")
+    text = os.environ.get("BAKERY_MAX_RAYS", "").strip()
+    if not text:
+        return MAX_RAYS
     try:
-        return int(float(text)) if text else MAX_RAYS
+        value = float(text)
     except ValueError:
-        raise UsageError(f"BAKERY_MAX_RAYS must be a number, not '{text}'") from None
+        value = math.nan
+    if not (math.isfinite(value) and value >= 1 and value == math.floor(value)):
+        raise UsageError(f"BAKERY_MAX_RAYS must be a whole number of rays, 1 or more, "
+                         f"not '{text}'",
+                         hint=f"e.g. BAKERY_MAX_RAYS=2e10, or unset it for the default "
+                              f"{MAX_RAYS:.0e}")
+    return int(value)
 
 
 def _wanted(output: Path, map_name: str, extra: dict) -> dict:
@@ -78,6 +91,12 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
     bent normal: the normal; thickness: the distance; curvature 0; height 0; position: the
     low surface point) and counted. Charts are padded by ``padding`` texels; the rest of
     the background is flat (normal maps), 0 (others).
+
+    Refused before any ray: a low UV set with NaN or infinite coordinates and a mesh with
+    no triangle of any area (:class:`InputError`, naming the file); a bake of more than
+    :func:`max_rays` rays (:class:`BakeError`), checked before the raster is built.
+    Distances are in mesh units; every tolerance is relative to the meshes' size, so the
+    maps do not depend on it (:mod:`bakery.ops.raycast`).
     """
     from bakery.bakes.common import mesh_with_uvs
     from bakery.ops import objectspace as osp
@@ -94,6 +113,7 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
         "height_output": height_output, "position_output": position_output,
         "texture_output": texture_output})
     axes = parse_axes(axes)
+    limit = max_rays()
     report = Report("transfer")
     tangent_needed = any(m in maps for m in ("normal", "bent-normal"))
     if tangent_needed:
@@ -105,8 +125,24 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
         frames = None
         if model.normals is None:
             model.normals = vertex_normals(model.positions, model.faces, weld=True)
+    _check_area(model, low)
+    width = height_px = size
+    report.timings["numba compile"] = report.timings.get("numba compile", 0.0) + \
+        rs.compile_kernels()
+    per_texel = (2 + (ao_rays if ("ao" in maps or "bent-normal" in maps) else 0)
+                 + (thickness_rays if "thickness" in maps else 0))
+    if width * height_px * per_texel > limit:
+        # the limit could be passed: checked before the raster (17 bytes a texel) is built,
+        # from a lower bound of the covered texels (instant), then from their count (made a
+        # band of rows at a time)
+        with report.timed("budget count"):
+            _check_budget(rs.covered_lower_bound(model.uvs, model.faces, width, height_px),
+                          per_texel, limit, at_least=True)
+            _check_budget(rs.covered_count(model.uvs, model.faces, width, height_px),
+                          per_texel, limit)
     low_settings = dict(report.settings)
     hi = load_mesh(high, report)
+    _check_area(hi, high)
     report.settings = {**low_settings, "high_vertices": hi.n_vertices, "high_faces": hi.n_faces,
                        "vertices": model.n_vertices, "faces": model.n_faces}
     with report.timed("high normals"):
@@ -121,9 +157,6 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
     rear = max_rear if max_rear is not None else DEFAULT_REACH * low_diag
     cage_positions = _cage(cage, cage_offset, model, report)
 
-    width = height_px = size
-    report.timings["numba compile"] = report.timings.get("numba compile", 0.0) + \
-        rs.compile_kernels()
     with report.timed("raster"):
         r = rs.rasterize(model.uvs, model.faces, width, height_px)
     cov = r.coverage
@@ -131,14 +164,7 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
     if not len(texel):
         raise BakeError(f"{low}: no triangle covers a texel of the {width}x{height_px} map",
                         hint="check the low mesh's UVs (they should lie in the unit square)")
-    planned = len(texel) * (2 + (ao_rays if ("ao" in maps or "bent-normal" in maps) else 0)
-                            + (thickness_rays if "thickness" in maps else 0))
-    limit = max_rays()
-    if planned > limit:
-        raise BakeError(f"this bake would cast about {planned:,} rays ({len(texel):,} texels), "
-                        f"more than the limit of {limit:,} (hours of work)",
-                        hint="lower --ao-rays / --thickness-rays or --size, or raise the "
-                             "limit with BAKERY_MAX_RAYS")
+    _check_budget(len(texel), per_texel, limit)
     with report.timed("samples"):
         fc = model.faces
         p = rs.interpolate(r, model.positions.astype(np.float32)[fc]).reshape(-1, 3)[texel]
@@ -212,7 +238,8 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
     colour_tag = "data"
     if "texture" in maps:
         with report.timed("texture"):
-            values["texture"], colour_tag = _carried_texture(texture, hi, scene, proj, report)
+            values["texture"], colour_tag = _carried_texture(texture, hi, high, scene, proj,
+                                                                 report)
     values["object-normal"] = n_high
     values["normal"] = n_high
     values["height"] = proj.distance[:, None]
@@ -252,6 +279,33 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
     if ray_time > 0:
         report.figures["rays_per_second"] = scene.rays / ray_time
     return report
+
+
+def _check_area(mesh, path) -> None:
+    """Refuse a mesh none of whose triangles has an area (every one degenerate by
+    :data:`bakery.ops.meshgeom.TOL`, relative to the mesh's size: a mesh whose vertices
+    all lie at one point, or on one line)."""
+    from bakery.ops.meshgeom import face_normals_and_areas
+
+    normals, _ = face_normals_and_areas(np.asarray(mesh.positions, np.float64), mesh.faces)
+    if not normals.any():
+        raise InputError(f"{path}: none of its {mesh.n_faces:,} triangles has an area "
+                         "(its vertices lie at one point or on one line)",
+                         hint="check the file (its scale, its export) and give a mesh with "
+                              "a surface")
+
+
+def _check_budget(texels: int, per_texel: int, limit: int, at_least: bool = False) -> None:
+    """Refuse a bake of ``texels`` covered texels (``at_least``: a lower bound of them) at
+    ``per_texel`` rays each beyond ``limit`` rays (:func:`max_rays`)."""
+    planned = texels * per_texel
+    if planned > limit:
+        many = "at least" if at_least else "about"
+        raise BakeError(f"this bake would cast {many} {planned:,} rays ({many} {texels:,} "
+                        "texels), "
+                        f"more than the limit of {limit:,} (hours of work)",
+                        hint="lower --ao-rays / --thickness-rays or --size, or raise the "
+                             "limit with BAKERY_MAX_RAYS")
 
 
 def _cage(cage, cage_offset, model, report: Report):
@@ -376,12 +430,16 @@ def _write_map(report: Report, name: str, path: Path, vals: np.ndarray, texel, c
     report.figures[f"{name}_value_error_max"] = _stored_error(path, img, filled, d, compression)
 
 
-def _carried_texture(texture, hi, scene, proj, report: Report):
+def _carried_texture(texture, hi, hi_path, scene, proj, report: Report):
     """The ``texture`` (on the high mesh's UVs) at each hit, bilinear and tiling, its values
     as stored (an sRGB texture stays sRGB-encoded, and its output is tagged so); 0 where a
     ray missed. Returns (values, colour tag)."""
     from bakery.ops.sampling import bilinear_uv
 
+    if hi.uvs is None and hi.counts.get("uv_sets_dropped_nonfinite"):
+        raise InputError(f"the high mesh's UVs hold NaN or infinite coordinates: {texture} "
+                         "cannot be carried over", where=hi_path,
+                         hint="fix the high mesh's UVs in the authoring tool")
     if hi.uvs is None:
         raise InputError(f"the high mesh has no UVs: {texture} cannot be carried over",
                          hint="give a high mesh with UVs (the texture's), or leave the "
