@@ -20,6 +20,8 @@ Conventions (docs/conventions.md sections 1 and 4):
   transforms (normals through the inverse transpose).
 * Normals are normalised; those that were not unit length are counted
   (``normals_renormalised``), NaN or zero ones dropped and recomputed (``normals_invalid``).
+* Sizes are checked before the arrays are made (:func:`check_mesh_budget`): at most
+  :func:`mesh_budget` vertices and as many triangles, and memory for them.
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bakery.errors import InputError, OutputError
+from bakery.errors import InputError, OutputError, UsageError
 from bakery.values import MESH_READ_EXTENSIONS as READ_EXTENSIONS
 from bakery.values import MESH_WRITE_EXTENSIONS as WRITE_EXTENSIONS
 
@@ -38,6 +40,49 @@ from bakery.values import MESH_WRITE_EXTENSIONS as WRITE_EXTENSIONS
 MAX_UV = 1e6
 #: Largest |position| accepted.
 MAX_COORDINATE = 1e15
+#: Most vertices, and most triangles (n-gons fanned), one mesh file may hold unless
+#: ``BAKERY_MAX_MESH_ELEMENTS`` says otherwise; see :func:`mesh_budget`.
+DEFAULT_MAX_MESH_ELEMENTS = 50_000_000
+#: Bytes loading a mesh holds per vertex and per triangle at its peak (measured: 300 for
+#: an OBJ of 0.5M vertices and 1M triangles), for the memory check.
+LOAD_BYTES_PER_ELEMENT = 300
+
+
+def mesh_budget() -> int:
+    """Most vertices (and most triangles) read from one mesh file:
+    ``BAKERY_MAX_MESH_ELEMENTS`` or :data:`DEFAULT_MAX_MESH_ELEMENTS`."""
+    text = os.environ.get("BAKERY_MAX_MESH_ELEMENTS", "")
+    try:
+        value = int(text) if text else DEFAULT_MAX_MESH_ELEMENTS
+    except ValueError:
+        value = 0
+    if value < 1:
+        raise UsageError(f"BAKERY_MAX_MESH_ELEMENTS must be a whole number of at least 1, "
+                         f"not '{text}'")
+    return value
+
+
+def check_mesh_budget(path, vertices: int, triangles: int, extra_bytes: int = 0) -> None:
+    """Refuse, before its arrays are made, a mesh of more than :func:`mesh_budget` vertices
+    or triangles, or one whose load (:data:`LOAD_BYTES_PER_ELEMENT` per element, plus
+    ``extra_bytes`` of buffers) needs more memory than is available. :class:`InputError`
+    naming ``path``."""
+    from bakery.io.images import available_memory
+
+    budget = mesh_budget()
+    for count, what in ((vertices, "vertices"), (triangles, "triangles")):
+        if count > budget:
+            raise InputError(f"{path} holds {count:,} {what}: beyond bakery's budget of "
+                             f"{budget:,} per mesh",
+                             hint="is the file right? To read it anyway, raise the budget "
+                                  "with BAKERY_MAX_MESH_ELEMENTS=N")
+    need = (vertices + triangles) * LOAD_BYTES_PER_ELEMENT + extra_bytes
+    have = available_memory()
+    if have is not None and need > have:
+        raise InputError(f"{path} holds {vertices:,} vertices and {triangles:,} triangles: "
+                         f"reading it needs about {need / 2**30:.1f} GiB, and "
+                         f"{have / 2**30:.1f} GiB are available",
+                         hint="free memory, or bake a smaller mesh")
 
 
 @dataclass
@@ -135,6 +180,9 @@ def load_mesh(path: str | os.PathLike, uv_set: int = 0) -> Mesh:
     if not parts:
         raise InputError(f"{path} has no triangles (it is empty, or holds only points or lines)",
                          hint="bakery bakes onto triangle or polygon meshes")
+    # trimesh has read the file by now; the check bounds what bakery makes of it
+    check_mesh_budget(path, sum(len(g.vertices) for g, _, _ in parts),
+                      sum(len(g.faces) for g, _, _ in parts))
     try:
         return _concatenate(parts, path.stem, path)
     except (ValueError, IndexError, TypeError, np.linalg.LinAlgError) as exc:
@@ -194,7 +242,7 @@ def _load_gltf(path: Path, uv_set: int) -> Mesh:
         parts = read_gltf(path)
     except GltfError as exc:
         raise InputError(f"cannot read {path} as a mesh: {exc}",
-                         hint="is it a valid, complete glTF file?") from None
+                         hint=exc.hint or "is it a valid, complete glTF file?") from None
     except (KeyError, IndexError, TypeError, ValueError, AttributeError) as exc:
         raise InputError(f"cannot read {path} as a mesh: its glTF is damaged "
                          f"({type(exc).__name__}: {str(exc)[:200]})",
@@ -242,7 +290,8 @@ def _load_obj(path: Path) -> Mesh:
     from bakery.io.obj import ObjError, read_obj
 
     try:
-        data = read_obj(path.read_bytes())
+        data = read_obj(path.read_bytes(),
+                        lambda vertices, triangles: check_mesh_budget(path, vertices, triangles))
     except ObjError as exc:
         raise InputError(f"cannot read {path} as a mesh: {exc}",
                          hint="is it a valid, complete OBJ file?") from None

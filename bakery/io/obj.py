@@ -9,7 +9,8 @@ share their frames). It reads ``v`` (x y z, a fourth weight or vertex colours ig
 comments) are skipped.
 
 Output: per corner of each face, its position, UV and normal indices (0-based; -1 where
-the file gives none), the face sizes and each face's part.
+the file gives none), the face sizes and each face's part. Indices are 64-bit: one beyond
++-2^63 is refused as damaged, as is one beyond the elements the file has.
 """
 
 from __future__ import annotations
@@ -49,7 +50,7 @@ def _numbers(text: str, dtype, count: int) -> np.ndarray:
             out = None
     if out is not None and out.size == count:
         return out
-    return np.array(text.split(), dtype=dtype)
+    return np.array(text.split(), dtype=dtype)   # OverflowError beyond int64: callers say so
 
 
 def _floats(rows: list, width: int, kind: str) -> np.ndarray:
@@ -68,7 +69,7 @@ def _floats(rows: list, width: int, kind: str) -> np.ndarray:
             raise ObjError(f"a '{kind}' line has fewer than {width} numbers: "
                            f"{' '.join(short[0])[:60]!r}")
         return np.array([r[:width] for r in parts], dtype=np.float64)
-    except ValueError:
+    except (ValueError, OverflowError):
         raise ObjError(f"a '{kind}' line holds something other than numbers") from None
 
 
@@ -79,12 +80,18 @@ _PART = re.compile(r"^[og](?:[ \t]+([^\n]*))?$", re.MULTILINE)
 _ANY_PART = re.compile(r"\n[og][ \t\n]")
 
 
-def read_obj(data: bytes) -> ObjData:
-    """Parse OBJ text; :class:`ObjError` for damaged content."""
+def read_obj(data: bytes, check_size=None) -> ObjData:
+    """Parse OBJ text; :class:`ObjError` for damaged content.
+
+    ``check_size(vertices, triangles)``, when given, is called with the number of ``v``
+    lines and of triangles (n-gons fanned) before the arrays are made; it raises to refuse
+    them."""
     text = "\n" + data.decode("utf-8", errors="replace").replace("\r\n", "\n").replace("\r", "\n")
     v_rows = _LINE["v"].findall(text)
     vt_rows = _LINE["vt"].findall(text)
     vn_rows = _LINE["vn"].findall(text)
+    if check_size is not None:
+        check_size(len(v_rows), 0)
     positions = _floats(v_rows, 3, "v")
     uvs = _floats(vt_rows, 2, "vt")
     normals = _floats(vn_rows, 3, "vn")
@@ -99,6 +106,8 @@ def read_obj(data: bytes) -> ObjData:
     joined = " \n".join(f_rows)
     tokens = joined.split()
     sizes = _row_sizes(joined, len(f_rows))
+    if check_size is not None:
+        check_size(len(v_rows), int(np.maximum(sizes - 2, 0).sum()))
     corners = _corner_indices(tokens)
     if has_parts:
         part_names, face_part = _parts(text, starts)
@@ -186,3 +195,5 @@ def _corner_indices(tokens: list) -> np.ndarray:
         return out
     except ValueError:
         raise ObjError("a face line holds something other than vertex indices") from None
+    except OverflowError:
+        raise ObjError("a face line holds an index beyond +-2^63") from None
