@@ -205,7 +205,68 @@ def _value_cases(imgs, meshes) -> list[Case]:
                                                np.linspace(0, 6, 10)) + "f " +
                                        " ".join(str(i) for i in range(1, 11)) + "\n")},
              ["unwrap", "g.obj", "-o", "u.obj"], (0, 5)),
+        # MikkTSpace compares every pair of corners at one position: refused, not minutes
+        Case("ngon-100000", {"g.obj": _big_ngon(100_000)}, ["tangents", "g.obj", "-o", "t.glb"],
+             (5,), "g.obj"),
+        Case("stacked-300000", {"s.obj": _obj(tri.replace("f 1/1 2/2 3/3\n", "")
+                                              + "f 1/1 2/2 3/3\n" * 300_000)},
+             ["tangents", "s.obj", "-o", "t.glb"], (5,), "s.obj"),
+        *_gltf_cases(),
     ]
+
+
+def _big_ngon(n: int) -> bytes:
+    """One n-gon on the unit circle with UVs (no unwrap needed)."""
+    a = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    xy = np.stack([np.cos(a), np.sin(a)], 1)
+    text = "".join(f"v {x:.6f} {y:.6f} 0\nvt {0.5 + x / 2:.6f} {0.5 + y / 2:.6f}\n"
+                   for x, y in xy)
+    return (text + "f " + " ".join(f"{i}/{i}" for i in range(1, n + 1)) + "\n").encode()
+
+
+def _gltf_cases() -> list[Case]:
+    """Hostile glTF fields (each once a crash, a hang or an internal error): exit 4 naming
+    the file."""
+    import base64
+    import json
+
+    blob = (np.array([[0, 1, 0], [1, 1, 0], [0, 0, 0]], np.float32).tobytes()
+            + np.array([0, 1, 2], np.uint16).tobytes() + b"\0\0")
+
+    def doc(**edits) -> dict:
+        d = {"asset": {"version": "2.0"}, "scenes": [{"nodes": [0]}], "nodes": [{"mesh": 0}],
+             "meshes": [{"primitives": [{"attributes": {"POSITION": 0}, "indices": 1}]}],
+             "buffers": [{"byteLength": len(blob), "uri": "data:;base64,"
+                          + base64.b64encode(blob).decode()}],
+             "bufferViews": [{"buffer": 0, "byteLength": 36},
+                             {"buffer": 0, "byteOffset": 36, "byteLength": 6}],
+             "accessors": [{"bufferView": 0, "componentType": 5126, "count": 3,
+                            "type": "VEC3"},
+                           {"bufferView": 1, "componentType": 5123, "count": 3,
+                            "type": "SCALAR"}]}
+        for key, value in edits.items():
+            kind, index, field = key.split("__")
+            d[kind][int(index)][field] = value
+        return d
+    texts = {
+        "stride-negative": json.dumps(doc(bufferViews__0__byteStride=-1048576)),
+        "stride-1": json.dumps(doc(bufferViews__0__byteStride=1)),
+        "stride-4": json.dumps(doc(bufferViews__0__byteStride=4)),
+        "count-1e400": json.dumps(doc(accessors__0__count=1)).replace(
+            '"count": 1', '"count": 1e400', 1),
+        "count-2e9": json.dumps(doc(accessors__0__count=2_000_000_000)),
+        "count-3e8-zeros": json.dumps(doc(accessors__0__bufferView=None)).replace(
+            '"bufferView": null, ', "").replace('"count": 3', '"count": 300000000', 1),
+        "position-vec2": json.dumps(doc(accessors__0__type="VEC2")),
+        "view-offset-negative": json.dumps(doc(bufferViews__1__byteOffset=-4096)),
+        "deep-json": json.dumps(doc()).replace('"asset"', '"extras": ' + "[" * 100000
+                                               + "]" * 100000 + ', "asset"', 1),
+        "buffer-dev-zero": json.dumps(doc(buffers__0__uri="/dev/zero")),
+        "buffer-dotdot": json.dumps(doc(buffers__0__uri="%2e%2e/secret.bin")),
+    }
+    return [Case(f"gltf/{name}", {"m.gltf": text.encode()},
+                 ["tangents", "m.gltf", "-o", "t.glb"], (4,), "m.gltf")
+            for name, text in texts.items()]
 
 
 def _recipe(body: str) -> bytes:

@@ -261,3 +261,31 @@ def test_every_kernel_is_cached_on_disk():
         assert kernels
         for k in kernels:
             assert type(k._cache).__name__ != "NullCache", k.__name__
+
+
+def test_corners_crowding_one_position_are_refused_before_the_quadratic_work():
+    """A fanned n-gon of 100,000 corners (10^10 corner pairs at its first corner) and
+    300,000 stacked copies of one triangle: refused at once, naming the mesh."""
+    from bakery.errors import BakeError
+    from bakery.ops.tangents import shared_corner_pairs
+
+    n = 100_000
+    a = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    pos = np.stack([np.cos(a), np.sin(a), np.zeros(n)], 1)
+    k = np.arange(1, n - 1)
+    fan = np.stack([np.zeros_like(k), k, k + 1], 1)
+    up = np.tile([0.0, 0.0, 1.0], (n, 1))
+    with pytest.raises(BakeError, match="up to 99,998 triangle corners share one position") \
+            as err:
+        compute_tangents(pos, fan, pos[:, :2], up, source="ngon.obj")
+    assert err.value.where == "ngon.obj"
+    tri = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], float)
+    with pytest.raises(BakeError, match="300,000 triangle corners"):
+        compute_tangents(tri, np.tile([0, 1, 2], (300_000, 1)), tri[:, :2], up[:3])
+    # a closed mesh: a few corners per position (its poles more), far below the limit
+    from support import uv_sphere
+
+    m = uv_sphere(48, 24)
+    corners = np.float32(m.positions[m.faces].reshape(-1, 3))
+    pairs, most = shared_corner_pairs(corners)
+    assert most <= 2 * 48 and pairs < 64 * len(corners)

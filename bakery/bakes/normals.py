@@ -361,7 +361,7 @@ def mesh_frames(mesh, *, part, if_no_uvs, uv_set, report: Report):
         normals = model.normals if model.normals is not None else vertex_normals(
             model.positions, model.faces, weld=True)
         frames = compute_tangents(model.positions, model.faces, model.uvs, normals,
-                                  model.polygons, model.triangle_corners)
+                                  model.polygons, model.triangle_corners, str(mesh))
     report.counts.update({k: v for k, v in frames.counts.items() if v})
     if frames.counts["corners_unreached"]:
         report.warnings.append(f"{mesh}: {frames.counts['corners_unreached']} corners lie only "

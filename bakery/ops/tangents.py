@@ -33,6 +33,13 @@ All arithmetic is float32 in the reference's order, so each corner's tangent and
 bit-identical to the reference's for the same float32 inputs. N-gons (more than four
 corners) are not MikkTSpace faces: the loader triangulates them as a fan first, as the
 tools that read them do before computing tangents.
+
+The weld, the edge pairing and the grouping compare every pair of corners at one position
+(as the reference does), so a position shared by very many corners costs their square: a
+fanned n-gon of 100,000 corners, or 300,000 stacked copies of one triangle, is some 10^10
+comparisons (minutes, not interruptible). A mesh whose corners share positions beyond
+:data:`MAX_SHARED_PAIRS` pairs plus :data:`PAIRS_PER_CORNER` per corner is refused
+(:class:`~bakery.errors.BakeError`) before any of that work.
 """
 
 from __future__ import annotations
@@ -109,14 +116,56 @@ def _length_sq(v, dims=2):
     return (v[..., 0] * v[..., 0] + v[..., 1] * v[..., 1]) + z
 
 
+#: Pairs of corners sharing a position allowed beyond :data:`PAIRS_PER_CORNER` per corner
+#: (about 5 s of comparisons here; a 10,000-corner fanned n-gon is 10^8 pairs).
+MAX_SHARED_PAIRS = 100_000_000
+#: Pairs allowed per corner (a closed mesh's vertex has about 6 corners: 36 pairs each).
+PAIRS_PER_CORNER = 64
+
+
+def shared_corner_pairs(corner_positions: np.ndarray) -> tuple[int, int]:
+    """``(sum over positions of (corners there)^2, most corners at one position)`` for
+    ``(C, 3)`` float32 corner positions, by hashing the bit patterns into C / 2 to C
+    buckets: a collision only adds (the figure is an upper bound, by about 2 per corner)."""
+    n = len(corner_positions)
+    if n == 0:
+        return 0, 0
+    bits = np.ascontiguousarray(corner_positions + np.float32(0.0), np.float32)  # -0 -> +0
+    bits = bits.view(np.uint32).astype(np.uint64)
+    h = (bits[:, 0] * np.uint64(0x9E3779B97F4A7C15)) ^ \
+        (bits[:, 1] * np.uint64(0xC2B2AE3D27D4EB4F)) ^ (bits[:, 2] * np.uint64(0x165667B19E3779F9))
+    shift = max(10, n.bit_length() - 1)
+    counts = np.bincount((h >> np.uint64(64 - shift)).astype(np.int64), minlength=1 << shift)
+    return int((counts.astype(np.float64) ** 2).sum()), int(counts.max())
+
+
+def check_shared_corners(corner_positions: np.ndarray, source: str | None = None) -> None:
+    """Refuse (:class:`~bakery.errors.BakeError`, naming ``source``) corners whose shared
+    positions would cost MikkTSpace more than :data:`MAX_SHARED_PAIRS` +
+    :data:`PAIRS_PER_CORNER` per corner comparisons (see the module docstring)."""
+    pairs, most = shared_corner_pairs(corner_positions)
+    limit = MAX_SHARED_PAIRS + PAIRS_PER_CORNER * len(corner_positions)
+    if pairs > limit:
+        from bakery.errors import BakeError
+
+        raise BakeError(f"up to {most:,} triangle corners share one position ({pairs:.3g} "
+                        f"pairs; tangent frames compare every pair, and take at most "
+                        f"{limit:.3g}): a huge n-gon fanned from one corner, or faces "
+                        "stacked on each other", where=source,
+                        hint="triangulate large n-gons in the authoring tool (not as a fan) "
+                             "and remove duplicate faces")
+
+
 def mikktspace(positions: np.ndarray, normals: np.ndarray, uvs: np.ndarray,
-               polygons: np.ndarray) -> PolygonTangents:
+               polygons: np.ndarray, source: str | None = None) -> PolygonTangents:
     """MikkTSpace tangents and signs per polygon corner.
 
     ``positions``, ``normals`` ``(V, 3)`` and ``uvs`` ``(V, 2)`` per vertex (any float type;
     computed in float32; normals unit length); ``polygons`` ``(P, 4)`` vertex indices, -1 in
     the fourth slot of a triangle. Inputs must be finite (the loader sees to it).
-    ``counts``: degenerate triangles, corners no group reached, zero tangents.
+    ``counts``: degenerate triangles, corners no group reached, zero tangents. Meshes whose
+    corners share positions too much are refused first (:func:`check_shared_corners`,
+    naming ``source``).
     """
     from bakery.ops import _mikktspace as mk
 
@@ -130,6 +179,7 @@ def mikktspace(positions: np.ndarray, normals: np.ndarray, uvs: np.ndarray,
     # the reference names a corner by the code 4 face + corner and reads its attributes
     corner_vertex = np.where(polygons >= 0, polygons, polygons[:, :1]).reshape(-1)
     pos_c, nrm_c, tex_c = pos[corner_vertex], nrm[corner_vertex], tex[corner_vertex]
+    check_shared_corners(pos_c[polygons.reshape(-1) >= 0], source)
     tri = mk.weld_corners((4 * org[:, None] + vert_num).reshape(-1), pos_c, nrm_c,
                           tex_c).reshape(-1, 3)
     order, flags, n_good = mk.degen_prologue(pos_c, tri, org)
@@ -170,18 +220,20 @@ def compile_kernels() -> float:
 
 def compute_tangents(positions: np.ndarray, faces: np.ndarray, uvs: np.ndarray,
                      normals: np.ndarray, polygons: np.ndarray | None = None,
-                     triangle_corners: np.ndarray | None = None) -> TangentFrames:
+                     triangle_corners: np.ndarray | None = None,
+                     source: str | None = None) -> TangentFrames:
     """MikkTSpace frames at the corners of the triangles ``faces`` ``(F, 3)``.
 
     ``polygons`` ``(P, 4)`` are the faces MikkTSpace sees (quads kept whole) and
     ``triangle_corners`` ``(F, 3)`` the polygon corner slot (``4 p + k``) of each triangle
     corner; without them the triangles are the faces. Normals are unit vectors; tangents
-    and signs are float32 (MikkTSpace's precision), normals keep their type.
+    and signs are float32 (MikkTSpace's precision), normals keep their type. ``source``
+    names the mesh in a refusal (:func:`check_shared_corners`).
     """
     if polygons is None:
         polygons = as_polygons(faces)
         triangle_corners = 4 * np.arange(len(faces))[:, None] + np.arange(3)
-    out = mikktspace(positions, normals, uvs, polygons)
+    out = mikktspace(positions, normals, uvs, polygons, source)
     tangent = out.tangent.reshape(-1, 3)[triangle_corners]      # float32, as computed
     sign = out.sign.reshape(-1)[triangle_corners]
     normal = np.asarray(normals, np.float64)[faces]
