@@ -211,6 +211,10 @@ def _value_cases(imgs, meshes) -> list[Case]:
         Case("stacked-300000", {"s.obj": _obj(tri.replace("f 1/1 2/2 3/3\n", "")
                                               + "f 1/1 2/2 3/3\n" * 300_000)},
              ["tangents", "s.obj", "-o", "t.glb"], (5,), "s.obj"),
+        Case("stacked-300000-raster", {"s.obj": _obj(tri.replace("f 1/1 2/2 3/3\n", "")
+                                                     + "f 1/1 2/2 3/3\n" * 300_000)},
+             ["normal", "--space", "object", "--mesh", "s.obj", "-o", "o.png", "--size", "256"],
+             (5,), "s.obj"),
         *_gltf_cases(),
     ]
 

@@ -244,3 +244,16 @@ def test_tiled_padding_fills_what_the_whole_map_transform_fills():
         sy, sx = out[ys, xs, 0].astype(int), out[ys, xs, 1].astype(int)
         assert cov[sy, sx].all()
         np.testing.assert_allclose(np.hypot(sy - ys, sx - xs), dist[ys, xs], atol=1e-9)
+
+
+def test_raster_refuses_stacked_faces_before_drawing():
+    """300,000 copies of a triangle spanning the map: 2e10 texel tests (minutes) refused at
+    once, naming the mesh; the same triangle 60 times over is drawn."""
+    from bakery.errors import BakeError
+
+    uv = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    with pytest.raises(BakeError, match="cover the 256 x 256 map") as err:
+        rs.rasterize(uv, np.tile([0, 1, 2], (300_000, 1)), 256, 256, source="s.obj")
+    assert err.value.where == "s.obj"
+    r = rs.rasterize(uv, np.tile([0, 1, 2], (60, 1)), 64, 64)
+    assert (r.triangle == 59).sum() > 64 * 64 // 3

@@ -294,7 +294,7 @@ def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_te
     report.timings["numba compile"] = report.timings.get("numba compile", 0.0) + \
         rs.compile_kernels()
     with report.timed("raster"):
-        r = rs.rasterize(model.uvs, model.faces, width * k, height_px * k)
+        r = rs.rasterize(model.uvs, model.faces, width * k, height_px * k, source=str(mesh))
     conservative = int((r.kind == 1).sum())
     r.kind = None                  # counted; the bake needs the triangles and barycentrics
     with report.timed("bake"):
@@ -401,7 +401,7 @@ def bake_object_to_tangent(*, output: Path, object_map, mesh, axes, convention, 
                                 report=report)
     report.timings["numba compile"] += rs.compile_kernels()
     with report.timed("raster"):
-        r = rs.rasterize(model.uvs, model.faces, width, height_px)
+        r = rs.rasterize(model.uvs, model.faces, width, height_px, source=str(mesh))
     with report.timed("bake"):
         t, b, n = osp.texel_frames(r, frames, bitangent)
         ts = osp.object_to_tangent(obj, t, b, n, r.coverage)

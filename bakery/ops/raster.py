@@ -14,6 +14,10 @@ Rules:
   covered by the first such triangle, with barycentrics clamped to the
   triangle (negative weights set to 0, renormalised).
 * Triangles with zero UV area cover nothing.
+* Work is bounded: every triangle tests each texel of its bounding box, so UV triangles
+  whose boxes add up to more than :data:`TESTS_PER_TEXEL` times the map (plus
+  :data:`MAX_EXTRA_TESTS`) -- thousands of faces stacked on one another -- are refused
+  (:class:`~bakery.errors.BakeError`) before any is drawn.
 
 The loop over triangles and their bounding boxes runs in numba (imported
 only here, only by mesh bakes). A vectorised numpy twin of the same rules is
@@ -34,6 +38,11 @@ MAX_PIXEL_COORD = 1e7
 _OUTSIDE = -1e9
 #: Centre tests accept barycentrics down to -EDGE_EPS (texel centres exactly on edges).
 EDGE_EPS = 1e-7
+#: Texel tests (bounding-box texels of all triangles) allowed per texel of the map: a UV
+#: layout covers its map about once, overlapping (stacked, mirrored) charts a few times.
+TESTS_PER_TEXEL = 64
+#: Texel tests allowed beyond that (small maps of dense meshes).
+MAX_EXTRA_TESTS = 100_000_000
 
 COVER_NONE, COVER_CONSERVATIVE, COVER_CENTRE = 0, 1, 2
 
@@ -132,9 +141,33 @@ def _numpy_kernel(p, width, height, conservative, tri, bary, kind):
         win_k[inside] = COVER_CENTRE
 
 
+def _check_work(p: np.ndarray, width: int, height: int, source: str | None) -> None:
+    """Refuse triangles (pixel corners ``p`` ``(F, 3, 2)``) whose clipped bounding boxes,
+    as the kernels walk them, add up to more texel tests than the work bound allows."""
+    lo = np.floor(p.min(axis=1) - 0.5)
+    hi = np.ceil(p.max(axis=1) + 0.5)
+    lo = np.maximum(lo, 0)
+    hi = np.minimum(hi, [width - 1, height - 1])
+    span = np.maximum(hi - lo + 1, 0)
+    e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    drawn = np.abs(e1[:, 0] * e2[:, 1] - e2[:, 0] * e1[:, 1]) > 1e-12
+    tests = float((span[:, 0] * span[:, 1])[drawn].sum())
+    limit = TESTS_PER_TEXEL * float(width) * height + MAX_EXTRA_TESTS
+    if tests > limit:
+        from bakery.errors import BakeError
+
+        raise BakeError(f"the UV triangles' bounding boxes cover the {width} x {height} map "
+                        f"{tests / (width * height):,.0f} times over ({tests:.3g} texel tests; "
+                        f"the raster takes at most {limit:.3g}): faces stacked on one another",
+                        where=source,
+                        hint="remove duplicate faces, or give the stacked parts their own UVs")
+
+
 def rasterize(uvs: np.ndarray, faces: np.ndarray, width: int, height: int, *,
-              conservative: bool = True, use_numba: bool = True) -> Raster:
-    """Rasterise the UV triangles ``uvs[faces]`` into a ``width x height`` map."""
+              conservative: bool = True, use_numba: bool = True,
+              source: str | None = None) -> Raster:
+    """Rasterise the UV triangles ``uvs[faces]`` into a ``width x height`` map; a layout
+    beyond the work bound is refused first (see the module docstring), naming ``source``."""
     tri = np.full((height, width), -1, np.int32)
     bary = np.zeros((height, width, 3), np.float32)
     kind = np.zeros((height, width), np.int8)
@@ -146,6 +179,7 @@ def rasterize(uvs: np.ndarray, faces: np.ndarray, width: int, height: int, *,
     if far.any():
         p[far] = _OUTSIDE
     p = np.ascontiguousarray(p)
+    _check_work(p, width, height, source)
     compile_s = 0.0
     if use_numba:
         kernel, compile_s = _numba_kernel()
