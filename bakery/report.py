@@ -2,7 +2,10 @@
 
 A report is what the CLI prints on stderr after a bake and what ``--report``
 writes as JSON. Settings include the defaults that were applied, so a user
-sees which border rule or filter actually ran.
+sees which border rule or filter actually ran. ``timings`` holds disjoint stages (each
+second counted once); ``wall_seconds`` is the whole bake, from the report's creation to
+its first rendering, so the summary's total is the run's and the stages' remainder shows
+as ``other``.
 """
 
 from __future__ import annotations
@@ -25,6 +28,18 @@ class Report:
     warnings: list[str] = field(default_factory=list)
     #: per mip level of a texture file: its size, the error of its stored blocks, encode time
     levels: list[dict] = field(default_factory=list)
+    #: wall time of the whole bake (seconds), set by :meth:`finish`
+    wall_seconds: float | None = None
+
+    def __post_init__(self) -> None:
+        self._started = time.perf_counter()
+
+    def finish(self) -> float:
+        """Fix ``wall_seconds`` (the first call: the time since the report was made) and
+        return it; never less than the sum of the stages."""
+        if self.wall_seconds is None:
+            self.wall_seconds = time.perf_counter() - self._started
+        return max(self.wall_seconds, sum(self.timings.values()))
 
     @contextmanager
     def timed(self, stage: str):
@@ -45,6 +60,7 @@ class Report:
         self.warnings.extend(f"{write_report.path}: {w}" for w in write_report.warnings)
 
     def to_dict(self) -> dict:
+        self.finish()
         return asdict(self)
 
     def to_json(self) -> str:
@@ -59,10 +75,13 @@ class Report:
             lines.append("  figures:  " + ", ".join(f"{k}={_fmt(v)}" for k, v in self.figures.items()))
         if self.counts:
             lines.append("  counts:   " + ", ".join(f"{k}={v}" for k, v in self.counts.items()))
-        total = sum(self.timings.values())
+        total = self.finish()
         if self.timings:
-            parts = ", ".join(f"{k} {v:.3f}s" for k, v in self.timings.items())
-            lines.append(f"  time:     {total:.3f}s ({parts})")
+            parts = [f"{k} {v:.3f}s" for k, v in self.timings.items()]
+            other = total - sum(self.timings.values())
+            if other >= 0.0005:
+                parts.append(f"other {other:.3f}s")
+            lines.append(f"  time:     {total:.3f}s ({', '.join(parts)})")
         if self.levels:
             lines.append("  levels:   " + "; ".join(
                 f"{lv['level']}: {lv['size']} " + " ".join(

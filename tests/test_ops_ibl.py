@@ -233,3 +233,34 @@ def test_ibl_takes_cube_maps_in_any_layout(tmp_path, run_cli, sky):
         assert res.code == 0, res.err
         outs.append(np.stack([images.read_image(out, subimage=i)[0] for i in range(6)]))
     np.testing.assert_allclose(outs[0], outs[1], rtol=1e-5)    # the same cube either way
+
+
+def _write_exr(path, pixels):
+    import OpenImageIO as oiio  # bakery's writer refuses NaN and the like; users' files don't
+
+    pixels = np.ascontiguousarray(pixels, np.float32)
+    out = oiio.ImageOutput.create(str(path))
+    out.open(str(path), oiio.ImageSpec(pixels.shape[1], pixels.shape[0], pixels.shape[2],
+                                       "float"))
+    out.write_image(pixels)
+    out.close()
+    return path
+
+
+def test_the_summary_counts_each_stage_once_and_its_total_is_the_run(tmp_path, run_cli, sky):
+    import re
+    import time
+
+    start = time.perf_counter()
+    res = run_cli("ibl", sky, "-o", tmp_path / "s.exr", "--size", "8", "--layout",
+                  "exr-parts", "--samples", "64", "--report", tmp_path / "r.json")
+    elapsed = time.perf_counter() - start
+    assert res.code == 0, res.err
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert "filter" not in report["timings"]                 # the specular stage, once
+    line = next(x for x in res.err.splitlines() if x.strip().startswith("time:"))
+    total = float(re.search(r"time:\s+([0-9.]+)s", line).group(1))
+    parts = [float(v) for v in re.findall(r" ([0-9.]+)s[,)]", line)]
+    assert sum(parts) == pytest.approx(total, abs=0.005)     # the stages add up to the total
+    assert total <= elapsed                                  # and the total is the run
+    assert report["wall_seconds"] == pytest.approx(total, abs=0.0011)

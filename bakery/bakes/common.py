@@ -299,7 +299,7 @@ def unwrapped(mesh, options, report: Report, source):
                            if k in ("charts", "utilization", "stretch_mean", "stretch_max",
                                     "padding_texels")})
     report.settings["atlas_size"] = res.stats["atlas_size"]
-    report.timings["xatlas"] = res.stats["xatlas_s"]
+    report.figures["xatlas_s"] = res.stats["xatlas_s"]    # a part of the unwrap stage
     if res.stats["atlases"] > 1:
         report.warnings.append(f"xatlas made {res.stats['atlases']} atlases; only the first is "
                                "used: raise the resolution or lower texels_per_unit")

@@ -6,7 +6,6 @@ Declared in :mod:`bakery.registry.ops`; the filters are :mod:`bakery.ops.ibl`.
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
 
 import numpy as np
@@ -64,12 +63,11 @@ def bake_ibl(*, output: Path, source, size, roughness_map, samples, check, sourc
                          convention=convention, rotate=rotate, colorspace=colorspace,
                          source_size=source_size, report=report)
     with report.timed("specular"):
-        start = time.perf_counter()
         levels, info = ibl.specular_cube(faces, size, convention=roughness_map,
                                          samples=samples)
-        filter_s = time.perf_counter() - start
-    radiance_sh = ibl.sh9(faces)
-    irradiance_coefficients = ibl.irradiance_sh(radiance_sh)
+    with report.timed("sh"):
+        radiance_sh = ibl.sh9(faces)
+        irradiance_coefficients = ibl.irradiance_sh(radiance_sh)
     metadata = {"bakery.ibl.roughness_map": roughness_map,
                 "bakery.ibl.roughness": ",".join(f"{r:.6g}" for r in info["roughness"]),
                 "bakery.ibl.lobe": "ggx, n = v = r, alpha = roughness^2",
@@ -129,7 +127,6 @@ def bake_ibl(*, output: Path, source, size, roughness_map, samples, check, sourc
                             "source_face": faces.shape[1], "bright_texels": info["bright_texels"],
                             "bright_threshold": info["bright_threshold"], "mips": len(levels),
                             "check_directions": check})
-    report.timings["filter"] = filter_s
     if errors:
         report.figures["worst_mip_rms_relative_error"] = max(e["rms_relative_error"]
                                                              for e in errors)
