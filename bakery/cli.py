@@ -555,12 +555,15 @@ def bench_cubemap(sizes, repeat, json_path, plot_path, vs_cmft):
     _finish_bench(mod, result, json_path, plot_path)
 
 
-def _size_bench_options(f):
-    f = click.option("--size", default=2048, show_default=True,
-                     help="Object-space map size.")(f)
-    f = click.option("--repeat", default=3, show_default=True, help="Runs per timing.")(f)
-    f = click.option("--json", "json_path", type=click.Path())(f)
-    return click.option("--plot", "plot_path", type=click.Path())(f)
+def _size_bench_options(f=None, *, default: int = 2048, help: str = "Object-space map size."):
+    """The --size, --repeat, --json and --plot options of a one-size benchmark; ``default``
+    and ``help`` are its --size's."""
+    def wrap(f):
+        f = click.option("--size", default=default, show_default=True, help=help)(f)
+        f = click.option("--repeat", default=3, show_default=True, help="Runs per timing.")(f)
+        f = click.option("--json", "json_path", type=click.Path())(f)
+        return click.option("--plot", "plot_path", type=click.Path())(f)
+    return wrap(f) if f is not None else wrap
 
 
 def _run_size_bench(module, size, repeat, json_path, plot_path) -> None:
@@ -589,7 +592,8 @@ def bench_tangents(size, repeat, json_path, plot_path):
 
 
 @bench.command("containers")
-@_size_bench_options
+@_size_bench_options(default=1024, help="Side of the normal map (the cube's faces are a "
+                                        "quarter of it).")
 def bench_containers(size, repeat, json_path, plot_path):
     """KTX2 block formats x encoder profiles: error and time per mip vs uncompressed."""
     from bakery.bench import containers as mod

@@ -98,3 +98,12 @@ def test_usage_error_exit_2(run_cli):
 def test_verbose_shows_traceback(tmp_path, run_cli):
     res = run_cli("--verbose", "info", tmp_path / "missing.png")
     assert res.code == 4 and "Traceback" in res.err
+
+
+def test_bench_containers_help_shows_its_own_size(run_cli):
+    res = run_cli("bench", "containers", "--help")
+    assert res.code == 0, res.err
+    assert "[default: 1024]" in res.out and "normal map" in res.out
+    assert "Object-space" not in res.out
+    mesh = run_cli("bench", "mesh", "--help")
+    assert "[default: 2048]" in mesh.out

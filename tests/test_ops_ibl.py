@@ -264,3 +264,12 @@ def test_the_summary_counts_each_stage_once_and_its_total_is_the_run(tmp_path, r
     assert sum(parts) == pytest.approx(total, abs=0.005)     # the stages add up to the total
     assert total <= elapsed                                  # and the total is the run
     assert report["wall_seconds"] == pytest.approx(total, abs=0.0011)
+
+
+def test_brdf_png_is_16_bit(tmp_path, run_cli):
+    res = run_cli("brdf", "-o", tmp_path / "t.png", "--size", "16", "--samples", "64")
+    assert res.code == 0, res.err
+    assert images.read_info(tmp_path / "t.png").depth == "uint16"
+    res = run_cli("brdf", "-o", tmp_path / "t8.png", "--size", "16", "--samples", "64",
+                  "--depth", "8")
+    assert res.code == 0 and images.read_info(tmp_path / "t8.png").depth == "uint8"

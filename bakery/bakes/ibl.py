@@ -175,6 +175,9 @@ def bake_brdf(*, output: Path, size, samples, multiple_scattering, depth, compre
     from bakery.io.textures import encode_texture
     from bakery.ops import ibl
 
+    if (depth is None and not images.is_texture_container(output)
+            and images.format_for_path(output) == "png"):
+        depth = "16"               # a data table: PNG's 8 bits would step by 1/255
     depth = images.resolve_depth(output, depth)
     report = Report("brdf")
     with report.timed("table"):
@@ -190,7 +193,7 @@ def bake_brdf(*, output: Path, size, samples, multiple_scattering, depth, compre
         elif images.format_for_path(output) == "png":
             rgb = np.zeros((size, size, 3), np.float32)
             rgb[..., :2] = lut
-            report.add_write(images.write_image(output, rgb, depth=depth or "uint16",
+            report.add_write(images.write_image(output, rgb, depth=depth,
                                                 compression=compression))
         else:
             report.add_write(images.write_image(output, lut, depth=depth,

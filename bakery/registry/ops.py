@@ -544,7 +544,7 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
             Param("multiple_scattering", bool, False, "store (B, A + B) for Filament's "
                   "energy compensation instead of (A, B)"),
             Param("depth", str, None, "EXR half/float, PNG 16", choices=V.DEPTH_CHOICES,
-                  nullable=True, default_text="EXR half, PNG 8"),
+                  nullable=True, default_text="EXR half, PNG 16"),
             COMPRESSION,
             Param("format", str, "auto", "texture format of a .ktx2/.dds table (rgba16f)",
                   choices=("auto", "rgba16f", "rgba32f"))),
