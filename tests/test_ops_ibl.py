@@ -273,3 +273,23 @@ def test_brdf_png_is_16_bit(tmp_path, run_cli):
     res = run_cli("brdf", "-o", tmp_path / "t8.png", "--size", "16", "--samples", "64",
                   "--depth", "8")
     assert res.code == 0 and images.read_info(tmp_path / "t8.png").depth == "uint8"
+
+
+def test_unreal_mip_0_holds_and_names_the_roughness_of_its_formula(tmp_path, run_cli, sky):
+    rough = ibl.mip_roughness("unreal", 5)
+    assert rough[0] == pytest.approx(2 ** ((1 - 4) / 1.2))  # 0.17678: m = 0 by the formula
+    assert ibl.mip_roughness("gltf", 5)[0] == 0.0
+    out = tmp_path / "u.ktx2"
+    assert run_cli("ibl", sky, "-o", out, "--size", "16", "--roughness-map", "unreal",
+                   "--samples", "256").code == 0
+    named = [float(r) for r in images.read_texture(out).metadata["bakery.ibl.roughness"]
+             .split(",")]
+    np.testing.assert_allclose(named, rough, rtol=1e-5)
+    # mip 0 is the GGX lobe of that roughness, not the unfiltered cube
+    faces = _env(lambda d: (1 + d[:, 0] + 3 * np.clip(d[:, 1], 0, None) ** 8)[:, None]
+                 * [1, 1, 1], 64)
+    levels, _ = ibl.specular_cube(faces, 16, convention="unreal", samples=256)
+    ref = ibl.reference(faces, ibl.texel_directions(16), rough[0])
+    plain = ibl.resample_cube(faces, 16).reshape(-1, 3)
+    got = levels[0].reshape(-1, 3)
+    assert np.abs(got - ref).max() < 0.4 * np.abs(plain - ref).max()     # 0.036 against 0.12

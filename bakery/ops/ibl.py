@@ -6,8 +6,10 @@ Conventions:
 * **Specular**: mip k holds the environment convolved with the GGX lobe of roughness
   ``r_k`` (perceptual; GGX alpha = r^2) with n = v = r (Karis' split sum):
   ``PF(n) = int L(l) K(l) dl / int K(l) dl``, ``K(l) = D(h) max(n.l, 0)``,
-  ``h = normalize(n + l)``. Mip 0 is the unfiltered cube (r = 0). ``r_k`` by the named
-  convention (:data:`CONVENTIONS`), written into the outputs' metadata.
+  ``h = normalize(n + l)``. ``r_k`` by the named convention (:data:`CONVENTIONS`) for
+  every mip, mip 0 included, written into the outputs' metadata; a mip of r below
+  :data:`MIN_FILTERED_ROUGHNESS` is the unfiltered cube (gltf, filament and unity give
+  mip 0 r = 0; unreal gives it ``2^((2 - n) / 1.2)``, and filters it as Unreal does).
 * **Sampling**: filtered importance sampling (Krivanek and Colbert): Hammersley points
   (fixed: the same bytes on every run), GGX half vectors, each lookup from the source mip
   whose texel solid angle matches the sample's (``0.5 log2(omega_s / omega_p) + 1``,
@@ -50,16 +52,20 @@ MAX_SUN_TEXELS = 4096
 EXACT_ROUGHNESS = 0.5
 EXACT_SOURCE = 64
 EXACT_BUDGET = 64_000_000
+#: mips of lower roughness are the unfiltered cube: GGX alpha below 1e-4 (the filter's
+#: floor) is a lobe narrower than a texel of faces up to 8192 (Unreal's filter: 0.01 too)
+MIN_FILTERED_ROUGHNESS = 0.01
 
 
 def mip_roughness(convention: str, levels: int) -> list[float]:
-    """Perceptual roughness of each of ``levels`` mips (mip 0 is 0) by ``convention``:
+    """Perceptual roughness of each of ``levels`` mips m = 0 .. n - 1 by ``convention``:
     gltf ``r = m / (n - 1)``; filament ``r = 1 - sqrt(1 - m / (n - 1))``; unity
     ``m = 6 r (1.7 - 0.7 r)`` (mips beyond 6 are r = 1); unreal, anchored at the 1x1 mip:
-    ``m = n - 1 - (1 - 1.2 log2 r)``, clamped to 1."""
-    out = [0.0]
+    ``m = n - 1 - (1 - 1.2 log2 r)``, clamped to 1 (so its mip 0 is ``2^((2 - n) / 1.2)``;
+    the others' mip 0 is 0)."""
+    out = []
     last = max(levels - 1, 1)
-    for m in range(1, levels):
+    for m in range(levels):
         t = m / last
         if convention == "gltf":
             r = t
@@ -182,7 +188,7 @@ def specular_cube(faces: np.ndarray, size: int, *, convention: str = "gltf",
     flat, offsets, sizes = _padded_chain(chain)
     omega0 = 4 * math.pi / (6 * faces.shape[1] ** 2)
     points = hammersley(samples)
-    out = [resample_cube(faces, size)]
+    out = []
     coarse = min(EXACT_SOURCE, faces.shape[1])
     coarse_base = resample_cube(base, coarse)
     coarse_flat = coarse_base.reshape(-1, faces.shape[-1]).astype(np.float64)
@@ -191,8 +197,11 @@ def specular_cube(faces: np.ndarray, size: int, *, convention: str = "gltf",
                                       coarse_omega[:, None]], axis=1)
     coarse_dirs = texel_directions(coarse)
     exact_levels = 0
-    for level in range(1, n_levels):
+    for level in range(n_levels):
         n = max(1, size >> level)
+        if roughness[level] < MIN_FILTERED_ROUGHNESS:
+            out.append(resample_cube(faces, n))
+            continue
         alpha = max(roughness[level] ** 2, 1e-4)
         dirs = texel_directions(n)
         result = np.zeros((len(dirs), faces.shape[-1]))
