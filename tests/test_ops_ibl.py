@@ -293,3 +293,36 @@ def test_unreal_mip_0_holds_and_names_the_roughness_of_its_formula(tmp_path, run
     plain = ibl.resample_cube(faces, 16).reshape(-1, 3)
     got = levels[0].reshape(-1, 3)
     assert np.abs(got - ref).max() < 0.4 * np.abs(plain - ref).max()     # 0.036 against 0.12
+
+
+def test_negative_light_is_clamped_to_zero_counted_and_warned(tmp_path, run_cli):
+    src = _write_exr(tmp_path / "neg.exr", -np.ones((16, 32, 3), np.float32))
+    res = run_cli("ibl", src, "-o", tmp_path / "n.exr", "--size", "4", "--layout",
+                  "exr-parts", "--depth", "float", "--samples", "32", "--sh",
+                  tmp_path / "sh.json", "--irradiance", tmp_path / "irr.exr",
+                  "--report", tmp_path / "r.json")
+    assert res.code == 0, res.err
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert report["counts"]["negative_texels_clamped"] == 16 * 32
+    assert any("negative" in w and "neg.exr" in w for w in report["warnings"])
+    for i in range(6 * 3):
+        assert images.read_image(tmp_path / "n.exr", subimage=i)[0].min() >= 0
+    assert images.read_image(tmp_path / "irr.exr")[0].min() >= 0
+    sh = json.loads((tmp_path / "sh.json").read_text())
+    assert np.abs(sh["radiance"]).max() == 0.0
+    # the rule is per channel: a texel with one negative channel keeps the others
+    mixed = np.full((16, 32, 3), 0.5, np.float32)
+    mixed[..., 2] = -0.25
+    src = _write_exr(tmp_path / "mixed.exr", mixed)
+    cube = tmp_path / "c.exr"
+    assert run_cli("cubemap", src, "-o", cube, "--size", "8", "--layout", "hcross",
+                   "--depth", "float").code == 0
+    res = run_cli("ibl", cube, "-o", tmp_path / "m.exr", "--size", "4", "--layout",
+                  "exr-parts", "--depth", "float", "--samples", "32", "--report",
+                  tmp_path / "m.json")
+    assert res.code == 0, res.err
+    assert json.loads((tmp_path / "m.json").read_text())["counts"][
+        "negative_texels_clamped"] == 6 * 8 * 8
+    px = images.read_image(tmp_path / "m.exr", subimage=0)[0]
+    np.testing.assert_allclose(px[..., :2], 0.5, rtol=1e-5)
+    assert px[..., 2].max() == 0.0

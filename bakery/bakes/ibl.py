@@ -15,6 +15,35 @@ from bakery.io import images
 from bakery.report import Report
 
 
+#: values of a source made non-negative at a time (in place)
+_CLAMP_BLOCK_VALUES = 1 << 20
+
+
+def clamp_negative_light(pixels: np.ndarray, path, report: Report) -> int:
+    """Negative radiance of an environment set to 0, in place, before any light is
+    integrated (there is no negative light: a lobe, the irradiance or the SH of it would be
+    negative or cancel the rest): per colour channel (the first three), so a texel keeps its
+    other channels. The texels with a negative channel are counted in ``report``
+    (``negative_texels_clamped``) and warned of; returns that count."""
+    lines = pixels.reshape((-1,) + pixels.shape[-2:])    # a view: rows of (W, C) texels
+    colour = min(3, pixels.shape[-1])
+    step = max(1, _CLAMP_BLOCK_VALUES // max(1, lines[0].size))
+    count, lowest = 0, 0.0
+    for start in range(0, len(lines), step):
+        block = lines[start:start + step, :, :colour]
+        negative = block < 0
+        if negative.any():
+            count += int(np.count_nonzero(negative.any(axis=-1)))
+            lowest = min(lowest, float(block.min()))
+            block[negative] = 0
+    report.counts["negative_texels_clamped"] = count
+    if count:
+        report.warnings.append(f"{count} texels of {path} hold negative radiance (down to "
+                               f"{lowest:.4g}): set to 0, as light is never negative; fix "
+                               "the source if that is not what it means")
+    return count
+
+
 def _source_cube(source, *, source_layout, face_names, convention, rotate, colorspace,
                  source_size, report: Report) -> np.ndarray:
     """The environment as six linear faces: a lat-long image converted (face side
@@ -30,6 +59,8 @@ def _source_cube(source, *, source_layout, face_names, convention, rotate, color
             latlong = False
     if latlong:   # read straight into the sampler's buffer: the one copy held
         sampler = read_environment_sampler(source, colorspace, report, convention, rotate)
+        if clamp_negative_light(sampler.image, source, report):
+            sampler.finish()                  # its pole rows and wrap column again
         side = source_size or max(8, sampler.w // 4)
         with report.timed("source cube"):
             faces, _ = cm.equirect_to_cube(sampler, side, convention=convention, rotate=rotate,
@@ -37,6 +68,7 @@ def _source_cube(source, *, source_layout, face_names, convention, rotate, color
         return faces
     layout = "auto" if source_layout in ("auto", "latlong") else source_layout
     faces = read_cube_linear(source, layout, face_names, colorspace, report)
+    clamp_negative_light(faces, source, report)
     if source_size and source_size != faces.shape[1]:
         from bakery.ops import ibl
 
