@@ -326,3 +326,40 @@ def test_negative_light_is_clamped_to_zero_counted_and_warned(tmp_path, run_cli)
     px = images.read_image(tmp_path / "m.exr", subimage=0)[0]
     np.testing.assert_allclose(px[..., :2], 0.5, rtol=1e-5)
     assert px[..., 2].max() == 0.0
+
+
+@pytest.mark.parametrize("args, names", [
+    (("--size", "16384"), "--size"),
+    (("--size", "8", "--source-size", "16384"), "--source-size"),
+    (("--size", "512", "--samples", "65536"), "--samples"),
+])
+def test_ibl_beyond_the_budgets_is_refused_before_the_work(tmp_path, run_cli, sky, args,
+                                                          names):
+    out = tmp_path / "big.exr"
+    res = run_cli("ibl", sky, "-o", out, "--layout", "exr-parts", *args)
+    assert res.code == 5, res.err
+    assert names in res.err and "hint:" in res.err and "Traceback" not in res.err
+    assert not list(tmp_path.glob("big*"))                   # nothing written
+
+
+def test_ibl_work_budget_names_the_count_and_the_variable(tmp_path, run_cli, sky,
+                                                         monkeypatch):
+    monkeypatch.setenv("BAKERY_MAX_LOOKUPS", "1000")
+    res = run_cli("ibl", sky, "-o", tmp_path / "s.exr", "--size", "8", "--layout",
+                  "exr-parts", "--samples", "64")
+    assert res.code == 5 and "BAKERY_MAX_LOOKUPS" in res.err and "1,000" in res.err
+    monkeypatch.setenv("BAKERY_MAX_LOOKUPS", "lots")
+    assert run_cli("brdf", "-o", tmp_path / "t.exr", "--size", "8").code == 2
+
+
+def test_brdf_beyond_the_work_budget_is_refused_and_large_sample_counts_fit(tmp_path,
+                                                                           run_cli):
+    for args in (("--size", "4096"), ("--size", "4096", "--samples", str(1 << 20))):
+        res = run_cli("brdf", "-o", tmp_path / "t.exr", *args)
+        assert res.code == 5, res.err
+        assert "--size" in res.err and "--samples" in res.err and "hint:" in res.err
+    assert not (tmp_path / "t.exr").exists()
+    # many samples on a small table: evaluated a block at a time (no MemoryError)
+    lut = ibl.brdf_lut(2, 1 << 20)
+    np.testing.assert_allclose(lut, ibl.brdf_lut(2, 1 << 20, block=1 << 16), atol=1e-6)
+    assert ibl.brdf_lut(4, 4096, block=4096).shape == (4, 4, 2)

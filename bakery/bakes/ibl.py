@@ -45,9 +45,10 @@ def clamp_negative_light(pixels: np.ndarray, path, report: Report) -> int:
 
 
 def _source_cube(source, *, source_layout, face_names, convention, rotate, colorspace,
-                 source_size, report: Report) -> np.ndarray:
+                 source_size, report: Report, budget=None) -> np.ndarray:
     """The environment as six linear faces: a lat-long image converted (face side
-    ``source_size``, else a quarter of its width), or a cube map in any layout."""
+    ``source_size``, else a quarter of its width), or a cube map in any layout.
+    ``budget(face)`` refuses a source cube of that face size before it is made."""
     from bakery.ops import cube as cm
 
     latlong = source_layout == "latlong"
@@ -62,6 +63,8 @@ def _source_cube(source, *, source_layout, face_names, convention, rotate, color
         if clamp_negative_light(sampler.image, source, report):
             sampler.finish()                  # its pole rows and wrap column again
         side = source_size or max(8, sampler.w // 4)
+        if budget is not None:
+            budget(side, sampler.c)
         with report.timed("source cube"):
             faces, _ = cm.equirect_to_cube(sampler, side, convention=convention, rotate=rotate,
                                            filter="auto", samples=None)
@@ -91,9 +94,17 @@ def bake_ibl(*, output: Path, source, size, roughness_map, samples, check, sourc
     for p in cubes.output_paths(output, layout, 1, names):
         images.resolve_depth(p, depth)
     report = Report("ibl")
+
+    def budget(face=None, channels=4):
+        ibl.check_specular_budget(size, samples, roughness_map, source_face=face,
+                                  channels=channels, check=check,
+                                  irradiance_size=irradiance_size if irradiance else 0)
+
+    budget(source_size)               # before anything is read
     faces = _source_cube(source, source_layout=source_layout, face_names=face_names,
                          convention=convention, rotate=rotate, colorspace=colorspace,
-                         source_size=source_size, report=report)
+                         source_size=source_size, report=report, budget=budget)
+    budget(faces.shape[1], faces.shape[-1])
     with report.timed("specular"):
         levels, info = ibl.specular_cube(faces, size, convention=roughness_map,
                                          samples=samples)
@@ -211,6 +222,7 @@ def bake_brdf(*, output: Path, size, samples, multiple_scattering, depth, compre
             and images.format_for_path(output) == "png"):
         depth = "16"               # a data table: PNG's 8 bits would step by 1/255
     depth = images.resolve_depth(output, depth)
+    ibl.check_brdf_budget(size, samples)
     report = Report("brdf")
     with report.timed("table"):
         lut = ibl.brdf_lut(size, samples, multiple_scattering)

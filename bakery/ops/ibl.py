@@ -52,6 +52,20 @@ MAX_SUN_TEXELS = 4096
 EXACT_ROUGHNESS = 0.5
 EXACT_SOURCE = 64
 EXACT_BUDGET = 64_000_000
+#: the most lobe evaluations one ``ibl`` or ``brdf`` bake makes unless
+#: ``BAKERY_MAX_LOOKUPS`` says otherwise (some 11 minutes at the 15 million filtered samples
+#: per second measured on 2 cores): a bigger bake is refused before any work
+MAX_LOOKUPS = 10_000_000_000
+#: an exactly summed (direction, source texel) pair costs about this many filtered samples
+EXACT_PAIR_COST = 1 / 16
+#: bytes a bake holds per texel of the source cube and of the specular mip 0, per channel
+#: and fixed (float64 copies, directions, padded mip chains; measured peaks: 200-240 and
+#: 130-150 bytes a texel for RGB)
+SOURCE_BYTES = (60, 60)
+OUTPUT_BYTES = (48, 48)
+#: values of a BRDF table's split sum evaluated at a time (n.v columns x samples): its
+#: float64 temporaries stay near 10 x 8 bytes x this
+BRDF_BLOCK = 1 << 21
 #: mips of lower roughness are the unfiltered cube: GGX alpha below 1e-4 (the filter's
 #: floor) is a lobe narrower than a texel of faces up to 8192 (Unreal's filter: 0.01 too)
 MIN_FILTERED_ROUGHNESS = 0.01
@@ -80,6 +94,105 @@ def mip_roughness(convention: str, levels: int) -> list[float]:
             raise ValueError(f"unknown roughness convention {convention}")
         out.append(float(min(max(r, 0.0), 1.0)))
     return out
+
+
+def max_lookups() -> int:
+    """The most lobe evaluations one bake may make: ``BAKERY_MAX_LOOKUPS`` or
+    :data:`MAX_LOOKUPS`."""
+    import os
+
+    from bakery.errors import UsageError
+
+    text = os.environ.get("BAKERY_MAX_LOOKUPS", "")
+    try:
+        return int(float(text)) if text else MAX_LOOKUPS
+    except ValueError:
+        raise UsageError(f"BAKERY_MAX_LOOKUPS must be a number, not '{text}'") from None
+
+
+def specular_work(size: int, samples: int, convention: str, *, source_face: int | None = None,
+                  check: int = 0, irradiance_size: int = 0) -> float:
+    """Lobe evaluations (filtered samples; exact pairs at :data:`EXACT_PAIR_COST`) of
+    :func:`specular_cube` at ``size`` with ``samples`` (the exact sums of the bright texels,
+    known only once the source is split, aside: at most :data:`MAX_SUN_TEXELS` pairs a
+    texel), with the ``check`` directions per mip against the brute-force reference and an
+    irradiance cube of ``irradiance_size`` where ``source_face`` is known."""
+    n_levels = int(size).bit_length()
+    roughness = mip_roughness(convention, n_levels)
+    coarse = 6 * min(EXACT_SOURCE, source_face or EXACT_SOURCE) ** 2
+    work = 0.0
+    for level in range(n_levels):
+        texels = 6 * max(1, size >> level) ** 2
+        if roughness[level] < MIN_FILTERED_ROUGHNESS:
+            continue
+        if roughness[level] >= EXACT_ROUGHNESS and texels * coarse <= EXACT_BUDGET:
+            work += texels * coarse * EXACT_PAIR_COST
+        else:
+            work += float(texels) * samples
+    if source_face:
+        source = 6 * source_face ** 2
+        for level in range(n_levels):
+            if roughness[level] >= MIN_FILTERED_ROUGHNESS:
+                work += min(check, 6 * max(1, size >> level) ** 2) * source * EXACT_PAIR_COST
+        work += 6 * irradiance_size ** 2 * 6 * min(source_face, 32) ** 2 * EXACT_PAIR_COST
+    return work
+
+
+def check_specular_budget(size: int, samples: int, convention: str, *,
+                          source_face: int | None = None, channels: int = 4, check: int = 0,
+                          irradiance_size: int = 0) -> None:
+    """Refuse (:class:`~bakery.errors.BakeError`, before any work) an ``ibl`` bake whose
+    cubes are beyond the image sample budget, whose memory (:data:`SOURCE_BYTES`,
+    :data:`OUTPUT_BYTES`) is beyond this machine's, or whose lobe evaluations
+    (:func:`specular_work`) are beyond :func:`max_lookups`; each message names the
+    options to lower. ``source_face`` None: the source's part is checked later."""
+    from bakery.errors import BakeError
+    from bakery.io.images import available_memory, sample_budget
+
+    budget = sample_budget()
+    cubes = [(size, "--size", "the specular cube")]
+    if source_face:
+        cubes.append((source_face, "--source-size", "the source cube"))
+    for face, option, what in cubes:
+        values = 6 * face * face * channels
+        if values > budget:
+            raise BakeError(f"{what} ({option} {face}: 6 x {face} x {face} x {channels} "
+                            f"channels = {values:,} samples) is beyond bakery's budget of "
+                            f"{budget:,} samples", hint=f"lower {option}, or raise the budget "
+                            "with --max-samples N or BAKERY_MAX_SAMPLES=N")
+    need = 6 * size * size * (OUTPUT_BYTES[0] + OUTPUT_BYTES[1] * channels)
+    if source_face:
+        need += 6 * source_face ** 2 * (SOURCE_BYTES[0] + SOURCE_BYTES[1] * channels)
+    have = available_memory()
+    if have is not None and need > have:
+        raise BakeError(f"an ibl bake of --size {size}" + (f" from {source_face}^2 source faces"
+                        if source_face else "") + f" needs about {need / 2**30:.1f} GiB, and "
+                        f"{have / 2**30:.1f} GiB are available",
+                        hint="lower --size or --source-size, or free memory")
+    work = specular_work(size, samples, convention, source_face=source_face, check=check,
+                         irradiance_size=irradiance_size)
+    limit = max_lookups()
+    if work > limit:
+        raise BakeError(f"this ibl bake would make about {work:,.0f} lobe evaluations "
+                        f"(--size {size}, --samples {samples}"
+                        + (f", {source_face}^2 source faces, --check {check}" if source_face
+                           else "") + f"), more than the limit of {limit:,}",
+                        hint="lower --samples or --size (or --check, --source-size), or raise "
+                             "the limit with BAKERY_MAX_LOOKUPS")
+
+
+def check_brdf_budget(size: int, samples: int) -> None:
+    """Refuse (:class:`~bakery.errors.BakeError`, before any work) a BRDF table of more
+    than :func:`max_lookups` evaluations (``size^2 x samples``)."""
+    from bakery.errors import BakeError
+
+    work = size * size * samples
+    limit = max_lookups()
+    if work > limit:
+        raise BakeError(f"a BRDF table of --size {size} with --samples {samples} is "
+                        f"{work:,} evaluations, more than the limit of {limit:,}",
+                        hint="lower --size or --samples (a 128 table of 1024 samples is "
+                             "what engines ship), or raise the limit with BAKERY_MAX_LOOKUPS")
 
 
 def hammersley(m: int) -> np.ndarray:
@@ -298,16 +411,27 @@ def irradiance_cube(faces: np.ndarray, size: int, max_source: int = 32) -> np.nd
 
 # ----------------------------------------------------------------------------- BRDF table
 
-def brdf_lut(size: int, samples: int = 1024, multiple_scattering: bool = False) -> np.ndarray:
+def brdf_lut(size: int, samples: int = 1024, multiple_scattering: bool = False, *,
+             block: int = BRDF_BLOCK) -> np.ndarray:
     """The split-sum table ``(size, size, 2)`` float32: column x is n.v = (x + 0.5) / size,
     row y is roughness = 1 - (y + 0.5) / size (v up); channels (A, B), or (B, A + B) with
-    ``multiple_scattering``."""
+    ``multiple_scattering``. Evaluated ``block`` (columns x samples) values at a time; the
+    sums of sample blocks are in float64, so the result does not depend on ``block``
+    beyond rounding."""
     nv = (np.arange(size) + 0.5) / size
     rough = 1.0 - (np.arange(size) + 0.5) / size
     points = hammersley(samples)
     out = np.zeros((size, size, 2))
+    cols = max(1, block // samples)
+    chunk = max(1, block // max(1, min(cols, size)))          # samples a block
     for row, r in enumerate(rough):
-        a, b = split_sum(nv, r, points)
+        a, b = np.zeros(size), np.zeros(size)
+        for c0 in range(0, size, cols):
+            for s0 in range(0, samples, chunk):
+                part = points[s0:s0 + chunk]
+                pa, pb = split_sum(nv[c0:c0 + cols], r, part)
+                a[c0:c0 + cols] += pa * (len(part) / samples)
+                b[c0:c0 + cols] += pb * (len(part) / samples)
         # the integral of a single-scattering BRDF is at most 1; sampling noise near
         # n.v = 1, r = 0 reaches 1.0002, which is scaled back
         scale = np.minimum(1.0, 1.0 / np.maximum(a + b, 1e-12))
