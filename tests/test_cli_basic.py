@@ -107,3 +107,23 @@ def test_bench_containers_help_shows_its_own_size(run_cli):
     assert "Object-space" not in res.out
     mesh = run_cli("bench", "mesh", "--help")
     assert "[default: 2048]" in mesh.out
+
+
+def test_maps_with_no_finite_texel_are_refused_naming_the_file(tmp_path):
+    import OpenImageIO as oiio
+
+    from bakery.bakes.common import read_height, read_normal_map
+    from bakery.errors import BakeError
+    from bakery.report import Report
+
+    path = str(tmp_path / "nan.exr")
+    out = oiio.ImageOutput.create(path)
+    out.open(path, oiio.ImageSpec(4, 4, 3, "float"))
+    out.write_image(np.full((4, 4, 3), np.nan, np.float32))
+    out.close()
+    for read in (lambda: read_normal_map(path, green="opengl", report=Report("t")),
+                 lambda: read_height(path, channel="r", invert=False, on_nonfinite="fill",
+                                     report=Report("t"))):
+        with pytest.raises(BakeError) as exc:
+            read()
+        assert "nan.exr" in str(exc.value) and exc.value.hint

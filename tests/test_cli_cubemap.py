@@ -231,3 +231,34 @@ def test_a_radiance_cube_reports_the_error_of_its_rgbe_values(tmp_path, run_cli)
     assert report["figures"]["relative_error_mean"] == pytest.approx(float(rel.mean()),
                                                                      rel=1e-6)
     assert 1e-4 < report["figures"]["relative_error_mean"] < 1e-2
+
+
+def _write_float_exr(path, pixels):
+    import OpenImageIO as oiio  # bakery's own writer refuses NaN
+
+    out = oiio.ImageOutput.create(str(path))
+    out.open(str(path), oiio.ImageSpec(pixels.shape[1], pixels.shape[0], pixels.shape[2],
+                                       "float"))
+    out.write_image(np.ascontiguousarray(pixels, np.float32))
+    out.close()
+    return path
+
+
+def test_a_panorama_of_the_wrong_shape_is_named(tmp_path, run_cli):
+    images.write_image(tmp_path / "square.exr", np.ones((8, 8, 3), np.float32))
+    res = run_cli("cubemap", tmp_path / "square.exr", "-o", tmp_path / "c.exr", "--size", "4")
+    assert res.code == 5
+    assert "square.exr" in res.err and "8 x 8" in res.err and "2:1" in res.err
+    assert "hint:" in res.err
+    res = run_cli("ibl", tmp_path / "square.exr", "-o", tmp_path / "s.exr", "--size", "4",
+                  "--source-layout", "latlong")
+    assert res.code == 5 and "square.exr" in res.err and "--source-layout" in res.err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["square.exr"]
+
+
+@pytest.mark.parametrize("command", ["cubemap", "ibl"])
+def test_a_source_with_no_finite_texel_is_named(tmp_path, run_cli, command):
+    src = _write_float_exr(tmp_path / "nan.exr", np.full((8, 16, 3), np.nan, np.float32))
+    res = run_cli(command, src, "-o", tmp_path / "o.exr", "--size", "4")
+    assert res.code == 5, res.err
+    assert "nan.exr" in res.err and "NaN or Inf" in res.err and "hint:" in res.err

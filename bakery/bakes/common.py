@@ -12,9 +12,25 @@ from pathlib import Path
 
 import numpy as np
 
-from bakery.errors import InputError
+from contextlib import contextmanager
+
+from bakery.errors import BakeError, InputError
 from bakery.io import images
 from bakery.report import Report
+
+
+@contextmanager
+def _no_finite_texel_names(path):
+    """A map with no finite texel refused naming ``path`` and what to do (the fill rule
+    takes every NaN/Inf texel from the nearest finite one, and there is none)."""
+    try:
+        yield
+    except BakeError as exc:
+        if "no finite texel" not in exc.message:
+            raise
+        raise BakeError(f"{path}: every texel is NaN or Inf, so none can be filled from a "
+                        "finite neighbour", hint="re-export the file with real values (check "
+                        "it with bakery info)") from None
 
 
 def read_height(path, *, channel: str, invert: bool, on_nonfinite: str, report: Report
@@ -43,7 +59,8 @@ def read_height(path, *, channel: str, invert: bool, on_nonfinite: str, report: 
         raise InputError(f"{path}: {bad} height texels are NaN or Inf",
                          hint="fix the file, or pass --on-nonfinite fill to fill them "
                               "from the nearest finite texel")
-    height, fixed = fill_nonfinite(height)
+    with _no_finite_texel_names(path):
+        height, fixed = fill_nonfinite(height)
     report.counts["nonfinite_heights_filled"] = fixed
     if fixed:
         report.warnings.append(f"{fixed} NaN/Inf height texels of {path} filled from their "
@@ -65,7 +82,8 @@ def read_normal_map(path, *, green: str, report: Report) -> np.ndarray:
     if pixels.shape[2] < 2:
         raise InputError(f"{path} has {pixels.shape[2]} channel(s); a normal map needs at "
                          "least X and Y", hint="give a normal map (RGB, or RG for X/Y only)")
-    normals, fixed = decode_normal_map(pixels, is_integer=info.is_integer)
+    with _no_finite_texel_names(path):
+        normals, fixed = decode_normal_map(pixels, is_integer=info.is_integer)
     if green == "directx":
         normals[..., 1] *= -1
     report.inputs.append(str(path))
@@ -142,6 +160,14 @@ def read_environment_sampler(path, colorspace: str, report: Report, convention: 
     made = []
 
     def into(info: images.ImageInfo) -> np.ndarray:
+        try:                    # before the pixels are allocated or read
+            cm.check_latlong_shape(info.height, info.width)
+        except BakeError:
+            raise BakeError(f"{path} is {info.width} x {info.height}: a lat-long panorama is "
+                            "2:1, twice as wide as high (within 1%)",
+                            hint="resample it to 2:1 first (bakery does not guess the "
+                                 "projection of other shapes); a cube map in one image goes "
+                                 "to ibl with --source-layout, or to bakery equirect") from None
         half = info.depth == "half" and not is_srgb_encoded(info, colorspace)
         made.append(cm.LatLongSampler.allocate(info.height, info.width, info.channels,
                                                np.float16 if half else np.float32,
@@ -172,7 +198,8 @@ def _linear_filled(pixels: np.ndarray, info: images.ImageInfo, path, colorspace:
         rows = max(1, _SRGB_BLOCK_VALUES // max(1, pixels[0].size))
         for y0 in range(0, pixels.shape[0], rows):
             pixels[y0:y0 + rows] = srgb_to_linear(pixels[y0:y0 + rows])
-    filled, fixed = fill_nonfinite(pixels)
+    with _no_finite_texel_names(path):
+        filled, fixed = fill_nonfinite(pixels)
     if fixed:
         pixels[...] = filled
         del filled
@@ -200,7 +227,8 @@ def read_cube_linear(path, layout: str, face_names, colorspace: str, report: Rep
         faces = srgb_to_linear(faces)
     fixed = 0
     for f in range(6):
-        faces[f], k = fill_nonfinite(faces[f])
+        with _no_finite_texel_names(files[f] if len(files) == 6 else path):
+            faces[f], k = fill_nonfinite(faces[f])
         fixed += k
     report.counts["nonfinite_texels_filled"] = fixed
     report.settings.update({"face_size": faces.shape[1], "source_encoding":
