@@ -68,6 +68,8 @@ def info(path: str, as_json: bool) -> None:
     click.echo(f"{desc['path']}: {desc['format']} {desc['width']} x {desc['height']}, "
                f"{desc['channels']} channels ({','.join(desc['channel_names'])}), "
                f"{desc['depth']}, colour space {desc['colorspace'] or 'unknown'}"
+               + ("" if desc["colorspace_declared"] else
+                  " (untagged: no sRGB, gAMA, iCCP or cICP chunk)")
                + (f", {desc['subimages']} subimages" if desc["subimages"] > 1 else ""))
     for ch in desc["channel_stats"]:
         if ch["min"] is None:

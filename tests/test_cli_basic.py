@@ -127,3 +127,20 @@ def test_maps_with_no_finite_texel_are_refused_naming_the_file(tmp_path):
         with pytest.raises(BakeError) as exc:
             read()
         assert "nan.exr" in str(exc.value) and exc.value.hint
+
+
+def test_info_says_what_a_png_declares_about_its_colour_space(tmp_path, run_cli):
+    # bakery's data maps carry no colour chunk: untagged, shown as Raw (not OIIO's guess)
+    assert run_cli("brdf", "-o", tmp_path / "lut.png", "--size", "8", "--samples", "16",
+                   "-q").code == 0
+    images.write_image(tmp_path / "n.png", np.full((4, 4, 3), 0.5, np.float32),
+                       colorspace="data")
+    images.write_image(tmp_path / "c.png", np.full((4, 4, 3), 0.5, np.float32),
+                       colorspace="srgb")
+    for name in ("lut.png", "n.png"):
+        desc = json.loads(run_cli("info", tmp_path / name, "--json").out)
+        assert desc["colorspace"] == "Raw" and desc["colorspace_declared"] is False
+        line = run_cli("info", tmp_path / name).out.splitlines()[0]
+        assert "colour space Raw (untagged" in line and "srgb" not in line
+    desc = json.loads(run_cli("info", tmp_path / "c.png", "--json").out)
+    assert "srgb" in desc["colorspace"].lower() and desc["colorspace_declared"] is True
