@@ -4,8 +4,8 @@ A report is what the CLI prints on stderr after a bake and what ``--report``
 writes as JSON. Settings include the defaults that were applied, so a user
 sees which border rule or filter actually ran. ``timings`` holds disjoint stages (each
 second counted once); ``wall_seconds`` is the whole bake, from the report's creation to
-its first rendering, so the summary's total is the run's and the stages' remainder shows
-as ``other``.
+its first rendering or JSON, so the summary's total is the run's and the stages'
+remainder shows as ``other``.
 """
 
 from __future__ import annotations

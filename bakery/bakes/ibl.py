@@ -25,7 +25,9 @@ def clamp_negative_light(pixels: np.ndarray, path, report: Report) -> int:
     negative or cancel the rest): per colour channel (the first three), so a texel keeps its
     other channels. The texels with a negative channel are counted in ``report``
     (``negative_texels_clamped``) and warned of; returns that count."""
-    lines = pixels.reshape((-1,) + pixels.shape[-2:])    # a view: rows of (W, C) texels
+    lines = pixels if pixels.ndim == 3 else pixels.reshape((-1,) + pixels.shape[-2:])
+    if not np.may_share_memory(lines, pixels):          # rows of (W, C) texels, in place
+        raise ValueError("clamp_negative_light needs rows it can change in place")
     colour = min(3, pixels.shape[-1])
     step = max(1, _CLAMP_BLOCK_VALUES // max(1, lines[0].size))
     count, lowest = 0, 0.0
@@ -60,11 +62,11 @@ def _source_cube(source, *, source_layout, face_names, convention, rotate, color
             latlong = False
     if latlong:   # read straight into the sampler's buffer: the one copy held
         sampler = read_environment_sampler(source, colorspace, report, convention, rotate)
-        if clamp_negative_light(sampler.image, source, report):
-            sampler.finish()                  # its pole rows and wrap column again
         side = source_size or max(8, sampler.w // 4)
         if budget is not None:
             budget(side, sampler.c)
+        if clamp_negative_light(sampler.image, source, report):
+            sampler.finish()                  # its pole rows and wrap column again
         with report.timed("source cube"):
             faces, _ = cm.equirect_to_cube(sampler, side, convention=convention, rotate=rotate,
                                            filter="auto", samples=None)
