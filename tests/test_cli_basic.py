@@ -131,3 +131,49 @@ def test_choice_options_say_which_choice_was_meant(tmp_path, run_cli):
     assert "--compression: unknown compression 'zipp'" in res.err   # the label once
     assert "'compression'" not in res.err
     assert not (tmp_path / "n.exr").exists()
+
+
+def test_bench_containers_help_shows_its_own_size(run_cli):
+    res = run_cli("bench", "containers", "--help")
+    assert res.code == 0, res.err
+    assert "[default: 1024]" in res.out and "normal map" in res.out
+    assert "Object-space" not in res.out
+    mesh = run_cli("bench", "mesh", "--help")
+    assert "[default: 2048]" in mesh.out
+
+
+def test_maps_with_no_finite_texel_are_refused_naming_the_file(tmp_path):
+    import OpenImageIO as oiio
+
+    from bakery.bakes.common import read_height, read_normal_map
+    from bakery.errors import BakeError
+    from bakery.report import Report
+
+    path = str(tmp_path / "nan.exr")
+    out = oiio.ImageOutput.create(path)
+    out.open(path, oiio.ImageSpec(4, 4, 3, "float"))
+    out.write_image(np.full((4, 4, 3), np.nan, np.float32))
+    out.close()
+    for read in (lambda: read_normal_map(path, green="opengl", report=Report("t")),
+                 lambda: read_height(path, channel="r", invert=False, on_nonfinite="fill",
+                                     report=Report("t"))):
+        with pytest.raises(BakeError) as exc:
+            read()
+        assert "nan.exr" in str(exc.value) and exc.value.hint
+
+
+def test_info_says_what_a_png_declares_about_its_colour_space(tmp_path, run_cli):
+    # bakery's data maps carry no colour chunk: untagged, shown as Raw (not OIIO's guess)
+    assert run_cli("brdf", "-o", tmp_path / "lut.png", "--size", "8", "--samples", "16",
+                   "-q").code == 0
+    images.write_image(tmp_path / "n.png", np.full((4, 4, 3), 0.5, np.float32),
+                       colorspace="data")
+    images.write_image(tmp_path / "c.png", np.full((4, 4, 3), 0.5, np.float32),
+                       colorspace="srgb")
+    for name in ("lut.png", "n.png"):
+        desc = json.loads(run_cli("info", tmp_path / name, "--json").out)
+        assert desc["colorspace"] == "Raw" and desc["colorspace_declared"] is False
+        line = run_cli("info", tmp_path / name).out.splitlines()[0]
+        assert "colour space Raw (untagged" in line and "srgb" not in line
+    desc = json.loads(run_cli("info", tmp_path / "c.png", "--json").out)
+    assert "srgb" in desc["colorspace"].lower() and desc["colorspace_declared"] is True

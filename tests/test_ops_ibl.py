@@ -233,3 +233,133 @@ def test_ibl_takes_cube_maps_in_any_layout(tmp_path, run_cli, sky):
         assert res.code == 0, res.err
         outs.append(np.stack([images.read_image(out, subimage=i)[0] for i in range(6)]))
     np.testing.assert_allclose(outs[0], outs[1], rtol=1e-5)    # the same cube either way
+
+
+def _write_exr(path, pixels):
+    import OpenImageIO as oiio  # bakery's writer refuses NaN and the like; users' files don't
+
+    pixels = np.ascontiguousarray(pixels, np.float32)
+    out = oiio.ImageOutput.create(str(path))
+    out.open(str(path), oiio.ImageSpec(pixels.shape[1], pixels.shape[0], pixels.shape[2],
+                                       "float"))
+    out.write_image(pixels)
+    out.close()
+    return path
+
+
+def test_the_summary_counts_each_stage_once_and_its_total_is_the_run(tmp_path, run_cli, sky):
+    import re
+    import time
+
+    start = time.perf_counter()
+    res = run_cli("ibl", sky, "-o", tmp_path / "s.exr", "--size", "8", "--layout",
+                  "exr-parts", "--samples", "64", "--report", tmp_path / "r.json")
+    elapsed = time.perf_counter() - start
+    assert res.code == 0, res.err
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert "filter" not in report["timings"]                 # the specular stage, once
+    line = next(x for x in res.err.splitlines() if x.strip().startswith("time:"))
+    total = float(re.search(r"time:\s+([0-9.]+)s", line).group(1))
+    parts = [float(v) for v in re.findall(r" ([0-9.]+)s[,)]", line)]
+    assert sum(parts) == pytest.approx(total, abs=0.005)     # the stages add up to the total
+    assert total <= elapsed                                  # and the total is the run
+    assert report["wall_seconds"] == pytest.approx(total, abs=0.0011)
+
+
+def test_brdf_png_is_16_bit(tmp_path, run_cli):
+    res = run_cli("brdf", "-o", tmp_path / "t.png", "--size", "16", "--samples", "64")
+    assert res.code == 0, res.err
+    assert images.read_info(tmp_path / "t.png").depth == "uint16"
+    res = run_cli("brdf", "-o", tmp_path / "t8.png", "--size", "16", "--samples", "64",
+                  "--depth", "8")
+    assert res.code == 0 and images.read_info(tmp_path / "t8.png").depth == "uint8"
+
+
+def test_unreal_mip_0_holds_and_names_the_roughness_of_its_formula(tmp_path, run_cli, sky):
+    rough = ibl.mip_roughness("unreal", 5)
+    assert rough[0] == pytest.approx(2 ** ((1 - 4) / 1.2))  # 0.17678: m = 0 by the formula
+    assert ibl.mip_roughness("gltf", 5)[0] == 0.0
+    out = tmp_path / "u.ktx2"
+    assert run_cli("ibl", sky, "-o", out, "--size", "16", "--roughness-map", "unreal",
+                   "--samples", "256").code == 0
+    named = [float(r) for r in images.read_texture(out).metadata["bakery.ibl.roughness"]
+             .split(",")]
+    np.testing.assert_allclose(named, rough, rtol=1e-5)
+    # mip 0 is the GGX lobe of that roughness, not the unfiltered cube
+    faces = _env(lambda d: (1 + d[:, 0] + 3 * np.clip(d[:, 1], 0, None) ** 8)[:, None]
+                 * [1, 1, 1], 64)
+    levels, _ = ibl.specular_cube(faces, 16, convention="unreal", samples=256)
+    ref = ibl.reference(faces, ibl.texel_directions(16), rough[0])
+    plain = ibl.resample_cube(faces, 16).reshape(-1, 3)
+    got = levels[0].reshape(-1, 3)
+    assert np.abs(got - ref).max() < 0.4 * np.abs(plain - ref).max()     # 0.036 against 0.12
+
+
+def test_negative_light_is_clamped_to_zero_counted_and_warned(tmp_path, run_cli):
+    src = _write_exr(tmp_path / "neg.exr", -np.ones((16, 32, 3), np.float32))
+    res = run_cli("ibl", src, "-o", tmp_path / "n.exr", "--size", "4", "--layout",
+                  "exr-parts", "--depth", "float", "--samples", "32", "--sh",
+                  tmp_path / "sh.json", "--irradiance", tmp_path / "irr.exr",
+                  "--report", tmp_path / "r.json")
+    assert res.code == 0, res.err
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert report["counts"]["negative_texels_clamped"] == 16 * 32
+    assert any("negative" in w and "neg.exr" in w for w in report["warnings"])
+    for i in range(6 * 3):
+        assert images.read_image(tmp_path / "n.exr", subimage=i)[0].min() >= 0
+    assert images.read_image(tmp_path / "irr.exr")[0].min() >= 0
+    sh = json.loads((tmp_path / "sh.json").read_text())
+    assert np.abs(sh["radiance"]).max() == 0.0
+    # the rule is per channel: a texel with one negative channel keeps the others
+    mixed = np.full((16, 32, 3), 0.5, np.float32)
+    mixed[..., 2] = -0.25
+    src = _write_exr(tmp_path / "mixed.exr", mixed)
+    cube = tmp_path / "c.exr"
+    assert run_cli("cubemap", src, "-o", cube, "--size", "8", "--layout", "hcross",
+                   "--depth", "float").code == 0
+    res = run_cli("ibl", cube, "-o", tmp_path / "m.exr", "--size", "4", "--layout",
+                  "exr-parts", "--depth", "float", "--samples", "32", "--report",
+                  tmp_path / "m.json")
+    assert res.code == 0, res.err
+    assert json.loads((tmp_path / "m.json").read_text())["counts"][
+        "negative_texels_clamped"] == 6 * 8 * 8
+    px = images.read_image(tmp_path / "m.exr", subimage=0)[0]
+    np.testing.assert_allclose(px[..., :2], 0.5, rtol=1e-5)
+    assert px[..., 2].max() == 0.0
+
+
+@pytest.mark.parametrize("args, names", [
+    (("--size", "16384"), "--size"),
+    (("--size", "8", "--source-size", "16384"), "--source-size"),
+    (("--size", "512", "--samples", "65536"), "--samples"),
+])
+def test_ibl_beyond_the_budgets_is_refused_before_the_work(tmp_path, run_cli, sky, args,
+                                                          names):
+    out = tmp_path / "big.exr"
+    res = run_cli("ibl", sky, "-o", out, "--layout", "exr-parts", *args)
+    assert res.code == 5, res.err
+    assert names in res.err and "hint:" in res.err and "Traceback" not in res.err
+    assert not list(tmp_path.glob("big*"))                   # nothing written
+
+
+def test_ibl_work_budget_names_the_count_and_the_variable(tmp_path, run_cli, sky,
+                                                         monkeypatch):
+    monkeypatch.setenv("BAKERY_MAX_LOOKUPS", "1000")
+    res = run_cli("ibl", sky, "-o", tmp_path / "s.exr", "--size", "8", "--layout",
+                  "exr-parts", "--samples", "64")
+    assert res.code == 5 and "BAKERY_MAX_LOOKUPS" in res.err and "1,000" in res.err
+    monkeypatch.setenv("BAKERY_MAX_LOOKUPS", "lots")
+    assert run_cli("brdf", "-o", tmp_path / "t.exr", "--size", "8").code == 2
+
+
+def test_brdf_beyond_the_work_budget_is_refused_and_large_sample_counts_fit(tmp_path,
+                                                                           run_cli):
+    for args in (("--size", "4096"), ("--size", "4096", "--samples", str(1 << 20))):
+        res = run_cli("brdf", "-o", tmp_path / "t.exr", *args)
+        assert res.code == 5, res.err
+        assert "--size" in res.err and "--samples" in res.err and "hint:" in res.err
+    assert not (tmp_path / "t.exr").exists()
+    # many samples on a small table: evaluated a block at a time (no MemoryError)
+    lut = ibl.brdf_lut(2, 1 << 20)
+    np.testing.assert_allclose(lut, ibl.brdf_lut(2, 1 << 20, block=1 << 16), atol=1e-6)
+    assert ibl.brdf_lut(4, 4096, block=4096).shape == (4, 4, 2)

@@ -6,7 +6,6 @@ Declared in :mod:`bakery.registry.ops`; the filters are :mod:`bakery.ops.ibl`.
 from __future__ import annotations
 
 import json
-import time
 from pathlib import Path
 
 import numpy as np
@@ -16,10 +15,42 @@ from bakery.io import images
 from bakery.report import Report
 
 
+#: values of a source made non-negative at a time (in place)
+_CLAMP_BLOCK_VALUES = 1 << 20
+
+
+def clamp_negative_light(pixels: np.ndarray, path, report: Report) -> int:
+    """Negative radiance of an environment set to 0, in place, before any light is
+    integrated (there is no negative light: a lobe, the irradiance or the SH of it would be
+    negative or cancel the rest): per colour channel (the first three), so a texel keeps its
+    other channels. The texels with a negative channel are counted in ``report``
+    (``negative_texels_clamped``) and warned of; returns that count."""
+    lines = pixels if pixels.ndim == 3 else pixels.reshape((-1,) + pixels.shape[-2:])
+    if not np.may_share_memory(lines, pixels):          # rows of (W, C) texels, in place
+        raise ValueError("clamp_negative_light needs rows it can change in place")
+    colour = min(3, pixels.shape[-1])
+    step = max(1, _CLAMP_BLOCK_VALUES // max(1, lines[0].size))
+    count, lowest = 0, 0.0
+    for start in range(0, len(lines), step):
+        block = lines[start:start + step, :, :colour]
+        negative = block < 0
+        if negative.any():
+            count += int(np.count_nonzero(negative.any(axis=-1)))
+            lowest = min(lowest, float(block.min()))
+            block[negative] = 0
+    report.counts["negative_texels_clamped"] = count
+    if count:
+        report.warnings.append(f"{count} texels of {path} hold negative radiance (down to "
+                               f"{lowest:.4g}): set to 0, as light is never negative; fix "
+                               "the source if that is not what it means")
+    return count
+
+
 def _source_cube(source, *, source_layout, face_names, convention, rotate, colorspace,
-                 source_size, report: Report) -> np.ndarray:
+                 source_size, report: Report, budget=None) -> np.ndarray:
     """The environment as six linear faces: a lat-long image converted (face side
-    ``source_size``, else a quarter of its width), or a cube map in any layout."""
+    ``source_size``, else a quarter of its width), or a cube map in any layout.
+    ``budget(face)`` refuses a source cube of that face size before it is made."""
     from bakery.ops import cube as cm
 
     latlong = source_layout == "latlong"
@@ -32,12 +63,17 @@ def _source_cube(source, *, source_layout, face_names, convention, rotate, color
     if latlong:   # read straight into the sampler's buffer: the one copy held
         sampler = read_environment_sampler(source, colorspace, report, convention, rotate)
         side = source_size or max(8, sampler.w // 4)
+        if budget is not None:
+            budget(side, sampler.c)
+        if clamp_negative_light(sampler.image, source, report):
+            sampler.finish()                  # its pole rows and wrap column again
         with report.timed("source cube"):
             faces, _ = cm.equirect_to_cube(sampler, side, convention=convention, rotate=rotate,
                                            filter="auto", samples=None)
         return faces
     layout = "auto" if source_layout in ("auto", "latlong") else source_layout
     faces = read_cube_linear(source, layout, face_names, colorspace, report)
+    clamp_negative_light(faces, source, report)
     if source_size and source_size != faces.shape[1]:
         from bakery.ops import ibl
 
@@ -60,16 +96,23 @@ def bake_ibl(*, output: Path, source, size, roughness_map, samples, check, sourc
     for p in cubes.output_paths(output, layout, 1, names):
         images.resolve_depth(p, depth)
     report = Report("ibl")
+
+    def budget(face=None, channels=4):
+        ibl.check_specular_budget(size, samples, roughness_map, source_face=face,
+                                  channels=channels, check=check,
+                                  irradiance_size=irradiance_size if irradiance else 0)
+
+    budget(source_size)               # before anything is read
     faces = _source_cube(source, source_layout=source_layout, face_names=face_names,
                          convention=convention, rotate=rotate, colorspace=colorspace,
-                         source_size=source_size, report=report)
+                         source_size=source_size, report=report, budget=budget)
+    budget(faces.shape[1], faces.shape[-1])
     with report.timed("specular"):
-        start = time.perf_counter()
         levels, info = ibl.specular_cube(faces, size, convention=roughness_map,
                                          samples=samples)
-        filter_s = time.perf_counter() - start
-    radiance_sh = ibl.sh9(faces)
-    irradiance_coefficients = ibl.irradiance_sh(radiance_sh)
+    with report.timed("sh"):
+        radiance_sh = ibl.sh9(faces)
+        irradiance_coefficients = ibl.irradiance_sh(radiance_sh)
     metadata = {"bakery.ibl.roughness_map": roughness_map,
                 "bakery.ibl.roughness": ",".join(f"{r:.6g}" for r in info["roughness"]),
                 "bakery.ibl.lobe": "ggx, n = v = r, alpha = roughness^2",
@@ -129,7 +172,6 @@ def bake_ibl(*, output: Path, source, size, roughness_map, samples, check, sourc
                             "source_face": faces.shape[1], "bright_texels": info["bright_texels"],
                             "bright_threshold": info["bright_threshold"], "mips": len(levels),
                             "check_directions": check})
-    report.timings["filter"] = filter_s
     if errors:
         report.figures["worst_mip_rms_relative_error"] = max(e["rms_relative_error"]
                                                              for e in errors)
@@ -178,7 +220,11 @@ def bake_brdf(*, output: Path, size, samples, multiple_scattering, depth, compre
     from bakery.io.textures import encode_texture
     from bakery.ops import ibl
 
+    if (depth is None and not images.is_texture_container(output)
+            and images.format_for_path(output) == "png"):
+        depth = "16"               # a data table: PNG's 8 bits would step by 1/255
     depth = images.resolve_depth(output, depth)
+    ibl.check_brdf_budget(size, samples)
     report = Report("brdf")
     with report.timed("table"):
         lut = ibl.brdf_lut(size, samples, multiple_scattering)
@@ -193,7 +239,7 @@ def bake_brdf(*, output: Path, size, samples, multiple_scattering, depth, compre
         elif images.format_for_path(output) == "png":
             rgb = np.zeros((size, size, 3), np.float32)
             rgb[..., :2] = lut
-            report.add_write(images.write_image(output, rgb, depth=depth or "uint16",
+            report.add_write(images.write_image(output, rgb, depth=depth,
                                                 compression=compression))
         else:
             report.add_write(images.write_image(output, lut, depth=depth,

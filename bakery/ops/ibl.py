@@ -6,8 +6,10 @@ Conventions:
 * **Specular**: mip k holds the environment convolved with the GGX lobe of roughness
   ``r_k`` (perceptual; GGX alpha = r^2) with n = v = r (Karis' split sum):
   ``PF(n) = int L(l) K(l) dl / int K(l) dl``, ``K(l) = D(h) max(n.l, 0)``,
-  ``h = normalize(n + l)``. Mip 0 is the unfiltered cube (r = 0). ``r_k`` by the named
-  convention (:data:`CONVENTIONS`), written into the outputs' metadata.
+  ``h = normalize(n + l)``. ``r_k`` by the named convention (:data:`CONVENTIONS`) for
+  every mip, mip 0 included, written into the outputs' metadata; a mip of r below
+  :data:`MIN_FILTERED_ROUGHNESS` is the unfiltered cube (gltf, filament and unity give
+  mip 0 r = 0; unreal gives it ``2^((2 - n) / 1.2)``, and filters it as Unreal does).
 * **Sampling**: filtered importance sampling (Krivanek and Colbert): Hammersley points
   (fixed: the same bytes on every run), GGX half vectors, each lookup from the source mip
   whose texel solid angle matches the sample's (``0.5 log2(omega_s / omega_p) + 1``,
@@ -50,16 +52,34 @@ MAX_SUN_TEXELS = 4096
 EXACT_ROUGHNESS = 0.5
 EXACT_SOURCE = 64
 EXACT_BUDGET = 64_000_000
+#: the most lobe evaluations one ``ibl`` or ``brdf`` bake makes unless
+#: ``BAKERY_MAX_LOOKUPS`` says otherwise (some 11 minutes at the 15 million filtered samples
+#: per second measured on 2 cores): a bigger bake is refused before any work
+MAX_LOOKUPS = 10_000_000_000
+#: an exactly summed (direction, source texel) pair costs about this many filtered samples
+EXACT_PAIR_COST = 1 / 16
+#: bytes a bake holds per texel of the source cube and of the specular mip 0, per channel
+#: and fixed (float64 copies, directions, padded mip chains; measured peaks: 200-240 and
+#: 130-150 bytes a texel for RGB)
+SOURCE_BYTES = (60, 60)
+OUTPUT_BYTES = (48, 48)
+#: values of a BRDF table's split sum evaluated at a time (n.v columns x samples): its
+#: float64 temporaries stay near 10 x 8 bytes x this
+BRDF_BLOCK = 1 << 21
+#: mips of lower roughness are the unfiltered cube: GGX alpha below 1e-4 (the filter's
+#: floor) is a lobe narrower than a texel of faces up to 8192 (Unreal's filter: 0.01 too)
+MIN_FILTERED_ROUGHNESS = 0.01
 
 
 def mip_roughness(convention: str, levels: int) -> list[float]:
-    """Perceptual roughness of each of ``levels`` mips (mip 0 is 0) by ``convention``:
+    """Perceptual roughness of each of ``levels`` mips m = 0 .. n - 1 by ``convention``:
     gltf ``r = m / (n - 1)``; filament ``r = 1 - sqrt(1 - m / (n - 1))``; unity
     ``m = 6 r (1.7 - 0.7 r)`` (mips beyond 6 are r = 1); unreal, anchored at the 1x1 mip:
-    ``m = n - 1 - (1 - 1.2 log2 r)``, clamped to 1."""
-    out = [0.0]
+    ``m = n - 1 - (1 - 1.2 log2 r)``, clamped to 1 (so its mip 0 is ``2^((2 - n) / 1.2)``;
+    the others' mip 0 is 0)."""
+    out = []
     last = max(levels - 1, 1)
-    for m in range(1, levels):
+    for m in range(levels):
         t = m / last
         if convention == "gltf":
             r = t
@@ -74,6 +94,105 @@ def mip_roughness(convention: str, levels: int) -> list[float]:
             raise ValueError(f"unknown roughness convention {convention}")
         out.append(float(min(max(r, 0.0), 1.0)))
     return out
+
+
+def max_lookups() -> int:
+    """The most lobe evaluations one bake may make: ``BAKERY_MAX_LOOKUPS`` or
+    :data:`MAX_LOOKUPS`."""
+    import os
+
+    from bakery.errors import UsageError
+
+    text = os.environ.get("BAKERY_MAX_LOOKUPS", "")
+    try:
+        return int(float(text)) if text else MAX_LOOKUPS
+    except ValueError:
+        raise UsageError(f"BAKERY_MAX_LOOKUPS must be a number, not '{text}'") from None
+
+
+def specular_work(size: int, samples: int, convention: str, *, source_face: int | None = None,
+                  check: int = 0, irradiance_size: int = 0) -> float:
+    """Lobe evaluations (filtered samples; exact pairs at :data:`EXACT_PAIR_COST`) of
+    :func:`specular_cube` at ``size`` with ``samples`` (the exact sums of the bright texels,
+    known only once the source is split, aside: at most :data:`MAX_SUN_TEXELS` pairs a
+    texel), with the ``check`` directions per mip against the brute-force reference and an
+    irradiance cube of ``irradiance_size`` where ``source_face`` is known."""
+    n_levels = int(size).bit_length()
+    roughness = mip_roughness(convention, n_levels)
+    coarse = 6 * min(EXACT_SOURCE, source_face or EXACT_SOURCE) ** 2
+    work = 0.0
+    for level in range(n_levels):
+        texels = 6 * max(1, size >> level) ** 2
+        if roughness[level] < MIN_FILTERED_ROUGHNESS:
+            continue
+        if roughness[level] >= EXACT_ROUGHNESS and texels * coarse <= EXACT_BUDGET:
+            work += texels * coarse * EXACT_PAIR_COST
+        else:
+            work += float(texels) * samples
+    if source_face:
+        source = 6 * source_face ** 2
+        for level in range(n_levels):
+            if roughness[level] >= MIN_FILTERED_ROUGHNESS:
+                work += min(check, 6 * max(1, size >> level) ** 2) * source * EXACT_PAIR_COST
+        work += 6 * irradiance_size ** 2 * 6 * min(source_face, 32) ** 2 * EXACT_PAIR_COST
+    return work
+
+
+def check_specular_budget(size: int, samples: int, convention: str, *,
+                          source_face: int | None = None, channels: int = 4, check: int = 0,
+                          irradiance_size: int = 0) -> None:
+    """Refuse (:class:`~bakery.errors.BakeError`, before any work) an ``ibl`` bake whose
+    cubes are beyond the image sample budget, whose memory (:data:`SOURCE_BYTES`,
+    :data:`OUTPUT_BYTES`) is beyond this machine's, or whose lobe evaluations
+    (:func:`specular_work`) are beyond :func:`max_lookups`; each message names the
+    options to lower. ``source_face`` None: the source's part is checked later."""
+    from bakery.errors import BakeError
+    from bakery.io.images import available_memory, sample_budget
+
+    budget = sample_budget()
+    cubes = [(size, "--size", "the specular cube")]
+    if source_face:
+        cubes.append((source_face, "--source-size", "the source cube"))
+    for face, option, what in cubes:
+        values = 6 * face * face * channels
+        if values > budget:
+            raise BakeError(f"{what} ({option} {face}: 6 x {face} x {face} x {channels} "
+                            f"channels = {values:,} samples) is beyond bakery's budget of "
+                            f"{budget:,} samples", hint=f"lower {option}, or raise the budget "
+                            "with --max-samples N or BAKERY_MAX_SAMPLES=N")
+    need = 6 * size * size * (OUTPUT_BYTES[0] + OUTPUT_BYTES[1] * channels)
+    if source_face:
+        need += 6 * source_face ** 2 * (SOURCE_BYTES[0] + SOURCE_BYTES[1] * channels)
+    have = available_memory()
+    if have is not None and need > have:
+        raise BakeError(f"an ibl bake of --size {size}" + (f" from {source_face}^2 source faces"
+                        if source_face else "") + f" needs about {need / 2**30:.1f} GiB, and "
+                        f"{have / 2**30:.1f} GiB are available",
+                        hint="lower --size or --source-size, or free memory")
+    work = specular_work(size, samples, convention, source_face=source_face, check=check,
+                         irradiance_size=irradiance_size)
+    limit = max_lookups()
+    if work > limit:
+        raise BakeError(f"this ibl bake would make about {work:,.0f} lobe evaluations "
+                        f"(--size {size}, --samples {samples}"
+                        + (f", {source_face}^2 source faces, --check {check}" if source_face
+                           else "") + f"), more than the limit of {limit:,}",
+                        hint="lower --samples or --size (or --check, --source-size), or raise "
+                             "the limit with BAKERY_MAX_LOOKUPS")
+
+
+def check_brdf_budget(size: int, samples: int) -> None:
+    """Refuse (:class:`~bakery.errors.BakeError`, before any work) a BRDF table of more
+    than :func:`max_lookups` evaluations (``size^2 x samples``)."""
+    from bakery.errors import BakeError
+
+    work = size * size * samples
+    limit = max_lookups()
+    if work > limit:
+        raise BakeError(f"a BRDF table of --size {size} with --samples {samples} is "
+                        f"{work:,} evaluations, more than the limit of {limit:,}",
+                        hint="lower --size or --samples (a 128 table of 1024 samples is "
+                             "what engines ship), or raise the limit with BAKERY_MAX_LOOKUPS")
 
 
 def hammersley(m: int) -> np.ndarray:
@@ -182,7 +301,7 @@ def specular_cube(faces: np.ndarray, size: int, *, convention: str = "gltf",
     flat, offsets, sizes = _padded_chain(chain)
     omega0 = 4 * math.pi / (6 * faces.shape[1] ** 2)
     points = hammersley(samples)
-    out = [resample_cube(faces, size)]
+    out = []
     coarse = min(EXACT_SOURCE, faces.shape[1])
     coarse_base = resample_cube(base, coarse)
     coarse_flat = coarse_base.reshape(-1, faces.shape[-1]).astype(np.float64)
@@ -191,8 +310,11 @@ def specular_cube(faces: np.ndarray, size: int, *, convention: str = "gltf",
                                       coarse_omega[:, None]], axis=1)
     coarse_dirs = texel_directions(coarse)
     exact_levels = 0
-    for level in range(1, n_levels):
+    for level in range(n_levels):
         n = max(1, size >> level)
+        if roughness[level] < MIN_FILTERED_ROUGHNESS:
+            out.append(resample_cube(faces, n))
+            continue
         alpha = max(roughness[level] ** 2, 1e-4)
         dirs = texel_directions(n)
         result = np.zeros((len(dirs), faces.shape[-1]))
@@ -289,16 +411,27 @@ def irradiance_cube(faces: np.ndarray, size: int, max_source: int = 32) -> np.nd
 
 # ----------------------------------------------------------------------------- BRDF table
 
-def brdf_lut(size: int, samples: int = 1024, multiple_scattering: bool = False) -> np.ndarray:
+def brdf_lut(size: int, samples: int = 1024, multiple_scattering: bool = False, *,
+             block: int = BRDF_BLOCK) -> np.ndarray:
     """The split-sum table ``(size, size, 2)`` float32: column x is n.v = (x + 0.5) / size,
     row y is roughness = 1 - (y + 0.5) / size (v up); channels (A, B), or (B, A + B) with
-    ``multiple_scattering``."""
+    ``multiple_scattering``. Evaluated ``block`` (columns x samples) values at a time; the
+    sums of sample blocks are in float64, so the result does not depend on ``block``
+    beyond rounding."""
     nv = (np.arange(size) + 0.5) / size
     rough = 1.0 - (np.arange(size) + 0.5) / size
     points = hammersley(samples)
     out = np.zeros((size, size, 2))
+    cols = max(1, block // samples)
+    chunk = max(1, block // max(1, min(cols, size)))          # samples a block
     for row, r in enumerate(rough):
-        a, b = split_sum(nv, r, points)
+        a, b = np.zeros(size), np.zeros(size)
+        for c0 in range(0, size, cols):
+            for s0 in range(0, samples, chunk):
+                part = points[s0:s0 + chunk]
+                pa, pb = split_sum(nv[c0:c0 + cols], r, part)
+                a[c0:c0 + cols] += pa * (len(part) / samples)
+                b[c0:c0 + cols] += pb * (len(part) / samples)
         # the integral of a single-scattering BRDF is at most 1; sampling noise near
         # n.v = 1, r = 0 reaches 1.0002, which is scaled back
         scale = np.minimum(1.0, 1.0 / np.maximum(a + b, 1e-12))
