@@ -387,8 +387,13 @@ def bake(recipe, products, force, jobs, keep_going, dry_run, depfile, depfile_ta
     from bakery.recipe import load_recipe
     from bakery.recipe.run import Status, run
     from bakery.recipe.schema import check_run_files
-    from bakery.recipe.summary import (SHOWN_AFTER, check_depfile_paths, summary_line,
-                                       write_depfile, write_run_report)
+    from bakery.recipe.summary import (
+        SHOWN_AFTER,
+        check_depfile_paths,
+        summary_line,
+        write_depfile,
+        write_run_report,
+    )
 
     rec = load_recipe(recipe, _parse_sets(sets), list(allow_outside))
     check_run_files(rec, {"--report": report_path, "--depfile": depfile})

@@ -493,7 +493,7 @@ def test_an_entry_holds_every_mip_level_the_product_writes(tmp_path, hostile):
 @pytest.mark.parametrize("kind", ["link_to_zero", "fifo", "dangling_link", "folder",
                                   "device"])
 def test_a_blob_that_is_not_a_file_is_corrupt(tmp_path, kind):
-    cache, manifest = _entry(tmp_path)
+    cache, _ = _entry(tmp_path)
     (blob,) = [p for p in (cache / "cas").rglob("*") if p.is_file()]
     blob.unlink()
     if kind == "link_to_zero":
@@ -560,7 +560,8 @@ def test_gc_refuses_a_size_that_is_not_a_finite_number(tmp_path, run_cli, size):
 
 def test_gc_of_an_immutable_cache_is_an_error_naming_the_file(tmp_path, run_cli):
     cache, manifest = _entry(tmp_path)
-    if subprocess.run(["chattr", "+i", str(manifest.parent)], capture_output=True).returncode:
+    if subprocess.run(["chattr", "+i", str(manifest.parent)], capture_output=True,
+                      check=False).returncode:
         pytest.skip("chattr +i is not available here")
     try:
         res = run_cli("cache", "gc", cache, "--max-size", "0")

@@ -8,11 +8,10 @@ height map means the same thing to ``normal``, ``normal_object`` and
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
-
-from contextlib import contextmanager
 
 from bakery.errors import BakeError, InputError
 from bakery.io import images

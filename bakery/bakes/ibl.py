@@ -14,7 +14,6 @@ from bakery.bakes.common import read_cube_linear, read_environment_sampler
 from bakery.io import images
 from bakery.report import Report
 
-
 #: values of a source made non-negative at a time (in place)
 _CLAMP_BLOCK_VALUES = 1 << 20
 

@@ -259,8 +259,7 @@ def _write_into(path: Path, data=None, src=None) -> None:
                 out.write(data)
             else:
                 with open(src, "rb") as f:
-                    for chunk in iter(lambda: f.read(CHUNK), b""):
-                        out.write(chunk)
+                    out.writelines(iter(lambda: f.read(CHUNK), b""))
             out.flush()
             os.fsync(out.fileno())
         os.replace(tmp, path)

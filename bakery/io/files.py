@@ -25,6 +25,7 @@ files are refused.
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import re
 import secrets
@@ -227,10 +228,8 @@ def temp_in_use(path: str | os.PathLike) -> bool:
         fd = os.open(path, os.O_RDONLY | os.O_NONBLOCK)
     except OSError:
         return os.path.lexists(path)
-    try:
-        import fcntl
-    except ImportError:   # pragma: no cover - not POSIX: no locks, the age alone decides
-        os.close(fd)
+    if importlib.util.find_spec("fcntl") is None:   # pragma: no cover - not POSIX: no locks,
+        os.close(fd)                                  # the age alone decides
         return False
     try:
         return not _lock(fd, exclusive=False)
