@@ -34,8 +34,8 @@ def test_a_crash_in_the_child_becomes_a_clear_error():
 def test_a_crash_in_the_child_prints_no_fault_dump():
     # pytest (and python -X faulthandler) enable the fault handler; the child must not dump
     code = ("import ctypes\nfrom bakery.contain import run_contained\n"
-            "def crash():\n    ctypes.string_at(0)\n"
-            "try:\n    run_contained(crash, (), 10.0, 'unwrapping m', tool='xatlas')\n"
+            "try:\n    run_contained(ctypes.string_at, (0,), 10.0, 'unwrapping m', "
+            "tool='xatlas')\n"
             "except Exception as exc:\n    print(type(exc).__name__)\n")
     res = subprocess.run([sys.executable, "-X", "faulthandler", "-c", code],
                          capture_output=True, text=True, check=False)
