@@ -14,6 +14,7 @@ import pytest
 from support import slow_batch
 from test_cache import outputs, project
 
+from bakery.errors import Interrupted
 from bakery.recipe import load_recipe
 from bakery.recipe.run import Status, run
 
@@ -69,26 +70,99 @@ def test_failures_keep_going_and_unreachable_schedulers(tmp_path, run_cli, monke
     assert res.code == 2 and "go with --executor dask" in res.err
 
 
-def test_a_worker_killed_mid_product_is_retried_and_nothing_partial_is_written(tmp_path):
-    recipe = slow_batch(tmp_path, 4, "k", "kill.yaml")
+@pytest.fixture
+def own_tmpdir(tmp_path, monkeypatch):
+    """A temporary folder of the test's own (for this process and the workers it starts),
+    to see what runs leave in it."""
+    import tempfile
+
+    folder = tmp_path / "tmpdir"
+    folder.mkdir()
+    monkeypatch.setenv("TMPDIR", str(folder))
+    monkeypatch.setattr(tempfile, "tempdir", str(folder))
+    return folder
+
+
+def _kill_workers_once(every: bool, delay: float):
+    """An ``on_start`` that SIGKILLs one (or every) worker process ``delay`` s after the
+    first product starts; the list of the pids killed."""
     killed: list = []
 
-    def kill_one() -> None:
+    def kill() -> None:
         workers = [p for p in multiprocessing.active_children() if p.is_alive()]
-        if workers:
-            os.kill(workers[0].pid, signal.SIGKILL)
-            killed.append(workers[0].pid)
+        for w in workers if every else workers[:1]:
+            os.kill(w.pid, signal.SIGKILL)
+            killed.append(w.pid)
 
     def on_start(name: str) -> None:
         if not killed and name.endswith("[k0]"):
-            threading.Timer(0.6, kill_one).start()
+            threading.Timer(delay, kill).start()
 
+    return on_start, killed
+
+
+def test_a_worker_killed_mid_product_is_retried_and_nothing_partial_is_written(tmp_path,
+                                                                               own_tmpdir):
+    recipe = slow_batch(tmp_path, 4, "k", "kill.yaml")
+    on_start, killed = _kill_workers_once(True, 2.0)
     result = run(load_recipe(recipe), executor="dask", jobs=2, on_start=on_start)
     assert killed, "no worker process was found to kill"
     assert {o.status for o in result.outcomes} == {Status.RAN}, \
         [(o.name, o.status, o.error) for o in result.outcomes]
     out = sorted(p.name for p in (tmp_path / "out").iterdir())
     assert out == [f"k{i}_n.png" for i in range(4)]   # no temporary file left
+    # the killed workers' scratch folders went with the cluster
+    assert list(own_tmpdir.iterdir()) == []
+
+
+def test_a_product_whose_workers_keep_dying_is_an_executor_error_naming_it(tmp_path,
+                                                                          own_tmpdir):
+    import dask
+
+    recipe = slow_batch(tmp_path, 2, "k", "kill.yaml")
+    on_start, killed = _kill_workers_once(True, 2.0)
+    with dask.config.set({"distributed.scheduler.allowed-failures": 0}):
+        result = run(load_recipe(recipe), executor="dask", jobs=2, on_start=on_start,
+                     keep_going=True)
+    assert killed
+    lost = next(o for o in result.outcomes if o.name == "n[k0]")
+    assert lost.status is Status.FAILED and lost.exit_code == 1
+    assert lost.error.startswith("executor error: product 'n[k0]': its worker died"), lost.error
+    assert list(own_tmpdir.iterdir()) == []
+
+
+def test_an_interrupted_dask_run_leaves_no_scratch_folder(tmp_path, own_tmpdir):
+    import _thread
+
+    recipe = slow_batch(tmp_path, 4, "k", "stop.yaml")
+
+    def on_start(name: str) -> None:
+        if name.endswith("[k0]"):   # as a Ctrl-C does, while products bake
+            threading.Timer(2.0, _thread.interrupt_main).start()
+
+    with pytest.raises((KeyboardInterrupt, Interrupted)):   # bakery's handler, once installed
+        run(load_recipe(recipe), executor="dask", jobs=2, on_start=on_start)
+    assert list(own_tmpdir.iterdir()) == []
+    out = tmp_path / "out"
+    assert not [p for p in out.iterdir() if not p.name.endswith("_n.png")] if out.exists() \
+        else True
+
+
+@pytest.mark.parametrize("value", ["soon", "1-5", "0", "-1s"])
+def test_a_bad_connect_timeout_is_a_usage_error_naming_the_variable(tmp_path, run_cli,
+                                                                    monkeypatch, value):
+    path = project(tmp_path / "p")
+    monkeypatch.setenv("BAKERY_DASK_CONNECT_TIMEOUT", value)
+    res = run_cli("bake", path, "--executor", "dask", "--scheduler", "tcp://127.0.0.1:9")
+    assert res.code == 2, res.err
+    assert f"BAKERY_DASK_CONNECT_TIMEOUT={value!r} is not a duration" in res.err, res.err
+
+
+def test_a_scheduler_that_is_not_an_address_is_a_usage_error(tmp_path, run_cli):
+    path = project(tmp_path / "p")
+    res = run_cli("bake", path, "--executor", "dask", "--scheduler", "not a url")
+    assert res.code == 2, res.err
+    assert "--scheduler 'not a url' is not a scheduler address" in res.err, res.err
 
 
 def _gltf_with_external_buffer(folder: Path, lift: float = 0.0) -> Path:

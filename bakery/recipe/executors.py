@@ -21,6 +21,9 @@ summary are the same whatever the executor.
   the same path).
 
 ``$BAKERY_DASK_CONNECT_TIMEOUT`` (default ``20s``) bounds the wait for ``--scheduler``.
+A worker lost beyond the retries fails its product with an ``executor error`` naming it.
+Every scratch folder is removed: a local cluster's workers keep theirs in one folder
+(``bakery-dask-*`` in the temporary folder) that goes when the run ends or is interrupted.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from __future__ import annotations
 import contextlib
 import copy
 import os
+import shutil
 import tempfile
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from pathlib import Path
@@ -143,8 +147,12 @@ def bake_shipped(product, sources: dict, blobs: dict):
 
     ``sources``: slot -> the path the op reads on the client (its name is kept);
     ``blobs``: slot -> {file name: bytes} of that file and the files beside it that belong
-    to it (a cube's face files, mip levels), all laid into one folder per slot."""
-    with tempfile.TemporaryDirectory(prefix="bakery-dask-") as tmp:
+    to it (a cube's face files, mip levels), all laid into one folder per slot.
+
+    The scratch folder lives in the Dask worker's own folder: a worker killed mid-product
+    cannot remove it, and Dask removes a dead worker's folder (bakery's local cluster keeps
+    every worker's folder in one that it removes when it closes)."""
+    with tempfile.TemporaryDirectory(prefix="bakery-dask-", dir=_worker_folder()) as tmp:
         scratch = Path(tmp)
         paths = {}
         for slot, files in blobs.items():
@@ -173,8 +181,41 @@ def bake_shipped(product, sources: dict, blobs: dict):
         return ("ok", report, files)
 
 
+def _worker_folder() -> str | None:
+    """The folder of the Dask worker this runs in (None outside a worker: the system's
+    temporary folder)."""
+    try:
+        from distributed import get_worker
+
+        return get_worker().local_directory
+    except (ImportError, ValueError):
+        return None
+
+
 def _held(data: bytes) -> bytes:
     return data
+
+
+def connect_timeout() -> float:
+    """``$BAKERY_DASK_CONNECT_TIMEOUT`` in seconds (a number of seconds or a Dask duration:
+    ``20s``, ``1.5m``, ``500ms``; default 20 s)."""
+    from dask.utils import parse_timedelta
+
+    text = os.environ.get("BAKERY_DASK_CONNECT_TIMEOUT", "").strip() or "20s"
+    try:
+        seconds = float(parse_timedelta(text, default="s"))
+    except (KeyError, ValueError, TypeError, OverflowError):
+        seconds = float("nan")
+    if not 0 < seconds < float("inf"):
+        raise UsageError(f"BAKERY_DASK_CONNECT_TIMEOUT={text!r} is not a duration",
+                         hint="give seconds (20) or a duration with its unit (20s, 1.5m, "
+                              "500ms), greater than 0; unset it for 20 s")
+    return seconds
+
+
+#: Exceptions (by class name) that say a task's worker went away, not that its product failed.
+WORKER_LOSS = ("KilledWorker", "CommClosedError", "FutureCancelledError", "CancelledError",
+               "StreamClosedError")
 
 
 class DaskExecutor:
@@ -195,25 +236,42 @@ class DaskExecutor:
         self.shared_fs = shared_fs
         self.file_hash = file_hash or (lambda p: None)
         self.cluster = None
+        self.client = None
+        self.scratch: str | None = None   # the local cluster's workers' folders, removed
         self._asked = -1e9
         self._threads = 1
         self.shipped: dict = {}     # sha256 -> the future of those bytes on the cluster
+        self.names: dict = {}       # task key -> product name
+        timeout = connect_timeout() if scheduler else None
         try:
             if scheduler:
-                timeout = os.environ.get("BAKERY_DASK_CONNECT_TIMEOUT", "20s")
                 self.client = distributed.Client(scheduler, timeout=timeout)
             else:
-                self.cluster = distributed.LocalCluster(
-                    n_workers=jobs, threads_per_worker=1, processes=True,
-                    dashboard_address=None, silence_logs=logging.ERROR)
+                import dask
+
+                self.scratch = tempfile.mkdtemp(prefix="bakery-dask-")
+                # the scheduler's and the workers' folders (dask-scratch-space) go in there
+                with dask.config.set({"temporary-directory": self.scratch}):
+                    self.cluster = distributed.LocalCluster(
+                        n_workers=jobs, threads_per_worker=1, processes=True,
+                        dashboard_address=None, silence_logs=logging.ERROR,
+                        local_directory=self.scratch)
                 self.client = distributed.Client(self.cluster)
+        except (ValueError, TypeError) as exc:   # not an address
+            self.close()
+            raise UsageError(f"--scheduler {scheduler!r} is not a scheduler address: {exc}",
+                             hint="give the address the scheduler prints, such as "
+                                  "tcp://host:8786") from None
         except (OSError, TimeoutError) as exc:
-            self._close_cluster()
+            self.close()
             where = scheduler or "a local cluster"
             raise UsageError(f"--executor dask: cannot reach {where}: {exc}",
                              hint="start a scheduler (dask scheduler) and workers "
                                   "(dask worker ADDRESS), then pass --scheduler ADDRESS") \
                 from None
+        except BaseException:   # interrupted while starting: no cluster left behind
+            self.close()
+            raise
 
     @property
     def capacity(self) -> int:
@@ -246,6 +304,7 @@ class DaskExecutor:
         import secrets
 
         key = f"bake-{product.name}-{secrets.token_hex(4)}"
+        self.names[key] = product.name
         if self.shared_fs:
             return self.client.submit(bake_product, product, paths, key=key, pure=False)
         from bakery.recipe.plan import companions
@@ -269,10 +328,11 @@ class DaskExecutor:
     def result(self, fut) -> tuple:
         from bakery.io.files import write_bytes_atomic
 
+        name = self.names.pop(fut.key, fut.key)
         try:
             result = fut.result()
         except Exception as exc:  # noqa: BLE001 -- a lost worker, a cancelled task
-            return ("error", 1, f"executor error: {type(exc).__name__}: {exc}")
+            return ("error", 1, self._lost(name, exc))
         if self.shared_fs or result[0] != "ok":
             return result
         _, report, files = result
@@ -283,14 +343,31 @@ class DaskExecutor:
             return ("error", exc.exit_code, f"{exc.kind}: {exc}")
         return ("ok", report)
 
+    def _lost(self, name: str, exc: Exception) -> str:
+        """The message of a product whose task raised ``exc`` outside the op (which returns
+        its errors): a worker lost (killed, out of memory, its folder removed) or a task
+        cancelled."""
+        kind = type(exc).__name__
+        if kind == "KilledWorker":
+            limit = self.distributed.config.get("distributed.scheduler.allowed-failures", 3)
+            why = ("its worker died while baking it, on every try (killed, or out of memory; "
+                   f"distributed.scheduler.allowed-failures = {limit} retries)")
+        elif kind in WORKER_LOSS or isinstance(exc, OSError):
+            why = f"its worker was lost while baking it ({kind}: {exc})"
+        else:
+            why = f"{kind}: {exc}"
+        return (f"executor error: product '{name}': {why}\n  hint: see the workers' logs; "
+                "rerun to bake it again (finished products are kept)")
+
     def stop(self) -> None:
         with contextlib.suppress(Exception):   # stopping anyway
             self.client.cancel(list(self.client.futures.values()), force=True)
         self.close()
 
     def close(self) -> None:
-        with contextlib.suppress(Exception):   # closing anyway
-            self.client.close()
+        if self.client is not None:
+            with contextlib.suppress(Exception):   # closing anyway
+                self.client.close()
         self._close_cluster()
 
     def _close_cluster(self) -> None:
@@ -298,6 +375,9 @@ class DaskExecutor:
             with contextlib.suppress(Exception):   # closing anyway
                 self.cluster.close()
             self.cluster = None
+        if self.scratch is not None:   # what killed or interrupted workers left there
+            shutil.rmtree(self.scratch, ignore_errors=True)
+            self.scratch = None
 
 
 def make_executor(kind: str, jobs: int, scheduler: str | None = None, *,
