@@ -1,3 +1,4 @@
+import bakery._startup  # noqa: F401 -- first: a Ctrl-C while the CLI starts exits 130
 from bakery.cli import main
 
 main()

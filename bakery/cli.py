@@ -11,6 +11,7 @@ functions that need them, so ``bakery --help`` answers fast.
 
 from __future__ import annotations
 
+import bakery._startup  # noqa: F401 -- first: a Ctrl-C while the CLI starts exits 130
 import json
 import sys
 import traceback
@@ -681,9 +682,9 @@ def main(argv: list[str] | None = None) -> None:
 
     from bakery.errors import Interrupted, install_signal_handlers
 
-    install_signal_handlers()
     budget = os.environ.get("BAKERY_MAX_SAMPLES")
     try:
+        install_signal_handlers()   # in the try: a signal from here on is exit 130 / 143
         cli.main(args=argv, prog_name="bakery", standalone_mode=False)
     except Interrupted as exc:
         click.echo("bakery: " + ("interrupted" if exc.exit_code == 130 else "terminated") +

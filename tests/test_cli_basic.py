@@ -98,3 +98,40 @@ def test_usage_error_exit_2(run_cli):
 def test_verbose_shows_traceback(tmp_path, run_cli):
     res = run_cli("--verbose", "info", tmp_path / "missing.png")
     assert res.code == 4 and "Traceback" in res.err
+
+
+@pytest.mark.parametrize("entry", ["script", "module"])
+def test_a_ctrl_c_while_starting_exits_130_without_a_traceback(tmp_path, entry):
+    import signal
+    import subprocess
+    import sys
+    import time
+    from pathlib import Path
+
+    from support import slow_batch
+
+    import bakery
+
+    slow_batch(tmp_path, 3, "h", "r.yaml")   # busy for longer than the last delay
+    cmd = [str(Path(sys.executable).parent / "bakery")] if entry == "script" \
+        else [sys.executable, "-m", "bakery"]
+    ours = str(Path(bakery.__file__).parent)
+    seen = []
+    for delay in (0.0, 0.02, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5, 0.7, 1.0):
+        proc = subprocess.Popen(cmd + ["bake", "r.yaml"], cwd=tmp_path, text=True,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+        time.sleep(delay)
+        proc.send_signal(signal.SIGINT)
+        try:
+            _, err = proc.communicate(timeout=120)   # a bound against a hang, not a speed test
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            pytest.fail(f"no exit {delay} s after the start and a SIGINT")
+        seen.append((delay, proc.returncode))
+        if proc.returncode != 130 and ours not in err:
+            continue   # it came before the interpreter ran any of bakery's code (in site)
+        assert proc.returncode == 130, (delay, proc.returncode, err)
+        assert "Traceback" not in err and "interrupted" in err, (delay, err)
+    # the interpreter's own start (site, an editable install's finder) can take a few tenths
+    # of a second on a loaded machine; the later delays land in bakery's imports and run
+    assert any(code == 130 for _, code in seen), seen
