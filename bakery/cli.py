@@ -411,7 +411,8 @@ def clean(recipe, with_state, sets, allow_outside):
 @click.argument("recipes", nargs=-1, required=True, type=click.Path())
 @click.option("--update-goldens", is_flag=True, help="Accept the new results as goldens.")
 @click.option("--diff-dir", type=click.Path(file_okay=False),
-              help="Where difference images of failures go (default: the scratch folder).")
+              help="Write difference images of failures (and the failing outputs) here "
+                   "(none without it; the scratch folder is always removed).")
 @click.option("-j", "--jobs", type=click.IntRange(1, 64), default=1, show_default=True)
 def test_recipes(recipes, update_goldens, diff_dir, jobs):
     """Bake RECIPES (files or folders of *.yaml) and compare products with their goldens."""
@@ -432,6 +433,8 @@ def test_recipes(recipes, update_goldens, diff_dir, jobs):
                 click.echo(f"         {c.message}")
                 if c.diff:
                     click.echo(f"         difference image: {c.diff}")
+                elif not diff_dir and c.figures:
+                    click.echo("         (rerun with --diff-dir DIR for a difference image)")
     click.echo(f"{total - failures} passed, {failures} failed")
     if failures:
         raise ExpectationError(f"{failures} of {total} expectations failed")

@@ -57,8 +57,7 @@ def compare(output: Path, expect: dict, op: str) -> Comparison:
                           message=f"golden {golden} does not exist (run with --update-goldens)")
     if not output.exists():
         return Comparison(False, expect.get("metric", "?"),
-                          message=f"output {output} was not written (a faces layout writes one "
-                                  "file per face: compare a cross, strip or exr-parts layout)")
+                          message=f"output {output} was not written")
     if output.suffix.lower() in MESH_EXTS:
         return _compare_meshes(output, golden, expect)
     from bakery.io import images

@@ -66,19 +66,52 @@ def looks_like_recipe(path: Path, *, with_expect: bool = False) -> bool:
             and (not with_expect or "expect:" in text))
 
 
+def compared_files(output: Path, golden: Path, written) -> list[tuple[Path, Path]]:
+    """The (output file, golden file) pairs an ``expect:`` entry compares: the output and its
+    golden; or, when the product writes its output as several files named
+    ``{stem}_{part}{ext}`` (a cube map's ``faces`` layout: ``sky_px.exr`` ...), each of those
+    (level 0) with the golden of the same part (``{golden stem}_{part}{golden ext}``).
+    ``written``: the files the product wrote."""
+    from bakery.values import mip_base
+
+    if output.exists():
+        return [(output, golden)]
+    parts = sorted(p for p in map(Path, written or ())
+                   if p.parent == output.parent and p.suffix == output.suffix
+                   and p.stem.startswith(output.stem + "_") and mip_base(p) is None)
+    if not parts:
+        return [(output, golden)]
+    return [(p, golden.with_name(golden.stem + p.stem[len(output.stem):] + golden.suffix))
+            for p in parts]
+
+
 def check_recipe(path: Path, *, update_goldens: bool = False, diff_dir: Path | None = None,
                  work_dir: Path | None = None, jobs: int = 1) -> tuple[list[Check], object]:
-    """Bake the products with ``expect`` (and what they need); compare or update goldens."""
-    from bakery.io.files import write_bytes_atomic
+    """Bake the products with ``expect`` (and what they need); compare or update goldens.
+
+    The products bake in ``work_dir``, or in a scratch folder (``bakery-test-*`` in the
+    temporary folder) removed when the check ends, whatever its result; difference images
+    of failures (and a copy of the failing output) are written to ``diff_dir`` when given."""
     from bakery.recipe import load_recipe
-    from bakery.recipe.run import run
-    from bakery.regress import compare, write_diff
 
     recipe = load_recipe(path)
     targets = [n for n, p in recipe.products.items() if p.expect]
     if not targets:
         return [], None
     scratch = Path(work_dir) if work_dir else Path(tempfile.mkdtemp(prefix="bakery-test-"))
+    try:
+        return _check(path, recipe, targets, scratch, update_goldens, diff_dir, jobs)
+    finally:
+        if work_dir is None:
+            shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _check(path, recipe, targets, scratch, update_goldens, diff_dir, jobs):
+    from bakery.errors import BakeryError
+    from bakery.io.files import write_bytes_atomic
+    from bakery.recipe.run import run
+    from bakery.regress import compare, write_diff
+
     moved = retarget(recipe, scratch)
     result = run(moved, targets, jobs=jobs, keep_going=True, state_dir=scratch)
     outcomes = {o.name: o for o in result.outcomes}
@@ -86,6 +119,7 @@ def check_recipe(path: Path, *, update_goldens: bool = False, diff_dir: Path | N
     for name in targets:
         product = moved.products[name]
         outcome = outcomes[name]
+        written = getattr(outcome.report, "outputs", None)
         for expect in product.expect:
             golden = Path(expect["golden"])
             if outcome.status != "ran":
@@ -93,21 +127,40 @@ def check_recipe(path: Path, *, update_goldens: bool = False, diff_dir: Path | N
                                     f"not baked: {outcome.status} ({outcome.error or outcome.reason})",
                                     {}))
                 continue
+            pairs = compared_files(product.output, golden, written)
             if update_goldens:
-                golden.parent.mkdir(parents=True, exist_ok=True)
-                write_bytes_atomic(golden, product.output.read_bytes())
+                try:
+                    for output, gold in pairs:
+                        gold.parent.mkdir(parents=True, exist_ok=True)
+                        write_bytes_atomic(gold, output.read_bytes())
+                except (OSError, BakeryError) as exc:   # the other goldens are still written
+                    checks.append(Check(str(path), name, str(golden), False,
+                                        f"golden not updated: {exc}", {}))
+                    continue
                 checks.append(Check(str(path), name, str(golden), True, "golden updated", {},
                                     updated=True))
                 continue
-            cmp = compare(product.output, expect, product.op.name)
-            diff = None
-            if not cmp.ok and cmp.diff is not None:
-                ddir = Path(diff_dir) if diff_dir else scratch / "diffs"
-                safe = name.replace("[", "_").replace("]", "_").replace(os.sep, "_")
-                diff = write_diff(ddir / f"{safe}.diff.png", cmp.diff)
-                shutil.copyfile(product.output, ddir / f"{safe}.output{product.output.suffix}")
-            checks.append(Check(str(path), name, str(golden), cmp.ok, cmp.message,
-                                cmp.figures, diff))
-    if work_dir is None and all(c.ok for c in checks):
-        shutil.rmtree(scratch, ignore_errors=True)
+            checks.append(_compare_pairs(path, name, golden, pairs, expect, product, diff_dir,
+                                         compare, write_diff))
     return checks, result
+
+
+def _compare_pairs(path, name, golden, pairs, expect, product, diff_dir, compare, write_diff):
+    """One check of an ``expect:`` entry over its file pairs (every part must pass)."""
+    figures: dict = {}
+    messages, diff = [], None
+    for output, gold in pairs:
+        cmp = compare(output, {**expect, "golden": str(gold)}, product.op.name)
+        part = output.stem[len(product.output.stem):] if len(pairs) > 1 else ""
+        for key, value in cmp.figures.items():   # the worst part's figure
+            figures[key] = max(figures.get(key, value), value)
+        if cmp.ok:
+            continue
+        messages.append(f"{output.name}: {cmp.message}" if part else cmp.message)
+        if cmp.diff is not None and diff_dir is not None:
+            ddir = Path(diff_dir)
+            safe = name.replace("[", "_").replace("]", "_").replace(os.sep, "_") + part
+            written = write_diff(ddir / f"{safe}.diff.png", cmp.diff)
+            shutil.copyfile(output, ddir / f"{safe}.output{output.suffix}")
+            diff = diff or written
+    return Check(str(path), name, str(golden), not messages, "; ".join(messages), figures, diff)
