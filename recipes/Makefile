@@ -11,7 +11,8 @@ out/demo.stamp:
 	@touch $@
 
 clean:
-	rm -rf out .*.bakery-state.json
+	rm -rf out .*.bakery-state.json .*.bakery-state.json.bad .*.bakery-state.json.lock \
+		.*.bakery-state.json.journal
 
 .PHONY: all clean
 

@@ -62,3 +62,22 @@ def test_readme_demo_recipe_bakes_and_is_then_up_to_date(tmp_path):
         assert (out / name).exists(), name
     second = subprocess.run(cmd, capture_output=True, text=True, env=env, check=False)
     assert second.returncode == 0 and "ran" not in second.stderr.split()
+    # everything the bakes left beside the recipe is ignored by git, and make clean removes it
+    shipped = {p.relative_to(ROOT).as_posix() for p in (ROOT / "recipes").rglob("*")
+               if p.is_file() and "out" not in p.relative_to(ROOT / "recipes").parts
+               and ".bakery-state.json" not in p.name}
+    made = sorted(f"recipes/{p.relative_to(tmp_path / 'recipes').as_posix()}"
+                  for p in (tmp_path / "recipes").rglob("*") if p.is_file())
+    made = [p for p in made if p not in shipped]
+    assert "recipes/.demo.yaml.bakery-state.json.lock" in made
+    if shutil.which("git") and (ROOT / ".git").exists():
+        res = subprocess.run(["git", "-C", str(ROOT), "check-ignore", "--no-index", "--stdin"],
+                             input="\n".join(made), capture_output=True, text=True, check=False)
+        assert sorted(res.stdout.split()) == made, set(made) - set(res.stdout.split())
+    if shutil.which("make"):
+        res = subprocess.run(["make", "-C", str(tmp_path / "recipes"), "clean"],
+                             capture_output=True, text=True, check=False)
+        assert res.returncode == 0, res.stderr
+        left = {f"recipes/{p.relative_to(tmp_path / 'recipes').as_posix()}"
+                for p in (tmp_path / "recipes").rglob("*") if p.is_file()}
+        assert left <= shipped, left - shipped
