@@ -12,7 +12,9 @@ daemonic Dask worker (which :mod:`multiprocessing` forbids to have children).
 It reads the caller's ``sys.path``, then ``(target, args)``, pickled on its standard
 input, and pickles ``("ok", value)`` or ``("error", text)`` onto a pipe of its own
 (its standard output and error are the caller's, for what native code prints).
-``target`` must therefore be importable by name (a module-level function).
+``target`` must therefore be importable by name (a module-level function). The child runs
+in a session of its own, so a Ctrl-C at the terminal reaches only the caller, which kills
+the child as it stops.
 """
 
 from __future__ import annotations
@@ -39,13 +41,10 @@ def _child_main(result_fd: int) -> None:
     """The child's side: read the call from stdin, run it, pickle its outcome onto
     ``result_fd``."""
     import faulthandler
-    import signal
 
     # a crash here is reported by the parent in one line; the child must not print the
     # interpreter's fault dump (PYTHONFAULTHANDLER, python -X faulthandler) on stderr
     faulthandler.disable()
-    # the caller decides what a Ctrl-C does (it kills the child), as for -j workers
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         target, args = pickle.load(sys.stdin.buffer)
         outcome = ("ok", target(*args))
@@ -85,7 +84,7 @@ def run_contained(target, args: tuple, timeout: float, what: str, *, tool: str,
     try:
         proc = subprocess.Popen([sys.executable, "-c", _BOOTSTRAP, str(write_fd)],
                                 stdin=subprocess.PIPE, pass_fds=(write_fd,),
-                                close_fds=True)
+                                close_fds=True, start_new_session=True)
     except BaseException:
         os.close(read_fd)
         os.close(write_fd)

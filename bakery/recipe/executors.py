@@ -250,7 +250,10 @@ class DaskExecutor:
                 import dask
 
                 self.scratch = tempfile.mkdtemp(prefix="bakery-dask-")
-                # the scheduler's and the workers' folders (dask-scratch-space) go in there
+                # the scheduler's and the workers' folders (dask-scratch-space) go in there;
+                # bakery removes it whole, so Dask's own late clean-up of a folder in it
+                # (after an interrupt) has nothing to say
+                logging.getLogger("distributed.diskutils").setLevel(logging.CRITICAL)
                 with dask.config.set({"temporary-directory": self.scratch}):
                     self.cluster = distributed.LocalCluster(
                         n_workers=jobs, threads_per_worker=1, processes=True,
