@@ -150,8 +150,9 @@ def bake_shipped(product, sources: dict, blobs: dict):
     to it (a cube's face files, mip levels), all laid into one folder per slot.
 
     The scratch folder lives in the Dask worker's own folder: a worker killed mid-product
-    cannot remove it, and Dask removes a dead worker's folder (bakery's local cluster keeps
-    every worker's folder in one that it removes when it closes)."""
+    cannot remove it, and Dask purges a dead worker's folder as the next worker starts
+    beside it (bakery's local cluster keeps every worker's folder in one that it removes
+    when it closes)."""
     with tempfile.TemporaryDirectory(prefix="bakery-dask-", dir=_worker_folder()) as tmp:
         scratch = Path(tmp)
         paths = {}
@@ -262,6 +263,8 @@ class DaskExecutor:
                 self.client = distributed.Client(self.cluster)
         except (ValueError, TypeError) as exc:   # not an address
             self.close()
+            if not scheduler:
+                raise
             raise UsageError(f"--scheduler {scheduler!r} is not a scheduler address: {exc}",
                              hint="give the address the scheduler prints, such as "
                                   "tcp://host:8786") from None
@@ -352,7 +355,9 @@ class DaskExecutor:
         cancelled."""
         kind = type(exc).__name__
         if kind == "KilledWorker":
-            limit = self.distributed.config.get("distributed.scheduler.allowed-failures", 3)
+            import dask
+
+            limit = dask.config.get("distributed.scheduler.allowed-failures", 3)
             why = ("its worker died while baking it, on every try (killed, or out of memory; "
                    f"distributed.scheduler.allowed-failures = {limit} retries)")
         elif kind in WORKER_LOSS or isinstance(exc, OSError):
