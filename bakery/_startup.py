@@ -11,8 +11,12 @@ The handlers are installed only when bakery is the program (the ``bakery`` conso
 from __future__ import annotations
 
 import os
-import signal
 import sys
+
+try:   # the C module: ``signal`` builds its enums first, and a Ctrl-C can land in that
+    import _signal as signal
+except ImportError:   # another interpreter than CPython
+    import signal
 
 
 def _interrupted(signum, _frame) -> None:
@@ -33,7 +37,7 @@ if _bakery_is_the_program():
     try:
         # a SIGINT ignored from the start (a background job, nohup) stays ignored, as the
         # interpreter does it
-        if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
+        if signal.getsignal(signal.SIGINT) != signal.SIG_IGN:
             signal.signal(signal.SIGINT, _interrupted)
         signal.signal(signal.SIGTERM, _interrupted)
     except ValueError:   # not the main thread: the embedding program decides
