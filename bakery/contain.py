@@ -24,6 +24,7 @@ import pickle
 import selectors
 import subprocess
 import sys
+import threading
 import time
 
 from bakery.errors import BakeError
@@ -55,6 +56,14 @@ def _child_main(result_fd: int) -> None:
             pickle.dump(outcome, out, protocol=pickle.HIGHEST_PROTOCOL)
         except Exception as exc:  # noqa: BLE001 -- an unpicklable result
             pickle.dump(("error", f"{type(exc).__name__}: {exc}".strip()), out)
+
+
+def _feed(pipe, payload: bytes) -> None:
+    try:
+        with pipe:
+            pipe.write(payload)
+    except (BrokenPipeError, ValueError):   # the child died (or was killed) before reading
+        pass
 
 
 def _read_until(fd: int, deadline: float) -> tuple[bytes, bool]:
@@ -91,12 +100,11 @@ def run_contained(target, args: tuple, timeout: float, what: str, *, tool: str,
         raise
     os.close(write_fd)
     deadline = time.monotonic() + timeout
+    # the call goes in from a thread: a child that never reads it (stuck while starting)
+    # must not hold this one past the timeout
+    feeder = threading.Thread(target=_feed, args=(proc.stdin, payload), daemon=True)
     try:
-        try:
-            proc.stdin.write(payload)
-            proc.stdin.close()
-        except BrokenPipeError:   # the child died before it read its call
-            pass
+        feeder.start()
         data, ended = _read_until(read_fd, deadline)
         if not ended:
             proc.kill()
@@ -108,6 +116,8 @@ def run_contained(target, args: tuple, timeout: float, what: str, *, tool: str,
         if proc.poll() is None:   # interrupted: the child goes with the caller's run
             proc.kill()
             proc.wait()
+        if feeder.ident is not None:   # done: the child read its call, or is gone
+            feeder.join()
     try:
         status, value = pickle.loads(data)
     except Exception:  # noqa: BLE001 -- no (or a torn) result: the child died
