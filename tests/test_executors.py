@@ -80,9 +80,12 @@ def test_every_op_gives_the_same_bytes_in_local_workers_and_on_dask(tmp_path):
     bake(local, jobs=2)
     # one cluster of 2 worker processes for every recipe (as --executor dask -j 2 starts,
     # joined by address: the same shipping of inputs and outputs)
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None,
-                                  local_directory=tmp_path / "workers") as cluster:
+    from dask import config as dask_config
+
+    with dask_config.set({"temporary-directory": str(tmp_path / "workers")}), \
+            distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                     dashboard_address=None,
+                                     local_directory=tmp_path / "workers") as cluster:
         bake(dask, executor="dask", scheduler=cluster.scheduler_address)
     want = _baked(local)
     assert len(want) > 30

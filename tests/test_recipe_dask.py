@@ -42,9 +42,12 @@ def test_local_dask_and_cache_in_a_fresh_clone_give_the_same_bytes(tmp_path, run
 
 
 def test_an_existing_cluster_by_address_with_and_without_a_shared_file_system(tmp_path):
-    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
-                                  dashboard_address=None,
-                                  local_directory=tmp_path / "dask") as cluster:
+    import dask
+
+    with dask.config.set({"temporary-directory": str(tmp_path / "dask")}), \
+            distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                     dashboard_address=None,
+                                     local_directory=tmp_path / "dask") as cluster:
         shipped = project(tmp_path / "shipped")
         result = run(load_recipe(shipped), executor="dask", scheduler=cluster.scheduler_address)
         assert {o.status for o in result.outcomes} == {Status.RAN}
