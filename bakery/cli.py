@@ -11,6 +11,9 @@ functions that need them, so ``bakery --help`` answers fast.
 
 from __future__ import annotations
 
+import bakery._startup  # noqa: F401 -- first: a Ctrl-C while the CLI starts exits 130
+
+# isort: split
 import json
 import sys
 import traceback
@@ -481,7 +484,8 @@ def clean(recipe, with_state, sets, allow_outside):
 @click.argument("recipes", nargs=-1, required=True, type=click.Path())
 @click.option("--update-goldens", is_flag=True, help="Accept the new results as goldens.")
 @click.option("--diff-dir", type=click.Path(file_okay=False),
-              help="Where difference images of failures go (default: the scratch folder).")
+              help="Write difference images of failures (and the failing outputs) here "
+                   "(none without it; the scratch folder is always removed).")
 @click.option("-j", "--jobs", type=click.IntRange(1, 64), default=1, show_default=True)
 def test_recipes(recipes, update_goldens, diff_dir, jobs):
     """Bake RECIPES (files or folders of *.yaml) and compare products with their goldens."""
@@ -502,6 +506,8 @@ def test_recipes(recipes, update_goldens, diff_dir, jobs):
                 click.echo(f"         {c.message}")
                 if c.diff:
                     click.echo(f"         difference image: {c.diff}")
+                elif not diff_dir and c.figures:
+                    click.echo("         (rerun with --diff-dir DIR for a difference image)")
     click.echo(f"{total - failures} passed, {failures} failed")
     if failures:
         raise ExpectationError(f"{failures} of {total} expectations failed")
@@ -759,10 +765,10 @@ def main(argv: list[str] | None = None) -> None:
 
     from bakery.errors import Interrupted, install_signal_handlers
 
-    install_signal_handlers()
     budget = os.environ.get("BAKERY_MAX_SAMPLES")
     _State.verbose = _State.quiet = False   # per command (callers may run several in-process)
     try:
+        install_signal_handlers()   # in the try: a signal from here on is exit 130 / 143
         cli.main(args=argv, prog_name="bakery", standalone_mode=False)
     except Interrupted as exc:
         click.echo("bakery: " + ("interrupted" if exc.exit_code == 130 else "terminated") +
