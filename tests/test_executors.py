@@ -1,5 +1,6 @@
 """Every op under every executor: the contained child (xatlas) starts in any process, and the
-demo and example recipes give the same bytes in -j 2 worker processes and on Dask."""
+demo and example recipes give the same bytes in process, in -j 2 worker processes, on Dask
+and restored from a shared cache."""
 
 from __future__ import annotations
 
@@ -65,19 +66,25 @@ def _baked(folder: Path) -> dict:
             for p in sorted(out.rglob("*")) if p.is_file()}
 
 
-def test_every_op_gives_the_same_bytes_in_local_workers_and_on_dask(tmp_path):
+def test_every_op_gives_the_same_bytes_in_process_in_workers_on_dask_and_from_the_cache(
+        tmp_path):
     distributed = pytest.importorskip("distributed")
     ops = {p.op.name for r in RECIPES for p in load_recipe(ROOT / "recipes" / r).products.values()}
     assert ops == set(OPS), f"no shipped recipe runs {sorted(set(OPS) - ops)}"
-    local, dask = _copy_recipes(tmp_path / "local"), _copy_recipes(tmp_path / "dask")
+    ways = {name: _copy_recipes(tmp_path / name)
+            for name in ("in_process", "workers", "dask", "cache")}
+    cache = tmp_path / "shared-cache"
 
-    def bake(folder: Path, **how) -> None:
+    def bake(folder: Path, status=Status.RAN, **how) -> None:
         for name in RECIPES:
             result = run(load_recipe(folder / name), keep_going=True, **how)
-            failed = [(o.name, o.error) for o in result.outcomes if o.status is not Status.RAN]
-            assert not failed, (name, how, failed)
+            wrong = [(o.name, o.status, o.error) for o in result.outcomes
+                     if o.status is not status]
+            assert not wrong, (name, how, wrong)
 
-    bake(local, jobs=2)
+    bake(ways["in_process"], jobs=1, cache=cache)          # fills the cache
+    bake(ways["cache"], Status.CACHED, jobs=1, cache=cache)  # a fresh copy: all restored
+    bake(ways["workers"], jobs=2)
     # one cluster of 2 worker processes for every recipe (as --executor dask -j 2 starts,
     # joined by address: the same shipping of inputs and outputs)
     from dask import config as dask_config
@@ -86,10 +93,11 @@ def test_every_op_gives_the_same_bytes_in_local_workers_and_on_dask(tmp_path):
             distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
                                      dashboard_address=None,
                                      local_directory=tmp_path / "workers") as cluster:
-        bake(dask, executor="dask", scheduler=cluster.scheduler_address)
-    want = _baked(local)
+        bake(ways["dask"], executor="dask", scheduler=cluster.scheduler_address)
+    want = _baked(ways["in_process"])
     assert len(want) > 30
-    got = _baked(dask)
-    assert sorted(got) == sorted(want)
-    differ = [name for name in want if got[name] != want[name]]
-    assert not differ, differ
+    for way in ("workers", "dask", "cache"):
+        got = _baked(ways[way])
+        assert sorted(got) == sorted(want), way
+        differ = [name for name in want if got[name] != want[name]]
+        assert not differ, (way, differ)
