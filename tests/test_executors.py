@@ -45,12 +45,27 @@ def test_a_contained_step_runs_inside_a_daemonic_worker_process():
         proc.join(30)
 
 
-def test_a_contained_step_reports_its_exception_and_exit(tmp_path, monkeypatch):
+@pytest.mark.parametrize("threads", ["one thread: forked", "other threads: spawned"])
+def test_a_contained_step_reports_its_value_exception_and_exit(tmp_path, monkeypatch, threads):
+    import threading
+
     monkeypatch.chdir(tmp_path)   # the child finds bakery and the target from anywhere
-    with pytest.raises(BakeError, match="python failed while adding: TypeError"):
-        run_contained(sum, ("not numbers",), 60.0, "adding", tool="python")
-    with pytest.raises(BakeError, match=r"python crashed while exiting \(exit code 3\)"):
-        run_contained(__import__("os")._exit, (3,), 60.0, "exiting", tool="python")
+    stop = threading.Event()
+    other = threading.Thread(target=stop.wait, daemon=True)
+    if threads.startswith("other"):
+        other.start()   # a fork could inherit a lock this thread holds: a fresh interpreter
+    else:               # whatever threads earlier tests left behind
+        monkeypatch.setattr(threading, "active_count", lambda: 1)
+    try:
+        assert _contained_sum([1, 2, 3]) == 6
+        with pytest.raises(BakeError, match="python failed while adding: TypeError"):
+            run_contained(sum, ("not numbers",), 60.0, "adding", tool="python")
+        with pytest.raises(BakeError, match=r"python crashed while exiting \(exit code 3\)"):
+            run_contained(__import__("os")._exit, (3,), 60.0, "exiting", tool="python")
+        with pytest.raises(BakeError, match=r"python did not finish sleeping in 0.5 s"):
+            run_contained(__import__("time").sleep, (30,), 0.5, "sleeping", tool="python")
+    finally:
+        stop.set()
 
 
 def _copy_recipes(folder: Path) -> Path:

@@ -2,7 +2,7 @@
 
 xatlas 0.0.11 can crash the interpreter (segmentation fault) on some meshes
 and can take minutes on large ones, so :func:`unwrap` runs it in a child
-interpreter (:mod:`bakery.contain`, in any process: the CLI, a ``-j`` worker, a
+process (:mod:`bakery.contain`, in any process: the CLI, a ``-j`` worker, a
 Dask worker) with a timeout: a crash or a timeout becomes a :class:`BakeError`
 naming the mesh, and the parent carries on.
 
