@@ -11,6 +11,7 @@ import textwrap
 import time
 from pathlib import Path
 
+import numpy as np
 import pytest
 from support import run_subprocess, slow_batch
 
@@ -621,3 +622,33 @@ def test_a_signal_stops_the_run_and_its_workers(tmp_path, signame, jobs, delay):
     assert done <= on_disk
     for name in on_disk:
         images.read_image(tmp_path / "out" / name)
+
+
+@pytest.mark.parametrize("target", ["input", "recipe", "outside"])
+def test_a_mip_level_on_disk_that_is_a_link_is_checked_as_an_output(tmp_path, run_cli, target):
+    # the level files of a mip family are named by bakery, not by the recipe: one already on
+    # disk as a link to an input, the recipe or a file outside the folder must not be followed
+    work = tmp_path / "work"
+    work.mkdir()
+    images.write_image(work / "h.png", np.linspace(0, 1, 64 * 64, dtype=np.float32)
+                       .reshape(64, 64, 1))
+    write_recipe(work, """
+        version: 1
+        inputs: {h: h.png}
+        products:
+          n: {op: normal, height: h, scale: 0.05, mips: true, output: out/n.png}
+        """)
+    victim = {"input": work / "h.png", "recipe": work / "r.yaml",
+              "outside": tmp_path / "victim.txt"}[target]
+    if target == "outside":
+        victim.write_text("precious")
+    before = victim.read_bytes()
+    (work / "out").mkdir()
+    (work / "out" / "n_mip2.png").symlink_to(victim)
+    res = run_cli("bake", work / "r.yaml")
+    assert res.code == 3 and str(victim) in res.err, res.err
+    assert victim.read_bytes() == before and not (work / "out" / "n.png").exists()
+    if target == "input":   # the command line refuses a level linked onto what it reads
+        res = run_cli("normal", work / "h.png", "-o", work / "out" / "n.png", "--mips")
+        assert res.code == 2 and "n_mip2.png would overwrite" in res.err, res.err
+        assert victim.read_bytes() == before

@@ -626,13 +626,14 @@ def _check_outputs(doc, expanded, products, inputs, problems: _Problems) -> list
                 reads.setdefault(_identity(ref.name), (canonical(ref.name),
                                                        f"an input of product '{name}'"))
     read_mips = {k: v for v in reads.values() if (k := _mip_key(v[0])) is not None}
+    listing = functools.lru_cache(maxsize=None)(os.listdir)   # folders of mip families
     exact: dict = {}          # identity -> (canonical path, product)
     exact_mips: dict = {}     # level-0 file of an exact output named like a mip -> product
     families: dict = {}       # canonical level-0 file of a mip family -> product
     for name, product in products.items():
         try:
             _product_outputs(doc, expanded, name, product, reads, read_mips, exact,
-                             exact_mips, families)
+                             exact_mips, families, listing)
         except RecipeError as exc:
             problems.add(exc)
     written = list(exact.values()) + [(base, name) for base, name in families.items()]
@@ -645,20 +646,13 @@ def _check_outputs(doc, expanded, products, inputs, problems: _Problems) -> list
 
 
 def _product_outputs(doc, expanded, name, product, reads, read_mips, exact, exact_mips,
-                     families) -> None:
-    """The checks of :func:`_check_outputs` for one product (raises its first problem)."""
+                     families, listing) -> None:
+    """The checks of :func:`_check_outputs` for one product (raises its first problem). The
+    level files of a mip family already on disk are checked as exact outputs (a level that is
+    a link to an input, or out of the recipe's folder, is refused like a named output)."""
     keys = expanded[name][1] + ("output",)
-    for out in product.all_outputs:
-        if isinstance(out, MipFamily):
-            _check_path_text(doc, keys, name, str(out.base))
-            fam = str(canonical(out.base))
-            _clash(doc, keys, name, families.get(fam) or exact_mips.get(fam), out)
-            families[fam] = name
-            if fam in read_mips:
-                hit = read_mips[fam]
-                raise _err(doc, keys, f"a mip level would overwrite {hit[0]}, {hit[1]}",
-                           product=name, hint="choose another output name")
-            continue
+
+    def exact_output(out) -> None:
         _check_path_text(doc, keys, name, str(out))
         path = _canon(out)
         key = _identity(out, path)
@@ -672,6 +666,21 @@ def _product_outputs(doc, expanded, name, product, reads, read_mips, exact, exac
         exact[key] = (path, name)
         if mip is not None:
             exact_mips.setdefault(mip, name)
+
+    for out in product.all_outputs:
+        if isinstance(out, MipFamily):
+            _check_path_text(doc, keys, name, str(out.base))
+            fam = str(canonical(out.base))
+            _clash(doc, keys, name, families.get(fam) or exact_mips.get(fam), out)
+            families[fam] = name
+            if fam in read_mips:
+                hit = read_mips[fam]
+                raise _err(doc, keys, f"a mip level would overwrite {hit[0]}, {hit[1]}",
+                           product=name, hint="choose another output name")
+            for level in out.present(listing):
+                exact_output(level)
+            continue
+        exact_output(out)
 
 
 def _check_path_text(doc, keys, name, path: str) -> None:

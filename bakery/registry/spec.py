@@ -188,6 +188,21 @@ class MipFamily:
     def __str__(self) -> str:
         return str(self.base.with_name(f"{self.base.stem}_mipN{self.base.suffix}"))
 
+    def present(self, listing=None) -> list[Path]:
+        """The family's level files on disk now (links included): files a write of the
+        family replaces, so they are checked as outputs are. ``listing(folder)`` gives a
+        folder's names (a caller checking many families passes a cached one)."""
+        from bakery.values import mip_base
+
+        folder = self.base.parent
+        try:
+            names = listing(folder) if listing else os.listdir(folder)
+        except OSError:
+            return []
+        prefix = self.base.stem + "_mip"
+        return [folder / n for n in sorted(names)
+                if n.startswith(prefix) and mip_base(folder / n) == self.base]
+
 
 def _only_output(output: Path, params: dict) -> list:
     return [output]
@@ -289,6 +304,8 @@ class OpSpec:
 
         writes: list[tuple[str, object]] = [(f"output {item}", item)
                                              for item in self.output_files(Path(output), params)]
+        writes += [(f"output {level}", level) for _, item in list(writes)
+                   if isinstance(item, MipFamily) for level in item.present()]
         writes += [(f"{label} {path}", Path(path)) for label, path in (also_writes or {}).items()
                    if path is not None and str(path) != "-"]
         reads = self.read_files(inputs, params)
