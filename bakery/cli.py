@@ -759,21 +759,33 @@ def bench_batch(products, size, scale, json_path, plot_path):
 _add_global_options(cli)
 
 
+def _stopped(exit_code: int) -> None:
+    click.echo("bakery: " + ("interrupted" if exit_code == 130 else "terminated") +
+               ": stopped; finished outputs are kept, temporary files removed", err=True)
+    sys.exit(exit_code)
+
+
+def _stopped_if_signalled() -> None:
+    from bakery.errors import signal_received
+
+    if (signum := signal_received()) is not None:
+        _stopped(128 + signum)
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point: run the CLI and map exceptions to documented exit codes."""
     import os
 
-    from bakery.errors import Interrupted, install_signal_handlers
+    from bakery.errors import Interrupted, install_signal_handlers, raise_if_interrupted
 
     budget = os.environ.get("BAKERY_MAX_SAMPLES")
     _State.verbose = _State.quiet = False   # per command (callers may run several in-process)
     try:
         install_signal_handlers()   # in the try: a signal from here on is exit 130 / 143
         cli.main(args=argv, prog_name="bakery", standalone_mode=False)
+        raise_if_interrupted()      # a signal some library swallowed still ends the command
     except Interrupted as exc:
-        click.echo("bakery: " + ("interrupted" if exc.exit_code == 130 else "terminated") +
-                   ": stopped; finished outputs are kept, temporary files removed", err=True)
-        sys.exit(exc.exit_code)
+        _stopped(exc.exit_code)
     except click.exceptions.Abort:
         click.echo("bakery: aborted", err=True)
         sys.exit(130)
@@ -781,6 +793,7 @@ def main(argv: list[str] | None = None) -> None:
         exc.show()
         sys.exit(UsageError.exit_code)
     except BakeryError as exc:
+        _stopped_if_signalled()   # an error that followed a swallowed signal is the signal's
         if _State.verbose:
             traceback.print_exc()
         click.echo(f"bakery: {exc.kind}: {exc}", err=True)
@@ -789,6 +802,7 @@ def main(argv: list[str] | None = None) -> None:
         click.echo("bakery: interrupted", err=True)
         sys.exit(130)
     except Exception:  # noqa: BLE001 -- a bug: say so, show the traceback on request
+        _stopped_if_signalled()
         if _State.verbose:
             traceback.print_exc()
         else:

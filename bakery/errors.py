@@ -109,15 +109,39 @@ class Interrupted(BaseException):
         self.exit_code = 128 + signum
 
 
+#: the signal that arrived since :func:`install_signal_handlers` (None: none). Sticky: code
+#: that swallows the exception a handler raises (third-party imports wrapped in ``except
+#: BaseException``) cannot make an interrupted command commit a file or exit 0.
+_signalled: int | None = None
+
+
 def install_signal_handlers() -> None:
-    """Turn SIGTERM (and SIGINT) into :class:`Interrupted`, so cleanup code runs."""
+    """Turn SIGTERM (and SIGINT) into :class:`Interrupted`, so cleanup code runs; the signal
+    is also recorded for :func:`raise_if_interrupted`."""
     import signal
 
+    global _signalled
+    _signalled = None
+
     def handler(signum, _frame):
+        global _signalled
+        _signalled = signum
         raise Interrupted(signum)
 
     signal.signal(signal.SIGTERM, handler)
     signal.signal(signal.SIGINT, handler)
+
+
+def signal_received() -> int | None:
+    """The signal that arrived since the handlers were installed (None: none)."""
+    return _signalled
+
+
+def raise_if_interrupted() -> None:
+    """Raise :class:`Interrupted` again when a signal arrived, even if the first one was
+    swallowed: called before a file is committed and before a command reports success."""
+    if _signalled is not None:
+        raise Interrupted(_signalled)
 
 
 EXIT_CODES = {

@@ -214,3 +214,33 @@ def test_a_ctrl_c_while_starting_exits_130_without_a_traceback(tmp_path, entry):
     # the interpreter's own start (site, an editable install's finder) can take a few tenths
     # of a second on a loaded machine; the later delays land in bakery's imports and run
     assert any(code == 130 for _, code in seen), seen
+
+
+def test_a_signal_that_a_library_swallows_still_stops_the_command(tmp_path, run_cli,
+                                                                  monkeypatch):
+    # third-party code wraps optional imports in `except BaseException` (trimesh): the
+    # Interrupted a Ctrl-C raises there is lost, yet the command must neither commit a file
+    # nor exit 0
+    import os
+    import signal
+
+    from bakery.bakes import normals
+
+    real = normals.bake_normal
+
+    def swallowing(**kwargs):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            for _ in range(100_000):   # the handler runs at the next bytecode boundary
+                pass
+        except BaseException:  # noqa: BLE001, S110 -- what such a library does
+            pass
+        return real(**kwargs)
+
+    monkeypatch.setattr(normals, "bake_normal", swallowing)
+    images.write_image(tmp_path / "h.png", np.zeros((8, 8, 1), np.float32))
+    res = run_cli("normal", tmp_path / "h.png", "-o", tmp_path / "n.png")
+    assert res.code == 130 and "interrupted" in res.err, res.err
+    assert not (tmp_path / "n.png").exists()
+    monkeypatch.undo()   # the next command starts with no signal on record
+    assert run_cli("normal", tmp_path / "h.png", "-o", tmp_path / "n.png").code == 0

@@ -34,7 +34,7 @@ import sys
 from collections.abc import Callable
 from pathlib import Path
 
-from bakery.errors import OutputError
+from bakery.errors import OutputError, raise_if_interrupted
 
 #: Marker in the names of bakery's temporary files (``bakery clean`` and runs remove leftovers).
 TEMP_MARK = ".partial"
@@ -188,6 +188,7 @@ class AtomicFile:
             if self.verify is not None:
                 self.verify(self.tmp)
             _fsync_path(self.tmp)
+            raise_if_interrupted()   # nothing is committed once a signal has arrived
             if same_bytes(self.tmp, self.target):
                 os.unlink(self.tmp)
                 return
