@@ -652,3 +652,21 @@ def test_a_mip_level_on_disk_that_is_a_link_is_checked_as_an_output(tmp_path, ru
         res = run_cli("normal", work / "h.png", "-o", work / "out" / "n.png", "--mips")
         assert res.code == 2 and "n_mip2.png would overwrite" in res.err, res.err
         assert victim.read_bytes() == before
+
+
+def test_a_report_or_depfile_named_like_a_mip_level_is_refused(tmp_path, run_cli):
+    images.write_image(tmp_path / "h.png", np.linspace(0, 1, 64, dtype=np.float32)
+                       .reshape(8, 8, 1))
+    write_recipe(tmp_path, """
+        version: 1
+        inputs: {h: h.png}
+        products:
+          n: {op: normal, height: h, scale: 0.05, mips: true, output: out/n.png}
+        """)
+    for flag in ("--report", "--depfile"):
+        res = run_cli("bake", tmp_path / "r.yaml", flag, tmp_path / "out" / "n_mip3.png")
+        assert res.code == 2 and "mip level of product 'n'" in res.err, res.err
+    res = run_cli("normal", tmp_path / "h.png", "-o", tmp_path / "z.png", "--mips",
+                  "--report", tmp_path / "z_mip1.png")
+    assert res.code == 2 and "z_mip1.png" in res.err, res.err
+    assert not (tmp_path / "z_mip1.png").exists() and not (tmp_path / "out").exists()

@@ -37,7 +37,7 @@ from pathlib import Path
 from bakery.errors import RecipeError
 from bakery.recipe.load import MAX_RECIPE_BYTES, Document
 from bakery.registry import OPS, MipFamily, OpSpec, Param, ParamError
-from bakery.values import closest, did_you_mean
+from bakery.values import closest, did_you_mean, mip_base
 
 SCHEMA_VERSION = 1
 EXPECT_KEYS = {
@@ -600,8 +600,6 @@ def _real_folder(folder: str) -> str:
 
 def _mip_key(path) -> str | None:
     """The level-0 file a file named like a mip level belongs to (``{stem}_mip{N}{ext}``)."""
-    from bakery.values import mip_base
-
     base = mip_base(path)
     return str(base) if base is not None else None
 
@@ -879,6 +877,7 @@ def check_run_files(recipe: Recipe, writes: dict) -> None:
     if all(path is None or str(path) == "-" for path in writes.values()):
         return
     taken = {identity(recipe.path): "the recipe"}   # io's identity: the flags' own spellings
+    families: dict = {}   # real level-0 file of a mip family -> product
     state = state_path(recipe.path)
     for p in (state, *(state.with_name(state.name + s) for s in (".lock", ".journal", ".bad"))):
         taken.setdefault(identity(p), f"the recipe's state ({p.name})")
@@ -889,7 +888,9 @@ def check_run_files(recipe: Recipe, writes: dict) -> None:
             if ref.kind == "path":
                 taken.setdefault(identity(ref.name), f"an input of product '{name}'")
         for out in product.all_outputs:
-            if not isinstance(out, MipFamily):
+            if isinstance(out, MipFamily):
+                families.setdefault(os.path.realpath(out.base), name)
+            else:
                 taken.setdefault(identity(out), f"the output of product '{name}'")
     seen: dict = {}
     for flag, path in writes.items():
@@ -899,6 +900,10 @@ def check_run_files(recipe: Recipe, writes: dict) -> None:
         if key in taken:
             raise UsageError(f"{flag} {path} would overwrite {taken[key]}",
                              hint="give it a file of its own")
+        base = mip_base(os.path.realpath(path))
+        if base is not None and str(base) in families:
+            raise UsageError(f"{flag} {path} would overwrite a mip level of product "
+                             f"'{families[str(base)]}'", hint="give it a file of its own")
         if key in seen:
             raise UsageError(f"{flag} {path} and {seen[key]} are one file",
                              hint="give each its own file")

@@ -321,8 +321,10 @@ class OpSpec:
         for label, item in writes:
             if isinstance(item, MipFamily):
                 real = MipFamily(Path(os.path.realpath(item.base)))
-                hit = next((lab for lab, p in reads.items()
-                            if real.matches(Path(os.path.realpath(p)))), None)
+                hit = next((lab for lab, p in list(reads.items()) + [
+                    (w, p) for w, p in writes if not isinstance(p, MipFamily)
+                    and not w.startswith("output")]
+                    if real.matches(Path(os.path.realpath(p)))), None)
                 if hit:
                     raise ParamError("output", f"a mip level of {item.base} would overwrite "
                                      f"the {hit}", hint="choose another output name")
