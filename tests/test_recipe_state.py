@@ -259,3 +259,24 @@ def test_a_state_lock_that_is_a_link_is_refused_never_followed(folder, run_cli, 
         assert (elsewhere / "newlock").read_text() == "someone's file"
     lock.unlink()
     assert run_cli("bake", "r.yaml").code == 0 and lock.is_file() and not lock.is_symlink()
+
+
+@pytest.mark.parametrize("which", ["state", "journal"])
+@pytest.mark.parametrize("kind", ["link", "fifo"])
+def test_a_state_or_journal_that_is_a_link_or_fifo_is_never_followed(folder, run_cli, which,
+                                                                     kind):
+    # bakery's own files beside the recipe: a link is not written through (a journal link
+    # to ../outside created that file), a FIFO does not hang the run
+    elsewhere = folder / "elsewhere"
+    elsewhere.mkdir()
+    state = state_path(folder / "r.yaml")
+    path = state if which == "state" else state.with_name(state.name + ".journal")
+    if kind == "link":
+        path.symlink_to(elsewhere / "target")
+    else:
+        os.mkfifo(path)
+    res = run_cli("bake", "r.yaml")
+    assert res.code == 0, res.err
+    assert list(elsewhere.iterdir()) == []
+    assert state.is_file() and not state.is_symlink()
+    assert "up to date" in run_cli("plan", "r.yaml").out

@@ -22,6 +22,27 @@ STATE_FORMAT = 2
 MAX_STATE_BYTES = 256 << 20
 
 
+def _read_own(path: Path, limit: int) -> bytes:
+    """The bytes of one of bakery's own files beside the recipe (the state, its journal),
+    read without following a link or blocking on a FIFO; :class:`OSError` when it is a link
+    or not a regular file, :class:`ValueError` beyond ``limit`` bytes."""
+    import stat
+
+    fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC)
+    try:
+        if not stat.S_ISREG(os.fstat(fd).st_mode):
+            raise OSError(f"{path} is not a regular file")
+        chunks, size = [], 0
+        while chunk := os.read(fd, 1 << 20):
+            chunks.append(chunk)
+            size += len(chunk)
+            if size > limit:
+                raise ValueError("too large")
+        return b"".join(chunks)
+    finally:
+        os.close(fd)
+
+
 def state_path(recipe_path: Path, folder: Path | None = None) -> Path:
     """The state file of the recipe ``recipe_path`` (in ``folder``, by default beside it)."""
     return (folder or recipe_path.parent) / f".{recipe_path.name}{STATE_SUFFIX}"
@@ -66,9 +87,7 @@ class State:
             return
         problem = None
         try:
-            if os.path.getsize(path) > MAX_STATE_BYTES:
-                raise ValueError("too large")
-            data = json.loads(path.read_bytes())
+            data = json.loads(_read_own(path, MAX_STATE_BYTES))
         except (OSError, ValueError, RecursionError) as exc:
             problem = f"unreadable ({type(exc).__name__})"
         else:
@@ -104,8 +123,8 @@ class State:
     def _replay(self) -> None:
         """Apply the journal a run left (killed before it compacted); a torn line ends it."""
         try:
-            lines = self.journal.read_bytes().splitlines()
-        except OSError:
+            lines = _read_own(self.journal, MAX_STATE_BYTES).splitlines()
+        except (OSError, ValueError):   # none, a link or a special file: nothing to replay
             return
         for line in lines:
             try:
@@ -168,9 +187,17 @@ class State:
             self.products[name] = entry
         self._recorded[name] = entry
         line = json.dumps({"product": name, "entry": entry}, sort_keys=True) + "\n"
+        import stat
+
         try:
-            with self._locked(), open(self.journal, "a", encoding="utf-8") as f:
-                f.write(line)
+            with self._locked():
+                fd = os.open(self.journal, os.O_WRONLY | os.O_APPEND | os.O_CREAT
+                             | os.O_NOFOLLOW | os.O_NONBLOCK | os.O_CLOEXEC, 0o644)
+                try:   # a link or special file is never written through
+                    if stat.S_ISREG(os.fstat(fd).st_mode):
+                        os.write(fd, line.encode("utf-8"))
+                finally:
+                    os.close(fd)
         except OSError:
             pass   # the state is saved whole at the end of the run anyway
 
@@ -213,6 +240,8 @@ class State:
                     else:
                         products[name] = entry
                 self.files, self.products = files, products
+            if os.path.islink(self.path):   # bakery's own file: a link is replaced, not
+                os.unlink(self.path)          # written through
             write_text(self.path, json.dumps({"format": STATE_FORMAT, "files": self.files,
                                               "products": self.products},
                                              indent=1, sort_keys=True) + "\n")
