@@ -591,6 +591,16 @@ def test_a_malformed_cache_url_is_a_usage_error(tmp_path, run_cli, url):
     assert res.code == 2 and url in res.err and "internal error" not in res.err, res.err
 
 
+@pytest.mark.parametrize("url", ["ftp://127.0.0.1/x", "s3://bucket/x", "file:///tmp/x"])
+def test_a_cache_url_of_another_scheme_is_a_usage_error_not_a_folder(tmp_path, run_cli,
+                                                                     monkeypatch, url):
+    path = project(tmp_path / "a")
+    monkeypatch.chdir(tmp_path)
+    res = run_cli("bake", path, "tiles[t0]", "--cache", url)
+    assert res.code == 2 and "not " + url.split("://")[0] + "://" in res.err, res.err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a"]   # no folder named ftp:
+
+
 class _RawServer:
     """A tiny HTTP server on the loopback address that answers from ``data`` (path -> bytes,
     as :class:`_Store` holds them) except for requests whose path contains ``target``:

@@ -841,6 +841,11 @@ def open_cache(location: str | os.PathLike):
     """The cache at ``location``: a folder (:class:`DirectoryCache`) or an ``http(s)://``
     URL (:class:`HttpCache`)."""
     text = os.fspath(location)
-    if text.startswith(("http://", "https://")):
-        return HttpCache(text)
+    scheme, sep, _ = text.partition("://")
+    if sep and scheme.replace("+", "").replace("-", "").replace(".", "").isalnum():
+        if scheme.lower() in ("http", "https"):
+            return HttpCache(text)
+        raise UsageError(f"cache {text}: bakery reads a cache from a folder or an http(s):// "
+                         f"URL, not {scheme}://",
+                         hint="mount it as a folder, or serve it over HTTP")
     return DirectoryCache(text)
