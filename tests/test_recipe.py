@@ -480,7 +480,7 @@ def test_example_makefile_is_incremental(tmp_path):
 
 
 #: File names GNU make reads specially, each quoted in the depfile.
-MAKE_NAMES = ["a b", "a\tb", "a#b", "a$b", "a:b", "a%b", "a=b", "a*b", "a?b", "a[b]", "a|b",
+MAKE_NAMES = ["a b", "a#b", "a$b", "a:b", "a%b", "a=b", "a*b", "a?b", "a[b]",
               "a\\b", "a\\ b", "a\\#b", "a\\=b", "a~b", "a\rb"]
 
 
@@ -519,7 +519,8 @@ def test_depfile_quotes_every_name_make_reads_specially(tmp_path, target):
 
 
 @pytest.mark.parametrize("name,what", [("a\nb.png", "a newline"), ("a;b.png", "a ';'"),
-                                       ("a\\", "a trailing backslash")])
+                                       ("a\\", "a trailing backslash"), ("a|b.png", "a '|'"),
+                                       ("a\tb.png", "a tab")])
 def test_depfile_refuses_a_path_make_cannot_read(workdir, run_cli, name, what):
     (workdir / "demo" / name).write_bytes((workdir / "demo" / "height.png").read_bytes())
     path = write_recipe(workdir, f"""\

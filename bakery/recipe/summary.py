@@ -58,12 +58,15 @@ def make_word(path: str, *, target: bool = False) -> str:
     ``$(firstword =)`` (a bare one would make the line a variable assignment).
 
     A path no quoting expresses is refused (:class:`OutputError`, naming it): a newline
-    ends a rule, a ``;`` starts its recipe, a trailing backslash joins the next word."""
+    ends a rule, a ``;`` starts its recipe, a trailing backslash joins the next word, a
+    ``|`` starts order-only prerequisites and a tab is read as a space whatever the
+    quoting (GNU make 4.3)."""
     if _MAKE_PLAIN.fullmatch(path):
         return path
     from bakery.errors import OutputError
 
     what = "a newline" if "\n" in path else "a ';'" if ";" in path else \
+        "a '|'" if "|" in path else "a tab" if "\t" in path else \
         "a trailing backslash" if path.endswith("\\") else None
     if what:
         raise OutputError(f"--depfile: the path {path!r} contains {what}, which a Make "
