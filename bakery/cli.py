@@ -776,7 +776,12 @@ def main(argv: list[str] | None = None) -> None:
     """Entry point: run the CLI and map exceptions to documented exit codes."""
     import os
 
-    from bakery.errors import Interrupted, install_signal_handlers, raise_if_interrupted
+    from bakery.errors import (
+        Interrupted,
+        command_finished,
+        install_signal_handlers,
+        raise_if_interrupted,
+    )
 
     budget = os.environ.get("BAKERY_MAX_SAMPLES")
     _State.verbose = _State.quiet = False   # per command (callers may run several in-process)
@@ -811,6 +816,7 @@ def main(argv: list[str] | None = None) -> None:
                        "  hint: rerun with --verbose for the traceback and report it", err=True)
         sys.exit(BakeryError.exit_code)
     finally:   # --max-samples holds for this command only (callers may run several in-process)
+        command_finished()
         if budget is None:
             os.environ.pop("BAKERY_MAX_SAMPLES", None)
         else:

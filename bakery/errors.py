@@ -109,27 +109,36 @@ class Interrupted(BaseException):
         self.exit_code = 128 + signum
 
 
-#: the signal that arrived since :func:`install_signal_handlers` (None: none). Sticky: code
-#: that swallows the exception a handler raises (third-party imports wrapped in ``except
-#: BaseException``) cannot make an interrupted command commit a file or exit 0.
+#: the signal that arrived during the command that installed the handlers (None: none).
+#: Sticky for that command: code that swallows the exception a handler raises (third-party
+#: imports wrapped in ``except BaseException``) cannot make it commit a file or exit 0.
 _signalled: int | None = None
+_armed = False
 
 
 def install_signal_handlers() -> None:
-    """Turn SIGTERM (and SIGINT) into :class:`Interrupted`, so cleanup code runs; the signal
-    is also recorded for :func:`raise_if_interrupted`."""
+    """Turn SIGTERM (and SIGINT) into :class:`Interrupted`, so cleanup code runs; until
+    :func:`command_finished` the signal is also recorded for :func:`raise_if_interrupted`."""
     import signal
 
-    global _signalled
-    _signalled = None
+    global _signalled, _armed
+    _signalled, _armed = None, True
 
     def handler(signum, _frame):
         global _signalled
-        _signalled = signum
+        if _armed:
+            _signalled = signum
         raise Interrupted(signum)
 
     signal.signal(signal.SIGTERM, handler)
     signal.signal(signal.SIGINT, handler)
+
+
+def command_finished() -> None:
+    """The command that installed the handlers is over (its signal, if any, answered): the
+    record is cleared, so a caller that runs several commands in one process starts clean."""
+    global _signalled, _armed
+    _signalled, _armed = None, False
 
 
 def signal_received() -> int | None:
