@@ -726,3 +726,148 @@ def test_an_http_cache_is_reached_through_the_environments_proxy(tmp_path, http_
     assert warned == [] and any(p.startswith(f"{url}/ac/") for p in http_store.data)
     result = run(load_recipe(project(tmp_path / "b")), ["tiles[t0]"], cache=url)
     assert [o.status for o in result.outcomes if o.name == "tiles[t0]"] == [Status.CACHED]
+
+
+# ------------------------------------------------------------------ hostile reports
+
+def _bad_reports() -> dict:
+    """Manifest reports of the wrong shape: name -> change(manifest data) in place."""
+    def figure(value):
+        return lambda d: d["report"]["figures"].__setitem__("encoding_error_max_deg", value)
+
+    return {
+        "figure_text": figure("zzz"),
+        "figure_nan": figure(float("nan")),
+        "figure_none": figure(None),
+        "counts_text": lambda d: d["report"].__setitem__("counts", "x"),
+        "no_command": lambda d: d.__setitem__("report", {"figures": {"coverage": 1.0}}),
+        "report_list": lambda d: d.__setitem__("report", ["tiles"]),
+        "command_number": lambda d: d["report"].__setitem__("command", 7),
+        "warnings_huge": lambda d: d["report"].__setitem__("warnings", ["w"] * 200_000),
+        "warning_number": lambda d: d["report"].__setitem__("warnings", [1]),
+        "levels_garbage": lambda d: d["report"].__setitem__(
+            "levels", [{"level": {"a": [[[]]]}, "size": None}]),
+        "levels_not_dicts": lambda d: d["report"].__setitem__("levels", ["0: 32x32"]),
+        "level_without_size": lambda d: d["report"].__setitem__("levels", [{"level": 0}]),
+        "timing_text": lambda d: d["report"]["timings"].__setitem__("bake", "1s"),
+        "wall_negative": lambda d: d["report"].__setitem__("wall_seconds", -1.0),
+        "setting_nested": lambda d: d["report"]["settings"].__setitem__("depth", {"a": {}}),
+        "unknown_field": lambda d: d["report"].__setitem__("shell", "rm -rf /"),
+        "huge_text": lambda d: d["report"].__setitem__("command", "x" * (1 << 20)),
+    }
+
+
+BAD_REPORTS = _bad_reports()
+
+
+def _bake(run_cli, folder: Path, cache) -> tuple:
+    res = run_cli("bake", project(folder), "tiles[t0]", "--cache", cache)
+    return res, outputs(folder)
+
+
+@pytest.mark.parametrize("damage", sorted(BAD_REPORTS))
+def test_a_manifest_whose_report_has_another_shape_is_a_miss_and_is_replaced(
+        tmp_path, run_cli, damage):
+    cache, manifest = _entry(tmp_path)
+    data = json.loads(manifest.read_text())
+    BAD_REPORTS[damage](data)
+    manifest.write_text(json.dumps(data))
+    res, got = _bake(run_cli, tmp_path / "b", cache)
+    assert res.code == 0 and "internal error" not in res.err, res.err
+    assert "from cache" not in res.err, res.err
+    assert got == outputs(tmp_path / "a")
+    # the refused entry is gone: the one stored in its place is whole, and serves the next run
+    from bakery.io.cache import report_from_manifest
+
+    stored = json.loads(manifest.read_text())
+    assert report_from_manifest(stored["report"]) is not None
+    res, got = _bake(run_cli, tmp_path / "c", cache)
+    assert res.code == 0 and "from cache" in res.err, res.err
+    assert got == outputs(tmp_path / "a")
+
+
+@pytest.mark.parametrize("damage", ["figure_text", "counts_text", "no_command", "figure_nan",
+                                    "levels_garbage"])
+def test_an_http_manifest_whose_report_has_another_shape_is_a_miss_and_is_replaced(
+        tmp_path, run_cli, http_store, damage):
+    res, baked = _bake(run_cli, tmp_path / "a", http_store.url)
+    assert res.code == 0, res.err
+    (key,) = [p for p in http_store.data if "/ac/" in p]
+    data = json.loads(http_store.data[key])
+    BAD_REPORTS[damage](data)
+    http_store.data[key] = json.dumps(data).encode()
+    res, got = _bake(run_cli, tmp_path / "b", http_store.url)
+    assert res.code == 0 and "internal error" not in res.err and "warning" not in res.err, \
+        res.err
+    assert "from cache" not in res.err and got == baked, res.err
+    from bakery.io.cache import report_from_manifest
+
+    assert report_from_manifest(json.loads(http_store.data[key])["report"]) is not None
+    res, got = _bake(run_cli, tmp_path / "c", http_store.url)
+    assert res.code == 0 and "from cache" in res.err and got == baked, res.err
+
+
+def test_a_report_from_the_cache_is_rebuilt_whole_or_refused(tmp_path):
+    """Every report a bake stores comes back equal; mutations of it come back as a Report
+    that renders, sums and dumps, or as None."""
+    import copy
+    import random
+
+    from bakery.io.cache import _REPORT_FIELDS, report_from_manifest
+    from bakery.recipe.run import Outcome
+    from bakery.recipe.summary import summary_line
+    from bakery.report import Report
+
+    assert set(_REPORT_FIELDS) == set(Report.__dataclass_fields__)   # every field checked
+    _, manifest = _entry(tmp_path)
+    good = json.loads(manifest.read_text())["report"]
+    report = report_from_manifest(good)
+    assert report is not None and report.to_dict() == good
+    good["levels"] = [{"level": 0, "size": "32x32", "psnr_db": float("inf")}]
+    good["settings"]["axes"] = ["x", "y"]
+    assert report_from_manifest(good).to_dict() == good   # what bakes store comes back whole
+    assert report_from_manifest({"command": "w"}).to_dict()["outputs"] == []
+    junk = [None, True, -1, 2 ** 70, 1e308, float("inf"), float("nan"), "", "x" * 100_000,
+            [], [None], [[1]], {}, {"a": None}, {"level": 0, "size": "1x1"}, ["a"] * 5000]
+    rng = random.Random(5)
+    fields = sorted(good) + ["shell"]
+    kept = 0
+    for _ in range(3000):
+        bad = copy.deepcopy(good)
+        target = bad
+        name = rng.choice(fields)
+        if isinstance(bad.get(name), dict) and rng.random() < 0.7:
+            target, name = bad[name], rng.choice(sorted(bad[name]) + ["new"])
+        elif isinstance(bad.get(name), list) and bad[name] and rng.random() < 0.7:
+            target, name = bad[name], rng.randrange(len(bad[name]))
+            if isinstance(target[name], dict) and rng.random() < 0.5:
+                target, name = target[name], rng.choice(sorted(target[name]) + ["new"])
+        target[name] = rng.choice(junk)
+        rebuilt = report_from_manifest(json.loads(json.dumps(bad)))
+        if rebuilt is not None:
+            kept += 1
+            rebuilt.render()
+            rebuilt.finish()
+            json.loads(rebuilt.to_json())
+            summary_line(Outcome("p", Status.CACHED, "never built", 0.0, rebuilt))
+    assert 300 < kept < 2700   # both kinds were tried
+
+
+@pytest.mark.parametrize("damage", ["figure_nan", "warnings_huge"])
+def test_a_report_a_lookup_would_refuse_is_not_stored(tmp_path, monkeypatch, damage):
+    """Else its entry is removed and baked again on every run."""
+    from bakery.report import Report
+
+    real = Report.to_dict
+
+    def damaged(self):
+        data = {"report": real(self)}
+        data["report"].setdefault("figures", {})
+        BAD_REPORTS[damage](data)
+        return data["report"]
+
+    monkeypatch.setattr(Report, "to_dict", damaged)
+    cache = tmp_path / "cache"
+    result = run(load_recipe(project(tmp_path / "a")), ["tiles[t0]"], cache=cache)
+    assert [o.status for o in result.outcomes if o.name == "tiles[t0]"] == [Status.RAN]
+    assert not list(cache.rglob("*.json"))

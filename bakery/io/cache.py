@@ -28,7 +28,8 @@ symbolic link, FIFO or device in the cache is corrupt), never past the size the 
 declares, and every blob is hashed as it is streamed into a temporary file beside its
 target, renamed into place only when every file of the entry checked out. A corrupt entry
 (a bad hash or size, a truncated, missing or special blob, a manifest of another shape or
-naming other files) is never served; it is removed and the product is baked and stored
+naming other files, a report other than a bake stores: :func:`report_from_manifest`, checked
+before any file is restored) is never served; it is removed and the product is baked and stored
 again. Over HTTP every read has a timeout and every request a deadline; a server that
 misbehaves turns the cache off for the run (one warning) and products are baked.
 """
@@ -36,6 +37,7 @@ misbehaves turns the cache off for the run (one warning) and products are baked.
 from __future__ import annotations
 
 import contextlib
+import copy
 import functools
 import hashlib
 import json
@@ -48,6 +50,7 @@ from pathlib import Path
 
 from bakery.errors import OutputError, UsageError
 from bakery.io.files import is_temp_name
+from bakery.report import Report
 
 CACHE_FORMAT = 1
 #: Libraries whose versions are part of every cache key (their bytes reach the outputs).
@@ -94,23 +97,106 @@ def file_sha256(path: str | os.PathLike) -> str:
 
 @dataclass
 class Hit:
-    """A manifest found in the cache: ``files`` (relative path, sha256, size) and ``report``."""
+    """A manifest found in the cache: ``files`` (relative path, sha256, size) and ``report``
+    (a :class:`~bakery.report.Report` rebuilt by :func:`report_from_manifest`)."""
 
     key: str
     files: list
-    report: dict
+    report: Report
 
 
-def _valid_manifest(data, key: str) -> bool:
-    return (isinstance(data, dict) and data.get("format") == CACHE_FORMAT
-            and data.get("key") == key and isinstance(data.get("report"), dict)
-            and isinstance(data.get("files"), list) and data["files"]
+#: A report read from a cache: the most items one of its lists or tables holds, the most
+#: characters one of its texts (a name, a setting, a warning) holds.
+MAX_REPORT_ITEMS = 1000
+MAX_REPORT_TEXT = 16384
+#: The longest stage or bake a cached report may say it took (seconds; a year).
+MAX_REPORT_SECONDS = 366 * 86400.0
+
+
+def _text(value) -> bool:
+    return isinstance(value, str) and len(value) <= MAX_REPORT_TEXT
+
+
+def _number(value) -> bool:
+    """A float that is not NaN (a figure may be infinite: the PSNR of a level stored
+    losslessly is +inf) or an int of 64 bits; never a bool."""
+    return ((type(value) is float and not math.isnan(value))
+            or (type(value) is int and -(1 << 63) <= value < 1 << 63))
+
+
+def _seconds(value) -> bool:
+    """A duration: a number of seconds from 0 to :data:`MAX_REPORT_SECONDS`."""
+    return _number(value) and 0 <= value <= MAX_REPORT_SECONDS
+
+
+def _scalar(value) -> bool:
+    return value is None or type(value) is bool or _number(value) or _text(value)
+
+
+def _setting(value) -> bool:
+    """A setting: a scalar or a list of them (``axes``, per-level values)."""
+    return _scalar(value) or (isinstance(value, list) and len(value) <= MAX_REPORT_ITEMS
+                              and all(_scalar(v) for v in value))
+
+
+def _table(value, check) -> bool:
+    """A dict of at most :data:`MAX_REPORT_ITEMS` text keys whose values pass ``check``."""
+    return (isinstance(value, dict) and len(value) <= MAX_REPORT_ITEMS
+            and all(_text(k) and check(v) for k, v in value.items()))
+
+
+def _texts(value) -> bool:
+    return isinstance(value, list) and len(value) <= MAX_REPORT_ITEMS and all(map(_text, value))
+
+
+def _level(value) -> bool:
+    """One mip level's row: its ``level`` (a count from 0), ``size`` (``WxH``) and figures."""
+    return (_table(value, _scalar) and type(value.get("level")) is int
+            and value["level"] >= 0 and _text(value.get("size")))
+
+
+#: What each field of a :class:`~bakery.report.Report` holds, as ``Report.to_dict`` writes it.
+_REPORT_FIELDS = {
+    "command": _text,
+    "inputs": _texts,
+    "outputs": _texts,
+    "settings": lambda v: _table(v, _setting),
+    "figures": lambda v: _table(v, _number),
+    "counts": lambda v: _table(v, _number),
+    "timings": lambda v: _table(v, _seconds),
+    "warnings": _texts,
+    "levels": lambda v: (isinstance(v, list) and len(v) <= MAX_REPORT_ITEMS
+                         and all(map(_level, v))),
+    "wall_seconds": lambda v: v is None or _seconds(v),
+}
+
+
+def report_from_manifest(data) -> Report | None:
+    """The :class:`~bakery.report.Report` a manifest's ``report`` holds, or None when it is of
+    another shape: not a dict, without ``command``, a field Report does not have, or a field
+    holding other than what a bake stores there (texts, tables of text to numbers, numbers
+    never NaN, seconds from 0 to :data:`MAX_REPORT_SECONDS`, ...; at most :data:`MAX_REPORT_ITEMS` items
+    and :data:`MAX_REPORT_TEXT` characters each). Every report served from a cache is made
+    here, so whatever renders or sums it later holds what a bake would."""
+    if not (isinstance(data, dict) and "command" in data
+            and all(k in _REPORT_FIELDS and _REPORT_FIELDS[k](v) for k, v in data.items())):
+        return None
+    return Report(**copy.deepcopy(data))   # sharing nothing with ``data``
+
+
+def _manifest_report(data, key: str) -> Report | None:
+    """The report of the manifest ``data`` of ``key`` (:func:`report_from_manifest`) when
+    the manifest has the shape of one, else None."""
+    if not (isinstance(data, dict) and data.get("format") == CACHE_FORMAT
+            and data.get("key") == key and isinstance(data.get("files"), list) and data["files"]
             and all(isinstance(f, dict) and isinstance(f.get("path"), str) and f["path"]
                     and not os.path.isabs(f["path"]) and ".." not in Path(f["path"]).parts
                     and isinstance(f.get("sha256"), str) and len(f["sha256"]) == 64
                     and all(c in "0123456789abcdef" for c in f["sha256"])
                     and type(f.get("size")) is int and 0 <= f["size"] <= MAX_BLOB_BYTES
-                    for f in data["files"]))
+                    for f in data["files"])):
+        return None
+    return report_from_manifest(data.get("report"))
 
 
 # ------------------------------------------------------------------ what a product writes
@@ -354,14 +440,15 @@ class DirectoryCache(_Restoring):
             return None
         except (_Corrupt, OSError, ValueError, RecursionError):
             data = None
-        if not _valid_manifest(data, key):
+        report = _manifest_report(data, key)
+        if report is None:
             self._drop(path)
             return None
         try:
             os.utime(path, follow_symlinks=False)   # last use, for gc's least-recently-used order
         except (OSError, NotImplementedError):
             pass
-        return Hit(key, data["files"], data["report"])
+        return Hit(key, data["files"], report)
 
     def _fetch_blob(self, f: dict, dst) -> None:
         fd, st = _open_regular(self._blob(f["sha256"]))
@@ -495,7 +582,7 @@ class DirectoryCache(_Restoring):
         for m, st in manifests:   # least recently used first
             try:
                 data = json.loads(_read_regular(m, MAX_MANIFEST_BYTES))
-                files = data["files"] if _valid_manifest(data, m.stem) else None
+                files = data["files"] if _manifest_report(data, m.stem) else None
             except FileNotFoundError:
                 continue
             except (_Corrupt, OSError, ValueError, KeyError, RecursionError):
@@ -753,10 +840,11 @@ class HttpCache(_Restoring):
             data = json.loads(body) if 0 < len(body) <= MAX_MANIFEST_BYTES else None
         except (ValueError, RecursionError):
             data = None
-        if not _valid_manifest(data, key):
+        report = _manifest_report(data, key)
+        if report is None:
             self.corrupt += 1
             return None
-        return Hit(key, data["files"], data["report"])
+        return Hit(key, data["files"], report)
 
     def _fetch_blob(self, f: dict, dst) -> None:
         path = f"cas/{f['sha256']}"

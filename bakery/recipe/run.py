@@ -246,14 +246,24 @@ def _cacheable(recipe: Recipe, step, paths) -> bool:
 
 def _store(cache, recipe: Recipe, step, report, warn) -> None:
     """Store a baked product in the cache; a cache that cannot be written is a warning, never
-    a failed product."""
-    from bakery.io.cache import cache_key
+    a failed product. A report a lookup would refuse (a NaN figure, more than
+    :data:`~bakery.io.cache.MAX_REPORT_ITEMS` warnings) is not stored: its entry would be
+    removed and baked again on every run."""
+    import json
+
+    from bakery.io.cache import cache_key, report_from_manifest
 
     paths = [Path(os.path.abspath(p)) for p in report.outputs]
     if not paths or not _cacheable(recipe, step, paths):
         return
+    stored = report.to_dict()
     try:
-        cache.store(cache_key(step.key), paths, recipe.root, report.to_dict())
+        if report_from_manifest(json.loads(json.dumps(stored))) is None:   # as a lookup reads it
+            return
+    except (TypeError, ValueError):   # a value JSON does not hold
+        return
+    try:
+        cache.store(cache_key(step.key), paths, recipe.root, stored)
     except (OSError, BakeryError) as exc:
         if not hasattr(cache, "problem"):   # a remote cache says why once, after the run
             warn(f"could not store '{step.name}' in the cache {cache}: {exc}")
@@ -261,9 +271,10 @@ def _store(cache, recipe: Recipe, step, report, warn) -> None:
 
 def _fetch(cache, recipe: Recipe, step):
     """The report of a product restored from the cache, or None (a miss, or a corrupt entry:
-    then removed, and the product is baked)."""
+    then removed, and the product is baked). The lookup checked the entry's report and
+    rebuilt it (:func:`~bakery.io.cache.report_from_manifest`) before any file was
+    restored."""
     from bakery.io.cache import cache_key
-    from bakery.report import Report
 
     try:
         hit = cache.lookup(cache_key(step.key))
@@ -272,8 +283,7 @@ def _fetch(cache, recipe: Recipe, step):
             return None
     except (OSError, BakeryError):   # an unreachable cache is a miss, never a failure
         return None
-    fields = {k: v for k, v in hit.report.items() if k in Report.__dataclass_fields__}
-    report = Report(**fields)
+    report = hit.report
     report.outputs = [str(recipe.root / f["path"]) for f in hit.files]
     return report
 
