@@ -652,3 +652,78 @@ def test_a_mip_level_on_disk_that_is_a_link_is_checked_as_an_output(tmp_path, ru
         res = run_cli("normal", work / "h.png", "-o", work / "out" / "n.png", "--mips")
         assert res.code == 2 and "n_mip2.png would overwrite" in res.err, res.err
         assert victim.read_bytes() == before
+
+
+# ------------------------------------------------------------------ YAML 1.2 core schema numbers
+
+@pytest.mark.parametrize("text,value", [
+    ("010", 10.0), ("-010", -10.0), ("+7", 7.0), ("0o17", 15.0), ("0x1F", 31.0),
+    ("0x1f", 31.0), (".5", 0.5), ("1.", 1.0), ("-1.5E+2", -150.0), ("007.25", 7.25)])
+def test_numbers_follow_the_yaml_1_2_core_schema(workdir, text, value):
+    doc = load_text("version: 1\ninputs: {h: demo/height.png}\nproducts:\n  n: {op: normal, "
+                    f"height: h, scale: {text}, output: out/n.png}}\n", workdir / "r.yaml")
+    assert validate(doc).products["n"].params["scale"] == value
+
+
+@pytest.mark.parametrize("text,value", [
+    ("010", 10), ("0o17", 15), ("0x1F", 31), ("-12", -12), ("1:30", "1:30"), ("1_000", "1_000"),
+    ("0b11", "0b11"), ("190:20:30.15", "190:20:30.15"), ("1_0.5", "1_0.5"), ("0x_1", "0x_1"),
+    ("-0x1f", "-0x1f"), ("+0o7", "+0o7"), ("0o8", "0o8"), ("1e-3", 0.001), (".inf", float("inf")),
+    ("-.Inf", float("-inf")), ("+.INF", float("inf")), (".inF", ".inF"), ("true", True),
+    ("True", True), ("FALSE", False), ("yes", "yes"), ("no", "no"), ("on", "on"),
+    ("off", "off"), ("Yes", "Yes"), ("y", "y"), ("~", None), ("null", None)])
+def test_scalars_are_read_as_yaml_1_2_core_reads_them(text, value):
+    from bakery.recipe.load import parse_value
+
+    got = parse_value(text)
+    assert got == value and type(got) is type(value), (text, got)
+
+
+def test_nan_is_read_as_yaml_1_2_reads_it():
+    from bakery.recipe.load import parse_value
+
+    for text in (".nan", ".NaN", ".NAN"):
+        assert parse_value(text) != parse_value(text)   # a float NaN
+    assert parse_value(".Nan") == ".Nan"
+
+
+@pytest.mark.parametrize("text", ["1:30", "1_000", "0b11", "1_0.5", "0x_1"])
+def test_yaml_1_1_numbers_are_strings_refused_at_their_position(workdir, run_cli, text):
+    for key, line in (("scale", "    scale: "), ("size", "    size: ")):
+        op = "normal" if key == "scale" else "cubemap"
+        src = "h: demo/height.png" if key == "scale" else "s: demo/sky.exr"
+        slot = "height: h" if key == "scale" else "equirect: s"
+        path = write_recipe(workdir, f"version: 1\ninputs: {{{src}}}\nproducts:\n  n:\n"
+                            f"    op: {op}\n    {slot}\n{line}{text}\n    output: out/n.exr\n")
+        res = run_cli("plan", path)
+        kind = "float" if key == "scale" else "int"
+        assert res.code == 3 and "r.yaml:7:" in res.err, res.err
+        assert f"must be {kind}, not str ('{text}')" in res.err, res.err
+
+
+@pytest.mark.parametrize("text,ok", [("010", True), ("0o17", True), ("1:30", False),
+                                     ("1_000", False), ("0b11", False)])
+def test_set_values_follow_the_yaml_1_2_core_schema(workdir, run_cli, text, ok):
+    path = write_recipe(workdir, """\
+        version: 1
+        vars: {bump: 0.05}
+        inputs: {height: demo/height.png}
+        products:
+          normal: {op: normal, height: height, scale: "${bump}", output: out/n.png}
+        """)
+    res = run_cli("plan", path, "--set", f"bump={text}")
+    if ok:
+        assert res.code == 0, res.err
+        recipe = load_recipe(path, overrides={"bump": __import__(
+            "bakery.recipe.load", fromlist=["parse_value"]).parse_value(text)})
+        assert recipe.products["normal"].params["scale"] == {"010": 10.0, "0o17": 15.0}[text]
+    else:
+        assert res.code == 3 and f"not str ('{text}')" in res.err, res.err
+
+
+def test_a_bool_key_given_yes_says_to_write_true_or_false(workdir, run_cli):
+    path = write_recipe(workdir, "version: 1\ninputs: {h: demo/height.png}\nproducts:\n  n:\n"
+                        "    op: normal\n    height: h\n    invert: yes\n    output: out/n.png\n")
+    res = run_cli("plan", path)
+    assert res.code == 3 and "r.yaml:7:13" in res.err and "'yes'" in res.err, res.err
+    assert "write true or false" in res.err, res.err

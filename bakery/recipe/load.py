@@ -97,22 +97,62 @@ _STR_TAG = "tag:yaml.org,2002:str"
 _INT_TAG = "tag:yaml.org,2002:int"
 #: Most digits of an integer in a recipe (Python's limit for converting text to int).
 MAX_INT_DIGITS = 4300
-#: Numbers with an exponent but no dot (``1e-3``, ``1e40``), which YAML 1.1 (PyYAML) reads
-#: as strings and YAML 1.2 and people read as numbers.
-_FLOAT_EXPONENT = r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"
+#: YAML 1.2 core schema scalars (https://yaml.org/spec/1.2.2/#1032-tag-resolution): the only
+#: plain scalars read as booleans, integers and floats. Everything else YAML 1.1 (PyYAML) reads
+#: as a number or a boolean (``010`` octal, ``1:30`` sexagesimal, ``1_000``, ``0b11``, ``yes``,
+#: ``on``) is a string.
+_CORE_BOOL = r"^(?:true|True|TRUE|false|False|FALSE)$"
+_CORE_INT = r"^(?:[-+]?[0-9]+|0o[0-7]+|0x[0-9a-fA-F]+)$"
+_CORE_FLOAT = (r"^(?:[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)(?:[eE][-+]?[0-9]+)?"
+               r"|[-+]?\.(?:inf|Inf|INF)|\.nan|\.NaN|\.NAN)$")
+_CORE_TAGS = ("tag:yaml.org,2002:bool", _INT_TAG, "tag:yaml.org,2002:float")
+
+
+def _core_int(loader, node) -> int:
+    """A core-schema integer: decimal (``010`` is ten), ``0o`` octal or ``0x`` hexadecimal."""
+    text = loader.construct_scalar(node)
+    if text.startswith("0o"):
+        return int(text[2:], 8)
+    if text.startswith("0x"):
+        return int(text[2:], 16)
+    return int(text, 10)
+
+
+def _core_float(loader, node) -> float:
+    text = loader.construct_scalar(node).lower()
+    if text.endswith(".inf"):
+        return float("-inf") if text.startswith("-") else float("inf")
+    if text == ".nan":
+        return float("nan")
+    return float(text)
+
+
+def _core_bool(loader, node) -> bool:
+    return loader.construct_scalar(node).lower() == "true"
 
 
 @functools.lru_cache(maxsize=1)
 def _loader_class():
-    """The safe loader (libyaml's where present: about 10x faster) reading numbers as users
-    write them: ``1e-3`` is a float, as ``1.0e-3`` is."""
+    """The safe loader (libyaml's where present: about 10x faster) with YAML 1.2 core schema
+    booleans, integers and floats in place of PyYAML's YAML 1.1 ones (``1e-3`` is a float,
+    ``010`` the integer ten, ``0o17`` fifteen; ``1:30``, ``1_000``, ``0b11`` and ``yes`` are
+    strings). Nulls (``~``, ``null``, empty) are as in both."""
     import yaml
 
     class RecipeLoader(getattr(yaml, "CSafeLoader", yaml.SafeLoader)):
         pass
 
-    RecipeLoader.add_implicit_resolver("tag:yaml.org,2002:float", re.compile(_FLOAT_EXPONENT),
+    RecipeLoader.yaml_implicit_resolvers = {
+        first: [(tag, regexp) for tag, regexp in resolvers if tag not in _CORE_TAGS]
+        for first, resolvers in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+    RecipeLoader.add_implicit_resolver("tag:yaml.org,2002:bool", re.compile(_CORE_BOOL),
+                                       list("tTfF"))
+    RecipeLoader.add_implicit_resolver(_INT_TAG, re.compile(_CORE_INT), list("-+0123456789"))
+    RecipeLoader.add_implicit_resolver("tag:yaml.org,2002:float", re.compile(_CORE_FLOAT),
                                        list("-+0123456789."))
+    RecipeLoader.add_constructor(_INT_TAG, _core_int)
+    RecipeLoader.add_constructor("tag:yaml.org,2002:float", _core_float)
+    RecipeLoader.add_constructor("tag:yaml.org,2002:bool", _core_bool)
     return RecipeLoader
 
 

@@ -111,7 +111,9 @@ class Param:
             value = str(value)   # depth: 8, compression: 1 (YAML reads them as numbers)
         if not isinstance(value, t) or (t is not bool and isinstance(value, bool)):
             raise ParamError(self.name, f"'{self.name}' must be {t.__name__}, not "
-                             f"{type(value).__name__} ({value!r})")
+                             f"{type(value).__name__} ({value!r})",
+                             hint="write true or false (YAML 1.2: yes, no, on and off are "
+                                  "text)" if t is bool and isinstance(value, str) else None)
         if t is float and not math.isfinite(value):
             raise ParamError(self.name, f"'{self.name}' must be finite, not {value}")
         if t is str and "\0" in value:
