@@ -268,9 +268,10 @@ def _op_command(command: str, ops: list) -> click.Command:
             report = op(output=output, inputs=inputs, params=chosen,
                         also_writes={"--report": report_path})
         except ParamError as exc:
-            if exc.param and exc.where is None:
+            if exc.param and exc.where is None:   # the label names the parameter: once
                 exc.where = "-o/--output" if exc.param == "output" else \
                     _cli_name(seen[exc.param]) if exc.param in seen else exc.param.upper()
+                exc.message = exc.detail
             raise
         _emit_report(report, report_path, quiet)
 

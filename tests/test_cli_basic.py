@@ -244,3 +244,44 @@ def test_a_signal_that_a_library_swallows_still_stops_the_command(tmp_path, run_
     assert not (tmp_path / "n.png").exists()
     monkeypatch.undo()   # the next command starts with no signal on record
     assert run_cli("normal", tmp_path / "h.png", "-o", tmp_path / "n.png").code == 0
+
+
+def _numeric_params():
+    from bakery.registry import OPS
+
+    return [(op.name, p.name) for op in OPS.values() for p in op.params
+            if p.type in (int, float) and (p.min is not None or p.max is not None)]
+
+
+def _command_line(tmp_path, op, *extra):
+    """``bakery COMMAND [--MODE] SLOTS... -o OUT`` for ``op`` (the slots' files need not exist:
+    parameters are checked before any file is read)."""
+    args = [op.command or op.name]
+    if op.mode:
+        args += [f"--{op.mode[0]}", op.mode[1]]
+    for p in op.params:
+        if p.required and p.flag not in extra:
+            args += [p.flag, str(p.type(p.min if p.min is not None and p.min > 0 else 1))]
+    for slot in op.slots:
+        if slot.required:
+            args += ([] if slot.positional else [slot.flag]) + [str(tmp_path / f"{slot.name}.exr")]
+    return args + ["-o", str(tmp_path / "out.exr"), *extra]
+
+
+@pytest.mark.parametrize("op_name,name", _numeric_params())
+def test_every_out_of_range_parameter_names_its_option_once(tmp_path, run_cli, op_name, name):
+    from bakery.registry import OPS
+
+    op = OPS[op_name]
+    p = next(p for p in op.params if p.name == name)
+    bad = p.max + abs(p.max) + 1 if p.max is not None else p.min - abs(p.min) - 1
+    bad = int(bad) if p.type is int else bad
+    res = run_cli(*_command_line(tmp_path, op, p.flag, str(bad)))
+    assert res.code == 2 and "out of range" in res.err, res.err
+    assert res.err.count(p.flag) == 1 and f"'{p.name}'" not in res.err, res.err
+    assert f"{p.flag}: {p.type(bad)} is out of range [{p.min:g}, {p.max:g}]" in res.err, res.err
+    assert not (tmp_path / "out.exr").exists()
+    if p.type is float:
+        res = run_cli(*_command_line(tmp_path, op, p.flag, "1e400"))
+        assert res.code == 2 and f"{p.flag}: must be finite, not inf" in res.err, res.err
+        assert res.err.count(p.flag) == 1 and f"'{p.name}'" not in res.err, res.err

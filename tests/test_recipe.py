@@ -70,7 +70,7 @@ BAD = [
     (("version: 1\nproducts:\n  a:\n    op: normal\n    height: h\n    scael: 1\n"
      "    output: o.png\ninputs:\n  h: demo/height.png\n"), "unknown key 'scael'", ":6:5"),
     (("version: 1\ninputs:\n  h: demo/height.png\nproducts:\n  a:\n    op: normal\n"
-     "    height: h\n    scale: big\n    output: o.png\n"), "'scale' must be float", ":8:12"),
+     "    height: h\n    scale: big\n    output: o.png\n"), "scale: must be float", ":8:12"),
     (("version: 1\ninputs:\n  h: demo/height.png\nproducts:\n  a:\n    op: normal\n"
      "    height: hh\n    output: o.png\n"), "'hh' is neither an input nor a product", ":7:13"),
     (("version: 1\ninputs:\n  s: demo/sky.exr\nproducts:\n  a:\n    op: cubemap\n"
@@ -727,3 +727,12 @@ def test_a_bool_key_given_yes_says_to_write_true_or_false(workdir, run_cli):
     res = run_cli("plan", path)
     assert res.code == 3 and "r.yaml:7:13" in res.err and "'yes'" in res.err, res.err
     assert "write true or false" in res.err, res.err
+
+
+def test_an_out_of_range_key_is_named_once_at_its_position(workdir, run_cli):
+    path = write_recipe(workdir, "version: 1\ninputs: {s: demo/sky.exr}\nproducts:\n  c:\n"
+                        "    op: cubemap\n    equirect: s\n    size: -3\n    output: out/c.exr\n")
+    res = run_cli("plan", path)
+    assert res.code == 3, res.err
+    assert "r.yaml:7:11: product 'c': size: -3 is out of range [1, 16384]" in res.err, res.err
+    assert "'size'" not in res.err

@@ -209,3 +209,17 @@ def test_parameters_of_one_name_agree_within_a_command():
         for op in ops:
             for p in op.params:
                 assert seen.setdefault(p.name, p) == p
+
+
+def test_parameter_errors_name_the_parameter_once():
+    from bakery.registry import Param, ParamError
+
+    size = Param("size", int, 8, min=1, max=16384)
+    for value, detail in [(-3, "-3 is out of range [1, 16384]"),
+                          ("1:30", "must be int, not str ('1:30')")]:
+        with pytest.raises(ParamError) as info:
+            size.check(value)
+        assert info.value.detail == detail and info.value.message == f"size: {detail}"
+    with pytest.raises(ParamError) as info:
+        Param("invert", bool, False).check("yes")
+    assert "write true or false" in info.value.hint

@@ -33,12 +33,18 @@ class ParamError(UsageError):
     """A parameter value (or a combination of them) is not allowed.
 
     ``param`` names the parameter (or input slot) the message is about, for
-    the recipe's file:line:column and the CLI's option name.
+    the recipe's file:line:column and the CLI's option name. ``message`` reads on
+    its own (``size: -3 is out of range [1, 16384]``); ``detail`` is the same
+    without the parameter's name (``-3 is out of range [1, 16384]``), for where
+    a label in front names it (the CLI's ``--size: ...``), so each message names
+    the parameter once. Without ``detail`` the message is shown as is there too.
     """
 
-    def __init__(self, param: str | None, message: str, *, hint: str | None = None):
+    def __init__(self, param: str | None, message: str, *, hint: str | None = None,
+                 detail: str | None = None):
         super().__init__(message, hint=hint)
         self.param = param
+        self.detail = message if detail is None else detail
 
 
 class OutputParamError(ParamError):
@@ -94,40 +100,42 @@ class Param:
             return "on" if self.default else "off"
         return str(self.default)
 
+    def error(self, detail: str, hint: str | None = None) -> ParamError:
+        """A :class:`ParamError` about this parameter's value: ``detail`` says what is wrong
+        without naming the parameter (``-3 is out of range [1, 16384]``)."""
+        return ParamError(self.name, f"{self.name}: {detail}", hint=hint, detail=detail)
+
     def check(self, value):
         """The value, coerced to the parameter's type, or :class:`ParamError`."""
         if value is None:
             if self.nullable or self.default is None:
                 return None
-            raise ParamError(self.name, f"'{self.name}' needs a value")
+            raise self.error("needs a value")
         t = self.type
         if t is float and isinstance(value, int) and not isinstance(value, bool):
             if abs(value) > MAX_FLOAT_INT:   # float() would raise OverflowError
-                raise ParamError(self.name, f"'{self.name}': an integer of "
-                                 f"{len(str(abs(value)))} digits is beyond the range of a "
-                                 "float")
+                raise self.error(f"an integer of {len(str(abs(value)))} digits is beyond "
+                                 "the range of a float")
             value = float(value)
         if t is str and isinstance(value, (int, float)) and not isinstance(value, bool):
             value = str(value)   # depth: 8, compression: 1 (YAML reads them as numbers)
         if not isinstance(value, t) or (t is not bool and isinstance(value, bool)):
-            raise ParamError(self.name, f"'{self.name}' must be {t.__name__}, not "
-                             f"{type(value).__name__} ({value!r})",
+            raise self.error(f"must be {t.__name__}, not {type(value).__name__} ({value!r})",
                              hint="write true or false (YAML 1.2: yes, no, on and off are "
                                   "text)" if t is bool and isinstance(value, str) else None)
         if t is float and not math.isfinite(value):
-            raise ParamError(self.name, f"'{self.name}' must be finite, not {value}")
+            raise self.error(f"must be finite, not {value}")
         if t is str and "\0" in value:
-            raise ParamError(self.name, f"'{self.name}' contains a NUL character")
+            raise self.error("contains a NUL character")
         if self.choices and value not in self.choices:
             from bakery.values import did_you_mean
 
-            raise ParamError(self.name, f"'{self.name}' must be one of "
-                             f"{', '.join(self.choices)}, not '{value}'",
+            raise self.error(f"must be one of {', '.join(self.choices)}, not '{value}'",
                              hint=did_you_mean(value, self.choices))
         if (self.min is not None and value < self.min) or \
                 (self.max is not None and value > self.max):
-            raise ParamError(self.name, f"'{self.name}' = {value} is out of range "
-                             f"[{self.min:g}, {self.max:g}]" + (f" {self.unit}" if self.unit else ""))
+            raise self.error(f"{value} is out of range [{self.min:g}, {self.max:g}]" +
+                             (f" {self.unit}" if self.unit else ""))
         if self.parse is not None:
             try:
                 self.parse(value)
@@ -254,7 +262,9 @@ class OpSpec:
             if p.name in given:
                 values[p.name] = p.check(given[p.name])
             elif p.required:
-                raise ParamError(p.name, f"op '{self.name}' needs parameter '{p.name}'")
+                raise ParamError(p.name, f"op '{self.name}' needs parameter '{p.name}'",
+                                 detail=f"a value is required (op '{self.name}' has no "
+                                        "default)")
             else:
                 values[p.name] = p.default
         for s in self.slots:
