@@ -18,7 +18,7 @@ from support import run_subprocess, slow_batch
 from bakery.errors import RecipeError
 from bakery.io import images
 from bakery.recipe import load_recipe
-from bakery.recipe.load import load_text
+from bakery.recipe.load import load_text, parse_value
 from bakery.recipe.schema import json_schema, validate
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -149,13 +149,7 @@ def test_every_problem_of_every_product_is_reported_in_one_run(workdir, run_cli)
 
 
 def test_set_of_an_unknown_variable_is_refused_with_the_nearest(workdir, run_cli):
-    path = write_recipe(workdir, """\
-        version: 1
-        vars: {bump: 0.05}
-        inputs: {height: demo/height.png}
-        products:
-          normal: {op: normal, height: height, scale: "${bump}", output: out/n.png}
-        """)
+    path = write_recipe(workdir, _BUMP_RECIPE)
     res = run_cli("plan", path, "--set", "bumpp=0.1")
     assert res.code == 2 and "--set bumpp" in res.err and "did you mean 'bump'" in res.err
     # a variable the recipe uses without a default under vars: is one it has
@@ -215,19 +209,23 @@ def test_huge_numbers_are_recipe_errors_at_their_position(workdir, run_cli):
         assert res.code == 3 and "r.yaml:7:12" in res.err and message in res.err, res.err
 
 
+#: a recipe whose normal map's scale is the variable ``bump`` (for --set cases)
+_BUMP_RECIPE = """\
+    version: 1
+    vars: {bump: 0.05}
+    inputs: {height: demo/height.png}
+    products:
+      normal: {op: normal, height: height, scale: "${bump}", output: out/n.png}
+    """
+
+
 @pytest.mark.parametrize("value,message", [
     ("0.5\n    invert: true", "--set bump: YAML syntax error"),
     ("[1, 2", "--set bump: YAML syntax error"),
     ("1" * 5000, "--set bump: a number of 5,000 digits"),
 ])
 def test_set_values_that_are_not_values_are_usage_errors(workdir, run_cli, value, message):
-    path = write_recipe(workdir, """\
-        version: 1
-        vars: {bump: 0.05}
-        inputs: {height: demo/height.png}
-        products:
-          normal: {op: normal, height: height, scale: "${bump}", output: out/n.png}
-        """)
+    path = write_recipe(workdir, _BUMP_RECIPE)
     res = run_cli("plan", path, "--set", f"bump={value}")
     assert res.code == 2 and message in res.err and "internal" not in res.err, res.err
     res = run_cli("plan", path, "--set", "bump=1e-3")
@@ -723,18 +721,11 @@ def test_yaml_1_1_numbers_are_strings_refused_at_their_position(workdir, run_cli
 @pytest.mark.parametrize("text,ok", [("010", True), ("0o17", True), ("1:30", False),
                                      ("1_000", False), ("0b11", False)])
 def test_set_values_follow_the_yaml_1_2_core_schema(workdir, run_cli, text, ok):
-    path = write_recipe(workdir, """\
-        version: 1
-        vars: {bump: 0.05}
-        inputs: {height: demo/height.png}
-        products:
-          normal: {op: normal, height: height, scale: "${bump}", output: out/n.png}
-        """)
+    path = write_recipe(workdir, _BUMP_RECIPE)
     res = run_cli("plan", path, "--set", f"bump={text}")
     if ok:
         assert res.code == 0, res.err
-        recipe = load_recipe(path, overrides={"bump": __import__(
-            "bakery.recipe.load", fromlist=["parse_value"]).parse_value(text)})
+        recipe = load_recipe(path, overrides={"bump": parse_value(text)})
         assert recipe.products["normal"].params["scale"] == {"010": 10.0, "0o17": 15.0}[text]
     else:
         assert res.code == 3 and f"not str ('{text}')" in res.err, res.err
