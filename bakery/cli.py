@@ -21,8 +21,8 @@ import traceback
 import click
 
 from bakery import __version__
-from bakery.errors import BakeryError, UsageError
-from bakery.registry.spec import ParamError
+from bakery.errors import BakeryError, UsageError, deprecated
+from bakery.registry.spec import Param, ParamError
 
 
 class _State:
@@ -85,6 +85,17 @@ def cli() -> None:
     6 output, 7 expectation failed (bakery test), 130 interrupted, 143 terminated.
     Global options (-v, -q, --max-samples) may also follow the command.
     """
+    import warnings
+
+    from bakery.errors import DeprecatedName
+
+    def show(message, category, *_args, **_kwargs):
+        if issubclass(category, DeprecatedName):
+            click.echo(f"bakery: warning: {message}", err=True)
+        else:
+            click.echo(warnings.formatwarning(message, category, *_args, **_kwargs), err=True,
+                       nl=False)
+    warnings.showwarning = show
 
 
 cli.params.extend(_global_params(hidden=False))
@@ -152,9 +163,18 @@ class _Choice(click.Choice):
             (f" {hint[0].upper()}{hint[1:]}" if hint else "")   # click's own style
 
 
+class _ListedChoice(_Choice):
+    """The choices shown in ``--help``; the value is checked by the parameter's declaration
+    (:meth:`~bakery.registry.spec.Param.check`), so a recipe and the command line refuse it
+    with one message."""
+
+    def convert(self, value, param, ctx):
+        return value
+
+
 def _click_type(param):
     if param.choices:
-        return _Choice(param.choices)
+        return _ListedChoice(param.choices)
     return {float: click.FLOAT, int: click.INT, str: click.STRING}[param.type]
 
 
@@ -202,8 +222,9 @@ def _mode_text(op) -> str:
     return f"--{op.mode[0]} {op.mode[1]}" if op.mode else ""
 
 
-def _op_command(command: str, ops: list) -> click.Command:
-    """One CLI command for the ops that share ``command`` (a mode option picks among them)."""
+def _op_command(command: str, ops: list, alias_of: str | None = None) -> click.Command:
+    """One CLI command for the ops that share ``command`` (a mode option picks among them);
+    ``alias_of``: the command is an older name of that one (hidden, with a warning)."""
     first = ops[0]
     mode_name = first.mode[0] if first.mode else None
     params: list[click.Parameter] = []
@@ -230,24 +251,55 @@ def _op_command(command: str, ops: list) -> click.Command:
                     raise AssertionError(f"ops of '{command}' declare '{param.name}' differently")
                 continue
             seen[param.name] = param
-            if _names_outputs(op, param):
+            if op.choice_outputs(param):
                 params.append(click.Option(
                     [param.flag, param.name], multiple=True, metavar="NAME[=FILE]",
                     help=_param_help(param) + f"; NAME one of {', '.join(param.choices)}; "
                     "NAME alone: the map of -o/--output"))
             else:
                 params.append(param_option(param))
+    renamed: dict[str, str] = {}   # older option names -> names now
+    for op in ops:
+        for item in op.params + op.slots:
+            for old in item.aliases:
+                if old in renamed or old in seen:
+                    continue
+                renamed[old] = item.name
+                like = param_option(item) if isinstance(item, Param) else \
+                    click.Option(["--" + old.replace("_", "-")], type=click.Path())
+                params.append(click.Option(["--" + old.replace("_", "-"), old],
+                                           type=like.type, is_flag=like.is_flag,
+                                           default=like.default if like.is_flag else None,
+                                           hidden=True))
     params += _report_params()
 
     def callback(output, report_path, quiet, **given):
         from click.core import ParameterSource
 
         ctx = click.get_current_context()
+        if alias_of:
+            deprecated(f"'bakery {ctx.info_name}' is called 'bakery {alias_of}': use that "
+                       "(the older name works for one release)")
         mode = given.pop(mode_name) if mode_name else None
         op = next(o for o in ops if not mode_name or o.mode[1] == mode)
         names = set(op.param_names) | {s.name for s in op.slots}
+
+        def was_given(name: str) -> bool:
+            return ctx.get_parameter_source(name) is not ParameterSource.DEFAULT
+
+        for old, new in renamed.items():    # older option names, still accepted
+            if was_given(old):
+                old_flag, new_flag = "--" + old.replace("_", "-"), _cli_name(seen[new])
+                if was_given(new):
+                    raise UsageError(f"{old_flag} is the older name of {new_flag}: give one "
+                                     "of them")
+                deprecated(f"{old_flag} is called {new_flag}: use that (the older name "
+                           "works for one release)")
+                given[new] = given[old]
+                ctx.set_parameter_source(new, ParameterSource.COMMANDLINE)
+            given.pop(old)
         for name in given:
-            if name not in names and ctx.get_parameter_source(name) is not ParameterSource.DEFAULT:
+            if name not in names and was_given(name):
                 owner = next(o for o in ops if name in set(o.param_names) |
                              {s.name for s in o.slots})
                 flag = _cli_name(seen[name])
@@ -259,18 +311,23 @@ def _op_command(command: str, ops: list) -> click.Command:
                 raise UsageError(f"bakery {command}{' ' + _mode_text(op) if mode_name else ''} "
                                  f"needs {what} ({slot.help})")
         inputs = {s.name: given[s.name] for s in op.slots}
-        chosen = {p.name: given[p.name] for p in op.params
-                  if ctx.get_parameter_source(p.name) is not ParameterSource.DEFAULT}
+        chosen = {p.name: given[p.name] for p in op.params if was_given(p.name)}
         for p in op.params:
-            if p.name in chosen and _names_outputs(op, p):
+            if p.name in chosen and op.choice_outputs(p):
                 chosen.update(_split_map_option(p, chosen.pop(p.name)))
+
+        def spelling(name: str) -> str:
+            return "-o/--output" if name == "output" else \
+                _cli_name(seen[name]) if name in seen else "${" + name + "}"
+
         try:
             report = op(output=output, inputs=inputs, params=chosen,
                         also_writes={"--report": report_path})
         except ParamError as exc:
+            exc.spell_names(spelling)
             if exc.param and exc.where is None:   # the label names the parameter: once
-                exc.where = "-o/--output" if exc.param == "output" else \
-                    _cli_name(seen[exc.param]) if exc.param in seen else exc.param.upper()
+                exc.where = spelling(exc.param) if exc.param == "output" or \
+                    exc.param in seen else exc.param.upper()
                 exc.message = exc.detail
             raise
         _emit_report(report, report_path, quiet)
@@ -278,18 +335,14 @@ def _op_command(command: str, ops: list) -> click.Command:
     help_text = first.summary[:1].upper() + first.summary[1:] + "." if len(ops) == 1 else \
         f"Bake a normal map: {'; '.join(f'{_mode_text(o)}: {o.summary}' for o in ops)}."
     return click.Command(command, params=params, callback=callback, help=help_text,
+                         hidden=alias_of is not None,
                          context_settings={"help_option_names": ["-h", "--help"]})
-
-
-def _names_outputs(op, param) -> bool:
-    """A choice parameter whose every choice has a ``CHOICE_output`` path parameter
-    (``transfer --map``): on the command line it takes ``NAME`` or ``NAME=FILE``, repeated."""
-    return bool(param.choices) and all(f"{c.replace('-', '_')}_output" in op.param_names
-                                       for c in param.choices)
 
 
 def _split_map_option(param, values) -> dict:
     """``--map ao=ao.png --map normal`` -> {"ao_output": "ao.png", "map": "normal"}."""
+    from bakery.registry.spec import choice_output
+
     out: dict = {}
     for item in values:
         name, sep, path = item.partition("=")
@@ -302,7 +355,7 @@ def _split_map_option(param, values) -> dict:
         if sep:
             if not path:
                 raise UsageError(f"{param.flag} {item}: no file after '='", where=param.flag)
-            key = f"{name.replace('-', '_')}_output"
+            key = choice_output(name)
             if key in out:
                 raise UsageError(f"{param.flag} names map '{name}' twice", where=param.flag)
             out[key] = path
@@ -320,6 +373,9 @@ def _add_op_commands() -> None:
 
     for command, ops in commands().items():
         cli.add_command(_op_command(command, ops))
+        for op in ops:
+            for alias in op.aliases:
+                cli.add_command(_op_command(alias, [op], alias_of=command))
 
 
 _add_op_commands()

@@ -165,3 +165,16 @@ EXIT_CODES = {
     130: "interrupted (SIGINT)",
     143: "terminated (SIGTERM)",
 }
+
+
+class DeprecatedName(FutureWarning):
+    """An older name of an op, parameter or option was used: it still works, for one release
+    (the docs list each older name and its name now)."""
+
+
+def deprecated(message: str) -> None:
+    """Warn that an older name was used (shown once per message; the CLI prints
+    ``bakery: warning: ...``)."""
+    import warnings
+
+    warnings.warn(message, DeprecatedName, stacklevel=3)

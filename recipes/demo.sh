@@ -8,7 +8,7 @@ out="${1:-demo-out}"
 mkdir -p "$out"
 bakery normal "$here/demo/height.png" -o "$out/normal.png" --scale 0.05 --border wrap --mips
 bakery cubemap "$here/demo/sky.exr" -o "$out/sky.exr" --size 64 --layout hcross --mips
-bakery equirect "$out/sky.exr" -o "$out/sky_latlong.exr"
+bakery latlong "$out/sky.exr" -o "$out/sky_latlong.exr"
 bakery preview "$out/sky.exr" -o "$out/preview.png" --size 256 --normal-map "$out/normal.png" --exposure -1
 bakery unwrap "$here/demo/pebble.obj" -o "$out/pebble_unwrapped.obj" --resolution 256 --preview "$out/pebble_uv.png"
 bakery normal "$here/demo/height.png" --space object --mesh "$here/demo/pebble.obj" -o "$out/pebble_object_normal.png" --scale 0.05 --border wrap

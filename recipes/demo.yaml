@@ -43,14 +43,14 @@ products:
     expect: {golden: goldens/demo/pebble_displaced.glb}
   sky_cube:
     op: cubemap
-    equirect: sky
+    latlong: sky
     size: 32
     layout: hcross
     mips: true
     output: out/sky.exr
     expect: {golden: goldens/demo/sky.exr, max_log: 1.0e-3}
   sky_latlong:
-    op: equirect
+    op: latlong
     cube: sky_cube
     output: out/sky_latlong.exr
   preview:

@@ -66,23 +66,51 @@ def looks_like_recipe(path: Path, *, with_expect: bool = False) -> bool:
             and (not with_expect or "expect:" in text))
 
 
-def compared_files(output: Path, golden: Path, written) -> list[tuple[Path, Path]]:
-    """The (output file, golden file) pairs an ``expect:`` entry compares: the output and its
-    golden; or, when the product writes its output as several files named
-    ``{stem}_{part}{ext}`` (a cube map's ``faces`` layout: ``sky_px.exr`` ...), each of those
-    (level 0) with the golden of the same part (``{golden stem}_{part}{golden ext}``).
-    ``written``: the files the product wrote."""
+def compared_files(output: Path, golden: Path, family) -> list[tuple[Path, Path]]:
+    """The (output file, golden file) pairs an ``expect:`` entry compares.
+
+    ``family``: the files the product's main output is written as (its declaration's,
+    mip levels included) -- the output itself, or several files named ``{stem}_{part}{ext}``
+    (a cube map's ``faces`` layout: ``sky_px.exr`` ...), and their mip levels
+    ``..._mip1{ext}``. Each is paired with the golden of the same part and level
+    (``{golden stem}_{part}{golden ext}``); a mip level the golden has and the output
+    lacks is paired with the output file that is missing, so the check fails."""
     from bakery.values import mip_base
 
-    if output.exists():
-        return [(output, golden)]
-    parts = sorted(p for p in map(Path, written or ())
-                   if p.parent == output.parent and p.suffix == output.suffix
-                   and p.stem.startswith(output.stem + "_") and mip_base(p) is None)
-    if not parts:
-        return [(output, golden)]
-    return [(p, golden.with_name(golden.stem + p.stem[len(output.stem):] + golden.suffix))
-            for p in parts]
+    def golden_of(path: Path) -> Path:
+        return golden.with_name(golden.stem + path.stem[len(output.stem):] + golden.suffix)
+
+    members = sorted({Path(p) for p in family or ()} or {output})
+    pairs = [(p, golden_of(p)) for p in members]
+    have = {g for _, g in pairs}
+    bases = {g for g in have if mip_base(g) is None}
+    try:
+        names = sorted(os.listdir(golden.parent))
+    except OSError:
+        names = []
+    for name in names:
+        extra = golden.parent / name
+        if extra not in have and mip_base(extra) in bases:
+            pairs.append((output.with_name(output.stem + extra.stem[len(golden.stem):] +
+                                           output.suffix), extra))
+    return pairs
+
+
+def _family(product, written) -> list[Path]:
+    """The files ``product`` wrote as its main output (not its further outputs)."""
+    from bakery.registry.spec import MipFamily
+
+    declared = product.op.output_files(product.output, product.resolved_params)
+    extra = {Path(p) for p in product.extra_outputs.values()} if getattr(
+        product, "extra_outputs", None) else set()
+    written = [Path(p) for p in written or ()]
+    family = []
+    for item in declared:
+        if isinstance(item, MipFamily):
+            family += [p for p in written if item.matches(p)]
+        elif Path(item) not in extra and Path(item).exists():
+            family.append(Path(item))
+    return family
 
 
 def check_recipe(path: Path, *, update_goldens: bool = False, diff_dir: Path | None = None,
@@ -127,7 +155,7 @@ def _check(path, recipe, targets, scratch, update_goldens, diff_dir, jobs):
                                     f"not baked: {outcome.status} ({outcome.error or outcome.reason})",
                                     {}))
                 continue
-            pairs = compared_files(product.output, golden, written)
+            pairs = compared_files(product.output, golden, _family(product, written))
             if update_goldens:
                 try:
                     for output, gold in pairs:
@@ -150,7 +178,8 @@ def _compare_pairs(path, name, golden, pairs, expect, product, diff_dir, compare
     figures: dict = {}
     messages, diff = [], None
     for output, gold in pairs:
-        cmp = compare(output, {**expect, "golden": str(gold)}, product.op.name)
+        cmp = compare(output, {**expect, "golden": str(gold)},
+                      product.op.output_kind(product.resolved_params))
         part = output.stem[len(product.output.stem):] if len(pairs) > 1 else ""
         for key, value in cmp.figures.items():   # the worst part's figure
             figures[key] = max(figures.get(key, value), value)

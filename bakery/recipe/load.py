@@ -51,6 +51,20 @@ class Document:
             return f"{self.path}:{line}:{col}"
         return self.where(*keys)
 
+    def renamed(self, at: tuple, names: dict) -> Document:
+        """A view of this document in which the keys of the mapping at ``at`` are spelt
+        ``names`` (new -> as written): positions of a renamed key point at the key the
+        recipe wrote (an older parameter name)."""
+        def rename(table: dict) -> dict:
+            out = dict(table)
+            for new, old in names.items():
+                n = len(at)
+                for keys, pos in table.items():
+                    if keys[:n] == tuple(at) and len(keys) > n and keys[n] == old:
+                        out[keys[:n] + (new,) + keys[n + 1:]] = pos
+            return out
+        return Document(self.path, self.data, rename(self.positions), rename(self.key_positions))
+
 
 def load_text(text: str, path: str | Path = "<recipe>") -> Document:
     import yaml

@@ -34,25 +34,13 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from bakery.errors import RecipeError
+from bakery.errors import RecipeError, deprecated
 from bakery.recipe.load import MAX_RECIPE_BYTES, Document
-from bakery.registry import OPS, MipFamily, OpSpec, Param, ParamError
+from bakery.registry import OLD_OP_NAMES, OPS, MipFamily, OpSpec, Param, ParamError
+from bakery.regress import EXPECT_KEYS
 from bakery.values import closest, did_you_mean, mip_base
 
 SCHEMA_VERSION = 1
-EXPECT_KEYS = {
-    "golden": (str, "golden file, relative to the recipe"),
-    "metric": (str, "angle (normal maps), ldr, hdr or mesh; default from the op and file"),
-    "max_deg": (float, "angle metric: largest angle between normals"),
-    "mean_deg": (float, "angle metric: mean angle"),
-    "max_abs": (float, "ldr metric: largest absolute difference (0-1 scale)"),
-    "max_percent": (float, "ldr/hdr: percentage of texels allowed to differ"),
-    "threshold": (float, "ldr/hdr: a texel differs when its difference exceeds this"),
-    "max_log": (float, "hdr metric: largest |log(1 + a) - log(1 + b)|"),
-    "max_distance": (float, "mesh metric: largest vertex distance (mesh units)"),
-    "max_uv_distance": (float, "mesh metric: largest UV distance"),
-    "max_tangent_deg": (float, "mesh metric: largest angle between glTF TANGENTs (degrees)"),
-}
 PRODUCT_KEYS = ("op", "output", "expect", "for_each")
 TOP_KEYS = ("version", "vars", "inputs", "products", "allow_outside")
 
@@ -718,11 +706,26 @@ def _product(doc, name, body, keys, batch, inputs, product_names, root) -> Produ
         raise _err(doc, keys, "a product is a mapping with an 'op' and its parameters",
                    product=name)
     op_name = body.get("op")
+    if isinstance(op_name, str) and op_name in OLD_OP_NAMES:
+        deprecated(f"{doc.where(*keys, 'op')}: op '{op_name}' is called "
+                   f"'{OLD_OP_NAMES[op_name]}': write op: {OLD_OP_NAMES[op_name]} (the older "
+                   "name works for one release)")
+        op_name = OLD_OP_NAMES[op_name]
     if not isinstance(op_name, str) or op_name not in OPS:
         raise _err(doc, keys + ("op",), f"unknown op {op_name!r}", product=name,
                    hint=did_you_mean(op_name, OPS) or f"use one of {', '.join(OPS)}")
     spec = OPS[op_name]
     errors: list = []
+    written_as = {spec.renamed[k]: k for k in body if k in spec.renamed}
+    for new_key, old_key in written_as.items():
+        if new_key in body:
+            raise _err(doc, keys + (old_key,), f"'{old_key}' is the older name of "
+                       f"'{new_key}': give one of them", product=name, at_key=True)
+        deprecated(f"{doc.where_key(*keys, old_key)}: '{old_key}' is called '{new_key}' for "
+                   f"op '{op_name}': write {new_key}: (the older name works for one release)")
+    if written_as:
+        body = {spec.renamed.get(k, k): v for k, v in body.items()}
+        doc = doc.renamed(keys, written_as)
 
     def problem(at, message, hint=None, at_key=False):
         errors.append(_err(doc, at, message, hint=hint, product=name, at_key=at_key))
@@ -774,8 +777,26 @@ def _product(doc, name, body, keys, batch, inputs, product_names, root) -> Produ
     except ParamError as exc:   # a rule tying parameters together, or a missing one
         at = keys + (exc.param,) if exc.param in body else keys
         raise _err(doc, at, exc.message, hint=exc.hint, product=name) from None
+    _check_metrics(doc, name, body, keys, spec, params, out_path, checked)
     extra = {p.name: root / params[p.name] for p in spec.params if p.writes and params[p.name]}
     return Product(name, spec, params, refs, out_path, extra, checked, doc.where(*keys))
+
+
+def _check_metrics(doc, name, body, keys, spec: OpSpec, params: dict, output: Path,
+                   entries: list) -> None:
+    """Refuse an ``expect:`` entry whose metric does not suit the kind of data the product's
+    output holds, or with a key its metric does not read (:func:`bakery.regress.expect_problem`)."""
+    from bakery.regress import expect_problem, stores_float
+
+    kind = spec.output_kind(params)
+    fmt = next((p.choices for p in spec.params if p.name == "format"), ())
+    float_file = stores_float(output, params, fmt or ())
+    for i, entry in enumerate(entries):
+        problem = expect_problem(entry, kind, float_file)
+        if problem:
+            at = keys + ("expect",) + ((i,) if isinstance(body.get("expect"), list) else ())
+            raise _err(doc, at + (problem[0],), problem[1], product=name,
+                       hint="leave the metric out to use the one for the output's kind")
 
 
 def _expect_entries(doc, name, body, keys, root, errors: list) -> list:

@@ -10,13 +10,23 @@ Importing the registry is light (no numpy, no OpenImageIO): the bake
 functions are imported only when an op runs.
 """
 
-from bakery.registry.ops import OPS, commands
-from bakery.registry.spec import REQUIRED, MipFamily, OpSpec, Param, ParamError, Rule, Slot
+from bakery.registry.ops import OLD_OP_NAMES, OPS, commands
+from bakery.registry.spec import (
+    KINDS,
+    REQUIRED,
+    MipFamily,
+    OpParams,
+    OpSpec,
+    Param,
+    ParamError,
+    Rule,
+    Slot,
+)
 
-__all__ = ["OPS", "REQUIRED", "MipFamily", "OpSpec", "Param", "ParamError", "Rule", "Slot",
-           "commands", "get_op"]
+__all__ = ["KINDS", "OLD_OP_NAMES", "OPS", "REQUIRED", "MipFamily", "OpParams", "OpSpec",
+           "Param", "ParamError", "Rule", "Slot", "commands", "get_op"]
 
 
 def get_op(name: str) -> OpSpec:
-    """The declaration of op ``name`` (KeyError when there is none)."""
-    return OPS[name]
+    """The declaration of op ``name`` (or of its older name; KeyError when there is none)."""
+    return OPS[OLD_OP_NAMES.get(name, name)]

@@ -1,32 +1,43 @@
 """Every operation of bakery, declared once.
 
-Adding an op: declare it here (slots, parameters, rules, outputs, the
-``module:function`` that runs it), write that function in :mod:`bakery.bakes`
-taking each slot and parameter as a keyword, and run
-``python -m bakery.registry.docs --write`` to refresh the README's option
-table. The CLI command, recipe validation, ``bakery schema``, the runner's
-dispatch, the plan and the depfile follow from the declaration.
+Adding an op: declare it here (slots, parameters, rules, outputs and their
+kinds, the ``module:function`` that runs it), write that function in
+:mod:`bakery.bakes` taking the op's parameters object and each slot as a
+keyword, and run ``python -m bakery.registry.docs --write`` to refresh the
+generated tables. Adding a parameter to an op: declare it here and read it
+(``params.NAME``) where it is used. The CLI command and its choices, recipe
+validation, ``bakery schema``, the runner's dispatch, the plan, the depfile,
+the golden metric and the docs follow from the declaration.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from bakery import values as V
-from bakery.registry.spec import REQUIRED, MipFamily, OpSpec, OutputParamError, Param, Rule, Slot
+from bakery import values
+from bakery.registry.spec import (
+    REQUIRED,
+    MipFamily,
+    OpSpec,
+    OutputParamError,
+    Param,
+    Rule,
+    Slot,
+    choice_output,
+)
 
 # ----------------------------------------------------------------------------- shared rules
 
 
 def _depth_fits(params: dict, inputs: set, output: Path) -> str | None:
-    return V.check_depth_for(params.get("depth"), output)
+    return values.check_depth_for(params.get("depth"), output)
 
 
 def _compression_fits(params: dict, inputs: set, output: Path) -> str | None:
-    return V.check_compression_for(params.get("compression"), output)
+    return values.check_compression_for(params.get("compression"), output)
 
 
-_MESH_EXTENSIONS = frozenset(V.MESH_WRITE_EXTENSIONS + V.MESH_READ_EXTENSIONS)
+_MESH_EXTENSIONS = frozenset(values.MESH_WRITE_EXTENSIONS + values.MESH_READ_EXTENSIONS)
 
 
 def _image_output(kind: str):
@@ -41,9 +52,9 @@ def _image_output(kind: str):
 
 
 def _mesh_output(params: dict, inputs: set, output: Path) -> str | None:
-    if output.suffix.lower() not in V.MESH_WRITE_EXTENSIONS:
+    if output.suffix.lower() not in values.MESH_WRITE_EXTENSIONS:
         return (f"unknown mesh output extension '{output.suffix}' for {output}: use one of "
-                f"{', '.join(V.MESH_WRITE_EXTENSIONS)}")
+                f"{', '.join(values.MESH_WRITE_EXTENSIONS)}")
     return None
 
 
@@ -55,30 +66,34 @@ def _glb_output(params: dict, inputs: set, output: Path) -> str | None:
 
 def _spectral_wraps(params: dict, inputs: set, output: Path) -> str | None:
     if params["kernel"] == "spectral" and params["border"] != "wrap":
-        return "the spectral kernel treats the map as tiling: it needs border wrap"
+        return "the spectral kernel treats the map as tiling: it needs ${border} wrap"
     return None
 
 
 def _data_output(signed: bool):
     def check(params: dict, inputs: set, output: Path) -> str | None:
-        return V.data_format_problem(output, params.get("compression"), signed=signed,
+        return values.data_format_problem(output, params.get("compression"), signed=signed,
                                      allow_lossy=params.get("allow_lossy", False))
     return Rule("output", check)
 
 
-TEXTURE_PARAMS = (
-    Param("format", str, "auto", "GPU texture format of a .ktx2 / .dds output (auto: bc5 for "
-          "normal maps, bc6h for cube maps)", choices=V.TEXTURE_FORMATS),
-    Param("quality", str, "default", "block encoder profile (BC7 partitions, BC6H "
-          "refinement): fast, default or best", choices=V.ENCODER_QUALITIES),
-    Param("zstd", int, 0, "Zstandard supercompression level of a .ktx2 output (0: none)",
-          min=0, max=22),
-)
+def texture_params(formats: tuple[str, ...], what: str) -> tuple[Param, ...]:
+    """``format``, ``quality`` and ``zstd`` of an op writing ``what`` into KTX2 / DDS:
+    ``formats`` are the texture formats that data may be stored as, the first the one
+    ``auto`` picks."""
+    return (
+        Param("format", str, "auto", f"GPU texture format of a .ktx2 / .dds output (auto: "
+              f"{formats[0]} for {what})", choices=("auto",) + formats),
+        Param("quality", str, "default", "block encoder profile (BC7 partitions, BC6H "
+              "refinement): fast, default or best", choices=values.ENCODER_QUALITIES),
+        Param("zstd", int, 0, "Zstandard supercompression level of a .ktx2 output (0: none)",
+              min=0, max=22),
+    )
 
 
 def _chain_needs_exr(params: dict, inputs: set, output: Path) -> str | None:
     if params["mips_in_file"] and not params["mips"]:
-        return "--mips-in-file goes with --mips"
+        return "${mips_in_file} goes with ${mips}"
     if params["mips_in_file"] and output.suffix.lower() not in (".exr", ".ktx2", ".dds"):
         return (f"a mip chain in one file needs .exr, .ktx2 or .dds, not {output.suffix} "
                 "(OpenImageIO writes no mipmapped TIFF or PNG)")
@@ -86,8 +101,8 @@ def _chain_needs_exr(params: dict, inputs: set, output: Path) -> str | None:
 
 
 def _ibl_outputs(output: Path, params: dict) -> list:
-    files = V.cube_files(output, params["layout"], cube_levels(params["size"], True),
-                         V.parse_face_names(params["face_names"]))
+    files = values.cube_files(output, params["layout"], cube_levels(params["size"], True),
+                         values.parse_face_names(params["face_names"]))
     return files + [Path(params[n]) for n in ("sh", "irradiance") if params.get(n)]
 
 
@@ -99,13 +114,12 @@ def _lut_format(params: dict, inputs: set, output: Path) -> str | None:
 
 def _texture_fits(allowed: tuple, kind: str):
     def check(params: dict, inputs: set, output: Path) -> str | None:
-        problem = V.texture_format_problem(output, params["format"], allowed, kind)
+        problem = values.texture_format_problem(output, params["format"], allowed, kind)
         if problem is None and params["zstd"] and output.suffix.lower() != ".ktx2":
-            return "--zstd supercompresses KTX2 files only"
-        if problem is None and V.is_texture_container(output) and \
+            return "${zstd} supercompresses KTX2 files only"
+        if problem is None and values.is_texture_container(output) and \
                 params.get("layout", "faces") != "faces":
-            return ("a .ktx2 / .dds file holds the six faces itself: leave --layout at "
-                    "faces")
+            return "a .ktx2 / .dds file holds the six faces itself: leave ${layout} at faces"
         return problem
     return Rule("format", check)
 
@@ -117,10 +131,10 @@ ALLOW_LOSSY = Param("allow_lossy", bool, False, "accept a lossy file (JPEG, WebP
 def _png_path(name: str):
     def check(params: dict, inputs: set, output: Path) -> str | None:
         path = params.get(name)
-        if path and Path(path).suffix.lower() not in V.EXTENSION_FORMATS:
+        if path and Path(path).suffix.lower() not in values.EXTENSION_FORMATS:
             return f"'{name}' is written as an image: name it .png or .exr, not {path}"
         if path and name == "coverage":
-            return V.data_format_problem(path, None, signed=False,
+            return values.data_format_problem(path, None, signed=False,
                                          allow_lossy=params.get("allow_lossy", False))
         return None
     return Rule(name, check, error=OutputParamError)
@@ -130,19 +144,19 @@ IMAGE_RULES = (Rule("depth", _depth_fits), Rule("compression", _compression_fits
 
 # ----------------------------------------------------------------------------- shared params
 
-DEPTH = Param("depth", str, None, "sample type of the output", choices=V.DEPTH_CHOICES,
+DEPTH = Param("depth", str, None, "sample type of the output", choices=values.DEPTH_CHOICES,
               nullable=True, default_text="PNG 8, EXR half")
 COMPRESSION = Param("compression", str, None,
                     "fast, default or small; or EXR: none, rle, zips, zip, piz (lossless), "
                     "pxr24, b44, b44a, dwaa, dwab; PNG: zlib level 0-9", nullable=True,
-                    parse=V.parse_compression,
+                    parse=values.parse_compression,
                     default_text="default: EXR zip, 8-bit RGB(A) PNG fpng, other PNG isal 3")
 SCALE = Param("scale", float, 1.0, "bump scale s: n = normalize(-s dh/du, -s dh/dv, 1)",
               min=-1e30, max=1e30, unit="height units per UV unit")
 MESH_PARAMS = (
     Param("if_no_uvs", str, "unwrap", "a mesh without UVs is unwrapped first (parts without "
           "UVs: on their own, into the UV tile u 1..2), skipped (parts) or refused",
-          choices=V.IF_NO_UVS),
+          choices=values.IF_NO_UVS),
     Param("part", str, None, "use only the parts (OBJ o/g, glTF nodes) named so; a glob "
           "like wheel*", nullable=True, default_text="all"),
     Param("uv_set", int, 0, "the UV set baked to (glTF TEXCOORD_n; other formats hold one)",
@@ -150,7 +164,7 @@ MESH_PARAMS = (
     Param("bitangent", str, "vertex", "vertex: B = w N x T at the corners, interpolated "
           "(the conventions; Unity, Unreal, glTF viewers); pixel: from the interpolated N and "
           "T (Blender's Cycles; a Substance/Marmoset option)",
-          choices=V.BITANGENTS),
+          choices=values.BITANGENTS),
 )
 HEIGHT_PARAMS = (
     SCALE,
@@ -158,38 +172,39 @@ HEIGHT_PARAMS = (
           "compatibility mode (GIMP, Unity's importer): strength per texel slope; replaces "
           "scale and depends on resolution", min=-1e30, max=1e30, nullable=True),
     Param("kernel", str, "central", "derivative kernel, each normalised to slope per texel",
-          choices=V.KERNELS),
+          choices=values.KERNELS),
     Param("border", str, "clamp", "border rule: wrap for tiling textures; printed in the report",
-          choices=V.BORDERS),
-    Param("convention", str, "opengl", "green sign: opengl (+Y up) or directx (-Y)",
-          choices=V.GREENS),
+          choices=values.BORDERS),
+    Param("green", str, "opengl", "green sign: opengl (+Y up) or directx (-Y)",
+          choices=values.GREENS, aliases=("convention",)),
     Param("channel", str, "r", "the height channel (r is the first; luminance: Rec. 709 "
-          "weights of the stored values)", choices=V.CHANNELS),
+          "weights of the stored values)", choices=values.CHANNELS),
     Param("invert", bool, False, "negate the height (depth maps)"),
     Param("presmooth", float, 0.0, "Gaussian sigma applied to the height first: the remedy "
-          "for 8-bit banding", min=0.0, max=V.MAX_PRESMOOTH, unit="texels"),
+          "for 8-bit banding", min=0.0, max=values.MAX_PRESMOOTH, unit="texels"),
     Param("on_nonfinite", str, "fill", "NaN/Inf heights: fill from the nearest finite texel "
-          "and count, or fail (exit 4)", choices=V.ON_NONFINITE),
+          "and count, or fail (exit 4)", choices=values.ON_NONFINITE),
 )
 FACE_NAMES = Param("face_names", str, "px,nx,py,ny,pz,nz",
                    "names of the six faces (+X,-X,+Y,-Y,+Z,-Z) in file and part names",
-                   parse=V.parse_face_names)
+                   parse=values.parse_face_names)
 COLORSPACE = Param("colorspace", str, "auto", "encoding of the input: auto = sRGB for "
-                   "8/16-bit files tagged sRGB", choices=V.COLORSPACES)
+                   "8/16-bit files tagged sRGB", choices=values.COLORSPACES)
 ENV_PARAMS = (
-    Param("convention", str, "unity", "lat-long longitude convention", choices=V.CONVENTIONS),
+    Param("longitude", str, "unity", "where the lat-long's longitude starts and which way it "
+          "runs", choices=values.CONVENTIONS, aliases=("convention",)),
     Param("rotate", float, 0.0, "turn the environment about +Y (+X towards -Z)", min=-1e6,
           max=1e6, unit="degrees"),
     FACE_NAMES, COLORSPACE,
 )
 READ_LAYOUT = Param("layout", str, "auto", "layout of the cube input (faces: CUBE_px.ext ... "
-                    "exist)", choices=V.READ_LAYOUTS)
+                    "exist)", choices=values.READ_LAYOUTS)
 
 # ----------------------------------------------------------------------------- outputs
 
 
 def _normal_outputs(output: Path, params: dict) -> list:
-    if V.is_texture_container(output) or params.get("mips_in_file"):
+    if values.is_texture_container(output) or params.get("mips_in_file"):
         return [output]                  # one KTX2 / DDS file holds the whole chain
     return [output] + ([MipFamily(output)] if params.get("mips") else [])
 
@@ -208,19 +223,20 @@ def cube_levels(size: int, mips: bool) -> int:
 
 
 def _cube_outputs(output: Path, params: dict) -> list:
-    return V.cube_files(output, params["layout"], cube_levels(params["size"], params["mips"]),
-                        V.parse_face_names(params["face_names"]))
+    return values.cube_files(output, params["layout"], cube_levels(params["size"], params["mips"]),
+                        values.parse_face_names(params["face_names"]))
 
 
 def _parts_need_exr(params: dict, inputs: set, output: Path) -> str | None:
     if params["layout"] == "exr-parts" and output.suffix.lower() != ".exr":
-        return f"layout exr-parts writes one multi-part EXR: name the output .exr, not {output}"
+        return (f"${{layout}} exr-parts writes one multi-part EXR: name the output .exr, not "
+                f"{output}")
     return None
 
 
 def _samples_need_supersample(params: dict, inputs: set, output: Path) -> str | None:
     if params["samples"] is not None and params["filter"] in ("bilinear", "area"):
-        return (f"samples applies to filter supersample (or auto), not {params['filter']}")
+        return f"${{samples}} applies to ${{filter}} supersample (or auto), not {params['filter']}"
     return None
 
 
@@ -230,14 +246,18 @@ def _one_normal_source(params: dict, inputs: set, output: Path) -> str | None:
     return None
 
 
-TRANSFER_MAPS = ("normal", "object-normal", "ao", "bent-normal", "thickness", "curvature",
-                 "height", "position", "texture")
-_SIGNED_TRANSFER = ("normal", "object-normal", "bent-normal", "curvature", "height",
-                    "position")
+#: The maps ``transfer`` bakes (``map``, and ``NAME_output`` for more), in the order they are
+#: baked and reported, with the kind of data each holds.
+TRANSFER_MAPS: dict[str, str] = {
+    "normal": "normal", "object-normal": "object-normal", "ao": "data",
+    "bent-normal": "normal", "thickness": "data", "curvature": "signed", "height": "signed",
+    "position": "signed", "texture": "colour"}
+#: Kinds stored with a sign (EXR raw; integer files through a documented range).
+SIGNED_KINDS = ("normal", "object-normal", "signed")
 
 
 def _transfer_param(m: str) -> str:
-    return m.replace("-", "_") + "_output"
+    return choice_output(m)
 
 
 def _transfer_outputs(output: Path, params: dict) -> list:
@@ -256,7 +276,7 @@ def _transfer_extensions(params: dict, inputs: set, output: Path) -> str | None:
     for m, path in _transfer_files(params, output).items():
         if not path.suffix or path.suffix.lower() in _MESH_EXTENSIONS:
             return f"map '{m}' output {path} needs an image extension (.png, .exr, .tif)"
-        if V.is_texture_container(path):
+        if values.is_texture_container(path):
             return f"map '{m}': write .png, .exr or .tif, not {path.suffix}"
     return None
 
@@ -264,17 +284,17 @@ def _transfer_extensions(params: dict, inputs: set, output: Path) -> str | None:
 def _transfer_maps(params: dict, inputs: set, output: Path) -> str | None:
     if params.get(_transfer_param(params["map"])):
         return (f"map '{params['map']}' goes to the output already: leave "
-                f"{_transfer_param(params['map'])} out (or choose another --map)")
+                f"${{{_transfer_param(params['map'])}}} out (or choose another ${{map}})")
     if "cage" in inputs and params["cage_offset"] is not None:
-        return "give a cage mesh or --cage-offset, not both"
+        return "give a ${cage} mesh or ${cage_offset}, not both"
     wants_texture = params["map"] == "texture" or params.get("texture_output")
     if wants_texture and "texture" not in inputs:
-        return "the texture map carries a texture of the high mesh over: give it with --texture"
+        return "the texture map carries a texture of the high mesh over: give it with ${texture}"
     if "texture" in inputs and not wants_texture:
-        return "--texture goes with the texture map (--map texture=FILE)"
+        return "${texture} goes with the texture map (${map} texture)"
     for m, path in _transfer_files(params, output).items():
-        problem = V.data_format_problem(path, params.get("compression"),
-                                        signed=m in _SIGNED_TRANSFER,
+        problem = values.data_format_problem(path, params.get("compression"),
+                                        signed=TRANSFER_MAPS[m] in SIGNED_KINDS,
                                         allow_lossy=params.get("allow_lossy", False))
         if problem:
             return f"map '{m}': {problem}"
@@ -295,12 +315,13 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
                   "renormalised"),
             Param("mips_in_file", bool, False, "with mips: the whole chain in OUT itself, a "
                   "tiled mipmapped EXR (KTX2 and DDS outputs always hold it)"),
-            DEPTH, COMPRESSION, ALLOW_LOSSY, *TEXTURE_PARAMS),
-        rules=(Rule("kernel", _spectral_wraps, "use border wrap with the spectral kernel, or "
-                    "another kernel"), _image_output("normal map"), _data_output(True),
-               _texture_fits(V.NORMAL_TEXTURE_FORMATS, "normal maps"),
+            DEPTH, COMPRESSION, ALLOW_LOSSY,
+            *texture_params(values.NORMAL_TEXTURE_FORMATS, "normal maps")),
+        rules=(Rule("kernel", _spectral_wraps, "use ${border} wrap with the spectral kernel, "
+                    "or another ${kernel}"), _image_output("normal map"), _data_output(True),
+               _texture_fits(values.NORMAL_TEXTURE_FORMATS, "normal maps"),
                Rule("mips_in_file", _chain_needs_exr)) + IMAGE_RULES,
-        outputs=_normal_outputs, run="bakery.bakes.normals:bake_normal",
+        outputs=_normal_outputs, kind="normal", run="bakery.bakes.normals:bake_normal",
         output_help="normal map: .png unsigned (n+1)/2, .exr signed, .tif, ...",
         command="normal", mode=("space", "tangent")),
     OpSpec(
@@ -312,22 +333,22 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
                Slot("tangent_map", "image", required=False, positional=False,
                     help="convert this tangent-space normal map instead of a height")),
         params=HEIGHT_PARAMS + (
-            Param("size", int, None, "bake size", min=1, max=V.MAX_SIDE, unit="texels",
+            Param("size", int, None, "bake size", min=1, max=values.MAX_SIDE, unit="texels",
                   nullable=True, default_text="the input map's, else 1024"),
             Param("padding", int, 8, "edge padding around charts (-1: fill all background)",
                   min=-1, max=4096, unit="texels"),
             Param("axes", str, "x,y,z", "the mesh axes stored as R,G,B, e.g. x,z,-y",
-                  parse=V.parse_axes),
+                  parse=values.parse_axes),
             Param("supersample", int, 1, "K x K samples per texel", min=1, max=8),
             *MESH_PARAMS,
             Param("coverage", str, None, "also write the coverage mask (1 = covered texel) "
-                  "to this image", nullable=True, writes=True),
+                  "to this image", nullable=True, writes=True, kind="data"),
             DEPTH, COMPRESSION, ALLOW_LOSSY),
         rules=(Rule("tangent_map", _one_normal_source),
-               Rule("kernel", _spectral_wraps, "use border wrap with the spectral kernel, or "
-                    "another kernel"), _image_output("normal map"), _data_output(True),
+               Rule("kernel", _spectral_wraps, "use ${border} wrap with the spectral kernel, "
+                    "or another ${kernel}"), _image_output("normal map"), _data_output(True),
                _png_path("coverage")) + IMAGE_RULES,
-        outputs=_with_extra("coverage"), run="bakery.bakes.normals:bake_object_normal",
+        outputs=_with_extra("coverage"), kind="object-normal", run="bakery.bakes.normals:bake_object_normal",
         output_help="normal map: .png unsigned (n+1)/2, .exr signed, .tif, ...",
         command="normal", mode=("space", "object")),
     OpSpec(
@@ -337,14 +358,14 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
                     help="mesh (OBJ, PLY, glTF/GLB, STL, OFF)")),
         params=(
             Param("axes", str, "x,y,z", "the mesh axes the map stores as R,G,B, e.g. x,z,-y",
-                  parse=V.parse_axes),
-            Param("convention", str, "opengl", "green sign of the output: opengl (+Y up) or "
-                  "directx (-Y)", choices=V.GREENS),
+                  parse=values.parse_axes),
+            Param("green", str, "opengl", "green sign of the output: opengl (+Y up) or "
+                  "directx (-Y)", choices=values.GREENS, aliases=("convention",)),
             Param("padding", int, 8, "edge padding around charts (-1: fill all background)",
                   min=-1, max=4096, unit="texels"),
             *MESH_PARAMS, DEPTH, COMPRESSION, ALLOW_LOSSY),
         rules=(_image_output("normal map"), _data_output(True)) + IMAGE_RULES,
-        run="bakery.bakes.normals:bake_object_to_tangent",
+        kind="normal", run="bakery.bakes.normals:bake_object_to_tangent",
         output_help="tangent-space normal map (the object map's size)",
         command="object-to-tangent"),
     OpSpec(
@@ -352,15 +373,15 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
         slots=(Slot("mesh", "mesh", help="mesh (OBJ, PLY, glTF/GLB, STL, OFF)"),),
         params=MESH_PARAMS[:3],
         rules=(Rule("output", _glb_output, error=OutputParamError),),
-        run="bakery.bakes.normals:bake_tangents",
+        kind="mesh", run="bakery.bakes.normals:bake_tangents",
         output_help="mesh with tangents (.glb)", command="tangents"),
     OpSpec(
         "unwrap", "UV atlas with xatlas",
         slots=(Slot("mesh", "mesh", help="mesh to unwrap"),),
         params=(
             Param("resolution", int, 1024, "atlas size; UVs are expressed in exactly this size",
-                  min=0, max=V.MAX_SIDE, unit="texels"),
-            Param("padding", int, 2, "texels between charts", min=0, max=V.MAX_CHART_PADDING,
+                  min=0, max=values.MAX_SIDE, unit="texels"),
+            Param("padding", int, 2, "texels between charts", min=0, max=values.MAX_CHART_PADDING,
                   unit="texels"),
             Param("texels_per_unit", float, 0.0, "texel density in the mesh's unit box "
                   "(0: fit the resolution)", min=0.0, max=1e9),
@@ -372,9 +393,9 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
             Param("timeout", float, 600.0, "time xatlas may run (in a child process)",
                   min=0.001, max=1e6, unit="seconds"),
             Param("preview", str, None, "also write a PNG picture of the UV layout",
-                  nullable=True, writes=True)),
+                  nullable=True, writes=True, kind="colour")),
         rules=(Rule("output", _mesh_output, error=OutputParamError), _png_path("preview")),
-        outputs=_with_extra("preview"), run="bakery.bakes.meshes:bake_unwrap",
+        outputs=_with_extra("preview"), kind="mesh", run="bakery.bakes.meshes:bake_unwrap",
         output_help="unwrapped mesh (.obj, .ply, .glb)", command="unwrap"),
     OpSpec(
         "displace", "p' = p + s (h - midlevel) n along the welded normals",
@@ -387,46 +408,48 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
             Param("subdivide", float, None, "first split triangles until no edge is longer "
                   "than this", min=1e-12, max=1e30, unit="mesh units", nullable=True),
             Param("border", str, "clamp", "how the height is sampled beyond its border",
-                  choices=V.BORDERS),
-            Param("channel", str, "r", "the height channel", choices=V.CHANNELS),
+                  choices=values.BORDERS),
+            Param("channel", str, "r", "the height channel", choices=values.CHANNELS),
             Param("invert", bool, False, "negate the height")),
         rules=(Rule("output", _mesh_output, error=OutputParamError),),
-        run="bakery.bakes.meshes:bake_displace",
+        kind="mesh", run="bakery.bakes.meshes:bake_displace",
         output_help="displaced mesh (.obj, .ply, .glb)", command="displace"),
     OpSpec(
         "cubemap", "lat-long panorama -> cube map",
-        slots=(Slot("equirect", "image", help="lat-long (equirectangular) panorama, 2:1"),),
+        slots=(Slot("latlong", "image", help="lat-long (equirectangular) panorama, 2:1",
+                    aliases=("equirect",)),),
         params=(
-            Param("size", int, REQUIRED, "face size N", min=1, max=V.MAX_SIDE, unit="texels"),
+            Param("size", int, REQUIRED, "face size N", min=1, max=values.MAX_SIDE, unit="texels"),
             Param("layout", str, "faces", "faces: OUT_px.ext ... OUT_nz.ext; crosses, strips, "
-                  "or one multi-part EXR", choices=V.LAYOUTS),
+                  "or one multi-part EXR", choices=values.LAYOUTS),
             Param("filter", str, "auto", "auto picks by the source/face size ratio and says "
-                  "which", choices=V.FILTERS),
+                  "which", choices=values.FILTERS),
             Param("samples", int, None, "samples per axis for filter supersample", min=1,
-                  max=V.MAX_CUBE_SAMPLES, nullable=True, default_text="from the ratio, or 4"),
+                  max=values.MAX_CUBE_SAMPLES, nullable=True, default_text="from the ratio, or 4"),
             Param("mips", bool, False, "also write the mip chain (solid-angle weighted)"),
             Param("depth", str, None, "PNG 8/16 (sRGB), EXR half/float (linear)",
-                  choices=V.DEPTH_CHOICES, nullable=True, default_text="PNG 8, EXR half"),
-            COMPRESSION, *TEXTURE_PARAMS) + ENV_PARAMS,
+                  choices=values.DEPTH_CHOICES, nullable=True, default_text="PNG 8, EXR half"),
+            COMPRESSION, *texture_params(values.CUBE_TEXTURE_FORMATS, "cube maps"))
+        + ENV_PARAMS,
         rules=(Rule("layout", _parts_need_exr), Rule("samples", _samples_need_supersample),
-               _image_output("cube map"), _texture_fits(V.CUBE_TEXTURE_FORMATS, "cube maps"))
+               _image_output("cube map"), _texture_fits(values.CUBE_TEXTURE_FORMATS, "cube maps"))
         + IMAGE_RULES,
-        outputs=_cube_outputs, run="bakery.bakes.environment:bake_cubemap",
+        outputs=_cube_outputs, kind="radiance", run="bakery.bakes.environment:bake_cubemap",
         output_help="cube map; with layout faces, OUT_px.ext ... OUT_nz.ext",
         command="cubemap"),
     OpSpec(
-        "equirect", "cube map -> lat-long panorama",
+        "latlong", "cube map -> lat-long panorama",
         slots=(Slot("cube", "cube", help="cube map in any layout"),),
         params=(
             READ_LAYOUT,
-            Param("width", int, None, "output width", min=2, max=4 * V.MAX_SIDE, unit="texels",
+            Param("width", int, None, "output width", min=2, max=4 * values.MAX_SIDE, unit="texels",
                   nullable=True, default_text="4 x face size"),
             Param("samples", int, 2, "samples per axis in each output texel", min=1,
-                  max=V.MAX_LATLONG_SAMPLES),
+                  max=values.MAX_LATLONG_SAMPLES),
             DEPTH, COMPRESSION) + ENV_PARAMS,
         rules=(_image_output("lat-long"),) + IMAGE_RULES,
-        run="bakery.bakes.environment:bake_equirect",
-        output_help="lat-long image (.exr linear, .png sRGB)", command="equirect"),
+        kind="radiance", run="bakery.bakes.environment:bake_latlong",
+        output_help="lat-long image (.exr linear, .png sRGB)", aliases=("equirect",)),
     OpSpec(
         "preview", "mirror sphere under a cube map (r = 2 (v.n) n - v)",
         slots=(Slot("cube", "cube", help="cube map in any layout"),
@@ -434,15 +457,15 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
                     help="tangent-space normal map to bump the sphere with")),
         params=(
             READ_LAYOUT,
-            Param("size", int, 512, "image size", min=V.MIN_PREVIEW, max=V.MAX_PREVIEW,
+            Param("size", int, 512, "image size", min=values.MIN_PREVIEW, max=values.MAX_PREVIEW,
                   unit="texels"),
-            Param("normal_convention", str, "opengl", "green sign of the normal map",
-                  choices=V.GREENS),
+            Param("green", str, "opengl", "green sign of the normal map",
+                  choices=values.GREENS, aliases=("normal_convention",)),
             Param("tiles", int, 4, "repeats of the normal map around the sphere", min=1, max=64),
             Param("exposure", float, 0.0, "exposure", min=-64.0, max=64.0, unit="EV stops"),
             FACE_NAMES, COLORSPACE),
         rules=(_image_output("preview"),),
-        run="bakery.bakes.environment:bake_preview",
+        kind="colour", run="bakery.bakes.environment:bake_preview",
         output_help="image (.png tone-mapped sRGB, .exr linear radiance)", command="preview"),
     OpSpec(
         "ibl", "prefiltered specular cube map (GGX), SH and irradiance for image-based lighting",
@@ -450,31 +473,33 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
                     "layout bakery reads"),),
         params=(
             Param("size", int, REQUIRED, "face size N of the specular cube (mips to 1x1)",
-                  min=1, max=V.MAX_SIDE, unit="texels"),
+                  min=1, max=values.MAX_SIDE, unit="texels"),
             Param("roughness_map", str, "gltf", "roughness of each mip: gltf r = m/(n-1), "
-                  "filament, unity, unreal; written into the metadata", choices=V.ROUGHNESS_MAPS),
+                  "filament, unity, unreal; written into the metadata", choices=values.ROUGHNESS_MAPS),
             Param("samples", int, 1024, "GGX samples per texel (filtered importance sampling)",
                   min=1, max=65536),
             Param("check", int, 32, "directions per mip checked against the brute-force "
                   "reference (0: none); their error is in the report", min=0, max=100000),
             Param("source_size", int, None, "face size the source is filtered at", min=1,
-                  max=V.MAX_SIDE, unit="texels", nullable=True,
+                  max=values.MAX_SIDE, unit="texels", nullable=True,
                   default_text="a lat-long's width / 4, a cube's own"),
             Param("source_layout", str, "auto", "auto (2:1 is lat-long, else a cube), latlong, "
-                  "or a cube layout", choices=("latlong",) + V.READ_LAYOUTS),
-            Param("layout", str, "faces", "output layout, as for cubemap", choices=V.LAYOUTS),
+                  "or a cube layout", choices=("latlong",) + values.READ_LAYOUTS),
+            Param("layout", str, "faces", "output layout, as for cubemap", choices=values.LAYOUTS),
             Param("sh", str, None, "also write the order-2 spherical harmonics (radiance and "
-                  "irradiance) to this JSON file", nullable=True, writes=True),
+                  "irradiance) to this JSON file", nullable=True, writes=True, kind="json"),
             Param("irradiance", str, None, "also write the irradiance cube E/pi (a cross, or "
-                  "KTX2/DDS faces) to this image", nullable=True, writes=True),
+                  "KTX2/DDS faces) to this image", nullable=True, writes=True,
+                  kind="radiance"),
             Param("irradiance_size", int, 16, "face size of the irradiance cube", min=1,
                   max=1024, unit="texels"),
             Param("depth", str, None, "PNG 8/16 (sRGB), EXR half/float (linear)",
-                  choices=V.DEPTH_CHOICES, nullable=True, default_text="PNG 8, EXR half"),
-            COMPRESSION, *TEXTURE_PARAMS) + ENV_PARAMS,
+                  choices=values.DEPTH_CHOICES, nullable=True, default_text="PNG 8, EXR half"),
+            COMPRESSION, *texture_params(values.CUBE_TEXTURE_FORMATS, "cube maps"))
+        + ENV_PARAMS,
         rules=(Rule("layout", _parts_need_exr), _image_output("cube map"),
-               _texture_fits(V.CUBE_TEXTURE_FORMATS, "cube maps")) + IMAGE_RULES,
-        outputs=_ibl_outputs, run="bakery.bakes.ibl:bake_ibl",
+               _texture_fits(values.CUBE_TEXTURE_FORMATS, "cube maps")) + IMAGE_RULES,
+        outputs=_ibl_outputs, kind="radiance", run="bakery.bakes.ibl:bake_ibl",
         output_help="specular cube map with its mips; .ktx2 / .dds: one file",
         command="ibl"),
     OpSpec(
@@ -489,10 +514,10 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
         params=(
             Param("map", str, "normal", "the map written to --output; more with --map "
                   "NAME=FILE (or NAME_output: in a recipe), sharing the rays",
-                  choices=TRANSFER_MAPS),
+                  choices=tuple(TRANSFER_MAPS)),
             *(Param(_transfer_param(m), str, None, f"also write the {m} map to this file",
-                    nullable=True, writes=True) for m in TRANSFER_MAPS),
-            Param("size", int, 1024, "map size", min=1, max=V.MAX_SIDE, unit="texels"),
+                    nullable=True, writes=True, kind=kind) for m, kind in TRANSFER_MAPS.items()),
+            Param("size", int, 1024, "map size", min=1, max=values.MAX_SIDE, unit="texels"),
             Param("max_front", float, None, "how far outside the low surface rays look",
                   min=0.0, max=1e30, unit="mesh units", nullable=True,
                   default_text="2% of the low mesh's diagonal"),
@@ -522,21 +547,22 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
             Param("padding", int, 16, "texels each chart is grown by (-1: fill the "
                   "background)", min=-1, max=4096, unit="texels"),
             Param("axes", str, "x,y,z", "mesh axes stored as R,G,B in object-space maps",
-                  parse=V.parse_axes),
-            Param("convention", str, "opengl", "green sign of tangent-space maps",
-                  choices=V.GREENS),
+                  parse=values.parse_axes),
+            Param("green", str, "opengl", "green sign of tangent-space maps",
+                  choices=values.GREENS, aliases=("convention",)),
             Param("bitangent", str, "pixel", "pixel: B = w N x T from the interpolated N and "
                   "T (Blender's Cycles, Substance, Marmoset bakers); vertex: interpolated from "
-                  "the corners", choices=V.BITANGENTS),
+                  "the corners", choices=values.BITANGENTS),
             *MESH_PARAMS[:3],
             Param("seed", int, 0, "shifts the hemisphere ray patterns (same seed, same "
                   "bytes)", min=0, max=1 << 30),
-            Param("depth", str, None, "sample type of every map", choices=V.DEPTH_CHOICES,
+            Param("depth", str, None, "sample type of every map", choices=values.DEPTH_CHOICES,
                   nullable=True, default_text="PNG 8, EXR half"),
             COMPRESSION, ALLOW_LOSSY),
         rules=(Rule("output", _transfer_extensions, error=OutputParamError),
                Rule("map", _transfer_maps)) + IMAGE_RULES,
-        outputs=_transfer_outputs, run="bakery.bakes.transfer:bake_transfer",
+        outputs=_transfer_outputs, kind=lambda params: TRANSFER_MAPS[params["map"]],
+        run="bakery.bakes.transfer:bake_transfer",
         output_help="the --map map (.png, .exr, .tif)", command="transfer"),
     OpSpec(
         "brdf", "split-sum BRDF table (GGX, Smith height-correlated) for image-based lighting",
@@ -546,15 +572,19 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
             Param("samples", int, 1024, "importance samples per texel", min=16, max=1 << 20),
             Param("multiple_scattering", bool, False, "store (B, A + B) for Filament's "
                   "energy compensation instead of (A, B)"),
-            Param("depth", str, None, "EXR half/float, PNG 16", choices=V.DEPTH_CHOICES,
+            Param("depth", str, None, "EXR half/float, PNG 16", choices=values.DEPTH_CHOICES,
                   nullable=True, default_text="EXR half, PNG 16"),
             COMPRESSION,
             Param("format", str, "auto", "texture format of a .ktx2/.dds table (rgba16f)",
                   choices=("auto", "rgba16f", "rgba32f"))),
         rules=(_image_output("BRDF table"), Rule("output", _lut_format)) + IMAGE_RULES,
-        run="bakery.bakes.ibl:bake_brdf",
+        kind="data", run="bakery.bakes.ibl:bake_brdf",
         output_help="2-channel table: .exr, .png (16-bit, B = 0), .ktx2/.dds", command="brdf"),
 )}
+
+
+#: Older op names -> the ops' names now (accepted with a deprecation warning).
+OLD_OP_NAMES: dict[str, str] = {alias: op.name for op in OPS.values() for alias in op.aliases}
 
 
 def commands() -> dict[str, list[OpSpec]]:

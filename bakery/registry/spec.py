@@ -12,10 +12,12 @@ exit 3) and the CLI can name the option.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import importlib
 import math
 import os
+import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +30,29 @@ MAX_FLOAT_INT = int(1.7976931348623157e308)
 REQUIRED = object()
 """The default of a parameter that must be given."""
 
+#: What an output file holds; its golden metric, the ``--format`` choices and the checks
+#: of what it may be written as follow from it (:mod:`bakery.regress`).
+KINDS = {
+    "normal": "tangent-space normal map: unit vectors (integer files store (n + 1) / 2)",
+    "object-normal": "object-space normal map: unit vectors in the mesh's axes",
+    "signed": "signed data (heights, positions, curvature) as stored",
+    "data": "data in 0..1 (occlusion, thickness, masks, lookup tables)",
+    "colour": "a picture or colour texture (sRGB in integer files)",
+    "radiance": "linear radiance (environments, cube maps; sRGB in integer files)",
+    "mesh": "a mesh file",
+    "json": "a JSON document of numbers",
+}
+
+
+#: How a message names a parameter or input: ``${name}``, spelt by the front end that
+#: received it (``--cage-offset`` on the command line, ``cage_offset`` in a recipe).
+NAME_TOKEN = re.compile(r"\$\{(\w+)\}")
+
+
+def spell(text: str | None, spelling: Callable[[str], str] = str) -> str | None:
+    """``text`` with every ``${name}`` replaced by ``spelling(name)``."""
+    return None if text is None else NAME_TOKEN.sub(lambda m: spelling(m.group(1)), text)
+
 
 class ParamError(UsageError):
     """A parameter value (or a combination of them) is not allowed.
@@ -38,13 +63,22 @@ class ParamError(UsageError):
     without the parameter's name (``-3 is out of range [1, 16384]``), for where
     a label in front names it (the CLI's ``--size: ...``), so each message names
     the parameter once. Without ``detail`` the message is shown as is there too.
+    Other parameters are named ``${name}`` in the texts; :meth:`spell_names` lets
+    the front end spell them (a recipe's keys by default).
     """
 
     def __init__(self, param: str | None, message: str, *, hint: str | None = None,
                  detail: str | None = None):
-        super().__init__(message, hint=hint)
+        super().__init__(spell(message), hint=spell(hint))
         self.param = param
-        self.detail = message if detail is None else detail
+        self._texts = (message, hint, message if detail is None else detail)
+        self.detail = spell(self._texts[2])
+
+    def spell_names(self, spelling: Callable[[str], str]) -> None:
+        """Name the parameters in the message, hint and detail as ``spelling(name)``."""
+        message, hint, detail = self._texts
+        self.message, self.hint, self.detail = (spell(message, spelling),
+                                                spell(hint, spelling), spell(detail, spelling))
 
 
 class OutputParamError(ParamError):
@@ -64,7 +98,8 @@ class Param:
     ``None`` means what ``default_text`` says). ``parse`` is a value rule
     from :mod:`bakery.values` (raises ValueError). ``writes``: the value is
     the path of a further output file (relative to the recipe folder in a
-    recipe).
+    recipe), holding ``kind`` (a key of :data:`KINDS`). ``aliases`` are older
+    names still accepted, with a deprecation warning (:meth:`OpSpec.canonical`).
     """
 
     name: str
@@ -79,6 +114,8 @@ class Param:
     parse: Callable | None = None
     writes: bool = False
     default_text: str | None = None
+    kind: str | None = None
+    aliases: tuple[str, ...] = ()
 
     @property
     def flag(self) -> str:
@@ -150,6 +187,8 @@ class Slot:
 
     ``kind`` is ``image``, ``mesh`` or ``cube``. On the command line a slot
     is a positional argument (``positional``) or an option ``--name``.
+    ``aliases``: older recipe keys (and option names) still accepted, with a
+    deprecation warning.
     """
 
     name: str
@@ -157,6 +196,7 @@ class Slot:
     required: bool = True
     help: str = ""
     positional: bool = True
+    aliases: tuple[str, ...] = ()
 
     @property
     def flag(self) -> str:
@@ -214,8 +254,35 @@ class MipFamily:
                 if n.startswith(prefix) and mip_base(folder / n) == self.base]
 
 
+def choice_output(choice: str) -> str:
+    """The parameter naming the file a further choice is written to: ``ao`` ->
+    ``ao_output``, ``bent-normal`` -> ``bent_normal_output`` (``transfer --map``)."""
+    return choice.replace("-", "_") + "_output"
+
+
 def _only_output(output: Path, params: dict) -> list:
     return [output]
+
+
+class OpParams:
+    """Base of every op's parameters object: one frozen dataclass per op, made from its
+    declaration (:attr:`OpSpec.params_type`), holding every parameter's checked value.
+
+    The registry validates once and hands the object down whole; bakes and ops read its
+    attributes and never check them again. Pickled as its op's name and values."""
+
+    op: str = ""
+
+    def values(self) -> dict:
+        """``{parameter: value}`` of every parameter."""
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+    def __reduce__(self):
+        return (_params_of, (self.op, self.values()))
+
+
+def _params_of(op: str, values: dict) -> OpParams:
+    return _op_by_name(op).params_type(**values)
 
 
 @dataclass(frozen=True)
@@ -223,13 +290,17 @@ class OpSpec:
     """One operation: what it reads, its parameters and rules, what it writes, what runs it.
 
     ``run`` is ``"module:function"``, imported only when the op runs; the
-    function takes every slot and parameter as a keyword plus ``output``.
+    function is called as ``function(params, output=..., SLOT=path, ...)`` with
+    the op's :class:`OpParams` object and every slot as a keyword.
     ``outputs(output, params)`` lists every file the op will write (paths,
     or a :class:`MipFamily` where the count depends on the input), the
-    ``writes`` parameters included. ``command`` is the CLI command; where
-    several ops share one command, ``mode`` is ``(option, value)`` choosing
-    this op (``bakery normal --space object``). ``version`` enters the
-    content keys: raise it when the op's output bytes change.
+    ``writes`` parameters included. ``kind`` says what the main output holds (a
+    key of :data:`KINDS`, or a function of the parameters); each ``writes``
+    parameter declares its own. ``command`` is the CLI command; where several
+    ops share one command, ``mode`` is ``(option, value)`` choosing this op
+    (``bakery normal --space object``). ``aliases`` are older op names still
+    accepted with a deprecation warning. ``version`` enters the content keys:
+    raise it when the op's output bytes change.
     """
 
     name: str
@@ -238,21 +309,36 @@ class OpSpec:
     params: tuple[Param, ...]
     run: str
     output_help: str
+    kind: str | Callable[[dict], str] = "data"
     outputs: Callable[[Path, dict], list] = _only_output
     rules: tuple[Rule, ...] = ()
     version: int = 1
     command: str = ""
     mode: tuple[str, str] | None = None
+    aliases: tuple[str, ...] = ()
 
     @functools.cached_property
     def param_names(self) -> tuple[str, ...]:
         return tuple(p.name for p in self.params)
 
-    def validate(self, given: dict, inputs: set, output: Path) -> dict:
-        """Every parameter's value (given or default), all rules checked, or ParamError.
+    @functools.cached_property
+    def params_type(self) -> type:
+        """The op's frozen parameters dataclass (``NormalParams`` for ``normal``)."""
+        title = "".join(w.capitalize() for w in self.name.split("_")) + "Params"
+        cls = dataclasses.make_dataclass(
+            title, [(p.name, object) for p in self.params], bases=(OpParams,), frozen=True,
+            namespace={"op": self.name, "__doc__": f"The parameters of op '{self.name}' "
+                       f"({self.summary}); see :data:`bakery.registry.ops.OPS`."})
+        cls.__module__ = __name__
+        return cls
 
-        ``given`` holds the parameters the user set; unknown names are refused.
-        """
+    def parameters(self, **given) -> OpParams:
+        """The parameters object from values given by name (each checked, the others their
+        defaults); the rules tying parameters to inputs and outputs are :meth:`validate`'s.
+        For library callers and tests: ``OPS["normal"].parameters(scale=2.0)``."""
+        return self.params_type(**self._checked(given))
+
+    def _checked(self, given: dict) -> dict:
         unknown = set(given) - set(self.param_names)
         if unknown:
             name = min(unknown)
@@ -267,6 +353,46 @@ class OpSpec:
                                         "default)")
             else:
                 values[p.name] = p.default
+        return values
+
+    @functools.cached_property
+    def renamed(self) -> dict[str, str]:
+        """Older parameter and slot names -> their names now."""
+        return {old: item.name for item in self.params + self.slots for old in item.aliases}
+
+    def canonical(self, given: dict) -> tuple[dict, list[tuple[str, str]]]:
+        """``given`` with older parameter/slot names replaced by their names now, and the
+        ``(old, new)`` pairs replaced, for the front end's deprecation warning. Both names
+        given is a :class:`ParamError`."""
+        out, used = {}, []
+        for key, value in given.items():
+            new = self.renamed.get(key)
+            if new is None:
+                out[key] = value
+                continue
+            if new in given:
+                raise ParamError(new, f"'{key}' is the older name of '{new}': give one of "
+                                 "them", detail=f"'{key}' is its older name: give one of them")
+            used.append((key, new))
+            out[new] = value
+        return out, used
+
+    def output_kind(self, params: dict) -> str:
+        """What the main output holds, for ``params`` (a key of :data:`KINDS`)."""
+        return self.kind(params) if callable(self.kind) else self.kind
+
+    def choice_outputs(self, param: Param) -> bool:
+        """Whether every choice ``C`` of ``param`` has a parameter :func:`choice_output`
+        ``(C)`` naming a further file (``transfer``'s ``map``: ``--map NAME=FILE``)."""
+        return bool(param.choices) and all(choice_output(c) in self.param_names
+                                           for c in param.choices)
+
+    def validate(self, given: dict, inputs: set, output: Path) -> dict:
+        """Every parameter's value (given or default), all rules checked, or ParamError.
+
+        ``given`` holds the parameters the user set; unknown names are refused.
+        """
+        values = self._checked(given)
         for s in self.slots:
             if s.required and s.name not in inputs:
                 raise ParamError(s.name, f"op '{self.name}' needs input '{s.name}'")
@@ -357,7 +483,7 @@ class OpSpec:
         values = self.validate(params, {k for k, v in inputs.items() if v is not None}, output)
         self.check_paths(output, inputs, values, also_writes)
         paths = {s.name: inputs.get(s.name) for s in self.slots}
-        return self.function()(output=Path(output), **paths, **values)
+        return self.function()(self.params_type(**values), output=Path(output), **paths)
 
 
 def _op_by_name(name: str) -> OpSpec:

@@ -1,26 +1,26 @@
 # Cube maps from a lat-long sky, back to lat-long, and a mirror-sphere preview; the same
-# cube as an engine-ready BC6H KTX2 with its whole mip chain, read back by equirect.
+# cube as an engine-ready BC6H KTX2 with its whole mip chain, read back by latlong.
 version: 1
 inputs:
   sky: ../demo/sky.exr
 products:
   strip:
     op: cubemap
-    equirect: sky
+    latlong: sky
     size: 16
     layout: strip
     filter: area
-    convention: gltf
+    longitude: gltf
     output: out/sky_strip.exr
     expect: {golden: ../goldens/examples/sky_strip.exr, max_log: 1.0e-3}
   parts:
     op: cubemap
-    equirect: sky
+    latlong: sky
     size: 16
     layout: exr-parts
     output: out/sky_parts.exr
   back:
-    op: equirect
+    op: latlong
     cube: parts
     width: 64
     output: out/sky_back.exr
@@ -33,14 +33,14 @@ products:
     expect: {golden: ../goldens/examples/sphere.png, max_abs: 0.02, max_percent: 0.5}
   engine_cube:
     op: cubemap
-    equirect: sky
+    latlong: sky
     size: 16
     mips: true
     format: bc6h
     output: out/sky_engine.ktx2
     expect: {golden: ../goldens/examples/sky_engine.ktx2, max_log: 1.0e-3}
   engine_back:
-    op: equirect
+    op: latlong
     cube: engine_cube
     width: 64
     output: out/sky_engine_back.exr
@@ -57,4 +57,4 @@ products:
     size: 32
     samples: 256
     output: out/brdf.exr
-    expect: {golden: ../goldens/examples/brdf.exr, max_log: 1.0e-3}
+    expect: {golden: ../goldens/examples/brdf.exr, max_abs: 1.0e-3}

@@ -15,7 +15,7 @@ products:
     op: normal
     height: height
     scale: 0.05
-    convention: directx
+    green: directx
     border: wrap
     depth: half
     output: out/normal_directx.exr
