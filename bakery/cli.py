@@ -14,6 +14,7 @@ from __future__ import annotations
 import bakery._startup  # noqa: F401 -- first: a Ctrl-C while the CLI starts exits 130
 
 # isort: split
+import contextlib
 import json
 import sys
 import traceback
@@ -85,17 +86,6 @@ def cli() -> None:
     6 output, 7 expectation failed (bakery test), 130 interrupted, 143 terminated.
     Global options (-v, -q, --max-samples) may also follow the command.
     """
-    import warnings
-
-    from bakery.errors import DeprecatedName
-
-    def show(message, category, *_args, **_kwargs):
-        if issubclass(category, DeprecatedName):
-            click.echo(f"bakery: warning: {message}", err=True)
-        else:
-            click.echo(warnings.formatwarning(message, category, *_args, **_kwargs), err=True,
-                       nl=False)
-    warnings.showwarning = show
 
 
 cli.params.extend(_global_params(hidden=False))
@@ -829,6 +819,27 @@ def _stopped_if_signalled() -> None:
         _stopped(128 + signum)
 
 
+@contextlib.contextmanager
+def _warnings_as_lines():
+    """Within: an older name's warning is printed ``bakery: warning: ...`` on stderr, once
+    per command; other warnings as Python prints them."""
+    import warnings
+
+    from bakery.errors import DeprecatedName
+
+    def show(message, category, *args, **kwargs):
+        if issubclass(category, DeprecatedName):
+            click.echo(f"bakery: warning: {message}", err=True)
+        else:
+            click.echo(warnings.formatwarning(message, category, *args, **kwargs), err=True,
+                       nl=False)
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("default", DeprecatedName)
+        warnings.showwarning = show
+        yield
+
+
 def main(argv: list[str] | None = None) -> None:
     """Entry point: run the CLI and map exceptions to documented exit codes."""
     import os
@@ -844,7 +855,8 @@ def main(argv: list[str] | None = None) -> None:
     _State.verbose = _State.quiet = False   # per command (callers may run several in-process)
     try:
         install_signal_handlers()   # in the try: a signal from here on is exit 130 / 143
-        cli.main(args=argv, prog_name="bakery", standalone_mode=False)
+        with _warnings_as_lines():
+            cli.main(args=argv, prog_name="bakery", standalone_mode=False)
         raise_if_interrupted()      # a signal some library swallowed still ends the command
     except Interrupted as exc:
         _stopped(exc.exit_code)

@@ -226,7 +226,7 @@ def parse_face_names(text) -> tuple[str, ...]:
         return FACE_SUFFIXES
     names = tuple(n.strip() for n in (text.split(",") if isinstance(text, str) else text))
     if len(names) != 6 or len(set(names)) != 6 or not all(names):
-        raise ValueError(f"face names must be six distinct names, not {text!r} "
+        raise ValueError(f"must be six distinct face names, not {text!r} "
                          "(for example px,nx,py,ny,pz,nz or right,left,up,down,front,back)")
     bad = [n for n in names if "/" in n or os.sep in n or "\0" in n]
     if bad:
@@ -239,7 +239,7 @@ def parse_axes(text) -> tuple[str, str, str]:
     parts = tuple(p.strip().lower() for p in (text.split(",") if isinstance(text, str) else text))
     if len(parts) != 3 or any(p not in AXES for p in parts) or \
             len({p.lstrip("-") for p in parts}) != 3:
-        raise ValueError(f"axes must name x, y and z once each (with optional -), not {text!r} "
+        raise ValueError(f"must name the axes x, y and z once each (with optional -), not {text!r} "
                          "(for example x,y,z, the default, or x,z,-y)")
     return parts  # type: ignore[return-value]
 
@@ -269,9 +269,9 @@ def parse_compression(text) -> str:
     name, _, level = value.partition(":")
     if name not in EXR_LOSSLESS + EXR_LOSSY or (level and not re.fullmatch(r"\d+", level)):
         raise ValueProblem(f"unknown compression '{text}': use fast, default or small, a PNG "
-                           f"zlib level 0 to 9, or an EXR "
-                           f"compression: {', '.join(EXR_LOSSLESS)} (lossless), "
-                           f"{', '.join(EXR_LOSSY)} (lossy)",
+                           f"zlib level 0 to 9, or an EXR compression "
+                           f"({', '.join(EXR_LOSSLESS)} lossless; "
+                           f"{', '.join(EXR_LOSSY)} lossy)",
                            hint=did_you_mean(name, COMPRESSION_KEYWORDS + EXR_LOSSLESS +
                                              EXR_LOSSY))
     return value

@@ -176,8 +176,8 @@ class Param:
         if self.parse is not None:
             try:
                 self.parse(value)
-            except ValueError as exc:   # its message names what it is about
-                raise ParamError(self.name, str(exc), hint=getattr(exc, "hint", None)) from None
+            except ValueError as exc:   # its message says what is wrong with the value
+                raise self.error(str(exc), hint=getattr(exc, "hint", None)) from None
         return value
 
 
