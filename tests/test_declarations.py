@@ -8,6 +8,7 @@ import re
 from pathlib import Path
 
 import pytest
+
 from bakery.errors import RecipeError
 from bakery.recipe import load_recipe
 from bakery.registry import OLD_OP_NAMES, OPS, commands

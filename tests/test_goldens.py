@@ -44,7 +44,7 @@ def _rewrite_image(golden: Path, out: Path, change) -> bool:
     """Read every image of ``golden`` (a texture's levels and faces), let ``change`` alter
     the list ``levels[l][f]`` in place, write it back as the golden's own format."""
     if images.is_texture_container(golden):
-        from bakery.io.textures import decode_texture, dds_bytes, encode_texture, ktx2_bytes
+        from bakery.io.textures import dds_bytes, decode_texture, encode_texture, ktx2_bytes
 
         tex = images.read_texture(golden)
         levels = decode_texture(tex)
@@ -95,13 +95,13 @@ def rotate_a_face(golden, out, product):
         face = levels[0][1 if len(levels[0]) > 1 else 0]
         if len(levels[0]) > 1:                 # a texture's own faces
             face[...] = np.rot90(face).copy()
-            return None
+            return
         from bakery.ops.cube.layouts import assemble, split
 
         faces = split(face, layout)
         faces[1] = np.rot90(faces[1]).copy()
         face[...] = assemble(faces, layout)
-        return None
+        return
     return _rewrite_image(golden, out, change)
 
 

@@ -53,7 +53,8 @@ def options_table(command: str) -> str:
             rows.append(f"| {cli} | `{slot.name}` | {'required' if required else 'optional'} | "
                         f"{_meaning(slot.help)}: a file (an input or product name in a "
                         f"recipe){scope(owners)} |")
-    rows.append(f"| `-o, --output PATH` | `output` | required | {_meaning(ops[0].output_help)} |")
+    rows.append(f"| `-o, --output PATH` | `output` | required | {_meaning(ops[0].output_help)}"
+                f"; {_cell(_kind_text(ops))} |")
     if several:
         mode = ops[0].mode[0]
         values = BAR.join(o.mode[1] for o in ops)
@@ -77,9 +78,35 @@ def options_table(command: str) -> str:
                 else f"`{default}`"
             rows.append(f"| {cli} | `{p.name}` | {default} | {_meaning(p.help, p.unit)}"
                         f"{scope(owners)} |")
+    for op in ops:
+        for item in op.params + op.slots:
+            for old in item.aliases:
+                if old in seen:
+                    continue
+                seen.add(old)
+                rows.append(f"| `--{old.replace('_', '-')}` | `{old}` | | older name of "
+                            f"`{item.flag}` / `{item.name}`, accepted with a warning for one "
+                            "release |")
     rows.append("| `--report FILE.json` | | | the report as JSON |")
     rows.append("| `-q, --quiet` | | | no summary on stderr |")
     return "\n".join(rows) + "\n"
+
+
+def _kind_text(ops) -> str:
+    """What the output holds and the golden metric ``bakery test`` compares it with."""
+    from bakery.regress import SUITED
+
+    parts = []
+    for op in ops:
+        if callable(op.kind):
+            return ("what it holds follows the map: normal maps are compared by angle, data "
+                    "by absolute difference (ldr in integer files)")
+        metrics = SUITED[op.kind]
+        metric = metrics[0] if len(metrics) == 1 else f"{metrics[0]} (float files) or " \
+            f"{metrics[1]} (integer files)"
+        label = f"{op.name}: " if len(ops) > 1 else ""
+        parts.append(f"{label}holds {op.kind} data (golden metric: {metric})")
+    return "; ".join(dict.fromkeys(parts))
 
 
 def render(text: str) -> str:
