@@ -313,8 +313,10 @@ def _op_command(command: str, ops: list, alias_of: str | None = None) -> click.C
         try:
             report = op(output=output, inputs=inputs, params=chosen,
                         also_writes={"--report": report_path})
-        except ParamError as exc:
+        except BakeryError as exc:
             exc.spell_names(spelling)
+            if not isinstance(exc, ParamError):
+                raise
             if exc.param and exc.where is None:   # the label names the parameter: once
                 exc.where = spelling(exc.param) if exc.param == "output" or \
                     exc.param in seen else exc.param.upper()

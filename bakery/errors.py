@@ -23,18 +23,39 @@ to do about it.
 
 from __future__ import annotations
 
+import re
+from collections.abc import Callable
+
+#: How a message names a parameter or input of an op: ``${name}``, spelt by the front end
+#: that received it (``--cage-offset`` on the command line, ``cage_offset`` in a recipe).
+NAME_TOKEN = re.compile(r"\$\{(\w+)\}")
+
+
+def spell(text: str | None, spelling: Callable[[str], str] = str) -> str | None:
+    """``text`` with every ``${name}`` replaced by ``spelling(name)``."""
+    return None if text is None else NAME_TOKEN.sub(lambda m: spelling(m.group(1)), text)
+
 
 class BakeryError(Exception):
-    """Base class. ``exit_code`` is the process status the CLI exits with."""
+    """Base class. ``exit_code`` is the process status the CLI exits with.
+
+    The message and hint name an op's parameters as ``${name}``: shown as the recipe key
+    (``max_front``) unless the front end spells them (:meth:`spell_names`: the command
+    line's ``--max-front``)."""
 
     exit_code = 1
     kind = "internal error"
 
     def __init__(self, message: str, *, hint: str | None = None, where: str | None = None):
-        super().__init__(message)
-        self.message = message
-        self.hint = hint
+        super().__init__(spell(message))
+        self._texts = (message, hint)
+        self.message = spell(message)
+        self.hint = spell(hint)
         self.where = where
+
+    def spell_names(self, spelling: Callable[[str], str]) -> None:
+        """Name the parameters in the message and hint as ``spelling(name)``."""
+        self.message, self.hint = (spell(text, spelling) for text in self._texts)
 
     def __str__(self) -> str:
         text = f"{self.where}: {self.message}" if self.where else self.message

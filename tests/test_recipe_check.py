@@ -21,7 +21,7 @@ RECIPE = """\
     products:
       cube:
         op: cubemap
-        equirect: sky
+        latlong: sky
         size: 8
         output: out/sky.exr
         expect: {golden: goldens/sky.exr, max_log: 1.0e-3}

@@ -11,7 +11,7 @@ import click
 import numpy as np
 import pytest
 
-from bakery.cli import _names_outputs, cli
+from bakery.cli import cli
 from bakery.io import images
 from bakery.recipe.schema import json_schema
 from bakery.registry import OPS, MipFamily, commands, get_op
@@ -27,6 +27,7 @@ def test_cli_options_are_the_declarations(command):
     cmd = cli.commands[command]
     by_name = {p.name: p for p in cmd.params}
     declared = {s.name for o in ops for s in o.slots} | {p.name for o in ops for p in o.params}
+    declared |= {old for o in ops for item in o.params + o.slots for old in item.aliases}
     modes = {ops[0].mode[0]} if len(ops) > 1 else set()
     assert set(by_name) - {"help"} == declared | COMMON_OPTIONS | modes
     for op in ops:
@@ -34,7 +35,7 @@ def test_cli_options_are_the_declarations(command):
             opt = by_name[p.name]
             assert opt.opts[0] == p.flag or opt.opts[0].startswith(p.flag + "/") or \
                 p.flag in opt.opts
-            if p.choices and _names_outputs(op, p):   # transfer --map NAME[=FILE], repeated
+            if op.choice_outputs(p):   # transfer --map NAME[=FILE], repeated
                 assert opt.multiple
             elif p.choices:
                 assert tuple(opt.type.choices) == p.choices
@@ -67,14 +68,54 @@ def test_recipe_schema_is_the_declaration(name):
 
 
 @pytest.mark.parametrize("name", sorted(OPS))
-def test_bake_functions_take_exactly_the_declared_keywords(name):
+def test_bake_functions_take_the_parameters_object_and_the_declared_inputs(name):
     op = get_op(name)
     sig = inspect.signature(op.function())
-    params = sig.parameters
-    assert all(p.kind is inspect.Parameter.KEYWORD_ONLY for p in params.values())
-    assert all(p.default is inspect.Parameter.empty for p in params.values()), \
+    first, *rest = sig.parameters.values()
+    assert first.name == "params" and first.kind is inspect.Parameter.POSITIONAL_OR_KEYWORD
+    assert all(p.kind is inspect.Parameter.KEYWORD_ONLY for p in rest)
+    assert all(p.default is inspect.Parameter.empty for p in rest), \
         "defaults live in the registry only"
-    assert set(params) == {"output"} | {s.name for s in op.slots} | set(op.param_names)
+    assert {p.name for p in rest} == {"output"} | {s.name for s in op.slots}
+
+
+def _params_read(module_names) -> set[str]:
+    """Every ``params.NAME`` read in the source of ``module_names``."""
+    import ast
+    import importlib
+
+    read = set()
+    for module in module_names:
+        source = inspect.getsource(importlib.import_module(module))
+        for node in ast.walk(ast.parse(source)):
+            if isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name) and \
+                    node.value.id == "params":
+                read.add(node.attr)
+    return read
+
+
+#: Parameters the declaration itself uses (its output files, rules), which no bake reads.
+USED_BY_THE_DECLARATION = {"allow_lossy", "face_names"}
+
+
+def test_every_declared_parameter_is_read_and_every_read_is_declared():
+    """A parameter added to a declaration and not used, or read under a name the declaration
+    does not have, is drift: the bakes and the ops they hand the object to read each one as
+    ``params.NAME``."""
+    import pkgutil
+
+    import bakery.bakes
+    import bakery.ops
+
+    modules = [f"bakery.bakes.{m.name}" for m in pkgutil.iter_modules(bakery.bakes.__path__)]
+    modules += [f"bakery.ops.{m.name}" for m in pkgutil.iter_modules(bakery.ops.__path__)
+                if not m.ispkg]
+    read = _params_read(modules)
+    for op in OPS.values():
+        missing = set(op.param_names) - read - USED_BY_THE_DECLARATION
+        assert not missing, f"op '{op.name}' declares {sorted(missing)}, which nothing reads"
+    declared = {p.name for op in OPS.values() for p in op.params}
+    assert read <= declared | {"values"}, f"read, not declared: {sorted(read - declared)}"
 
 
 def test_readme_tables_are_generated_from_the_registry():
@@ -91,12 +132,12 @@ def test_readme_table_drift_is_caught():
 
 def test_cube_outputs_are_known_before_running():
     op = get_op("cubemap")
-    params = op.validate({"size": 8, "mips": True, "layout": "faces"}, {"equirect"},
+    params = op.validate({"size": 8, "mips": True, "layout": "faces"}, {"latlong"},
                          Path("sky.png"))
     files = op.output_files(Path("out/sky.png"), params)
     assert len(files) == 6 * 4   # 8, 4, 2, 1
     assert files[0] == Path("out/sky_px.png") and files[-1] == Path("out/sky_nz_mip3.png")
-    parts = op.validate({"size": 8, "mips": True, "layout": "exr-parts"}, {"equirect"},
+    parts = op.validate({"size": 8, "mips": True, "layout": "exr-parts"}, {"latlong"},
                         Path("sky.exr"))
     assert op.output_files(Path("sky.exr"), parts) == [Path("sky.exr")]
 

@@ -17,12 +17,11 @@ import functools
 import importlib
 import math
 import os
-import re
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-from bakery.errors import UsageError
+from bakery.errors import UsageError, spell
 
 #: The largest integer a float parameter takes (float's largest finite value).
 MAX_FLOAT_INT = int(1.7976931348623157e308)
@@ -44,16 +43,6 @@ KINDS = {
 }
 
 
-#: How a message names a parameter or input: ``${name}``, spelt by the front end that
-#: received it (``--cage-offset`` on the command line, ``cage_offset`` in a recipe).
-NAME_TOKEN = re.compile(r"\$\{(\w+)\}")
-
-
-def spell(text: str | None, spelling: Callable[[str], str] = str) -> str | None:
-    """``text`` with every ``${name}`` replaced by ``spelling(name)``."""
-    return None if text is None else NAME_TOKEN.sub(lambda m: spelling(m.group(1)), text)
-
-
 class ParamError(UsageError):
     """A parameter value (or a combination of them) is not allowed.
 
@@ -69,16 +58,15 @@ class ParamError(UsageError):
 
     def __init__(self, param: str | None, message: str, *, hint: str | None = None,
                  detail: str | None = None):
-        super().__init__(spell(message), hint=spell(hint))
+        super().__init__(message, hint=hint)
         self.param = param
-        self._texts = (message, hint, message if detail is None else detail)
-        self.detail = spell(self._texts[2])
+        self._detail = message if detail is None else detail
+        self.detail = spell(self._detail)
 
     def spell_names(self, spelling: Callable[[str], str]) -> None:
         """Name the parameters in the message, hint and detail as ``spelling(name)``."""
-        message, hint, detail = self._texts
-        self.message, self.hint, self.detail = (spell(message, spelling),
-                                                spell(hint, spelling), spell(detail, spelling))
+        super().spell_names(spelling)
+        self.detail = spell(self._detail, spelling)
 
 
 class OutputParamError(ParamError):
