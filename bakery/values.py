@@ -64,8 +64,8 @@ Bitangent = Literal["vertex", "pixel"]
 BITANGENTS: tuple[str, ...] = get_args(Bitangent)
 
 # ----------------------------------------------------------------------------- environments
-Convention = Literal["unity", "gltf", "openexr", "cmft"]
-CONVENTIONS: tuple[str, ...] = get_args(Convention)
+Longitude = Literal["unity", "gltf", "openexr", "cmft"]
+LONGITUDES: tuple[str, ...] = get_args(Longitude)
 Filter = Literal["auto", "bilinear", "supersample", "area"]
 FILTERS: tuple[str, ...] = get_args(Filter)
 Layout = Literal["faces", "hcross", "vcross", "vcross-fnz", "strip", "vstrip", "exr-parts"]

@@ -173,36 +173,36 @@ def table_face_centroid(face: int, n: int, sub: int = 16):
     return acc / np.linalg.norm(acc, axis=-1, keepdims=True)
 
 
-def table_u(d, convention):
+def table_u(d, longitude):
     x, z = d[..., 0], d[..., 2]
     u = {"unity": 0.5 - np.arctan2(z, x) / (2 * np.pi),
          "gltf": 0.5 + np.arctan2(z, x) / (2 * np.pi),
          "openexr": 0.5 - np.arctan2(x, z) / (2 * np.pi),
-         "cmft": 0.5 + np.arctan2(x, z) / (2 * np.pi)}[convention]
+         "cmft": 0.5 + np.arctan2(x, z) / (2 * np.pi)}[longitude]
     return np.mod(u, 1.0)
 
 
-def direction_env(w, h, convention):
+def direction_env(w, h, longitude):
     """A lat-long image whose every texel stores its own unit direction, solved from table_u."""
     u = (np.arange(w) + 0.5) / w
     v = (np.arange(h) + 0.5) / h
     theta = np.pi * v[:, None]
-    # invert table_u by bisection-free algebra per convention
+    # invert table_u by bisection-free algebra per longitude
     a = 2 * np.pi * u[None, :]
-    if convention == "unity":
+    if longitude == "unity":
         phi = np.pi - a  # atan2(z, x)
         x, z = np.cos(phi), np.sin(phi)
-    elif convention == "gltf":
+    elif longitude == "gltf":
         phi = a - np.pi
         x, z = np.cos(phi), np.sin(phi)
-    elif convention == "openexr":
+    elif longitude == "openexr":
         phi = np.pi - a  # atan2(x, z)
         x, z = np.sin(phi), np.cos(phi)
     else:
         phi = a - np.pi
         x, z = np.sin(phi), np.cos(phi)
     d = np.stack(np.broadcast_arrays(np.sin(theta) * x, np.cos(theta), np.sin(theta) * z), -1)
-    assert np.allclose(table_u(d[1:-1], convention), u[None, :].repeat(h - 2, 0), atol=1e-9)
+    assert np.allclose(table_u(d[1:-1], longitude), u[None, :].repeat(h - 2, 0), atol=1e-9)
     return d.astype(np.float32)
 
 

@@ -33,13 +33,13 @@ def test_every_layout_on_disk_decodes_to_the_face_table(tmp_path, run_cli, dir_e
         assert angle_deg(faces[f].astype(np.float64), table_face(f, 16)).max() < 0.05 * 90 / 16
 
 
-@pytest.mark.parametrize("convention", cm.CONVENTIONS)
-def test_conventions_from_the_cli(tmp_path, run_cli, convention):
+@pytest.mark.parametrize("longitude", cm.LONGITUDES)
+def test_longitudes_from_the_cli(tmp_path, run_cli, longitude):
     src = tmp_path / "env.exr"
-    images.write_image(src, direction_env(256, 128, convention), depth="float")
+    images.write_image(src, direction_env(256, 128, longitude), depth="float")
     out = tmp_path / "c.exr"
     assert run_cli("cubemap", src, "-o", out, "--size", "8", "--layout", "hcross",
-                   "--convention", convention, "--depth", "float", "--filter", "bilinear").code == 0
+                   "--convention", longitude, "--depth", "float", "--filter", "bilinear").code == 0
     faces, _, _ = cubes.read_cube(out)
     for f in range(6):
         assert angle_deg(faces[f].astype(np.float64), table_face(f, 8)).max() < 0.1 * 90 / 8
@@ -224,7 +224,7 @@ def test_a_radiance_cube_reports_the_error_of_its_rgbe_values(tmp_path, run_cli)
     report = json.loads((tmp_path / "r.json").read_text())
     assert report["settings"]["error_measured_on"] == "the RGBE values the file holds"
     # the figure from the files as read back, every texel (16^2 x 6 is under the stride)
-    exact, _ = cm.equirect_to_cube(images.read_image(src)[0], 16, filter="bilinear")
+    exact, _ = cm.latlong_to_cube(images.read_image(src)[0], 16, filter="bilinear")
     back = cubes.read_cube(out, "faces")[0]
     big = exact > 1e-3
     rel = np.abs(back - exact)[big] / exact[big]

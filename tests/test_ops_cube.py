@@ -22,19 +22,19 @@ from bakery.ops import cube as cm
 
 # ------------------------------------------------------------------ conventions
 
-@pytest.mark.parametrize("convention,x_at,z_at", [("unity", 0.5, 0.25), ("gltf", 0.5, 0.75),
+@pytest.mark.parametrize("longitude,x_at,z_at", [("unity", 0.5, 0.25), ("gltf", 0.5, 0.75),
                                                   ("openexr", 0.25, 0.5), ("cmft", 0.75, 0.5)])
-def test_longitude_table(convention, x_at, z_at):
+def test_longitude_table(longitude, x_at, z_at):
     u, v = cm.direction_to_latlong(np.array([[1, 0, 0], [0, 0, 1], [0, 1, 0], [0, -1, 0]],
-                                            np.float32), convention)
+                                            np.float32), longitude)
     assert u[0] == pytest.approx(x_at, abs=1e-6) and u[1] == pytest.approx(z_at, abs=1e-6)
     assert v[0] == pytest.approx(0.5) and v[2] == 0.0 and v[3] == pytest.approx(1.0)
 
 
-@pytest.mark.parametrize("convention", cm.CONVENTIONS)
-def test_latlong_directions_invert_the_table(convention):
-    d = cm.latlong_texel_directions(64, 32, convention)
-    np.testing.assert_allclose(d, direction_env(64, 32, convention), atol=2e-6)
+@pytest.mark.parametrize("longitude", cm.LONGITUDES)
+def test_latlong_directions_invert_the_table(longitude):
+    d = cm.latlong_texel_directions(64, 32, longitude)
+    np.testing.assert_allclose(d, direction_env(64, 32, longitude), atol=2e-6)
 
 
 def test_rotate_turns_the_environment_about_plus_y():
@@ -46,12 +46,12 @@ def test_rotate_turns_the_environment_about_plus_y():
 
 # ------------------------------------------------------------------ faces against the table
 
-@pytest.mark.parametrize("convention", cm.CONVENTIONS)
+@pytest.mark.parametrize("longitude", cm.LONGITUDES)
 @pytest.mark.parametrize("filter", ["bilinear", "supersample", "area"])
-def test_direction_coloured_environment_decodes_to_the_face_table(convention, filter):
+def test_direction_coloured_environment_decodes_to_the_face_table(longitude, filter):
     n = 16
-    env = direction_env(512, 256, convention)
-    faces, ran = cm.equirect_to_cube(env, n, convention=convention, filter=filter)
+    env = direction_env(512, 256, longitude)
+    faces, ran = cm.latlong_to_cube(env, n, longitude=longitude, filter=filter)
     assert ran["filter"] == filter
     texel_deg = 90.0 / n
     for f in range(6):
@@ -112,11 +112,11 @@ def test_reflection_formula():
 def test_white_furnace_constant_environment_gives_exactly_constant_faces(filter):
     env = np.full((128, 256, 3), 0.7, np.float32)
     for n in (1, 7, 32, 128):
-        faces, _ = cm.equirect_to_cube(env, n, filter=filter)
+        faces, _ = cm.latlong_to_cube(env, n, filter=filter)
         assert (faces == np.float32(0.7)).all(), (filter, n)
         for level in cm.cube_mips(faces):
             assert (level == np.float32(0.7)).all()
-    assert (cm.cube_to_equirect(faces, 64, samples=3) == np.float32(0.7)).all()
+    assert (cm.cube_to_latlong(faces, 64, samples=3) == np.float32(0.7)).all()
 
 
 def smooth_env(w, h):
@@ -130,14 +130,14 @@ def smooth_env(w, h):
 @pytest.mark.parametrize("filter,n", [("bilinear", 64), ("supersample", 64), ("area", 32)])
 def test_solid_angle_mean_is_kept_for_a_smooth_environment(filter, n):
     env = smooth_env(512, 256)
-    faces, _ = cm.equirect_to_cube(env, n, filter=filter)
+    faces, _ = cm.latlong_to_cube(env, n, filter=filter)
     np.testing.assert_allclose(cm.cube_mean(faces), cm.latlong_mean(env), rtol=1e-3)
 
 
 def test_solid_angle_mean_is_kept_for_a_one_texel_checkerboard():
     y, x = np.mgrid[0:512, 0:1024]
     env = ((x + y) % 2).astype(np.float32)[..., None]
-    faces, ran = cm.equirect_to_cube(env, 32)  # auto: the source is far finer
+    faces, ran = cm.latlong_to_cube(env, 32)  # auto: the source is far finer
     assert ran["filter"] == "area"
     np.testing.assert_allclose(cm.cube_mean(faces), cm.latlong_mean(env), rtol=1e-3)
 
@@ -148,7 +148,7 @@ def test_texel_solid_angles_sum_to_4_pi():
 
 
 def test_mips_keep_the_solid_angle_mean():
-    faces, _ = cm.equirect_to_cube(smooth_env(256, 128), 16)
+    faces, _ = cm.latlong_to_cube(smooth_env(256, 128), 16)
     base = cm.cube_mean(faces)
     levels = cm.cube_mips(faces)
     assert [lv.shape[1] for lv in levels] == [8, 4, 2, 1]
@@ -167,23 +167,23 @@ def test_auto_filter_choice():
 def test_one_texel_faces_and_a_2x1_source():
     env = np.array([[[1.0, 0, 0], [0, 1.0, 0]]], np.float32)
     for flt in cm.FILTERS:
-        faces, _ = cm.equirect_to_cube(env, 1, filter=flt)
+        faces, _ = cm.latlong_to_cube(env, 1, filter=flt)
         assert faces.shape == (6, 1, 1, 3) and np.isfinite(faces).all()
-    faces, _ = cm.equirect_to_cube(env, 8)
+    faces, _ = cm.latlong_to_cube(env, 8)
     assert np.isfinite(faces).all()
 
 
 def test_non_2_to_1_sources_are_refused():
     with pytest.raises(BakeError, match="twice as wide"):
-        cm.equirect_to_cube(np.zeros((100, 100, 3), np.float32), 8)
-    cm.equirect_to_cube(np.zeros((100, 201, 3), np.float32), 8)  # within 1 percent: accepted
+        cm.latlong_to_cube(np.zeros((100, 100, 3), np.float32), 8)
+    cm.latlong_to_cube(np.zeros((100, 201, 3), np.float32), 8)  # within 1 percent: accepted
 
 
 @pytest.mark.parametrize("radiance", [1e-30, 1e5, 1e30])
 @pytest.mark.parametrize("filter", ["bilinear", "supersample", "area"])
 def test_extreme_radiance(radiance, filter):
     env = smooth_env(256, 128) * np.float32(radiance)
-    faces, _ = cm.equirect_to_cube(env, 16, filter=filter)
+    faces, _ = cm.latlong_to_cube(env, 16, filter=filter)
     assert np.isfinite(faces).all() and (faces > 0).all()
     np.testing.assert_allclose(cm.cube_mean(faces), cm.latlong_mean(env), rtol=2e-3)
 
@@ -191,7 +191,7 @@ def test_extreme_radiance(radiance, filter):
 def test_a_sun_keeps_its_energy_with_the_area_filter():
     env = np.full((512, 1024, 3), 0.1, np.float32)
     env[100:103, 300:303] = 1e5
-    faces, _ = cm.equirect_to_cube(env, 32, filter="area")
+    faces, _ = cm.latlong_to_cube(env, 32, filter="area")
     # the area filter integrates with taps about one source texel apart: a sun of a few
     # texels keeps its energy within the quadrature error (about 1 percent), not exactly
     assert np.isfinite(faces).all() and faces.max() < 1e5
@@ -199,13 +199,13 @@ def test_a_sun_keeps_its_energy_with_the_area_filter():
 
 
 @pytest.mark.parametrize("bad", [{"size": 0}, {"size": 10**6}, {"filter": "cubic"},
-                                 {"convention": "blender"}, {"rotate": float("nan")},
+                                 {"longitude": "blender"}, {"rotate": float("nan")},
                                  {"samples": 0, "filter": "supersample"}])
 def test_bad_parameters_are_refused(bad):
     kw = {"size": 4}
     kw.update(bad)
     with pytest.raises(UsageError):
-        cm.equirect_to_cube(np.zeros((8, 16, 3), np.float32), **kw)
+        cm.latlong_to_cube(np.zeros((8, 16, 3), np.float32), **kw)
 
 
 # ------------------------------------------------------------------ layouts
@@ -254,11 +254,11 @@ def test_detect_layout():
         cm.detect_layout(10, 10)
 
 
-def test_cube_to_equirect_recovers_a_direction_environment():
+def test_cube_to_latlong_recovers_a_direction_environment():
     n = 64
     faces = np.stack([table_face(f, n) for f in range(6)]).astype(np.float32)
-    for conv in cm.CONVENTIONS:
-        img = cm.cube_to_equirect(faces, 128, convention=conv, samples=1)
+    for conv in cm.LONGITUDES:
+        img = cm.cube_to_latlong(faces, 128, longitude=conv, samples=1)
         err = angle_deg(img.astype(np.float64), direction_env(128, 64, conv).astype(np.float64))
         assert err.max() < 0.1 * 90 / n
 
@@ -269,13 +269,13 @@ def test_a_sampler_handed_over_gives_the_faces_of_the_image(flt):
 
     rng = np.random.default_rng(4)
     img = rng.random((64, 128, 3), dtype=np.float32)
-    want, _ = cm.equirect_to_cube(img, 16, convention="gltf", rotate=30.0, filter=flt)
+    want, _ = cm.latlong_to_cube(img, 16, longitude="gltf", rotate=30.0, filter=flt)
     sampler = cm.LatLongSampler(img.copy(), "gltf", 30.0)
-    got, _ = cm.equirect_to_cube(sampler, 16, convention="gltf", rotate=30.0, filter=flt)
+    got, _ = cm.latlong_to_cube(sampler, 16, longitude="gltf", rotate=30.0, filter=flt)
     np.testing.assert_array_equal(got, want)
     np.testing.assert_array_equal(sampler.image, img)
-    with pytest.raises(UsageError, match="another convention"):
-        cm.equirect_to_cube(sampler, 16, convention="unity", rotate=30.0)
+    with pytest.raises(UsageError, match="another longitude"):
+        cm.latlong_to_cube(sampler, 16, longitude="unity", rotate=30.0)
 
 
 @pytest.mark.parametrize("flt,n", [("bilinear", 16), ("bilinear", 520), ("supersample", 12),
@@ -284,10 +284,10 @@ def test_faces_made_one_at_a_time_equal_the_whole_cube(flt, n):
     # n = 520 takes the block-by-block taps (beyond the cached-taps size), 16 the cache
     rng = np.random.default_rng(5)
     img = rng.random((64, 128, 3), dtype=np.float32)
-    want, ran_whole = cm.equirect_to_cube(img, n, convention="openexr", rotate=-20.0,
-                                          filter=flt)
-    ran, faces = cm.equirect_to_cube_faces(cm.LatLongSampler(img, "openexr", -20.0), n,
-                                           convention="openexr", rotate=-20.0, filter=flt)
+    want, ran_whole = cm.latlong_to_cube(img, n, longitude="openexr", rotate=-20.0,
+                                         filter=flt)
+    ran, faces = cm.latlong_to_cube_faces(cm.LatLongSampler(img, "openexr", -20.0), n,
+                                          longitude="openexr", rotate=-20.0, filter=flt)
     got = list(faces)
     assert ran == ran_whole and len(got) == 6
     for f in range(6):

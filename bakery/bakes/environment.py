@@ -43,13 +43,13 @@ def bake_cubemap(*, output: Path, equirect, size, layout, filter, samples, mips,
     sampler = read_environment_sampler(equirect, colorspace, report, convention, rotate)
     with report.timed("error estimate"):
         source_mean = cm.latlong_mean(sampler.image)
-    options = {"convention": convention, "rotate": rotate, "filter": filter,
+    options = {"longitude": convention, "rotate": rotate, "filter": filter,
                "samples": samples}
     texture = images.resolve_depth(output, depth) == "texture"
     n_levels = 1
     if mips or texture:    # mips and block encoders take the whole float cube
         with report.timed("cube"):
-            faces, ran = cm.equirect_to_cube(sampler, size, **options)
+            faces, ran = cm.latlong_to_cube(sampler, size, **options)
             del sampler
         with report.timed("error estimate"):
             report.figures.update(cm.energy_error(None, faces, source_mean=source_mean))
@@ -113,7 +113,7 @@ def _faces_as_stored(report: Report, sampler, size: int, options: dict, output, 
     (clamps counted as the writer counts them) and handed to ``keep(index, face, tag,
     depth)``; the energy error and the written-value errors measured on the way, on the
     same texels as for a whole cube. Returns what ran, the colour tag and the depth."""
-    ran, made = cm.equirect_to_cube_faces(sampler, size, **options)
+    ran, made = cm.latlong_to_cube_faces(sampler, size, **options)
     per_face = size * size
     step = max(1, 6 * per_face // ERROR_TEXELS)
     picked = np.arange(0, 6 * per_face, step)
@@ -277,8 +277,8 @@ def bake_equirect(*, output: Path, cube, layout, width, samples, depth, compress
     faces = read_cube_linear(cube, layout, face_names, colorspace, report)
     width = width or 4 * faces.shape[1]
     with report.timed("equirect"):
-        img = cm.cube_to_equirect(faces, width, convention=convention, rotate=rotate,
-                                      samples=samples)
+        img = cm.cube_to_latlong(faces, width, longitude=convention, rotate=rotate,
+                                 samples=samples)
     with report.timed("write"):
         (encoded,), tag, depth = encode_for(output, depth, [img])
         report.add_write(images.write_image(output, encoded, depth=depth,

@@ -67,8 +67,8 @@ def _source_cube(source, *, source_layout, face_names, convention, rotate, color
         if clamp_negative_light(sampler.image, source, report):
             sampler.finish()                  # its pole rows and wrap column again
         with report.timed("source cube"):
-            faces, _ = cm.equirect_to_cube(sampler, side, convention=convention, rotate=rotate,
-                                           filter="auto", samples=None)
+            faces, _ = cm.latlong_to_cube(sampler, side, longitude=convention, rotate=rotate,
+                                          filter="auto", samples=None)
         return faces
     layout = "auto" if source_layout in ("auto", "latlong") else source_layout
     faces = read_cube_linear(source, layout, face_names, colorspace, report)

@@ -43,8 +43,8 @@ def _sky(face: int):
     sky = np.stack([0.3 + 0.7 * v, 0.5 + 0.5 * v, 1.0 + 0.0 * v], -1) * (0.2 + v[..., None])
     sun = 2000.0 * np.exp(-(((u - 0.3) / 0.01) ** 2 + ((v - 0.7) / 0.02) ** 2))
     env = (sky + sun[..., None]).astype(np.float32)
-    faces, _ = cm.equirect_to_cube(env, face, convention="unity", rotate=0.0,
-                                   filter="auto", samples=None)
+    faces, _ = cm.latlong_to_cube(env, face, longitude="unity", rotate=0.0,
+                                  filter="auto", samples=None)
     return [faces] + cm.cube_mips(faces)
 
 

@@ -3,8 +3,8 @@
 ``time`` is the median of warm runs (both tools cache their coordinate grids
 per geometry); ``first`` is the cold first call at that size.
 
-Both tools get the same float32 4096 x 2048 source in the ``cmft`` longitude
-convention (the one py360convert uses) and bake the same face sizes in the
+Both tools get the same float32 4096 x 2048 source with the ``cmft``
+longitude (the one py360convert uses) and bake the same face sizes in the
 same run. Errors are RMS over all texels of all faces:
 
 * ``smooth``: an analytic smooth environment, against its exact value along
@@ -30,7 +30,7 @@ from bakery.bench.common import error_time_plot, first_time, median_time, write_
 from bakery.ops import cube as cm
 
 SOURCE = (2048, 4096)
-CONVENTION = "cmft"
+LONGITUDE = "cmft"
 
 
 def smooth_env(d: np.ndarray) -> np.ndarray:
@@ -54,7 +54,7 @@ def _source(fn, shape=SOURCE) -> np.ndarray:
     for r0 in range(0, h, rows):
         u = (np.arange(w) + 0.5) / w
         v = (np.arange(r0, min(h, r0 + rows)) + 0.5) / h
-        out[r0:r0 + len(v)] = fn(cm.latlong_to_direction(u[None, :], v[:, None], CONVENTION))
+        out[r0:r0 + len(v)] = fn(cm.latlong_to_direction(u[None, :], v[:, None], LONGITUDE))
     return out
 
 
@@ -128,7 +128,7 @@ def run(sizes=(64, 256, 1024), repeat: int = 3, progress=None, source=SOURCE) ->
                          "smooth_rms": err, "box_rms": None})
             say(f"{n}: py360convert {peer_time:.3f}s rms {err:.2e}")
         for flt, samples in FILTERS:
-            bake = partial(cm.equirect_to_cube, size=n, convention=CONVENTION, filter=flt,
+            bake = partial(cm.latlong_to_cube, size=n, longitude=LONGITUDE, filter=flt,
                            samples=samples)
             first = first_time(partial(bake, smooth))
             t = median_time(partial(bake, smooth), repeat)

@@ -177,7 +177,7 @@ FACE_NAMES = Param("face_names", str, "px,nx,py,ny,pz,nz",
 COLORSPACE = Param("colorspace", str, "auto", "encoding of the input: auto = sRGB for "
                    "8/16-bit files tagged sRGB", choices=V.COLORSPACES)
 ENV_PARAMS = (
-    Param("convention", str, "unity", "lat-long longitude convention", choices=V.CONVENTIONS),
+    Param("convention", str, "unity", "lat-long longitude convention", choices=V.LONGITUDES),
     Param("rotate", float, 0.0, "turn the environment about +Y (+X towards -Z)", min=-1e6,
           max=1e6, unit="degrees"),
     FACE_NAMES, COLORSPACE,

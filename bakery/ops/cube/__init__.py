@@ -17,9 +17,9 @@ Conventions (docs/conventions.md sections 6 and 7):
 
 * A lat-long image of ``W x H``: ``u = (x + 0.5) / W``, ``v_img = (y + 0.5) / H``
   from the top; the top row looks to +Y: ``v_img = acos(d.y) / pi``. Longitude
-  by convention: ``unity`` ``u = 0.5 - atan2(d.z, d.x) / 2pi`` (the default),
-  ``gltf`` ``0.5 + atan2(d.z, d.x) / 2pi``, ``openexr`` ``0.5 - atan2(d.x, d.z) / 2pi``,
-  ``cmft`` ``0.5 + atan2(d.x, d.z) / 2pi``; u modulo 1.
+  by ``longitude`` (:data:`LONGITUDES`): ``unity`` ``u = 0.5 - atan2(d.z, d.x) / 2pi``
+  (the default), ``gltf`` ``0.5 + atan2(d.z, d.x) / 2pi``, ``openexr``
+  ``0.5 - atan2(d.x, d.z) / 2pi``, ``cmft`` ``0.5 + atan2(d.x, d.z) / 2pi``; u modulo 1.
 * ``rotate`` (degrees) turns the environment about +Y, counter-clockwise seen
   from above (+X towards -Z): the value seen along ``d`` is the source's value
   along ``d`` turned by ``-rotate``.
@@ -48,12 +48,12 @@ from bakery.ops.cube.faces import (
 from bakery.ops.cube.from_latlong import (
     area_plan,
     auto_filter,
-    equirect_to_cube,
-    equirect_to_cube_faces,
+    latlong_to_cube,
+    latlong_to_cube_faces,
 )
 from bakery.ops.cube.latlong import (
                                    ASPECT_TOLERANCE,
-                                   DEFAULT_CONVENTION,
+                                   DEFAULT_LONGITUDE,
                                    LatLongSampler,
                                    check_latlong_shape,
                                    direction_to_latlong,
@@ -62,13 +62,14 @@ from bakery.ops.cube.latlong import (
 )
 from bakery.ops.cube.layouts import _LAYOUT_CELLS, assemble, detect_layout, split
 from bakery.ops.cube.preview import reflect, render_preview
-from bakery.ops.cube.sampler import CubeSampler, cube_to_equirect, sample_cube
-from bakery.values import CONVENTIONS, FACE_SUFFIXES, FILTERS, LAYOUTS, Convention, Filter, Layout
+from bakery.ops.cube.sampler import CubeSampler, cube_to_latlong, sample_cube
+from bakery.values import FACE_SUFFIXES, FILTERS, LAYOUTS, LONGITUDES, Filter, Layout, Longitude
 
-__all__ = ["ASPECT_TOLERANCE", "CONVENTIONS", "DEFAULT_CONVENTION", "FACES", "FACE_SUFFIXES",
-           "FILTERS", "LAYOUTS", "MAX_FACE_SIZE", "_LAYOUT_CELLS", "Convention", "CubeSampler",
-           "Filter", "LatLongSampler", "Layout", "area_plan", "assemble", "auto_filter",
-           "check_latlong_shape", "cube_mean", "cube_mips", "cube_to_equirect", "detect_layout",
-           "direction_to_face", "direction_to_latlong", "energy_error", "equirect_to_cube",
-           "equirect_to_cube_faces", "face_directions", "face_sum", "latlong_mean", "latlong_texel_directions", "latlong_to_direction",
-           "reflect", "render_preview", "sample_cube", "split", "texel_solid_angles"]
+__all__ = ["ASPECT_TOLERANCE", "DEFAULT_LONGITUDE", "FACES", "FACE_SUFFIXES", "FILTERS",
+           "LAYOUTS", "LONGITUDES", "MAX_FACE_SIZE", "_LAYOUT_CELLS", "CubeSampler", "Filter",
+           "LatLongSampler", "Layout", "Longitude", "area_plan", "assemble", "auto_filter",
+           "check_latlong_shape", "cube_mean", "cube_mips", "cube_to_latlong", "detect_layout",
+           "direction_to_face", "direction_to_latlong", "energy_error", "face_directions",
+           "face_sum", "latlong_mean", "latlong_texel_directions", "latlong_to_cube",
+           "latlong_to_cube_faces", "latlong_to_direction", "reflect", "render_preview",
+           "sample_cube", "split", "texel_solid_angles"]

@@ -19,7 +19,7 @@ import numpy as np
 from bakery.errors import UsageError
 from bakery.ops.cube.faces import MAX_FACE_SIZE, face_directions
 from bakery.ops.cube.latlong import (
-    DEFAULT_CONVENTION,
+    DEFAULT_LONGITUDE,
     LatLongSampler,
     _col_taps,
     _latlong_row_weights,
@@ -29,7 +29,7 @@ from bakery.ops.cube.latlong import (
 )
 from bakery.ops.parallel import default_threads, run_blocks
 from bakery.validate import check_choice
-from bakery.values import CONVENTIONS, FILTERS, MAX_CUBE_SAMPLES, Convention, Filter
+from bakery.values import FILTERS, LONGITUDES, MAX_CUBE_SAMPLES, Filter, Longitude
 
 #: face texels per block of work: 16,384 keeps a block's float32 temporaries (~200 KB each)
 #: in cache; measured at 4096x2048 -> 6 x 1024^2, 0.29 s against 0.36 s with 65,536
@@ -63,7 +63,7 @@ def _face_blocks(n: int, faces: tuple[int, ...]) -> list[tuple[int, int, int, in
 
 
 @lru_cache(maxsize=2)
-def _centre_taps(n: int, h: int, w: int, convention: str, rotate: float) -> dict:
+def _centre_taps(n: int, h: int, w: int, longitude: str, rotate: float) -> dict:
     """Bilinear taps of every face texel centre into an H x W source (cached, read-only).
 
     On the four side faces the longitude depends only on the column (y does
@@ -81,11 +81,11 @@ def _centre_taps(n: int, h: int, w: int, convention: str, rotate: float) -> dict
     taps = {}
     for face in (0, 1, 4, 5):
         d = face_directions(face, n, t, np.zeros_like(t))  # the centre row: u by column
-        u, _ = direction_to_latlong(d, convention, rotate)
+        u, _ = direction_to_latlong(d, longitude, rotate)
         taps[face] = side_rows + _col_taps(u[None, :], w)
     # -Y is +Y mirrored top to bottom: the same (x, z) with y negated, so the same
     # longitude and the complementary latitude on the mirrored row
-    u, v = direction_to_latlong(face_directions(2, n), convention, rotate)
+    u, v = direction_to_latlong(face_directions(2, n), longitude, rotate)
     taps[2] = _row_taps(v, h, w) + _col_taps(u, w)
     taps[3] = _row_taps(np.float32(1.0) - v[::-1], h, w) + _col_taps(np.ascontiguousarray(u[::-1]), w)
     for arrays in taps.values():
@@ -105,7 +105,7 @@ def _side_columns(sampler: LatLongSampler, n: int, xs: np.ndarray) -> dict:
     columns = {}
     for face in (0, 1, 4, 5):
         d = face_directions(face, n, xs, np.zeros_like(xs))
-        u, _ = direction_to_latlong(d, sampler.convention, float(sampler.rotate))
+        u, _ = direction_to_latlong(d, sampler.longitude, float(sampler.rotate))
         columns[face] = _col_taps(u[None, :], sampler.w)
     return columns
 
@@ -121,7 +121,7 @@ def _grid_gather(sampler: LatLongSampler, n: int, face: int, sc: np.ndarray, tc:
         x0, fx = columns[face]
     else:
         d = face_directions(face, n, sc, tc)
-        u, v = direction_to_latlong(d, sampler.convention, float(sampler.rotate))
+        u, v = direction_to_latlong(d, sampler.longitude, float(sampler.rotate))
         row0, row1, fy = _row_taps(v, sampler.h, sampler.w)
         x0, fx = _col_taps(u, sampler.w)
     return sampler.gather(row0, row1, fy, x0, fx, out=out)
@@ -147,7 +147,7 @@ def _bilinear_centres(sampler: LatLongSampler, n: int, out: np.ndarray, threads:
 
         run_blocks(work_block, _face_blocks(n, faces), threads)
         return
-    taps = _centre_taps(n, sampler.h, sampler.w, sampler.convention, float(sampler.rotate))
+    taps = _centre_taps(n, sampler.h, sampler.w, sampler.longitude, float(sampler.rotate))
 
     def work(block):
         slot, face, r0, r1 = block
@@ -233,7 +233,7 @@ def area_plan(src_w: int, src_h: int, n: int) -> tuple[int, int]:
     return f, k
 
 
-def _area_source(image: np.ndarray, n: int, convention: str, rotate: float
+def _area_source(image: np.ndarray, n: int, longitude: str, rotate: float
                  ) -> tuple[LatLongSampler, dict]:
     """The sampler the area filter taps, and what it ran.
 
@@ -248,14 +248,14 @@ def _area_source(image: np.ndarray, n: int, convention: str, rotate: float
     h, w, _ = image.shape
     f, k = area_plan(w, h, n)
     src = _box_reduce_latlong(image, f) if f > 1 else image
-    return LatLongSampler(src, convention, rotate), {"area_reduce": f, "samples": k}
+    return LatLongSampler(src, longitude, rotate), {"area_reduce": f, "samples": k}
 
 
-def _plan(image, size: int, convention: str, rotate: float, filter: str,
+def _plan(image, size: int, longitude: str, rotate: float, filter: str,
           samples: int | None) -> tuple[LatLongSampler, dict]:
-    """Checks, the filter chosen, and the sampler its taps read (see :func:`equirect_to_cube`)."""
+    """Checks, the filter chosen, and the sampler its taps read (see :func:`latlong_to_cube`)."""
     check_choice("filter", filter, FILTERS)
-    check_choice("convention", convention, CONVENTIONS)
+    check_choice("longitude", longitude, LONGITUDES)
     if not math.isfinite(rotate):
         raise UsageError(f"rotate must be a finite number of degrees, not {rotate}")
     if not isinstance(size, int) or size < 1 or size > MAX_FACE_SIZE:
@@ -263,8 +263,8 @@ def _plan(image, size: int, convention: str, rotate: float, filter: str,
     sampler = None
     if isinstance(image, LatLongSampler):   # handed over: its padded copy is the source
         sampler, image = image, None
-        if (sampler.convention, sampler.rotate) != (convention, rotate):
-            raise UsageError("the sampler was made for another convention or rotation")
+        if (sampler.longitude, sampler.rotate) != (longitude, rotate):
+            raise UsageError("the sampler was made for another longitude or rotation")
         h, w = sampler.h, sampler.w
     else:
         image = np.asarray(image, np.float32)
@@ -285,18 +285,18 @@ def _plan(image, size: int, convention: str, rotate: float, filter: str,
             ran.update({"area_reduce": 1, "samples": k})
         else:
             sampler, more = _area_source(image if image is not None else sampler.image, size,
-                                         convention, rotate)
+                                         longitude, rotate)
             ran.update(more)
     elif sampler is None:
-        sampler = LatLongSampler(image, convention, rotate)
+        sampler = LatLongSampler(image, longitude, rotate)
     return sampler, ran
 
 
-def equirect_to_cube(image: np.ndarray, size: int, *, convention: Convention = DEFAULT_CONVENTION,
-                     rotate: float = 0.0, filter: Filter = "auto", samples: int | None = None,
-                     threads: int | None = None) -> tuple[np.ndarray, dict]:
+def latlong_to_cube(image: np.ndarray, size: int, *, longitude: Longitude = DEFAULT_LONGITUDE,
+                    rotate: float = 0.0, filter: Filter = "auto", samples: int | None = None,
+                    threads: int | None = None) -> tuple[np.ndarray, dict]:
     """Six faces ``(6, N, N, C)`` float32 from a lat-long image ``(H, W, C)`` float32 (or a
-    :class:`LatLongSampler` made from one with the same convention and rotation: a caller
+    :class:`LatLongSampler` made from one with the same longitude and rotation: a caller
     that hands over a sampler and drops its image holds one copy of the source, not two).
 
     ``filter``: ``bilinear`` (one tap at each texel centre), ``supersample``
@@ -307,22 +307,22 @@ def equirect_to_cube(image: np.ndarray, size: int, *, convention: Convention = D
     Returns the faces and what ran: ``{"filter", "samples"}`` (taps per axis)
     and for ``area`` the source reduction factor ``area_reduce``.
     """
-    sampler, ran = _plan(image, size, convention, rotate, filter, samples)
+    sampler, ran = _plan(image, size, longitude, rotate, filter, samples)
     out = np.empty((6, size, size, sampler.c), np.float32)
     _bilinear_faces(sampler, size, ran["samples"], out, threads, tuple(range(6)))
     return out, ran
 
 
-def equirect_to_cube_faces(image: np.ndarray, size: int, *,
-                           convention: Convention = DEFAULT_CONVENTION, rotate: float = 0.0,
-                           filter: Filter = "auto", samples: int | None = None,
-                           threads: int | None = None
-                           ) -> tuple[dict, Iterator[np.ndarray]]:
-    """:func:`equirect_to_cube` a face at a time: what runs, and the six faces ``(N, N, C)``
+def latlong_to_cube_faces(image: np.ndarray, size: int, *,
+                          longitude: Longitude = DEFAULT_LONGITUDE, rotate: float = 0.0,
+                          filter: Filter = "auto", samples: int | None = None,
+                          threads: int | None = None
+                          ) -> tuple[dict, Iterator[np.ndarray]]:
+    """:func:`latlong_to_cube` a face at a time: what runs, and the six faces ``(N, N, C)``
     float32 in the face table's order, each made when asked for and identical to that face
     of the whole cube. A caller that stores each face as it comes (say in the file's sample
     type) never holds six float32 faces at once."""
-    sampler, ran = _plan(image, size, convention, rotate, filter, samples)
+    sampler, ran = _plan(image, size, longitude, rotate, filter, samples)
     def faces() -> Iterator[np.ndarray]:
         for face in range(6):
             out = np.empty((1, size, size, sampler.c), np.float32)

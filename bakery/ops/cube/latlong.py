@@ -2,8 +2,8 @@
 
 A ``W x H`` image: ``u = (x + 0.5) / W``, ``v_img = (y + 0.5) / H`` from the
 top; the top row looks to +Y (``v_img = acos(d.y) / pi``); longitude by the
-named conventions of docs/conventions.md section 7; ``rotate`` turns the
-environment about +Y. Sampling wraps in longitude and blends towards the
+named ``longitude`` (:data:`bakery.values.LONGITUDES`, docs/conventions.md
+section 7); ``rotate`` turns the environment about +Y. Sampling wraps in longitude and blends towards the
 row mean at the poles (see :mod:`bakery.ops.cube`).
 """
 
@@ -15,9 +15,9 @@ import numpy as np
 
 from bakery.errors import BakeError
 from bakery.validate import check_choice
-from bakery.values import CONVENTIONS, Convention
+from bakery.values import LONGITUDES, Longitude
 
-DEFAULT_CONVENTION: Convention = "unity"
+DEFAULT_LONGITUDE: Longitude = "unity"
 #: Aspect ratio tolerance for a lat-long source (W / H == 2).
 ASPECT_TOLERANCE = 0.01
 
@@ -35,25 +35,25 @@ def _rotate_y(d: np.ndarray, degrees: float) -> np.ndarray:
     return out
 
 
-def direction_to_latlong(d: np.ndarray, convention: Convention = DEFAULT_CONVENTION,
+def direction_to_latlong(d: np.ndarray, longitude: Longitude = DEFAULT_LONGITUDE,
                          rotate: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
     """``(u, v_img)`` in [0, 1) x [0, 1] (float32) of directions ``(..., 3)`` (any length).
 
     ``rotate`` turns the *environment* by that many degrees about +Y, so the
     direction is turned back by ``-rotate`` before the lookup.
     """
-    check_choice("convention", convention, CONVENTIONS)
+    check_choice("longitude", longitude, LONGITUDES)
     d = _rotate_y(np.asarray(d, np.float32), -rotate)
     x, y, z = d[..., 0], d[..., 1], d[..., 2]
     r = np.sqrt(x * x + y * y + z * z)
     r = np.where(r == 0, np.float32(1.0), r)
     v = np.arccos(np.clip(y / r, -1.0, 1.0)) * np.float32(1.0 / math.pi)
     two_pi = np.float32(1.0 / (2.0 * math.pi))
-    if convention == "unity":
+    if longitude == "unity":
         u = 0.5 - np.arctan2(z, x) * two_pi
-    elif convention == "gltf":
+    elif longitude == "gltf":
         u = 0.5 + np.arctan2(z, x) * two_pi
-    elif convention == "openexr":
+    elif longitude == "openexr":
         u = 0.5 - np.arctan2(x, z) * two_pi
     else:
         u = 0.5 + np.arctan2(x, z) * two_pi
@@ -62,20 +62,20 @@ def direction_to_latlong(d: np.ndarray, convention: Convention = DEFAULT_CONVENT
 
 
 def latlong_to_direction(u: np.ndarray, v_img: np.ndarray,
-                         convention: Convention = DEFAULT_CONVENTION,
+                         longitude: Longitude = DEFAULT_LONGITUDE,
                          rotate: float = 0.0) -> np.ndarray:
     """Unit directions ``(..., 3)`` float32 at lat-long coordinates: the inverse of the above."""
-    check_choice("convention", convention, CONVENTIONS)
+    check_choice("longitude", longitude, LONGITUDES)
     u = np.asarray(u, np.float64)
     theta = np.pi * np.asarray(v_img, np.float64)
     st, ct = np.sin(theta), np.cos(theta)
-    if convention == "unity":       # atan2(z, x) = 2 pi (0.5 - u)
+    if longitude == "unity":       # atan2(z, x) = 2 pi (0.5 - u)
         phi = 2 * np.pi * (0.5 - u)
         x, z = st * np.cos(phi), st * np.sin(phi)
-    elif convention == "gltf":      # atan2(z, x) = 2 pi (u - 0.5)
+    elif longitude == "gltf":      # atan2(z, x) = 2 pi (u - 0.5)
         phi = 2 * np.pi * (u - 0.5)
         x, z = st * np.cos(phi), st * np.sin(phi)
-    elif convention == "openexr":   # atan2(x, z) = 2 pi (0.5 - u)
+    elif longitude == "openexr":   # atan2(x, z) = 2 pi (0.5 - u)
         phi = 2 * np.pi * (0.5 - u)
         z, x = st * np.cos(phi), st * np.sin(phi)
     else:                           # atan2(x, z) = 2 pi (u - 0.5)
@@ -86,12 +86,12 @@ def latlong_to_direction(u: np.ndarray, v_img: np.ndarray,
     return _rotate_y(d, rotate)
 
 
-def latlong_texel_directions(w: int, h: int, convention: Convention = DEFAULT_CONVENTION,
+def latlong_texel_directions(w: int, h: int, longitude: Longitude = DEFAULT_LONGITUDE,
                              rotate: float = 0.0) -> np.ndarray:
     """Unit directions ``(H, W, 3)`` of the texel centres of a lat-long image."""
     u = (np.arange(w) + 0.5) / w
     v = (np.arange(h) + 0.5) / h
-    return latlong_to_direction(u[None, :], v[:, None], convention, rotate)
+    return latlong_to_direction(u[None, :], v[:, None], longitude, rotate)
 
 
 def check_latlong_shape(h: int, w: int) -> None:
@@ -156,28 +156,28 @@ class LatLongSampler:
     values as a float32 copy would (the pole rows, row means, are rounded to half).
     """
 
-    def __init__(self, image: np.ndarray, convention: Convention = DEFAULT_CONVENTION,
+    def __init__(self, image: np.ndarray, longitude: Longitude = DEFAULT_LONGITUDE,
                  rotate: float = 0.0):
         h, w, c = image.shape
-        self._setup(h, w, c, np.float32, convention, rotate)
+        self._setup(h, w, c, np.float32, longitude, rotate)
         self.image[...] = image
         self.finish()
 
     @classmethod
     def allocate(cls, h: int, w: int, c: int, dtype=np.float32,
-                 convention: Convention = DEFAULT_CONVENTION,
+                 longitude: Longitude = DEFAULT_LONGITUDE,
                  rotate: float = 0.0) -> LatLongSampler:
         """A sampler of an ``(h, w, c)`` image of ``dtype`` (float32 or float16) not yet
         filled: write the image into :attr:`image`, then call :meth:`finish`."""
         sampler = cls.__new__(cls)
-        sampler._setup(h, w, c, np.dtype(dtype), convention, rotate)
+        sampler._setup(h, w, c, np.dtype(dtype), longitude, rotate)
         return sampler
 
-    def _setup(self, h, w, c, dtype, convention, rotate) -> None:
+    def _setup(self, h, w, c, dtype, longitude, rotate) -> None:
         if np.dtype(dtype) not in (np.float32, np.float16):
             raise ValueError(f"a lat-long sampler holds float32 or float16, not {dtype}")
         self.h, self.w, self.c = h, w, c
-        self.convention, self.rotate = convention, rotate
+        self.longitude, self.rotate = longitude, rotate
         self.flat = np.empty(((h + 2) * (w + 1), c), dtype)
         self.stride = w + 1
 
@@ -234,7 +234,7 @@ class LatLongSampler:
         return self.gather(row0, row1, fy, x0, fx)
 
     def sample(self, d: np.ndarray) -> np.ndarray:
-        u, v = direction_to_latlong(d, self.convention, self.rotate)
+        u, v = direction_to_latlong(d, self.longitude, self.rotate)
         return self.sample_uv(u, v)
 
 

@@ -68,9 +68,9 @@ def sample_cube(faces: np.ndarray, directions: np.ndarray) -> np.ndarray:
     return CubeSampler(faces).sample(directions)
 
 
-def cube_to_equirect(faces: np.ndarray, width: int, *,
-                     convention: ll.Convention = ll.DEFAULT_CONVENTION,
-                     rotate: float = 0.0, samples: int = 1) -> np.ndarray:
+def cube_to_latlong(faces: np.ndarray, width: int, *,
+                    longitude: ll.Longitude = ll.DEFAULT_LONGITUDE,
+                    rotate: float = 0.0, samples: int = 1) -> np.ndarray:
     """A lat-long image ``(width / 2, width, C)`` from six faces.
 
     Each texel takes ``samples x samples`` seamless bilinear taps on a regular
@@ -91,7 +91,7 @@ def cube_to_equirect(faces: np.ndarray, width: int, *,
         if samples == 1:
             u = (np.arange(width) + 0.5) / width
             v = (np.arange(r0, r1) + 0.5) / h
-            d = ll.latlong_to_direction(u[None, :], v[:, None], convention, rotate)
+            d = ll.latlong_to_direction(u[None, :], v[:, None], longitude, rotate)
             out[r0:r1] = sampler.sample(d)
             continue
         acc = np.zeros((r1 - r0, width, sampler.c), np.float64)
@@ -101,7 +101,7 @@ def cube_to_equirect(faces: np.ndarray, width: int, *,
             wv = np.sin(np.pi * v)[:, None, None]
             for ox in offs:
                 u = (np.arange(width) + ox) / width
-                d = ll.latlong_to_direction(u[None, :], v[:, None], convention, rotate)
+                d = ll.latlong_to_direction(u[None, :], v[:, None], longitude, rotate)
                 acc += wv * sampler.sample(d)
                 wsum += wv
         out[r0:r1] = acc / np.where(wsum == 0, 1.0, wsum)
