@@ -41,17 +41,17 @@ def test_the_mean_is_preserved_at_every_mip():
         assert np.abs(cm.cube_mean(level) / mean - 1).max() < 0.005
 
 
-@pytest.mark.parametrize("convention", ["gltf", "filament"])
-def test_a_one_texel_sun_gives_the_analytic_ggx_lobe_without_fireflies(convention):
+@pytest.mark.parametrize("roughness_map", ["gltf", "filament"])
+def test_a_one_texel_sun_gives_the_analytic_ggx_lobe_without_fireflies(roughness_map):
     n = 32
     faces = np.full((6, n, n, 3), 0.01, np.float32)
     index = 4 * n * n + 10 * n + 12
     faces.reshape(-1, 3)[index] = 5000.0
     sun = ibl.texel_directions(n)[index]
     omega = ibl.texel_weights(n)[index]
-    levels, info = ibl.specular_cube(faces, 16, convention=convention, samples=256)
+    levels, info = ibl.specular_cube(faces, 16, roughness_map=roughness_map, samples=256)
     assert info["bright_texels"] == 1
-    rough = ibl.mip_roughness(convention, 5)
+    rough = ibl.mip_roughness(roughness_map, 5)
     assert info["roughness"] == rough
     for k in range(1, 5):
         alpha = rough[k] ** 2
@@ -288,7 +288,7 @@ def test_unreal_mip_0_holds_and_names_the_roughness_of_its_formula(tmp_path, run
     # mip 0 is the GGX lobe of that roughness, not the unfiltered cube
     faces = _env(lambda d: (1 + d[:, 0] + 3 * np.clip(d[:, 1], 0, None) ** 8)[:, None]
                  * [1, 1, 1], 64)
-    levels, _ = ibl.specular_cube(faces, 16, convention="unreal", samples=256)
+    levels, _ = ibl.specular_cube(faces, 16, roughness_map="unreal", samples=256)
     ref = ibl.reference(faces, ibl.texel_directions(16), rough[0])
     plain = ibl.resample_cube(faces, 16).reshape(-1, 3)
     got = levels[0].reshape(-1, 3)

@@ -107,7 +107,7 @@ def bake_ibl(*, output: Path, source, size, roughness_map, samples, check, sourc
                          source_size=source_size, report=report, budget=budget)
     budget(faces.shape[1], faces.shape[-1])
     with report.timed("specular"):
-        levels, info = ibl.specular_cube(faces, size, convention=roughness_map,
+        levels, info = ibl.specular_cube(faces, size, roughness_map=roughness_map,
                                          samples=samples)
     with report.timed("sh"):
         radiance_sh = ibl.sh9(faces)

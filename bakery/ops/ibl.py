@@ -6,8 +6,9 @@ Conventions:
 * **Specular**: mip k holds the environment convolved with the GGX lobe of roughness
   ``r_k`` (perceptual; GGX alpha = r^2) with n = v = r (Karis' split sum):
   ``PF(n) = int L(l) K(l) dl / int K(l) dl``, ``K(l) = D(h) max(n.l, 0)``,
-  ``h = normalize(n + l)``. ``r_k`` by the named convention (:data:`CONVENTIONS`) for
-  every mip, mip 0 included, written into the outputs' metadata; a mip of r below
+  ``h = normalize(n + l)``. ``r_k`` by the named roughness map
+  (:data:`bakery.values.ROUGHNESS_MAPS`, :func:`mip_roughness`) for every mip, mip 0
+  included, written into the outputs' metadata; a mip of r below
   :data:`MIN_FILTERED_ROUGHNESS` is the unfiltered cube (gltf, filament and unity give
   mip 0 r = 0; unreal gives it ``2^((2 - n) / 1.2)``, and filters it as Unreal does).
 * **Sampling**: filtered importance sampling (Krivanek and Colbert): Hammersley points
@@ -42,9 +43,8 @@ import math
 import numpy as np
 
 from bakery.ops import cube as cm
+from bakery.values import RoughnessMap
 
-#: roughness-to-mip conventions: r(mip, levels) for mip 1 .. levels - 1 (mip 0 is r = 0)
-CONVENTIONS = ("gltf", "filament", "unity", "unreal")
 SUN_FACTOR = 8.0
 MAX_SUN_TEXELS = 4096
 #: mips of roughness >= EXACT_ROUGHNESS whose texels x EXACT_SOURCE-face source texels fit
@@ -71,8 +71,9 @@ BRDF_BLOCK = 1 << 21
 MIN_FILTERED_ROUGHNESS = 0.01
 
 
-def mip_roughness(convention: str, levels: int) -> list[float]:
-    """Perceptual roughness of each of ``levels`` mips m = 0 .. n - 1 by ``convention``:
+def mip_roughness(roughness_map: RoughnessMap, levels: int) -> list[float]:
+    """Perceptual roughness of each of ``levels`` mips m = 0 .. n - 1 by ``roughness_map``
+    (one of :data:`bakery.values.ROUGHNESS_MAPS`):
     gltf ``r = m / (n - 1)``; filament ``r = 1 - sqrt(1 - m / (n - 1))``; unity
     ``m = 6 r (1.7 - 0.7 r)`` (mips beyond 6 are r = 1); unreal, anchored at the 1x1 mip:
     ``m = n - 1 - (1 - 1.2 log2 r)``, clamped to 1 (so its mip 0 is ``2^((2 - n) / 1.2)``;
@@ -81,17 +82,17 @@ def mip_roughness(convention: str, levels: int) -> list[float]:
     last = max(levels - 1, 1)
     for m in range(levels):
         t = m / last
-        if convention == "gltf":
+        if roughness_map == "gltf":
             r = t
-        elif convention == "filament":
+        elif roughness_map == "filament":
             r = 1.0 - math.sqrt(max(0.0, 1.0 - t))
-        elif convention == "unity":
+        elif roughness_map == "unity":
             q = 2.89 - 2.8 * min(m, 6) / 6.0
             r = (1.7 - math.sqrt(max(q, 0.0))) / 1.4
-        elif convention == "unreal":
+        elif roughness_map == "unreal":
             r = 2.0 ** ((1.0 - (levels - 1 - m)) / 1.2)
         else:
-            raise ValueError(f"unknown roughness convention {convention}")
+            raise ValueError(f"unknown roughness map {roughness_map}")
         out.append(float(min(max(r, 0.0), 1.0)))
     return out
 
@@ -110,15 +111,16 @@ def max_lookups() -> int:
         raise UsageError(f"BAKERY_MAX_LOOKUPS must be a number, not '{text}'") from None
 
 
-def specular_work(size: int, samples: int, convention: str, *, source_face: int | None = None,
-                  check: int = 0, irradiance_size: int = 0) -> float:
+def specular_work(size: int, samples: int, roughness_map: RoughnessMap, *,
+                  source_face: int | None = None, check: int = 0,
+                  irradiance_size: int = 0) -> float:
     """Lobe evaluations (filtered samples; exact pairs at :data:`EXACT_PAIR_COST`) of
     :func:`specular_cube` at ``size`` with ``samples`` (the exact sums of the bright texels,
     known only once the source is split, aside: at most :data:`MAX_SUN_TEXELS` pairs a
     texel), with the ``check`` directions per mip against the brute-force reference and an
     irradiance cube of ``irradiance_size`` where ``source_face`` is known."""
     n_levels = int(size).bit_length()
-    roughness = mip_roughness(convention, n_levels)
+    roughness = mip_roughness(roughness_map, n_levels)
     coarse = 6 * min(EXACT_SOURCE, source_face or EXACT_SOURCE) ** 2
     work = 0.0
     for level in range(n_levels):
@@ -138,7 +140,7 @@ def specular_work(size: int, samples: int, convention: str, *, source_face: int 
     return work
 
 
-def check_specular_budget(size: int, samples: int, convention: str, *,
+def check_specular_budget(size: int, samples: int, roughness_map: RoughnessMap, *,
                           source_face: int | None = None, channels: int = 4, check: int = 0,
                           irradiance_size: int = 0) -> None:
     """Refuse (:class:`~bakery.errors.BakeError`, before any work) an ``ibl`` bake whose
@@ -169,7 +171,7 @@ def check_specular_budget(size: int, samples: int, convention: str, *,
                         if source_face else "") + f" needs about {need / 2**30:.1f} GiB, and "
                         f"{have / 2**30:.1f} GiB are available",
                         hint="lower --size or --source-size, or free memory")
-    work = specular_work(size, samples, convention, source_face=source_face, check=check,
+    work = specular_work(size, samples, roughness_map, source_face=source_face, check=check,
                          irradiance_size=irradiance_size)
     limit = max_lookups()
     if work > limit:
@@ -286,16 +288,16 @@ def resample_cube(faces: np.ndarray, size: int) -> np.ndarray:
     return cm.sampler.CubeSampler(source).sample(d).reshape(6, size, size, -1)
 
 
-def specular_cube(faces: np.ndarray, size: int, *, convention: str = "gltf",
+def specular_cube(faces: np.ndarray, size: int, *, roughness_map: RoughnessMap = "gltf",
                   samples: int = 256) -> tuple[list[np.ndarray], dict]:
     """GGX-prefiltered mips ``(6, n, n, C)`` from ``size`` down to 1 x 1 of the cube
-    ``faces`` (see the module docstring); and what was done (roughness per mip, bright
-    texels split off, the threshold)."""
+    ``faces`` (see the module docstring); and what was done (roughness per mip by
+    ``roughness_map``, bright texels split off, the threshold)."""
     from bakery.ops import _ibl_kernels as k
 
     faces = np.asarray(faces, np.float32)
     n_levels = int(size).bit_length()
-    roughness = mip_roughness(convention, n_levels)
+    roughness = mip_roughness(roughness_map, n_levels)
     base, sun_dirs, sun_weighted, threshold = split_bright(faces)
     chain = [base] + cm.cube_mips(base)
     flat, offsets, sizes = _padded_chain(chain)
@@ -334,7 +336,8 @@ def specular_cube(faces: np.ndarray, size: int, *, convention: str = "gltf",
         out.append(result.reshape(6, n, n, -1).astype(np.float32))
     return out, {"roughness": roughness, "bright_texels": len(sun_dirs),
                  "exact_levels": exact_levels,
-                 "bright_threshold": threshold, "samples": samples, "convention": convention}
+                 "bright_threshold": threshold, "samples": samples,
+                 "roughness_map": roughness_map}
 
 
 def reference(faces: np.ndarray, directions: np.ndarray, roughness: float) -> np.ndarray:
