@@ -103,7 +103,7 @@ class NormalOptions:
     def validate(self) -> None:
         check_choice("kernel", self.kernel, KERNELS)
         check_choice("border", self.border, BORDERS)
-        check_choice("convention", self.green, GREENS)
+        check_choice("green", self.green, GREENS)
         for name in ("scale", "per_texel_strength", "presmooth"):
             value = getattr(self, name)
             if value is not None and not math.isfinite(value):
