@@ -33,7 +33,7 @@ def main():
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    faces, _ = cm.equirect_to_cube(labelled_environment(), N)
+    faces, _ = cm.latlong_to_cube(labelled_environment(), N)
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.6), gridspec_kw={"width_ratios": [4, 3]})
     for ax, layout in zip(axes, ("hcross", "vcross-fnz"), strict=True):
         img = cm.assemble(faces, layout)
