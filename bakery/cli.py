@@ -104,7 +104,7 @@ def _emit_report(report, report_path: str | None, quiet: bool) -> None:
 @click.option("--json", "as_json", is_flag=True, help="Print JSON for machines.")
 def info(path: str, as_json: bool) -> None:
     """Print size, channels, depth, colour space and statistics of an image."""
-    from bakery.bakes.inspect import describe_image
+    from bakery.bakes.describe import describe_image
 
     desc = describe_image(path)
     if as_json:

@@ -36,6 +36,19 @@ def test_info_does_not_import_mesh_packages(tmp_path):
     assert res.stdout.strip().splitlines()[-1] == "[]", res.stdout + res.stderr
 
 
+def test_no_module_is_named_like_a_standard_library_module():
+    """A module named ``inspect.py`` is what ``import inspect`` finds when its folder is on
+    sys.path (a script run from it, some tools). Module files only: the package ``bakery.io``
+    is not checked."""
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1] / "bakery"
+    clashes = [str(p.relative_to(root.parent)) for p in sorted(root.rglob("*.py"))
+               if p.stem in sys.stdlib_module_names]
+    assert clashes == []
+
+
 def test_info_reports_stats_and_non_finite(tmp_path, run_cli):
     pixels = np.zeros((4, 5, 3), np.float32)
     pixels[..., 0] = np.arange(20).reshape(4, 5)

@@ -5,6 +5,6 @@ Each reads its inputs through :mod:`bakery.io`, calls pure ops from
 :class:`bakery.report.Report`. The ops and their parameters are declared in
 :mod:`bakery.registry.ops`, which names the function that runs each one:
 ``normals`` (tangent and object space), ``environment`` (cube maps,
-lat-long, previews), ``meshes`` (unwrap, displace), ``inspect`` (``info``),
+lat-long, previews), ``meshes`` (unwrap, displace), ``describe`` (``info``),
 and ``common`` (the one reader of each kind of input).
 """
