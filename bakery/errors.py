@@ -152,16 +152,3 @@ def raise_if_interrupted() -> None:
     if _signalled is not None:
         raise Interrupted(_signalled)
 
-
-EXIT_CODES = {
-    0: "success",
-    BakeryError.exit_code: BakeryError.kind,
-    UsageError.exit_code: UsageError.kind,
-    RecipeError.exit_code: RecipeError.kind,
-    InputError.exit_code: InputError.kind,
-    BakeError.exit_code: BakeError.kind,
-    OutputError.exit_code: OutputError.kind,
-    ExpectationError.exit_code: ExpectationError.kind,
-    130: "interrupted (SIGINT)",
-    143: "terminated (SIGTERM)",
-}
