@@ -29,7 +29,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bakery.bench.common import axes_plot, write_json
+from bakery.bench.common import axes_plot, big_recipe, write_json
 
 
 def _project(folder: Path, products: int, size: int) -> Path:
@@ -61,15 +61,13 @@ def _digest(folder: Path) -> str:
 
 
 def _scale(n: int, say) -> dict:
-    from bakery.bench.recipe import _big_recipe
-
     exe = [sys.executable, "-m", "bakery"]
     out: dict = {"products": n}
     with tempfile.TemporaryDirectory() as tmp:
         for count in (n // 10, n):
             folder = Path(tmp) / str(count)
             folder.mkdir()
-            recipe = _big_recipe(folder, count)
+            recipe = big_recipe(folder, count)
             t = _timed(exe + ["bake", str(recipe), "-q"])
             out[f"bake_{count}_per_product_ms"] = t / count * 1e3
             out[f"noop_{count}_s"] = _timed(exe + ["bake", str(recipe), "-q"])

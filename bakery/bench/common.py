@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import statistics
 import time
+from pathlib import Path
 
 
 def median_time(fn, repeat: int) -> float:
@@ -29,6 +30,22 @@ def write_json(result: dict, path: str) -> None:
     from bakery.io.files import write_text
 
     write_text(path, json.dumps(result, indent=2) + "\n")
+
+
+def big_recipe(folder: Path, n: int) -> Path:
+    """``folder/big{n}.yaml``: a recipe of ``n`` independent ``normal`` products of one 4 x 4
+    height map (``folder/h.png``, written too), for runs at scale; returns its path."""
+    import numpy as np
+
+    from bakery.io import images
+
+    images.write_image(folder / "h.png", np.zeros((4, 4, 1), np.float32))
+    path = folder / f"big{n}.yaml"
+    with open(path, "w") as f:
+        f.write("version: 1\ninputs: {h: h.png}\nproducts:\n")
+        f.writelines(f"  p{i}: {{op: normal, height: h, output: out/p{i}.png}}\n"
+                     for i in range(n))
+    return path
 
 
 def pyplot():

@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bakery.bench.common import pyplot, write_json
+from bakery.bench.common import big_recipe, pyplot, write_json
 
 N_PRODUCTS = 20
 
@@ -54,31 +54,19 @@ def _make_recipe(folder: Path) -> Path:
     return path
 
 
-def _big_recipe(folder: Path, n: int) -> Path:
-    from bakery.io import images
-
-    images.write_image(folder / "h.png", np.zeros((4, 4, 1), np.float32))
-    path = folder / f"big{n}.yaml"
-    with open(path, "w") as f:
-        f.write("version: 1\ninputs: {h: h.png}\nproducts:\n")
-        f.writelines(f"  p{i}: {{op: normal, height: h, output: out/p{i}.png}}\n"
-                     for i in range(n))
-    return path
-
-
 def _scale(products: int, say) -> dict:
     exe = [sys.executable, "-m", "bakery"]
     out = {"products": products}
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         for n in (products // 10, products):
-            recipe = _big_recipe(folder, n)
+            recipe = big_recipe(folder, n)
             t = time.perf_counter()
             subprocess.run(exe + ["plan", str(recipe)], check=True, capture_output=True)
             out[f"plan_{n}_s"] = time.perf_counter() - t
             say(f"plan of {n} products {out[f'plan_{n}_s']:.2f}s")
         for n in (200, 2000):
-            recipe = _big_recipe(folder, n)
+            recipe = big_recipe(folder, n)
             t = time.perf_counter()
             subprocess.run(exe + ["bake", str(recipe), "-q"], check=True, capture_output=True)
             out[f"bake_{n}_per_product_ms"] = (time.perf_counter() - t) / n * 1e3
