@@ -24,17 +24,17 @@ from bakery.bench.common import axes_plot, write_json
 
 
 def _normals(size: int):
-    from bakery.ops import normals as nm
+    from bakery.ops.normals import NormalOptions, height_to_normals, normal_mips
 
     t = (np.arange(size) + 0.5) / size
     h = 0.02 * np.sin(2 * np.pi * 3 * t)[None, :] * np.cos(2 * np.pi * 2 * t)[:, None]
-    normals, _ = nm.height_to_normals(h.astype(np.float32), nm.NormalOptions(scale=1.0,
-                                                                             border="wrap"))
-    return [normals] + nm.normal_mips(normals)
+    normals, _ = height_to_normals(h.astype(np.float32), NormalOptions(scale=1.0,
+                                                                       border="wrap"))
+    return [normals] + normal_mips(normals)
 
 
 def _sky(face: int):
-    from bakery.ops import cube as cm
+    from bakery.ops.cube import cube_mips, equirect_to_cube
 
     w = 4 * face
     x = (np.arange(w) + 0.5) / w
@@ -43,9 +43,9 @@ def _sky(face: int):
     sky = np.stack([0.3 + 0.7 * v, 0.5 + 0.5 * v, 1.0 + 0.0 * v], -1) * (0.2 + v[..., None])
     sun = 2000.0 * np.exp(-(((u - 0.3) / 0.01) ** 2 + ((v - 0.7) / 0.02) ** 2))
     env = (sky + sun[..., None]).astype(np.float32)
-    faces, _ = cm.equirect_to_cube(env, face, convention="unity", rotate=0.0,
-                                   filter="auto", samples=None)
-    return [faces] + cm.cube_mips(faces)
+    faces, _ = equirect_to_cube(env, face, convention="unity", rotate=0.0,
+                                filter="auto", samples=None)
+    return [faces] + cube_mips(faces)
 
 
 def _timed(fn):
@@ -56,21 +56,27 @@ def _timed(fn):
 
 def _normal_rows(levels, say) -> list:
     from bakery.io.textures import decode_texture, encode_texture, ktx2_bytes
-    from bakery.ops import normals as nm
+    from bakery.ops.normals import (
+        decode_unsigned,
+        encode_unsigned,
+        reconstruct_z,
+        renormalise,
+        unit_angle_deg,
+    )
 
     rows = []
     for fmt, quality in (("rgba8", "default"), ("bc5", "fast"), ("bc5", "default"),
                          ("bc5", "best")):
-        stored = [[nm.encode_unsigned(lv[..., :2] if fmt == "bc5" else lv)] for lv in levels]
+        stored = [[encode_unsigned(lv[..., :2] if fmt == "bc5" else lv)] for lv in levels]
         tex, seconds = _timed(lambda s=stored, f=fmt, q=quality:
                               encode_texture(f, s, quality=q))
         data, write_s = _timed(lambda t=tex: ktx2_bytes(t))
         per_level = []
         for level, (back,) in zip(levels, decode_texture(tex), strict=True):
-            xy = nm.decode_unsigned(back[..., :2])
-            got = nm.reconstruct_z(xy) if fmt == "bc5" else nm.renormalise(
-                nm.decode_unsigned(back[..., :3]))
-            ang = nm.unit_angle_deg(level.reshape(-1, 3), got.reshape(-1, 3))
+            xy = decode_unsigned(back[..., :2])
+            got = reconstruct_z(xy) if fmt == "bc5" else renormalise(
+                decode_unsigned(back[..., :3]))
+            ang = unit_angle_deg(level.reshape(-1, 3), got.reshape(-1, 3))
             per_level.append((float(ang.mean()), float(ang.max())))
         rows.append({"kind": "normal map", "format": fmt, "quality": quality,
                      "seconds": seconds + write_s, "bytes": len(data),

@@ -27,7 +27,7 @@ from functools import partial
 import numpy as np
 
 from bakery.bench.common import error_time_plot, first_time, median_time, write_json
-from bakery.ops import cube as cm
+from bakery.ops import cube
 
 SOURCE = (2048, 4096)
 CONVENTION = "cmft"
@@ -54,7 +54,7 @@ def _source(fn, shape=SOURCE) -> np.ndarray:
     for r0 in range(0, h, rows):
         u = (np.arange(w) + 0.5) / w
         v = (np.arange(r0, min(h, r0 + rows)) + 0.5) / h
-        out[r0:r0 + len(v)] = fn(cm.latlong_to_direction(u[None, :], v[:, None], CONVENTION))
+        out[r0:r0 + len(v)] = fn(cube.latlong_to_direction(u[None, :], v[:, None], CONVENTION))
     return out
 
 
@@ -63,7 +63,7 @@ def _unit(d):
 
 
 def _bakery_truth_point(fn, n: int) -> np.ndarray:
-    return np.stack([fn(_unit(cm.face_directions(f, n))) for f in range(6)])
+    return np.stack([fn(_unit(cube.face_directions(f, n))) for f in range(6)])
 
 
 def _bakery_truth_box(fn, n: int, sub: int = 8) -> np.ndarray:
@@ -76,7 +76,7 @@ def _bakery_truth_box(fn, n: int, sub: int = 8) -> np.ndarray:
             w = ((1 + sc * sc + tc * tc) ** -1.5)[..., None]
             wsum += w
             for f in range(6):
-                acc[f] += w * fn(_unit(cm.face_directions(f, n, sc, tc)))
+                acc[f] += w * fn(_unit(cube.face_directions(f, n, sc, tc)))
     return (acc / wsum).astype(np.float32)
 
 
@@ -128,8 +128,8 @@ def run(sizes=(64, 256, 1024), repeat: int = 3, progress=None, source=SOURCE) ->
                          "smooth_rms": err, "box_rms": None})
             say(f"{n}: py360convert {peer_time:.3f}s rms {err:.2e}")
         for flt, samples in FILTERS:
-            bake = partial(cm.equirect_to_cube, size=n, convention=CONVENTION, filter=flt,
-                           samples=samples)
+            bake = partial(cube.equirect_to_cube, size=n, convention=CONVENTION, filter=flt,
+                             samples=samples)
             first = first_time(partial(bake, smooth))
             t = median_time(partial(bake, smooth), repeat)
             faces, ran = bake(smooth)
@@ -167,21 +167,21 @@ def _timed_command(cmd: list) -> dict:
     a user runs it (GNU time when installed, else wall time alone)."""
     import shutil
     import subprocess
-    import time as clock
+    import time
 
     gnu = shutil.which("time") or ("/usr/bin/time" if os.path.exists("/usr/bin/time") else None)
-    start = clock.perf_counter()
+    start = time.perf_counter()
     if gnu:
         res = subprocess.run([gnu, "-f", "%U %S %M"] + cmd, capture_output=True, text=True,
                              check=False)
-        wall = clock.perf_counter() - start
+        wall = time.perf_counter() - start
         last = res.stderr.strip().splitlines()[-1].split() if res.stderr.strip() else []
         if res.returncode == 0 and len(last) == 3:
             return {"wall_s": wall, "cpu_s": float(last[0]) + float(last[1]),
                     "peak_mib": float(last[2]) / 1024}
         raise RuntimeError(f"{cmd[0]} failed: {res.stderr[-500:]}")
     subprocess.run(cmd, check=True, capture_output=True)
-    return {"wall_s": clock.perf_counter() - start, "cpu_s": None, "peak_mib": None}
+    return {"wall_s": time.perf_counter() - start, "cpu_s": None, "peak_mib": None}
 
 
 def vs_cmft(cmft: str | None, face: int = 1024, repeat: int = 3, progress=None) -> dict:

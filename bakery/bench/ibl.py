@@ -22,7 +22,7 @@ from bakery.bench.common import axes_plot, write_json
 
 
 def _sky(size: int) -> np.ndarray:
-    from bakery.ops import cube as cm
+    from bakery.ops import cube
 
     w = 2 * size
     x = (np.arange(w) + 0.5) / w
@@ -32,8 +32,8 @@ def _sky(size: int) -> np.ndarray:
     band = 2.0 * np.exp(-((v - 0.5) / 0.03) ** 2)[..., None]
     sun = 5.0e4 * np.exp(-(((u - 0.3) / 0.004) ** 2 + ((v - 0.75) / 0.008) ** 2))
     env = (sky + band + sun[..., None]).astype(np.float32)
-    faces, _ = cm.equirect_to_cube(env, size, convention="unity", rotate=0.0, filter="auto",
-                                   samples=None)
+    faces, _ = cube.equirect_to_cube(env, size, convention="unity", rotate=0.0, filter="auto",
+                                     samples=None)
     return faces
 
 

@@ -20,10 +20,9 @@ from pathlib import Path
 import numpy as np
 
 from bakery.bench.common import axes_plot, measure_child, median_time, write_json
-from bakery.ops import normals as nm
-from bakery.ops import objectspace as osp
-from bakery.ops import raster as rs
+from bakery.ops import objectspace, raster
 from bakery.ops.meshgeom import normalise_to_unit_box
+from bakery.ops.normals import NormalOptions, angle_deg, height_to_normals
 from bakery.ops.padding import pad
 from bakery.ops.tangents import compute_tangents
 from bakery.ops.unwrap import UnwrapOptions, _xatlas_run, unwrap
@@ -72,21 +71,21 @@ def _analytic_height(size: int, amp=0.002, k=6):
 def _bench_bake(size: int, n_lon: int, n_lat: int, repeat: int, say) -> dict:
     positions, faces, uvs, normals = uv_sphere(n_lon, n_lat)
     height, amp, k = _analytic_height(size)
-    ts, _ = nm.height_to_normals(height, nm.NormalOptions(scale=1.0, border="wrap"))
-    compile_s = rs.compile_kernels()
+    ts, _ = height_to_normals(height, NormalOptions(scale=1.0, border="wrap"))
+    compile_s = raster.compile_kernels()
 
     def bake():
         frames = compute_tangents(positions, faces, uvs, normals)
-        r = rs.rasterize(uvs, faces, size, size)
-        t, b, n = osp.texel_frames(r, frames)
-        return r, osp.tangent_to_object(ts, t, b, n, r.coverage)
+        r = raster.rasterize(uvs, faces, size, size)
+        t, b, n = objectspace.texel_frames(r, frames)
+        return r, objectspace.tangent_to_object(ts, t, b, n, r.coverage)
 
     t_frames = median_time(lambda: compute_tangents(positions, faces, uvs, normals), repeat)
-    t_raster = median_time(lambda: rs.rasterize(uvs, faces, size, size), repeat)
+    t_raster = median_time(lambda: raster.rasterize(uvs, faces, size, size), repeat)
     t_total = median_time(bake, repeat)
     r, obj = bake()
     t_pad = median_time(lambda: pad(obj, r.coverage, 8), repeat)
-    uv = rs.interpolate(r, uvs[faces]).astype(np.float64)
+    uv = raster.interpolate(r, uvs[faces]).astype(np.float64)
     theta, phi = np.pi * (1 - uv[..., 1]), 2 * np.pi * uv[..., 0]
     nn = np.stack([np.sin(theta) * np.sin(phi), np.cos(theta), np.sin(theta) * np.cos(phi)], -1)
     tt = np.stack([np.cos(phi), np.zeros_like(phi), -np.sin(phi)], -1)
@@ -94,7 +93,7 @@ def _bench_bake(size: int, n_lon: int, n_lat: int, repeat: int, say) -> dict:
     dhdu = amp * 2 * np.pi * k * np.cos(2 * np.pi * k * uv[..., 0])
     exact = -dhdu[..., None] * tt + nn
     band = r.coverage & (uv[..., 1] > 0.1) & (uv[..., 1] < 0.9)
-    err = nm.angle_deg(obj[band], exact[band].astype(np.float32))
+    err = angle_deg(obj[band], exact[band].astype(np.float32))
     _ = bb
     say(f"bake {size}: {t_total:.3f}s (raster {t_raster:.3f}s, frames {t_frames:.3f}s), "
         f"compile {compile_s:.2f}s, error {err.mean():.3f} deg")
@@ -167,8 +166,8 @@ def run(size: int = 2048, repeat: int = 3, progress=None, sphere=(224, 224),
     p, f, uv, _ = uv_sphere(64, 32)
     result["unwrap"].append(_bench_unwrap("uv sphere 4k", p, f, repeat, say))
     # the rasteriser's two implementations on the same small job
-    t_numba = median_time(lambda: rs.rasterize(uv, f, 512, 512), repeat)
-    t_numpy = median_time(lambda: rs.rasterize(uv, f, 512, 512, use_numba=False), 1)
+    t_numba = median_time(lambda: raster.rasterize(uv, f, 512, 512), repeat)
+    t_numpy = median_time(lambda: raster.rasterize(uv, f, 512, 512, use_numba=False), 1)
     result["raster_impl"] = {"faces": len(f), "size": 512, "numba_s": t_numba,
                              "numpy_s": t_numpy, "ratio": t_numpy / t_numba}
     say(f"raster 512 of {len(f)} faces: numba {t_numba:.4f}s, numpy {t_numpy:.3f}s")

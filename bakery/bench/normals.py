@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from bakery.bench.common import error_time_plot, median_time, write_json
-from bakery.ops import normals as nm
+from bakery.ops import normals
 
 ERROR_TEXELS = 1 << 20
 
@@ -48,13 +48,13 @@ def field(size: int) -> tuple[np.ndarray, np.ndarray]:
     n[..., 0] = -dhdu
     n[..., 1] = -dhdv
     n[..., 2] = 1.0
-    return h, nm.renormalise(n)
+    return h, normals.renormalise(n)
 
 
 def quantise_height(h: np.ndarray, depth: str) -> np.ndarray:
     if depth == "float":
         return h
-    return nm.quantise(h, depth)
+    return normals.quantise(h, depth)
 
 
 def numpy_reference(h: np.ndarray, scale: float = 1.0) -> np.ndarray:
@@ -73,11 +73,11 @@ def _errors(n: np.ndarray, exact: np.ndarray) -> tuple[float, float]:
     step = max(1, math.ceil(math.sqrt((size - 8) ** 2 / ERROR_TEXELS)))
     a = n[4:-4:step, 4:-4:step]
     b = exact[4:-4:step, 4:-4:step]
-    ang = nm.angle_deg(a, b)
+    ang = normals.angle_deg(a, b)
     return float(ang.mean(dtype=np.float64)), float(ang.max())
 
 
-def run(sizes=(1024, 4096), repeat: int = 3, *, kernels=nm.KERNELS,
+def run(sizes=(1024, 4096), repeat: int = 3, *, kernels=normals.KERNELS,
         depths=("uint8", "uint16", "float"), presmooth=(1 / 512, 1 / 256, 1 / 128), end_to_end: bool = True,
         progress=None) -> dict:
     """Run the benchmark; returns a dict with ``rows`` (one per configuration)."""
@@ -100,15 +100,15 @@ def run(sizes=(1024, 4096), repeat: int = 3, *, kernels=nm.KERNELS,
                 sigmas = [f * size for f in presmooth]
                 configs += [("central", s) for s in sigmas] + [("sobel", sigmas[1])]
             for kernel, sigma in configs:
-                opts = nm.NormalOptions(kernel=kernel, presmooth=sigma,
-                                        border="wrap" if kernel == "spectral" else "clamp")
-                t = median_time(partial(nm.height_to_normals, h, opts), repeat)
-                n, _ = nm.height_to_normals(h, opts)
+                opts = normals.NormalOptions(kernel=kernel, presmooth=sigma,
+                                             border="wrap" if kernel == "spectral" else "clamp")
+                t = median_time(partial(normals.height_to_normals, h, opts), repeat)
+                n, _ = normals.height_to_normals(h, opts)
                 mean, mx = _errors(n, exact)
                 row = {"size": size, "depth": depth, "kernel": kernel, "presmooth": sigma,
                        "time_s": t, "ratio": t / ref_time, "mean_deg": mean, "max_deg": mx}
                 for enc in ("uint8", "half"):
-                    row[f"encode_{enc}_max_deg"] = nm.encoding_error(n, enc)["max_deg"]
+                    row[f"encode_{enc}_max_deg"] = normals.encoding_error(n, enc)["max_deg"]
                 rows.append(row)
                 say(f"{size} {depth} {kernel} sigma={sigma}: {t:.3f}s, {mean:.3f} deg")
                 del n
@@ -130,7 +130,7 @@ def _end_to_end(size: int, repeat: int, say) -> dict:
         images.write_image(src, h, depth="uint16")
         out = Path(tmp) / "normal.png"
         # the same bytes bakery writes, so zlib sees the same content
-        encoded = nm.encode_unsigned(nm.height_to_normals(h)[0])
+        encoded = normals.encode_unsigned(normals.height_to_normals(h)[0])
 
         def io_floor():
             images.read_image(src)
