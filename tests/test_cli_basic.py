@@ -27,6 +27,18 @@ def test_help_does_not_import_heavy_packages():
     assert res.stdout.strip().splitlines()[-1] == "[]"
 
 
+@pytest.mark.parametrize("args", [["--help"], ["bench", "--help"], ["bench", "mesh", "--help"]])
+def test_bench_help_imports_no_benchmark_and_no_numpy(args):
+    code = ("import sys; from bakery.cli import main\n"
+            f"try:\n    main({args!r})\nexcept SystemExit:\n    pass\n"
+            "print(sorted(m for m in sys.modules if m == 'numpy' or m.startswith('bakery.bench.')"
+            " and m != 'bakery.bench.commands'))")
+    res = run_subprocess("-c", code)
+    assert res.returncode == 0, res.stderr
+    lines = res.stdout.strip().splitlines()
+    assert lines[-1] == "[]" and any("bench" in line for line in lines), res.stdout
+
+
 def test_info_does_not_import_mesh_packages(tmp_path):
     images.write_image(tmp_path / "a.png", np.zeros((4, 4, 3), np.float32))
     code = ("import sys; from bakery.cli import main\n"
