@@ -1,11 +1,10 @@
 """bakery: offline texture baking for the command line.
 
-The package is split as: ``bakery.registry`` (every op declared once),
-``bakery.ops`` (pure functions on numpy arrays), ``bakery.io`` (reading and
-writing image and mesh files, atomic writes), ``bakery.bakes`` (one function
-per op, from files to files, shared by the CLI and recipes),
-``bakery.recipe`` (YAML recipes) and ``bakery.cli`` (parses, calls one
-function, reports, exits).
+Every op is declared once, in :mod:`bakery.registry`. Array work is in :mod:`bakery.ops`,
+reading and writing files in :mod:`bakery.io`, and one function per op, from files to
+files, in :mod:`bakery.bakes`; the command line (:mod:`bakery.cli`), recipes
+(:mod:`bakery.recipe`) and the benchmarks (:mod:`bakery.bench`) are built on those.
+README.md ("Layout of the code") maps the packages and modules.
 """
 
 __version__ = "0.1.0"

@@ -1,11 +1,12 @@
 """The command line: parse, call one op (or one recipe function), report, exit.
 
-The bake commands (``normal``, ``unwrap``, ``displace``, ``cubemap``, ``equirect``,
-``preview``) are generated from the op registry (:mod:`bakery.registry.ops`): their
-options, types, choices, defaults and help come from the declarations, and a mode
-option (``--space``) chooses among ops that share a command. Exit codes are owned by
+Each bake command is generated from the op registry (:mod:`bakery.registry.ops`), one per
+command name its ops declare: options, types, choices, defaults and help come from the
+declarations, and a mode option (``--space``) chooses among ops that share a command.
+The commands on images, recipes and the cache are written here; ``bakery bench`` is
+:mod:`bakery.bench.commands`. ``bakery --help`` lists them all. Exit codes are owned by
 :mod:`bakery.errors` and listed in README.md.
-Heavy packages (OpenImageIO, trimesh, xatlas, numba) are imported inside the
+Heavy packages (numpy, OpenImageIO, trimesh, xatlas, numba) are imported inside the
 functions that need them, so ``bakery --help`` answers fast.
 """
 

@@ -1,4 +1,6 @@
-"""Normal-map bakes: ``normal`` (tangent space) and ``normal_object`` (through a mesh).
+"""Normal-map and tangent bakes: ``normal`` (tangent space), ``normal_object`` (through a
+mesh), ``object_to_tangent`` (an object-space map -> a tangent-space map for a mesh) and
+``tangents`` (a mesh as GLB with its MikkTSpace tangents).
 
 Declared in :mod:`bakery.registry.ops`; each function takes every input slot
 and parameter of its op as a keyword (validated by the registry) and returns
