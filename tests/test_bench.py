@@ -8,13 +8,13 @@ import pytest
 
 from bakery.bench import cubemap as bench_cubemap
 from bakery.bench import normals as bench_normals
-from bakery.ops import normals as nm
+from bakery.ops.normals import KERNELS
 
 
 def test_normals_benchmark_runs(tmp_path):
     result = bench_normals.run(sizes=(64,), repeat=1)
     kernels = {r["kernel"] for r in result["rows"]}
-    assert set(nm.KERNELS) <= kernels and "numpy reference" in kernels
+    assert set(KERNELS) <= kernels and "numpy reference" in kernels
     depths = {r["depth"] for r in result["rows"]}
     assert depths == {"uint8", "uint16", "float"}
     assert any(r["presmooth"] > 0 for r in result["rows"])
