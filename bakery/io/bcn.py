@@ -31,7 +31,6 @@ import numpy as np
 
 #: bytes per 4 x 4 block
 BLOCK_BYTES = {"bc4": 8, "bc5": 16, "bc6h": 16, "bc7": 16, "bc7_srgb": 16}
-BLOCK_FORMATS = tuple(BLOCK_BYTES)
 
 
 def blocks_shape(width: int, height: int) -> tuple[int, int]:

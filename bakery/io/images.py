@@ -48,7 +48,6 @@ from bakery.values import (
     is_texture_container,
 )
 
-Depth = Literal["uint8", "uint16", "half", "float"]
 DEPTHS: tuple[str, ...] = ("uint8", "uint16", "half", "float")
 ColorTag = Literal["data", "srgb", "linear"]
 COLOR_TAGS: tuple[str, ...] = ("data", "srgb", "linear")
