@@ -8,7 +8,8 @@ import numpy as np
 import pytest
 
 from bakery.errors import InputError, OutputError, UsageError
-from bakery.io import images
+from bakery.io import images, quantise
+from bakery.values import EXR_LOSSLESS
 
 
 def _digest(path) -> str:
@@ -57,7 +58,7 @@ def test_exr_round_trip_exact_where_representable(tmp_path, depth, dtype):
     assert info.colorspace == "lin_rec709_scene"
 
 
-@pytest.mark.parametrize("compression", images.EXR_LOSSLESS)
+@pytest.mark.parametrize("compression", EXR_LOSSLESS)
 def test_exr_lossless_compressions_are_exact_and_kept(tmp_path, compression):
     import OpenImageIO as oiio
 
@@ -265,7 +266,7 @@ def test_read_into_a_callers_array_gives_the_same_values(tmp_path, name, depth, 
 
 def test_stored_halves_are_written_as_they_are(tmp_path):
     report = images.WriteReport("x", "half")
-    stored = images.to_stored(np.array([[[1e6, -1e6, 0.5]]], np.float32), "half", report)
+    stored = quantise.to_stored(np.array([[[1e6, -1e6, 0.5]]], np.float32), "half", report)
     assert stored.dtype == np.float16 and report.clamped == 2
     path = tmp_path / "s.exr"
     images.write_image(path, stored, depth="half")
@@ -280,5 +281,6 @@ def test_rgbe_values_are_what_a_radiance_file_holds(tmp_path):
     path = tmp_path / "x.hdr"
     images.write_image(path, img)
     back, _ = images.read_image(path)
-    np.testing.assert_array_equal(images.rgbe_values(img), back)
+    np.testing.assert_array_equal(quantise.rgbe_values(img), back)
     assert not np.array_equal(back, img)            # the format does lose precision
+

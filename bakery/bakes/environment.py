@@ -20,6 +20,7 @@ from bakery.bakes.common import (
     read_normal_map,
 )
 from bakery.io import images
+from bakery.io.quantise import HALF_MAX, rgbe_values, to_stored
 from bakery.ops import cube as cm
 from bakery.report import Report
 
@@ -127,7 +128,7 @@ def _faces_as_stored(report: Report, sampler, size: int, options: dict, output, 
             total += cm.face_sum(face)
         with report.timed("write"):
             (encoded,), tag, depth = encode_for(output, depth, [face])
-            kept = images.to_stored(encoded, depth, clamps)
+            kept = to_stored(encoded, depth, clamps)
             keep(index, kept, tag, depth)
         with report.timed("error estimate"):
             mine = picked[(picked >= index * per_face) & (picked < (index + 1) * per_face)]
@@ -200,14 +201,14 @@ def _write_cube_texture(report: Report, output, levels: list, fmt: str, quality:
 def held_values(stored: np.ndarray, depth: str, tag: str, path=None) -> np.ndarray:
     """The linear values an ordinary file holds for the encoded ``stored`` values: the
     writer's quantisation applied (half clamped to its range first), sRGB decoded; for a
-    Radiance HDR ``path``, its RGBE values (:func:`bakery.io.images.rgbe_values`)."""
+    Radiance HDR ``path``, its RGBE values (:func:`bakery.io.quantise.rgbe_values`)."""
     from bakery.ops.color import srgb_to_linear
     from bakery.ops.normals import quantise
 
     if path is not None and images.format_for_path(path) == "hdr":
-        return images.rgbe_values(stored)
+        return rgbe_values(stored)
     if depth == "half":
-        stored = np.clip(stored, -images.HALF_MAX, images.HALF_MAX)
+        stored = np.clip(stored, -HALF_MAX, HALF_MAX)
     held = quantise(stored, depth) if depth != "float" else stored
     return srgb_to_linear(held) if tag == "srgb" else held
 

@@ -13,6 +13,7 @@ import numpy as np
 from bakery.bakes.common import read_cube_linear, read_environment_sampler
 from bakery.io import images
 from bakery.report import Report
+from bakery.values import is_texture_container
 
 #: values of a source made non-negative at a time (in place)
 _CLAMP_BLOCK_VALUES = 1 << 20
@@ -53,7 +54,7 @@ def _source_cube(source, *, source_layout, face_names, convention, rotate, color
     from bakery.ops import cube as cm
 
     latlong = source_layout == "latlong"
-    if source_layout == "auto" and not images.is_texture_container(source):
+    if source_layout == "auto" and not is_texture_container(source):
         try:
             info = images.read_info(source)
             latlong = info.width == 2 * info.height and info.subimages < 6
@@ -159,7 +160,7 @@ def bake_ibl(*, output: Path, source, size, roughness_map, samples, check, sourc
     if irradiance:
         with report.timed("irradiance"):
             cube = ibl.irradiance_cube(faces, irradiance_size)
-            if images.is_texture_container(irradiance):
+            if is_texture_container(irradiance):
                 cubes.write_cube_texture(irradiance, [cube], "rgba16f")
                 report.outputs.append(str(irradiance))
             else:           # one small image: a horizontal cross
@@ -219,7 +220,7 @@ def bake_brdf(*, output: Path, size, samples, multiple_scattering, depth, compre
     from bakery.io.textures import encode_texture
     from bakery.ops import ibl
 
-    if (depth is None and not images.is_texture_container(output)
+    if (depth is None and not is_texture_container(output)
             and images.format_for_path(output) == "png"):
         depth = "16"               # a data table: PNG's 8 bits would step by 1/255
     depth = images.resolve_depth(output, depth)

@@ -1,7 +1,13 @@
-"""Image files through OpenImageIO: float32 arrays in, atomic deterministic files out.
+"""Image files: reading them as float32 arrays and writing float32 arrays to them.
 
-This module (with the rest of ``bakery.io``) is the only code that reads and
-writes image files. Conventions (see README, "Conventions"):
+This module (with the rest of ``bakery.io``) is the only code that reads and writes image
+files: the entry points (:func:`read_info`, :func:`read_image`, :func:`write_image`, mip
+chains, EXR parts, KTX2 and DDS files), what a file holds (:class:`ImageInfo`) and what a
+write did (:class:`WriteReport`), the output format, depth and compression a path takes.
+Its helpers: :mod:`bakery.io.budget` (refusing an image too large to read),
+:mod:`bakery.io.quantise` (the values a file stores), :mod:`bakery.io.encoders` (encoding
+and the atomic write), :mod:`bakery.io.oiio` (OpenImageIO), :mod:`bakery.io.textures`
+(KTX2 and DDS bytes). Conventions (see README, "Conventions"):
 
 * Arrays are ``(H, W, C)`` float32, row 0 the top row of the file.
 * 8- and 16-bit files are normalised to [0, 1] on read; float files are taken
@@ -34,8 +40,18 @@ from typing import Literal
 import numpy as np
 
 from bakery.errors import InputError, OutputError, UsageError
+from bakery.io.budget import check_budget
+from bakery.io.encoders import (
+    LOSSY_FORMATS,
+    PYTHON_WRITTEN,
+    open_written,
+    png_encoder,
+    write_encoded,
+)
 from bakery.io.files import AtomicFile
 from bakery.io.native import quiet_native
+from bakery.io.oiio import error_text, last_error, load_oiio
+from bakery.io.quantise import to_stored
 from bakery.io.textures import Texture
 from bakery.values import (
     COMPRESSION_PROFILES,
@@ -52,14 +68,6 @@ DEPTHS: tuple[str, ...] = ("uint8", "uint16", "half", "float")
 ColorTag = Literal["data", "srgb", "linear"]
 COLOR_TAGS: tuple[str, ...] = ("data", "srgb", "linear")
 _OIIO_COLORSPACE = {"data": "Raw", "srgb": "srgb_rec709_scene", "linear": "lin_rec709_scene"}
-
-#: Largest finite half-float value.
-HALF_MAX = 65504.0
-#: Largest width x height x channels read by default (16384 x 16384 x 4); see
-#: :func:`sample_budget`.
-DEFAULT_MAX_SAMPLES = 16384 * 16384 * 4
-#: Full-size float32 copies of an input a bake may hold at once (estimate of peak memory).
-PEAK_COPIES = 4
 
 
 @dataclass(frozen=True)
@@ -98,12 +106,6 @@ class WriteReport:
     encoder: str = ""  # what encoded the file (fpng, zlib 6, openexr, ...)
 
 
-def _oiio():
-    import OpenImageIO as oiio  # imported lazily: `bakery --help` stays fast
-
-    return oiio
-
-
 # --------------------------------------------------------------------------- reading
 
 def _check_readable(path: Path) -> None:
@@ -118,7 +120,7 @@ def _check_readable(path: Path) -> None:
 
 
 def _open_input(path: Path):
-    oiio = _oiio()
+    oiio = load_oiio()
     _check_readable(path)
     config = oiio.ImageSpec()
     config.attribute("oiio:UnassociatedAlpha", 1)
@@ -128,54 +130,11 @@ def _open_input(path: Path):
         raise InputError(f"cannot read {path} as an image: its header is damaged ({exc})",
                          hint="re-export the file") from None
     if inp is None:
-        msg = _error_text(oiio) or "unknown reason"
+        msg = error_text(oiio) or "unknown reason"
         raise InputError(f"cannot read {path} as an image: {msg}",
                          hint="is it an image file of a format OpenImageIO reads, "
                               "and is the extension right?")
     return inp
-
-
-def sample_budget() -> int:
-    """Largest width x height x channels bakery reads (``BAKERY_MAX_SAMPLES``, or
-    :data:`DEFAULT_MAX_SAMPLES`)."""
-    text = os.environ.get("BAKERY_MAX_SAMPLES", "")
-    try:
-        return int(text) if text else DEFAULT_MAX_SAMPLES
-    except ValueError:
-        raise UsageError(f"BAKERY_MAX_SAMPLES must be a whole number, not '{text}'") from None
-
-
-def available_memory() -> int | None:
-    """Bytes of memory available to a new allocation (Linux ``MemAvailable``), or None."""
-    try:
-        with open("/proc/meminfo") as f:
-            for line in f:
-                if line.startswith("MemAvailable:"):
-                    return int(line.split()[1]) * 1024
-    except (OSError, ValueError, IndexError):
-        return None
-    return None
-
-
-def check_budget(path: Path, width: int, height: int, channels: int) -> None:
-    """Refuse, before any allocation, an image beyond the sample budget or this machine's
-    memory (its float32 copy times :data:`PEAK_COPIES`, the most a bake holds at once)."""
-    samples = int(width) * int(height) * int(channels)
-    budget = sample_budget()
-    if width < 1 or height < 1 or channels < 1:
-        raise InputError(f"{path} claims an empty image ({width} x {height} x {channels})",
-                         hint="the header is damaged; re-export the file")
-    if samples > budget:
-        raise InputError(f"{path} is {width} x {height} x {channels} channels: beyond bakery's "
-                         f"budget of {budget:,} samples",
-                         hint="is the header right? To read it anyway, raise the budget with "
-                              "--max-samples N or BAKERY_MAX_SAMPLES=N")
-    need = samples * 4 * PEAK_COPIES
-    have = available_memory()
-    if have is not None and need > have:
-        raise InputError(f"{path} is {width} x {height} x {channels} channels: a bake of it "
-                         f"needs about {need / 2**30:.1f} GiB, and {have / 2**30:.1f} GiB are "
-                         "available", hint="free memory, or bake a smaller image")
 
 
 def _info_from_spec(path: Path, inp, spec, subimages: int, names: tuple[str, ...]) -> ImageInfo:
@@ -199,7 +158,7 @@ def _count_subimages(inp) -> tuple[int, tuple[str, ...]]:
     while inp.seek_subimage(n, 0):
         names.append(inp.spec().get_string_attribute("name", ""))
         n += 1
-    _error_text(inp)  # clear the error the failed seek past the last subimage left behind
+    error_text(inp)  # clear the error the failed seek past the last subimage left behind
     inp.seek_subimage(0, 0)
     return max(n, 1), tuple(names)
 
@@ -315,7 +274,7 @@ def _read_image(path: Path, subimage: int, into=None) -> tuple[np.ndarray, Image
             info = _info_from_spec(path, inp, spec, n, names)
             out = into(info)
             if not _read_rows_into(inp, spec, subimage, out):
-                msg = _error_text(inp) or _error_text(_oiio()) or "read failed"
+                msg = error_text(inp) or error_text(load_oiio()) or "read failed"
                 raise InputError(f"cannot read the pixels of {path}: {msg}",
                                  hint="the file looks truncated or corrupt; re-export it")
             return out, info
@@ -326,7 +285,7 @@ def _read_image(path: Path, subimage: int, into=None) -> tuple[np.ndarray, Image
                              f"{spec.nchannels}", hint="free memory, or bake a smaller image") \
                 from None
         if pixels is None or inp.has_error:
-            msg = _error_text(inp) or _error_text(_oiio()) or "read failed"
+            msg = error_text(inp) or error_text(load_oiio()) or "read failed"
             raise InputError(f"cannot read the pixels of {path}: {msg}",
                              hint="the file looks truncated or corrupt; re-export it")
         pixels = np.asarray(pixels, dtype=np.float32)
@@ -401,7 +360,7 @@ def write_texture(path: str | os.PathLike, tex: Texture, *, zstd_level: int | No
 
 def format_for_path(path: str | os.PathLike) -> str:
     """OpenImageIO's writer name for ``path``'s extension, or :class:`OutputError`."""
-    oiio = _oiio()
+    oiio = load_oiio()
     ext = Path(path).suffix.lower().lstrip(".")
     if not ext:
         raise OutputError(f"output {path} has no extension",
@@ -448,51 +407,6 @@ def check_compression(compression: str | None) -> str:
                          hint=f"use one of {', '.join(EXR_LOSSLESS)} (lossless) or "
                               f"{', '.join(EXR_LOSSY)} (lossy)")
     return compression.lower()
-
-
-#: values quantised at a time (a block of rows): bounds the float temporary to 16 MiB
-QUANTISE_BLOCK = 1 << 22
-
-
-def to_stored(pixels: np.ndarray, depth: str, report: WriteReport) -> np.ndarray:
-    """Float32 ``pixels`` as the sample type a file of ``depth`` stores (uint8, uint16,
-    float16, float32), values outside its range clamped and counted in ``report``: what
-    the writers do, for a caller that keeps its outputs in that type until it writes them
-    (the writers take such arrays as they are)."""
-    return _quantise(pixels, depth, report)
-
-
-def _quantise(pixels: np.ndarray, depth: str, report: WriteReport) -> np.ndarray:
-    """Convert float32 pixels to the stored sample type (no float64 copies)."""
-    if depth == "half" and pixels.dtype == np.float16:   # already the stored halves
-        return pixels
-    if depth in ("uint8", "uint16"):
-        top = np.float32(255.0 if depth == "uint8" else 65535.0)
-        # two reductions decide whether anything is outside (the usual case: nothing)
-        if pixels.size and (pixels.min() < 0.0 or pixels.max() > 1.0):
-            outside = int(np.count_nonzero((pixels < 0.0) | (pixels > 1.0)))
-            report.clamped += outside
-            report.warnings.append(f"{outside} values outside [0, 1] clipped for {depth}")
-        out = np.empty(pixels.shape, np.uint8 if depth == "uint8" else np.uint16)
-        rows = max(1, QUANTISE_BLOCK // max(1, pixels.shape[1] * pixels.shape[2]))
-        for start in range(0, pixels.shape[0], rows):
-            # scale, clip, round a block of rows at a time: the same values as clipping to
-            # [0, 1] first, without a full-size float copy
-            work = pixels[start:start + rows] * top
-            np.clip(work, np.float32(0.0), top, out=work)
-            np.rint(work, out=work)
-            out[start:start + rows] = work
-        return out
-    if depth == "half":
-        # two reductions decide whether anything is outside (the usual case: nothing)
-        outside = pixels.size and (pixels.min() < -HALF_MAX or pixels.max() > HALF_MAX)
-        over = int(np.count_nonzero(np.abs(pixels) > HALF_MAX)) if outside else 0
-        if over:
-            report.clamped += over
-            report.warnings.append(f"{over} values beyond +-65504 clamped to the half range")
-            pixels = np.clip(pixels, -HALF_MAX, HALF_MAX, dtype=np.float32)
-        return pixels.astype(np.float16)
-    return np.ascontiguousarray(pixels, dtype=np.float32)
 
 
 def _prepare(path: Path, pixels: np.ndarray, depth: str | None) -> tuple[np.ndarray, str]:
@@ -554,230 +468,6 @@ def _spec(oiio, pixels: np.ndarray, depth: str, fmt: str, *, compression: str | 
     return spec
 
 
-_LOSSY_FORMATS = ("jpeg", "webp", "hdr")
-#: JPEG quality (Pillow's scale, 1-95 recommended, 100 max); OpenImageIO's default is 98.
-JPEG_QUALITY = 98   # hdr: RGBE shares one exponent per texel
-
-
-#: Formats whose OpenImageIO writer can report success on a failed write (a full disk): their
-#: files are decoded in full and compared with what was meant before they replace anything.
-#: The others report write errors; their files are checked by header (parts, sizes, channels),
-#: as are PNGs that bakery encodes in memory and Python writes (fpng, bakery's encoder):
-#: Python's writes and ``fsync`` raise on a full disk.
-_READ_BACK_FORMATS = ("png",)
-_PYTHON_WRITTEN = ("fpng", "png")
-
-
-def _open_written(oiio, tmp: str, path: Path, config=None):
-    """The just-written temporary file opened for reading, or :class:`OutputError`."""
-    inp = oiio.ImageInput.open(tmp, config) if config is not None else \
-        oiio.ImageInput.open(tmp)
-    if inp is None:
-        _error_text(oiio)
-        raise OutputError(f"cannot write {path}: the written file does not read back",
-                          hint="is the disk full? The older file (if any) is intact")
-    return inp
-
-
-def _verify_written(tmp: str, path: Path, fmt: str, parts: list[tuple[np.ndarray, object]],
-                    lossless: bool, encoder: str = "") -> None:
-    """Read back what was written to ``tmp``: every part's size and channels, and for the
-    formats of :data:`_READ_BACK_FORMATS` that OpenImageIO wrote every pixel, equal to what
-    was meant. OpenImageIO's PNG writer reports success on a full disk; this is where such
-    a file is caught."""
-    full = fmt in _READ_BACK_FORMATS and encoder not in _PYTHON_WRITTEN
-    oiio = _oiio()
-    config = oiio.ImageSpec()
-    config.attribute("oiio:UnassociatedAlpha", 1)
-    inp = _open_written(oiio, tmp, path, config)
-    try:
-        for i, (data, spec) in enumerate(parts):
-            if not inp.seek_subimage(i, 0):
-                raise OutputError(f"cannot write {path}: part {i} is missing from the file",
-                                  hint="is the disk full?")
-            got = inp.spec()
-            if (got.width, got.height, got.nchannels) != (spec.width, spec.height,
-                                                          spec.nchannels):
-                raise OutputError(f"cannot write {path}: the file reads back as "
-                                  f"{got.width}x{got.height}x{got.nchannels}")
-            if not full:
-                continue
-            back = inp.read_image(i, 0, 0, spec.nchannels, str(data.dtype) if lossless
-                                  else "float")
-            if back is None or inp.has_error:
-                msg = _error_text(inp) or _error_text(oiio)
-                raise OutputError(f"cannot write {path}: the written file is damaged "
-                                  f"({' '.join(msg.split()) or 'truncated'})",
-                                  hint="is the disk full? The older file (if any) is intact")
-            if lossless and not np.array_equal(np.asarray(back).reshape(data.shape), data):
-                raise OutputError(f"cannot write {path}: the pixels read back differ from "
-                                  "those written", hint="this is a bug; please report it")
-    finally:
-        inp.close()
-
-
-def _write_subimages(path: Path, fmt: str, parts: list[tuple[np.ndarray, object]],
-                     lossless: bool = True, encoder: str = "",
-                     png_deflate: tuple[str, int] = ("zlib", 6),
-                     colorspace: str = "data") -> None:
-    """Encode ``parts`` (data, spec) into one file through :class:`AtomicFile`, checking the
-    encoder's status at every step and reading the result back before it replaces ``path``.
-    ``encoder`` ``fpng`` / ``png`` take a PNG through fpng / bakery's encoder (with
-    ``png_deflate``: the deflate and its level), tagged ``colorspace``; anything else
-    goes through OpenImageIO."""
-    lossless = lossless and fmt not in _LOSSY_FORMATS
-
-    def verify(tmp: str) -> None:
-        _verify_written(tmp, path, fmt, parts, lossless, encoder)
-
-    with quiet_native(), AtomicFile(path, verify) as tmp:
-        if fmt == "jpeg":
-            _encode_jpeg(tmp, path, parts)
-        elif encoder == "fpng":
-            _encode_fpng(tmp, path, parts, colorspace)
-        elif encoder == "png":
-            _encode_png(tmp, path, parts, *png_deflate, colorspace)
-        else:
-            _encode(tmp, path, fmt, parts)
-
-
-def _encode_jpeg(tmp: str, path: Path, parts: list[tuple[np.ndarray, object]]) -> None:
-    """JPEG through Pillow, encoded in memory and written by Python, whose write errors are
-    errors: libjpeg inside OpenImageIO calls exit() when its output fails (a full disk)."""
-    import io
-
-    from PIL import Image
-
-    (data, _), = parts
-    if data.shape[2] not in (1, 3):
-        raise OutputError(f"{path}: JPEG holds 1 or 3 channels, not {data.shape[2]}",
-                          hint="write .png to keep an alpha channel")
-    image = Image.fromarray(data[..., 0] if data.shape[2] == 1 else data)
-    buf = io.BytesIO()
-    image.save(buf, format="JPEG", quality=JPEG_QUALITY, subsampling="4:2:0", optimize=False)
-    try:
-        with open(tmp, "wb") as f:
-            f.write(buf.getvalue())
-    except OSError as exc:
-        raise OutputError(f"cannot write {path}: {exc.strerror}",
-                          hint="is the disk full? The older file (if any) is intact") from exc
-
-
-def png_encoder(data: np.ndarray, compression: str | None) -> tuple[str, str, int]:
-    """How a PNG of ``data`` (stored samples) is encoded at ``compression``: ``(encoder,
-    deflate, level)``. The encoder is ``fpng`` for 8-bit RGB and RGBA at ``fast`` /
-    ``default`` (the default), else ``png``: bakery's own (:mod:`bakery.io.png`, deflate on
-    every core), with ISA-L's deflate (``isal``) by intent or zlib (``small``, or an
-    explicit zlib level). A missing optional encoder falls back to zlib at the level."""
-    profile = COMPRESSION_PROFILES.get(compression or "default")
-    if profile is None:                      # an explicit zlib level
-        return "png", "zlib", int(compression)
-    rgb_encoder, deflate, level = profile[0]
-    if (rgb_encoder == "fpng" and data.dtype == np.uint8 and data.ndim == 3
-            and data.shape[2] in (3, 4)):
-        try:
-            import fpng  # noqa: F401 -- a dependency; a missing one falls back to zlib
-        except ImportError:
-            return "png", "zlib", 6
-        return "fpng", "", 0
-    if deflate == "isal":
-        try:
-            import isal  # noqa: F401 -- a dependency; a missing one falls back to zlib
-        except ImportError:
-            return "png", "zlib", 6 if level == 3 else level
-    return "png", deflate, level
-
-
-def _write_bytes(tmp: str, path: Path, encoded: bytes | list[bytes]) -> None:
-    try:
-        with open(tmp, "wb") as f:
-            f.writelines([encoded] if isinstance(encoded, bytes) else encoded)
-    except OSError as exc:
-        raise OutputError(f"cannot write {path}: {exc.strerror}",
-                          hint="is the disk full? The older file (if any) is intact") from exc
-
-
-def _encode_png(tmp: str, path: Path, parts: list[tuple[np.ndarray, object]],
-                deflate: str, level: int, colorspace: str) -> None:
-    """PNG through bakery's parallel encoder, in memory, written by Python."""
-    from bakery.io.png import encode_png_chunks
-    from bakery.ops.parallel import default_threads
-
-    (data, _), = parts
-    _write_bytes(tmp, path, encode_png_chunks(data, level=level, colorspace=colorspace,
-                                              threads=default_threads(), deflate=deflate))
-
-
-def _encode_fpng(tmp: str, path: Path, parts: list[tuple[np.ndarray, object]],
-                 colorspace: str) -> None:
-    """8-bit RGB(A) PNG through fpng, encoded in memory and written by Python, with the
-    colour chunks OpenImageIO would write put after the header."""
-    import fpng
-
-    from bakery.io.png import colour_chunks
-
-    (data, _), = parts
-    encoded = fpng.from_ndarray(np.ascontiguousarray(data))
-    header = 8 + 25                      # signature, IHDR (13 bytes + length, type, CRC)
-    _write_bytes(tmp, path, encoded[:header] + colour_chunks(colorspace) + encoded[header:])
-
-
-def _encode(tmp: str, path: Path, fmt: str, parts: list[tuple[np.ndarray, object]]) -> bool:
-    """Encode ``parts`` into the file ``tmp``, checking the encoder's status at every step."""
-    oiio = _oiio()
-    out = oiio.ImageOutput.create(fmt)
-    if out is None:
-        raise OutputError(f"no writer for {path}: {_error_text(oiio)}")
-    specs = [spec for _, spec in parts]
-    ok = out.open(tmp, specs) if len(specs) > 1 else out.open(tmp, specs[0])
-    if not ok:
-        raise OutputError(f"cannot open {path} for writing: {_oiio_message(out)}")
-    try:
-        for i, (data, spec) in enumerate(parts):
-            if i and not out.open(tmp, spec, "AppendSubimage"):
-                raise OutputError(f"{path}: cannot append part {i}: {_oiio_message(out)}",
-                                  hint="this format may not hold several images; use .exr")
-            if not out.write_image(data):
-                raise OutputError(f"cannot write {path}: {_oiio_message(out)}",
-                                  hint="is the disk full? The older file (if any) is intact")
-    finally:
-        if not out.close():
-            raise OutputError(f"cannot finish writing {path}: {_oiio_message(out)}",
-                              hint="is the disk full? The older file (if any) is intact")
-        _error_text(oiio)   # drop what the libraries left in the global error state
-    return True
-
-
-def _oiio_message(obj) -> str:
-    """The last OpenImageIO error of ``obj``, on one line (libpng's own messages folded in)."""
-    return _error_text(obj) or _error_text(_oiio()) or "unknown reason"
-
-
-def _error_text(source) -> str:
-    """``source.geterror()`` on one line; a message that is not UTF-8 (from a damaged file's
-    bytes) is replaced by a note instead of raising."""
-    try:
-        text = source.geterror() or ""
-    except UnicodeDecodeError:
-        return "the library's message holds bytes of the damaged file"
-    return " ".join(text.split())
-
-
-def rgbe_values(pixels: np.ndarray) -> np.ndarray:
-    """The values a Radiance HDR file holds for RGB ``pixels`` (float32, ``(..., 3)``):
-    Ward's RGBE, one shared exponent per texel from the largest channel, mantissas
-    truncated to 8 bits, decoded as ``m * 2^(e - 136)``; exactly what OpenImageIO writes
-    and reads back (tested). Channels beyond three are dropped by the format."""
-    rgb = np.asarray(pixels, np.float32)[..., :3].astype(np.float64)
-    top = rgb.max(axis=-1)
-    mantissa, exponent = np.frexp(top)
-    shown = top > 1e-32
-    scale = np.where(shown, mantissa * 256.0 / np.where(shown, top, 1.0), 0.0)
-    codes = np.floor(rgb * scale[..., None])
-    step = np.ldexp(1.0, np.where(shown, exponent - 8, 0).astype(np.int32))
-    return np.where(shown[..., None], codes * step[..., None], 0.0).astype(np.float32)
-
-
 def is_lossless(path: str | os.PathLike, compression: str | None = None) -> bool:
     """Whether ``path``'s format (with ``compression``) stores values exactly, up to the
     sample type's quantisation (JPEG, WebP, Radiance HDR and lossy EXR codecs do not)."""
@@ -787,7 +477,7 @@ def is_lossless(path: str | os.PathLike, compression: str | None = None) -> bool
 def _lossless(fmt: str, compression: str | None) -> bool:
     if fmt == "openexr" and compression is not None:
         return compression.split(":")[0].lower() in EXR_LOSSLESS
-    return fmt not in _LOSSY_FORMATS
+    return fmt not in LOSSY_FORMATS
 
 
 def write_image(path: str | os.PathLike, pixels: np.ndarray, *, depth: str | None = None,
@@ -822,16 +512,16 @@ def write_image(path: str | os.PathLike, pixels: np.ndarray, *, depth: str | Non
                               hint="this is a bug in the op; please report it")
         data = np.ascontiguousarray(pixels)
     else:
-        data = _quantise(pixels, depth, report)
-    spec = _spec(_oiio(), pixels, depth, fmt, compression=compression, colorspace=colorspace,
+        data = to_stored(pixels, depth, report)
+    spec = _spec(load_oiio(), pixels, depth, fmt, compression=compression, colorspace=colorspace,
                  channel_names=channel_names, alpha=alpha, attributes=attributes)
     encoder, deflate, level = png_encoder(data, compression) if fmt == "png" else (fmt, "", 0)
     report.encoder = f"{deflate} {level}" if encoder == "png" else encoder
-    if encoder in _PYTHON_WRITTEN and attributes:   # header attributes: OpenImageIO's writer
+    if encoder in PYTHON_WRITTEN and attributes:   # header attributes: OpenImageIO's writer
         level = spec.get_int_attribute("png:compressionLevel", 6)
         encoder, report.encoder = "oiio", f"zlib {level} (OpenImageIO)"
-    _write_subimages(path, fmt, [(data, spec)], lossless=_lossless(fmt, compression),
-                     encoder=encoder, png_deflate=(deflate, level), colorspace=colorspace)
+    write_encoded(path, fmt, [(data, spec)], lossless=_lossless(fmt, compression),
+                  encoder=encoder, png_deflate=(deflate, level), colorspace=colorspace)
     return report
 
 
@@ -848,12 +538,12 @@ def write_image_chain(path: str | os.PathLike, levels: Sequence[np.ndarray], *,
     if fmt != "openexr":
         raise UsageError(f"{path}: a mip chain in one file needs .exr (or .ktx2 / .dds)",
                          hint="OpenImageIO writes mipmapped EXR; TIFF, PNG hold one level")
-    oiio = _oiio()
+    oiio = load_oiio()
     report = WriteReport(str(path), resolve_depth(path, depth))
     parts = []
     for level in levels:
         pixels, depth = _prepare(path, level, depth)
-        data = _quantise(pixels, depth, report)
+        data = to_stored(pixels, depth, report)
         spec = _spec(oiio, pixels, depth, fmt, compression=compression, colorspace=colorspace,
                      channel_names=channel_names, alpha=alpha)
         spec.tile_width = spec.tile_height = 64
@@ -862,7 +552,7 @@ def write_image_chain(path: str | os.PathLike, levels: Sequence[np.ndarray], *,
         parts.append((data, spec))
 
     def verify(tmp: str) -> None:
-        inp = _open_written(oiio, tmp, path)
+        inp = open_written(oiio, tmp, path)
         try:
             for index, (data, _) in enumerate(parts):
                 if not inp.seek_subimage(0, index):
@@ -881,18 +571,18 @@ def write_image_chain(path: str | os.PathLike, levels: Sequence[np.ndarray], *,
                 mode = "Create" if index == 0 else "AppendMIPLevel"
                 if not out.open(tmp, spec, mode) or not out.write_image(data):
                     raise OutputError(f"cannot write {path} (level {index}): "
-                                      f"{_oiio_message(out)}",
+                                      f"{last_error(out)}",
                                       hint="is the disk full? The older file is intact")
         finally:
             closed = out.close()
-            message = "" if closed else _oiio_message(out)
+            message = "" if closed else last_error(out)
             # OpenImageIO's OpenEXR writer finishes a small mipmapped file only when the
             # writer itself is released: release it before the file is read back
             del out
             if not closed:
                 raise OutputError(f"cannot finish writing {path}: {message}",
                                   hint="is the disk full? The older file (if any) is intact")
-            _error_text(oiio)
+            error_text(oiio)
     return report
 
 
@@ -909,7 +599,7 @@ def read_mip_levels(path: str | os.PathLike) -> list[np.ndarray]:
                 px = inp.read_image("float")
                 if px is None:
                     raise InputError(f"cannot read level {len(out)} of {path}: "
-                                     f"{_error_text(inp) or 'damaged'}")
+                                     f"{error_text(inp) or 'damaged'}")
                 out.append(np.asarray(px, np.float32).reshape(spec.height, spec.width,
                                                               spec.nchannels))
             return out
@@ -925,13 +615,13 @@ def write_parts(path: str | os.PathLike, parts: Sequence[tuple[str, np.ndarray]]
     fmt = format_for_path(path)
     if fmt != "openexr":
         raise UsageError(f"{path}: named parts need an .exr file")
-    oiio = _oiio()
+    oiio = load_oiio()
     report = None
     prepared = []
     for name, pixels in parts:
         pixels, d = _prepare(path, pixels, depth)
         report = report or WriteReport(str(path), d)
-        data = _quantise(pixels, d, report)
+        data = to_stored(pixels, d, report)
         spec = _spec(oiio, pixels, d, fmt, compression=compression, colorspace=colorspace,
                      channel_names=None, name=name, attributes=attributes)
         if prepared:  # OpenEXR parts must share one display window: the first part's
@@ -939,6 +629,6 @@ def write_parts(path: str | os.PathLike, parts: Sequence[tuple[str, np.ndarray]]
             spec.full_x, spec.full_y = first.full_x, first.full_y
             spec.full_width, spec.full_height = first.full_width, first.full_height
         prepared.append((data, spec))
-    _write_subimages(path, fmt, prepared, lossless=_lossless(fmt, compression))
+    write_encoded(path, fmt, prepared, lossless=_lossless(fmt, compression))
     assert report is not None
     return report

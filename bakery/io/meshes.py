@@ -67,7 +67,7 @@ def check_mesh_budget(path, vertices: int, triangles: int, extra_bytes: int = 0)
     or triangles, or one whose load (:data:`LOAD_BYTES_PER_ELEMENT` per element, plus
     ``extra_bytes`` of buffers) needs more memory than is available. :class:`InputError`
     naming ``path``."""
-    from bakery.io.images import available_memory
+    from bakery.io.budget import available_memory
 
     budget = mesh_budget()
     for count, what in ((vertices, "vertices"), (triangles, "triangles")):

@@ -147,7 +147,7 @@ def check_specular_budget(size: int, samples: int, convention: str, *,
     (:func:`specular_work`) are beyond :func:`max_lookups`; each message names the
     options to lower. ``source_face`` None: the source's part is checked later."""
     from bakery.errors import BakeError
-    from bakery.io.images import available_memory, sample_budget
+    from bakery.io.budget import available_memory, sample_budget
 
     budget = sample_budget()
     cubes = [(size, "--size", "the specular cube")]

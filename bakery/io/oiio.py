@@ -1,0 +1,33 @@
+"""OpenImageIO as the image readers and writers of :mod:`bakery.io` use it.
+
+The library is imported on first use (:func:`load_oiio`), so ``bakery --help``, ``bakery plan``
+and the modules that import this one stay fast. Its error messages are read through
+:func:`error_text`, which puts them on one line and never raises on a message holding the
+bytes of a damaged file.
+"""
+
+from __future__ import annotations
+
+
+def load_oiio():
+    """The ``OpenImageIO`` module, imported on the first call."""
+    import OpenImageIO as oiio  # imported lazily: `bakery --help` stays fast
+
+    return oiio
+
+
+def error_text(source) -> str:
+    """``source.geterror()`` on one line; a message that is not UTF-8 (from a damaged file's
+    bytes) is replaced by a note instead of raising. Reading the message clears it."""
+    try:
+        text = source.geterror() or ""
+    except UnicodeDecodeError:
+        return "the library's message holds bytes of the damaged file"
+    return " ".join(text.split())
+
+
+def last_error(obj) -> str:
+    """The last OpenImageIO error of ``obj`` (an ``ImageInput`` or ``ImageOutput``), or
+    failing that the library's global one (libpng's own messages land there), on one line;
+    ``unknown reason`` when neither holds one."""
+    return error_text(obj) or error_text(load_oiio()) or "unknown reason"
