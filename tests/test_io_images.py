@@ -2,10 +2,13 @@
 
 from __future__ import annotations
 
+import ast
 import hashlib
+from pathlib import Path
 
 import numpy as np
 import pytest
+from support import run_subprocess
 
 from bakery.errors import InputError, OutputError, UsageError
 from bakery.io import images, quantise
@@ -284,3 +287,22 @@ def test_rgbe_values_are_what_a_radiance_file_holds(tmp_path):
     np.testing.assert_array_equal(quantise.rgbe_values(img), back)
     assert not np.array_equal(back, img)            # the format does lose precision
 
+
+def test_io_modules_import_no_private_names():
+    """A helper one module of ``bakery.io`` uses from another has a public name."""
+    found = []
+    for path in sorted(Path(images.__file__).parent.glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("bakery"):
+                found += [f"{path.name}:{node.lineno} {node.module}.{alias.name}"
+                          for alias in node.names if alias.name.startswith("_")]
+    assert found == []
+
+
+def test_importing_images_loads_no_codec_or_compiler():
+    """OpenImageIO, the encoders' packages and numba load on first use, not on import."""
+    lazy = ("OpenImageIO", "numba", "PIL", "fpng", "isal", "etcpak", "texture2ddecoder")
+    res = run_subprocess("-c", "import sys, bakery.io.images, bakery.io.encoders\n"
+                               f"print([m for m in {lazy!r} if m in sys.modules])")
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.strip() == "[]"
