@@ -14,13 +14,13 @@ from bakery.errors import OutputError
 from bakery.io import images
 from bakery.io.files import (
     AtomicFile,
-    identity,
     is_temp_name,
     leftover_temps,
     temp_name,
     write_bytes_atomic,
     write_text,
 )
+from bakery.io.paths import Claims, identity
 
 
 def _height(tmp_path: Path) -> Path:
@@ -118,6 +118,35 @@ def test_identity_sees_through_links(tmp_path):
     assert identity(a) == identity(tmp_path / "b") == identity(tmp_path / "c")
     assert identity(tmp_path / "x" / ".." / "a") == identity(a)
 
+
+
+def test_claims_refuse_a_write_onto_a_read_or_another_write_whatever_the_spelling(tmp_path):
+    from bakery.registry import MipFamily
+
+    a = tmp_path / "a.png"
+    a.write_bytes(b"1")
+    os.link(a, tmp_path / "hard.png")
+    (tmp_path / "soft.png").symlink_to(a)
+    claims = Claims()
+    claims.read(a, "input a")
+    for spelling in (tmp_path / "hard.png", tmp_path / "soft.png", tmp_path / "x" / ".." / "a.png"):
+        clash = claims.write(spelling, "p")
+        assert clash.read and clash.other == "input a" and clash.path == str(a)
+    assert claims.write(tmp_path / "o.png", "p") is None
+    assert claims.write(tmp_path / "." / "o.png", "p") is None          # one owner, one file
+    clash = claims.write(tmp_path / "o.png", "q")
+    assert not clash.read and clash.other == "p"
+    assert claims.write_family(MipFamily(tmp_path / "m.png"), "p") is None
+    clash = claims.write(tmp_path / "m_mip2.png", "q")                 # a level of p's family
+    assert clash.mip and clash.other == "p"
+    assert claims.write(tmp_path / "n_mip1.png", "q") is None
+    clash = claims.write_family(MipFamily(tmp_path / "n.png"), "p")    # q writes a level
+    assert clash.mip and clash.other == "q"
+    claims.read(tmp_path / "r_mip1.png", "input r")
+    clash = claims.write_family(MipFamily(tmp_path / "r.png"), "p")
+    assert clash.read and clash.mip and clash.other == "input r"
+    assert claims.written() == [(str(tmp_path / n), o) for n, o in (
+        ("o.png", "p"), ("n_mip1.png", "q"), ("m.png", "p"), ("r.png", "p"))]   # no refused one
 
 def test_leftovers_are_found_by_pattern_and_age(tmp_path):
     old = tmp_path / ".out.png.abcd1234.partial.png"

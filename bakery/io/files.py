@@ -1,4 +1,4 @@
-"""Writes that cannot lie, and the identity of files.
+"""Writes that cannot lie (the identity of files is :mod:`bakery.io.paths`).
 
 Every file bakery writes goes through :class:`AtomicFile`:
 
@@ -292,23 +292,6 @@ def write_text(path: str | os.PathLike, text: str) -> bool:
             raise OutputError(f"cannot write {path}: {exc.strerror}") from exc
         return True
     return write_bytes_atomic(path, data)
-
-
-
-def identity(path: str | os.PathLike) -> tuple:
-    """One key per file, whatever its spelling: ``(device, inode)`` for an existing file
-    (hard links and symbolic links included), else its canonical path."""
-    try:
-        real = os.path.realpath(path)
-    except ValueError:
-        return ("path", str(path))
-    for candidate in (path, real):   # ``missing/../a`` does not stat; its real path may
-        try:
-            st = os.stat(candidate)
-            return ("inode", st.st_dev, st.st_ino)
-        except (OSError, ValueError):
-            continue
-    return ("path", real)
 
 
 def check_path_text(path: str, what: str) -> None:

@@ -871,7 +871,7 @@ def check_run_files(recipe: Recipe, writes: dict) -> None:
     product's output or the recipe's state (its file, lock, journal or set-aside copy):
     exit 2, the option and the file named."""
     from bakery.errors import UsageError
-    from bakery.io.files import identity
+    from bakery.io.paths import identity
     from bakery.recipe.state import state_path
 
     if all(path is None or str(path) == "-" for path in writes.values()):

@@ -311,45 +311,51 @@ class OpSpec:
                     also_writes: dict | None = None) -> None:
         """Refuse, before any work, a write onto a file the op reads and two writes onto one
         file (mip levels, faces, sidecars and ``also_writes`` such as a report included),
-        whatever the spelling: links and hard links are one file. :class:`ParamError`."""
-        from bakery.io.files import check_path_text, identity
+        whatever the spelling: links and hard links are one file (the rule of
+        :mod:`bakery.io.paths`). :class:`ParamError`."""
+        from bakery.io.files import check_path_text
+        from bakery.io.paths import Claims
 
-        writes: list[tuple[str, object]] = [(f"output {item}", item)
-                                             for item in self.output_files(Path(output), params)]
-        writes += [(f"output {level}", level) for _, item in list(writes)
+        outputs = self.output_files(Path(output), params)
+        # (label, file or mip family, owner): a family's levels on disk are its own files
+        writes: list[tuple[str, object, int]] = [(f"output {item}", item, i)
+                                                 for i, item in enumerate(outputs)]
+        writes += [(f"output {level}", level, i) for i, item in enumerate(outputs)
                    if isinstance(item, MipFamily) for level in item.present()]
-        writes += [(f"{label} {path}", Path(path)) for label, path in (also_writes or {}).items()
+        writes += [(f"{label} {path}", Path(path), len(writes) + i)
+                   for i, (label, path) in enumerate((also_writes or {}).items())
                    if path is not None and str(path) != "-"]
         reads = self.read_files(inputs, params)
-        for label, path in list(reads.items()) + [(w, p) for w, p in writes
+        for label, path in list(reads.items()) + [(w, p) for w, p, _ in writes
                                                   if not isinstance(p, MipFamily)]:
             try:
                 check_path_text(str(path), label.split(" ")[0])
             except UsageError as exc:
                 raise ParamError("output" if label.startswith("output") else None,
                                  exc.message, hint=exc.hint) from None
-        read_ids = {identity(p): label for label, p in reads.items()}
-        seen: dict = {}
-        for label, item in writes:
-            if isinstance(item, MipFamily):
-                real = MipFamily(Path(os.path.realpath(item.base)))
-                hit = next((lab for lab, p in list(reads.items()) + [
-                    (w, p) for w, p in writes if not isinstance(p, MipFamily)
-                    and not w.startswith("output")]
-                    if real.matches(Path(os.path.realpath(p)))), None)
-                if hit:
-                    raise ParamError("output", f"a mip level of {item.base} would overwrite "
-                                     f"the {hit}", hint="choose another output name")
-                continue
-            key = identity(item)
+        claims = Claims()
+        for label, path in reads.items():
+            claims.read(path, label)
+        owners = {owner: (label, item) for label, item, owner in reversed(writes)}
+        for label, item, owner in writes:
             about = "output" if label.startswith("output") else None
-            if key in read_ids:
-                raise ParamError(about, f"the {label} would overwrite the {read_ids[key]}",
+            family = isinstance(item, MipFamily)
+            clash = claims.write_family(item, owner) if family else claims.write(item, owner)
+            if clash is None:
+                continue
+            if clash.read and family:
+                raise ParamError("output", f"a mip level of {item.base} would overwrite the "
+                                 f"{clash.other}", hint="choose another output name")
+            if clash.read:
+                raise ParamError(about, f"the {label} would overwrite the {clash.other}",
                                  hint="write to another file; bakery never replaces what it reads")
-            if key in seen:
-                raise ParamError(about, f"the {label} and the {seen[key]} are one file",
-                                 hint="give each output its own path")
-            seen[key] = label
+            other, other_item = owners[clash.other]
+            if clash.mip and family != isinstance(other_item, MipFamily):
+                base, hit = (item.base, other) if family else (other_item.base, label)
+                raise ParamError("output", f"a mip level of {base} would overwrite the {hit}",
+                                 hint="choose another output name")
+            raise ParamError(about, f"the {label} and the {other} are one file",
+                             hint="give each output its own path")
 
     def __call__(self, *, output, inputs: dict, params: dict, also_writes: dict | None = None):
         """Validate, check the paths, and run: ``inputs`` maps slots to paths, ``params`` the
