@@ -389,8 +389,8 @@ def bake(recipe, products, force, jobs, keep_going, dry_run, depfile, depfile_ta
     """Bake the PRODUCTS of a RECIPE (all when none are named; a batch's name stands for all
     of its products) and what they need."""
     from bakery.recipe import load_recipe
+    from bakery.recipe.outputs import check_run_files
     from bakery.recipe.run import Status, run
-    from bakery.recipe.schema import check_run_files
     from bakery.recipe.summary import (
         SHOWN_AFTER,
         check_depfile_paths,

@@ -19,7 +19,8 @@ from bakery.errors import RecipeError
 from bakery.io import images
 from bakery.recipe import load_recipe
 from bakery.recipe.load import load_text, parse_value
-from bakery.recipe.schema import json_schema, validate
+from bakery.recipe.schema import json_schema
+from bakery.recipe.validate import validate
 
 ROOT = Path(__file__).resolve().parents[1]
 BAKERY = str(Path(sys.executable).parent / "bakery")

@@ -17,7 +17,8 @@ from test_recipe import write_recipe as recipe
 from bakery.errors import RecipeError, RecipeErrors
 from bakery.io import images
 from bakery.recipe import load_recipe
-from bakery.recipe.schema import MAX_PROBLEMS, glob_folders
+from bakery.recipe.batches import glob_folders
+from bakery.recipe.problems import MAX_PROBLEMS
 
 BAKERY = str(Path(sys.executable).parent / "bakery")
 

@@ -13,7 +13,7 @@ def load_recipe(path: str | Path, overrides: dict | None = None,
 
     from bakery.recipe.graph import check_cycles
     from bakery.recipe.load import load_file
-    from bakery.recipe.schema import validate
+    from bakery.recipe.validate import validate
 
     # parsing and validating build hundreds of thousands of small objects and no cycles:
     # the cyclic collector's passes over them would cost a third of the time

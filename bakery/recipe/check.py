@@ -10,7 +10,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from bakery.recipe.schema import Recipe
+from bakery.recipe.model import Recipe
 
 
 @dataclass

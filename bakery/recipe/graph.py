@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from bakery.errors import RecipeError
-from bakery.recipe.schema import Recipe
+from bakery.recipe.model import Recipe
 from bakery.values import did_you_mean
 
 

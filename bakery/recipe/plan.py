@@ -18,7 +18,8 @@ from pathlib import Path
 from bakery import __version__
 from bakery.errors import InputError
 from bakery.recipe.graph import check_cycles, dependencies, needed
-from bakery.recipe.schema import MAX_PROBLEMS, Product, Recipe
+from bakery.recipe.model import Product, Recipe
+from bakery.recipe.problems import MAX_PROBLEMS
 from bakery.recipe.state import State, file_stamp, state_path
 
 

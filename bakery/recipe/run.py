@@ -19,8 +19,8 @@ from pathlib import Path
 
 from bakery.errors import BakeryError
 from bakery.recipe.graph import dependencies
+from bakery.recipe.model import Product, Recipe
 from bakery.recipe.plan import Action, companions, input_path, plan
-from bakery.recipe.schema import Product, Recipe
 from bakery.recipe.state import State, file_stamp, state_path
 
 #: A temporary file untouched this long before a run starts counts as a killed run's leftover.

@@ -1,8 +1,8 @@
 """The op registry: every operation declared once (:mod:`bakery.registry.ops`).
 
 From each :class:`~bakery.registry.spec.OpSpec` come the CLI command's
-options (:mod:`bakery.cli`), recipe validation and ``bakery schema``
-(:mod:`bakery.recipe.schema`), the runner's dispatch (a lookup), the plan's
+options (:mod:`bakery.cli`), recipe validation (:mod:`bakery.recipe.validate`) and
+``bakery schema`` (:mod:`bakery.recipe.schema`), the runner's dispatch (a lookup), the plan's
 output files, the depfile, the duplicate-output check, and the README's
 option tables (:mod:`bakery.registry.docs`, kept equal by a test).
 
