@@ -747,3 +747,17 @@ def test_an_out_of_range_key_is_named_once_at_its_position(workdir, run_cli):
     assert res.code == 3, res.err
     assert "r.yaml:7:11: product 'c': size: -3 is out of range [1, 16384]" in res.err, res.err
     assert "'size'" not in res.err
+
+
+def test_no_private_name_is_imported_across_the_recipe_modules():
+    """The recipe modules share only public names (a helper another module needs is public)."""
+    import ast
+
+    found = []
+    for path in sorted((ROOT / "bakery" / "recipe").glob("*.py")):
+        for node in ast.walk(ast.parse(path.read_text())):
+            if isinstance(node, ast.ImportFrom) and (node.module or "").startswith("bakery"):
+                found += [f"{path.name}:{node.lineno}: {node.module}.{a.name}"
+                          for a in node.names
+                          if a.name.startswith("_") and not a.name.startswith("__")]
+    assert not found, found
