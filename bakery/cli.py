@@ -1,11 +1,12 @@
 """The command line: parse, call one op (or one recipe function), report, exit.
 
-The bake commands (``normal``, ``unwrap``, ``displace``, ``cubemap``, ``equirect``,
-``preview``) are generated from the op registry (:mod:`bakery.registry.ops`): their
-options, types, choices, defaults and help come from the declarations, and a mode
-option (``--space``) chooses among ops that share a command. Exit codes are owned by
+Each bake command is generated from the op registry (:mod:`bakery.registry.ops`), one per
+command name its ops declare: options, types, choices, defaults and help come from the
+declarations, and a mode option (``--space``) chooses among ops that share a command.
+The commands on images, recipes and the cache are written here; ``bakery bench`` is
+:mod:`bakery.bench.commands`. ``bakery --help`` lists them all. Exit codes are owned by
 :mod:`bakery.errors` and listed in README.md.
-Heavy packages (OpenImageIO, trimesh, xatlas, numba) are imported inside the
+Heavy packages (numpy, OpenImageIO, trimesh, xatlas, numba) are imported inside the
 functions that need them, so ``bakery --help`` answers fast.
 """
 
@@ -22,6 +23,7 @@ import traceback
 import click
 
 from bakery import __version__
+from bakery.bench.commands import bench
 from bakery.errors import BakeryError, UsageError, deprecated
 from bakery.registry.spec import Param, ParamError
 
@@ -105,7 +107,7 @@ def _emit_report(report, report_path: str | None, quiet: bool) -> None:
 @click.option("--json", "as_json", is_flag=True, help="Print JSON for machines.")
 def info(path: str, as_json: bool) -> None:
     """Print size, channels, depth, colour space and statistics of an image."""
-    from bakery.bakes.inspect import describe_image
+    from bakery.bakes.describe import describe_image
 
     desc = describe_image(path)
     if as_json:
@@ -437,8 +439,8 @@ def bake(recipe, products, force, jobs, keep_going, dry_run, depfile, depfile_ta
     """Bake the PRODUCTS of a RECIPE (all when none are named; a batch's name stands for all
     of its products) and what they need."""
     from bakery.recipe import load_recipe
+    from bakery.recipe.outputs import check_run_files
     from bakery.recipe.run import Status, run
-    from bakery.recipe.schema import check_run_files
     from bakery.recipe.summary import (
         SHOWN_AFTER,
         check_depfile_paths,
@@ -613,197 +615,7 @@ def _print_cache(info: dict, as_json: bool) -> None:
         click.echo(f"{k.replace('_', ' '):>16}  {v}")
 
 
-@cli.group()
-def bench() -> None:
-    """Benchmarks: time against a baseline measured in the same run, with errors."""
-
-
-def _sizes(text: str) -> tuple[int, ...]:
-    try:
-        sizes = tuple(int(s) for s in text.split(","))
-    except ValueError:
-        raise UsageError(f"--sizes takes comma-separated integers, not '{text}'") from None
-    if not sizes or min(sizes) < 16:
-        raise UsageError(f"--sizes must be at least 16, not '{text}'")
-    return sizes
-
-
-def _bench_options(default_sizes: str):
-    def wrap(f):
-        f = click.option("--sizes", default=default_sizes, show_default=True,
-                         help="Comma-separated sizes.")(f)
-        f = click.option("--repeat", default=3, show_default=True, help="Runs per timing.")(f)
-        f = click.option("--json", "json_path", type=click.Path(),
-                         help="Write the results as JSON.")(f)
-        f = click.option("--plot", "plot_path", type=click.Path(),
-                         help="Plot error against run time (PNG; needs matplotlib).")(f)
-        return f
-    return wrap
-
-
-def _finish_bench(module, result, json_path, plot_path) -> None:
-    click.echo(module.render(result))
-    if json_path:
-        module.write_json(result, json_path)
-    if plot_path and not module.plot(result, plot_path):
-        click.echo("plot skipped: matplotlib is not installed (pip install '.[bench]')", err=True)
-
-
-@bench.command("normals")
-@_bench_options("1024,4096")
-def bench_normals(sizes, repeat, json_path, plot_path):
-    """Kernels x height depths x sizes: time vs numpy reference, angular error."""
-    from bakery.bench import normals as mod
-
-    result = mod.run(_sizes(sizes), repeat, progress=lambda m: click.echo(m, err=True))
-    _finish_bench(mod, result, json_path, plot_path)
-
-
-@bench.command("cubemap")
-@_bench_options("64,256,1024")
-@click.option("--vs-cmft", "vs_cmft", is_flag=True,
-              help="Also run bakery and cmft (on PATH, or BAKERY_CMFT) whole-process on the "
-                   "same .hdr panorama: time and peak memory.")
-def bench_cubemap(sizes, repeat, json_path, plot_path, vs_cmft):
-    """Filters x face sizes: time vs py360convert's e2c, RMS error vs analytic truth."""
-    import os
-
-    from bakery.bench import cubemap as mod
-
-    if vs_cmft:
-        result = mod.vs_cmft(os.environ.get("BAKERY_CMFT"), repeat=repeat,
-                             progress=lambda m: click.echo(m, err=True))
-        click.echo(mod.render_vs_cmft(result))
-        if json_path:
-            mod.write_json(result, json_path)
-        return
-    result = mod.run(_sizes(sizes), repeat, progress=lambda m: click.echo(m, err=True))
-    _finish_bench(mod, result, json_path, plot_path)
-
-
-def _size_bench_options(f=None, *, default: int = 2048, help: str = "Object-space map size."):
-    """The --size, --repeat, --json and --plot options of a one-size benchmark; ``default``
-    and ``help`` are its --size's."""
-    def wrap(f):
-        f = click.option("--size", default=default, show_default=True, help=help)(f)
-        f = click.option("--repeat", default=3, show_default=True, help="Runs per timing.")(f)
-        f = click.option("--json", "json_path", type=click.Path())(f)
-        return click.option("--plot", "plot_path", type=click.Path())(f)
-    return wrap(f) if f is not None else wrap
-
-
-def _run_size_bench(module, size, repeat, json_path, plot_path) -> None:
-    if size < 16:
-        raise UsageError(f"--size must be at least 16, not {size}")
-    result = module.run(size=size, repeat=repeat, progress=lambda m: click.echo(m, err=True))
-    _finish_bench(module, result, json_path, plot_path)
-
-
-@bench.command("mesh")
-@_size_bench_options
-def bench_mesh(size, repeat, json_path, plot_path):
-    """Unwrap vs bare xatlas; raster + object-space bake of a 100k-triangle sphere."""
-    from bakery.bench import mesh as mod
-
-    _run_size_bench(mod, size, repeat, json_path, plot_path)
-
-
-@bench.command("tangents")
-@_size_bench_options
-def bench_tangents(size, repeat, json_path, plot_path):
-    """MikkTSpace: speed, agreement with the reference and Blender, a fresh-process bake."""
-    from bakery.bench import tangents as mod
-
-    _run_size_bench(mod, size, repeat, json_path, plot_path)
-
-
-@bench.command("containers")
-@_size_bench_options(default=1024, help="Side of the normal map (the cube's faces are a "
-                                        "quarter of it).")
-def bench_containers(size, repeat, json_path, plot_path):
-    """KTX2 block formats x encoder profiles: error and time per mip vs uncompressed."""
-    from bakery.bench import containers as mod
-
-    _run_size_bench(mod, size, repeat, json_path, plot_path)
-
-
-@bench.command("ibl")
-@click.option("--size", default=512, show_default=True, help="Source cube face size.")
-@click.option("--out", "out_size", default=128, show_default=True,
-              help="Specular cube face size.")
-@click.option("--json", "json_path", type=click.Path())
-@click.option("--plot", "plot_path", type=click.Path())
-def bench_ibl(size, out_size, json_path, plot_path):
-    """GGX prefilter: error and time over sample counts vs the brute-force reference."""
-    from bakery.bench import ibl as mod
-
-    if size < 8 or out_size < 2:
-        raise UsageError("--size must be at least 8 and --out at least 2")
-    result = mod.run(size=size, out=out_size, progress=lambda m: click.echo(m, err=True))
-    _finish_bench(mod, result, json_path, plot_path)
-
-
-@bench.command("recipe")
-@click.option("--repeat", default=5, show_default=True, help="Runs per timing.")
-@click.option("--products", default=100_000, show_default=True,
-              help="Products of the scale benchmark (0: skip it).")
-@click.option("--json", "json_path", type=click.Path())
-@click.option("--plot", "plot_path", type=click.Path())
-def bench_recipe(repeat, products, json_path, plot_path):
-    """Start-up, a no-op 20-product run, the runner's overhead, and plan/bake at scale."""
-    from bakery.bench import recipe as mod
-
-    result = mod.run(repeat, progress=lambda m: click.echo(m, err=True), products=products)
-    _finish_bench(mod, result, json_path, plot_path)
-
-
-@bench.command("transfer")
-@click.option("--size", default=2048, show_default=True, type=click.IntRange(16),
-              help="Map size.")
-@click.option("--level", default=8, show_default=True, type=click.IntRange(2, 9),
-              help="Icosphere subdivisions of the high mesh (8: 1.3M triangles).")
-@click.option("--ao-rays", default=16, show_default=True, type=click.IntRange(1),
-              help="AO rays (Cycles samples) per texel.")
-@click.option("--json", "json_path", type=click.Path())
-@click.option("--plot", "plot_path", type=click.Path())
-def bench_transfer(size, level, ao_rays, json_path, plot_path):
-    """A normal + AO transfer bake against Blender's Cycles (where bpy is installed)."""
-    from bakery.bench import transfer as mod
-
-    result = mod.run(size, level, ao_rays, progress=lambda m: click.echo(m, err=True))
-    _finish_bench(mod, result, json_path, plot_path)
-
-
-@bench.command("memory")
-@click.option("--sizes", default="2048,8192", show_default=True,
-              help="Comma-separated sizes (normal and object-space maps; panorama width).")
-@click.option("--json", "json_path", type=click.Path())
-@click.option("--plot", "plot_path", type=click.Path())
-def bench_memory(sizes, json_path, plot_path):
-    """Peak memory per texel of the normal, cube map and object-space bakes."""
-    from bakery.bench import memory as mod
-
-    result = mod.run(_sizes(sizes), progress=lambda m: click.echo(m, err=True))
-    _finish_bench(mod, result, json_path, plot_path)
-
-
-@bench.command("batch")
-@click.option("--products", default=40, show_default=True, type=click.IntRange(2),
-              help="Products of the batch recipe.")
-@click.option("--size", default=128, show_default=True, type=click.IntRange(8),
-              help="Height map size of each product.")
-@click.option("--scale", default=10_000, show_default=True, type=click.IntRange(0),
-              help="Products of the no-op/state scale run (0: skip it).")
-@click.option("--json", "json_path", type=click.Path())
-@click.option("--plot", "plot_path", type=click.Path())
-def bench_batch(products, size, scale, json_path, plot_path):
-    """A batch recipe through local -j1/-j2, Dask with 2 workers and the cache in a fresh
-    clone, against direct calls; a no-op run at scale."""
-    from bakery.bench import batch as mod
-
-    result = mod.run(products, size, scale, progress=lambda m: click.echo(m, err=True))
-    _finish_bench(mod, result, json_path, plot_path)
-
+cli.add_command(bench)
 
 _add_global_options(cli)
 

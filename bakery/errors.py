@@ -174,20 +174,6 @@ def raise_if_interrupted() -> None:
         raise Interrupted(_signalled)
 
 
-EXIT_CODES = {
-    0: "success",
-    BakeryError.exit_code: BakeryError.kind,
-    UsageError.exit_code: UsageError.kind,
-    RecipeError.exit_code: RecipeError.kind,
-    InputError.exit_code: InputError.kind,
-    BakeError.exit_code: BakeError.kind,
-    OutputError.exit_code: OutputError.kind,
-    ExpectationError.exit_code: ExpectationError.kind,
-    130: "interrupted (SIGINT)",
-    143: "terminated (SIGTERM)",
-}
-
-
 class DeprecatedName(FutureWarning):
     """An older name of an op, parameter or option was used: it still works, for one release
     (the docs list each older name and its name now)."""

@@ -20,6 +20,7 @@ from bakery.bakes.common import (
     read_normal_map,
 )
 from bakery.io import images
+from bakery.io.quantise import HALF_MAX, rgbe_values, to_stored
 from bakery.ops import cube as cm
 from bakery.report import Report
 
@@ -43,13 +44,13 @@ def bake_cubemap(*, output: Path, equirect, size, layout, filter, samples, mips,
     sampler = read_environment_sampler(equirect, colorspace, report, convention, rotate)
     with report.timed("error estimate"):
         source_mean = cm.latlong_mean(sampler.image)
-    options = {"convention": convention, "rotate": rotate, "filter": filter,
+    options = {"longitude": convention, "rotate": rotate, "filter": filter,
                "samples": samples}
     texture = images.resolve_depth(output, depth) == "texture"
     n_levels = 1
     if mips or texture:    # mips and block encoders take the whole float cube
         with report.timed("cube"):
-            faces, ran = cm.equirect_to_cube(sampler, size, **options)
+            faces, ran = cm.latlong_to_cube(sampler, size, **options)
             del sampler
         with report.timed("error estimate"):
             report.figures.update(cm.energy_error(None, faces, source_mean=source_mean))
@@ -113,7 +114,7 @@ def _faces_as_stored(report: Report, sampler, size: int, options: dict, output, 
     (clamps counted as the writer counts them) and handed to ``keep(index, face, tag,
     depth)``; the energy error and the written-value errors measured on the way, on the
     same texels as for a whole cube. Returns what ran, the colour tag and the depth."""
-    ran, made = cm.equirect_to_cube_faces(sampler, size, **options)
+    ran, made = cm.latlong_to_cube_faces(sampler, size, **options)
     per_face = size * size
     step = max(1, 6 * per_face // ERROR_TEXELS)
     picked = np.arange(0, 6 * per_face, step)
@@ -127,7 +128,7 @@ def _faces_as_stored(report: Report, sampler, size: int, options: dict, output, 
             total += cm.face_sum(face)
         with report.timed("write"):
             (encoded,), tag, depth = encode_for(output, depth, [face])
-            kept = images.to_stored(encoded, depth, clamps)
+            kept = to_stored(encoded, depth, clamps)
             keep(index, kept, tag, depth)
         with report.timed("error estimate"):
             mine = picked[(picked >= index * per_face) & (picked < (index + 1) * per_face)]
@@ -200,14 +201,14 @@ def _write_cube_texture(report: Report, output, levels: list, fmt: str, quality:
 def held_values(stored: np.ndarray, depth: str, tag: str, path=None) -> np.ndarray:
     """The linear values an ordinary file holds for the encoded ``stored`` values: the
     writer's quantisation applied (half clamped to its range first), sRGB decoded; for a
-    Radiance HDR ``path``, its RGBE values (:func:`bakery.io.images.rgbe_values`)."""
+    Radiance HDR ``path``, its RGBE values (:func:`bakery.io.quantise.rgbe_values`)."""
     from bakery.ops.color import srgb_to_linear
     from bakery.ops.normals import quantise
 
     if path is not None and images.format_for_path(path) == "hdr":
-        return images.rgbe_values(stored)
+        return rgbe_values(stored)
     if depth == "half":
-        stored = np.clip(stored, -images.HALF_MAX, images.HALF_MAX)
+        stored = np.clip(stored, -HALF_MAX, HALF_MAX)
     held = quantise(stored, depth) if depth != "float" else stored
     return srgb_to_linear(held) if tag == "srgb" else held
 
@@ -277,8 +278,8 @@ def bake_equirect(*, output: Path, cube, layout, width, samples, depth, compress
     faces = read_cube_linear(cube, layout, face_names, colorspace, report)
     width = width or 4 * faces.shape[1]
     with report.timed("equirect"):
-        img = cm.cube_to_equirect(faces, width, convention=convention, rotate=rotate,
-                                      samples=samples)
+        img = cm.cube_to_latlong(faces, width, longitude=convention, rotate=rotate,
+                                 samples=samples)
     with report.timed("write"):
         (encoded,), tag, depth = encode_for(output, depth, [img])
         report.add_write(images.write_image(output, encoded, depth=depth,

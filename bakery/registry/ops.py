@@ -192,7 +192,7 @@ COLORSPACE = Param("colorspace", str, "auto", "encoding of the input: auto = sRG
                    "8/16-bit files tagged sRGB", choices=values.COLORSPACES)
 ENV_PARAMS = (
     Param("longitude", str, "unity", "where the lat-long's longitude starts and which way it "
-          "runs", choices=values.CONVENTIONS, aliases=("convention",)),
+          "runs", choices=values.LONGITUDES, aliases=("convention",)),
     Param("rotate", float, 0.0, "turn the environment about +Y (+X towards -Z)", min=-1e6,
           max=1e6, unit="degrees"),
     FACE_NAMES, COLORSPACE,
