@@ -310,7 +310,7 @@ def _op_command(command: str, ops: list, alias_of: str | None = None) -> click.C
 
         def spelling(name: str) -> str:
             return "-o/--output" if name == "output" else \
-                _cli_name(seen[name]) if name in seen else "${" + name + "}"
+                _cli_name(seen[name]) if name in seen else name
 
         try:
             report = op(output=output, inputs=inputs, params=chosen,

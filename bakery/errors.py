@@ -26,20 +26,26 @@ from __future__ import annotations
 import re
 from collections.abc import Callable
 
-#: How a message names a parameter or input of an op: ``${name}``, spelt by the front end
-#: that received it (``--cage-offset`` on the command line, ``cage_offset`` in a recipe).
-NAME_TOKEN = re.compile(r"\$\{(\w+)\}")
+#: How a message names a parameter or input of an op (:func:`named`), spelt by the front end
+#: that received it (``--cage-offset`` on the command line, ``cage_offset`` in a recipe):
+#: the name between two private-use characters no file name or value holds.
+NAME_TOKEN = re.compile("\ue000(\\w+)\ue001")
+
+
+def named(name: str) -> str:
+    """The parameter (or input) ``name`` in a message, for the front end to spell."""
+    return f"\ue000{name}\ue001"
 
 
 def spell(text: str | None, spelling: Callable[[str], str] = str) -> str | None:
-    """``text`` with every ``${name}`` replaced by ``spelling(name)``."""
+    """``text`` with every :func:`named` parameter replaced by ``spelling(name)``."""
     return None if text is None else NAME_TOKEN.sub(lambda m: spelling(m.group(1)), text)
 
 
 class BakeryError(Exception):
     """Base class. ``exit_code`` is the process status the CLI exits with.
 
-    The message and hint name an op's parameters as ``${name}``: shown as the recipe key
+    The message and hint name an op's parameters with :func:`named`: shown as the recipe key
     (``max_front``) unless the front end spells them (:meth:`spell_names`: the command
     line's ``--max-front``)."""
 

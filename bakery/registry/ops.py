@@ -15,6 +15,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from bakery import values
+from bakery.errors import named
 from bakery.registry.spec import (
     REQUIRED,
     MipFamily,
@@ -64,9 +65,13 @@ def _glb_output(params: dict, inputs: set, output: Path) -> str | None:
     return None
 
 
+SPECTRAL_HINT = f"use {named('border')} wrap with the spectral kernel, or another {named('kernel')}"
+
+
 def _spectral_wraps(params: dict, inputs: set, output: Path) -> str | None:
     if params["kernel"] == "spectral" and params["border"] != "wrap":
-        return "the spectral kernel treats the map as tiling: it needs ${border} wrap"
+        return ("the spectral kernel treats the map as tiling: it needs "
+                f"{named('border')} wrap")
     return None
 
 
@@ -93,7 +98,7 @@ def texture_params(formats: tuple[str, ...], what: str) -> tuple[Param, ...]:
 
 def _chain_needs_exr(params: dict, inputs: set, output: Path) -> str | None:
     if params["mips_in_file"] and not params["mips"]:
-        return "${mips_in_file} goes with ${mips}"
+        return f"{named('mips_in_file')} goes with {named('mips')}"
     if params["mips_in_file"] and output.suffix.lower() not in (".exr", ".ktx2", ".dds"):
         return (f"a mip chain in one file needs .exr, .ktx2 or .dds, not {output.suffix} "
                 "(OpenImageIO writes no mipmapped TIFF or PNG)")
@@ -116,10 +121,11 @@ def _texture_fits(allowed: tuple, kind: str):
     def check(params: dict, inputs: set, output: Path) -> str | None:
         problem = values.texture_format_problem(output, params["format"], allowed, kind)
         if problem is None and params["zstd"] and output.suffix.lower() != ".ktx2":
-            return "${zstd} supercompresses KTX2 files only"
+            return f"{named('zstd')} supercompresses KTX2 files only"
         if problem is None and values.is_texture_container(output) and \
                 params.get("layout", "faces") != "faces":
-            return "a .ktx2 / .dds file holds the six faces itself: leave ${layout} at faces"
+            return ("a .ktx2 / .dds file holds the six faces itself: leave "
+                    f"{named('layout')} at faces")
         return problem
     return Rule("format", check)
 
@@ -229,14 +235,15 @@ def _cube_outputs(output: Path, params: dict) -> list:
 
 def _parts_need_exr(params: dict, inputs: set, output: Path) -> str | None:
     if params["layout"] == "exr-parts" and output.suffix.lower() != ".exr":
-        return (f"${{layout}} exr-parts writes one multi-part EXR: name the output .exr, not "
-                f"{output}")
+        return (f"{named('layout')} exr-parts writes one multi-part EXR: name the output "
+                f".exr, not {output}")
     return None
 
 
 def _samples_need_supersample(params: dict, inputs: set, output: Path) -> str | None:
     if params["samples"] is not None and params["filter"] in ("bilinear", "area"):
-        return f"${{samples}} applies to ${{filter}} supersample (or auto), not {params['filter']}"
+        return (f"{named('samples')} applies to {named('filter')} supersample (or auto), not "
+                f"{params['filter']}")
     return None
 
 
@@ -284,14 +291,16 @@ def _transfer_extensions(params: dict, inputs: set, output: Path) -> str | None:
 def _transfer_maps(params: dict, inputs: set, output: Path) -> str | None:
     if params.get(_transfer_param(params["map"])):
         return (f"map '{params['map']}' goes to the output already: leave "
-                f"${{{_transfer_param(params['map'])}}} out (or choose another ${{map}})")
+                f"{named(_transfer_param(params['map']))} out (or choose another "
+                f"{named('map')})")
     if "cage" in inputs and params["cage_offset"] is not None:
-        return "give a ${cage} mesh or ${cage_offset}, not both"
+        return f"give a {named('cage')} mesh or {named('cage_offset')}, not both"
     wants_texture = params["map"] == "texture" or params.get("texture_output")
     if wants_texture and "texture" not in inputs:
-        return "the texture map carries a texture of the high mesh over: give it with ${texture}"
+        return ("the texture map carries a texture of the high mesh over: give it with "
+                f"{named('texture')}")
     if "texture" in inputs and not wants_texture:
-        return "${texture} goes with the texture map (${map} texture)"
+        return f"{named('texture')} goes with the texture map ({named('map')} texture)"
     for m, path in _transfer_files(params, output).items():
         problem = values.data_format_problem(path, params.get("compression"),
                                         signed=TRANSFER_MAPS[m] in SIGNED_KINDS,
@@ -317,8 +326,7 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
                   "tiled mipmapped EXR (KTX2 and DDS outputs always hold it)"),
             DEPTH, COMPRESSION, ALLOW_LOSSY,
             *texture_params(values.NORMAL_TEXTURE_FORMATS, "normal maps")),
-        rules=(Rule("kernel", _spectral_wraps, "use ${border} wrap with the spectral kernel, "
-                    "or another ${kernel}"), _image_output("normal map"), _data_output(True),
+        rules=(Rule("kernel", _spectral_wraps, SPECTRAL_HINT), _image_output("normal map"), _data_output(True),
                _texture_fits(values.NORMAL_TEXTURE_FORMATS, "normal maps"),
                Rule("mips_in_file", _chain_needs_exr)) + IMAGE_RULES,
         outputs=_normal_outputs, kind="normal", run="bakery.bakes.normals:bake_normal",
@@ -345,8 +353,7 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
                   "to this image", nullable=True, writes=True, kind="data"),
             DEPTH, COMPRESSION, ALLOW_LOSSY),
         rules=(Rule("tangent_map", _one_normal_source),
-               Rule("kernel", _spectral_wraps, "use ${border} wrap with the spectral kernel, "
-                    "or another ${kernel}"), _image_output("normal map"), _data_output(True),
+               Rule("kernel", _spectral_wraps, SPECTRAL_HINT), _image_output("normal map"), _data_output(True),
                _png_path("coverage")) + IMAGE_RULES,
         outputs=_with_extra("coverage"), kind="object-normal", run="bakery.bakes.normals:bake_object_normal",
         output_help="normal map: .png unsigned (n+1)/2, .exr signed, .tif, ...",

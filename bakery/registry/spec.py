@@ -52,7 +52,7 @@ class ParamError(UsageError):
     without the parameter's name (``-3 is out of range [1, 16384]``), for where
     a label in front names it (the CLI's ``--size: ...``), so each message names
     the parameter once. Without ``detail`` the message is shown as is there too.
-    Other parameters are named ``${name}`` in the texts; :meth:`spell_names` lets
+    Other parameters are :func:`~bakery.errors.named` in the texts; :meth:`spell_names` lets
     the front end spell them (a recipe's keys by default).
     """
 
