@@ -92,7 +92,9 @@ def _judge(metric, d, tol, max_percent) -> Comparison:
 
 
 def _angle(a, info, b, ginfo, expect) -> Comparison:
-    from bakery.ops.normals import angle_deg, decode_unsigned, reconstruct_z
+    from bakery.ops.normals import reconstruct_z
+    from bakery.ops.quantise import decode_unsigned
+    from bakery.ops.vectors import angle_deg
 
     def normals(px, image_info):
         n = decode_unsigned(px[..., :3]) if image_info.is_integer else px[..., :3]

@@ -10,7 +10,8 @@ import pytest
 from support import sines
 
 from bakery.io import images
-from bakery.ops.normals import decode_normal_map, unit_angle_deg
+from bakery.ops.normals import decode_normal_map
+from bakery.ops.vectors import unit_angle_deg
 
 
 @pytest.fixture

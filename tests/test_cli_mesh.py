@@ -11,6 +11,7 @@ from support import assets_or_skip, plane, run_subprocess, sines, uv_sphere
 from bakery.io import images
 from bakery.io.meshes import load_mesh, save_mesh
 from bakery.ops import normals as nm
+from bakery.ops.vectors import angle_deg
 
 # ------------------------------------------------------------------ CLI
 
@@ -42,7 +43,7 @@ def test_object_space_bake_of_a_flat_height_is_the_mesh_normal(tmp_path, run_cli
     u, v = np.meshgrid(t, 1 - t)
     theta, phi = np.pi * (1 - v), 2 * np.pi * u
     exact = np.stack([np.sin(theta) * np.sin(phi), np.cos(theta), np.sin(theta) * np.cos(phi)], -1)
-    err = nm.angle_deg(px[cov], exact[cov].astype(np.float32))
+    err = angle_deg(px[cov], exact[cov].astype(np.float32))
     assert cov.mean() > 0.95 and np.median(err) < 1.0
 
 
@@ -74,7 +75,7 @@ def test_an_xy_tangent_map_converts_like_the_full_one(tmp_path, run_cli, sphere_
         assert res.code == 0, res.err
         outs.append(images.read_image(tmp_path / f"{name}.exr")[0])
     covered = np.linalg.norm(outs[0], axis=-1) > 0.5
-    ang = nm.angle_deg(outs[0][covered], outs[1][covered])
+    ang = angle_deg(outs[0][covered], outs[1][covered])
     assert ang.max() < 0.5  # quantisation of the stored X and Y only
 
 

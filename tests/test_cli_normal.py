@@ -10,6 +10,8 @@ from support import gaussian, normals_from_gradient, run_subprocess, sines
 
 from bakery.io import images
 from bakery.ops import normals as nm
+from bakery.ops.quantise import decode_unsigned
+from bakery.ops.vectors import angle_deg
 
 
 @pytest.fixture
@@ -22,7 +24,7 @@ def bump_png16(tmp_path):
 
 def decoded(path):
     px, info = images.read_image(path)
-    return (nm.decode_unsigned(px) if info.is_integer else px), info
+    return (decode_unsigned(px) if info.is_integer else px), info
 
 
 def test_png16_to_png8_matches_analytic(tmp_path, run_cli, bump_png16):
@@ -33,7 +35,7 @@ def test_png16_to_png8_matches_analytic(tmp_path, run_cli, bump_png16):
     assert "border=clamp" in res.err and "kernel=central" in res.err
     n, info = decoded(out)
     assert info.depth == "uint8" and info.channels == 3
-    err = nm.angle_deg(n, normals_from_gradient(du, dv, scale=0.5))
+    err = angle_deg(n, normals_from_gradient(du, dv, scale=0.5))
     assert err.mean() < 0.5 and err.max() < 2.0
     rep = json.loads((tmp_path / "r.json").read_text())
     assert rep["figures"]["encoding_error_max_deg"] < 0.7
@@ -47,7 +49,7 @@ def test_exr_output_is_signed_and_unit(tmp_path, run_cli, bump_png16):
     n, info = decoded(out)
     assert info.depth == "float" and n.min() < 0
     np.testing.assert_allclose(np.linalg.norm(n, axis=-1), 1.0, atol=1e-6)
-    err = nm.angle_deg(n, normals_from_gradient(du, dv, scale=1.0))
+    err = angle_deg(n, normals_from_gradient(du, dv, scale=1.0))
     assert err.mean() < 0.1
 
 
@@ -80,7 +82,7 @@ def test_channel_and_invert(tmp_path, run_cli):
                    "--invert", "--border", "wrap", "--depth", "float").code == 0
     n, _ = decoded(tmp_path / "b.exr")
     exact = normals_from_gradient(-du, -dv)
-    assert nm.angle_deg(n, exact).mean() < 0.1
+    assert angle_deg(n, exact).mean() < 0.1
     res = run_cli("normal", tmp_path / "h.exr", "-o", tmp_path / "x.exr", "--channel", "a")
     assert res.code == 0  # alpha of a 4-channel file is a legal height (flat here)
 
@@ -91,7 +93,7 @@ def test_xy_output_rebuilds_z(tmp_path, run_cli, bump_png16):
     px, info = images.read_image(tmp_path / "xy.exr")
     assert info.channels == 2 and info.channel_names == ("R", "G")
     n = nm.reconstruct_z(px)
-    assert nm.angle_deg(n, normals_from_gradient(du, dv)).mean() < 0.1
+    assert angle_deg(n, normals_from_gradient(du, dv)).mean() < 0.1
     assert run_cli("normal", src, "-o", tmp_path / "xy.png", "--xy").code == 0
     px, info = images.read_image(tmp_path / "xy.png")
     assert info.channels == 3 and (px[..., 2] == 0).all()

@@ -14,7 +14,9 @@ import pytest
 from support import sines
 
 from bakery.io import images
-from bakery.ops.normals import decode_unsigned, reconstruct_z, unit_angle_deg
+from bakery.ops.normals import reconstruct_z
+from bakery.ops.quantise import decode_unsigned
+from bakery.ops.vectors import unit_angle_deg
 
 imagecodecs = pytest.importorskip("imagecodecs")
 

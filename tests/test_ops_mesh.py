@@ -14,6 +14,7 @@ from bakery.ops.meshgeom import vertex_normals, weld_by_position
 from bakery.ops.padding import pad
 from bakery.ops.tangents import compute_tangents
 from bakery.values import parse_axes
+from bakery.ops.vectors import unit_vectors
 
 
 def angle(a, b):
@@ -153,7 +154,7 @@ def test_tangent_to_object_and_back_is_unchanged():
     rng = np.random.default_rng(3)
     ts = rng.normal(size=(128, 128, 3)).astype(np.float32)
     ts[..., 2] = np.abs(ts[..., 2]) + 0.5
-    ts = nm.renormalise(ts)
+    ts = unit_vectors(ts)
     _, r, (t, b, n), obj = sphere_bake(128, ts)
     back = osp.object_to_tangent(obj, t, b, n, r.coverage)
     cov = r.coverage

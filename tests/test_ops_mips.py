@@ -8,6 +8,7 @@ import pytest
 
 from bakery.ops import cube as cm
 from bakery.ops import normals as nm
+from bakery.ops.vectors import unit_vectors
 
 
 def _rule(w, h):
@@ -50,9 +51,9 @@ def test_an_odd_row_averages_its_footprint():
 @pytest.mark.parametrize("shape", [(5, 3), (3, 5), (7, 7), (13, 1), (1, 13), (17, 9), (6, 10)])
 def test_normal_mips_of_odd_maps_follow_the_rule(shape):
     rng = np.random.default_rng(1)
-    n = nm.renormalise(rng.standard_normal(shape + (3,)).astype(np.float32))
+    n = unit_vectors(rng.standard_normal(shape + (3,)).astype(np.float32))
     n[..., 2] = np.abs(n[..., 2]) + 0.5
-    n = nm.renormalise(n)
+    n = unit_vectors(n)
     levels = nm.normal_mips(n)
     h, w = shape
     assert [(lv.shape[1], lv.shape[0]) for lv in levels] == _rule(w, h)[1:]

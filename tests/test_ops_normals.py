@@ -9,12 +9,14 @@ from support import gaussian, normals_from_gradient, sines, texel_uv
 from bakery.errors import BakeError, UsageError
 from bakery.ops import normals as nm
 from bakery.ops.normals import NormalOptions, height_to_normals
+from bakery.ops.quantise import encode_unsigned, quantise
+from bakery.ops.vectors import angle_deg, unit_vectors
 
 LOCAL_KERNELS = [k for k in nm.KERNELS if k != "spectral"]
 
 
 def angles(a, b):
-    return nm.angle_deg(a, b)
+    return angle_deg(a, b)
 
 
 def assert_unit_finite(n):
@@ -111,7 +113,7 @@ def test_resolution_independence():
     hi, _ = height_to_normals(hi_h.astype(np.float32), opts)
     exact = normals_from_gradient(du, dv)
     assert angles(lo, exact).max() < 0.05
-    block = nm.renormalise(hi.reshape(512, 4, 512, 4, 3).mean(axis=(1, 3)))
+    block = unit_vectors(hi.reshape(512, 4, 512, 4, 3).mean(axis=(1, 3)))
     # block means sit at the low-res texel centres; averaging normals costs < 0.1 deg here
     assert angles(lo, block).mean() < 0.1
 
@@ -259,7 +261,7 @@ def test_deterministic_and_thread_independent():
 # ---------------------------------------------------------------------------- encoding, mips
 
 def test_flat_normal_encodes_to_128_128_255():
-    enc = nm.quantise(nm.encode_unsigned(np.array([[[0, 0, 1]]], np.float32)), "uint8")
+    enc = quantise(encode_unsigned(np.array([[[0, 0, 1]]], np.float32)), "uint8")
     np.testing.assert_array_equal(np.rint(enc * 255), [[[128, 128, 255]]])
 
 
@@ -277,12 +279,12 @@ def test_mips_are_unit_and_average_direction():
     assert [m.shape[0] for m in mips] == [32, 16, 8, 4, 2, 1]
     for m in mips:
         assert_unit_finite(m)
-    direct = nm.renormalise(n.reshape(32, 2, 32, 2, 3).sum(axis=(1, 3)))
+    direct = unit_vectors(n.reshape(32, 2, 32, 2, 3).sum(axis=(1, 3)))
     np.testing.assert_allclose(mips[0], direct, atol=1e-6)
 
 
 def test_mips_of_odd_and_thin_maps():
-    n = nm.renormalise(np.random.default_rng(1).standard_normal((5, 3, 3)).astype(np.float32))
+    n = unit_vectors(np.random.default_rng(1).standard_normal((5, 3, 3)).astype(np.float32))
     n[..., 2] = np.abs(n[..., 2])
     shapes = [m.shape[:2] for m in nm.normal_mips(n)]
     assert shapes == [(2, 1), (1, 1)]              # max(1, N >> i), as KTX2 and DDS
@@ -317,8 +319,8 @@ def test_row_blocks_store_the_same_integers_as_the_whole_map(kernel, border, dep
         encoding_error,
         height_to_normals,
         height_to_stored_normals,
-        quantise_unsigned,
     )
+    from bakery.ops.quantise import quantise_unsigned
 
     rng = np.random.default_rng(5)
     h = rng.random((300, 230), dtype=np.float32)     # several blocks, odd sizes
@@ -334,12 +336,12 @@ def test_row_blocks_store_the_same_integers_as_the_whole_map(kernel, border, dep
 
 
 def test_masked_stride_picks_what_indexing_then_striding_picks():
-    from bakery.bakes.common import _masked_stride
+    from bakery.bakes.figures import masked_stride
 
     rng = np.random.default_rng(1)
     values = rng.random((1100, 1300, 3), dtype=np.float32)   # more than one block of rows
     mask = rng.random((1100, 1300)) > 0.3
     for max_texels in (1, 1000, 77_777, 10**9):
         step = max(1, int(mask.sum()) // max_texels)
-        np.testing.assert_array_equal(_masked_stride(values, mask, max_texels),
+        np.testing.assert_array_equal(masked_stride(values, mask, max_texels),
                                       values[mask][::step])

@@ -93,52 +93,6 @@ def read_normal_map(path, *, green: str, report: Report) -> np.ndarray:
     return normals
 
 
-def written_normal_error(path, normals: np.ndarray, *, depth: str, compression, xy: bool = False,
-                         mask: np.ndarray | None = None, max_texels: int = 1 << 20) -> dict:
-    """The angle (degrees, mean and max) between the float ``normals`` ``(H, W, 3)`` and the
-    file written at ``path`` as a reader decodes it, over ``mask`` (all texels by default).
-
-    Lossless formats: the writer's own quantisation applied to the values (exact, no read);
-    lossy ones (JPEG, WebP, lossy EXR compressions): the file decoded as every normal map is
-    (:func:`bakery.ops.normals.decode_normal_map`). Either way the figure is the file's.
-    """
-    from bakery.ops.normals import decode_normal_map, encoding_error, unit_angle_deg
-
-    if images.is_lossless(path, compression):
-        values = normals if mask is None else _masked_stride(normals, mask, max_texels)[None]
-        if values.size == 0:
-            return {"mean_deg": 0.0, "max_deg": 0.0, "texels": 0}
-        return encoding_error(values, depth, xy=xy, max_texels=max_texels)
-    pixels, info = images.read_image(path)
-    decoded, _ = decode_normal_map(pixels, is_integer=info.is_integer)
-    a, b = (normals, decoded) if mask is None else (normals[mask], decoded[mask])
-    a, b = a.reshape(-1, 3), b.reshape(-1, 3)
-    step = max(1, len(a) // max_texels)
-    ang = unit_angle_deg(a[::step], b[::step])
-    if ang.size == 0:
-        return {"mean_deg": 0.0, "max_deg": 0.0, "texels": 0}
-    return {"mean_deg": float(ang.mean(dtype=np.float64)), "max_deg": float(ang.max()),
-            "texels": int(ang.size), "decoded": True}
-
-
-def _masked_stride(values: np.ndarray, mask: np.ndarray, max_texels: int) -> np.ndarray:
-    """``values[mask][::step]`` with ``step = max(1, count // max_texels)``, found a block of
-    rows at a time: no copy of every masked texel (nor an index per texel) is made."""
-    count = int(np.count_nonzero(mask))
-    step = max(1, count // max_texels)
-    flat_mask = mask.reshape(-1)
-    flat = values.reshape(-1, values.shape[-1])
-    picked = []
-    seen = 0
-    block = 1 << 20
-    for start in range(0, len(flat_mask), block):
-        nz = np.flatnonzero(flat_mask[start:start + block])
-        first = (-seen) % step
-        picked.append(flat[start + nz[first::step]])
-        seen += len(nz)
-    return np.concatenate(picked) if picked else flat[:0]
-
-
 def is_srgb_encoded(info: images.ImageInfo, colorspace: str) -> bool:
     """Whether stored values are sRGB-encoded: ``auto`` trusts integer files tagged sRGB."""
     if colorspace == "srgb":
@@ -154,13 +108,13 @@ def read_environment_sampler(path, colorspace: str, report: Report, convention: 
     :class:`~bakery.ops.cube.LatLongSampler` (the only copy held), linear, NaN/Inf filled
     (counted). A half file is held as float16 (its values exactly, half the memory of
     float32), anything else as float32."""
-    from bakery.ops import cube as cm
+    from bakery.ops.cube import LatLongSampler, check_latlong_shape
 
     made = []
 
     def into(info: images.ImageInfo) -> np.ndarray:
         try:                    # before the pixels are allocated or read
-            cm.check_latlong_shape(info.height, info.width)
+            check_latlong_shape(info.height, info.width)
         except BakeError:
             raise BakeError(f"{path} is {info.width} x {info.height}: a lat-long panorama is "
                             "2:1, twice as wide as high (within 1%)",
@@ -168,9 +122,9 @@ def read_environment_sampler(path, colorspace: str, report: Report, convention: 
                                  "projection of other shapes); a cube map in one image goes "
                                  "to ibl with --source-layout, or to bakery equirect") from None
         half = info.depth == "half" and not is_srgb_encoded(info, colorspace)
-        made.append(cm.LatLongSampler.allocate(info.height, info.width, info.channels,
-                                               np.float16 if half else np.float32,
-                                               convention, rotate))
+        made.append(LatLongSampler.allocate(info.height, info.width, info.channels,
+                                            np.float16 if half else np.float32,
+                                            convention, rotate))
         return made[0].image
 
     with report.timed("read"):

@@ -19,8 +19,24 @@ from bakery.bakes.common import (
     read_environment_sampler,
     read_normal_map,
 )
+from bakery.bakes.figures import (
+    HDR_ERROR_TEXELS,
+    hdr_error,
+    held_values,
+    level_zero_figures,
+    stored_level_errors,
+)
 from bakery.io import images
-from bakery.ops import cube as cm
+from bakery.ops.cube import (
+    cube_mips,
+    cube_to_equirect,
+    energy_error,
+    equirect_to_cube,
+    equirect_to_cube_faces,
+    face_sum,
+    latlong_mean,
+    render_preview,
+)
 from bakery.report import Report
 
 
@@ -42,24 +58,24 @@ def bake_cubemap(*, output: Path, equirect, size, layout, filter, samples, mips,
     report = Report("cubemap")
     sampler = read_environment_sampler(equirect, colorspace, report, convention, rotate)
     with report.timed("error estimate"):
-        source_mean = cm.latlong_mean(sampler.image)
+        source_mean = latlong_mean(sampler.image)
     options = {"convention": convention, "rotate": rotate, "filter": filter,
                "samples": samples}
     texture = images.resolve_depth(output, depth) == "texture"
     n_levels = 1
     if mips or texture:    # mips and block encoders take the whole float cube
         with report.timed("cube"):
-            faces, ran = cm.equirect_to_cube(sampler, size, **options)
+            faces, ran = equirect_to_cube(sampler, size, **options)
             del sampler
         with report.timed("error estimate"):
-            report.figures.update(cm.energy_error(None, faces, source_mean=source_mean))
+            report.figures.update(energy_error(None, faces, source_mean=source_mean))
         levels = [faces]
         if mips:
             with report.timed("mips"):
-                levels += cm.cube_mips(faces)
+                levels += cube_mips(faces)
         n_levels = len(levels)
         if texture:
-            tag, depth = _write_cube_texture(report, output, levels, format, quality, zstd)
+            tag, depth = write_cube_texture(report, output, levels, format, quality, zstd)
         else:
             with report.timed("write"):
                 encoded, tag, depth = encode_for(output, depth, levels)
@@ -68,7 +84,8 @@ def bake_cubemap(*, output: Path, equirect, size, layout, filter, samples, mips,
                                           face_names=names):
                     report.add_write(r)
             with report.timed("error estimate"):
-                _stored_errors(report, output, levels, encoded, depth, tag, compression)
+                stored_level_errors(report, output, levels, encoded, depth, tag)
+                _note_lossy(report, output, compression)
     else:
         from concurrent.futures import ThreadPoolExecutor
 
@@ -113,9 +130,9 @@ def _faces_as_stored(report: Report, sampler, size: int, options: dict, output, 
     (clamps counted as the writer counts them) and handed to ``keep(index, face, tag,
     depth)``; the energy error and the written-value errors measured on the way, on the
     same texels as for a whole cube. Returns what ran, the colour tag and the depth."""
-    ran, made = cm.equirect_to_cube_faces(sampler, size, **options)
+    ran, made = equirect_to_cube_faces(sampler, size, **options)
     per_face = size * size
-    step = max(1, 6 * per_face // ERROR_TEXELS)
+    step = max(1, 6 * per_face // HDR_ERROR_TEXELS)
     picked = np.arange(0, 6 * per_face, step)
     total = np.zeros(sampler.c, np.float64)
     exact_s, held_s = [], []
@@ -124,7 +141,7 @@ def _faces_as_stored(report: Report, sampler, size: int, options: dict, output, 
         with report.timed("cube"):
             face = next(made)
         with report.timed("error estimate"):
-            total += cm.face_sum(face)
+            total += face_sum(face)
         with report.timed("write"):
             (encoded,), tag, depth = encode_for(output, depth, [face])
             kept = images.to_stored(encoded, depth, clamps)
@@ -137,10 +154,10 @@ def _faces_as_stored(report: Report, sampler, size: int, options: dict, output, 
                                       output))
         del face, encoded, kept
     with report.timed("error estimate"):
-        report.figures.update(cm.energy_error(None, None, source_mean=source_mean,
-                                              faces_mean=total / (4.0 * np.pi)))
+        report.figures.update(energy_error(None, None, source_mean=source_mean,
+                                           faces_mean=total / (4.0 * np.pi)))
         row = {"level": 0, "size": f"{size}x{size}"}
-        row.update(_hdr_error(np.concatenate(exact_s)[..., :3], np.concatenate(held_s)[..., :3]))
+        row.update(hdr_error(np.concatenate(exact_s)[..., :3], np.concatenate(held_s)[..., :3]))
         report.levels.append(row)
         report.figures.update({k: v for k, v in row.items()
                                if k.startswith(("relative", "psnr"))})
@@ -150,8 +167,8 @@ def _faces_as_stored(report: Report, sampler, size: int, options: dict, output, 
     return ran, tag, depth
 
 
-def _write_cube_texture(report: Report, output, levels: list, fmt: str, quality: str,
-                        zstd: int, metadata: dict | None = None) -> tuple[str, str]:
+def write_cube_texture(report: Report, output, levels: list, fmt: str, quality: str,
+                       zstd: int, metadata: dict | None = None) -> tuple[str, str]:
     """Cube mip ``levels`` as one KTX2 or DDS file of ``fmt`` (``auto``: BC6H unsigned,
     linear HDR; bc7_srgb / rgba8_srgb sRGB-encoded). Per level, the stored blocks are
     decoded and their error against the float faces is reported: relative error (mean, and
@@ -189,46 +206,11 @@ def _write_cube_texture(report: Report, output, levels: list, fmt: str, quality:
             back = np.stack([f[..., :3] for f in faces])
             if srgb:
                 back = srgb_to_linear(back)
-            report.levels[index].update(_hdr_error(levels[index][..., :3], back))
-    report.figures.update({k: v for k, v in report.levels[0].items()
-                           if k.startswith(("relative", "psnr"))})
+            report.levels[index].update(hdr_error(levels[index][..., :3], back))
+    level_zero_figures(report)
     report.settings.update({"format": fmt, "quality": quality, "zstd": zstd,
                             "error_measured_on": "the decoded blocks"})
     return ("srgb" if srgb else "linear"), "texture"
-
-
-def held_values(stored: np.ndarray, depth: str, tag: str, path=None) -> np.ndarray:
-    """The linear values an ordinary file holds for the encoded ``stored`` values: the
-    writer's quantisation applied (half clamped to its range first), sRGB decoded; for a
-    Radiance HDR ``path``, its RGBE values (:func:`bakery.io.images.rgbe_values`)."""
-    from bakery.ops.color import srgb_to_linear
-    from bakery.ops.normals import quantise
-
-    if path is not None and images.format_for_path(path) == "hdr":
-        return images.rgbe_values(stored)
-    if depth == "half":
-        stored = np.clip(stored, -images.HALF_MAX, images.HALF_MAX)
-    held = quantise(stored, depth) if depth != "float" else stored
-    return srgb_to_linear(held) if tag == "srgb" else held
-
-
-def _stored_errors(report: Report, output, levels: list, encoded: list, depth: str, tag: str,
-                   compression) -> None:
-    """Per level, the error of the values the files hold (the writer's quantisation applied,
-    sRGB decoded) against the float faces, in the report's ``levels``; level 0's in its
-    figures. Lossy files (JPEG, Radiance HDR's shared exponent, lossy EXR) are measured as
-    the quantisation alone would leave them: a lower bound, said in the settings."""
-    for index, (exact, stored) in enumerate(zip(levels, encoded, strict=True)):
-        # the same even stride of texels from both, before any per-texel work
-        step = max(1, exact[..., 0].size // ERROR_TEXELS)
-        exact_s = exact.reshape(-1, exact.shape[-1])[::step]
-        held = held_values(stored.reshape(-1, stored.shape[-1])[::step], depth, tag, output)
-        row = {"level": index, "size": f"{exact.shape[2]}x{exact.shape[1]}"}
-        row.update(_hdr_error(exact_s[..., :3], held[..., :3]))
-        report.levels.append(row)
-    report.figures.update({k: v for k, v in report.levels[0].items()
-                           if k.startswith(("relative", "psnr"))})
-    _note_lossy(report, output, compression)
 
 
 def _note_lossy(report: Report, output, compression) -> None:
@@ -236,32 +218,6 @@ def _note_lossy(report: Report, output, compression) -> None:
         report.settings["error_measured_on"] = "the RGBE values the file holds"
     elif not images.is_lossless(output, compression):
         report.settings["error_measured_on"] = "the quantised values (the codec adds more)"
-
-
-#: the error figures of a level are measured on at most this many texels (an even stride)
-ERROR_TEXELS = 1 << 16
-
-
-def _hdr_error(exact: np.ndarray, stored: np.ndarray) -> dict:
-    """Relative error (mean, 99th percentile) where the exact value is above 1e-3, and the
-    PSNR (dB) against the level's peak, of stored RGB against exact RGB; on an even stride
-    of at most :data:`ERROR_TEXELS` texels (every texel of smaller levels), so the figure
-    costs a few percent of the bake."""
-    from bakery.ops.stats import percentile
-
-    exact = exact.reshape(-1, exact.shape[-1])
-    stored = stored.reshape(-1, stored.shape[-1])
-    step = max(1, len(exact) // ERROR_TEXELS)
-    exact = exact[::step].astype(np.float32, copy=False)
-    stored = stored[::step]
-    big = exact > np.float32(1e-3)
-    rel = np.abs(stored - exact)[big] / exact[big]
-    mse = float(np.mean((stored - exact) ** 2, dtype=np.float64))
-    peak = float(exact.max())
-    psnr = float("inf") if mse == 0 else 10.0 * np.log10(max(peak, 1e-12) ** 2 / mse)
-    return {"relative_error_mean": float(rel.mean()) if rel.size else 0.0,
-            "relative_error_p99": percentile(rel, 99) if rel.size else 0.0,
-            "psnr_db": psnr}
 
 
 def bake_equirect(*, output: Path, cube, layout, width, samples, depth, compression,
@@ -277,8 +233,8 @@ def bake_equirect(*, output: Path, cube, layout, width, samples, depth, compress
     faces = read_cube_linear(cube, layout, face_names, colorspace, report)
     width = width or 4 * faces.shape[1]
     with report.timed("equirect"):
-        img = cm.cube_to_equirect(faces, width, convention=convention, rotate=rotate,
-                                      samples=samples)
+        img = cube_to_equirect(faces, width, convention=convention, rotate=rotate,
+                               samples=samples)
     with report.timed("write"):
         (encoded,), tag, depth = encode_for(output, depth, [img])
         report.add_write(images.write_image(output, encoded, depth=depth,
@@ -305,8 +261,8 @@ def bake_preview(*, output: Path, cube, normal_map, layout, size, normal_convent
     if normal_map is not None:
         bumps = read_normal_map(normal_map, green="opengl", report=report)
     with report.timed("render"):
-        img = cm.render_preview(faces, size, normal_map=bumps, green=normal_convention,
-                                    tiles=tiles)
+        img = render_preview(faces, size, normal_map=bumps, green=normal_convention,
+                             tiles=tiles)
         img *= np.float32(2.0 ** exposure)
     with report.timed("write"):
         (encoded,), tag, depth = encode_for(output, depth, [img])

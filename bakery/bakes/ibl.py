@@ -50,7 +50,7 @@ def _source_cube(source, *, source_layout, face_names, convention, rotate, color
     """The environment as six linear faces: a lat-long image converted (face side
     ``source_size``, else a quarter of its width), or a cube map in any layout.
     ``budget(face)`` refuses a source cube of that face size before it is made."""
-    from bakery.ops import cube as cm
+    from bakery.ops.cube import equirect_to_cube
 
     latlong = source_layout == "latlong"
     if source_layout == "auto" and not images.is_texture_container(source):
@@ -67,8 +67,8 @@ def _source_cube(source, *, source_layout, face_names, convention, rotate, color
         if clamp_negative_light(sampler.image, source, report):
             sampler.finish()                  # its pole rows and wrap column again
         with report.timed("source cube"):
-            faces, _ = cm.equirect_to_cube(sampler, side, convention=convention, rotate=rotate,
-                                           filter="auto", samples=None)
+            faces, _ = equirect_to_cube(sampler, side, convention=convention, rotate=rotate,
+                                        filter="auto", samples=None)
         return faces
     layout = "auto" if source_layout in ("auto", "latlong") else source_layout
     faces = read_cube_linear(source, layout, face_names, colorspace, report)
@@ -86,7 +86,8 @@ def bake_ibl(*, output: Path, source, size, roughness_map, samples, check, sourc
     """``bakery ibl``: a GGX-prefiltered specular cube map (mips always on), and on request
     the irradiance as spherical harmonics (``sh`` JSON) and as a cube (``irradiance``)."""
     from bakery.bakes.common import encode_for
-    from bakery.bakes.environment import _write_cube_texture, held_values
+    from bakery.bakes.environment import write_cube_texture
+    from bakery.bakes.figures import held_values, ibl_reference_errors
     from bakery.io import cubes
     from bakery.ops import ibl
     from bakery.values import parse_face_names
@@ -121,7 +122,7 @@ def bake_ibl(*, output: Path, source, size, roughness_map, samples, check, sourc
         # auto is RGBA16F here: bakery's BC6H (one region) errs up to 10% on the small, high
         # contrast mips of a sunlit sky; --format bc6h asks for it and reports that error
         fmt = "rgba16f" if format == "auto" else format
-        _write_cube_texture(report, output, levels, fmt, quality, zstd, metadata=metadata)
+        write_cube_texture(report, output, levels, fmt, quality, zstd, metadata=metadata)
         held = _decoded_cube(output)
     else:
         with report.timed("write"):
@@ -134,7 +135,7 @@ def bake_ibl(*, output: Path, source, size, roughness_map, samples, check, sourc
         report.levels.extend({"level": i, "size": f"{lv.shape[1]}x{lv.shape[1]}"}
                              for i, lv in enumerate(levels))
     # the error against the brute-force reference, of the values the files hold
-    errors = _check_errors(faces, held, info["roughness"], check, report)
+    errors = ibl_reference_errors(faces, held, info["roughness"], check, report)
     for row, err in zip(report.levels, errors, strict=False):
         row.update(err)
     for row, r in zip(report.levels, info["roughness"], strict=False):
@@ -187,28 +188,6 @@ def _decoded_cube(path) -> list:
     for faces in decode_texture(tex):
         level = np.stack([f[..., :3] for f in faces])
         out.append(srgb_to_linear(level) if tex.format.endswith("_srgb") else level)
-    return out
-
-
-def _check_errors(faces, levels, roughness, check: int, report: Report) -> list:
-    """Per mip, RMS and 99th-percentile relative error against the brute-force reference
-    at ``check`` directions (a fixed, evenly spread subset of the mip's texels)."""
-    from bakery.ops import ibl
-
-    if not check:
-        return []
-    out = []
-    with report.timed("error check"):
-        for index, level in enumerate(levels):
-            n = level.shape[1]
-            dirs = ibl.texel_directions(n)
-            pick = np.unique(np.linspace(0, len(dirs) - 1, min(check, len(dirs))).astype(int))
-            ref = ibl.reference(faces, dirs[pick], roughness[index])[:, :3]
-            got = level.reshape(-1, level.shape[-1])[pick][:, :3]
-            rel = np.abs(got - ref) / np.maximum(np.abs(ref), 1e-6)
-            lum = rel.max(axis=1)
-            out.append({"rms_relative_error": float(np.sqrt(np.mean(lum ** 2))),
-                        "p99_relative_error": float(np.percentile(lum, 99))})
     return out
 
 

@@ -12,7 +12,13 @@ from pathlib import Path
 
 import numpy as np
 
-from bakery.bakes.common import mesh_with_uvs, read_height, read_normal_map, written_normal_error
+from bakery.bakes.common import mesh_with_uvs, read_height, read_normal_map
+from bakery.bakes.figures import (
+    normal_angle_error,
+    normal_error_figures,
+    written_normal_error,
+    written_normal_figures,
+)
 from bakery.errors import InputError
 from bakery.io import images
 from bakery.report import Report
@@ -50,7 +56,7 @@ def bake_normal(*, output: Path, height, scale, per_texel_strength, kernel, bord
     renormalised. ``on_nonfinite`` is ``fill`` (nearest finite texel,
     counted) or ``error``.
     """
-    from bakery.ops import normals as nm
+    from bakery.ops.normals import height_to_normals, normal_mips, pack_normals
 
     options = normal_options(scale=scale, per_texel_strength=per_texel_strength, kernel=kernel,
                              border=border, convention=convention, presmooth=presmooth)
@@ -63,26 +69,26 @@ def bake_normal(*, output: Path, height, scale, per_texel_strength, kernel, bord
                      xy=xy, channel=channel, invert=invert)
         return report
     with report.timed("normals"):
-        normals, stats = nm.height_to_normals(hgt, options)
+        normals, stats = height_to_normals(hgt, options)
         del hgt
     _height_settings(report, options, channel, invert, stats)
     if depth == "texture":
-        levels = [normals] + (nm.normal_mips(normals) if mips else [])
+        levels = [normals] + (normal_mips(normals) if mips else [])
         write_normal_texture(report, output, levels, format, quality, zstd)
         return report
     unsigned = depth in ("uint8", "uint16")
     two_channels = images.format_for_path(output) != "png"
     if mips and mips_in_file:
-        _write_normal_chain(report, output, [normals] + nm.normal_mips(normals), depth=depth,
+        _write_normal_chain(report, output, [normals] + normal_mips(normals), depth=depth,
                             compression=compression, xy=xy, allow_lossy=allow_lossy)
         return report
 
     errors = []
-    for level_index, level in enumerate([normals] + (nm.normal_mips(normals) if mips else [])):
+    for level_index, level in enumerate([normals] + (normal_mips(normals) if mips else [])):
         path = mip_path(output, level_index)
         with report.timed("write"):
-            data, names = nm.pack_normals(level, unsigned=unsigned, xy=xy,
-                                          two_channels=two_channels, depth=depth)
+            data, names = pack_normals(level, unsigned=unsigned, xy=xy,
+                                       two_channels=two_channels, depth=depth)
             report.add_write(images.write_image(path, data, depth=depth,
                                                 compression=compression,
                                                 channel_names=names, alpha=False))
@@ -91,7 +97,7 @@ def bake_normal(*, output: Path, height, scale, per_texel_strength, kernel, bord
             errors.append(written_normal_error(path, level, depth=depth,
                                                compression=compression, xy=xy))
     report.settings.update({"depth": depth, "xy": xy})
-    _error_figures(report, errors, output, allow_lossy)
+    normal_error_figures(report, errors, output, allow_lossy)
     return report
 
 
@@ -104,13 +110,13 @@ def _bake_stored(report: Report, output, hgt, options, *, depth, compression, xy
     whole-map path."""
     import math
 
-    from bakery.ops import normals as nm
+    from bakery.ops.normals import ERROR_SAMPLE_TEXELS, encoding_error, height_to_stored_normals
 
     h, w = hgt.shape
-    every = max(1, math.ceil(h * w / nm.ERROR_SAMPLE_TEXELS))
+    every = max(1, math.ceil(h * w / ERROR_SAMPLE_TEXELS))
     with report.timed("normals"):
-        stored, sample, stats = nm.height_to_stored_normals(hgt, options, depth,
-                                                            sample_every=every)
+        stored, sample, stats = height_to_stored_normals(hgt, options, depth,
+                                                         sample_every=every)
         del hgt
     _height_settings(report, options, channel, invert, stats)
     names = None
@@ -125,24 +131,23 @@ def _bake_stored(report: Report, output, hgt, options, *, depth, compression, xy
                                             alpha=False))
         del stored
     with report.timed("error estimate"):
-        err = nm.encoding_error(sample, depth, xy=xy,
-                                max_texels=sample.shape[0] * sample.shape[1])
+        err = encoding_error(sample, depth, xy=xy,
+                             max_texels=sample.shape[0] * sample.shape[1])
     report.settings.update({"depth": depth, "xy": xy, "rows_at_a_time": True})
-    _error_figures(report, [err], output, False)
+    normal_error_figures(report, [err], output, False)
 
 
 def _write_normal_chain(report: Report, output, levels: list, *, depth, compression, xy,
                         allow_lossy) -> None:
     """Normal-map mip ``levels`` as one tiled mipmapped EXR; each level's error is the
     file's (lossy compressions: every level decoded from the file)."""
-    from bakery.ops import normals as nm
-    from bakery.ops.normals import decode_normal_map, unit_angle_deg
+    from bakery.ops.normals import decode_normal_map, encoding_error, pack_normals
 
     unsigned = depth in ("uint8", "uint16")
     packed = []
     names = None
     for level in levels:
-        data, names = nm.pack_normals(level, unsigned=unsigned, xy=xy, two_channels=True)
+        data, names = pack_normals(level, unsigned=unsigned, xy=xy, two_channels=True)
         packed.append(data)
     with report.timed("write"):
         report.add_write(images.write_image_chain(output, packed, depth=depth,
@@ -152,19 +157,17 @@ def _write_normal_chain(report: Report, output, levels: list, *, depth, compress
     errors = []
     with report.timed("error estimate"):
         if images.is_lossless(output, compression):
-            errors = [nm.encoding_error(level, depth, xy=xy) for level in levels]
+            errors = [encoding_error(level, depth, xy=xy) for level in levels]
         else:
             for level, back in zip(levels, images.read_mip_levels(output), strict=True):
                 decoded, _ = decode_normal_map(back, is_integer=False)
-                ang = unit_angle_deg(level.reshape(-1, 3), decoded.reshape(-1, 3))
-                errors.append({"mean_deg": float(ang.mean(dtype=np.float64)),
-                               "max_deg": float(ang.max()), "decoded": True})
+                errors.append({**normal_angle_error(level, decoded), "decoded": True})
     report.levels.extend({"level": i, "size": f"{lv.shape[1]}x{lv.shape[0]}",
                           "error_mean_deg": e["mean_deg"], "error_max_deg": e["max_deg"]}
                          for i, (lv, e) in enumerate(zip(levels, errors, strict=True)))
     report.settings.update({"depth": depth, "xy": xy, "mips": len(levels),
                             "mips_in_file": True})
-    _error_figures(report, errors, output, allow_lossy)
+    normal_error_figures(report, errors, output, allow_lossy)
 
 
 def write_normal_texture(report: Report, output, levels: list, fmt: str, quality: str,
@@ -173,15 +176,17 @@ def write_normal_texture(report: Report, output, levels: list, fmt: str, quality
     as (n + 1) / 2, Z rebuilt by the engine; rgba8 (n + 1) / 2; rgba16f / rgba32f signed).
     The error of every level is measured on its stored blocks, decoded."""
     from bakery.io.textures import Texture, decode_texture, encode_texture
-    from bakery.ops import normals as nm
+    from bakery.ops.normals import reconstruct_z
+    from bakery.ops.quantise import decode_unsigned, encode_unsigned
+    from bakery.ops.vectors import unit_vectors
 
     fmt = "bc5" if fmt == "auto" else fmt
     stored = []
     for level in levels:
         if fmt == "bc5":
-            stored.append([nm.encode_unsigned(level[..., :2])])
+            stored.append([encode_unsigned(level[..., :2])])
         elif fmt == "rgba8":
-            stored.append([nm.encode_unsigned(level)])
+            stored.append([encode_unsigned(level)])
         else:
             stored.append([level])
     tex = Texture(fmt, levels[0].shape[1], levels[0].shape[0], 1)
@@ -200,33 +205,18 @@ def write_normal_texture(report: Report, output, levels: list, fmt: str, quality
     with report.timed("error estimate"):
         for index, (images_back,) in enumerate(decode_texture(tex)):
             if fmt == "bc5":
-                back = nm.reconstruct_z(nm.decode_unsigned(images_back[..., :2]))
+                back = reconstruct_z(decode_unsigned(images_back[..., :2]))
             elif fmt == "rgba8":
-                back = nm.renormalise(nm.decode_unsigned(images_back[..., :3]))
+                back = unit_vectors(decode_unsigned(images_back[..., :3]))
             else:
-                back = nm.renormalise(images_back[..., :3])
-            ang = nm.unit_angle_deg(levels[index].reshape(-1, 3), back.reshape(-1, 3))
-            err = {"mean_deg": float(ang.mean(dtype=np.float64)), "max_deg": float(ang.max())}
+                back = unit_vectors(images_back[..., :3])
+            err = normal_angle_error(levels[index], back)
             errors.append(err)
             report.levels[index].update({"error_mean_deg": err["mean_deg"],
                                          "error_max_deg": err["max_deg"]})
     report.settings.update({"format": fmt, "quality": quality, "mips": len(levels),
                             "zstd": zstd, "error_measured_on": "the decoded blocks"})
-    _error_figures(report, errors, output, False)
-
-
-def _error_figures(report: Report, errors: list, output, allow_lossy: bool) -> None:
-    """The written files' error in the report: the first level's, and the worst mip's."""
-    report.figures.update({"encoding_error_mean_deg": errors[0]["mean_deg"],
-                           "encoding_error_max_deg": errors[0]["max_deg"]})
-    if len(errors) > 1:
-        report.figures["mips_encoding_error_max_deg"] = max(e["max_deg"] for e in errors[1:])
-    if any(e.get("decoded") for e in errors):
-        report.settings["error_measured_on"] = "the decoded file"
-        if allow_lossy:
-            report.warnings.append(f"{output} is lossy: the files as written are "
-                                   f"{errors[0]['mean_deg']:.2f} deg mean, "
-                                   f"{errors[0]['max_deg']:.1f} deg max off the baked normals")
+    normal_error_figures(report, errors, output, False)
 
 
 def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_texel_strength,
@@ -248,9 +238,11 @@ def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_te
     (:mod:`bakery.ops.tangents`), the bitangent rebuilt per ``bitangent``; ``part``
     and ``if_no_uvs`` choose the mesh's parts (:func:`mesh_with_uvs`).
     """
-    from bakery.ops import normals as nm
-    from bakery.ops import objectspace as osp
-    from bakery.ops import raster as rs
+    from bakery.ops.normals import height_to_normals
+    from bakery.ops.quantise import quantise_unsigned
+    from bakery.ops.vectors import unit_vectors
+    from bakery.ops import objectspace
+    from bakery.ops import raster
     from bakery.ops.padding import pad
     from bakery.values import MAX_SIDE, parse_axes
 
@@ -279,7 +271,7 @@ def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_te
         hgt = read_height(height, channel=channel, invert=invert, on_nonfinite=on_nonfinite,
                           report=report)
         with report.timed("normals"):
-            tangent_normals, stats = nm.height_to_normals(hgt, options)
+            tangent_normals, stats = height_to_normals(hgt, options)
         _height_settings(report, options, channel, invert, stats)
         source_size = (hgt.shape[1], hgt.shape[0])
         del hgt
@@ -292,32 +284,33 @@ def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_te
                          hint=f"give --size from 1 to {MAX_SIDE}")
     k = supersample
     report.timings["numba compile"] = report.timings.get("numba compile", 0.0) + \
-        rs.compile_kernels()
+        raster.compile_kernels()
     with report.timed("raster"):
-        r = rs.rasterize(model.uvs, model.faces, width * k, height_px * k, source=str(mesh))
+        r = raster.rasterize(model.uvs, model.faces, width * k, height_px * k, source=str(mesh))
     conservative = int((r.kind == 1).sum())
     r.kind = None                  # counted; the bake needs the triangles and barycentrics
     with report.timed("bake"):
         cov = r.coverage
         if frames is None:
-            obj = nm.renormalise(rs.interpolate(r, np.asarray(model.normals, np.float32)
-                                                [model.faces]), in_place=True)
+            obj = unit_vectors(raster.interpolate(r, np.asarray(model.normals, np.float32)
+                                                  [model.faces]), in_place=True)
             obj[~cov] = 0.0
         else:
-            t, b, n = osp.texel_frames(r, frames, bitangent)
-            ts = osp.tangent_normals_at_texels(tangent_normals, r, model.uvs[model.faces],
-                                               border if height is not None else "wrap")
-            obj = osp.tangent_to_object(ts, t, b, n, cov)
+            t, b, n = objectspace.texel_frames(r, frames, bitangent)
+            ts = objectspace.tangent_normals_at_texels(tangent_normals, r,
+                                                       model.uvs[model.faces],
+                                                       border if height is not None else "wrap")
+            obj = objectspace.tangent_to_object(ts, t, b, n, cov)
             del t, b, n, ts
         del r                      # the raster's barycentrics: 12 bytes per texel
-        obj, cov = osp.downsample_normals(obj, cov, k)
+        obj, cov = objectspace.downsample_normals(obj, cov, k)
         if tuple(axes) != ("x", "y", "z"):
-            obj = osp.swizzle(obj, axes)
+            obj = objectspace.swizzle(obj, axes)
         covered = int(cov.sum())
         obj, filled = pad(obj, cov, padding, in_place=True)
     with report.timed("write"):
         if depth in ("uint8", "uint16"):      # the stored integers, no float copy
-            data = nm.quantise_unsigned(obj, depth)
+            data = quantise_unsigned(obj, depth)
             data[~filled] = 0
         else:
             data = obj
@@ -327,7 +320,7 @@ def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_te
         del data
         if coverage is not None:
             report.add_write(images.write_image(coverage, cov.astype(np.float32)))
-    _written_error(report, output, obj, filled, depth, compression, allow_lossy)
+    written_normal_figures(report, output, obj, filled, depth, compression, allow_lossy)
     report.settings.update({"size": f"{width}x{height_px}", "supersample": k,
                             "padding": padding, "axes": ",".join(axes), "depth": depth,
                             "bitangent": bitangent,
@@ -337,16 +330,6 @@ def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_te
     report.counts["covered_texels"] = covered
     report.counts["conservative_texels"] = conservative
     return report
-
-
-def _written_error(report: Report, output, normals: np.ndarray, filled: np.ndarray, depth: str,
-                   compression, allow_lossy: bool) -> None:
-    """The angle the written file differs by at the texels it fills (degrees), as the
-    report's ``encoding_error_mean_deg`` / ``_max_deg``: the figures describe the file."""
-    with report.timed("error estimate"):
-        err = written_normal_error(output, normals, depth=depth, compression=compression,
-                                   mask=filled)
-    _error_figures(report, [err], output, allow_lossy)
 
 
 def mesh_frames(mesh, *, part, if_no_uvs, uv_set, report: Report):
@@ -385,9 +368,9 @@ def bake_object_to_tangent(*, output: Path, object_map, mesh, axes, convention, 
     object map's size, texel for texel. Background texels are flat (0, 0, 1), charts are
     padded by ``padding`` texels.
     """
-    from bakery.ops import normals as nm
-    from bakery.ops import objectspace as osp
-    from bakery.ops import raster as rs
+    from bakery.ops.quantise import encode_unsigned
+    from bakery.ops import objectspace
+    from bakery.ops import raster
     from bakery.ops.padding import pad
     from bakery.values import parse_axes
 
@@ -395,26 +378,26 @@ def bake_object_to_tangent(*, output: Path, object_map, mesh, axes, convention, 
     depth = images.resolve_depth(output, depth)
     report = Report("object to tangent")
     obj = read_normal_map(object_map, green="opengl", report=report)
-    obj = osp.unswizzle(obj, axes)
+    obj = objectspace.unswizzle(obj, axes)
     height_px, width = obj.shape[:2]
     model, frames = mesh_frames(mesh, part=part, if_no_uvs=if_no_uvs, uv_set=uv_set,
                                 report=report)
-    report.timings["numba compile"] += rs.compile_kernels()
+    report.timings["numba compile"] += raster.compile_kernels()
     with report.timed("raster"):
-        r = rs.rasterize(model.uvs, model.faces, width, height_px, source=str(mesh))
+        r = raster.rasterize(model.uvs, model.faces, width, height_px, source=str(mesh))
     with report.timed("bake"):
-        t, b, n = osp.texel_frames(r, frames, bitangent)
-        ts = osp.object_to_tangent(obj, t, b, n, r.coverage)
+        t, b, n = objectspace.texel_frames(r, frames, bitangent)
+        ts = objectspace.object_to_tangent(obj, t, b, n, r.coverage)
         del t, b, n
         ts, filled = pad(ts, r.coverage, padding)
         ts[~filled] = (0.0, 0.0, 1.0)
         if convention == "directx":
             ts[..., 1] *= -1
     with report.timed("write"):
-        data = nm.encode_unsigned(ts) if depth in ("uint8", "uint16") else ts
+        data = encode_unsigned(ts) if depth in ("uint8", "uint16") else ts
         report.add_write(images.write_image(output, data, depth=depth, compression=compression,
                                             alpha=False))
-    _written_error(report, output, ts, filled, depth, compression, allow_lossy)
+    written_normal_figures(report, output, ts, filled, depth, compression, allow_lossy)
     covered = int(r.coverage.sum())
     report.settings.update({"size": f"{width}x{height_px}", "axes": ",".join(axes),
                             "convention": convention, "padding": padding, "depth": depth,

@@ -11,7 +11,8 @@ from pathlib import Path
 import numpy as np
 
 from bakery.bakes.common import load_mesh
-from bakery.bakes.normals import _error_figures, mesh_frames
+from bakery.bakes.figures import normal_error_figures, stored_value_error, written_normal_error
+from bakery.bakes.normals import mesh_frames
 from bakery.errors import BakeError, InputError, UsageError
 from bakery.io import images
 from bakery.report import Report
@@ -99,11 +100,12 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
     maps do not depend on it (:mod:`bakery.ops.raycast`).
     """
     from bakery.bakes.common import mesh_with_uvs
-    from bakery.ops import objectspace as osp
-    from bakery.ops import raster as rs
-    from bakery.ops import transfer as tr
+    from bakery.ops import objectspace
+    from bakery.ops import raster
+    from bakery.ops import transfer
     from bakery.ops.meshgeom import bbox_diagonal, vertex_normals, weld_by_position
     from bakery.ops.raycast import RayScene
+    from bakery.ops.vectors import unit_vectors
     from bakery.values import parse_axes
 
     maps = _wanted(output, map, {
@@ -128,7 +130,7 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
     _check_area(model, low)
     width = height_px = size
     report.timings["numba compile"] = report.timings.get("numba compile", 0.0) + \
-        rs.compile_kernels()
+        raster.compile_kernels()
     per_texel = (2 + (ao_rays if ("ao" in maps or "bent-normal" in maps) else 0)
                  + (thickness_rays if "thickness" in maps else 0))
     if width * height_px * per_texel > limit:
@@ -136,9 +138,9 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
         # from a lower bound of the covered texels (instant), then from their count (made a
         # band of rows at a time)
         with report.timed("budget count"):
-            _check_budget(rs.covered_lower_bound(model.uvs, model.faces, width, height_px),
+            _check_budget(raster.covered_lower_bound(model.uvs, model.faces, width, height_px),
                           per_texel, limit, at_least=True)
-            _check_budget(rs.covered_count(model.uvs, model.faces, width, height_px),
+            _check_budget(raster.covered_count(model.uvs, model.faces, width, height_px),
                           per_texel, limit)
     low_settings = dict(report.settings)
     hi = load_mesh(high, report)
@@ -158,7 +160,7 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
     cage_positions = _cage(cage, cage_offset, model, report)
 
     with report.timed("raster"):
-        r = rs.rasterize(model.uvs, model.faces, width, height_px)
+        r = raster.rasterize(model.uvs, model.faces, width, height_px)
     cov = r.coverage
     texel = np.flatnonzero(cov.ravel())
     if not len(texel):
@@ -167,17 +169,18 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
     _check_budget(len(texel), per_texel, limit)
     with report.timed("samples"):
         fc = model.faces
-        p = rs.interpolate(r, model.positions.astype(np.float32)[fc]).reshape(-1, 3)[texel]
-        n = tr.unit(rs.interpolate(r, np.asarray(model.normals, np.float32)[fc])
-                    .reshape(-1, 3)[texel])
+        p = raster.interpolate(r, model.positions.astype(np.float32)[fc]).reshape(-1, 3)[texel]
+        n = unit_vectors(raster.interpolate(r, np.asarray(model.normals, np.float32)[fc])
+                         .reshape(-1, 3)[texel], min_length=transfer.RAY_MIN_LENGTH)
         c = None
         if cage_positions is not None:
-            c = rs.interpolate(r, cage_positions.astype(np.float32)[fc]).reshape(-1, 3)[texel]
+            c = raster.interpolate(r, cage_positions.astype(np.float32)[fc])
+            c = c.reshape(-1, 3)[texel]
     with report.timed("build scene"):
         scene = RayScene(hi.positions, hi.faces)
     with report.timed("projection"):
-        proj = tr.project(scene, high_normals, p, n, front=front, rear=rear, offset=offset,
-                          cage=c, ignore_backfaces=ignore_backfaces)
+        proj = transfer.project(scene, high_normals, p, n, front=front, rear=rear,
+                                offset=offset, cage=c, ignore_backfaces=ignore_backfaces)
     hit = proj.hits.hit
     misses = int((~hit).sum())
     report.counts.update({"covered_texels": len(texel), "missed_texels": misses,
@@ -193,7 +196,8 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
         report.warnings.append(f"{misses} of {len(texel)} texels ({report.figures['miss_rate']:.1%}"
                                ") found no high surface within the ray distances: filled by "
                                "rule; raise --max-front / --max-rear or give a cage")
-    n_high = tr.unit(scene.interpolate(proj.hits, high_normals))
+    n_high = unit_vectors(scene.interpolate(proj.hits, high_normals),
+                          min_length=transfer.RAY_MIN_LENGTH)
     n_high[~hit] = n[~hit]
     values: dict = {}
     with report.timed("hemisphere"):
@@ -228,8 +232,8 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
             values["thickness"] = (th / dist)[:, None]
     if "curvature" in maps:
         with report.timed("curvature"):
-            k_vertex = tr.vertex_curvature(hi.positions, hi.faces, high_normals,
-                                           weld_by_position(hi.positions))
+            k_vertex = transfer.vertex_curvature(hi.positions, hi.faces, high_normals,
+                                                 weld_by_position(hi.positions))
             k = scene.interpolate(proj.hits, k_vertex[:, None])[:, 0]
             k[~hit] = 0.0
             values["curvature"] = k[:, None]
@@ -251,7 +255,7 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
 
     with report.timed("seams"):
         _seam_figures(report, model, width, height_px, texel, n_high, hit, seam_threshold)
-    tbn = osp.texel_frames(r, frames, bitangent) if frames is not None else None
+    tbn = objectspace.texel_frames(r, frames, bitangent) if frames is not None else None
     ranges = {"height": max(front, rear) if c is None else float(np.abs(proj.distance).max()
                                                                   or 1.0),
               "curvature": curvature_range or (float(np.abs(values["curvature"]).max())
@@ -332,17 +336,17 @@ def _cage(cage, cage_offset, model, report: Report):
 
 def _hemisphere(scene, proj, n_high, texel, hit, *, rays, distance, offset, seed, inward):
     """AO (outward) or thickness (inward) rays from the hits."""
-    from bakery.ops import transfer as tr
+    from bakery.ops import transfer
 
     tri = proj.hits.triangle[hit]
-    geo = tr.face_normals(scene.positions, scene.faces)[tri]
+    geo = transfer.face_normals(scene.positions, scene.faces)[tri]
     shading = n_high[hit]
     geo = np.where((np.einsum("ij,ij->i", geo, shading) < 0)[:, None], -geo, geo)
     if inward:
         shading, geo = -shading, -geo
-    return tr.hemisphere(scene, proj.position[hit], shading, geo, texel[hit], rays=rays,
-                         distance=distance, offset=offset, seed=seed,
-                         measure="distance" if inward else "occlusion")
+    return transfer.hemisphere(scene, proj.position[hit], shading, geo, texel[hit],
+                               rays=rays, distance=distance, offset=offset, seed=seed,
+                               measure="distance" if inward else "occlusion")
 
 
 def _seam_figures(report, model, width, height, texel, n_high, hit, threshold) -> None:
@@ -381,9 +385,8 @@ def _image(values: np.ndarray, texel: np.ndarray, shape, background) -> np.ndarr
 def _write_map(report: Report, name: str, path: Path, vals: np.ndarray, texel, cov, tbn, *,
                axes, convention, padding, depth, compression, allow_lossy, ranges, box,
                colour_tag: str = "data") -> None:
-    from bakery.bakes.common import written_normal_error
-    from bakery.ops import normals as nm
-    from bakery.ops import objectspace as osp
+    from bakery.ops import objectspace
+    from bakery.ops.quantise import quantise_unsigned
     from bakery.ops.padding import pad
 
     shape = cov.shape
@@ -392,21 +395,21 @@ def _write_map(report: Report, name: str, path: Path, vals: np.ndarray, texel, c
     if name in NORMAL_MAPS:
         img = _image(vals, texel, shape, (0.0, 0.0, 1.0))
         if name == "object-normal":
-            img = osp.swizzle(img, axes)
+            img = objectspace.swizzle(img, axes)
         else:
             t, b, n = tbn
-            img = osp.object_to_tangent(img, t, b, n, cov)
+            img = objectspace.object_to_tangent(img, t, b, n, cov)
             if convention == "directx":
                 img[..., 1] *= -1
         img, filled = pad(img, cov, padding)
         img[~filled] = (0.0, 0.0, 1.0) if name != "object-normal" else 0.0
-        data = nm.quantise_unsigned(img, d) if integer else img   # the stored integers
+        data = quantise_unsigned(img, d) if integer else img   # the stored integers
         report.add_write(images.write_image(path, data, depth=d, compression=compression,
                                             alpha=False))
         del data
         err = written_normal_error(path, img, depth=d, compression=compression, mask=filled)
         sub = Report(name)
-        _error_figures(sub, [err], path, allow_lossy)
+        normal_error_figures(sub, [err], path, allow_lossy)
         report.figures.update({f"{name}_{k}": v for k, v in sub.figures.items()})
         report.warnings.extend(sub.warnings)
         return
@@ -427,7 +430,8 @@ def _write_map(report: Report, name: str, path: Path, vals: np.ndarray, texel, c
         path, img, depth=d, compression=compression,
         colorspace=colour_tag if name == "texture" else "data",
         alpha=name == "texture" and img.shape[-1] in (2, 4)))
-    report.figures[f"{name}_value_error_max"] = _stored_error(path, img, filled, d, compression)
+    report.figures[f"{name}_value_error_max"] = stored_value_error(path, img, filled, d,
+                                                                   compression)
 
 
 def _carried_texture(texture, hi, hi_path, scene, proj, report: Report):
@@ -462,25 +466,3 @@ def _depth_fits(path: Path, depth) -> bool:
     from bakery.values import check_depth_for
 
     return depth is None or check_depth_for(depth, path) is None
-
-
-def _stored_error(path: Path, img: np.ndarray, filled: np.ndarray, depth: str,
-                  compression) -> float:
-    """The largest difference between the values and the file as a reader gets them, at the
-    filled texels: the quantisation of lossless files, the decoded file otherwise."""
-    vals = img[filled]
-    if not vals.size:
-        return 0.0
-    if images.is_lossless(path, compression):
-        step = max(1, len(vals) // (1 << 20))
-        v = vals[::step].astype(np.float64)
-        if depth in ("uint8", "uint16"):
-            q = 255.0 if depth == "uint8" else 65535.0
-            stored = np.round(np.clip(v, 0.0, 1.0) * q) / q
-        elif depth == "half":
-            stored = v.astype(np.float16).astype(np.float64)
-        else:
-            stored = v.astype(np.float32).astype(np.float64)
-        return float(np.abs(stored - v).max())
-    pixels, _ = images.read_image(path)
-    return float(np.abs(pixels[..., :img.shape[-1]][filled] - vals).max())

@@ -57,20 +57,22 @@ def _timed(fn):
 def _normal_rows(levels, say) -> list:
     from bakery.io.textures import decode_texture, encode_texture, ktx2_bytes
     from bakery.ops import normals as nm
+    from bakery.ops.quantise import decode_unsigned, encode_unsigned
+    from bakery.ops.vectors import unit_angle_deg, unit_vectors
 
     rows = []
     for fmt, quality in (("rgba8", "default"), ("bc5", "fast"), ("bc5", "default"),
                          ("bc5", "best")):
-        stored = [[nm.encode_unsigned(lv[..., :2] if fmt == "bc5" else lv)] for lv in levels]
+        stored = [[encode_unsigned(lv[..., :2] if fmt == "bc5" else lv)] for lv in levels]
         tex, seconds = _timed(lambda s=stored, f=fmt, q=quality:
                               encode_texture(f, s, quality=q))
         data, write_s = _timed(lambda t=tex: ktx2_bytes(t))
         per_level = []
         for level, (back,) in zip(levels, decode_texture(tex), strict=True):
-            xy = nm.decode_unsigned(back[..., :2])
-            got = nm.reconstruct_z(xy) if fmt == "bc5" else nm.renormalise(
-                nm.decode_unsigned(back[..., :3]))
-            ang = nm.unit_angle_deg(level.reshape(-1, 3), got.reshape(-1, 3))
+            xy = decode_unsigned(back[..., :2])
+            got = nm.reconstruct_z(xy) if fmt == "bc5" else unit_vectors(
+                decode_unsigned(back[..., :3]))
+            ang = unit_angle_deg(level.reshape(-1, 3), got.reshape(-1, 3))
             per_level.append((float(ang.mean()), float(ang.max())))
         rows.append({"kind": "normal map", "format": fmt, "quality": quality,
                      "seconds": seconds + write_s, "bytes": len(data),
@@ -83,7 +85,7 @@ def _normal_rows(levels, say) -> list:
 
 
 def _hdr_rows(levels, say) -> list:
-    from bakery.bakes.environment import _hdr_error
+    from bakery.bakes.figures import hdr_error
     from bakery.io.textures import decode_texture, encode_texture, ktx2_bytes
 
     rows = []
@@ -96,7 +98,7 @@ def _hdr_rows(levels, say) -> list:
         per_level = []
         for level, faces in zip(levels, decode_texture(tex), strict=True):
             back = np.stack([f[..., :3] for f in faces])
-            per_level.append(_hdr_error(level[..., :3], back))
+            per_level.append(hdr_error(level[..., :3], back))
         rows.append({"kind": "HDR cube", "format": fmt, "quality": quality,
                      "seconds": seconds + write_s, "bytes": len(data),
                      "relative_error_mean": per_level[0]["relative_error_mean"],

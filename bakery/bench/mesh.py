@@ -27,6 +27,7 @@ from bakery.ops.meshgeom import normalise_to_unit_box
 from bakery.ops.padding import pad
 from bakery.ops.tangents import compute_tangents
 from bakery.ops.unwrap import UnwrapOptions, _xatlas_run, unwrap
+from bakery.ops.vectors import angle_deg
 
 ASSETS = Path(os.environ.get("BAKERY_ASSETS") or
               Path(__file__).resolve().parents[2].parent / "shared" / "assets") / "meshes"
@@ -94,7 +95,7 @@ def _bench_bake(size: int, n_lon: int, n_lat: int, repeat: int, say) -> dict:
     dhdu = amp * 2 * np.pi * k * np.cos(2 * np.pi * k * uv[..., 0])
     exact = -dhdu[..., None] * tt + nn
     band = r.coverage & (uv[..., 1] > 0.1) & (uv[..., 1] < 0.9)
-    err = nm.angle_deg(obj[band], exact[band].astype(np.float32))
+    err = angle_deg(obj[band], exact[band].astype(np.float32))
     _ = bb
     say(f"bake {size}: {t_total:.3f}s (raster {t_raster:.3f}s, frames {t_frames:.3f}s), "
         f"compile {compile_s:.2f}s, error {err.mean():.3f} deg")

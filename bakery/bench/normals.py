@@ -27,6 +27,8 @@ import numpy as np
 
 from bakery.bench.common import error_time_plot, median_time, write_json
 from bakery.ops import normals as nm
+from bakery.ops.quantise import encode_unsigned, quantise
+from bakery.ops.vectors import angle_deg, unit_vectors
 
 ERROR_TEXELS = 1 << 20
 
@@ -48,13 +50,13 @@ def field(size: int) -> tuple[np.ndarray, np.ndarray]:
     n[..., 0] = -dhdu
     n[..., 1] = -dhdv
     n[..., 2] = 1.0
-    return h, nm.renormalise(n)
+    return h, unit_vectors(n)
 
 
 def quantise_height(h: np.ndarray, depth: str) -> np.ndarray:
     if depth == "float":
         return h
-    return nm.quantise(h, depth)
+    return quantise(h, depth)
 
 
 def numpy_reference(h: np.ndarray, scale: float = 1.0) -> np.ndarray:
@@ -73,7 +75,7 @@ def _errors(n: np.ndarray, exact: np.ndarray) -> tuple[float, float]:
     step = max(1, math.ceil(math.sqrt((size - 8) ** 2 / ERROR_TEXELS)))
     a = n[4:-4:step, 4:-4:step]
     b = exact[4:-4:step, 4:-4:step]
-    ang = nm.angle_deg(a, b)
+    ang = angle_deg(a, b)
     return float(ang.mean(dtype=np.float64)), float(ang.max())
 
 
@@ -130,7 +132,7 @@ def _end_to_end(size: int, repeat: int, say) -> dict:
         images.write_image(src, h, depth="uint16")
         out = Path(tmp) / "normal.png"
         # the same bytes bakery writes, so zlib sees the same content
-        encoded = nm.encode_unsigned(nm.height_to_normals(h)[0])
+        encoded = encode_unsigned(nm.height_to_normals(h)[0])
 
         def io_floor():
             images.read_image(src)

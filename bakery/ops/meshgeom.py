@@ -10,6 +10,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from bakery.ops.vectors import unit_vectors
+
 
 @dataclass(frozen=True)
 class Tolerances:
@@ -73,15 +75,6 @@ def corner_angles(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return out
 
 
-def _normalise_rows(v: np.ndarray, fallback=(0.0, 0.0, 1.0)) -> np.ndarray:
-    length = np.linalg.norm(v, axis=1)
-    ok = length > 1e-300
-    out = np.empty_like(v)
-    out[ok] = v[ok] / length[ok, None]
-    out[~ok] = fallback
-    return out
-
-
 def vertex_normals(positions: np.ndarray, faces: np.ndarray, *, weld: bool = True) -> np.ndarray:
     """Angle-weighted unit vertex normals ``(V, 3)``.
 
@@ -100,7 +93,8 @@ def vertex_normals(positions: np.ndarray, faces: np.ndarray, *, weld: bool = Tru
         idx = groups[faces[:, k]]
         for c in range(3):
             acc[:, c] += np.bincount(idx, weights=contrib[:, c], minlength=size)
-    return _normalise_rows(acc[groups])
+    # 1e-300: any accumulated normal float64 can hold has a direction (the vectors' rule)
+    return unit_vectors(acc[groups], min_length=1e-300)
 
 
 def normalise_to_unit_box(positions: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:

@@ -1,4 +1,4 @@
-"""Height maps to tangent-space normal maps.
+"""Height maps to tangent-space normal maps, and normal maps to files and back.
 
 Conventions (docs/conventions.md sections 1 to 3):
 
@@ -46,6 +46,8 @@ import numpy as np
 from bakery.errors import BakeError, UsageError
 from bakery.ops.fill import fill_nonfinite
 from bakery.ops.parallel import run_blocks
+from bakery.ops.quantise import decode_unsigned, encode_unsigned, quantise, quantise_unsigned
+from bakery.ops.vectors import unit_angle_deg, unit_vectors
 from bakery.validate import check_choice
 from bakery.values import (
     BORDERS,
@@ -307,9 +309,9 @@ def height_to_stored_normals(height: np.ndarray, options: NormalOptions, depth: 
                              sample_every: int = 1, threads: int | None = None
                              ) -> tuple[np.ndarray, np.ndarray, NormalStats]:
     """The integers an 8/16-bit normal-map file stores, ``(H, W, 3)`` ``uint8``/``uint16``
-    (bit for bit :func:`quantise_unsigned` of :func:`height_to_normals`), made a block of
-    rows at a time: no full-size float copy of the normals (or of the padded height) ever
-    exists, so peak memory is the height plus the output plus a few blocks.
+    (bit for bit :func:`~bakery.ops.quantise.quantise_unsigned` of :func:`height_to_normals`),
+    made a block of rows at a time: no full-size float copy of the normals (or of the padded
+    height) ever exists, so peak memory is the height plus the output plus a few blocks.
 
     Also returns the float normals of every ``sample_every``-th row (the rows
     :func:`encoding_error` measures), for the report's error figure."""
@@ -409,80 +411,12 @@ def _normal_blocks(height: np.ndarray, options: NormalOptions, emit, threads) ->
 
 # ----------------------------------------------------------------------- encoding
 
-def quantise_unsigned(normals: np.ndarray, depth: str, block: int = 1 << 22) -> np.ndarray:
-    """``(n + 1) / 2`` stored as ``uint8`` or ``uint16``: bit for bit what
-    :func:`encode_unsigned` followed by the writer's quantisation gives (``(n + 1) * 0.5``
-    in float32, scaled, clipped, rounded to nearest), a block of rows at a time."""
-    top = np.float32(255.0 if depth == "uint8" else 65535.0)
-    out = np.empty(normals.shape, np.uint8 if depth == "uint8" else np.uint16)
-    rows = max(1, block // max(1, normals.shape[1] * normals.shape[2]))
-    for start in range(0, normals.shape[0], rows):
-        work = normals[start:start + rows] + np.float32(1.0)
-        work *= np.float32(0.5)
-        work *= top
-        np.clip(work, np.float32(0.0), top, out=work)
-        np.rint(work, out=work)
-        out[start:start + rows] = work
-    return out
-
-
-def encode_unsigned(normals: np.ndarray) -> np.ndarray:
-    """``(n + 1) / 2`` for unsigned formats (quantisation rounds to nearest on write)."""
-    enc = normals + np.float32(1.0)
-    enc *= np.float32(0.5)
-    return enc
-
-
-def decode_unsigned(stored: np.ndarray) -> np.ndarray:
-    """Inverse of :func:`encode_unsigned`: ``2 * stored - 1``."""
-    dec = stored * np.float32(2.0)
-    dec -= np.float32(1.0)
-    return dec
-
-
-def quantise(values: np.ndarray, depth: str) -> np.ndarray:
-    """The values a file of ``depth`` will hold (as float32), for error estimates."""
-    if depth in ("uint8", "uint16"):
-        top = np.float32(255.0 if depth == "uint8" else 65535.0)
-        q = np.clip(values, 0, 1) * top
-        np.rint(q, out=q)
-        q /= top
-        return q
-    if depth == "half":
-        return values.astype(np.float16).astype(np.float32)
-    return values.astype(np.float32, copy=True)
-
-
-def angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Angle in degrees between corresponding vectors of ``(..., 3)`` arrays (any length).
-
-    Uses atan2(|a x b|, a . b), accurate for tiny angles, unlike acos.
-    """
-    a = np.asarray(a, np.float32)
-    b = np.asarray(b, np.float32)
-    cross = np.cross(a, b)
-    dot = np.einsum("...i,...i->...", a, b)
-    return np.degrees(np.arctan2(np.linalg.norm(cross, axis=-1), dot)).astype(np.float32)
-
-
-def unit_angle_deg(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Angle in degrees between corresponding *unit* vectors: 2 asin(|a - b| / 2).
-
-    Cheaper than :func:`angle_deg` and as accurate for small angles.
-    """
-    d = np.asarray(a, np.float32) - np.asarray(b, np.float32)
-    chord = np.sqrt(np.einsum("...i,...i->...", d, d))
-    chord *= np.float32(0.5)
-    np.minimum(chord, np.float32(1.0), out=chord)
-    return np.degrees(np.float32(2.0) * np.arcsin(chord))
-
-
 def reconstruct_z(xy: np.ndarray) -> np.ndarray:
     """Unit normals from their X and Y (``z = sqrt(max(0, 1 - x^2 - y^2))``), as engines do."""
     x, y = xy[..., 0], xy[..., 1]
     z = np.sqrt(np.maximum(np.float32(0.0), np.float32(1.0) - x * x - y * y))
     n = np.stack([x, y, z], axis=-1).astype(np.float32, copy=False)
-    return renormalise(n)
+    return unit_vectors(n)
 
 
 #: Texels the error figures of normal maps are measured on (an even row subsample above).
@@ -506,34 +440,10 @@ def encoding_error(normals: np.ndarray, depth: str, *, xy: bool = False,
     else:
         stored = quantise(sample, depth)
     # as a reader decodes the file (decode_normal_map): rebuilt z or renormalised
-    stored = reconstruct_z(stored) if xy else renormalise(stored)
+    stored = reconstruct_z(stored) if xy else unit_vectors(stored)
     ang = unit_angle_deg(sample, stored)
     return {"mean_deg": float(ang.mean(dtype=np.float64)), "max_deg": float(ang.max()),
             "texels": int(ang.size)}
-
-
-def renormalise(vectors: np.ndarray, fallback=(0.0, 0.0, 1.0), *,
-                in_place: bool = False) -> np.ndarray:
-    """Unit vectors of ``(..., 3)``; vectors of (near) zero length become ``fallback``.
-    ``in_place`` (float32 input): the result overwrites ``vectors``, a block of rows at a
-    time (no full-size copy or temporary)."""
-    if in_place and vectors.dtype == np.float32 and vectors.ndim == 3 and \
-            vectors.shape[0] * vectors.shape[1] > (1 << 20):
-        rows = max(1, (1 << 20) // vectors.shape[1])
-        for r0 in range(0, vectors.shape[0], rows):
-            renormalise(vectors[r0:r0 + rows], fallback, in_place=True)
-        return vectors
-    length = np.sqrt(np.einsum("...i,...i->...", vectors, vectors))
-    tiny = length < np.float32(1e-12)
-    length[tiny] = np.float32(1.0)
-    if in_place and vectors.dtype == np.float32:
-        out = vectors
-        out /= length[..., None]
-    else:
-        out = vectors / length[..., None]
-    if tiny.any():
-        out[tiny] = np.asarray(fallback, np.float32)
-    return out.astype(np.float32, copy=False)
 
 
 def normal_mips(normals: np.ndarray) -> list[np.ndarray]:
@@ -550,7 +460,7 @@ def normal_mips(normals: np.ndarray) -> list[np.ndarray]:
     levels = []
     level = normals
     while level.shape[0] > 1 or level.shape[1] > 1:
-        level = renormalise(downsample(level))
+        level = unit_vectors(downsample(level))
         levels.append(level)
     return levels
 
@@ -573,7 +483,7 @@ def decode_normal_map(pixels: np.ndarray, *, is_integer: bool) -> tuple[np.ndarr
     data, fixed = fill_nonfinite(data)
     if data.shape[2] == 2 or (is_integer and not np.any(pixels[..., 2])):
         return reconstruct_z(data[..., :2]), fixed
-    return renormalise(data), fixed
+    return unit_vectors(data), fixed
 
 
 def pack_normals(normals: np.ndarray, *, unsigned: bool, xy: bool, two_channels: bool,

@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from bakery.ops.normals import renormalise
 from bakery.ops.raster import Raster, interpolate
 from bakery.ops.tangents import TangentFrames
+from bakery.ops.vectors import unit_vectors
 
 
 def swizzle(n: np.ndarray, axes) -> np.ndarray:
@@ -61,7 +61,7 @@ def tangent_to_object(tangent_normals: np.ndarray, t, b, n, coverage) -> np.ndar
     """``normalize(nx T + ny B + nz N)`` at covered texels; background 0."""
     out = (tangent_normals[..., 0:1] * t + tangent_normals[..., 1:2] * b
            + tangent_normals[..., 2:3] * n)
-    out = renormalise(out, fallback=(0.0, 0.0, 1.0))
+    out = unit_vectors(out, fallback=(0.0, 0.0, 1.0))
     out[~coverage] = 0.0
     return out.astype(np.float32, copy=False)
 
@@ -80,7 +80,7 @@ def object_to_tangent(object_normals: np.ndarray, t, b, n, coverage) -> np.ndarr
     sol = np.stack([_dot(rhs, bxn), _dot(tc, _cross(rhs, nc)), _dot(tc, _cross(bc, rhs))],
                    axis=1) / safe[:, None]
     sol[~ok] = (0.0, 0.0, 1.0)
-    out[cov] = renormalise(sol)
+    out[cov] = unit_vectors(sol)
     return out
 
 
@@ -100,7 +100,7 @@ def downsample_normals(n: np.ndarray, coverage: np.ndarray, k: int) -> tuple[np.
     h, w, _ = n.shape
     blocks = n.reshape(h // k, k, w // k, k, 3).sum(axis=(1, 3))
     cov = coverage.reshape(h // k, k, w // k, k).any(axis=(1, 3))
-    out = renormalise(blocks, fallback=(0.0, 0.0, 1.0))
+    out = unit_vectors(blocks, fallback=(0.0, 0.0, 1.0))
     out[~cov] = 0.0
     return out.astype(np.float32, copy=False), cov
 
@@ -114,7 +114,6 @@ def tangent_normals_at_texels(tangent_normals: np.ndarray, raster: Raster, face_
     ``wrap``) and renormalised. ``face_uvs`` ``(F, 3, 2)`` are the UVs of each
     triangle's corners. Background texels are 0.
     """
-    from bakery.ops.normals import renormalise as unit
     from bakery.ops.sampling import bilinear_uv
 
     cov = raster.coverage
@@ -122,5 +121,5 @@ def tangent_normals_at_texels(tangent_normals: np.ndarray, raster: Raster, face_
         return tangent_normals
     uv = interpolate(raster, face_uvs)
     out = np.zeros(cov.shape + (3,), np.float32)
-    out[cov] = unit(bilinear_uv(tangent_normals, uv[cov][:, 0], uv[cov][:, 1], border))
+    out[cov] = unit_vectors(bilinear_uv(tangent_normals, uv[cov][:, 0], uv[cov][:, 1], border))
     return out

@@ -38,23 +38,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from bakery.ops.raycast import Hits, RayScene
+from bakery.ops.vectors import unit_vectors
 
 #: How many back faces a projection ray may pass through.
 MAX_PASSES = 8
 #: Points whose hemisphere rays are cast again to count hits at their start.
 SELF_HIT_SAMPLE = 4096
-
-
-def unit(v: np.ndarray, fallback=(0.0, 0.0, 1.0)) -> np.ndarray:
-    """Rows of ``v`` ``(N, 3)`` normalised (float32); zero or non-finite rows become
-    ``fallback``."""
-    v = np.asarray(v, np.float32)
-    length = np.sqrt(np.einsum("ij,ij->i", v, v))
-    ok = np.isfinite(length) & (length > 1e-20)
-    out = np.empty_like(v)
-    out[ok] = v[ok] / length[ok][:, None]
-    out[~ok] = fallback
-    return out
+#: The shortest normal (float32, any units) the transfer bakes still give a direction:
+#: ``min_length`` of :func:`bakery.ops.vectors.unit_vectors`.
+RAY_MIN_LENGTH = 1e-20
 
 
 def face_normals(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
@@ -64,7 +56,7 @@ def face_normals(positions: np.ndarray, faces: np.ndarray) -> np.ndarray:
     from bakery.ops.meshgeom import face_normals_and_areas
 
     normals, _ = face_normals_and_areas(np.asarray(positions, np.float64), faces)
-    return unit(normals)
+    return unit_vectors(normals.astype(np.float32), min_length=RAY_MIN_LENGTH)
 
 
 # ----------------------------------------------------------------------------- projection
@@ -264,7 +256,7 @@ def hemisphere(scene: RayScene, points: np.ndarray, normals: np.ndarray,
             free = ~blocked
             open_[sl] = free.mean(axis=1)
             summed = np.einsum("ckj,ck->cj", dirs, free.astype(np.float32))
-            b = unit(summed)
+            b = unit_vectors(summed, min_length=RAY_MIN_LENGTH)
             none_open = ~free.any(axis=1)
             b[none_open] = nrm[none_open]
             bent[sl] = b

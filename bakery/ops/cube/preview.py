@@ -11,8 +11,8 @@ import numpy as np
 
 from bakery.errors import UsageError
 from bakery.ops.cube.sampler import CubeSampler
-from bakery.ops.normals import renormalise
 from bakery.ops.sampling import bilinear_uv
+from bakery.ops.vectors import unit_vectors
 from bakery.values import MAX_PREVIEW, MIN_PREVIEW
 
 
@@ -32,7 +32,7 @@ def _sphere_frames(n: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, n
     u = (0.5 + np.arctan2(x, z) / (2 * math.pi)).astype(np.float32)
     v = (1.0 - np.arccos(np.clip(y, -1, 1)) / math.pi).astype(np.float32)
     t = np.stack([z, np.zeros_like(z), -x], axis=-1)
-    t = renormalise(t, fallback=(1.0, 0.0, 0.0))
+    t = unit_vectors(t, fallback=(1.0, 0.0, 0.0))
     b = np.cross(n, t).astype(np.float32)
     return u, v, t, b
 
@@ -68,15 +68,15 @@ def render_preview(faces: np.ndarray, size: int = 512, *, normal_map: np.ndarray
     out = sampler.sample(ray)
     if hit.any():
         p = eye + s[hit][:, None] * ray[hit]
-        n = renormalise(p)
+        n = unit_vectors(p)
         if normal_map is not None:
             u, v, tt, bb = _sphere_frames(n)
             nt = bilinear_uv(normal_map.astype(np.float32), u * tiles, v * (tiles / 2.0),
                              border="wrap")
-            nt = renormalise(nt)
+            nt = unit_vectors(nt)
             if green == "directx":
                 nt[..., 1] *= -1
-            n = renormalise(nt[..., :1] * tt + nt[..., 1:2] * bb + nt[..., 2:3] * n)
+            n = unit_vectors(nt[..., :1] * tt + nt[..., 1:2] * bb + nt[..., 2:3] * n)
         view = -ray[hit]
         out[hit] = sampler.sample(reflect(view, n))
     return out
