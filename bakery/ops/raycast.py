@@ -34,9 +34,9 @@ THREADS = max(1, min(8, os.cpu_count() or 1))
 def run_blocks(work, n: int, step: int) -> None:
     """``work(start)`` for every block ``start = 0, step, 2 step, ... < n``, on
     :data:`THREADS` threads (:func:`bakery.ops.parallel.run_blocks`)."""
-    from bakery.ops.parallel import run_blocks as run
+    from bakery.ops import parallel
 
-    run(work, range(0, n, step), THREADS)
+    parallel.run_blocks(work, range(0, n, step), THREADS)
 
 
 @dataclass

@@ -167,7 +167,7 @@ def mikktspace(positions: np.ndarray, normals: np.ndarray, uvs: np.ndarray,
     corners share positions too much are refused first (:func:`check_shared_corners`,
     naming ``source``).
     """
-    from bakery.ops import _mikktspace as mk
+    from bakery.ops import _mikktspace
 
     polygons = np.asarray(polygons, np.int64)
     pos = np.ascontiguousarray(positions, np.float32)
@@ -180,13 +180,14 @@ def mikktspace(positions: np.ndarray, normals: np.ndarray, uvs: np.ndarray,
     corner_vertex = np.where(polygons >= 0, polygons, polygons[:, :1]).reshape(-1)
     pos_c, nrm_c, tex_c = pos[corner_vertex], nrm[corner_vertex], tex[corner_vertex]
     check_shared_corners(pos_c[polygons.reshape(-1) >= 0], source)
-    tri = mk.weld_corners((4 * org[:, None] + vert_num).reshape(-1), pos_c, nrm_c,
-                          tex_c).reshape(-1, 3)
-    order, flags, n_good = mk.degen_prologue(pos_c, tri, org)
+    tri = _mikktspace.weld_corners((4 * org[:, None] + vert_num).reshape(-1), pos_c, nrm_c,
+                                   tex_c).reshape(-1, 3)
+    order, flags, n_good = _mikktspace.degen_prologue(pos_c, tri, org)
     tri, org, vert_num = tri[order], org[order], vert_num[order]
-    ts, counter, orient = mk.solve(n_slots, pos_c, nrm_c, tex_c, np.ascontiguousarray(tri),
-                                   flags, org, np.ascontiguousarray(vert_num), n_good,
-                                   pos_c.reshape(n_poly, 4, 3))
+    ts, counter, orient = _mikktspace.solve(n_slots, pos_c, nrm_c, tex_c,
+                                            np.ascontiguousarray(tri), flags, org,
+                                            np.ascontiguousarray(vert_num), n_good,
+                                            pos_c.reshape(n_poly, 4, 3))
     tangent = ts[:, 0:3].reshape(n_poly, 4, 3)
     sign = np.where(orient, np.float32(1.0), np.float32(-1.0)).reshape(n_poly, 4)
     used = np.ones((n_poly, 4), bool)

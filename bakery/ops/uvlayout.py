@@ -17,14 +17,14 @@ def uv_layout_picture(positions: np.ndarray, faces: np.ndarray, uvs: np.ndarray,
     Each covered texel shows ``0.5 + 0.5 n`` of the interpolated object-space
     normal, darkened on alternate checker squares; background is grey.
     """
-    from bakery.ops import raster as rs
+    from bakery.ops import raster
     from bakery.ops.meshgeom import vertex_normals
 
-    r = rs.rasterize(uvs, faces, size, size)
+    r = raster.rasterize(uvs, faces, size, size)
     if normals is None:
         normals = vertex_normals(positions, faces)
-    n = rs.interpolate(r, normals[faces])
-    uv = rs.interpolate(r, uvs[faces])
+    n = raster.interpolate(r, normals[faces])
+    uv = raster.interpolate(r, uvs[faces])
     checker = ((np.floor(uv[..., 0] * CHECKER_SQUARES)
                 + np.floor(uv[..., 1] * CHECKER_SQUARES)) % 2)[..., None]
     img = (0.5 + 0.5 * n) * (0.75 + 0.25 * checker)

@@ -1,0 +1,159 @@
+"""The package's import rules, read from the source with ``ast`` (nothing is imported).
+
+1. No private name crosses a module boundary: no ``from X import _name`` and no import of
+   a private module (``import a._b``, ``from a import _b``, ``from a._b import c``) in
+   ``bakery/``. What a module shares is public; what it keeps to itself stays inside it.
+   Allowed (:data:`PRIVATE_ALLOWED`): ``__future__``; ``bakery._startup``, imported first
+   by the two entry points (it must run before anything else); the stdlib's ``_signal``
+   (``bakery._startup`` needs it before ``signal`` can be imported); and the numba kernel
+   modules, each imported only by the one module that owns it and wraps it in a public API
+   (``_kernels`` by ``ops/raster.py``, ``_mikktspace`` by ``ops/tangents.py``,
+   ``_ibl_kernels`` by ``ops/ibl.py``).
+2. No terse alias: ``import x as y`` / ``from x import y as z`` with an alias of one to
+   three characters says nothing at the place of use (``nm.quantise``: which module?).
+   Accepted (:data:`ALIASES_ACCEPTED`): the aliases the libraries' own documentation
+   uses, ``np`` (numpy), ``mp`` (multiprocessing) and ``plt`` (matplotlib.pyplot).
+
+:data:`PENDING` lists the uses other branches of issue 24 remove; the test fails when an
+entry is no longer found (delete the entry then), so the list only shrinks.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent / "bakery"
+
+#: (importing file, private module or name imported) allowed, see the module docstring.
+PRIVATE_ALLOWED = {
+    ("bakery/cli.py", "bakery._startup"),
+    ("bakery/__main__.py", "bakery._startup"),
+    ("bakery/_startup.py", "_signal"),
+    ("bakery/ops/raster.py", "bakery.ops._kernels"),
+    ("bakery/ops/tangents.py", "bakery.ops._mikktspace"),
+    ("bakery/ops/ibl.py", "bakery.ops._ibl_kernels"),
+}
+#: Short aliases accepted everywhere.
+ALIASES_ACCEPTED = {"np", "mp", "plt"}
+#: Violations other branches of issue 24 remove, as (file, what the test reports). The
+#: command-line and benchmark helper: cli.py and bench/; the lead: registry/ops.py; the
+#: helper renaming the cube and IBL conventions: ops/cube/* and ops/ibl.py (their bodies
+#: are theirs while it works); io/ is nobody's part yet (left to the lead).
+PENDING = {
+    ("bakery/cli.py", "alias mod"),
+    ("bakery/registry/ops.py", "alias V"),
+    ("bakery/bench/batch.py", "private bakery.bench.recipe._big_recipe"),
+    ("bakery/bench/mesh.py", "private bakery.ops.unwrap._xatlas_run"),
+    ("bakery/bench/mesh.py", "alias nm"),
+    ("bakery/bench/mesh.py", "alias osp"),
+    ("bakery/bench/mesh.py", "alias rs"),
+    ("bakery/bench/containers.py", "alias nm"),
+    ("bakery/bench/containers.py", "alias cm"),
+    ("bakery/bench/normals.py", "alias nm"),
+    ("bakery/bench/cubemap.py", "alias cm"),
+    ("bakery/bench/ibl.py", "alias cm"),
+    ("bakery/ops/ibl.py", "alias cm"),
+    ("bakery/ops/ibl.py", "alias k"),
+    ("bakery/ops/cube/sampler.py", "alias cf"),
+    ("bakery/ops/cube/sampler.py", "alias ll"),
+    ("bakery/ops/cube/energy.py", "private bakery.ops.cube.latlong._latlong_row_weights"),
+    ("bakery/ops/cube/from_latlong.py", "private bakery.ops.cube.latlong._col_taps"),
+    ("bakery/ops/cube/from_latlong.py", "private bakery.ops.cube.latlong._latlong_row_weights"),
+    ("bakery/ops/cube/from_latlong.py", "private bakery.ops.cube.latlong._row_taps"),
+    ("bakery/ops/cube/__init__.py", "private bakery.ops.cube.layouts._LAYOUT_CELLS"),
+    ("bakery/io/cubes.py", "alias cm"),
+    ("bakery/io/png.py", "alias lib"),
+    ("bakery/io/bcn.py", "alias t2d"),
+}
+
+
+def _private(part: str) -> bool:
+    return part.startswith("_") and not (part.startswith("__") and part.endswith("__"))
+
+
+def _module_of(path: Path) -> str:
+    rel = path.relative_to(ROOT.parent).with_suffix("")
+    parts = list(rel.parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def _absolute(node: ast.ImportFrom, path: Path) -> str:
+    if not node.level:
+        return node.module or ""
+    package = _module_of(path).split(".")
+    if path.name != "__init__.py":
+        package.pop()
+    base = package[:len(package) - (node.level - 1)]
+    return ".".join(base + ([node.module] if node.module else []))
+
+
+def violations(path: Path) -> list[tuple[str, str, int]]:
+    """(file, what, line) of every use against the two rules in one source file."""
+    rel = path.relative_to(ROOT.parent).as_posix()
+    found = []
+
+    def private(name: str, line: int) -> None:
+        last = name.rsplit(".", 1)[-1]
+        allowed = any(f == rel and (name == m or (name.startswith(m + ".") and not _private(last)))
+                      for f, m in PRIVATE_ALLOWED)    # a public name of an allowed module too
+        if not allowed and any(_private(p) for p in name.split(".")):
+            found.append((rel, f"private {name}", line))
+
+    def alias(name: str | None, line: int) -> None:
+        if name and len(name) <= 3 and name not in ALIASES_ACCEPTED:
+            found.append((rel, f"alias {name}", line))
+
+    for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), str(path))):
+        if isinstance(node, ast.Import):
+            for a in node.names:
+                private(a.name, node.lineno)
+                alias(a.asname, node.lineno)
+        elif isinstance(node, ast.ImportFrom):
+            module = _absolute(node, path)
+            if module == "__future__":
+                continue
+            for a in node.names:
+                private(f"{module}.{a.name}" if module else a.name, node.lineno)
+                alias(a.asname, node.lineno)
+    return found
+
+
+def _all_violations() -> list[tuple[str, str, int]]:
+    return [v for path in sorted(ROOT.rglob("*.py")) for v in violations(path)]
+
+
+def test_no_private_name_or_terse_alias_is_imported():
+    bad = [f"{f}:{line}: {what}" for f, what, line in _all_violations()
+           if (f, what) not in PENDING]
+    assert not bad, ("imports against the rules of tests/test_layout.py (make the name "
+                     "public where it belongs; spell the module out):\n" + "\n".join(bad))
+
+
+def test_the_pending_list_only_names_what_is_still_there():
+    seen = {(f, what) for f, what, _ in _all_violations()}
+    gone = sorted(PENDING - seen)
+    assert not gone, f"fixed: delete these from PENDING in tests/test_layout.py: {gone}"
+
+
+def test_the_rules_catch_what_they_say(tmp_path, monkeypatch):
+    package = tmp_path / "bakery" / "sub"
+    package.mkdir(parents=True)
+    (tmp_path / "bakery" / "__init__.py").write_text("")
+    (package / "__init__.py").write_text("")
+    source = package / "mod.py"
+    source.write_text("from __future__ import annotations\n"
+                      "import numpy as np\n"
+                      "from bakery.ops import normals as nm\n"
+                      "from bakery.ops.normals import _assemble\n"
+                      "from . import _hidden\n"
+                      "import bakery.ops._kernels\n"
+                      "from bakery.ops._kernels import raster_kernel\n"
+                      "from bakery.bakes.figures import hdr_error as hdr\n")
+    monkeypatch.setattr(f"{__name__}.ROOT", tmp_path / "bakery")
+    found = sorted(what for _, what, _ in violations(source))
+    assert found == ["alias hdr", "alias nm", "private bakery.ops._kernels",
+                     "private bakery.ops._kernels.raster_kernel",
+                     "private bakery.ops.normals._assemble", "private bakery.sub._hidden"]
