@@ -93,7 +93,8 @@ def vertex_normals(positions: np.ndarray, faces: np.ndarray, *, weld: bool = Tru
         idx = groups[faces[:, k]]
         for c in range(3):
             acc[:, c] += np.bincount(idx, weights=contrib[:, c], minlength=size)
-    # 1e-300: any accumulated normal float64 can hold has a direction (the vectors' rule)
+    # min_length 1e-300: every accumulated normal whose length float64 computes above 0
+    # keeps its direction
     return unit_vectors(acc[groups], min_length=1e-300)
 
 

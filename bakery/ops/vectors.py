@@ -15,8 +15,8 @@ import numpy as np
 
 #: The default shortest length (in the vectors' own units) that still has a direction.
 MIN_LENGTH = 1e-12
-#: Vectors normalised at a time: bounds the temporaries of :func:`unit_vectors` (bytes:
-#: some 16 per vector).
+#: Vectors normalised at a time: bounds the temporaries of :func:`unit_vectors` (some 20
+#: bytes a float32 vector, 40 a float64 one).
 _BLOCK_VECTORS = 1 << 20
 
 
