@@ -228,7 +228,9 @@ def _judge(metric, d, tol, max_percent) -> Comparison:
 def _angle(a, b, integer: bool, expect) -> Comparison:
     import numpy as np
 
-    from bakery.ops.normals import angle_deg, decode_unsigned, reconstruct_z
+    from bakery.ops.normals import reconstruct_z
+    from bakery.ops.quantise import decode_unsigned
+    from bakery.ops.vectors import angle_deg
 
     def normals(px):
         n = decode_unsigned(px[..., :3]) if integer else px[..., :3]

@@ -56,13 +56,9 @@ def _timed(fn):
 
 def _normal_rows(levels, say) -> list:
     from bakery.io.textures import decode_texture, encode_texture, ktx2_bytes
-    from bakery.ops.normals import (
-        decode_unsigned,
-        encode_unsigned,
-        reconstruct_z,
-        renormalise,
-        unit_angle_deg,
-    )
+    from bakery.ops.normals import reconstruct_z
+    from bakery.ops.quantise import decode_unsigned, encode_unsigned
+    from bakery.ops.vectors import unit_angle_deg, unit_vectors
 
     rows = []
     for fmt, quality in (("rgba8", "default"), ("bc5", "fast"), ("bc5", "default"),
@@ -74,7 +70,7 @@ def _normal_rows(levels, say) -> list:
         per_level = []
         for level, (back,) in zip(levels, decode_texture(tex), strict=True):
             xy = decode_unsigned(back[..., :2])
-            got = reconstruct_z(xy) if fmt == "bc5" else renormalise(
+            got = reconstruct_z(xy) if fmt == "bc5" else unit_vectors(
                 decode_unsigned(back[..., :3]))
             ang = unit_angle_deg(level.reshape(-1, 3), got.reshape(-1, 3))
             per_level.append((float(ang.mean()), float(ang.max())))
@@ -89,7 +85,7 @@ def _normal_rows(levels, say) -> list:
 
 
 def _hdr_rows(levels, say) -> list:
-    from bakery.bakes.environment import _hdr_error
+    from bakery.bakes.figures import hdr_error
     from bakery.io.textures import decode_texture, encode_texture, ktx2_bytes
 
     rows = []
@@ -102,7 +98,7 @@ def _hdr_rows(levels, say) -> list:
         per_level = []
         for level, faces in zip(levels, decode_texture(tex), strict=True):
             back = np.stack([f[..., :3] for f in faces])
-            per_level.append(_hdr_error(level[..., :3], back))
+            per_level.append(hdr_error(level[..., :3], back))
         rows.append({"kind": "HDR cube", "format": fmt, "quality": quality,
                      "seconds": seconds + write_s, "bytes": len(data),
                      "relative_error_mean": per_level[0]["relative_error_mean"],

@@ -22,10 +22,11 @@ import numpy as np
 from bakery.bench.common import axes_plot, measure_child, median_time, write_json
 from bakery.ops import objectspace, raster
 from bakery.ops.meshgeom import normalise_to_unit_box
-from bakery.ops.normals import NormalOptions, angle_deg, height_to_normals
+from bakery.ops.normals import NormalOptions, height_to_normals
 from bakery.ops.padding import pad
 from bakery.ops.tangents import compute_tangents
 from bakery.ops.unwrap import UnwrapOptions, _xatlas_run, unwrap
+from bakery.ops.vectors import angle_deg
 
 ASSETS = Path(os.environ.get("BAKERY_ASSETS") or
               Path(__file__).resolve().parents[2].parent / "shared" / "assets") / "meshes"
