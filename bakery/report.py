@@ -34,6 +34,13 @@ class Report:
     def __post_init__(self) -> None:
         self._started = time.perf_counter()
 
+    @classmethod
+    def of(cls, command: str, params) -> Report:
+        """A report of ``command`` whose settings start as every parameter of the op
+        (``params``, its :class:`~bakery.registry.spec.OpParams`): what the bake was asked,
+        next to what it resolved (a depth, an encoder) as it adds them."""
+        return cls(command, settings=params.values())
+
     def finish(self) -> float:
         """Fix ``wall_seconds`` (the first call: the time since the report was made) and
         return it; never less than the sum of the stages."""
@@ -70,7 +77,8 @@ class Report:
         """A short human summary (for stderr)."""
         lines = [f"{self.command}: wrote {', '.join(self.outputs) or 'nothing'}"]
         if self.settings:
-            lines.append("  settings: " + ", ".join(f"{k}={_fmt(v)}" for k, v in self.settings.items()))
+            lines.append("  settings: " + ", ".join(f"{k}={_fmt(v)}" for k, v in self.settings.items()
+                                                     if v is not None))
         if self.figures:
             lines.append("  figures:  " + ", ".join(f"{k}={_fmt(v)}" for k, v in self.figures.items()))
         if self.counts:

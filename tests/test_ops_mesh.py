@@ -14,6 +14,7 @@ from bakery.ops.meshgeom import vertex_normals, weld_by_position
 from bakery.ops.padding import pad
 from bakery.ops.tangents import compute_tangents
 from bakery.ops.vectors import unit_vectors
+from bakery.registry import OPS
 from bakery.values import parse_axes
 
 
@@ -136,7 +137,7 @@ def test_sphere_with_analytic_height_matches_the_analytic_perturbed_normal():
     u, v = t[None, :], 1 - t[:, None]
     amp, k = 0.002, 6
     hgt = (amp * np.sin(2 * np.pi * k * u) * np.ones_like(v)).astype(np.float32)
-    ts, _ = nm.height_to_normals(hgt, nm.NormalOptions(scale=1.0, border="wrap"))
+    ts, _ = nm.height_to_normals(hgt, OPS["normal"].parameters(scale=1.0, border="wrap"))
     m, r, _, obj = sphere_bake(size, ts)
     cov = r.coverage
     uv = rs.interpolate(r, m.uvs[m.faces])

@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 from support import gaussian, normals_from_gradient, sines, texel_uv
 
 from bakery.errors import BakeError, UsageError
 from bakery.ops import normals as nm
-from bakery.ops.normals import NormalOptions, height_to_normals
+from bakery.ops.normals import height_to_normals
 from bakery.ops.quantise import encode_unsigned, quantise
 from bakery.ops.vectors import angle_deg, unit_vectors
+from bakery.registry import OPS
 
 LOCAL_KERNELS = [k for k in nm.KERNELS if k != "spectral"]
 
@@ -35,7 +38,7 @@ def ramp_x(h, w, rise=1.0):
 
 @pytest.mark.parametrize("kernel", LOCAL_KERNELS)
 def test_ramp_rising_right_tilts_45_degrees_towards_minus_x(kernel):
-    n, _ = height_to_normals(ramp_x(16, 32), NormalOptions(scale=1.0, kernel=kernel))
+    n, _ = height_to_normals(ramp_x(16, 32), OPS["normal"].parameters(scale=1.0, kernel=kernel))
     inner = n[2:-2, 2:-2]
     np.testing.assert_allclose(inner[..., 0], -np.sqrt(0.5), atol=1e-6)
     np.testing.assert_allclose(inner[..., 1], 0.0, atol=1e-6)
@@ -45,7 +48,7 @@ def test_ramp_rising_right_tilts_45_degrees_towards_minus_x(kernel):
 @pytest.mark.parametrize("green,sign", [("opengl", -1), ("directx", +1)])
 def test_ramp_rising_up_the_image_tilts_towards_minus_y_in_opengl(green, sign):
     _, v = texel_uv(32, 16)
-    n, _ = height_to_normals(v.astype(np.float32), NormalOptions(scale=1.0, green=green))
+    n, _ = height_to_normals(v.astype(np.float32), OPS["normal"].parameters(scale=1.0, green=green))
     inner = n[2:-2, 2:-2]
     np.testing.assert_allclose(inner[..., 1], sign * np.sqrt(0.5), atol=1e-6)
     np.testing.assert_allclose(inner[..., 0], 0.0, atol=1e-6)
@@ -77,7 +80,7 @@ def test_spectral_slope_per_texel_on_a_periodic_sine():
 def test_sine_field_matches_analytic_normals(kernel, tol_mean):
     hgt, du, dv = sines(512, 512)
     exact = normals_from_gradient(du, dv, scale=1.0)
-    n, _ = height_to_normals(hgt.astype(np.float32), NormalOptions(kernel=kernel, border="wrap"))
+    n, _ = height_to_normals(hgt.astype(np.float32), OPS["normal"].parameters(kernel=kernel, border="wrap"))
     err = angles(n, exact)
     assert err.mean() < tol_mean
     assert_unit_finite(n)
@@ -99,7 +102,7 @@ def test_forward_kernel_is_shifted_by_half_a_texel():
 def test_gaussian_bump_matches_analytic():
     hgt, du, dv = gaussian(256, 256)
     exact = normals_from_gradient(du, dv, scale=0.5)
-    n, _ = height_to_normals(hgt.astype(np.float32), NormalOptions(scale=0.5))
+    n, _ = height_to_normals(hgt.astype(np.float32), OPS["normal"].parameters(scale=0.5))
     err = angles(n, exact)
     assert err.mean() < 0.05 and err.max() < 0.3
 
@@ -108,7 +111,7 @@ def test_resolution_independence():
     """The same field at 512 and 2048 gives the same normals (4x4 blocks vs texels)."""
     lo_h, du, dv = sines(512, 512)
     hi_h, _, _ = sines(2048, 2048)
-    opts = NormalOptions(scale=1.0, kernel="central4", border="wrap")
+    opts = OPS["normal"].parameters(scale=1.0, kernel="central4", border="wrap")
     lo, _ = height_to_normals(lo_h.astype(np.float32), opts)
     hi, _ = height_to_normals(hi_h.astype(np.float32), opts)
     exact = normals_from_gradient(du, dv)
@@ -120,10 +123,10 @@ def test_resolution_independence():
 
 def test_per_texel_strength_is_resolution_dependent_and_named():
     h = ramp_x(8, 64)  # rise 1/64 per texel
-    n, stats = height_to_normals(h, NormalOptions(per_texel_strength=64.0))
+    n, stats = height_to_normals(h, OPS["normal"].parameters(per_texel_strength=64.0))
     assert stats.strength_u == -64.0
     np.testing.assert_allclose(n[4, 4, 0], -np.sqrt(0.5), atol=1e-6)
-    n2, _ = height_to_normals(ramp_x(8, 128), NormalOptions(per_texel_strength=64.0))
+    n2, _ = height_to_normals(ramp_x(8, 128), OPS["normal"].parameters(per_texel_strength=64.0))
     assert n2[4, 4, 0] > -0.5  # half the slope per texel: less tilt
 
 
@@ -132,14 +135,14 @@ def test_per_texel_strength_is_resolution_dependent_and_named():
 def test_wrap_versus_clamp_at_borders():
     hgt, du, dv = sines(64, 64, fu=1, fv=1)
     exact = normals_from_gradient(du, dv)
-    wrap, _ = height_to_normals(hgt.astype(np.float32), NormalOptions(border="wrap"))
-    clamp, _ = height_to_normals(hgt.astype(np.float32), NormalOptions(border="clamp"))
+    wrap, _ = height_to_normals(hgt.astype(np.float32), OPS["normal"].parameters(border="wrap"))
+    clamp, _ = height_to_normals(hgt.astype(np.float32), OPS["normal"].parameters(border="clamp"))
     assert angles(wrap[:, 0], exact[:, 0]).max() < 0.5
     assert angles(clamp[:, 0], exact[:, 0]).max() > 2.0  # clamp halves the border slope
     np.testing.assert_allclose(wrap[2:-2, 2:-2], clamp[2:-2, 2:-2], atol=1e-7)
     # a non-tiling ramp under wrap jumps back at the border: a steep seam
     ramp = ramp_x(8, 32)
-    n, _ = height_to_normals(ramp, NormalOptions(border="wrap"))
+    n, _ = height_to_normals(ramp, OPS["normal"].parameters(border="wrap"))
     assert n[4, 0, 0] > 0.5 and n[4, 16, 0] < 0
 
 
@@ -148,7 +151,7 @@ def test_wrap_versus_clamp_at_borders():
 @pytest.mark.parametrize("scale", [0.0, 1e-9, 1.0, 1e9, -3.0, -1e9])
 def test_extreme_scales_are_finite_and_unit(scale):
     hgt, _, _ = gaussian(33, 47)
-    n, _ = height_to_normals(hgt.astype(np.float32), NormalOptions(scale=scale))
+    n, _ = height_to_normals(hgt.astype(np.float32), OPS["normal"].parameters(scale=scale))
     assert_unit_finite(n)
     if scale == 0.0:
         np.testing.assert_array_equal(n, np.broadcast_to([0, 0, 1], n.shape))
@@ -156,8 +159,8 @@ def test_extreme_scales_are_finite_and_unit(scale):
 
 def test_negative_scale_mirrors_x_and_y():
     hgt, _, _ = gaussian(32, 32)
-    a, _ = height_to_normals(hgt.astype(np.float32), NormalOptions(scale=2.0))
-    b, _ = height_to_normals(hgt.astype(np.float32), NormalOptions(scale=-2.0))
+    a, _ = height_to_normals(hgt.astype(np.float32), OPS["normal"].parameters(scale=2.0))
+    b, _ = height_to_normals(hgt.astype(np.float32), OPS["normal"].parameters(scale=-2.0))
     np.testing.assert_allclose(a[..., :2], -b[..., :2], atol=1e-7)
     np.testing.assert_allclose(a[..., 2], b[..., 2], atol=1e-7)
 
@@ -165,7 +168,7 @@ def test_negative_scale_mirrors_x_and_y():
 def test_huge_scale_makes_slopes_horizontal_and_flat_stays_flat():
     h = np.zeros((8, 8), np.float32)
     h[:, 4:] = 1.0
-    n, stats = height_to_normals(h, NormalOptions(scale=1e25))
+    n, stats = height_to_normals(h, OPS["normal"].parameters(scale=1e25))
     assert stats.safe_path
     assert_unit_finite(n)
     np.testing.assert_allclose(n[4, 4], [-1, 0, 0], atol=1e-6)
@@ -176,7 +179,7 @@ def test_huge_scale_makes_slopes_horizontal_and_flat_stays_flat():
 @pytest.mark.parametrize("kernel", nm.KERNELS)
 def test_tiny_and_thin_maps(shape, kernel):
     h = np.random.default_rng(0).random(shape, dtype=np.float32)
-    n, _ = height_to_normals(h, NormalOptions(kernel=kernel, border="wrap", scale=0.01))
+    n, _ = height_to_normals(h, OPS["normal"].parameters(kernel=kernel, border="wrap", scale=0.01))
     assert n.shape == shape + (3,)
     assert_unit_finite(n)
     if shape == (1, 1):
@@ -184,7 +187,7 @@ def test_tiny_and_thin_maps(shape, kernel):
 
 
 def test_constant_map_is_flat():
-    n, _ = height_to_normals(np.full((17, 5), 0.7, np.float32), NormalOptions(scale=100.0))
+    n, _ = height_to_normals(np.full((17, 5), 0.7, np.float32), OPS["normal"].parameters(scale=100.0))
     np.testing.assert_array_equal(n, np.broadcast_to([0, 0, 1], n.shape))
 
 
@@ -192,7 +195,7 @@ def test_constant_map_is_flat():
 def test_one_texel_checkerboard(kernel):
     y, x = np.mgrid[0:32, 0:32]
     h = ((x + y) % 2).astype(np.float32)
-    n, _ = height_to_normals(h, NormalOptions(kernel=kernel, border="wrap", scale=10.0))
+    n, _ = height_to_normals(h, OPS["normal"].parameters(kernel=kernel, border="wrap", scale=10.0))
     assert_unit_finite(n)
     if kernel in ("central", "sobel", "scharr", "spectral"):
         # these kernels cannot see the Nyquist frequency: the checkerboard is flat
@@ -202,11 +205,11 @@ def test_one_texel_checkerboard(kernel):
 def test_nan_and_inf_patches_are_filled_from_nearest_and_counted():
     hgt, _, _ = gaussian(64, 64)
     h = hgt.astype(np.float32)
-    clean, _ = height_to_normals(h.copy(), NormalOptions())
+    clean, _ = height_to_normals(h.copy(), OPS["normal"].parameters())
     h[10:14, 10:14] = np.nan
     h[40, 50] = np.inf
     h[41, 50] = -np.inf
-    n, stats = height_to_normals(h, NormalOptions())
+    n, stats = height_to_normals(h, OPS["normal"].parameters())
     assert stats.nonfinite_fixed == 16 + 2
     assert_unit_finite(n)
     far = np.ones((64, 64), bool)
@@ -223,27 +226,27 @@ def test_all_nan_map_is_refused():
 def test_full_range_16_bit_map():
     h = np.zeros((64, 64), np.float32)
     h[:, 32:] = 1.0  # 0 -> 65535 step
-    n, _ = height_to_normals(h, NormalOptions(scale=1.0))
+    n, _ = height_to_normals(h, OPS["normal"].parameters(scale=1.0))
     assert_unit_finite(n)
     assert n[0, 31, 0] < -0.99  # a full-range step with s=1 at 64 px is nearly horizontal
 
 
-@pytest.mark.parametrize("options,message", [
-    (NormalOptions(scale=float("nan")), "finite"),
-    (NormalOptions(scale=float("inf")), "finite"),
-    (NormalOptions(kernel="bogus"), "unknown kernel 'bogus'"),
-    (NormalOptions(border="mirror"), "unknown border"),
-    (NormalOptions(kernel="spectral", border="clamp"), "tiling"),
-    (NormalOptions(presmooth=-1.0), "presmooth"),
+@pytest.mark.parametrize("given,message", [
+    ({"scale": float("nan")}, "finite"),
+    ({"scale": float("inf")}, "finite"),
+    ({"kernel": "bogus"}, "kernel: must be one of"),
+    ({"border": "mirror"}, "border: must be one of"),
+    ({"kernel": "spectral", "border": "clamp"}, "tiling"),
+    ({"presmooth": -1.0}, "presmooth: -1.0 is out of range"),
 ])
-def test_bad_options_are_refused(options, message):
+def test_bad_parameters_are_refused_by_the_declaration(given, message):
     with pytest.raises(UsageError, match=message):
-        height_to_normals(np.zeros((4, 4), np.float32), options)
+        OPS["normal"].validate(given, {"height"}, Path("n.png"))
 
 
 def test_absurd_scale_and_heights_are_refused():
     with pytest.raises(BakeError, match="absurd"):
-        height_to_normals(np.zeros((4, 4), np.float32), NormalOptions(scale=1e35))
+        height_to_normals(np.zeros((4, 4), np.float32), OPS["normal"].parameters(scale=1e30))
     h = np.zeros((4, 4), np.float32)
     h[0, 0] = 3e38
     h[1, 1] = -3e38
@@ -253,8 +256,8 @@ def test_absurd_scale_and_heights_are_refused():
 
 def test_deterministic_and_thread_independent():
     h = np.random.default_rng(4).random((300, 257), dtype=np.float32)
-    a, _ = height_to_normals(h, NormalOptions(kernel="sobel"), threads=1)
-    b, _ = height_to_normals(h, NormalOptions(kernel="sobel"), threads=2)
+    a, _ = height_to_normals(h, OPS["normal"].parameters(kernel="sobel"), threads=1)
+    b, _ = height_to_normals(h, OPS["normal"].parameters(kernel="sobel"), threads=2)
     np.testing.assert_array_equal(a, b)
 
 
@@ -274,7 +277,7 @@ def test_encoding_error_grows_with_fewer_bits():
 
 def test_mips_are_unit_and_average_direction():
     hgt, _, _ = sines(64, 64)
-    n, _ = height_to_normals(hgt.astype(np.float32), NormalOptions(scale=1.0))
+    n, _ = height_to_normals(hgt.astype(np.float32), OPS["normal"].parameters(scale=1.0))
     mips = nm.normal_mips(n)
     assert [m.shape[0] for m in mips] == [32, 16, 8, 4, 2, 1]
     for m in mips:
@@ -315,7 +318,6 @@ def test_select_channel_rules():
 @pytest.mark.parametrize("depth", ["uint8", "uint16"])
 def test_row_blocks_store_the_same_integers_as_the_whole_map(kernel, border, depth):
     from bakery.ops.normals import (
-        NormalOptions,
         encoding_error,
         height_to_normals,
         height_to_stored_normals,
@@ -324,7 +326,7 @@ def test_row_blocks_store_the_same_integers_as_the_whole_map(kernel, border, dep
 
     rng = np.random.default_rng(5)
     h = rng.random((300, 230), dtype=np.float32)     # several blocks, odd sizes
-    options = NormalOptions(scale=0.02, kernel=kernel, border=border)
+    options = OPS["normal"].parameters(scale=0.02, kernel=kernel, border=border)
     whole, _ = height_to_normals(h, options)
     stored, sample, _ = height_to_stored_normals(h, options, depth, sample_every=7)
     assert stored.dtype == (np.uint8 if depth == "uint8" else np.uint16)

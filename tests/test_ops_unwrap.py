@@ -12,7 +12,8 @@ from support import uv_sphere
 
 from bakery.contain import run_contained
 from bakery.errors import BakeError
-from bakery.ops.unwrap import UnwrapOptions, unwrap
+from bakery.ops.unwrap import unwrap
+from bakery.registry import OPS
 
 # ------------------------------------------------------------------ xatlas
 
@@ -50,8 +51,8 @@ def test_a_slow_child_times_out():
 
 def test_unwrap_is_deterministic_and_in_the_exact_resolution():
     m = uv_sphere(24, 12)
-    a = unwrap(m.positions, m.faces, UnwrapOptions(resolution=256))
-    b = unwrap(m.positions, m.faces, UnwrapOptions(resolution=256))
+    a = unwrap(m.positions, m.faces, OPS["unwrap"].parameters(resolution=256))
+    b = unwrap(m.positions, m.faces, OPS["unwrap"].parameters(resolution=256))
     np.testing.assert_array_equal(a.uvs, b.uvs)
     assert a.uvs.min() >= 0 and a.uvs.max() <= 1
     assert a.stats["charts"] >= 1 and 0 < a.stats["utilization"] <= 1
@@ -60,8 +61,8 @@ def test_unwrap_is_deterministic_and_in_the_exact_resolution():
 
 def test_unwrap_is_scale_invariant():
     m = uv_sphere(24, 12)
-    a = unwrap(m.positions, m.faces, UnwrapOptions(resolution=256))
-    b = unwrap(m.positions * 1e-3 + 1e3, m.faces, UnwrapOptions(resolution=256))
+    a = unwrap(m.positions, m.faces, OPS["unwrap"].parameters(resolution=256))
+    b = unwrap(m.positions * 1e-3 + 1e3, m.faces, OPS["unwrap"].parameters(resolution=256))
     np.testing.assert_allclose(a.uvs, b.uvs, atol=1e-4)
-    far = unwrap(m.positions * 1e-6 + 1e6, m.faces, UnwrapOptions(resolution=256))
+    far = unwrap(m.positions * 1e-6 + 1e6, m.faces, OPS["unwrap"].parameters(resolution=256))
     assert np.isfinite(far.uvs).all() and far.uvs.max() <= 1

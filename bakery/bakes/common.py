@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bakery.errors import BakeError, InputError
+from bakery.errors import BakeError, InputError, named
 from bakery.io import images
 from bakery.report import Report
 
@@ -56,8 +56,8 @@ def read_height(path, *, channel: str, invert: bool, on_nonfinite: str, report: 
                                         np.isfinite(height.max())):
         bad = int(np.count_nonzero(~np.isfinite(height)))
         raise InputError(f"{path}: {bad} height texels are NaN or Inf",
-                         hint="fix the file, or pass --on-nonfinite fill to fill them "
-                              "from the nearest finite texel")
+                         hint=f"fix the file, or set {named('on_nonfinite')} fill to fill "
+                              "them from the nearest finite texel")
     with _no_finite_texel_names(path):
         height, fixed = fill_nonfinite(height)
     report.counts["nonfinite_heights_filled"] = fixed
@@ -102,7 +102,7 @@ def is_srgb_encoded(info: images.ImageInfo, colorspace: str) -> bool:
     return info.is_integer and "srgb" in info.colorspace.lower()
 
 
-def read_environment_sampler(path, colorspace: str, report: Report, convention: str,
+def read_environment_sampler(path, colorspace: str, report: Report, longitude: str,
                              rotate: float):
     """A lat-long source read straight into the padded buffer of a
     :class:`~bakery.ops.cube.LatLongSampler` (the only copy held), linear, NaN/Inf filled
@@ -120,11 +120,11 @@ def read_environment_sampler(path, colorspace: str, report: Report, convention: 
                             "2:1, twice as wide as high (within 1%)",
                             hint="resample it to 2:1 first (bakery does not guess the "
                                  "projection of other shapes); a cube map in one image goes "
-                                 "to ibl with --source-layout, or to bakery equirect") from None
+                                 "to ibl (source_layout), or to bakery latlong") from None
         half = info.depth == "half" and not is_srgb_encoded(info, colorspace)
         made.append(LatLongSampler.allocate(info.height, info.width, info.channels,
                                             np.float16 if half else np.float32,
-                                            convention, rotate))
+                                            longitude, rotate))
         return made[0].image
 
     with report.timed("read"):
@@ -217,9 +217,10 @@ def load_mesh(path, report: Report, uv_set: int = 0):
     return mesh
 
 
-def mesh_with_uvs(path, *, part: str | None, if_no_uvs: str, report: Report, uv_set: int = 0):
-    """The mesh a bake needs UVs on: its parts named ``part`` (a glob; all when None),
-    with the UVs of set ``uv_set`` the file has.
+def mesh_with_uvs(path, params, *, report: Report):
+    """The mesh a bake needs UVs on: its parts named ``params.part`` (a glob; all when
+    None), with the UVs of set ``params.uv_set`` the file has; ``params.if_no_uvs`` says
+    what becomes of parts without UVs.
 
     A UV set holding a NaN or infinite coordinate (the reader drops such a set) is refused
     (:class:`InputError`, exit 4, naming the file), whatever ``if_no_uvs``: a map baked to
@@ -232,17 +233,16 @@ def mesh_with_uvs(path, *, part: str | None, if_no_uvs: str, report: Report, uv_
     bake them), ``skip``: left out, ``refuse``: an error. The report names those parts.
     """
     from bakery.io.meshes import combine, select_parts, subset
+    from bakery.registry import OPS
 
+    part, if_no_uvs, uv_set = params.part, params.if_no_uvs, params.uv_set
     model = load_mesh(path, report, uv_set)
     if model.counts.get("uv_sets_dropped_nonfinite"):
         raise InputError(f"{path}: UV set {uv_set} holds NaN or infinite coordinates",
                          hint="fix the UVs in the authoring tool (or remove them to have the "
                               "mesh unwrapped)")
-    if uv_set:
-        report.settings["uv_set"] = uv_set
     if part is not None:
         model = select_parts(model, part, str(path))
-        report.settings["part"] = part
     lacking = [i for i, p in enumerate(model.parts)
                if not p.has_uvs and (model.triangle_part == i).any()]
     names = ", ".join(model.parts[i].name for i in lacking)
@@ -250,25 +250,22 @@ def mesh_with_uvs(path, *, part: str | None, if_no_uvs: str, report: Report, uv_
     if model.uvs is None or not with_uv.any():
         if if_no_uvs != "unwrap":
             raise InputError(f"{path} has no UVs" + (f" (part {names})" if part else ""),
-                             hint="unwrap it first (bakery unwrap) or pass --if-no-uvs unwrap")
-        from bakery.ops.unwrap import UnwrapOptions
-
+                             hint=f"unwrap it first (bakery unwrap) or set {named('if_no_uvs')} "
+                                  "unwrap")
         report.warnings.append(f"{path} had no UVs: unwrapped with xatlas first")
-        return unwrapped(model, UnwrapOptions(), report, path)
+        return unwrapped(model, OPS["unwrap"].parameters(), report, path)
     if not lacking:
         return model
     report.counts["parts_without_uvs"] = len(lacking)
     if if_no_uvs == "refuse":
         raise InputError(f"{path}: these parts have no UVs: {names}",
-                         hint="pass --if-no-uvs skip (leave them out) or unwrap, or choose "
-                              "parts with --part")
+                         hint=f"set {named('if_no_uvs')} skip (leave them out) or unwrap, or "
+                              f"choose parts with {named('part')}")
     keep = subset(model, with_uv)
     if if_no_uvs == "skip":
         report.warnings.append(f"{path}: parts without UVs left out: {names}")
         return keep
-    from bakery.ops.unwrap import UnwrapOptions
-
-    extra = unwrapped(subset(model, ~with_uv), UnwrapOptions(), report, path)
+    extra = unwrapped(subset(model, ~with_uv), OPS["unwrap"].parameters(), report, path)
     extra.uvs[:, 0] += 1.0
     report.warnings.append(f"{path}: parts without UVs unwrapped on their own into the UV "
                            f"tile u 1..2 (outside the baked square): {names}")

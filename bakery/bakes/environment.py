@@ -1,7 +1,8 @@
-"""Environment bakes: ``cubemap`` (lat-long -> cube), ``equirect`` (cube -> lat-long),
+"""Environment bakes: ``cubemap`` (lat-long -> cube), ``latlong`` (cube -> lat-long),
 ``preview`` (a mirror sphere under a cube map).
 
-Declared in :mod:`bakery.registry.ops`. Filtering happens in linear light:
+Declared in :mod:`bakery.registry.ops`; each function takes its op's parameters object
+and its slots as keywords. Filtering happens in linear light:
 sRGB sources (8/16-bit files tagged sRGB, or ``colorspace srgb``) are
 decoded first, and integer outputs are encoded back to sRGB; float outputs
 are linear.
@@ -41,9 +42,7 @@ from bakery.ops.cube import (
 from bakery.report import Report
 
 
-def bake_cubemap(*, output: Path, equirect, size, layout, filter, samples, mips, depth,
-                 compression, convention, rotate, face_names, colorspace, format, quality,
-                 zstd) -> Report:
+def bake_cubemap(params, *, output: Path, latlong) -> Report:
     """``bakery cubemap``: a lat-long panorama to a cube map file (or files).
 
     The panorama is read straight into the sampler's buffer (half files as float16). A
@@ -53,30 +52,34 @@ def bake_cubemap(*, output: Path, equirect, size, layout, filter, samples, mips,
     from bakery.io import cubes
     from bakery.values import parse_face_names
 
-    names = parse_face_names(face_names)
+    names = parse_face_names(params.face_names)
+    size, layout, depth, compression = params.size, params.layout, params.depth, \
+        params.compression
     for p in cubes.output_paths(output, layout, 1, names):
         images.resolve_depth(p, depth)
-    report = Report("cubemap")
-    sampler = read_environment_sampler(equirect, colorspace, report, convention, rotate)
+    report = Report.of("cubemap", params)
+    sampler = read_environment_sampler(latlong, params.colorspace, report, params.longitude,
+                                       params.rotate)
     with report.timed("error estimate"):
         source_mean = latlong_mean(sampler.image)
-    options = {"longitude": convention, "rotate": rotate, "filter": filter,
-               "samples": samples}
+    options = {"longitude": params.longitude, "rotate": params.rotate,
+               "filter": params.filter, "samples": params.samples}
     texture = images.resolve_depth(output, depth) == "texture"
     n_levels = 1
-    if mips or texture:    # mips and block encoders take the whole float cube
+    if params.mips or texture:    # mips and block encoders take the whole float cube
         with report.timed("cube"):
             faces, ran = latlong_to_cube(sampler, size, **options)
             del sampler
         with report.timed("error estimate"):
             report.figures.update(energy_error(None, faces, source_mean=source_mean))
         levels = [faces]
-        if mips:
+        if params.mips:
             with report.timed("mips"):
                 levels += cube_mips(faces)
         n_levels = len(levels)
         if texture:
-            tag, depth = write_cube_texture(report, output, levels, format, quality, zstd)
+            tag, depth = write_cube_texture(report, output, levels, params.format,
+                                            params.quality, params.zstd)
         else:
             with report.timed("write"):
                 encoded, tag, depth = encode_for(output, depth, levels)
@@ -116,10 +119,8 @@ def bake_cubemap(*, output: Path, equirect, size, layout, filter, samples, mips,
                                           face_names=names):
                     report.add_write(r)
         _note_lossy(report, output, compression)
-    report.settings.update({"size": size, "convention": convention, "rotate": rotate,
-                            "filter": ran["filter"], "samples": ran["samples"],
-                            "layout": layout, "mips": n_levels, "depth": depth,
-                            "output_encoding": tag})
+    report.settings.update({"filter": ran["filter"], "samples": ran["samples"],
+                            "mip_levels": n_levels, "depth": depth, "output_encoding": tag})
     if ran["filter"] == "area":
         report.settings["area_reduce"] = ran["area_reduce"]
     return report
@@ -209,8 +210,7 @@ def write_cube_texture(report: Report, output, levels: list, fmt: str, quality: 
                 back = srgb_to_linear(back)
             report.levels[index].update(hdr_error(levels[index][..., :3], back))
     level_zero_figures(report)
-    report.settings.update({"format": fmt, "quality": quality, "zstd": zstd,
-                            "error_measured_on": "the decoded blocks"})
+    report.settings.update({"format": fmt, "error_measured_on": "the decoded blocks"})
     return ("srgb" if srgb else "linear"), "texture"
 
 
@@ -221,53 +221,49 @@ def _note_lossy(report: Report, output, compression) -> None:
         report.settings["error_measured_on"] = "the quantised values (the codec adds more)"
 
 
-def bake_equirect(*, output: Path, cube, layout, width, samples, depth, compression,
-                  convention, rotate, face_names, colorspace) -> Report:
-    """``bakery equirect``: a cube map (any layout) back to a lat-long image.
+def bake_latlong(params, *, output: Path, cube) -> Report:
+    """``bakery latlong``: a cube map (any layout) back to a lat-long image.
 
     ``width`` defaults to 4 x the face size; each texel averages ``samples x
     samples`` seamless bilinear taps weighted by solid angle.
     """
 
-    images.resolve_depth(output, depth)
-    report = Report("equirect")
-    faces = read_cube_linear(cube, layout, face_names, colorspace, report)
-    width = width or 4 * faces.shape[1]
-    with report.timed("equirect"):
-        img = cube_to_latlong(faces, width, longitude=convention, rotate=rotate,
-                              samples=samples)
+    images.resolve_depth(output, params.depth)
+    report = Report.of("latlong", params)
+    faces = read_cube_linear(cube, params.layout, params.face_names, params.colorspace, report)
+    width = params.width or 4 * faces.shape[1]
+    with report.timed("latlong"):
+        img = cube_to_latlong(faces, width, longitude=params.longitude, rotate=params.rotate,
+                              samples=params.samples)
     with report.timed("write"):
-        (encoded,), tag, depth = encode_for(output, depth, [img])
+        (encoded,), tag, depth = encode_for(output, params.depth, [img])
         report.add_write(images.write_image(output, encoded, depth=depth,
-                                            compression=compression, colorspace=tag))
-    report.settings.update({"width": width, "convention": convention, "rotate": rotate,
-                            "samples": samples, "depth": depth, "output_encoding": tag})
+                                            compression=params.compression, colorspace=tag))
+    report.settings.update({"width": width, "depth": depth, "output_encoding": tag})
     return report
 
 
-def bake_preview(*, output: Path, cube, normal_map, layout, size, normal_convention, tiles,
-                 exposure, face_names, colorspace) -> Report:
+def bake_preview(params, *, output: Path, cube, normal_map) -> Report:
     """``bakery preview``: a mirror sphere under a cube map, tone-mapped to an sRGB image.
 
     Radiance is scaled by ``2 ** exposure``, clipped to [0, 1] and sRGB-encoded
     (for 8/16-bit outputs; float outputs keep linear radiance). With a
     tangent-space normal map (decoded as every normal map is, green sign
-    ``normal_convention``) the sphere is bumped by it.
+    ``green``) the sphere is bumped by it.
     """
 
     depth = images.resolve_depth(output, None)
-    report = Report("preview")
-    faces = read_cube_linear(cube, layout, face_names, colorspace, report)
+    report = Report.of("preview", params)
+    faces = read_cube_linear(cube, params.layout, params.face_names, params.colorspace, report)
     bumps = None
     if normal_map is not None:
         bumps = read_normal_map(normal_map, green="opengl", report=report)
     with report.timed("render"):
-        img = render_preview(faces, size, normal_map=bumps, green=normal_convention,
-                             tiles=tiles)
-        img *= np.float32(2.0 ** exposure)
+        img = render_preview(faces, params.size, normal_map=bumps, green=params.green,
+                             tiles=params.tiles)
+        img *= np.float32(2.0 ** params.exposure)
     with report.timed("write"):
         (encoded,), tag, depth = encode_for(output, depth, [img])
         report.add_write(images.write_image(output, encoded, depth=depth, colorspace=tag))
-    report.settings.update({"size": size, "exposure": exposure, "tiles": tiles,
-                            "normal_map": str(normal_map) if normal_map else None})
+    report.settings["normal_map"] = str(normal_map) if normal_map else None
     return report

@@ -46,13 +46,14 @@ def clamp_negative_light(pixels: np.ndarray, path, report: Report) -> int:
     return count
 
 
-def _source_cube(source, *, source_layout, face_names, convention, rotate, colorspace,
-                 source_size, report: Report, budget=None) -> np.ndarray:
+def _source_cube(source, params, *, report: Report, budget=None) -> np.ndarray:
     """The environment as six linear faces: a lat-long image converted (face side
-    ``source_size``, else a quarter of its width), or a cube map in any layout.
-    ``budget(face)`` refuses a source cube of that face size before it is made."""
+    ``params.source_size``, else a quarter of its width), or a cube map in any layout
+    (``params.source_layout``). ``budget(face)`` refuses a source cube of that face size
+    before it is made."""
     from bakery.ops.cube import latlong_to_cube
 
+    source_layout, source_size = params.source_layout, params.source_size
     latlong = source_layout == "latlong"
     if source_layout == "auto" and not is_texture_container(source):
         try:
@@ -61,18 +62,19 @@ def _source_cube(source, *, source_layout, face_names, convention, rotate, color
         except Exception:  # noqa: BLE001 -- a faces layout has no file of its own name
             latlong = False
     if latlong:   # read straight into the sampler's buffer: the one copy held
-        sampler = read_environment_sampler(source, colorspace, report, convention, rotate)
+        sampler = read_environment_sampler(source, params.colorspace, report,
+                                           params.longitude, params.rotate)
         side = source_size or max(8, sampler.w // 4)
         if budget is not None:
             budget(side, sampler.c)
         if clamp_negative_light(sampler.image, source, report):
             sampler.finish()                  # its pole rows and wrap column again
         with report.timed("source cube"):
-            faces, _ = latlong_to_cube(sampler, side, longitude=convention, rotate=rotate,
-                                       filter="auto", samples=None)
+            faces, _ = latlong_to_cube(sampler, side, longitude=params.longitude,
+                                       rotate=params.rotate, filter="auto", samples=None)
         return faces
     layout = "auto" if source_layout in ("auto", "latlong") else source_layout
-    faces = read_cube_linear(source, layout, face_names, colorspace, report)
+    faces = read_cube_linear(source, layout, params.face_names, params.colorspace, report)
     clamp_negative_light(faces, source, report)
     if source_size and source_size != faces.shape[1]:
         from bakery.ops import ibl
@@ -81,9 +83,7 @@ def _source_cube(source, *, source_layout, face_names, convention, rotate, color
     return faces
 
 
-def bake_ibl(*, output: Path, source, size, roughness_map, samples, check, source_size,
-             source_layout, layout, sh, irradiance, irradiance_size, depth, compression,
-             format, quality, zstd, convention, rotate, face_names, colorspace) -> Report:
+def bake_ibl(params, *, output: Path, source) -> Report:
     """``bakery ibl``: a GGX-prefiltered specular cube map (mips always on), and on request
     the irradiance as spherical harmonics (``sh`` JSON) and as a cube (``irradiance``)."""
     from bakery.bakes.common import encode_for
@@ -91,22 +91,24 @@ def bake_ibl(*, output: Path, source, size, roughness_map, samples, check, sourc
     from bakery.bakes.figures import held_values, ibl_reference_errors
     from bakery.io import cubes
     from bakery.ops import ibl
+    from bakery.registry.ops import IBL_TEXTURE_FORMATS
     from bakery.values import parse_face_names
 
-    names = parse_face_names(face_names)
+    names = parse_face_names(params.face_names)
+    size, samples, roughness_map, check = params.size, params.samples, params.roughness_map, \
+        params.check
+    layout, depth, sh, irradiance = params.layout, params.depth, params.sh, params.irradiance
     for p in cubes.output_paths(output, layout, 1, names):
         images.resolve_depth(p, depth)
-    report = Report("ibl")
+    report = Report.of("ibl", params)
 
     def budget(face=None, channels=4):
         ibl.check_specular_budget(size, samples, roughness_map, source_face=face,
                                   channels=channels, check=check,
-                                  irradiance_size=irradiance_size if irradiance else 0)
+                                  irradiance_size=params.irradiance_size if irradiance else 0)
 
-    budget(source_size)               # before anything is read
-    faces = _source_cube(source, source_layout=source_layout, face_names=face_names,
-                         convention=convention, rotate=rotate, colorspace=colorspace,
-                         source_size=source_size, report=report, budget=budget)
+    budget(params.source_size)               # before anything is read
+    faces = _source_cube(source, params, report=report, budget=budget)
     budget(faces.shape[1], faces.shape[-1])
     with report.timed("specular"):
         levels, info = ibl.specular_cube(faces, size, roughness_map=roughness_map,
@@ -120,16 +122,16 @@ def bake_ibl(*, output: Path, source, size, roughness_map, samples, check, sourc
                 "bakery.ibl.sh_irradiance": json.dumps(
                     [[round(float(v), 7) for v in row] for row in irradiance_coefficients])}
     if images.resolve_depth(output, depth) == "texture":
-        # auto is RGBA16F here: bakery's BC6H (one region) errs up to 10% on the small, high
-        # contrast mips of a sunlit sky; --format bc6h asks for it and reports that error
-        fmt = "rgba16f" if format == "auto" else format
-        write_cube_texture(report, output, levels, fmt, quality, zstd, metadata=metadata)
+        # auto: the first of the declaration's formats (registry.ops.IBL_TEXTURE_FORMATS)
+        fmt = IBL_TEXTURE_FORMATS[0] if params.format == "auto" else params.format
+        write_cube_texture(report, output, levels, fmt, params.quality, params.zstd,
+                           metadata=metadata)
         held = _decoded_cube(output)
     else:
         with report.timed("write"):
             encoded, tag, written_depth = encode_for(output, depth, levels)
             for r in cubes.write_cube(output, encoded, layout, depth=written_depth,
-                                      compression=compression, colorspace=tag,
+                                      compression=params.compression, colorspace=tag,
                                       face_names=names, attributes=metadata):
                 report.add_write(r)
         held = [held_values(level, written_depth, tag, output) for level in encoded]
@@ -160,7 +162,7 @@ def bake_ibl(*, output: Path, source, size, roughness_map, samples, check, sourc
         report.outputs.append(str(sh))
     if irradiance:
         with report.timed("irradiance"):
-            cube = ibl.irradiance_cube(faces, irradiance_size)
+            cube = ibl.irradiance_cube(faces, params.irradiance_size)
             if is_texture_container(irradiance):
                 cubes.write_cube_texture(irradiance, [cube], "rgba16f")
                 report.outputs.append(str(irradiance))
@@ -169,10 +171,10 @@ def bake_ibl(*, output: Path, source, size, roughness_map, samples, check, sourc
                 for r in cubes.write_cube(irradiance, encoded, "hcross", depth=written_depth,
                                           colorspace=tag, attributes=metadata):
                     report.add_write(r)
-    report.settings.update({"size": size, "roughness_map": roughness_map, "samples": samples,
-                            "source_face": faces.shape[1], "bright_texels": info["bright_texels"],
-                            "bright_threshold": info["bright_threshold"], "mips": len(levels),
-                            "check_directions": check})
+    report.settings.update({"source_face": faces.shape[1],
+                            "bright_texels": info["bright_texels"],
+                            "bright_threshold": info["bright_threshold"],
+                            "mip_levels": len(levels)})
     if errors:
         report.figures["worst_mip_rms_relative_error"] = max(e["rms_relative_error"]
                                                              for e in errors)
@@ -192,24 +194,26 @@ def _decoded_cube(path) -> list:
     return out
 
 
-def bake_brdf(*, output: Path, size, samples, multiple_scattering, depth, compression,
-              format) -> Report:
+def bake_brdf(params, *, output: Path) -> Report:
     """``bakery brdf``: the split-sum BRDF table (GGX, height-correlated Smith), 2 channels:
     (A, B), or (B, A + B) with ``multiple_scattering``."""
     from bakery.io.textures import encode_texture
     from bakery.ops import ibl
 
+    size, samples, multiple_scattering = params.size, params.samples, \
+        params.multiple_scattering
+    depth = params.depth
     if (depth is None and not is_texture_container(output)
             and images.format_for_path(output) == "png"):
         depth = "16"               # a data table: PNG's 8 bits would step by 1/255
     depth = images.resolve_depth(output, depth)
     ibl.check_brdf_budget(size, samples)
-    report = Report("brdf")
+    report = Report.of("brdf", params)
     with report.timed("table"):
         lut = ibl.brdf_lut(size, samples, multiple_scattering)
     with report.timed("write"):
         if depth == "texture":
-            fmt = "rgba16f" if format == "auto" else format
+            fmt = "rgba16f" if params.format == "auto" else params.format
             rgba = np.zeros((size, size, 4), np.float32)
             rgba[..., :2] = lut
             rgba[..., 3] = 1.0
@@ -219,12 +223,12 @@ def bake_brdf(*, output: Path, size, samples, multiple_scattering, depth, compre
             rgb = np.zeros((size, size, 3), np.float32)
             rgb[..., :2] = lut
             report.add_write(images.write_image(output, rgb, depth=depth,
-                                                compression=compression))
+                                                compression=params.compression))
         else:
             report.add_write(images.write_image(output, lut, depth=depth,
-                                                compression=compression,
+                                                compression=params.compression,
                                                 channel_names=("R", "G"), alpha=False))
-    report.settings.update({"size": size, "samples": samples,
+    report.settings.update({"depth": depth,
                             "channels": "B, A+B" if multiple_scattering else "A, B",
                             "axes": "u = n.v, v = roughness (v up)"})
     report.figures["max_scale_plus_bias"] = float((lut[..., 1] if multiple_scattering

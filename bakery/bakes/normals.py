@@ -2,9 +2,10 @@
 mesh), ``object_to_tangent`` (an object-space map -> a tangent-space map for a mesh) and
 ``tangents`` (a mesh as GLB with its MikkTSpace tangents).
 
-Declared in :mod:`bakery.registry.ops`; each function takes every input slot
-and parameter of its op as a keyword (validated by the registry) and returns
-a :class:`bakery.report.Report`.
+Declared in :mod:`bakery.registry.ops`; each function takes its op's
+parameters object (validated once by the registry, read as ``params.NAME``)
+and every input slot as a keyword, and returns a :class:`bakery.report.Report`
+whose settings are the parameters.
 """
 
 from __future__ import annotations
@@ -21,34 +22,21 @@ from bakery.bakes.figures import (
     written_normal_error,
     written_normal_figures,
 )
-from bakery.errors import InputError
+from bakery.errors import InputError, named
 from bakery.io import images
 from bakery.report import Report
 from bakery.values import mip_path
 
 
-def normal_options(*, scale, per_texel_strength, kernel, border, convention, presmooth):
-    """The ops' :class:`~bakery.ops.normals.NormalOptions` from the op's parameters."""
-    from bakery.ops.normals import NormalOptions
-
-    return NormalOptions(scale=scale, per_texel_strength=per_texel_strength, kernel=kernel,
-                         border=border, green=convention, presmooth=presmooth)
-
-
-def _height_settings(report: Report, options, channel: str, invert: bool, stats) -> None:
-    report.settings.update({
-        "channel": channel, "invert": invert, "scale": options.scale,
-        "per_texel_strength": options.per_texel_strength, "kernel": options.kernel,
-        "border": options.border, "convention": options.green, "presmooth": options.presmooth,
-        "strength_u_per_texel": stats.strength_u, "strength_v_per_texel": stats.strength_v})
+def _height_settings(report: Report, stats) -> None:
+    report.settings.update({"strength_u_per_texel": stats.strength_u,
+                            "strength_v_per_texel": stats.strength_v})
     if stats.safe_path:
         report.warnings.append("the bump strength is extreme: most sloped texels are "
                                "(near) horizontal")
 
 
-def bake_normal(*, output: Path, height, scale, per_texel_strength, kernel, border, convention,
-                channel, invert, presmooth, on_nonfinite, xy, mips, depth, compression,
-                allow_lossy, format, quality, zstd, mips_in_file) -> Report:
+def bake_normal(params, *, output: Path, height) -> Report:
     """``bakery normal``: a height file to a tangent-space normal map file.
 
     Unsigned outputs (PNG, 8/16-bit TIFF) store ``(n + 1) / 2``; float
@@ -60,33 +48,33 @@ def bake_normal(*, output: Path, height, scale, per_texel_strength, kernel, bord
     """
     from bakery.ops.normals import height_to_normals, normal_mips, pack_normals
 
-    options = normal_options(scale=scale, per_texel_strength=per_texel_strength, kernel=kernel,
-                             border=border, convention=convention, presmooth=presmooth)
-    depth = images.resolve_depth(output, depth)  # refuse a bad output before any work
-    report = Report("normal")
-    hgt = read_height(height, channel=channel, invert=invert, on_nonfinite=on_nonfinite,
-                      report=report)
-    if depth in ("uint8", "uint16") and not mips and images.is_lossless(output, compression):
-        _bake_stored(report, output, hgt, options, depth=depth, compression=compression,
-                     xy=xy, channel=channel, invert=invert)
+    depth = images.resolve_depth(output, params.depth)  # refuse a bad output before any work
+    compression, xy = params.compression, params.xy
+    report = Report.of("normal", params)
+    hgt = read_height(height, channel=params.channel, invert=params.invert,
+                      on_nonfinite=params.on_nonfinite, report=report)
+    if depth in ("uint8", "uint16") and not params.mips and \
+            images.is_lossless(output, compression):
+        _bake_stored(report, output, hgt, params, depth=depth)
         return report
     with report.timed("normals"):
-        normals, stats = height_to_normals(hgt, options)
+        normals, stats = height_to_normals(hgt, params)
         del hgt
-    _height_settings(report, options, channel, invert, stats)
+    _height_settings(report, stats)
+    levels = [normals] + (normal_mips(normals) if params.mips else [])
     if depth == "texture":
-        levels = [normals] + (normal_mips(normals) if mips else [])
-        write_normal_texture(report, output, levels, format, quality, zstd)
+        write_normal_texture(report, output, levels, params.format, params.quality,
+                             params.zstd)
         return report
     unsigned = depth in ("uint8", "uint16")
     two_channels = images.format_for_path(output) != "png"
-    if mips and mips_in_file:
-        _write_normal_chain(report, output, [normals] + normal_mips(normals), depth=depth,
-                            compression=compression, xy=xy, allow_lossy=allow_lossy)
+    if params.mips and params.mips_in_file:
+        _write_normal_chain(report, output, levels, depth=depth, compression=compression,
+                            xy=xy, allow_lossy=params.allow_lossy)
         return report
 
     errors = []
-    for level_index, level in enumerate([normals] + (normal_mips(normals) if mips else [])):
+    for level_index, level in enumerate(levels):
         path = mip_path(output, level_index)
         with report.timed("write"):
             data, names = pack_normals(level, unsigned=unsigned, xy=xy,
@@ -98,13 +86,12 @@ def bake_normal(*, output: Path, height, scale, per_texel_strength, kernel, bord
         with report.timed("error estimate"):
             errors.append(written_normal_error(path, level, depth=depth,
                                                compression=compression, xy=xy))
-    report.settings.update({"depth": depth, "xy": xy})
-    normal_error_figures(report, errors, output, allow_lossy)
+    report.settings["depth"] = depth
+    normal_error_figures(report, errors, output, params.allow_lossy)
     return report
 
 
-def _bake_stored(report: Report, output, hgt, options, *, depth, compression, xy, channel,
-                 invert) -> None:
+def _bake_stored(report: Report, output, hgt, params, *, depth) -> None:
     """An 8/16-bit lossless normal map made a block of rows at a time straight into the
     integers the file stores (:func:`bakery.ops.normals.height_to_stored_normals`): peak
     memory is the height plus the output, with the same bytes and the same error figure
@@ -117,10 +104,11 @@ def _bake_stored(report: Report, output, hgt, options, *, depth, compression, xy
     h, w = hgt.shape
     every = max(1, math.ceil(h * w / ERROR_SAMPLE_TEXELS))
     with report.timed("normals"):
-        stored, sample, stats = height_to_stored_normals(hgt, options, depth,
+        stored, sample, stats = height_to_stored_normals(hgt, params, depth,
                                                          sample_every=every)
         del hgt
-    _height_settings(report, options, channel, invert, stats)
+    _height_settings(report, stats)
+    compression, xy = params.compression, params.xy
     names = None
     if xy:
         if images.format_for_path(output) != "png":
@@ -135,7 +123,7 @@ def _bake_stored(report: Report, output, hgt, options, *, depth, compression, xy
     with report.timed("error estimate"):
         err = encoding_error(sample, depth, xy=xy,
                              max_texels=sample.shape[0] * sample.shape[1])
-    report.settings.update({"depth": depth, "xy": xy, "rows_at_a_time": True})
+    report.settings.update({"depth": depth, "rows_at_a_time": True})
     normal_error_figures(report, [err], output, False)
 
 
@@ -167,8 +155,7 @@ def _write_normal_chain(report: Report, output, levels: list, *, depth, compress
     report.levels.extend({"level": i, "size": f"{lv.shape[1]}x{lv.shape[0]}",
                           "error_mean_deg": e["mean_deg"], "error_max_deg": e["max_deg"]}
                          for i, (lv, e) in enumerate(zip(levels, errors, strict=True)))
-    report.settings.update({"depth": depth, "xy": xy, "mips": len(levels),
-                            "mips_in_file": True})
+    report.settings.update({"depth": depth, "mip_levels": len(levels)})
     normal_error_figures(report, errors, output, allow_lossy)
 
 
@@ -216,21 +203,18 @@ def write_normal_texture(report: Report, output, levels: list, fmt: str, quality
             errors.append(err)
             report.levels[index].update({"error_mean_deg": err["mean_deg"],
                                          "error_max_deg": err["max_deg"]})
-    report.settings.update({"format": fmt, "quality": quality, "mips": len(levels),
-                            "zstd": zstd, "error_measured_on": "the decoded blocks"})
+    report.settings.update({"format": fmt, "mip_levels": len(levels),
+                            "error_measured_on": "the decoded blocks"})
     normal_error_figures(report, errors, output, False)
 
 
-def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_texel_strength,
-                       kernel, border, convention, channel, invert, presmooth, on_nonfinite,
-                       size, padding, axes, supersample, if_no_uvs, part, uv_set,
-                       bitangent, coverage, depth, compression, allow_lossy) -> Report:
+def bake_object_normal(params, *, output: Path, mesh, height, tangent_map) -> Report:
     """``bakery normal --space object``: an object-space normal map of a mesh.
 
     With a height map, its tangent-space normals (scale, kernel, border,
-    convention) are taken through the mesh's interpolated frames; with
+    green) are taken through the mesh's interpolated frames; with
     ``tangent_map`` an existing tangent-space map is converted (decoded as
-    every normal map is, its green sign given by ``convention``); with
+    every normal map is, its green sign given by ``green``); with
     neither, the mesh's own interpolated normals are baked. Stored like any
     normal map: PNG ``(n + 1) / 2``, EXR signed. Charts are padded by
     ``padding`` texels (nearest covered texel; -1 fills every background
@@ -247,43 +231,41 @@ def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_te
     from bakery.ops.vectors import unit_vectors
     from bakery.values import MAX_SIDE, parse_axes
 
-    options = normal_options(scale=scale, per_texel_strength=per_texel_strength, kernel=kernel,
-                             border=border, convention=convention, presmooth=presmooth)
-    axes = parse_axes(axes)
-    depth = images.resolve_depth(output, depth)
+    axes = parse_axes(params.axes)
+    depth = images.resolve_depth(output, params.depth)
+    coverage = params.coverage
     if coverage is not None:
         images.resolve_depth(coverage, None)
-    report = Report("normal (object space)")
+    report = Report.of("normal (object space)", params)
     if height is None and tangent_map is None:
         # the mesh's own normals: no tangent frames needed (N interpolated is the frames' N)
         from bakery.ops.meshgeom import vertex_normals
 
-        model = mesh_with_uvs(mesh, part=part, if_no_uvs=if_no_uvs, uv_set=uv_set,
-                              report=report)
+        model = mesh_with_uvs(mesh, params, report=report)
         if model.normals is None:
             model.normals = vertex_normals(model.positions, model.faces, weld=True)
         frames = None
     else:
-        model, frames = mesh_frames(mesh, part=part, if_no_uvs=if_no_uvs, uv_set=uv_set,
-                                    report=report)
+        model, frames = mesh_frames(mesh, params, report=report)
     tangent_normals = None
     source_size = None
     if height is not None:
-        hgt = read_height(height, channel=channel, invert=invert, on_nonfinite=on_nonfinite,
-                          report=report)
+        hgt = read_height(height, channel=params.channel, invert=params.invert,
+                          on_nonfinite=params.on_nonfinite, report=report)
         with report.timed("normals"):
-            tangent_normals, stats = height_to_normals(hgt, options)
-        _height_settings(report, options, channel, invert, stats)
+            tangent_normals, stats = height_to_normals(hgt, params)
+        _height_settings(report, stats)
         source_size = (hgt.shape[1], hgt.shape[0])
         del hgt
     elif tangent_map is not None:
-        tangent_normals = read_normal_map(tangent_map, green=convention, report=report)
+        tangent_normals = read_normal_map(tangent_map, green=params.green, report=report)
         source_size = (tangent_normals.shape[1], tangent_normals.shape[0])
+    size = params.size
     width, height_px = (size, size) if size else (source_size or (1024, 1024))
     if not (1 <= width <= MAX_SIDE and 1 <= height_px <= MAX_SIDE):
         raise InputError(f"bake size {width}x{height_px} (from the input map) is out of range",
-                         hint=f"give --size from 1 to {MAX_SIDE}")
-    k = supersample
+                         hint=f"give {named('size')} from 1 to {MAX_SIDE}")
+    k = params.supersample
     report.timings["numba compile"] = report.timings.get("numba compile", 0.0) + \
         raster.compile_kernels()
     with report.timed("raster"):
@@ -297,10 +279,10 @@ def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_te
                                                   [model.faces]), in_place=True)
             obj[~cov] = 0.0
         else:
-            t, b, n = objectspace.texel_frames(r, frames, bitangent)
-            ts = objectspace.tangent_normals_at_texels(tangent_normals, r,
-                                                       model.uvs[model.faces],
-                                                       border if height is not None else "wrap")
+            t, b, n = objectspace.texel_frames(r, frames, params.bitangent)
+            ts = objectspace.tangent_normals_at_texels(
+                tangent_normals, r, model.uvs[model.faces],
+                params.border if height is not None else "wrap")
             obj = objectspace.tangent_to_object(ts, t, b, n, cov)
             del t, b, n, ts
         del r                      # the raster's barycentrics: 12 bytes per texel
@@ -308,7 +290,7 @@ def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_te
         if tuple(axes) != ("x", "y", "z"):
             obj = objectspace.swizzle(obj, axes)
         covered = int(cov.sum())
-        obj, filled = pad(obj, cov, padding, in_place=True)
+        obj, filled = pad(obj, cov, params.padding, in_place=True)
     with report.timed("write"):
         if depth in ("uint8", "uint16"):      # the stored integers, no float copy
             data = quantise_unsigned(obj, depth)
@@ -316,15 +298,14 @@ def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_te
         else:
             data = obj
             data[~filled] = 0.0
-        report.add_write(images.write_image(output, data, depth=depth, compression=compression,
-                                            alpha=False))
+        report.add_write(images.write_image(output, data, depth=depth,
+                                            compression=params.compression, alpha=False))
         del data
         if coverage is not None:
             report.add_write(images.write_image(coverage, cov.astype(np.float32)))
-    written_normal_figures(report, output, obj, filled, depth, compression, allow_lossy)
-    report.settings.update({"size": f"{width}x{height_px}", "supersample": k,
-                            "padding": padding, "axes": ",".join(axes), "depth": depth,
-                            "bitangent": bitangent,
+    written_normal_figures(report, output, obj, filled, depth, params.compression,
+                           params.allow_lossy)
+    report.settings.update({"size": f"{width}x{height_px}", "depth": depth,
                             "source": ("height" if height else "tangent map"
                                        if tangent_map else "mesh normals")})
     report.figures["coverage"] = covered / float(width * height_px)
@@ -333,13 +314,14 @@ def bake_object_normal(*, output: Path, mesh, height, tangent_map, scale, per_te
     return report
 
 
-def mesh_frames(mesh, *, part, if_no_uvs, uv_set, report: Report):
-    """The mesh (its chosen parts, with UVs: :func:`mesh_with_uvs`) and its MikkTSpace
-    frames per triangle corner; degenerate, unreached and zero-tangent corners counted."""
+def mesh_frames(mesh, params, *, report: Report):
+    """The mesh (its chosen parts, with UVs: :func:`mesh_with_uvs`, from ``params``'
+    ``part``, ``if_no_uvs`` and ``uv_set``) and its MikkTSpace frames per triangle corner;
+    degenerate, unreached and zero-tangent corners counted."""
     from bakery.ops.meshgeom import vertex_normals
     from bakery.ops.tangents import compile_kernels, compute_tangents
 
-    model = mesh_with_uvs(mesh, part=part, if_no_uvs=if_no_uvs, uv_set=uv_set, report=report)
+    model = mesh_with_uvs(mesh, params, report=report)
     report.timings["numba compile"] = compile_kernels()
     with report.timed("frames"):
         normals = model.normals if model.normals is not None else vertex_normals(
@@ -355,9 +337,7 @@ def mesh_frames(mesh, *, part, if_no_uvs, uv_set, report: Report):
     return model, frames
 
 
-def bake_object_to_tangent(*, output: Path, object_map, mesh, axes, convention, padding, part,
-                           if_no_uvs, uv_set, bitangent, depth, compression,
-                           allow_lossy) -> Report:
+def bake_object_to_tangent(params, *, output: Path, object_map, mesh) -> Report:
     """``bakery object-to-tangent``: an object-space normal map baked elsewhere becomes a
     tangent-space map for this mesh's MikkTSpace frames (the inverse of
     ``normal --space object``).
@@ -365,7 +345,7 @@ def bake_object_to_tangent(*, output: Path, object_map, mesh, axes, convention, 
     ``object_map`` stores the mesh axes named by ``axes`` as R, G, B (decoded as every
     normal map is: PNG ``2c - 1``, EXR signed). At each texel a triangle covers, the
     map's normal is expressed in the interpolated frame (``[T B N] m = n_obj`` solved and
-    ``m`` normalised), written with the green sign of ``convention``; the output has the
+    ``m`` normalised), written with the green sign ``green``; the output has the
     object map's size, texel for texel. Background texels are flat (0, 0, 1), charts are
     padded by ``padding`` texels.
     """
@@ -374,40 +354,38 @@ def bake_object_to_tangent(*, output: Path, object_map, mesh, axes, convention, 
     from bakery.ops.quantise import encode_unsigned
     from bakery.values import parse_axes
 
-    axes = parse_axes(axes)
-    depth = images.resolve_depth(output, depth)
-    report = Report("object to tangent")
+    axes = parse_axes(params.axes)
+    depth = images.resolve_depth(output, params.depth)
+    report = Report.of("object to tangent", params)
     obj = read_normal_map(object_map, green="opengl", report=report)
     obj = objectspace.unswizzle(obj, axes)
     height_px, width = obj.shape[:2]
-    model, frames = mesh_frames(mesh, part=part, if_no_uvs=if_no_uvs, uv_set=uv_set,
-                                report=report)
+    model, frames = mesh_frames(mesh, params, report=report)
     report.timings["numba compile"] += raster.compile_kernels()
     with report.timed("raster"):
         r = raster.rasterize(model.uvs, model.faces, width, height_px, source=str(mesh))
     with report.timed("bake"):
-        t, b, n = objectspace.texel_frames(r, frames, bitangent)
+        t, b, n = objectspace.texel_frames(r, frames, params.bitangent)
         ts = objectspace.object_to_tangent(obj, t, b, n, r.coverage)
         del t, b, n
-        ts, filled = pad(ts, r.coverage, padding)
+        ts, filled = pad(ts, r.coverage, params.padding)
         ts[~filled] = (0.0, 0.0, 1.0)
-        if convention == "directx":
+        if params.green == "directx":
             ts[..., 1] *= -1
     with report.timed("write"):
         data = encode_unsigned(ts) if depth in ("uint8", "uint16") else ts
-        report.add_write(images.write_image(output, data, depth=depth, compression=compression,
-                                            alpha=False))
-    written_normal_figures(report, output, ts, filled, depth, compression, allow_lossy)
+        report.add_write(images.write_image(output, data, depth=depth,
+                                            compression=params.compression, alpha=False))
+    written_normal_figures(report, output, ts, filled, depth, params.compression,
+                           params.allow_lossy)
     covered = int(r.coverage.sum())
-    report.settings.update({"size": f"{width}x{height_px}", "axes": ",".join(axes),
-                            "convention": convention, "padding": padding, "depth": depth,
-                            "bitangent": bitangent})
+    report.settings.update({"size": f"{width}x{height_px}", "depth": depth})
     report.figures["coverage"] = covered / float(width * height_px)
     report.counts["covered_texels"] = covered
     return report
 
 
-def bake_tangents(*, output: Path, mesh, part, uv_set, if_no_uvs) -> Report:
+def bake_tangents(params, *, output: Path, mesh) -> Report:
     """``bakery tangents``: the mesh as GLB with its MikkTSpace tangents (glTF ``TANGENT``,
     xyz the tangent, w the bitangent sign), so engines need not recompute them.
 
@@ -419,9 +397,8 @@ def bake_tangents(*, output: Path, mesh, part, uv_set, if_no_uvs) -> Report:
     from bakery.io.gltf import write_tangent_glb
     from bakery.ops.tangents import corner_vertices
 
-    report = Report("tangents")
-    model, frames = mesh_frames(mesh, part=part, if_no_uvs=if_no_uvs, uv_set=uv_set,
-                                report=report)
+    report = Report.of("tangents", params)
+    model, frames = mesh_frames(mesh, params, report=report)
     with report.timed("split"):
         vertex, corner, faces = corner_vertices(model.faces, frames)
     with report.timed("write"):

@@ -13,19 +13,11 @@ import numpy as np
 from bakery.bakes.common import load_mesh
 from bakery.bakes.figures import normal_error_figures, stored_value_error, written_normal_error
 from bakery.bakes.normals import mesh_frames
-from bakery.errors import BakeError, InputError, UsageError
+from bakery.errors import BakeError, InputError, UsageError, named
 from bakery.io import images
+from bakery.registry.ops import TRANSFER_MAPS
 from bakery.report import Report
 
-#: Map names (``--map``), in the order they are baked and reported.
-MAPS = ("normal", "object-normal", "ao", "bent-normal", "thickness", "curvature", "height",
-        "position", "texture")
-#: The parameter naming each map's output file.
-OUTPUT_PARAM = {m: m.replace("-", "_") + "_output" for m in MAPS}
-#: Maps that hold normals (encoded as every normal map is).
-NORMAL_MAPS = ("normal", "object-normal", "bent-normal")
-#: Maps stored with a sign (EXR raw; PNG through a documented range).
-SIGNED_MAPS = ("normal", "object-normal", "bent-normal", "curvature", "height", "position")
 #: Default reach of the projection rays, as a fraction of the low mesh's diagonal.
 DEFAULT_REACH = 0.02
 #: Default distance of AO rays and of thickness rays, as fractions of the high diagonal.
@@ -64,22 +56,20 @@ def max_rays() -> int:
     return int(value)
 
 
-def _wanted(output: Path, map_name: str, extra: dict) -> dict:
-    maps = {map_name: Path(output)}
-    for name in MAPS:
-        path = extra.get(OUTPUT_PARAM[name])
-        if path:
-            maps[name] = Path(path)
-    return {m: maps[m] for m in MAPS if m in maps}
+def _wanted(output: Path, params) -> dict:
+    """Map name -> file of every map asked for (``map`` to ``output``, each ``NAME_output``
+    given to its file), in the declaration's order (:data:`~bakery.registry.ops.TRANSFER_MAPS`)."""
+    from bakery.registry.ops import TRANSFER_MAPS
+    from bakery.registry.spec import choice_output
+
+    files = params.values()
+    maps = {params.map: Path(output)}
+    maps.update({m: Path(files[choice_output(m)]) for m in TRANSFER_MAPS
+                 if files[choice_output(m)]})
+    return {m: maps[m] for m in TRANSFER_MAPS if m in maps}
 
 
-def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
-                  object_normal_output, ao_output, bent_normal_output, thickness_output,
-                  curvature_output, height_output, position_output, texture_output, size, max_front, max_rear,
-                  cage_offset, ignore_backfaces, ao_rays, ao_distance, thickness_rays,
-                  thickness_distance, curvature_range, seam_threshold, padding, axes,
-                  convention, bitangent, part, if_no_uvs, uv_set, seed, depth, compression,
-                  allow_lossy) -> Report:
+def bake_transfer(params, *, output: Path, low, high, cage, texture) -> Report:
     """Bake the maps asked for (``map`` to ``output``, and each ``*_output`` given) from the
     ``high`` mesh onto the UVs of the ``low`` mesh.
 
@@ -106,27 +96,21 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
     from bakery.ops.vectors import unit_vectors
     from bakery.values import parse_axes
 
-    maps = _wanted(output, map, {
-        "normal_output": normal_output, "object_normal_output": object_normal_output,
-        "ao_output": ao_output, "bent_normal_output": bent_normal_output,
-        "thickness_output": thickness_output, "curvature_output": curvature_output,
-        "height_output": height_output, "position_output": position_output,
-        "texture_output": texture_output})
-    axes = parse_axes(axes)
+    maps = _wanted(output, params)
+    axes = parse_axes(params.axes)
+    ao_rays, thickness_rays, seed = params.ao_rays, params.thickness_rays, params.seed
     limit = max_rays()
-    report = Report("transfer")
+    report = Report.of("transfer", params)
     tangent_needed = any(m in maps for m in ("normal", "bent-normal"))
     if tangent_needed:
-        model, frames = mesh_frames(low, part=part, if_no_uvs=if_no_uvs, uv_set=uv_set,
-                                    report=report)
+        model, frames = mesh_frames(low, params, report=report)
     else:
-        model = mesh_with_uvs(low, part=part, if_no_uvs=if_no_uvs, uv_set=uv_set,
-                              report=report)
+        model = mesh_with_uvs(low, params, report=report)
         frames = None
         if model.normals is None:
             model.normals = vertex_normals(model.positions, model.faces, weld=True)
     _check_area(model, low)
-    width = height_px = size
+    width = height_px = params.size
     report.timings["numba compile"] = report.timings.get("numba compile", 0.0) + \
         raster.compile_kernels()
     per_texel = (2 + (ao_rays if ("ao" in maps or "bent-normal" in maps) else 0)
@@ -153,9 +137,9 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
                            hi.positions.min(0)[None], hi.positions.max(0)[None]])
     offset = OFFSET * bbox_diagonal(both)
     high_diag = bbox_diagonal(hi.positions)
-    front = max_front if max_front is not None else DEFAULT_REACH * low_diag
-    rear = max_rear if max_rear is not None else DEFAULT_REACH * low_diag
-    cage_positions = _cage(cage, cage_offset, model, report)
+    front = params.max_front if params.max_front is not None else DEFAULT_REACH * low_diag
+    rear = params.max_rear if params.max_rear is not None else DEFAULT_REACH * low_diag
+    cage_positions = _cage(cage, params.cage_offset, model, report)
 
     with report.timed("raster"):
         r = raster.rasterize(model.uvs, model.faces, width, height_px)
@@ -178,7 +162,8 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
         scene = RayScene(hi.positions, hi.faces)
     with report.timed("projection"):
         proj = transfer.project(scene, high_normals, p, n, front=front, rear=rear,
-                                offset=offset, cage=c, ignore_backfaces=ignore_backfaces)
+                                offset=offset, cage=c,
+                                ignore_backfaces=params.ignore_backfaces)
     hit = proj.hits.hit
     misses = int((~hit).sum())
     report.counts.update({"covered_texels": len(texel), "missed_texels": misses,
@@ -188,19 +173,22 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
                                                  .mean())
     if misses == len(texel):
         raise BakeError(f"no ray from {low} met {high}: every texel missed",
-                        hint="do the meshes overlap? raise --max-front / --max-rear (now "
-                             f"{front:.4g} / {rear:.4g} mesh units) or give a cage")
+                        hint=f"do the meshes overlap? raise {named('max_front')} / "
+                             f"{named('max_rear')} (now {front:.4g} / {rear:.4g} mesh units) "
+                             "or give a cage")
     if report.figures["miss_rate"] > MISS_WARNING:
         report.warnings.append(f"{misses} of {len(texel)} texels ({report.figures['miss_rate']:.1%}"
                                ") found no high surface within the ray distances: filled by "
-                               "rule; raise --max-front / --max-rear or give a cage")
+                               f"rule; raise {named('max_front')} / {named('max_rear')} or "
+                               "give a cage")
     n_high = unit_vectors(scene.interpolate(proj.hits, high_normals),
                           min_length=transfer.RAY_MIN_LENGTH)
     n_high[~hit] = n[~hit]
     values: dict = {}
     with report.timed("hemisphere"):
         if "ao" in maps or "bent-normal" in maps:
-            dist = ao_distance if ao_distance is not None else DEFAULT_AO_DISTANCE * high_diag
+            dist = params.ao_distance if params.ao_distance is not None else \
+                DEFAULT_AO_DISTANCE * high_diag
             hemi = _hemisphere(scene, proj, n_high, texel, hit, rays=ao_rays, distance=dist,
                                offset=offset, seed=seed, inward=False)
             vis = np.ones(len(texel), np.float32)
@@ -210,13 +198,13 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
                                    "ao_stderr_mean": float(stderr[hit].mean()),
                                    "ao_stderr_max": float(stderr[hit].max()),
                                    "ao_self_hit_fraction": hemi.self_hit_fraction})
-            report.settings.update({"ao_rays": ao_rays, "ao_distance": dist})
+            report.settings["ao_distance"] = dist
             values["ao"] = vis[:, None]
             bent = n_high.copy()
             bent[hit] = hemi.bent
             values["bent-normal"] = bent
         if "thickness" in maps:
-            dist = thickness_distance if thickness_distance is not None else \
+            dist = params.thickness_distance if params.thickness_distance is not None else \
                 DEFAULT_THICKNESS_DISTANCE * high_diag
             hemi = _hemisphere(scene, proj, n_high, texel, hit, rays=thickness_rays,
                                distance=dist, offset=offset, seed=seed + 7, inward=True)
@@ -225,8 +213,7 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
             report.figures.update({"thickness_min": float(th[hit].min()),
                                    "thickness_max": float(th[hit].max()),
                                    "thickness_self_hit_fraction": hemi.self_hit_fraction})
-            report.settings.update({"thickness_rays": thickness_rays,
-                                    "thickness_distance": dist})
+            report.settings["thickness_distance"] = dist
             values["thickness"] = (th / dist)[:, None]
     if "curvature" in maps:
         with report.timed("curvature"):
@@ -252,25 +239,23 @@ def bake_transfer(*, output: Path, low, high, cage, texture, map, normal_output,
     report.figures.update({"height_min": dmin, "height_max": dmax})
 
     with report.timed("seams"):
-        _seam_figures(report, model, width, height_px, texel, n_high, hit, seam_threshold)
-    tbn = objectspace.texel_frames(r, frames, bitangent) if frames is not None else None
+        _seam_figures(report, model, width, height_px, texel, n_high, hit,
+                      params.seam_threshold)
+    tbn = objectspace.texel_frames(r, frames, params.bitangent) if frames is not None else None
     ranges = {"height": max(front, rear) if c is None else float(np.abs(proj.distance).max()
                                                                   or 1.0),
-              "curvature": curvature_range or (float(np.abs(values["curvature"]).max())
+              "curvature": params.curvature_range or (float(np.abs(values["curvature"]).max())
                                                if "curvature" in values else 1.0) or 1.0}
     lo, hi_box = hi.positions.min(0).astype(np.float32), hi.positions.max(0).astype(np.float32)
     for name, path in maps.items():
         with report.timed(f"write {name}"):
-            _write_map(report, name, path, values[name], texel, cov, tbn, axes=axes,
-                       convention=convention, padding=padding, depth=depth,
-                       compression=compression, allow_lossy=allow_lossy, ranges=ranges,
-                       box=(lo, hi_box), colour_tag=colour_tag)
+            _write_map(report, name, path, values[name], texel, cov, tbn, params, axes=axes,
+                       ranges=ranges, box=(lo, hi_box), colour_tag=colour_tag)
     report.settings.update({
         "size": f"{width}x{height_px}", "maps": ",".join(maps), "max_front": front,
-        "max_rear": rear, "cage": "mesh" if cage else ("offset" if cage_offset else "none"),
-        "ignore_backfaces": ignore_backfaces, "ray_offset": offset, "padding": padding,
-        "bitangent": bitangent, "convention": convention, "axes": ",".join(axes),
-        "height_range": ranges["height"]})
+        "max_rear": rear,
+        "cage": "mesh" if cage else ("offset" if params.cage_offset else "none"),
+        "ray_offset": offset, "height_range": ranges["height"]})
     if "curvature" in maps:
         report.settings["curvature_range"] = ranges["curvature"]
     if "position" in maps:
@@ -306,8 +291,8 @@ def _check_budget(texels: int, per_texel: int, limit: int, at_least: bool = Fals
         raise BakeError(f"this bake would cast {many} {planned:,} rays ({many} {texels:,} "
                         "texels), "
                         f"more than the limit of {limit:,} (hours of work)",
-                        hint="lower --ao-rays / --thickness-rays or --size, or raise the "
-                             "limit with BAKERY_MAX_RAYS")
+                        hint=f"lower {named('ao_rays')} / {named('thickness_rays')} or "
+                             f"{named('size')}, or raise the limit with BAKERY_MAX_RAYS")
 
 
 def _cage(cage, cage_offset, model, report: Report):
@@ -324,7 +309,7 @@ def _cage(cage, cage_offset, model, report: Report):
                              f"({mesh.n_vertices} vertices / {mesh.n_faces} faces against "
                              f"{model.n_vertices} / {model.n_faces}, faces in the same order)",
                              hint="export the cage from the low mesh with only its vertices "
-                                  "moved, or use --cage-offset")
+                                  f"moved, or use {named('cage_offset')}")
         return mesh.positions
     if cage_offset:
         welded = vertex_normals(model.positions, model.faces, weld=True)
@@ -380,24 +365,24 @@ def _image(values: np.ndarray, texel: np.ndarray, shape, background) -> np.ndarr
     return img.reshape(shape[0], shape[1], values.shape[1])
 
 
-def _write_map(report: Report, name: str, path: Path, vals: np.ndarray, texel, cov, tbn, *,
-               axes, convention, padding, depth, compression, allow_lossy, ranges, box,
-               colour_tag: str = "data") -> None:
+def _write_map(report: Report, name: str, path: Path, vals: np.ndarray, texel, cov, tbn,
+               params, *, axes, ranges, box, colour_tag: str = "data") -> None:
     from bakery.ops import objectspace
     from bakery.ops.padding import pad
     from bakery.ops.quantise import quantise_unsigned
 
     shape = cov.shape
+    depth, compression, padding = params.depth, params.compression, params.padding
     d = images.resolve_depth(path, depth if _depth_fits(path, depth) else None)
     integer = d in ("uint8", "uint16")
-    if name in NORMAL_MAPS:
+    if TRANSFER_MAPS[name] in ("normal", "object-normal"):
         img = _image(vals, texel, shape, (0.0, 0.0, 1.0))
         if name == "object-normal":
             img = objectspace.swizzle(img, axes)
         else:
             t, b, n = tbn
             img = objectspace.object_to_tangent(img, t, b, n, cov)
-            if convention == "directx":
+            if params.green == "directx":
                 img[..., 1] *= -1
         img, filled = pad(img, cov, padding)
         img[~filled] = (0.0, 0.0, 1.0) if name != "object-normal" else 0.0
@@ -407,7 +392,7 @@ def _write_map(report: Report, name: str, path: Path, vals: np.ndarray, texel, c
         del data
         err = written_normal_error(path, img, depth=d, compression=compression, mask=filled)
         sub = Report(name)
-        normal_error_figures(sub, [err], path, allow_lossy)
+        normal_error_figures(sub, [err], path, params.allow_lossy)
         report.figures.update({f"{name}_{k}": v for k, v in sub.figures.items()})
         report.warnings.extend(sub.warnings)
         return

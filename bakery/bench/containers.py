@@ -24,11 +24,12 @@ from bakery.bench.common import axes_plot, write_json
 
 
 def _normals(size: int):
-    from bakery.ops.normals import NormalOptions, height_to_normals, normal_mips
+    from bakery.ops.normals import height_to_normals, normal_mips
+    from bakery.registry import OPS
 
     t = (np.arange(size) + 0.5) / size
     h = 0.02 * np.sin(2 * np.pi * 3 * t)[None, :] * np.cos(2 * np.pi * 2 * t)[:, None]
-    normals, _ = height_to_normals(h.astype(np.float32), NormalOptions(scale=1.0,
+    normals, _ = height_to_normals(h.astype(np.float32), OPS["normal"].parameters(scale=1.0,
                                                                        border="wrap"))
     return [normals] + normal_mips(normals)
 

@@ -22,11 +22,12 @@ import numpy as np
 from bakery.bench.common import axes_plot, measure_child, median_time, write_json
 from bakery.ops import objectspace, raster
 from bakery.ops.meshgeom import normalise_to_unit_box
-from bakery.ops.normals import NormalOptions, height_to_normals
+from bakery.ops.normals import height_to_normals
 from bakery.ops.padding import pad
 from bakery.ops.tangents import compute_tangents
-from bakery.ops.unwrap import UnwrapOptions, _xatlas_run, unwrap
+from bakery.ops.unwrap import _xatlas_run, unwrap
 from bakery.ops.vectors import angle_deg
+from bakery.registry import OPS
 
 ASSETS = Path(os.environ.get("BAKERY_ASSETS") or
               Path(__file__).resolve().parents[2].parent / "shared" / "assets") / "meshes"
@@ -50,11 +51,10 @@ def uv_sphere(n_lon: int, n_lat: int):
 
 
 def _bench_unwrap(name, positions, faces, repeat, say) -> dict:
-    opts = UnwrapOptions(resolution=1024)
+    opts = OPS["unwrap"].parameters(resolution=1024)
     unit, _, _ = normalise_to_unit_box(positions)
-    from dataclasses import asdict
 
-    bare = median_time(lambda: _xatlas_run(unit, faces, asdict(opts)), repeat)
+    bare = median_time(lambda: _xatlas_run(unit, faces, opts.values()), repeat)
     ours = median_time(lambda: unwrap(positions, faces, opts, name=name), repeat)
     res = unwrap(positions, faces, opts, name=name)
     say(f"unwrap {name}: {ours:.3f}s vs bare xatlas {bare:.3f}s")
@@ -72,7 +72,7 @@ def _analytic_height(size: int, amp=0.002, k=6):
 def _bench_bake(size: int, n_lon: int, n_lat: int, repeat: int, say) -> dict:
     positions, faces, uvs, normals = uv_sphere(n_lon, n_lat)
     height, amp, k = _analytic_height(size)
-    ts, _ = height_to_normals(height, NormalOptions(scale=1.0, border="wrap"))
+    ts, _ = height_to_normals(height, OPS["normal"].parameters(scale=1.0, border="wrap"))
     compile_s = raster.compile_kernels()
 
     def bake():

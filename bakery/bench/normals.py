@@ -29,6 +29,7 @@ from bakery.bench.common import error_time_plot, median_time, write_json
 from bakery.ops import normals
 from bakery.ops.quantise import encode_unsigned, quantise
 from bakery.ops.vectors import angle_deg, unit_vectors
+from bakery.registry import OPS
 
 ERROR_TEXELS = 1 << 20
 
@@ -102,8 +103,9 @@ def run(sizes=(1024, 4096), repeat: int = 3, *, kernels=normals.KERNELS,
                 sigmas = [f * size for f in presmooth]
                 configs += [("central", s) for s in sigmas] + [("sobel", sigmas[1])]
             for kernel, sigma in configs:
-                opts = normals.NormalOptions(kernel=kernel, presmooth=sigma,
-                                             border="wrap" if kernel == "spectral" else "clamp")
+                opts = OPS["normal"].parameters(
+                    kernel=kernel, presmooth=sigma,
+                    border="wrap" if kernel == "spectral" else "clamp")
                 t = median_time(partial(normals.height_to_normals, h, opts), repeat)
                 n, _ = normals.height_to_normals(h, opts)
                 mean, mx = _errors(n, exact)

@@ -43,7 +43,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from bakery.errors import BakeError, UsageError
+from bakery.errors import BakeError, UsageError, named
 from bakery.ops.fill import fill_nonfinite
 from bakery.ops.parallel import run_blocks
 from bakery.ops.quantise import decode_unsigned, encode_unsigned, quantise, quantise_unsigned
@@ -52,9 +52,7 @@ from bakery.validate import check_choice
 from bakery.values import (
     BORDERS,
     CHANNELS,
-    GREENS,
     KERNELS,
-    MAX_PRESMOOTH,
     Border,
     Channel,
     Green,
@@ -83,40 +81,11 @@ _KERNEL_RADIUS = {"forward": 1, "central": 1, "sobel": 1, "scharr": 1, "central4
 _SMOOTHING = {"sobel": (0.25, 0.5, 0.25), "scharr": (3 / 16, 10 / 16, 3 / 16)}
 
 
-@dataclass(frozen=True)
-class NormalOptions:
-    """Parameters of :func:`height_to_normals`.
+def default_params():
+    """The ``normal`` op's parameters at their defaults (:mod:`bakery.registry.ops`)."""
+    from bakery.registry import OPS
 
-    ``scale`` is the bump scale in height units per UV unit (docs/conventions.md).
-    ``per_texel_strength``, when set, replaces it by the compatibility mode of
-    GIMP or Unity's importer: ``n = normalize(-k * slope_x, -k * slope_y, 1)``
-    with slopes per texel, so the look changes with resolution.
-    ``presmooth`` is a Gaussian sigma in texels applied to the height first
-    (a remedy for 8-bit banding); 0 disables it.
-    """
-
-    scale: float = 1.0
-    per_texel_strength: float | None = None
-    kernel: Kernel = DEFAULT_KERNEL
-    border: Border = DEFAULT_BORDER
-    green: Green = DEFAULT_GREEN
-    presmooth: float = 0.0
-
-    def validate(self) -> None:
-        check_choice("kernel", self.kernel, KERNELS)
-        check_choice("border", self.border, BORDERS)
-        check_choice("green", self.green, GREENS)
-        for name in ("scale", "per_texel_strength", "presmooth"):
-            value = getattr(self, name)
-            if value is not None and not math.isfinite(value):
-                raise UsageError(f"{name} must be a finite number, not {value}")
-        if self.presmooth < 0 or self.presmooth > MAX_PRESMOOTH:
-            raise UsageError(f"presmooth sigma {self.presmooth} is out of range",
-                             hint=f"use 0 (off) up to {MAX_PRESMOOTH:g} texels; 0.5 to 1.5 "
-                                  "cures 8-bit banding")
-        if self.kernel == "spectral" and self.border != "wrap":
-            raise UsageError("the spectral kernel treats the map as tiling",
-                             hint="use --border wrap with --kernel spectral, or another kernel")
+    return OPS["normal"].parameters()
 
 
 @dataclass(frozen=True)
@@ -155,7 +124,7 @@ def select_channel(pixels: np.ndarray, channel: Channel = "r") -> np.ndarray:
         index = 1  # grey + alpha
     if index >= c:
         raise UsageError(f"channel '{channel}' asked of an image with {c} channel(s)",
-                         hint="use --channel r (the first channel) or luminance")
+                         hint=f"use {named('channel')} r (the first channel) or luminance")
     return np.ascontiguousarray(pixels[:, :, index], dtype=np.float32)
 
 
@@ -287,9 +256,17 @@ def _assemble(sx, sy, out, fu: np.float32, fv: np.float32, safe: float | None) -
     out[..., 2] = zz * inv
 
 
-def height_to_normals(height: np.ndarray, options: NormalOptions = NormalOptions(), *,
+def height_to_normals(height: np.ndarray, params=None, *,
                       threads: int | None = None) -> tuple[np.ndarray, NormalStats]:
     """Tangent-space unit normals ``(H, W, 3)`` float32 of a height ``(H, W)``.
+
+    ``params`` are the ``normal`` op's parameters (validated by the registry; None: its
+    defaults), of which the slope is read: ``scale`` (the bump scale, height units per UV
+    unit; docs/conventions.md), ``per_texel_strength`` (when set, replaces it by the
+    compatibility mode of GIMP or Unity's importer: ``n = normalize(-k slope_x, -k slope_y,
+    1)`` with slopes per texel, so the look changes with resolution), ``kernel``,
+    ``border``, ``green`` and ``presmooth`` (a Gaussian sigma in texels applied to the
+    height first; 0: off).
 
     See the module docstring for the conventions. Outputs are finite, unit
     length and have z >= 0 for every finite scale. Non-finite heights are
@@ -301,11 +278,11 @@ def height_to_normals(height: np.ndarray, options: NormalOptions = NormalOptions
     def emit(r0: int, r1: int, block: np.ndarray) -> None:
         out[r0:r1] = block
 
-    stats = _normal_blocks(height, options, emit, threads)
+    stats = _normal_blocks(height, params or default_params(), emit, threads)
     return out, stats
 
 
-def height_to_stored_normals(height: np.ndarray, options: NormalOptions, depth: str, *,
+def height_to_stored_normals(height: np.ndarray, params, depth: str, *,
                              sample_every: int = 1, threads: int | None = None
                              ) -> tuple[np.ndarray, np.ndarray, NormalStats]:
     """The integers an 8/16-bit normal-map file stores, ``(H, W, 3)`` ``uint8``/``uint16``
@@ -314,7 +291,8 @@ def height_to_stored_normals(height: np.ndarray, options: NormalOptions, depth: 
     height) ever exists, so peak memory is the height plus the output plus a few blocks.
 
     Also returns the float normals of every ``sample_every``-th row (the rows
-    :func:`encoding_error` measures), for the report's error figure."""
+    :func:`encoding_error` measures), for the report's error figure. ``params`` as for
+    :func:`height_to_normals`."""
     height = _checked_height(height)
     h, w = height.shape
     out = np.empty((h, w, 3), np.uint8 if depth == "uint8" else np.uint16)
@@ -328,7 +306,7 @@ def height_to_stored_normals(height: np.ndarray, options: NormalOptions, depth: 
         if len(rows):
             sample[rows // sample_every] = block[rows - r0]
 
-    stats = _normal_blocks(height, options, emit, threads)
+    stats = _normal_blocks(height, params, emit, threads)
     return out, sample, stats
 
 
@@ -349,10 +327,9 @@ def _padded_rows(height: np.ndarray, r0: int, r1: int, r: int, wrap: bool) -> np
     return np.pad(slab, ((0, 0), (r, r)), mode="wrap" if wrap else "edge")
 
 
-def _normal_blocks(height: np.ndarray, options: NormalOptions, emit, threads) -> NormalStats:
+def _normal_blocks(height: np.ndarray, params, emit, threads) -> NormalStats:
     """The normals of ``height`` block by block of rows: ``emit(r0, r1, normals)`` per
     block (any order, from several threads; each block's rows are its own)."""
-    options.validate()
     hgt, wid = height.shape
     height, fixed = fill_nonfinite(height)
     lo, hi = float(height.min()), float(height.max())
@@ -360,21 +337,21 @@ def _normal_blocks(height: np.ndarray, options: NormalOptions, emit, threads) ->
     if not math.isfinite(span) or span > MAX_HEIGHT_RANGE:
         raise BakeError(f"height values span {span:.3g} (from {lo:.3g} to {hi:.3g})",
                         hint=f"bakery refuses spans beyond {MAX_HEIGHT_RANGE:g}; "
-                             "rescale the heights and raise --scale instead")
-    if options.per_texel_strength is not None:
-        fu = fv = -float(options.per_texel_strength)
+                             f"rescale the heights and raise {named('scale')} instead")
+    if params.per_texel_strength is not None:
+        fu = fv = -float(params.per_texel_strength)
     else:
-        fu = -float(options.scale) * wid
-        fv = -float(options.scale) * hgt
-    if options.green == "directx":
+        fu = -float(params.scale) * wid
+        fv = -float(params.scale) * hgt
+    if params.green == "directx":
         fv = -fv
     biggest = max(abs(fu), abs(fv))
     if biggest > MAX_STRENGTH_PER_TEXEL:
         raise BakeError(f"bump strength {biggest:.3g} per texel is absurd",
                         hint="every sloped texel would be horizontal; use a scale in height "
                              "units per UV unit (1 tilts a full-width ramp of 1 by 45 degrees)")
-    if options.presmooth > 0:
-        height = _presmooth(height, options.presmooth, options.border)
+    if params.presmooth > 0:
+        height = _presmooth(height, params.presmooth, params.border)
 
     # |x| <= |f| * (largest slope per texel) <= |f| * 1.5 * span for every kernel here
     # (spectral can overshoot a little; the factor 4 covers its Gibbs ringing).
@@ -383,8 +360,8 @@ def _normal_blocks(height: np.ndarray, options: NormalOptions, emit, threads) ->
     f_u = np.float32(fu / safe if safe else fu)
     f_v = np.float32(fv / safe if safe else fv)
 
-    kernel = options.kernel
-    wrap = options.border == "wrap"
+    kernel = params.kernel
+    wrap = params.border == "wrap"
     if kernel == "spectral":
         sx_all, sy_all = _spectral_slopes(height)
         r = 0

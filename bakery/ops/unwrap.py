@@ -17,40 +17,13 @@ effective padding).
 from __future__ import annotations
 
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 
 from bakery.contain import run_contained
-from bakery.errors import BakeError, UsageError
+from bakery.errors import BakeError, named
 from bakery.ops.meshgeom import normalise_to_unit_box
-from bakery.values import MAX_CHART_PADDING, MAX_SIDE
-
-DEFAULT_TIMEOUT_S = 600.0
-
-
-@dataclass(frozen=True)
-class UnwrapOptions:
-    """xatlas's chart and pack options under readable names (0 = xatlas's default)."""
-
-    resolution: int = 1024        # atlas size in texels (square); 0 lets xatlas choose
-    padding: int = 2              # texels between charts
-    texels_per_unit: float = 0.0  # texel density in the unit box; 0: from resolution
-    rotate: bool = True           # rotate charts for a tighter pack
-    brute_force: bool = False     # slower, tighter packing
-    max_chart_area: float = 0.0   # largest chart area (unit-box units^2); 0: no limit
-    block_align: bool = False     # align charts to 4x4 blocks (block compression)
-    timeout_s: float = DEFAULT_TIMEOUT_S
-
-    def validate(self) -> None:
-        if not 0 <= self.resolution <= MAX_SIDE:
-            raise UsageError(f"atlas resolution {self.resolution} is out of range",
-                             hint=f"use 0 (automatic) up to {MAX_SIDE}")
-        if not 0 <= self.padding <= MAX_CHART_PADDING:
-            raise UsageError(f"padding {self.padding} is out of range",
-                             hint=f"use 0 to {MAX_CHART_PADDING}")
-        if not (self.texels_per_unit >= 0 and self.max_chart_area >= 0 and self.timeout_s > 0):
-            raise UsageError("texels_per_unit and max_chart_area must be >= 0, timeout > 0")
 
 
 @dataclass
@@ -93,27 +66,41 @@ def _xatlas_run(positions: np.ndarray, faces: np.ndarray, options: dict) -> dict
             "xatlas_s": seconds}
 
 
-def unwrap(positions: np.ndarray, faces: np.ndarray, options: UnwrapOptions = UnwrapOptions(),
-           *, name: str = "mesh", in_process: bool = False) -> UnwrapResult:
-    """Chart and pack a UV atlas for the triangle mesh (positions ``(V, 3)``, faces ``(F, 3)``)."""
-    options.validate()
+def unwrap(positions: np.ndarray, faces: np.ndarray, params=None, *, name: str = "mesh",
+           in_process: bool = False) -> UnwrapResult:
+    """Chart and pack a UV atlas for the triangle mesh (positions ``(V, 3)``, faces ``(F, 3)``).
+
+    ``params`` are the ``unwrap`` op's parameters (validated by the registry; None: its
+    defaults): ``resolution`` (atlas side in texels; 0 lets xatlas choose), ``padding``
+    (texels between charts), ``texels_per_unit`` (texel density in the unit box; 0: from
+    the resolution), ``rotate``, ``brute_force``, ``max_chart_area`` (unit-box units^2; 0:
+    no limit), ``block_align`` (charts on 4x4 blocks) and ``timeout`` (seconds xatlas may
+    run)."""
+    if params is None:
+        from bakery.registry import OPS
+
+        params = OPS["unwrap"].parameters()
     if len(faces) == 0:
         raise BakeError(f"{name}: no triangles to unwrap")
     unit, _, _ = normalise_to_unit_box(np.asarray(positions, np.float64))
-    opts = asdict(options)
+    opts = {"resolution": params.resolution, "padding": params.padding,
+            "texels_per_unit": params.texels_per_unit, "rotate": params.rotate,
+            "brute_force": params.brute_force, "max_chart_area": params.max_chart_area,
+            "block_align": params.block_align}    # to xatlas, in the child process
     start = time.perf_counter()
     if in_process:
         out = _xatlas_run(unit, np.asarray(faces), opts)
     else:
-        out = run_contained(_xatlas_run, (unit, np.asarray(faces), opts), options.timeout_s,
+        out = run_contained(_xatlas_run, (unit, np.asarray(faces), opts), params.timeout,
                             f"unwrapping {name}", tool="xatlas",
                             crash_hint="the mesh may have degenerate or non-manifold geometry "
                                        "xatlas cannot chart; repair it, or give it UVs",
-                            timeout_hint="raise --timeout, or simplify the mesh first")
+                            timeout_hint=f"raise {named('timeout')}, or simplify the mesh "
+                                         "first")
     total = time.perf_counter() - start
     uvs = out["uvs"].copy()
     w, h = out["width"], out["height"]
-    res = options.resolution
+    res = params.resolution
     fit = 1.0
     if res and w and h:
         # xatlas treats the resolution as a target: express UVs in exactly res x res texels,
@@ -125,7 +112,7 @@ def unwrap(positions: np.ndarray, faces: np.ndarray, options: UnwrapOptions = Un
     stats = {"charts": out["charts"], "atlases": out["atlases"],
              "utilization": out["utilization"] * (w * h) / (max(w, h, res) ** 2 if res else w * h),
              "xatlas_atlas_size": f"{w}x{h}", "atlas_size": f"{res}x{res}" if res else f"{w}x{h}",
-             "padding_texels": options.padding * fit,
+             "padding_texels": params.padding * fit,
              "xatlas_s": out["xatlas_s"], "unwrap_s": total}
     stats.update(uv_stretch(unit[out["vmap"]], out["faces"], uvs))
     return UnwrapResult(out["vmap"], out["faces"], uvs, stats)

@@ -96,6 +96,13 @@ def texture_params(formats: tuple[str, ...], what: str) -> tuple[Param, ...]:
     )
 
 
+#: The formats of an ibl specular cube in KTX2 / DDS, ``auto``'s first: RGBA16F, since
+#: bakery's BC6H (one region) errs up to 10% on the small, high-contrast mips of a sunlit
+#: sky (``format: bc6h`` asks for it and the report gives that error).
+IBL_TEXTURE_FORMATS = ("rgba16f",) + tuple(f for f in values.CUBE_TEXTURE_FORMATS
+                                           if f != "rgba16f")
+
+
 def _chain_needs_exr(params: dict, inputs: set, output: Path) -> str | None:
     if params["mips_in_file"] and not params["mips"]:
         return f"{named('mips_in_file')} goes with {named('mips')}"
@@ -502,7 +509,7 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
                   max=1024, unit="texels"),
             Param("depth", str, None, "PNG 8/16 (sRGB), EXR half/float (linear)",
                   choices=values.DEPTH_CHOICES, nullable=True, default_text="PNG 8, EXR half"),
-            COMPRESSION, *texture_params(values.CUBE_TEXTURE_FORMATS, "cube maps"))
+            COMPRESSION, *texture_params(IBL_TEXTURE_FORMATS, "specular cubes"))
         + ENV_PARAMS,
         rules=(Rule("layout", _parts_need_exr), _image_output("cube map"),
                _texture_fits(values.CUBE_TEXTURE_FORMATS, "cube maps")) + IMAGE_RULES,
