@@ -33,8 +33,8 @@ RECIPE = """\
         for_each: {glob: "h/*.png"}
         height: "{item}"
         output: "out/{stem}_n.png"
-      cube: {op: cubemap, equirect: sky, size: 16, output: out/cube.exr}
-      back: {op: equirect, cube: cube, width: 64, output: out/back.exr}
+      cube: {op: cubemap, latlong: sky, size: 16, output: out/cube.exr}
+      back: {op: latlong, cube: cube, width: 64, output: out/back.exr}
     """
 
 

@@ -149,7 +149,8 @@ def test_quiet_and_max_samples_work_before_and_after_the_command(tmp_path, run_c
 def test_choice_options_say_which_choice_was_meant(tmp_path, run_cli):
     images.write_image(tmp_path / "h.png", np.zeros((8, 8, 1), np.float32))
     res = run_cli("normal", tmp_path / "h.png", "-o", tmp_path / "n.png", "--kernel", "sobell")
-    assert res.code == 2 and "Did you mean 'sobel'?" in res.err, res.err
+    assert res.code == 2 and "did you mean 'sobel'?" in res.err, res.err
+    assert "--kernel: must be one of" in res.err
     res = run_cli("normal", tmp_path / "h.png", "-o", tmp_path / "n.exr",
                   "--compression", "zipp")
     assert res.code == 2 and "did you mean 'zip'?" in res.err, res.err
@@ -253,14 +254,14 @@ def test_a_signal_that_a_library_swallows_still_stops_the_command(tmp_path, run_
 
     real = normals.bake_normal
 
-    def swallowing(**kwargs):
+    def swallowing(params, **kwargs):
         try:
             os.kill(os.getpid(), signal.SIGINT)
             for _ in range(100_000):   # the handler runs at the next bytecode boundary
                 pass
         except BaseException:  # noqa: BLE001, S110 -- what such a library does
             pass
-        return real(**kwargs)
+        return real(params, **kwargs)
 
     monkeypatch.setattr(normals, "bake_normal", swallowing)
     images.write_image(tmp_path / "h.png", np.zeros((8, 8, 1), np.float32))

@@ -1,4 +1,4 @@
-"""`bakery cubemap`, `equirect` and `preview` end to end on real files."""
+"""`bakery cubemap`, `latlong` and `preview` end to end on real files."""
 
 from __future__ import annotations
 
@@ -39,7 +39,7 @@ def test_longitudes_from_the_cli(tmp_path, run_cli, longitude):
     images.write_image(src, direction_env(256, 128, longitude), depth="float")
     out = tmp_path / "c.exr"
     assert run_cli("cubemap", src, "-o", out, "--size", "8", "--layout", "hcross",
-                   "--convention", longitude, "--depth", "float", "--filter", "bilinear").code == 0
+                   "--longitude", longitude, "--depth", "float", "--filter", "bilinear").code == 0
     faces, _, _ = cubes.read_cube(out)
     for f in range(6):
         assert angle_deg(faces[f].astype(np.float64), table_face(f, 8)).max() < 0.1 * 90 / 8
@@ -54,10 +54,10 @@ def test_face_files_are_named_by_the_pattern(tmp_path, run_cli, dir_env):
     assert len(names) == 6 * 3
 
 
-def test_round_trip_equirect(tmp_path, run_cli, dir_env):
+def test_round_trip_latlong(tmp_path, run_cli, dir_env):
     assert run_cli("cubemap", dir_env, "-o", tmp_path / "c.exr", "--size", "32",
                    "--layout", "exr-parts", "--depth", "float").code == 0
-    assert run_cli("equirect", tmp_path / "c.exr", "-o", tmp_path / "back.exr", "--width", "128",
+    assert run_cli("latlong", tmp_path / "c.exr", "-o", tmp_path / "back.exr", "--width", "128",
                    "--depth", "float", "--samples", "1").code == 0
     back, _ = images.read_image(tmp_path / "back.exr")
     err = angle_deg(back.astype(np.float64), direction_env(128, 64, "unity").astype(np.float64))
@@ -172,11 +172,11 @@ def test_bad_inputs(tmp_path, run_cli, monkeypatch, args, code, message):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["env.exr", "square.exr"]
 
 
-def test_equirect_bad_cube(tmp_path, run_cli):
+def test_latlong_bad_cube(tmp_path, run_cli):
     images.write_image(tmp_path / "sq.exr", np.ones((8, 8, 3), np.float32))
-    res = run_cli("equirect", tmp_path / "sq.exr", "-o", tmp_path / "o.exr")
+    res = run_cli("latlong", tmp_path / "sq.exr", "-o", tmp_path / "o.exr")
     assert res.code == 4 and "neither a cross" in res.err and "sq.exr" in res.err
-    res = run_cli("equirect", tmp_path / "none.exr", "-o", tmp_path / "o.exr")
+    res = run_cli("latlong", tmp_path / "none.exr", "-o", tmp_path / "o.exr")
     assert res.code == 4
 
 

@@ -63,7 +63,7 @@ def test_flat_height_writes_128_128_255(tmp_path, run_cli):
 def test_directx_flips_the_stored_green(tmp_path, run_cli, bump_png16):
     src, _, _ = bump_png16
     run_cli("normal", src, "-o", tmp_path / "gl.exr")
-    run_cli("normal", src, "-o", tmp_path / "dx.exr", "--convention", "directx")
+    run_cli("normal", src, "-o", tmp_path / "dx.exr", "--green", "directx")
     gl, _ = decoded(tmp_path / "gl.exr")
     dx, _ = decoded(tmp_path / "dx.exr")
     np.testing.assert_array_equal(gl[..., 1], -dx[..., 1])

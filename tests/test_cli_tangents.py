@@ -95,7 +95,7 @@ def test_object_to_tangent_on_a_plane_is_the_identity_and_honours_the_green_sign
     for convention, green in (("opengl", 1), ("directx", -1)):
         out = tmp_path / f"t_{convention}.exr"
         assert run_cli("object-to-tangent", tmp_path / "obj.exr", "--mesh", mesh, "-o", out,
-                       "--depth", "float", "--convention", convention).code == 0
+                       "--depth", "float", "--green", convention).code == 0
         t, _ = images.read_image(out)
         np.testing.assert_allclose(t[4:12, 4:12], np.broadcast_to(
             tilted * [1, green, 1], (8, 8, 3)), atol=1e-5)

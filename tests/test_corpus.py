@@ -303,7 +303,7 @@ def _recipe_cases(imgs) -> list[Case]:
         "mips-onto-input": "inputs: {h: o_mip1.png}\nproducts:\n"
                            "  a: {op: normal, height: h, mips: true, output: o.png}\n",
         "spectral-clamp": base + "  a: {op: normal, height: h, kernel: spectral, output: o.png}\n",
-        "bad-face-names": "inputs: {e: e.exr}\nproducts:\n  a: {op: cubemap, equirect: e, size: 4,"
+        "bad-face-names": "inputs: {e: e.exr}\nproducts:\n  a: {op: cubemap, latlong: e, size: 4,"
                           " face_names: 'a,b', output: c.exr}\n",
     }
     cases = []
@@ -363,7 +363,7 @@ def _clobber_cases(imgs, meshes) -> list[Case]:
         Case("cube-not-a-layout", {"e.exr": _exr(np.ones((8, 16, 3)))},
              ["preview", "e.exr", "-o", "p.png", "--size", "16"], (4,), "e.exr"),
         Case("clobber/cube-face", {"c_px.exr": imgs["h.exr"]},
-             ["equirect", "c.exr", "-o", "c_px.exr"], (2,), "c_px.exr"),
+             ["latlong", "c.exr", "-o", "c_px.exr"], (2,), "c_px.exr"),
         Case("output-is-folder", {**h, "o.png": None}, ["normal", "h.png", "-o", "o.png"], (6,),
              "o.png"),
         Case("output-under-file", {**h, "f": b"x"}, ["normal", "h.png", "-o", "f/o.png"], (6,),

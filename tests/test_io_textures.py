@@ -203,11 +203,11 @@ def test_bc6h_cube_maps_hold_six_faces_and_the_whole_chain(tmp_path, run_cli, sk
     ours, _ = images.read_image(out)                                     # face 0, level 0
     np.testing.assert_array_equal(face, ours[..., :3])
     assert report["levels"][0]["relative_error_mean"] < 0.02
-    # equirect reads the file back, close to the float cube's own round trip
-    assert run_cli("equirect", out, "-o", tmp_path / "back.exr", "--width", "128").code == 0
+    # latlong reads the file back, close to the float cube's own round trip
+    assert run_cli("latlong", out, "-o", tmp_path / "back.exr", "--width", "128").code == 0
     assert run_cli("cubemap", sky, "-o", tmp_path / "f.exr", "--size", "32", "--layout",
                    "exr-parts", "--depth", "float").code == 0
-    assert run_cli("equirect", tmp_path / "f.exr", "-o", tmp_path / "ref.exr", "--width",
+    assert run_cli("latlong", tmp_path / "f.exr", "-o", tmp_path / "ref.exr", "--width",
                    "128").code == 0
     a, _ = images.read_image(tmp_path / "back.exr")
     b, _ = images.read_image(tmp_path / "ref.exr")
@@ -253,8 +253,10 @@ def test_every_container_and_encoder_setting_reruns_to_the_same_bytes(tmp_path, 
 
 @pytest.mark.parametrize("args, message", [
     (["normal", "{h}", "-o", "{t}/n.png", "--format", "bc5"], ".ktx2 or .dds"),
-    (["normal", "{h}", "-o", "{t}/n.ktx2", "--format", "bc6h"], "normal maps are stored"),
-    (["cubemap", "{s}", "-o", "{t}/c.ktx2", "--size", "8", "--format", "bc5"], "cube maps"),
+    (["normal", "{h}", "-o", "{t}/n.ktx2", "--format", "bc6h"],
+     "--format: must be one of auto, bc5, rgba8, rgba16f, rgba32f, not 'bc6h'"),
+    (["cubemap", "{s}", "-o", "{t}/c.ktx2", "--size", "8", "--format", "bc5"],
+     "--format: must be one of auto, bc6h,"),
     (["normal", "{h}", "-o", "{t}/n.ktx2", "--depth", "16"], "--format"),
     (["cubemap", "{s}", "-o", "{t}/c.ktx2", "--size", "8", "--layout", "hcross"], "faces"),
     (["normal", "{h}", "-o", "{t}/n.dds", "--zstd", "3"], "KTX2 files only"),
@@ -278,7 +280,7 @@ def test_damaged_containers_are_refused_with_exit_4(tmp_path, run_cli, sky):
     for name, data in cases.items():
         (tmp_path / name).write_bytes(data)
         for args in (["info", tmp_path / name],
-                     ["equirect", tmp_path / name, "-o", tmp_path / "o.exr"]):
+                     ["latlong", tmp_path / name, "-o", tmp_path / "o.exr"]):
             res = run_cli(*args)
             assert res.code == 4 and name in res.err, (name, res.err)
     assert not (tmp_path / "o.exr").exists()
@@ -315,7 +317,7 @@ def test_preview_and_info_read_containers(tmp_path, run_cli, sky, height):
     assert res.code == 0, res.err
     res = run_cli("info", tmp_path / "c.ktx2", "--json")
     assert res.code == 0 and json.loads(res.out)["format"] == "ktx2:bc6h"
-    res = run_cli("equirect", tmp_path / "n.dds", "-o", tmp_path / "e.exr")
+    res = run_cli("latlong", tmp_path / "n.dds", "-o", tmp_path / "e.exr")
     assert res.code == 4 and "not a cube map" in res.err
 
 

@@ -52,7 +52,7 @@ BASIC = """\
         output: out/normal.png
       cube:
         op: cubemap
-        equirect: sky
+        latlong: sky
         size: 8
         layout: strip
         output: out/cube.exr
@@ -75,7 +75,7 @@ BAD = [
     (("version: 1\ninputs:\n  h: demo/height.png\nproducts:\n  a:\n    op: normal\n"
      "    height: hh\n    output: o.png\n"), "'hh' is neither an input nor a product", ":7:13"),
     (("version: 1\ninputs:\n  s: demo/sky.exr\nproducts:\n  a:\n    op: cubemap\n"
-     "    equirect: b\n    size: 4\n    output: a.exr\n  b:\n    op: equirect\n    cube: a\n"
+     "    latlong: b\n    size: 4\n    output: a.exr\n  b:\n    op: latlong\n    cube: a\n"
      "    output: b.exr\n"), "cycle", ":"),
     (("version: 1\ninputs:\n  h: demo/height.png\nproducts:\n  a:\n    op: normal\n"
      "    height: h\n    output: o.png\n  b:\n    op: normal\n    height: h\n"
@@ -83,7 +83,7 @@ BAD = [
     (("version: 1\ninputs:\n  h: demo/height.png\nproducts:\n  a:\n    op: normal\n"
      "    height: h\n    output: blocker/o.png\n"), "not a writable folder", ":8:13"),
     (("version: 1\ninputs:\n  s: demo/sky.exr\nproducts:\n  a:\n    op: cubemap\n"
-     "    equirect: s\n    size: 100000\n    output: a.exr\n"), "out of range", ":8:11"),
+     "    latlong: s\n    size: 100000\n    output: a.exr\n"), "out of range", ":8:11"),
     (("version: 1\ninputs:\n  h: demo/height.png\nproducts:\n  a:\n    op: normall\n"
      "    output: o.png\n"), "did you mean 'normal'", ":6:9"),
     ("products:\n  a: {}\n", "version must be 1", ":"),
@@ -137,7 +137,7 @@ def test_every_problem_of_every_product_is_reported_in_one_run(workdir, run_cli)
             output: out/normal.png
           cube:
             op: cubemap
-            equirect: skyy
+            latlong: skyy
             size: -3
             output: out/cube.exr
         """)
@@ -320,7 +320,7 @@ def test_keep_going_skips_only_dependents(workdir, run_cli):
           broken: {op: normal, height: bad, output: out/broken.png}
           later: {op: preview, cube: cube, normal_map: broken, size: 16, output: out/p.png}
           fine: {op: normal, height: height, output: out/fine.png}
-          cube: {op: cubemap, equirect: sky, size: 4, layout: strip, output: out/c.exr}
+          cube: {op: cubemap, latlong: sky, size: 4, layout: strip, output: out/c.exr}
         """)
     res = run_cli("bake", path, "--keep-going")
     assert res.code == 4, res.err
@@ -553,8 +553,8 @@ def test_parallel_run_waits_for_dependencies(workdir):
         version: 1
         inputs: {sky: demo/sky.exr, height: demo/height.png}
         products:
-          cube: {op: cubemap, equirect: sky, size: 16, layout: strip, output: out/c.exr}
-          back: {op: equirect, cube: cube, output: out/b.exr}
+          cube: {op: cubemap, latlong: sky, size: 16, layout: strip, output: out/c.exr}
+          back: {op: latlong, cube: cube, output: out/b.exr}
           sphere: {op: preview, cube: cube, normal_map: n, size: 16, output: out/s.png}
           n: {op: normal, height: height, output: out/n.png}
         """)
@@ -710,7 +710,7 @@ def test_yaml_1_1_numbers_are_strings_refused_at_their_position(workdir, run_cli
     for key, line in (("scale", "    scale: "), ("size", "    size: ")):
         op = "normal" if key == "scale" else "cubemap"
         src = "h: demo/height.png" if key == "scale" else "s: demo/sky.exr"
-        slot = "height: h" if key == "scale" else "equirect: s"
+        slot = "height: h" if key == "scale" else "latlong: s"
         path = write_recipe(workdir, f"version: 1\ninputs: {{{src}}}\nproducts:\n  n:\n"
                             f"    op: {op}\n    {slot}\n{line}{text}\n    output: out/n.exr\n")
         res = run_cli("plan", path)
@@ -742,7 +742,7 @@ def test_a_bool_key_given_yes_says_to_write_true_or_false(workdir, run_cli):
 
 def test_an_out_of_range_key_is_named_once_at_its_position(workdir, run_cli):
     path = write_recipe(workdir, "version: 1\ninputs: {s: demo/sky.exr}\nproducts:\n  c:\n"
-                        "    op: cubemap\n    equirect: s\n    size: -3\n    output: out/c.exr\n")
+                        "    op: cubemap\n    latlong: s\n    size: -3\n    output: out/c.exr\n")
     res = run_cli("plan", path)
     assert res.code == 3, res.err
     assert "r.yaml:7:11: product 'c': size: -3 is out of range [1, 16384]" in res.err, res.err

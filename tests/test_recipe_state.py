@@ -62,7 +62,7 @@ def test_a_products_output_onto_anothers_cube_face_is_refused(folder):
     images.write_image(folder / "e.exr", np.ones((4, 8, 3), np.float32))
     (folder / "c.yaml").write_text(
         "version: 1\ninputs: {h: h.png, e: e.exr}\nproducts:\n"
-        "  c: {op: cubemap, equirect: e, size: 2, output: out/sky.png}\n"
+        "  c: {op: cubemap, latlong: e, size: 2, output: out/sky.png}\n"
         "  n: {op: normal, height: h, output: out/sky_pz.png}\n")
     with pytest.raises(RecipeError, match="'c' writes too"):
         load_recipe(folder / "c.yaml")
@@ -144,11 +144,11 @@ def test_report_and_depfile_cannot_overwrite_the_recipe_or_outputs(folder, run_c
 def test_face_names_axes_and_compression_are_checked_at_load(folder, run_cli):
     images.write_image(folder / "e.exr", np.ones((4, 8, 3), np.float32))
     cases = {
-        "  c: {op: cubemap, equirect: e, size: 2, face_names: 'a,a', output: out/c.exr}\n":
+        "  c: {op: cubemap, latlong: e, size: 2, face_names: 'a,a', output: out/c.exr}\n":
             "face names",
-        "  c: {op: cubemap, equirect: e, size: 2, compression: lzw, output: out/c.exr}\n":
+        "  c: {op: cubemap, latlong: e, size: 2, compression: lzw, output: out/c.exr}\n":
             "unknown compression",
-        "  c: {op: cubemap, equirect: e, size: 2, compression: 1, output: out/c.exr}\n":
+        "  c: {op: cubemap, latlong: e, size: 2, compression: 1, output: out/c.exr}\n":
             "zlib level",
     }
     for line, message in cases.items():
@@ -156,7 +156,7 @@ def test_face_names_axes_and_compression_are_checked_at_load(folder, run_cli):
         res = run_cli("plan", "f.yaml")
         assert res.code == 3 and message in res.err and "f.yaml:4:" in res.err, res.err
     (folder / "f.yaml").write_text("version: 1\ninputs: {e: e.exr}\nproducts:\n  c: {op: cubemap,"
-                                   " equirect: e, size: 2, compression: 1, output: out/c.png}\n")
+                                   " latlong: e, size: 2, compression: 1, output: out/c.png}\n")
     assert run_cli("bake", "f.yaml").code == 0   # a zlib level, as the CLI takes it
 
 

@@ -94,10 +94,6 @@ def _params_read(module_names) -> set[str]:
     return read
 
 
-#: Parameters the declaration itself uses (its output files, rules), which no bake reads.
-USED_BY_THE_DECLARATION = {"allow_lossy", "face_names"}
-
-
 def test_every_declared_parameter_is_read_and_every_read_is_declared():
     """A parameter added to a declaration and not used, or read under a name the declaration
     does not have, is drift: the bakes and the ops they hand the object to read each one as
@@ -106,13 +102,17 @@ def test_every_declared_parameter_is_read_and_every_read_is_declared():
 
     import bakery.bakes
     import bakery.ops
+    from bakery.registry.spec import choice_output
 
     modules = [f"bakery.bakes.{m.name}" for m in pkgutil.iter_modules(bakery.bakes.__path__)]
     modules += [f"bakery.ops.{m.name}" for m in pkgutil.iter_modules(bakery.ops.__path__)
                 if not m.ispkg]
     read = _params_read(modules)
     for op in OPS.values():
-        missing = set(op.param_names) - read - USED_BY_THE_DECLARATION
+        # the files of further choices (transfer's NAME_output) are read with their choice
+        read_with = {choice_output(c) for p in op.params if p.name in read and
+                     op.choice_outputs(p) for c in p.choices}
+        missing = set(op.param_names) - read - read_with
         assert not missing, f"op '{op.name}' declares {sorted(missing)}, which nothing reads"
     declared = {p.name for op in OPS.values() for p in op.params}
     assert read <= declared | {"values"}, f"read, not declared: {sorted(read - declared)}"

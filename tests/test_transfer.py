@@ -12,6 +12,7 @@ from support import uv_sphere
 
 from bakery.io import images
 from bakery.io.meshes import Mesh, save_mesh
+from bakery.registry import OPS
 
 pytest.importorskip("embreex")
 
@@ -130,7 +131,8 @@ def test_sphere_normals_equal_the_analytic_normals_and_the_tangent_map_the_low_f
     err = angle_deg(obj[cov], pos[cov])
     assert err.mean() < 0.05 and err.max() < 0.2, (err.mean(), err.max())
     # the tangent-space map is the object-space one through the low mesh's frames
-    model, frames = mesh_frames(tmp_path / "low.obj", part=None, if_no_uvs="refuse", uv_set=0,
+    model, frames = mesh_frames(tmp_path / "low.obj",
+                                OPS["transfer"].parameters(if_no_uvs="refuse"),
                                 report=Report("t"))
     t, b, n = osp.texel_frames(rs.rasterize(model.uvs, model.faces, 512, 512), frames, "pixel")
     back = osp.tangent_to_object(tan, t, b, n, cov)

@@ -120,7 +120,8 @@ def read_environment_sampler(path, colorspace: str, report: Report, longitude: s
                             "2:1, twice as wide as high (within 1%)",
                             hint="resample it to 2:1 first (bakery does not guess the "
                                  "projection of other shapes); a cube map in one image goes "
-                                 "to ibl (source_layout), or to bakery latlong") from None
+                                 f"to ibl with its {named('source_layout')}, or to bakery "
+                                 "latlong") from None
         half = info.depth == "half" and not is_srgb_encoded(info, colorspace)
         made.append(LatLongSampler.allocate(info.height, info.width, info.channels,
                                             np.float16 if half else np.float32,
