@@ -145,7 +145,7 @@ def test_every_problem_of_every_product_is_reported_in_one_run(workdir, run_cli)
     assert res.code == 3, res.err
     assert "4 problems" in res.err
     for where, text in [(":9:5", "did you mean 'scale'"), (":10:5", "did you mean 'border'"),
-                        (":14:15", "did you mean 'sky'"), (":15:11", "out of range")]:
+                        (":14:14", "did you mean 'sky'"), (":15:11", "out of range")]:
         assert f"r.yaml{where}" in res.err and text in res.err, (where, res.err)
 
 
