@@ -16,6 +16,8 @@ import re
 from pathlib import Path
 from typing import Literal, get_args
 
+from bakery.errors import named
+
 # ----------------------------------------------------------------------------- names
 
 
@@ -128,8 +130,8 @@ def texture_format_problem(path, fmt: str, allowed: tuple, kind: str) -> str | N
     """Why ``fmt`` cannot be written to ``path`` for ``kind`` data, or None."""
     if not is_texture_container(path):
         if fmt != "auto":
-            return (f"--format {fmt} is a GPU texture format: it needs a .ktx2 or .dds "
-                    f"output, not {os.path.basename(str(path))}")
+            return (f"{named('format')} {fmt} is a GPU texture format: it needs a .ktx2 or "
+                    f".dds output, not {os.path.basename(str(path))}")
         return None
     if fmt != "auto" and fmt not in allowed:
         return f"{kind} are stored as {', '.join(allowed)} in KTX2 and DDS, not {fmt}"
@@ -158,8 +160,8 @@ def data_format_problem(path, compression, *, signed: bool, allow_lossy: bool) -
         what = f"EXR compression {compression}" if lossy_exr else f"{ext} ({fmt})"
         return (f"{what} is lossy and changes every texel of a data map (JPEG about 50 "
                 "degrees on normal maps): write .png, .tif or .exr with a lossless "
-                "compression, or pass --allow-lossy to accept it (the report gives the error "
-                "of the file as written)")
+                f"compression, or set {named('allow_lossy')} to accept it (the report gives "
+                "the error of the file as written)")
     return None
 DEFAULT_EXR_COMPRESSION = "zip"
 MESH_WRITE_EXTENSIONS = (".obj", ".ply", ".glb")

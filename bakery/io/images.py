@@ -39,7 +39,7 @@ from typing import Literal
 
 import numpy as np
 
-from bakery.errors import InputError, OutputError, UsageError
+from bakery.errors import InputError, OutputError, UsageError, named
 from bakery.io.budget import check_budget
 from bakery.io.encoders import (
     LOSSY_FORMATS,
@@ -381,8 +381,9 @@ def resolve_depth(path: str | os.PathLike, depth: str | None) -> str:
     (``texture`` for KTX2 and DDS, whose ``--format`` says what they store)."""
     if is_texture_container(path):
         if depth is not None:
-            raise UsageError(f"{Path(path).suffix} files take --format, not --depth",
-                             hint="e.g. --format bc5 (normal maps) or rgba16f")
+            raise UsageError(f"{Path(path).suffix} files take {named('format')}, not "
+                             f"{named('depth')}",
+                             hint=f"e.g. {named('format')} bc5 (normal maps) or rgba16f")
         return "texture"
     fmt = format_for_path(path)
     allowed = FORMAT_DEPTHS.get(fmt, DEPTHS)
