@@ -38,7 +38,7 @@ def main():
     for ax, layout in zip(axes, ("hcross", "vcross-fnz"), strict=True):
         img = cm.assemble(faces, layout)
         ax.imshow(np.clip(img, 0, 1), interpolation="nearest")
-        _, cells = cm._LAYOUT_CELLS[layout]
+        _, cells = cm.LAYOUT_CELLS[layout]
         for f, (cx, cy, rot) in enumerate(cells):
             label = cm.FACES[f] + ("\n(turned 180)" if rot else "")
             ax.text((cx + 0.5) * N, (cy + 0.5) * N, label, ha="center", va="center",

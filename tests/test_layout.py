@@ -36,36 +36,8 @@ PRIVATE_ALLOWED = {
 }
 #: Short aliases accepted everywhere.
 ALIASES_ACCEPTED = {"np", "mp", "plt"}
-#: Violations other branches of issue 24 remove, as (file, what the test reports). The
-#: command-line and benchmark helper: cli.py and bench/; the lead: registry/ops.py; the
-#: helper renaming the cube and IBL conventions: ops/cube/* and ops/ibl.py (their bodies
-#: are theirs while it works); io/ is nobody's part yet (left to the lead).
-PENDING = {
-    ("bakery/cli.py", "alias mod"),
-    ("bakery/registry/ops.py", "alias V"),
-    ("bakery/bench/batch.py", "private bakery.bench.recipe._big_recipe"),
-    ("bakery/bench/mesh.py", "private bakery.ops.unwrap._xatlas_run"),
-    ("bakery/bench/mesh.py", "alias nm"),
-    ("bakery/bench/mesh.py", "alias osp"),
-    ("bakery/bench/mesh.py", "alias rs"),
-    ("bakery/bench/containers.py", "alias nm"),
-    ("bakery/bench/containers.py", "alias cm"),
-    ("bakery/bench/normals.py", "alias nm"),
-    ("bakery/bench/cubemap.py", "alias cm"),
-    ("bakery/bench/ibl.py", "alias cm"),
-    ("bakery/ops/ibl.py", "alias cm"),
-    ("bakery/ops/ibl.py", "alias k"),
-    ("bakery/ops/cube/sampler.py", "alias cf"),
-    ("bakery/ops/cube/sampler.py", "alias ll"),
-    ("bakery/ops/cube/energy.py", "private bakery.ops.cube.latlong._latlong_row_weights"),
-    ("bakery/ops/cube/from_latlong.py", "private bakery.ops.cube.latlong._col_taps"),
-    ("bakery/ops/cube/from_latlong.py", "private bakery.ops.cube.latlong._latlong_row_weights"),
-    ("bakery/ops/cube/from_latlong.py", "private bakery.ops.cube.latlong._row_taps"),
-    ("bakery/ops/cube/__init__.py", "private bakery.ops.cube.layouts._LAYOUT_CELLS"),
-    ("bakery/io/cubes.py", "alias cm"),
-    ("bakery/io/png.py", "alias lib"),
-    ("bakery/io/bcn.py", "alias t2d"),
-}
+#: Violations other branches of issue 24 remove, as (file, what the test reports).
+PENDING: set[tuple[str, str]] = set()
 
 
 def _private(part: str) -> bool:

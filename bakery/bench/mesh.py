@@ -25,7 +25,7 @@ from bakery.ops.meshgeom import normalise_to_unit_box
 from bakery.ops.normals import NormalOptions, height_to_normals
 from bakery.ops.padding import pad
 from bakery.ops.tangents import compute_tangents
-from bakery.ops.unwrap import UnwrapOptions, _xatlas_run, unwrap
+from bakery.ops.unwrap import UnwrapOptions, unwrap, xatlas_run
 from bakery.ops.vectors import angle_deg
 
 ASSETS = Path(os.environ.get("BAKERY_ASSETS") or
@@ -54,7 +54,7 @@ def _bench_unwrap(name, positions, faces, repeat, say) -> dict:
     unit, _, _ = normalise_to_unit_box(positions)
     from dataclasses import asdict
 
-    bare = median_time(lambda: _xatlas_run(unit, faces, asdict(opts)), repeat)
+    bare = median_time(lambda: xatlas_run(unit, faces, asdict(opts)), repeat)
     ours = median_time(lambda: unwrap(positions, faces, opts, name=name), repeat)
     res = unwrap(positions, faces, opts, name=name)
     say(f"unwrap {name}: {ours:.3f}s vs bare xatlas {bare:.3f}s")

@@ -89,7 +89,7 @@ def encode(image: np.ndarray, fmt: str, quality: str = "default") -> bytes:
 def decode(data: bytes, fmt: str, width: int, height: int) -> np.ndarray:
     """float32 ``(height, width, C)`` texels of ``fmt`` blocks: bc4 1 channel, bc5 2,
     bc6h 3 (linear), bc7 4 (the stored values; sRGB decoding is the caller's)."""
-    import texture2ddecoder as t2d
+    import texture2ddecoder
 
     bw, bh = blocks_shape(width, height)
     need = bw * bh * BLOCK_BYTES[fmt]
@@ -100,8 +100,8 @@ def decode(data: bytes, fmt: str, width: int, height: int) -> np.ndarray:
     if fmt == "bc6h":
         # texture2ddecoder returns BGRA8 for BC6H (tone-mapped); decode the floats ourselves
         return decode_bc6h(data, bw, bh)[:height, :width]
-    raw = {"bc4": t2d.decode_bc4, "bc5": t2d.decode_bc5, "bc7": t2d.decode_bc7,
-           "bc7_srgb": t2d.decode_bc7}[fmt](data, pw, ph)
+    raw = {"bc4": texture2ddecoder.decode_bc4, "bc5": texture2ddecoder.decode_bc5,
+           "bc7": texture2ddecoder.decode_bc7, "bc7_srgb": texture2ddecoder.decode_bc7}[fmt](data, pw, ph)
     bgra = np.frombuffer(raw, np.uint8).reshape(ph, pw, 4)[:height, :width]
     rgba = bgra[..., [2, 1, 0, 3]].astype(np.float32) / np.float32(255.0)
     return {"bc4": rgba[..., :1], "bc5": rgba[..., :2]}.get(fmt, rgba)

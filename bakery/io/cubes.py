@@ -26,10 +26,10 @@ import numpy as np
 from bakery import values
 from bakery.errors import BakeError, InputError, UsageError
 from bakery.io import images
-from bakery.ops import cube as cm
+from bakery.ops import cube
 from bakery.validate import check_choice
 
-DEFAULT_FACE_NAMES = cm.FACE_SUFFIXES
+DEFAULT_FACE_NAMES = cube.FACE_SUFFIXES
 
 
 def parse_face_names(text: str | Sequence[str] | None) -> tuple[str, ...]:
@@ -68,7 +68,7 @@ def write_cube(path: str | os.PathLike, levels: list[np.ndarray], layout: str, *
                attributes: dict | None = None) -> list[images.WriteReport]:
     """Write cube mip levels (each ``(6, N, N, C)``, already encoded) in ``layout``;
     ``attributes`` (string metadata) go into every file's header."""
-    check_choice("layout", layout, cm.LAYOUTS)
+    check_choice("layout", layout, cube.LAYOUTS)
     path = Path(path)
     for p in output_paths(path, layout, len(levels), face_names):
         images.resolve_depth(p, depth)  # refuse a bad extension or depth before writing any
@@ -86,7 +86,7 @@ def write_cube(path: str | os.PathLike, levels: list[np.ndarray], layout: str, *
                                           compression=compression, colorspace=colorspace,
                                           face_names=face_names, attributes=attributes))
         else:
-            reports.append(images.write_image(level_path(path, lv), cm.assemble(faces, layout),
+            reports.append(images.write_image(level_path(path, lv), cube.assemble(faces, layout),
                                               depth=depth, compression=compression,
                                               colorspace=colorspace, attributes=attributes))
     return reports
@@ -129,9 +129,9 @@ def read_cube(path: str | os.PathLike, layout: str = "auto",
     otherwise the aspect ratio picks the cross or strip (3:4 reads as vcross).
     """
     path = Path(path)
-    if layout not in cm.LAYOUTS + ("auto",):
+    if layout not in cube.LAYOUTS + ("auto",):
         raise UsageError(f"unknown layout '{layout}'",
-                         hint=f"use auto or one of {', '.join(cm.LAYOUTS)}")
+                         hint=f"use auto or one of {', '.join(cube.LAYOUTS)}")
     if values.is_texture_container(path):
         return _read_cube_texture(path)
     if layout == "auto":
@@ -164,7 +164,7 @@ def read_cube(path: str | os.PathLike, layout: str = "auto",
         return np.stack(faces), images.read_info(path), [str(path)]
     px, info = images.read_image(path)
     try:
-        layout = cm.detect_layout(px.shape[0], px.shape[1]) if layout == "single" else layout
-        return cm.split(px, layout), info, [str(path)]
+        layout = cube.detect_layout(px.shape[0], px.shape[1]) if layout == "single" else layout
+        return cube.split(px, layout), info, [str(path)]
     except BakeError as exc:
         raise InputError(f"{path}: {exc.message}", hint=exc.hint) from None

@@ -118,14 +118,14 @@ def _compressor(deflate: str, level: int, zdict: bytes | None):
     """A raw-deflate compressor of ``deflate`` (``zlib``, or ``isal``: ISA-L's igzip,
     levels 0-3, whose output is the same on every x86-64 with SSE4.2) at ``level``."""
     if deflate == "isal":
-        from isal import isal_zlib as lib
+        from isal import isal_zlib as codec
     elif deflate == "zlib":
-        lib = zlib
+        codec = zlib
     else:
         raise ValueError(f"unknown deflate '{deflate}': zlib or isal")
     if zdict is None:
-        return lib.compressobj(level, lib.DEFLATED, -15, 9, lib.Z_DEFAULT_STRATEGY)
-    return lib.compressobj(level, lib.DEFLATED, -15, 9, lib.Z_DEFAULT_STRATEGY, zdict=zdict)
+        return codec.compressobj(level, codec.DEFLATED, -15, 9, codec.Z_DEFAULT_STRATEGY)
+    return codec.compressobj(level, codec.DEFLATED, -15, 9, codec.Z_DEFAULT_STRATEGY, zdict=zdict)
 
 
 def encode_png(data: np.ndarray, **options) -> bytes:

@@ -42,7 +42,7 @@ import math
 
 import numpy as np
 
-from bakery.ops import cube as cm
+from bakery.ops import cube
 from bakery.values import RoughnessMap
 
 SUN_FACTOR = 8.0
@@ -221,14 +221,14 @@ def ggx_lobe_integral(alpha: float, steps: int = 200_000) -> float:
 
 def texel_directions(n: int) -> np.ndarray:
     """Unit directions ``(6 n n, 3)`` float64 of every texel of an ``n x n`` cube."""
-    d = np.concatenate([cm.face_directions(f, n).reshape(-1, 3) for f in range(6)])
+    d = np.concatenate([cube.face_directions(f, n).reshape(-1, 3) for f in range(6)])
     d = d.astype(np.float64)
     return d / np.linalg.norm(d, axis=1, keepdims=True)
 
 
 def texel_weights(n: int) -> np.ndarray:
     """Solid angle of every texel ``(6 n n,)`` float64 (faces in order)."""
-    return np.tile(cm.texel_solid_angles(n).reshape(-1), 6)
+    return np.tile(cube.texel_solid_angles(n).reshape(-1), 6)
 
 
 def luminance(rgb: np.ndarray) -> np.ndarray:
@@ -266,7 +266,7 @@ def _padded_chain(levels: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     flats, offsets, sizes = [], [], []
     offset = 0
     for level in levels:
-        sampler = cm.sampler.CubeSampler(level)
+        sampler = cube.sampler.CubeSampler(level)
         flats.append(sampler.flat)
         offsets.append(offset)
         sizes.append(level.shape[1])
@@ -278,14 +278,14 @@ def _padded_chain(levels: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def resample_cube(faces: np.ndarray, size: int) -> np.ndarray:
     """``faces`` at ``size``: a level of its solid-angle mip chain when one has that size,
     else seamless bilinear lookups of the nearest larger level."""
-    levels = [faces] + cm.cube_mips(faces) if faces.shape[1] > size else [faces]
+    levels = [faces] + cube.cube_mips(faces) if faces.shape[1] > size else [faces]
     for level in levels:
         if level.shape[1] == size:
             return level.astype(np.float32, copy=True)
     source = min((lv for lv in levels if lv.shape[1] >= size), key=lambda lv: lv.shape[1],
                  default=levels[0])
     d = texel_directions(size).astype(np.float32)
-    return cm.sampler.CubeSampler(source).sample(d).reshape(6, size, size, -1)
+    return cube.sampler.CubeSampler(source).sample(d).reshape(6, size, size, -1)
 
 
 def specular_cube(faces: np.ndarray, size: int, *, roughness_map: RoughnessMap = "gltf",
@@ -293,13 +293,13 @@ def specular_cube(faces: np.ndarray, size: int, *, roughness_map: RoughnessMap =
     """GGX-prefiltered mips ``(6, n, n, C)`` from ``size`` down to 1 x 1 of the cube
     ``faces`` (see the module docstring); and what was done (roughness per mip by
     ``roughness_map``, bright texels split off, the threshold)."""
-    from bakery.ops import _ibl_kernels as k
+    from bakery.ops import _ibl_kernels as kernels
 
     faces = np.asarray(faces, np.float32)
     n_levels = int(size).bit_length()
     roughness = mip_roughness(roughness_map, n_levels)
     base, sun_dirs, sun_weighted, threshold = split_bright(faces)
-    chain = [base] + cm.cube_mips(base)
+    chain = [base] + cube.cube_mips(base)
     flat, offsets, sizes = _padded_chain(chain)
     omega0 = 4 * math.pi / (6 * faces.shape[1] ** 2)
     points = hammersley(samples)
@@ -323,15 +323,15 @@ def specular_cube(faces: np.ndarray, size: int, *, roughness_map: RoughnessMap =
         if roughness[level] >= EXACT_ROUGHNESS and len(dirs) * len(coarse_dirs) <= EXACT_BUDGET:
             # a wide lobe over few texels: summed exactly over a coarse copy of the source
             norm = np.zeros(len(dirs))
-            k.lobe_sum(dirs, coarse_dirs, coarse_weighted, alpha, 0, result, norm)
+            kernels.lobe_sum(dirs, coarse_dirs, coarse_weighted, alpha, 0, result, norm)
             result /= norm[:, None]
             exact_levels += 1
         else:
-            k.ggx_prefilter(dirs, points, alpha, flat, offsets, sizes, omega0, result)
+            kernels.ggx_prefilter(dirs, points, alpha, flat, offsets, sizes, omega0, result)
         if len(sun_dirs):
             acc = np.zeros_like(result)
             norm = np.zeros(len(dirs))
-            k.lobe_sum(dirs, sun_dirs, sun_weighted, alpha, 0, acc, norm)
+            kernels.lobe_sum(dirs, sun_dirs, sun_weighted, alpha, 0, acc, norm)
             result += acc / ggx_lobe_integral(alpha)
         out.append(result.reshape(6, n, n, -1).astype(np.float32))
     return out, {"roughness": roughness, "bright_texels": len(sun_dirs),
@@ -343,18 +343,18 @@ def specular_cube(faces: np.ndarray, size: int, *, roughness_map: RoughnessMap =
 def reference(faces: np.ndarray, directions: np.ndarray, roughness: float) -> np.ndarray:
     """The brute-force prefilter at ``directions``: every source texel, solid-angle
     weighted, float64 (``sum L omega K / sum omega K``); roughness 0 is a lookup."""
-    from bakery.ops import _ibl_kernels as k
+    from bakery.ops import _ibl_kernels as kernels
 
     faces = np.asarray(faces, np.float32)
     if roughness <= 0:
-        return cm.sampler.CubeSampler(faces).sample(directions.astype(np.float32))
+        return cube.sampler.CubeSampler(faces).sample(directions.astype(np.float32))
     n = faces.shape[1]
     flat = faces.reshape(-1, faces.shape[-1]).astype(np.float64)
     omega = texel_weights(n)
     weighted = np.concatenate([flat * omega[:, None], omega[:, None]], axis=1)
     acc = np.zeros((len(directions), faces.shape[-1]))
     norm = np.zeros(len(directions))
-    k.lobe_sum(np.asarray(directions, np.float64), texel_directions(n), weighted,
+    kernels.lobe_sum(np.asarray(directions, np.float64), texel_directions(n), weighted,
                max(roughness ** 2, 1e-4), 0, acc, norm)
     return acc / norm[:, None]
 
@@ -395,7 +395,7 @@ def irradiance_cube(faces: np.ndarray, size: int, max_source: int = 32) -> np.nd
     """``E(n) / pi`` at every texel of a ``size`` cube: the clamped-cosine convolution,
     summed over every texel of the source (or its mip of ``max_source``), normalised by the
     discrete cosine sum so a constant environment gives exactly the constant."""
-    from bakery.ops import _ibl_kernels as k
+    from bakery.ops import _ibl_kernels as kernels
 
     faces = np.asarray(faces, np.float32)
     source = faces
@@ -408,7 +408,7 @@ def irradiance_cube(faces: np.ndarray, size: int, max_source: int = 32) -> np.nd
     dirs = texel_directions(size)
     acc = np.zeros((len(dirs), source.shape[-1]))
     norm = np.zeros(len(dirs))
-    k.lobe_sum(dirs, texel_directions(n), weighted, 1.0, 1, acc, norm)
+    kernels.lobe_sum(dirs, texel_directions(n), weighted, 1.0, 1, acc, norm)
     return (acc / norm[:, None]).reshape(6, size, size, -1).astype(np.float32)
 
 

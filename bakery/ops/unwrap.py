@@ -63,7 +63,7 @@ class UnwrapResult:
     stats: dict
 
 
-def _xatlas_run(positions: np.ndarray, faces: np.ndarray, options: dict) -> dict:
+def xatlas_run(positions: np.ndarray, faces: np.ndarray, options: dict) -> dict:
     import xatlas
 
     atlas = xatlas.Atlas()
@@ -103,9 +103,9 @@ def unwrap(positions: np.ndarray, faces: np.ndarray, options: UnwrapOptions = Un
     opts = asdict(options)
     start = time.perf_counter()
     if in_process:
-        out = _xatlas_run(unit, np.asarray(faces), opts)
+        out = xatlas_run(unit, np.asarray(faces), opts)
     else:
-        out = run_contained(_xatlas_run, (unit, np.asarray(faces), opts), options.timeout_s,
+        out = run_contained(xatlas_run, (unit, np.asarray(faces), opts), options.timeout_s,
                             f"unwrapping {name}", tool="xatlas",
                             crash_hint="the mesh may have degenerate or non-manifold geometry "
                                        "xatlas cannot chart; repair it, or give it UVs",

@@ -60,16 +60,47 @@ from bakery.ops.cube.latlong import (
                                    latlong_texel_directions,
                                    latlong_to_direction,
 )
-from bakery.ops.cube.layouts import _LAYOUT_CELLS, assemble, detect_layout, split
+from bakery.ops.cube.layouts import LAYOUT_CELLS, assemble, detect_layout, split
 from bakery.ops.cube.preview import reflect, render_preview
 from bakery.ops.cube.sampler import CubeSampler, cube_to_latlong, sample_cube
 from bakery.values import FACE_SUFFIXES, FILTERS, LAYOUTS, LONGITUDES, Filter, Layout, Longitude
 
-__all__ = ["ASPECT_TOLERANCE", "DEFAULT_LONGITUDE", "FACES", "FACE_SUFFIXES", "FILTERS",
-           "LAYOUTS", "LONGITUDES", "MAX_FACE_SIZE", "_LAYOUT_CELLS", "CubeSampler", "Filter",
-           "LatLongSampler", "Layout", "Longitude", "area_plan", "assemble", "auto_filter",
-           "check_latlong_shape", "cube_mean", "cube_mips", "cube_to_latlong", "detect_layout",
-           "direction_to_face", "direction_to_latlong", "energy_error", "face_directions",
-           "face_sum", "latlong_mean", "latlong_texel_directions", "latlong_to_cube",
-           "latlong_to_cube_faces", "latlong_to_direction", "reflect", "render_preview",
-           "sample_cube", "split", "texel_solid_angles"]
+__all__ = [
+                                   "ASPECT_TOLERANCE",
+                                   "DEFAULT_LONGITUDE",
+                                   "FACES",
+                                   "FACE_SUFFIXES",
+                                   "FILTERS",
+                                   "LAYOUTS",
+                                   "LAYOUT_CELLS",
+                                   "LONGITUDES",
+                                   "MAX_FACE_SIZE",
+                                   "CubeSampler",
+                                   "Filter",
+                                   "LatLongSampler",
+                                   "Layout",
+                                   "Longitude",
+                                   "area_plan",
+                                   "assemble",
+                                   "auto_filter",
+                                   "check_latlong_shape",
+                                   "cube_mean",
+                                   "cube_mips",
+                                   "cube_to_latlong",
+                                   "detect_layout",
+                                   "direction_to_face",
+                                   "direction_to_latlong",
+                                   "energy_error",
+                                   "face_directions",
+                                   "face_sum",
+                                   "latlong_mean",
+                                   "latlong_texel_directions",
+                                   "latlong_to_cube",
+                                   "latlong_to_cube_faces",
+                                   "latlong_to_direction",
+                                   "reflect",
+                                   "render_preview",
+                                   "sample_cube",
+                                   "split",
+                                   "texel_solid_angles",
+]

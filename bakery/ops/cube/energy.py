@@ -7,7 +7,7 @@ from functools import lru_cache
 import numpy as np
 
 from bakery.ops.cube.faces import texel_solid_angles
-from bakery.ops.cube.latlong import _latlong_row_weights
+from bakery.ops.cube.latlong import latlong_row_weights
 
 
 def _row_sums(image: np.ndarray, weights: np.ndarray) -> np.ndarray:
@@ -30,7 +30,7 @@ def latlong_mean(image: np.ndarray) -> np.ndarray:
     they are (the rows may lie anywhere: a padded view needs no copy); anything else is
     widened a block of rows at a time into one reused buffer."""
     h, w, c = image.shape
-    wrow = _latlong_row_weights(h)
+    wrow = latlong_row_weights(h)
     item = image.dtype.itemsize
     if image.dtype == np.float32 and image.strides[1:] == (c * item, item):
         ones = np.broadcast_to(np.ones((1, w), np.float32), (h, w))

@@ -21,11 +21,11 @@ from bakery.ops.cube.faces import MAX_FACE_SIZE, face_directions
 from bakery.ops.cube.latlong import (
     DEFAULT_LONGITUDE,
     LatLongSampler,
-    _col_taps,
-    _latlong_row_weights,
-    _row_taps,
     check_latlong_shape,
+    col_taps,
     direction_to_latlong,
+    latlong_row_weights,
+    row_taps,
 )
 from bakery.ops.parallel import default_threads, run_blocks
 from bakery.validate import check_choice
@@ -77,17 +77,17 @@ def _centre_taps(n: int, h: int, w: int, longitude: str, rotate: float) -> dict:
     sc, tc = t[None, :], t[:, None]
     side_v = np.arccos(np.clip(-tc / np.sqrt(np.float32(1.0) + sc * sc + tc * tc), -1.0, 1.0))
     side_v = (side_v * np.float32(1.0 / math.pi)).astype(np.float32)
-    side_rows = _row_taps(side_v, h, w)
+    side_rows = row_taps(side_v, h, w)
     taps = {}
     for face in (0, 1, 4, 5):
         d = face_directions(face, n, t, np.zeros_like(t))  # the centre row: u by column
         u, _ = direction_to_latlong(d, longitude, rotate)
-        taps[face] = side_rows + _col_taps(u[None, :], w)
+        taps[face] = side_rows + col_taps(u[None, :], w)
     # -Y is +Y mirrored top to bottom: the same (x, z) with y negated, so the same
     # longitude and the complementary latitude on the mirrored row
     u, v = direction_to_latlong(face_directions(2, n), longitude, rotate)
-    taps[2] = _row_taps(v, h, w) + _col_taps(u, w)
-    taps[3] = _row_taps(np.float32(1.0) - v[::-1], h, w) + _col_taps(np.ascontiguousarray(u[::-1]), w)
+    taps[2] = row_taps(v, h, w) + col_taps(u, w)
+    taps[3] = row_taps(np.float32(1.0) - v[::-1], h, w) + col_taps(np.ascontiguousarray(u[::-1]), w)
     for arrays in taps.values():
         for arr in arrays:
             arr.setflags(write=False)
@@ -106,7 +106,7 @@ def _side_columns(sampler: LatLongSampler, n: int, xs: np.ndarray) -> dict:
     for face in (0, 1, 4, 5):
         d = face_directions(face, n, xs, np.zeros_like(xs))
         u, _ = direction_to_latlong(d, sampler.longitude, float(sampler.rotate))
-        columns[face] = _col_taps(u[None, :], sampler.w)
+        columns[face] = col_taps(u[None, :], sampler.w)
     return columns
 
 
@@ -117,13 +117,13 @@ def _grid_gather(sampler: LatLongSampler, n: int, face: int, sc: np.ndarray, tc:
     if face in columns:     # the latitude of a side-face texel, as _centre_taps has it
         v = np.arccos(np.clip(-tc / np.sqrt(np.float32(1.0) + sc * sc + tc * tc), -1.0, 1.0))
         v = (v * np.float32(1.0 / math.pi)).astype(np.float32)
-        row0, row1, fy = _row_taps(v, sampler.h, sampler.w)
+        row0, row1, fy = row_taps(v, sampler.h, sampler.w)
         x0, fx = columns[face]
     else:
         d = face_directions(face, n, sc, tc)
         u, v = direction_to_latlong(d, sampler.longitude, float(sampler.rotate))
-        row0, row1, fy = _row_taps(v, sampler.h, sampler.w)
-        x0, fx = _col_taps(u, sampler.w)
+        row0, row1, fy = row_taps(v, sampler.h, sampler.w)
+        x0, fx = col_taps(u, sampler.w)
     return sampler.gather(row0, row1, fy, x0, fx, out=out)
 
 
@@ -206,7 +206,7 @@ def _box_reduce_latlong(image: np.ndarray, f: int) -> np.ndarray:
     """
     h, w, c = image.shape
     hr, wr = h // f, w // f
-    wrow = _latlong_row_weights(h)
+    wrow = latlong_row_weights(h)
     out = np.empty((hr, wr, c), np.float32)
     for r in range(hr):
         block = image[r * f:(r + 1) * f].reshape(f, wr, f, c).astype(np.float64)

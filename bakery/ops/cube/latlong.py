@@ -104,7 +104,7 @@ def check_latlong_shape(h: int, w: int) -> None:
                              "projection of other aspect ratios")
 
 
-def _row_taps(v: np.ndarray, h: int, w: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def row_taps(v: np.ndarray, h: int, w: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Flat offsets of the padded rows around ``v_img`` in an H-row image, and the weight.
 
     Padded row 0 is the north pole (at y = -0.5), rows 1..H the image, H + 1
@@ -131,7 +131,7 @@ def _row_taps(v: np.ndarray, h: int, w: int) -> tuple[np.ndarray, np.ndarray, np
     return y0 * stride, y1 * stride, fy
 
 
-def _col_taps(u: np.ndarray, w: int) -> tuple[np.ndarray, np.ndarray]:
+def col_taps(u: np.ndarray, w: int) -> tuple[np.ndarray, np.ndarray]:
     """Left column of the pair around ``u`` (the right is +1: the wrap column) and weight."""
     x = np.asarray(u, np.float32) * np.float32(w) - np.float32(0.5)
     x0 = np.floor(x)
@@ -197,11 +197,11 @@ class LatLongSampler:
 
     def row_taps(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Offsets (into the flat padded image) of the two rows around ``v_img``, and the weight."""
-        return _row_taps(v, self.h, self.w)
+        return row_taps(v, self.h, self.w)
 
     def col_taps(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Left column index (the right one is +1 thanks to the wrap column) and weight."""
-        return _col_taps(u, self.w)
+        return col_taps(u, self.w)
 
     def gather(self, row0, row1, fy, x0, fx, out: np.ndarray | None = None) -> np.ndarray:
         """Bilinear values from row and column taps (all broadcast together), into ``out``."""
@@ -238,7 +238,7 @@ class LatLongSampler:
         return self.sample_uv(u, v)
 
 
-def _latlong_row_weights(h: int) -> np.ndarray:
+def latlong_row_weights(h: int) -> np.ndarray:
     """Relative solid angle of each lat-long row: cos(theta0) - cos(theta1) (float64)."""
     edges = np.cos(np.pi * np.arange(h + 1, dtype=np.float64) / h)
     return edges[:-1] - edges[1:]

@@ -8,7 +8,7 @@ from bakery.errors import BakeError
 from bakery.validate import check_choice
 
 # (column, row, rotated 180 degrees) of each face in each single-image layout
-_LAYOUT_CELLS = {
+LAYOUT_CELLS = {
     "hcross": ((4, 3), [(2, 1, False), (0, 1, False), (1, 0, False), (1, 2, False),
                         (1, 1, False), (3, 1, False)]),
     "vcross": ((3, 4), [(2, 1, False), (0, 1, False), (1, 0, False), (1, 2, False),
@@ -23,8 +23,8 @@ _LAYOUT_CELLS = {
 def assemble(faces: np.ndarray, layout: str) -> np.ndarray:
     """One image of ``faces`` ``(6, N, N, C)`` in a cross or strip layout (empty cells 0), of
     the faces' own sample type."""
-    check_choice("layout", layout, tuple(_LAYOUT_CELLS))
-    (cols, rows), cells = _LAYOUT_CELLS[layout]
+    check_choice("layout", layout, tuple(LAYOUT_CELLS))
+    (cols, rows), cells = LAYOUT_CELLS[layout]
     _, n, _, c = faces.shape
     img = np.zeros((rows * n, cols * n, c), faces.dtype)
     for f, (cx, cy, rot) in enumerate(cells):
@@ -35,7 +35,7 @@ def assemble(faces: np.ndarray, layout: str) -> np.ndarray:
 
 def detect_layout(h: int, w: int) -> str:
     """The single-image layout implied by an aspect ratio (vcross for 3:4)."""
-    for name, ((cols, rows), _) in _LAYOUT_CELLS.items():
+    for name, ((cols, rows), _) in LAYOUT_CELLS.items():
         if name == "vcross-fnz":
             continue
         if w * rows == h * cols and w % cols == 0:
@@ -46,8 +46,8 @@ def detect_layout(h: int, w: int) -> str:
 
 def split(image: np.ndarray, layout: str) -> np.ndarray:
     """The six faces ``(6, N, N, C)`` of a cross or strip image: the inverse of :func:`assemble`."""
-    check_choice("layout", layout, tuple(_LAYOUT_CELLS))
-    (cols, rows), cells = _LAYOUT_CELLS[layout]
+    check_choice("layout", layout, tuple(LAYOUT_CELLS))
+    (cols, rows), cells = LAYOUT_CELLS[layout]
     h, w, c = image.shape
     if w * rows != h * cols or w % cols:
         raise BakeError(f"a {w} x {h} image does not fit the {layout} layout ({cols}:{rows})",

@@ -12,9 +12,9 @@ from __future__ import annotations
 import numpy as np
 
 from bakery.errors import BakeError, UsageError
-from bakery.ops.cube import faces as cf
-from bakery.ops.cube import latlong as ll
-from bakery.values import MAX_LATLONG_SAMPLES
+from bakery.ops.cube.faces import MAX_FACE_SIZE, direction_to_face, face_directions
+from bakery.ops.cube.latlong import DEFAULT_LONGITUDE, latlong_to_direction
+from bakery.values import MAX_LATLONG_SAMPLES, Longitude
 
 
 class CubeSampler:
@@ -35,8 +35,8 @@ class CubeSampler:
         ring[1:-1, 1:-1] = False
         ry, rx = np.nonzero(ring)
         for f in range(6):
-            d = cf.face_directions(f, n, coords[rx], coords[ry])
-            face, sc, tc = cf.direction_to_face(d)
+            d = face_directions(f, n, coords[rx], coords[ry])
+            face, sc, tc = direction_to_face(d)
             ix = np.clip(((sc + 1.0) * 0.5 * n).astype(np.int64), 0, n - 1)
             iy = np.clip(((tc + 1.0) * 0.5 * n).astype(np.int64), 0, n - 1)
             padded[f, ry, rx] = faces[face, iy, ix]
@@ -46,7 +46,7 @@ class CubeSampler:
     def sample(self, directions: np.ndarray) -> np.ndarray:
         """Values ``(..., C)`` along directions ``(..., 3)`` (any non-zero length)."""
         d = np.asarray(directions, np.float32)
-        face, sc, tc = cf.direction_to_face(d)
+        face, sc, tc = direction_to_face(d)
         n = self.n
         x = (sc + np.float32(1.0)) * np.float32(0.5 * n) + np.float32(0.5)  # padded, centred
         y = (tc + np.float32(1.0)) * np.float32(0.5 * n) + np.float32(0.5)
@@ -69,15 +69,15 @@ def sample_cube(faces: np.ndarray, directions: np.ndarray) -> np.ndarray:
 
 
 def cube_to_latlong(faces: np.ndarray, width: int, *,
-                    longitude: ll.Longitude = ll.DEFAULT_LONGITUDE,
+                    longitude: Longitude = DEFAULT_LONGITUDE,
                     rotate: float = 0.0, samples: int = 1) -> np.ndarray:
     """A lat-long image ``(width / 2, width, C)`` from six faces.
 
     Each texel takes ``samples x samples`` seamless bilinear taps on a regular
     grid inside it, weighted by ``sin(theta)`` (its solid angle).
     """
-    if width < 2 or width % 2 or width > 4 * cf.MAX_FACE_SIZE:
-        raise UsageError(f"lat-long width {width} must be even, from 2 to {4 * cf.MAX_FACE_SIZE}")
+    if width < 2 or width % 2 or width > 4 * MAX_FACE_SIZE:
+        raise UsageError(f"lat-long width {width} must be even, from 2 to {4 * MAX_FACE_SIZE}")
     if not 1 <= samples <= MAX_LATLONG_SAMPLES:
         raise UsageError(f"samples {samples} per axis is out of range",
                          hint=f"use 1 to {MAX_LATLONG_SAMPLES}")
@@ -91,7 +91,7 @@ def cube_to_latlong(faces: np.ndarray, width: int, *,
         if samples == 1:
             u = (np.arange(width) + 0.5) / width
             v = (np.arange(r0, r1) + 0.5) / h
-            d = ll.latlong_to_direction(u[None, :], v[:, None], longitude, rotate)
+            d = latlong_to_direction(u[None, :], v[:, None], longitude, rotate)
             out[r0:r1] = sampler.sample(d)
             continue
         acc = np.zeros((r1 - r0, width, sampler.c), np.float64)
@@ -101,7 +101,7 @@ def cube_to_latlong(faces: np.ndarray, width: int, *,
             wv = np.sin(np.pi * v)[:, None, None]
             for ox in offs:
                 u = (np.arange(width) + ox) / width
-                d = ll.latlong_to_direction(u[None, :], v[:, None], longitude, rotate)
+                d = latlong_to_direction(u[None, :], v[:, None], longitude, rotate)
                 acc += wv * sampler.sample(d)
                 wsum += wv
         out[r0:r1] = acc / np.where(wsum == 0, 1.0, wsum)
