@@ -202,10 +202,13 @@ def test_a_sun_keeps_its_energy_with_the_area_filter():
                                  {"longitude": "blender"}, {"rotate": float("nan")},
                                  {"samples": 0, "filter": "supersample"}])
 def test_bad_parameters_are_refused(bad):
+    """The cubemap declaration checks them (the op itself takes them as given)."""
+    from bakery.registry import OPS
+
     kw = {"size": 4}
     kw.update(bad)
     with pytest.raises(UsageError):
-        cm.latlong_to_cube(np.zeros((8, 16, 3), np.float32), **kw)
+        OPS["cubemap"].parameters(**kw)
 
 
 # ------------------------------------------------------------------ layouts

@@ -11,11 +11,9 @@ cannot open even where the height map is not continuous across them.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
-from bakery.errors import BakeError, UsageError
+from bakery.errors import BakeError, named
 from bakery.ops.meshgeom import vertex_normals, weld_by_position
 from bakery.ops.sampling import bilinear_uv
 
@@ -36,8 +34,6 @@ def subdivide_to_edge(positions, faces, uvs, max_edge: float, max_iterations: in
     """
     from trimesh import remesh
 
-    if not (max_edge > 0 and math.isfinite(max_edge)):
-        raise UsageError(f"subdivision edge length must be positive, not {max_edge}")
     for _ in range(max_iterations):
         edges = positions[faces[:, [1, 2, 0]]] - positions[faces]
         if np.linalg.norm(edges, axis=2).max() <= max_edge:
@@ -45,7 +41,7 @@ def subdivide_to_edge(positions, faces, uvs, max_edge: float, max_iterations: in
         if 4 * len(faces) > MAX_SUBDIVIDED_FACES:
             raise BakeError(f"subdividing to edges of {max_edge:g} would exceed "
                             f"{MAX_SUBDIVIDED_FACES:,} faces",
-                            hint="use a longer --subdivide edge length")
+                            hint=f"use a longer {named('subdivide')} edge length")
         attrs = {"uv": uvs} if uvs is not None else None
         result = remesh.subdivide(positions, faces, vertex_attributes=attrs)
         positions, faces = result[0], result[1]
@@ -57,10 +53,6 @@ def subdivide_to_edge(positions, faces, uvs, max_edge: float, max_iterations: in
 def displace(positions, faces, uvs, height: np.ndarray, *, scale: float, midlevel: float = 0.0,
              border: str = "clamp") -> tuple[np.ndarray, np.ndarray, dict]:
     """Displaced positions and their recomputed welded normals, plus statistics."""
-    if not (math.isfinite(scale) and math.isfinite(midlevel)):
-        raise UsageError("scale and midlevel must be finite numbers")
-    if border not in ("clamp", "wrap"):
-        raise UsageError(f"unknown border '{border}'", hint="use clamp or wrap")
     groups = weld_by_position(positions)
     n = vertex_normals(positions, faces, weld=True)
     h = sample_height(height, uvs, border)

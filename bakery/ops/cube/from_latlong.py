@@ -17,7 +17,7 @@ from functools import lru_cache
 import numpy as np
 
 from bakery.errors import UsageError
-from bakery.ops.cube.faces import MAX_FACE_SIZE, face_directions
+from bakery.ops.cube.faces import face_directions
 from bakery.ops.cube.latlong import (
     DEFAULT_LONGITUDE,
     LatLongSampler,
@@ -28,8 +28,7 @@ from bakery.ops.cube.latlong import (
     row_taps,
 )
 from bakery.ops.parallel import default_threads, run_blocks
-from bakery.validate import check_choice
-from bakery.values import FILTERS, LONGITUDES, MAX_CUBE_SAMPLES, Filter, Longitude
+from bakery.values import Filter, Longitude
 
 #: face texels per block of work: 16,384 keeps a block's float32 temporaries (~200 KB each)
 #: in cache; measured at 4096x2048 -> 6 x 1024^2, 0.29 s against 0.36 s with 65,536
@@ -254,12 +253,6 @@ def _area_source(image: np.ndarray, n: int, longitude: str, rotate: float
 def _plan(image, size: int, longitude: str, rotate: float, filter: str,
           samples: int | None) -> tuple[LatLongSampler, dict]:
     """Checks, the filter chosen, and the sampler its taps read (see :func:`latlong_to_cube`)."""
-    check_choice("filter", filter, FILTERS)
-    check_choice("longitude", longitude, LONGITUDES)
-    if not math.isfinite(rotate):
-        raise UsageError(f"rotate must be a finite number of degrees, not {rotate}")
-    if not isinstance(size, int) or size < 1 or size > MAX_FACE_SIZE:
-        raise UsageError(f"face size {size} is out of range", hint=f"use 1 to {MAX_FACE_SIZE}")
     sampler = None
     if isinstance(image, LatLongSampler):   # handed over: its padded copy is the source
         sampler, image = image, None
@@ -272,9 +265,6 @@ def _plan(image, size: int, longitude: str, rotate: float, filter: str,
             image = image[:, :, None]
         h, w, _ = image.shape
     check_latlong_shape(h, w)
-    if samples is not None and not 1 <= samples <= MAX_CUBE_SAMPLES:
-        raise UsageError(f"samples {samples} per axis is out of range",
-                         hint=f"use 1 to {MAX_CUBE_SAMPLES}")
     chosen, auto_samples = auto_filter(w, size) if filter == "auto" else (filter, 0)
     if chosen == "supersample":
         samples = samples or auto_samples or 4

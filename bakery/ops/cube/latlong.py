@@ -14,7 +14,6 @@ import math
 import numpy as np
 
 from bakery.errors import BakeError
-from bakery.validate import check_choice
 from bakery.values import LONGITUDES, Longitude
 
 DEFAULT_LONGITUDE: Longitude = "unity"
@@ -42,7 +41,6 @@ def direction_to_latlong(d: np.ndarray, longitude: Longitude = DEFAULT_LONGITUDE
     ``rotate`` turns the *environment* by that many degrees about +Y, so the
     direction is turned back by ``-rotate`` before the lookup.
     """
-    check_choice("longitude", longitude, LONGITUDES)
     d = _rotate_y(np.asarray(d, np.float32), -rotate)
     x, y, z = d[..., 0], d[..., 1], d[..., 2]
     r = np.sqrt(x * x + y * y + z * z)
@@ -55,8 +53,10 @@ def direction_to_latlong(d: np.ndarray, longitude: Longitude = DEFAULT_LONGITUDE
         u = 0.5 + np.arctan2(z, x) * two_pi
     elif longitude == "openexr":
         u = 0.5 - np.arctan2(x, z) * two_pi
-    else:
+    elif longitude == "cmft":
         u = 0.5 + np.arctan2(x, z) * two_pi
+    else:
+        raise ValueError(f"unknown longitude {longitude!r}: one of {', '.join(LONGITUDES)}")
     u = np.mod(u, np.float32(1.0)).astype(np.float32, copy=False)
     return u, v.astype(np.float32, copy=False)
 
@@ -65,7 +65,6 @@ def latlong_to_direction(u: np.ndarray, v_img: np.ndarray,
                          longitude: Longitude = DEFAULT_LONGITUDE,
                          rotate: float = 0.0) -> np.ndarray:
     """Unit directions ``(..., 3)`` float32 at lat-long coordinates: the inverse of the above."""
-    check_choice("longitude", longitude, LONGITUDES)
     u = np.asarray(u, np.float64)
     theta = np.pi * np.asarray(v_img, np.float64)
     st, ct = np.sin(theta), np.cos(theta)
@@ -78,9 +77,11 @@ def latlong_to_direction(u: np.ndarray, v_img: np.ndarray,
     elif longitude == "openexr":   # atan2(x, z) = 2 pi (0.5 - u)
         phi = 2 * np.pi * (0.5 - u)
         z, x = st * np.cos(phi), st * np.sin(phi)
-    else:                           # atan2(x, z) = 2 pi (u - 0.5)
+    elif longitude == "cmft":      # atan2(x, z) = 2 pi (u - 0.5)
         phi = 2 * np.pi * (u - 0.5)
         z, x = st * np.cos(phi), st * np.sin(phi)
+    else:
+        raise ValueError(f"unknown longitude {longitude!r}: one of {', '.join(LONGITUDES)}")
     x, y, z = np.broadcast_arrays(x, ct, z)
     d = np.stack([x, y, z], axis=-1).astype(np.float32)
     return _rotate_y(d, rotate)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 
 from bakery.errors import BakeError
-from bakery.validate import check_choice
 
 # (column, row, rotated 180 degrees) of each face in each single-image layout
 LAYOUT_CELLS = {
@@ -23,7 +22,6 @@ LAYOUT_CELLS = {
 def assemble(faces: np.ndarray, layout: str) -> np.ndarray:
     """One image of ``faces`` ``(6, N, N, C)`` in a cross or strip layout (empty cells 0), of
     the faces' own sample type."""
-    check_choice("layout", layout, tuple(LAYOUT_CELLS))
     (cols, rows), cells = LAYOUT_CELLS[layout]
     _, n, _, c = faces.shape
     img = np.zeros((rows * n, cols * n, c), faces.dtype)
@@ -46,7 +44,6 @@ def detect_layout(h: int, w: int) -> str:
 
 def split(image: np.ndarray, layout: str) -> np.ndarray:
     """The six faces ``(6, N, N, C)`` of a cross or strip image: the inverse of :func:`assemble`."""
-    check_choice("layout", layout, tuple(LAYOUT_CELLS))
     (cols, rows), cells = LAYOUT_CELLS[layout]
     h, w, c = image.shape
     if w * rows != h * cols or w % cols:

@@ -9,11 +9,9 @@ import math
 
 import numpy as np
 
-from bakery.errors import UsageError
 from bakery.ops.cube.sampler import CubeSampler
 from bakery.ops.sampling import bilinear_uv
 from bakery.ops.vectors import unit_vectors
-from bakery.values import MAX_PREVIEW, MIN_PREVIEW
 
 
 def reflect(v: np.ndarray, n: np.ndarray) -> np.ndarray:
@@ -50,9 +48,6 @@ def render_preview(faces: np.ndarray, size: int = 512, *, normal_map: np.ndarray
     perturbs n through the sphere's tangent frames (n = nx T + ny B + nz N);
     the map wraps in both directions.
     """
-    if size < MIN_PREVIEW or size > MAX_PREVIEW:
-        raise UsageError(f"preview size {size} is out of range",
-                         hint=f"use {MIN_PREVIEW} to {MAX_PREVIEW}")
     sampler = CubeSampler(faces)
     t = (np.arange(size) + 0.5) / size * 2.0 - 1.0
     px, py = np.meshgrid(t, -t)

@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from bakery.errors import BakeError, UsageError
-from bakery.ops.cube.faces import MAX_FACE_SIZE, direction_to_face, face_directions
+from bakery.errors import BakeError, UsageError, named
+from bakery.ops.cube.faces import direction_to_face, face_directions
 from bakery.ops.cube.latlong import DEFAULT_LONGITUDE, latlong_to_direction
-from bakery.values import MAX_LATLONG_SAMPLES, Longitude
+from bakery.values import Longitude
 
 
 class CubeSampler:
@@ -76,11 +76,9 @@ def cube_to_latlong(faces: np.ndarray, width: int, *,
     Each texel takes ``samples x samples`` seamless bilinear taps on a regular
     grid inside it, weighted by ``sin(theta)`` (its solid angle).
     """
-    if width < 2 or width % 2 or width > 4 * MAX_FACE_SIZE:
-        raise UsageError(f"lat-long width {width} must be even, from 2 to {4 * MAX_FACE_SIZE}")
-    if not 1 <= samples <= MAX_LATLONG_SAMPLES:
-        raise UsageError(f"samples {samples} per axis is out of range",
-                         hint=f"use 1 to {MAX_LATLONG_SAMPLES}")
+    if width % 2:
+        raise UsageError(f"a lat-long image is twice as wide as high: its width must be even, "
+                         f"not {width}", hint=f"give an even {named('width')}")
     sampler = CubeSampler(faces)
     h = width // 2
     out = np.empty((h, width, sampler.c), np.float32)
