@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from bakery import values
-from bakery.errors import BakeError, InputError, UsageError
+from bakery.errors import BakeError, InputError, UsageError, named
 from bakery.io import images
 from bakery.ops import cube
 from bakery.validate import check_choice
@@ -37,7 +37,7 @@ def parse_face_names(text: str | Sequence[str] | None) -> tuple[str, ...]:
     try:
         return values.parse_face_names(text)
     except ValueError as exc:
-        raise UsageError(str(exc), hint="use --face-names px,nx,py,ny,pz,nz or similar") from None
+        raise UsageError(str(exc), hint=f"use {named('face_names')} px,nx,py,ny,pz,nz or similar") from None
 
 
 face_path = values.face_path
@@ -157,7 +157,7 @@ def read_cube(path: str | os.PathLike, layout: str = "auto",
         missing = [nm for nm in face_names if nm not in parts]
         if missing:
             raise InputError(f"{path} has no part(s) named {', '.join(missing)} "
-                             f"(it has {', '.join(parts)})", hint="check --face-names")
+                             f"(it has {', '.join(parts)})", hint=f"check {named('face_names')}")
         faces = [parts[nm] for nm in face_names]
         if len({f.shape for f in faces}) != 1:
             raise InputError(f"the six parts of {path} differ in size")

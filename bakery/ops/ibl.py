@@ -148,13 +148,13 @@ def check_specular_budget(size: int, samples: int, roughness_map: RoughnessMap, 
     :data:`OUTPUT_BYTES`) is beyond this machine's, or whose lobe evaluations
     (:func:`specular_work`) are beyond :func:`max_lookups`; each message names the
     options to lower. ``source_face`` None: the source's part is checked later."""
-    from bakery.errors import BakeError
+    from bakery.errors import BakeError, named
     from bakery.io.budget import available_memory, sample_budget
 
     budget = sample_budget()
-    cubes = [(size, "--size", "the specular cube")]
+    cubes = [(size, named("size"), "the specular cube")]
     if source_face:
-        cubes.append((source_face, "--source-size", "the source cube"))
+        cubes.append((source_face, named("source_size"), "the source cube"))
     for face, option, what in cubes:
         values = 6 * face * face * channels
         if values > budget:
@@ -167,34 +167,36 @@ def check_specular_budget(size: int, samples: int, roughness_map: RoughnessMap, 
         need += 6 * source_face ** 2 * (SOURCE_BYTES[0] + SOURCE_BYTES[1] * channels)
     have = available_memory()
     if have is not None and need > have:
-        raise BakeError(f"an ibl bake of --size {size}" + (f" from {source_face}^2 source faces"
-                        if source_face else "") + f" needs about {need / 2**30:.1f} GiB, and "
-                        f"{have / 2**30:.1f} GiB are available",
-                        hint="lower --size or --source-size, or free memory")
+        raise BakeError(f"an ibl bake of {named('size')} {size}" + (f" from {source_face}^2 "
+                        "source faces" if source_face else "") + f" needs about "
+                        f"{need / 2**30:.1f} GiB, and {have / 2**30:.1f} GiB are available",
+                        hint=f"lower {named('size')} or {named('source_size')}, or free memory")
     work = specular_work(size, samples, roughness_map, source_face=source_face, check=check,
                          irradiance_size=irradiance_size)
     limit = max_lookups()
     if work > limit:
         raise BakeError(f"this ibl bake would make about {work:,.0f} lobe evaluations "
-                        f"(--size {size}, --samples {samples}"
-                        + (f", {source_face}^2 source faces, --check {check}" if source_face
-                           else "") + f"), more than the limit of {limit:,}",
-                        hint="lower --samples or --size (or --check, --source-size), or raise "
-                             "the limit with BAKERY_MAX_LOOKUPS")
+                        f"({named('size')} {size}, {named('samples')} {samples}"
+                        + (f", {source_face}^2 source faces, {named('check')} {check}"
+                           if source_face else "") + f"), more than the limit of {limit:,}",
+                        hint=f"lower {named('samples')} or {named('size')} (or {named('check')}, "
+                             f"{named('source_size')}), or raise the limit with "
+                             "BAKERY_MAX_LOOKUPS")
 
 
 def check_brdf_budget(size: int, samples: int) -> None:
     """Refuse (:class:`~bakery.errors.BakeError`, before any work) a BRDF table of more
     than :func:`max_lookups` evaluations (``size^2 x samples``)."""
-    from bakery.errors import BakeError
+    from bakery.errors import BakeError, named
 
     work = size * size * samples
     limit = max_lookups()
     if work > limit:
-        raise BakeError(f"a BRDF table of --size {size} with --samples {samples} is "
-                        f"{work:,} evaluations, more than the limit of {limit:,}",
-                        hint="lower --size or --samples (a 128 table of 1024 samples is "
-                             "what engines ship), or raise the limit with BAKERY_MAX_LOOKUPS")
+        raise BakeError(f"a BRDF table of {named('size')} {size} with {named('samples')} "
+                        f"{samples} is {work:,} evaluations, more than the limit of {limit:,}",
+                        hint=f"lower {named('size')} or {named('samples')} (a 128 table of 1024 "
+                             "samples is what engines ship), or raise the limit with "
+                             "BAKERY_MAX_LOOKUPS")
 
 
 def hammersley(m: int) -> np.ndarray:

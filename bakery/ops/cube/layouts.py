@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from bakery.errors import BakeError
+from bakery.errors import BakeError, named
 
 # (column, row, rotated 180 degrees) of each face in each single-image layout
 LAYOUT_CELLS = {
@@ -39,7 +39,7 @@ def detect_layout(h: int, w: int) -> str:
         if w * rows == h * cols and w % cols == 0:
             return name
     raise BakeError(f"a {w} x {h} image is neither a cross (4:3, 3:4) nor a strip (6:1, 1:6)",
-                    hint="give --layout, or six face files with --layout faces")
+                    hint=f"give {named('layout')}, or six face files with {named('layout')} faces")
 
 
 def split(image: np.ndarray, layout: str) -> np.ndarray:
@@ -48,7 +48,7 @@ def split(image: np.ndarray, layout: str) -> np.ndarray:
     h, w, c = image.shape
     if w * rows != h * cols or w % cols:
         raise BakeError(f"a {w} x {h} image does not fit the {layout} layout ({cols}:{rows})",
-                        hint="check --layout")
+                        hint=f"check {named('layout')}")
     n = w // cols
     faces = np.empty((6, n, n, c), np.float32)
     for f, (cx, cy, rot) in enumerate(cells):
