@@ -36,7 +36,7 @@ class UnwrapResult:
     stats: dict
 
 
-def _xatlas_run(positions: np.ndarray, faces: np.ndarray, options: dict) -> dict:
+def xatlas_run(positions: np.ndarray, faces: np.ndarray, options: dict) -> dict:
     import xatlas
 
     atlas = xatlas.Atlas()
@@ -89,9 +89,9 @@ def unwrap(positions: np.ndarray, faces: np.ndarray, params=None, *, name: str =
             "block_align": params.block_align}    # to xatlas, in the child process
     start = time.perf_counter()
     if in_process:
-        out = _xatlas_run(unit, np.asarray(faces), opts)
+        out = xatlas_run(unit, np.asarray(faces), opts)
     else:
-        out = run_contained(_xatlas_run, (unit, np.asarray(faces), opts), params.timeout,
+        out = run_contained(xatlas_run, (unit, np.asarray(faces), opts), params.timeout,
                             f"unwrapping {name}", tool="xatlas",
                             crash_hint="the mesh may have degenerate or non-manifold geometry "
                                        "xatlas cannot chart; repair it, or give it UVs",

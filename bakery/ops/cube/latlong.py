@@ -14,7 +14,6 @@ import math
 import numpy as np
 
 from bakery.errors import BakeError
-from bakery.validate import check_choice
 from bakery.values import LONGITUDES, Longitude
 
 DEFAULT_LONGITUDE: Longitude = "unity"
@@ -42,7 +41,6 @@ def direction_to_latlong(d: np.ndarray, longitude: Longitude = DEFAULT_LONGITUDE
     ``rotate`` turns the *environment* by that many degrees about +Y, so the
     direction is turned back by ``-rotate`` before the lookup.
     """
-    check_choice("longitude", longitude, LONGITUDES)
     d = _rotate_y(np.asarray(d, np.float32), -rotate)
     x, y, z = d[..., 0], d[..., 1], d[..., 2]
     r = np.sqrt(x * x + y * y + z * z)
@@ -55,8 +53,10 @@ def direction_to_latlong(d: np.ndarray, longitude: Longitude = DEFAULT_LONGITUDE
         u = 0.5 + np.arctan2(z, x) * two_pi
     elif longitude == "openexr":
         u = 0.5 - np.arctan2(x, z) * two_pi
-    else:
+    elif longitude == "cmft":
         u = 0.5 + np.arctan2(x, z) * two_pi
+    else:
+        raise ValueError(f"unknown longitude {longitude!r}: one of {', '.join(LONGITUDES)}")
     u = np.mod(u, np.float32(1.0)).astype(np.float32, copy=False)
     return u, v.astype(np.float32, copy=False)
 
@@ -65,7 +65,6 @@ def latlong_to_direction(u: np.ndarray, v_img: np.ndarray,
                          longitude: Longitude = DEFAULT_LONGITUDE,
                          rotate: float = 0.0) -> np.ndarray:
     """Unit directions ``(..., 3)`` float32 at lat-long coordinates: the inverse of the above."""
-    check_choice("longitude", longitude, LONGITUDES)
     u = np.asarray(u, np.float64)
     theta = np.pi * np.asarray(v_img, np.float64)
     st, ct = np.sin(theta), np.cos(theta)
@@ -78,9 +77,11 @@ def latlong_to_direction(u: np.ndarray, v_img: np.ndarray,
     elif longitude == "openexr":   # atan2(x, z) = 2 pi (0.5 - u)
         phi = 2 * np.pi * (0.5 - u)
         z, x = st * np.cos(phi), st * np.sin(phi)
-    else:                           # atan2(x, z) = 2 pi (u - 0.5)
+    elif longitude == "cmft":      # atan2(x, z) = 2 pi (u - 0.5)
         phi = 2 * np.pi * (u - 0.5)
         z, x = st * np.cos(phi), st * np.sin(phi)
+    else:
+        raise ValueError(f"unknown longitude {longitude!r}: one of {', '.join(LONGITUDES)}")
     x, y, z = np.broadcast_arrays(x, ct, z)
     d = np.stack([x, y, z], axis=-1).astype(np.float32)
     return _rotate_y(d, rotate)
@@ -104,7 +105,7 @@ def check_latlong_shape(h: int, w: int) -> None:
                              "projection of other aspect ratios")
 
 
-def _row_taps(v: np.ndarray, h: int, w: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def row_taps(v: np.ndarray, h: int, w: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Flat offsets of the padded rows around ``v_img`` in an H-row image, and the weight.
 
     Padded row 0 is the north pole (at y = -0.5), rows 1..H the image, H + 1
@@ -131,7 +132,7 @@ def _row_taps(v: np.ndarray, h: int, w: int) -> tuple[np.ndarray, np.ndarray, np
     return y0 * stride, y1 * stride, fy
 
 
-def _col_taps(u: np.ndarray, w: int) -> tuple[np.ndarray, np.ndarray]:
+def col_taps(u: np.ndarray, w: int) -> tuple[np.ndarray, np.ndarray]:
     """Left column of the pair around ``u`` (the right is +1: the wrap column) and weight."""
     x = np.asarray(u, np.float32) * np.float32(w) - np.float32(0.5)
     x0 = np.floor(x)
@@ -197,11 +198,11 @@ class LatLongSampler:
 
     def row_taps(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Offsets (into the flat padded image) of the two rows around ``v_img``, and the weight."""
-        return _row_taps(v, self.h, self.w)
+        return row_taps(v, self.h, self.w)
 
     def col_taps(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Left column index (the right one is +1 thanks to the wrap column) and weight."""
-        return _col_taps(u, self.w)
+        return col_taps(u, self.w)
 
     def gather(self, row0, row1, fy, x0, fx, out: np.ndarray | None = None) -> np.ndarray:
         """Bilinear values from row and column taps (all broadcast together), into ``out``."""
@@ -238,7 +239,7 @@ class LatLongSampler:
         return self.sample_uv(u, v)
 
 
-def _latlong_row_weights(h: int) -> np.ndarray:
+def latlong_row_weights(h: int) -> np.ndarray:
     """Relative solid angle of each lat-long row: cos(theta0) - cos(theta1) (float64)."""
     edges = np.cos(np.pi * np.arange(h + 1, dtype=np.float64) / h)
     return edges[:-1] - edges[1:]
