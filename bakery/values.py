@@ -16,6 +16,8 @@ import re
 from pathlib import Path
 from typing import Literal, get_args
 
+from bakery.errors import named
+
 # ----------------------------------------------------------------------------- names
 
 
@@ -128,8 +130,8 @@ def texture_format_problem(path, fmt: str, allowed: tuple, kind: str) -> str | N
     """Why ``fmt`` cannot be written to ``path`` for ``kind`` data, or None."""
     if not is_texture_container(path):
         if fmt != "auto":
-            return (f"--format {fmt} is a GPU texture format: it needs a .ktx2 or .dds "
-                    f"output, not {os.path.basename(str(path))}")
+            return (f"{named('format')} {fmt} is a GPU texture format: it needs a .ktx2 or "
+                    f".dds output, not {os.path.basename(str(path))}")
         return None
     if fmt != "auto" and fmt not in allowed:
         return f"{kind} are stored as {', '.join(allowed)} in KTX2 and DDS, not {fmt}"
@@ -158,8 +160,8 @@ def data_format_problem(path, compression, *, signed: bool, allow_lossy: bool) -
         what = f"EXR compression {compression}" if lossy_exr else f"{ext} ({fmt})"
         return (f"{what} is lossy and changes every texel of a data map (JPEG about 50 "
                 "degrees on normal maps): write .png, .tif or .exr with a lossless "
-                "compression, or pass --allow-lossy to accept it (the report gives the error "
-                "of the file as written)")
+                f"compression, or set {named('allow_lossy')} to accept it (the report gives "
+                "the error of the file as written)")
     return None
 DEFAULT_EXR_COMPRESSION = "zip"
 MESH_WRITE_EXTENSIONS = (".obj", ".ply", ".glb")
@@ -226,7 +228,7 @@ def parse_face_names(text) -> tuple[str, ...]:
         return FACE_SUFFIXES
     names = tuple(n.strip() for n in (text.split(",") if isinstance(text, str) else text))
     if len(names) != 6 or len(set(names)) != 6 or not all(names):
-        raise ValueError(f"face names must be six distinct names, not {text!r} "
+        raise ValueError(f"must be six distinct face names, not {text!r} "
                          "(for example px,nx,py,ny,pz,nz or right,left,up,down,front,back)")
     bad = [n for n in names if "/" in n or os.sep in n or "\0" in n]
     if bad:
@@ -239,7 +241,7 @@ def parse_axes(text) -> tuple[str, str, str]:
     parts = tuple(p.strip().lower() for p in (text.split(",") if isinstance(text, str) else text))
     if len(parts) != 3 or any(p not in AXES for p in parts) or \
             len({p.lstrip("-") for p in parts}) != 3:
-        raise ValueError(f"axes must name x, y and z once each (with optional -), not {text!r} "
+        raise ValueError(f"must name the axes x, y and z once each (with optional -), not {text!r} "
                          "(for example x,y,z, the default, or x,z,-y)")
     return parts  # type: ignore[return-value]
 
@@ -269,9 +271,9 @@ def parse_compression(text) -> str:
     name, _, level = value.partition(":")
     if name not in EXR_LOSSLESS + EXR_LOSSY or (level and not re.fullmatch(r"\d+", level)):
         raise ValueProblem(f"unknown compression '{text}': use fast, default or small, a PNG "
-                           f"zlib level 0 to 9, or an EXR "
-                           f"compression: {', '.join(EXR_LOSSLESS)} (lossless), "
-                           f"{', '.join(EXR_LOSSY)} (lossy)",
+                           f"zlib level 0 to 9, or an EXR compression "
+                           f"({', '.join(EXR_LOSSLESS)} lossless; "
+                           f"{', '.join(EXR_LOSSY)} lossy)",
                            hint=did_you_mean(name, COMPRESSION_KEYWORDS + EXR_LOSSLESS +
                                              EXR_LOSSY))
     return value

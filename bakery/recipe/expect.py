@@ -1,5 +1,6 @@
 """A product's ``expect:`` entries (the regression checks ``bakery test`` runs): their keys,
-types and golden files."""
+types and golden files, and the metric each entry's output kind calls for (the metrics and
+their keys are :mod:`bakery.regress`'s)."""
 
 from __future__ import annotations
 
@@ -7,22 +8,9 @@ from pathlib import Path
 
 from bakery.recipe.load import Document
 from bakery.recipe.problems import recipe_error
+from bakery.registry import OpSpec
+from bakery.regress import EXPECT_KEYS
 from bakery.values import did_you_mean
-
-#: Every key an expect entry takes: (type, description).
-EXPECT_KEYS = {
-    "golden": (str, "golden file, relative to the recipe"),
-    "metric": (str, "angle (normal maps), ldr, hdr or mesh; default from the op and file"),
-    "max_deg": (float, "angle metric: largest angle between normals"),
-    "mean_deg": (float, "angle metric: mean angle"),
-    "max_abs": (float, "ldr metric: largest absolute difference (0-1 scale)"),
-    "max_percent": (float, "ldr/hdr: percentage of texels allowed to differ"),
-    "threshold": (float, "ldr/hdr: a texel differs when its difference exceeds this"),
-    "max_log": (float, "hdr metric: largest |log(1 + a) - log(1 + b)|"),
-    "max_distance": (float, "mesh metric: largest vertex distance (mesh units)"),
-    "max_uv_distance": (float, "mesh metric: largest UV distance"),
-    "max_tangent_deg": (float, "mesh metric: largest angle between glTF TANGENTs (degrees)"),
-}
 
 
 def expect_entries(doc: Document, name: str, body: dict, keys: tuple, root: Path,
@@ -62,3 +50,21 @@ def expect_entries(doc: Document, name: str, body: dict, keys: tuple, root: Path
             item["golden"] = root / e["golden"]
             checked.append(item)
     return checked
+
+
+def check_metrics(doc: Document, name: str, body: dict, keys: tuple, spec: OpSpec,
+                  params: dict, output: Path, entries: list) -> None:
+    """Refuse an ``expect:`` entry whose metric does not suit the kind of data the product's
+    output holds, or with a key its metric does not read
+    (:func:`bakery.regress.expect_problem`): a check that could not fail."""
+    from bakery.regress import expect_problem, stores_float
+
+    kind = spec.output_kind(params)
+    fmt = next((p.choices for p in spec.params if p.name == "format"), ())
+    float_file = stores_float(output, params, fmt or ())
+    for i, entry in enumerate(entries):
+        problem = expect_problem(entry, kind, float_file)
+        if problem:
+            at = keys + ("expect",) + ((i,) if isinstance(body.get("expect"), list) else ())
+            raise recipe_error(doc, at + (problem[0],), problem[1], product=name,
+                               hint="leave the metric out to use the one for the output's kind")

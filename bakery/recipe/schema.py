@@ -3,10 +3,10 @@ derived from the ops' declarations."""
 
 from __future__ import annotations
 
-from bakery.recipe.expect import EXPECT_KEYS
 from bakery.recipe.model import SCHEMA_VERSION
 from bakery.recipe.variables import VARIABLE
 from bakery.registry import OPS, Param
+from bakery.regress import EXPECT_KEYS
 
 
 def json_schema() -> dict:

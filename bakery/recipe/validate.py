@@ -29,17 +29,17 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from bakery.errors import RecipeError
+from bakery.errors import RecipeError, deprecated
 from bakery.io.paths import Resolver
 from bakery.recipe.batches import expand_batches
 from bakery.recipe.confine import allowed_roots, check_confined
-from bakery.recipe.expect import expect_entries
+from bakery.recipe.expect import check_metrics, expect_entries
 from bakery.recipe.load import Document
 from bakery.recipe.model import SCHEMA_VERSION, Product, Recipe, Ref
 from bakery.recipe.outputs import check_outputs, check_path_at
 from bakery.recipe.problems import Problems, recipe_error
 from bakery.recipe.variables import Budget, check_overrides, resolve_variables, substitute
-from bakery.registry import OPS, Param, ParamError
+from bakery.registry import OLD_OP_NAMES, OPS, Param, ParamError
 from bakery.values import did_you_mean
 
 PRODUCT_KEYS = ("op", "output", "expect", "for_each")
@@ -159,10 +159,25 @@ def _product(doc, name, body, keys, batch, inputs, product_names, root) -> Produ
         raise recipe_error(doc, keys, "a product is a mapping with an 'op' and its parameters",
                            product=name)
     op_name = body.get("op")
+    if isinstance(op_name, str) and op_name in OLD_OP_NAMES:
+        deprecated(f"{doc.where(*keys, 'op')}: op '{op_name}' is called "
+                   f"'{OLD_OP_NAMES[op_name]}': write op: {OLD_OP_NAMES[op_name]} (the older "
+                   "name works for one release)")
+        op_name = OLD_OP_NAMES[op_name]
     if not isinstance(op_name, str) or op_name not in OPS:
         raise recipe_error(doc, keys + ("op",), f"unknown op {op_name!r}", product=name,
                            hint=did_you_mean(op_name, OPS) or f"use one of {', '.join(OPS)}")
     spec = OPS[op_name]
+    written_as = {spec.renamed[k]: k for k in body if k in spec.renamed}
+    for new_key, old_key in written_as.items():
+        if new_key in body:
+            raise recipe_error(doc, keys + (old_key,), f"'{old_key}' is the older name of "
+                               f"'{new_key}': give one of them", product=name, at_key=True)
+        deprecated(f"{doc.where_key(*keys, old_key)}: '{old_key}' is called '{new_key}' for "
+                   f"op '{op_name}': write {new_key}: (the older name works for one release)")
+    if written_as:
+        body = {spec.renamed.get(k, k): v for k, v in body.items()}
+        doc = doc.renamed(keys, written_as)
     errors: list = []
 
     def problem(at, message, hint=None, at_key=False):
@@ -215,5 +230,6 @@ def _product(doc, name, body, keys, batch, inputs, product_names, root) -> Produ
     except ParamError as exc:   # a rule tying parameters together, or a missing one
         at = keys + (exc.param,) if exc.param in body else keys
         raise recipe_error(doc, at, exc.message, hint=exc.hint, product=name) from None
+    check_metrics(doc, name, body, keys, spec, params, out_path, checked)
     extra = {p.name: root / params[p.name] for p in spec.params if p.writes and params[p.name]}
     return Product(name, spec, params, refs, out_path, extra, checked, doc.where(*keys))
