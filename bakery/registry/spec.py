@@ -212,6 +212,17 @@ class Rule:
 
 
 @dataclass(frozen=True)
+class Example:
+    """A worked example of an op: a shell ``command`` (run from the project's root on the
+    shipped inputs under ``recipes/demo/``, writing under ``out/``) and what it ``makes``,
+    in one sentence. The same examples end the command's ``--help``, fill its docs page,
+    and run in the test suite."""
+
+    command: str
+    makes: str
+
+
+@dataclass(frozen=True)
 class MipFamily:
     """Output files ``{stem}_mip1{ext}``, ``{stem}_mip2{ext}``, ... whose count is known only
     when the input has been read (normal-map mips)."""
@@ -287,7 +298,8 @@ class OpSpec:
     parameter declares its own. ``command`` is the CLI command; where several
     ops share one command, ``mode`` is ``(option, value)`` choosing this op
     (``bakery normal --space object``). ``aliases`` are older op names still
-    accepted with a deprecation warning. ``version`` enters the content keys:
+    accepted with a deprecation warning. ``examples`` are its worked :class:`Example`
+    commands. ``version`` enters the content keys:
     raise it when the op's output bytes change.
     """
 
@@ -304,6 +316,7 @@ class OpSpec:
     command: str = ""
     mode: tuple[str, str] | None = None
     aliases: tuple[str, ...] = ()
+    examples: tuple[Example, ...] = ()
 
     @functools.cached_property
     def param_names(self) -> tuple[str, ...]:
