@@ -247,6 +247,13 @@ def _parts_need_exr(params: dict, inputs: set, output: Path) -> str | None:
     return None
 
 
+def _even_width(params: dict, inputs: set, output: Path) -> str | None:
+    if params["width"] is not None and params["width"] % 2:
+        return ("must be even (a lat-long image is twice as wide as high), not "
+                f"{params['width']}")
+    return None
+
+
 def _samples_need_supersample(params: dict, inputs: set, output: Path) -> str | None:
     if params["samples"] is not None and params["filter"] in ("bilinear", "area"):
         return (f"{named('samples')} applies to {named('filter')} supersample (or auto), not "
@@ -461,7 +468,7 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
             Param("samples", int, 2, "samples per axis in each output texel", min=1,
                   max=values.MAX_LATLONG_SAMPLES),
             DEPTH, COMPRESSION) + ENV_PARAMS,
-        rules=(_image_output("lat-long"),) + IMAGE_RULES,
+        rules=(Rule("width", _even_width), _image_output("lat-long")) + IMAGE_RULES,
         kind="radiance", run="bakery.bakes.environment:bake_latlong",
         output_help="lat-long image (.exr linear, .png sRGB)", aliases=("equirect",)),
     OpSpec(

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from bakery.errors import BakeError, UsageError, named
+from bakery.errors import BakeError
 from bakery.ops.cube.faces import direction_to_face, face_directions
 from bakery.ops.cube.latlong import DEFAULT_LONGITUDE, latlong_to_direction
 from bakery.values import Longitude
@@ -74,11 +74,9 @@ def cube_to_latlong(faces: np.ndarray, width: int, *,
     """A lat-long image ``(width / 2, width, C)`` from six faces.
 
     Each texel takes ``samples x samples`` seamless bilinear taps on a regular
-    grid inside it, weighted by ``sin(theta)`` (its solid angle).
+    grid inside it, weighted by ``sin(theta)`` (its solid angle); ``width`` is even (the
+    ``latlong`` declaration's rule).
     """
-    if width % 2:
-        raise UsageError(f"a lat-long image is twice as wide as high: its width must be even, "
-                         f"not {width}", hint=f"give an even {named('width')}")
     sampler = CubeSampler(faces)
     h = width // 2
     out = np.empty((h, width, sampler.c), np.float32)
