@@ -199,3 +199,16 @@ def test_the_parameters_object_is_frozen_and_travels_whole():
     with pytest.raises(dataclasses.FrozenInstanceError):
         params.scale = 3.0
     assert pickle.loads(pickle.dumps(params)) == params
+
+
+def test_a_rule_message_names_its_parameter_once_in_each_front_end(tmp_path, run_cli):
+    recipe = tmp_path / "r.yaml"
+    recipe.write_text("version: 1\ninputs:\n  c: c.exr\nproducts:\n  p:\n    op: latlong\n"
+                      "    cube: c\n    width: 5\n    output: o.exr\n")
+    with pytest.raises(RecipeError) as err:
+        load_recipe(recipe)
+    assert f"{recipe}:8:12: product 'p': width: must be even" in str(err.value)
+    result = run_cli("latlong", "c.exr", "-o", str(tmp_path / "o.exr"), "--width", "3")
+    assert result.code == 2
+    assert "usage error: --width: must be even (a lat-long image is twice as wide as high)" \
+        in result.err and result.err.count("width") == 1

@@ -468,7 +468,7 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
             Param("samples", int, 2, "samples per axis in each output texel", min=1,
                   max=values.MAX_LATLONG_SAMPLES),
             DEPTH, COMPRESSION) + ENV_PARAMS,
-        rules=(Rule("width", _even_width), _image_output("lat-long")) + IMAGE_RULES,
+        rules=(Rule("width", _even_width, labelled=True), _image_output("lat-long")) + IMAGE_RULES,
         kind="radiance", run="bakery.bakes.environment:bake_latlong",
         output_help="lat-long image (.exr linear, .png sRGB)", aliases=("equirect",)),
     OpSpec(

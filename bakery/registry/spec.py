@@ -202,13 +202,16 @@ class Rule:
     ``check(params, inputs, output)`` returns an error message, or None when
     the combination is fine; ``params`` are the full (defaulted) values,
     ``inputs`` the set of slots given, ``output`` the main output path.
-    ``about`` is the parameter (or slot) the message points at.
+    ``about`` is the parameter (or slot) the message points at. ``labelled``: the message
+    reads after the parameter's name (``must be even, not 3``), which a recipe puts in
+    front (``width: must be even, not 3``) and the command line labels (``--width: ...``).
     """
 
     about: str
     check: Callable[[dict, set, Path], str | None]
     hint: str | None = None
     error: type = ParamError
+    labelled: bool = False
 
 
 @dataclass(frozen=True)
@@ -401,7 +404,8 @@ class OpSpec:
         for rule in self.rules:
             message = rule.check(values, inputs, output)
             if message:
-                raise rule.error(rule.about, message, hint=rule.hint)
+                raise rule.error(rule.about, f"{rule.about}: {message}" if rule.labelled
+                                 else message, hint=rule.hint, detail=message)
         return values
 
     def output_files(self, output: Path, params: dict) -> list:
