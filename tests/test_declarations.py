@@ -212,3 +212,18 @@ def test_a_rule_message_names_its_parameter_once_in_each_front_end(tmp_path, run
     assert result.code == 2
     assert "usage error: --width: must be even (a lat-long image is twice as wide as high)" \
         in result.err and result.err.count("width") == 1
+
+
+def test_the_json_schema_accepts_older_names_as_deprecated(tmp_path):
+    jsonschema = pytest.importorskip("jsonschema")
+    from bakery.recipe.schema import json_schema
+
+    schema = json_schema()
+    old = {"version": 1, "inputs": {"sky": "s.exr"}, "products": {
+        "c": {"op": "cubemap", "equirect": "sky", "size": 16, "convention": "gltf",
+              "output": "o.exr"},
+        "b": {"op": "equirect", "cube": "c", "output": "b.exr"}}}
+    jsonschema.validate(old, schema)
+    with pytest.raises(jsonschema.ValidationError):     # the input is still required
+        jsonschema.validate({"version": 1, "products": {
+            "c": {"op": "cubemap", "size": 16, "output": "o.exr"}}}, schema)

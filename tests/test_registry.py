@@ -55,7 +55,8 @@ def test_recipe_schema_is_the_declaration(name):
                    ["oneOf"] if v["properties"]["op"] == {"const": name})
     props = variant["properties"]
     assert set(props) == {"op", "output", "expect", "for_each"} | \
-        {s.name for s in op.slots} | set(op.param_names)
+        {s.name for s in op.slots} | set(op.param_names) | set(op.renamed)
+    assert all(props[old].get("deprecated") for old in op.renamed)
     for p in op.params:
         schema = props[p.name]
         inner = schema["anyOf"][0] if "anyOf" in schema else schema
@@ -63,7 +64,8 @@ def test_recipe_schema_is_the_declaration(name):
             assert [c for c in inner["enum"] if c is not None] == list(p.choices)
         if p.min is not None:
             assert inner["minimum"] == p.min and inner["maximum"] == p.max
-    assert set(variant["required"]) == {"op", "output"} | \
+    either = {alt["anyOf"][0]["required"][0] for alt in variant.get("allOf", ())}
+    assert set(variant["required"]) | either == {"op", "output"} | \
         {s.name for s in op.slots if s.required} | {p.name for p in op.params if p.required}
 
 

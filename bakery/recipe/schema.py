@@ -43,10 +43,24 @@ def json_schema() -> dict:
         props.update({slot.name: {"type": "string", "description": f"{slot.help}: an input "
                                   "or product name"} for slot in op.slots})
         props.update({p.name: param_schema(p) for p in op.params})
+        for item in op.params + op.slots:     # older names: accepted, flagged deprecated
+            for old in item.aliases:
+                props[old] = {**props[item.name], "deprecated": True,
+                              "description": f"older name of '{item.name}' (one release)"}
         required = ["op", "output"] + [s.name for s in op.slots if s.required] + \
             [p.name for p in op.params if p.required]
-        variants.append({"type": "object", "description": op.summary, "properties": props,
-                         "required": required, "additionalProperties": False})
+        older = {item.name: item.aliases for item in op.params + op.slots if item.aliases}
+        either = [{"anyOf": [{"required": [name]}] + [{"required": [a]} for a in older[name]]}
+                  for name in required if name in older]   # given under an older name
+        for name in (op.name,) + op.aliases:
+            variant_props = dict(props, op={"const": name} if name == op.name else
+                                 {"const": name, "deprecated": True,
+                                  "description": f"older name of op '{op.name}'"})
+            variants.append({"type": "object", "description": op.summary,
+                             "properties": variant_props,
+                             "required": [n for n in required if n not in older],
+                             **({"allOf": either} if either else {}),
+                             "additionalProperties": False})
     return {
         "$schema": "https://json-schema.org/draft/2020-12/schema",
         "title": "bakery recipe", "type": "object", "additionalProperties": False,
