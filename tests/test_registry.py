@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -15,7 +17,16 @@ from bakery.cli import cli
 from bakery.io import images
 from bakery.recipe.schema import json_schema
 from bakery.registry import OPS, MipFamily, commands, get_op
-from bakery.registry.docs import blocks, render
+from bakery.registry.docs import (
+    OTHER_COMMANDS,
+    differences,
+    exit_codes,
+    op_page,
+    pages,
+    recipe_example,
+)
+from bakery.registry.docs import main as docs_main
+from bakery.registry.spec import Example
 
 ROOT = Path(__file__).resolve().parents[1]
 COMMON_OPTIONS = {"output", "report_path", "quiet", "verbose", "max_samples"}   # + global
@@ -118,16 +129,73 @@ def test_every_declared_parameter_is_read_and_every_read_is_declared():
     assert read <= declared | {"values"}, f"read, not declared: {sorted(read - declared)}"
 
 
-def test_readme_tables_are_generated_from_the_registry():
-    text = (ROOT / "README.md").read_text(encoding="utf-8")
-    assert sorted(blocks(text)) == sorted(commands())
-    assert render(text) == text, "run: python -m bakery.registry.docs --write README.md"
+def test_command_pages_are_generated_from_the_declarations():
+    assert differences(ROOT) == [], "run: python -m bakery.registry.docs --write"
+    assert set(pages()) == {f"{c}.md" for c in [*commands(), *OTHER_COMMANDS]} | {"index.md"}
+    listed = [c for c in cli.commands if not cli.commands[c].hidden]
+    assert sorted(listed) == sorted([*commands(), *OTHER_COMMANDS]), "a command has no page"
 
 
-def test_readme_table_drift_is_caught():
-    text = (ROOT / "README.md").read_text(encoding="utf-8")
-    broken = text.replace("| `--tiles TILES` | `tiles` | `4` |", "| `--tiles TILES` | `tiles` | `5` |")
-    assert broken != text and render(broken) != broken
+def _project_copy(tmp_path: Path) -> Path:
+    shutil.copytree(ROOT / "docs" / "commands", tmp_path / "docs" / "commands")
+    shutil.copy(ROOT / "mkdocs.yml", tmp_path / "mkdocs.yml")
+    return tmp_path
+
+
+def test_command_page_drift_is_caught(tmp_path, capsys):
+    root = _project_copy(tmp_path)
+    page = root / "docs" / "commands" / "cubemap.md"
+    text = page.read_text(encoding="utf-8")
+    row = "| `--size N` | `size` | integer | required | 1 to 16384 texels |"
+    assert row in text
+    page.write_text(text.replace(row, row.replace("16384", "8192")), encoding="utf-8")
+    (root / "docs" / "commands" / "brdf.md").unlink()
+    (root / "docs" / "commands" / "gone.md").write_text("# bakery gone\n", encoding="utf-8")
+    site = root / "mkdocs.yml"
+    site.write_text(site.read_text().replace("    - bakery latlong: commands/latlong.md\n", ""))
+    assert differences(root) == ["docs/commands/cubemap.md", "docs/commands/brdf.md",
+                                 "docs/commands/gone.md", "mkdocs.yml"]
+    assert docs_main(["--check", str(root)]) == 1
+    assert "cubemap.md: differs from the declarations" in capsys.readouterr().err
+    assert docs_main(["--write", str(root)]) == 0
+    assert differences(root) == [] and page.read_text(encoding="utf-8") == text
+    assert not (root / "docs" / "commands" / "gone.md").exists()
+    assert docs_main(["--check", str(root)]) == 0
+
+
+def test_a_pages_examples_come_from_the_declaration(monkeypatch):
+    op = OPS["brdf"]
+    example = Example("bakery brdf -o out/brdf.png --size 32", "a 32 x 32 split-sum table")
+    monkeypatch.setitem(OPS, "brdf", dataclasses.replace(op, examples=(example,)))
+    page = op_page("brdf")
+    assert page.endswith("## Examples\n\nA 32 x 32 split-sum table.\n\n```sh\n"
+                         "bakery brdf -o out/brdf.png --size 32\n```\n")
+
+
+@pytest.mark.parametrize("op", sorted(OPS))
+def test_a_pages_recipe_form_is_a_valid_recipe(tmp_path, op):
+    """The recipe form on each page loads and validates as a recipe."""
+    from bakery.recipe import load_recipe
+
+    text = recipe_example(OPS[op])
+    assert f"op: {op}" in text and f"    op: {op}\n" in op_page(OPS[op].command or op)
+    recipe = tmp_path / "r.yaml"
+    recipe.write_text(text, encoding="utf-8")
+    loaded = load_recipe(recipe)
+    assert list(loaded.products) == [op]
+
+
+def test_every_exit_code_of_the_errors_table_has_its_class():
+    from bakery import errors
+
+    rows = exit_codes()
+    assert [int(code) for code, _, _ in rows] == [0, 1, 2, 3, 4, 5, 6, 7, 130, 143]
+    classes = {c for c in vars(errors).values()
+               if isinstance(c, type) and issubclass(c, errors.BakeryError)}
+    assert {c.exit_code for c in classes} <= {int(code) for code, _, _ in rows}
+    index = pages()["index.md"]
+    for code, cls, _ in rows:
+        assert f"| {code} | {f'`{cls}`' if cls else ''} |" in index
 
 
 def test_cube_outputs_are_known_before_running():

@@ -3,8 +3,8 @@
 From each :class:`~bakery.registry.spec.OpSpec` come the CLI command's
 options (:mod:`bakery.cli`), recipe validation (:mod:`bakery.recipe.validate`) and
 ``bakery schema`` (:mod:`bakery.recipe.schema`), the runner's dispatch (a lookup), the plan's
-output files, the depfile, the duplicate-output check, and the README's
-option tables (:mod:`bakery.registry.docs`, kept equal by a test).
+output files, the depfile, the duplicate-output check, and the command pages of the
+manual (:mod:`bakery.registry.docs`, kept equal by a test).
 
 Importing the registry is light (no numpy, no OpenImageIO): the bake
 functions are imported only when an op runs.

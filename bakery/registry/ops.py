@@ -4,7 +4,7 @@ Adding an op: declare it here (slots, parameters, rules, outputs and their
 kinds, the ``module:function`` that runs it), write that function in
 :mod:`bakery.bakes` taking the op's parameters object and each slot as a
 keyword, and run ``python -m bakery.registry.docs --write`` to refresh the
-generated tables. Adding a parameter to an op: declare it here and read it
+generated command pages. Adding a parameter to an op: declare it here and read it
 (``params.NAME``) where it is used. The CLI command and its choices, recipe
 validation, ``bakery schema``, the runner's dispatch, the plan, the depfile,
 the golden metric and the docs follow from the declaration.

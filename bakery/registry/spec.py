@@ -2,8 +2,8 @@
 
 An :class:`OpSpec` is the one declaration of an operation. The CLI command's
 options, recipe validation, ``bakery schema``, the runner's dispatch, the
-plan, the depfile, the duplicate-output check and the README's option
-tables are all derived from it (see :mod:`bakery.registry`).
+plan, the depfile, the duplicate-output check and the command pages of the
+manual are all derived from it (see :mod:`bakery.registry`).
 
 Validation raises :class:`ParamError`, a usage error (exit 2) that knows the
 parameter it is about, so recipes can point at the key (file:line:column,
