@@ -25,7 +25,7 @@ from pathlib import Path
 import click
 
 from bakery.registry.ops import commands
-from bakery.registry.spec import KINDS, OpSpec, Param, ParamError, Slot, choice_output
+from bakery.registry.spec import KINDS, OpSpec, Param, ParamError, Slot
 
 _RANGES = (click.IntRange, click.FloatRange)
 
@@ -116,13 +116,12 @@ def _exit_codes_of(command: str) -> list[str]:
 def _exit_section(command: str) -> list[str]:
     from bakery import errors
 
-    meaning = {code: getattr(errors, cls, None) for code, cls, _ in exit_codes()}
-    meaning = {code: getattr(cls, "kind", "success") for code, cls in meaning.items()}
-    listed = ", ".join(f"{c} ({meaning[c]})" for c in _exit_codes_of(command))
-    return ["## Exit codes", "",
-            (f"{listed}; 1 is an internal error (a bug), 130 and 143 a stop by a signal "
-            "(SIGINT, SIGTERM). "
-            "What each means: [exit codes](index.md#exit-codes)."), ""]
+    kind = {code: getattr(getattr(errors, cls, None), "kind", "success")
+            for code, cls, _ in exit_codes()}
+    listed = ", ".join(f"{c} ({kind[c]})" for c in _exit_codes_of(command))
+    text = (f"{listed}; 1 is an internal error (a bug), 130 and 143 a stop by a signal "
+            "(SIGINT, SIGTERM). What each means: [exit codes](index.md#exit-codes).")
+    return ["## Exit codes", "", text, ""]
 
 
 # ----------------------------------------------------------------------------- op pages
@@ -218,7 +217,8 @@ def _metric_text(kind: str) -> str:
 
 
 def _kind_rows(ops: list[OpSpec]) -> list[str]:
-    from bakery.regress import SUITED
+    """The Output table: each file the command writes, its kind and golden metric."""
+    from bakery.regress import SUITED, default_metric
 
     rows = ["| file | holds | golden metric | other metrics |", "|---|---|---|---|"]
     seen: set[tuple[str, str]] = set()
@@ -227,8 +227,6 @@ def _kind_rows(ops: list[OpSpec]) -> list[str]:
         if (label, kind) in seen:
             return
         seen.add((label, kind))
-        from bakery.regress import default_metric
-
         used = {default_metric(kind, True), default_metric(kind, False)}
         others = ", ".join(f"`{m}`" for m in SUITED[kind] if m not in used) or "none"
         rows.append(f"| {label} | `{kind}`: {_cell(KINDS[kind])} | {_metric_text(kind)} | "
@@ -240,15 +238,13 @@ def _kind_rows(ops: list[OpSpec]) -> list[str]:
             for p in op.params:
                 if op.choice_outputs(p):
                     for choice in p.choices:
-                        param = next(q for q in op.params if q.name == choice_output(choice))
-                        row(f"`-o OUTPUT` with `{p.flag} {choice}`", param.kind)
+                        row(f"`-o OUTPUT` with `{p.flag} {choice}`",
+                            op.output_kind({p.name: choice}))
         else:
             row(f"`-o OUTPUT`{scope}", op.kind)
         for p in op.params:
-            if p.writes and not any(op.choice_outputs(q) for q in op.params):
+            if p.writes:
                 row(f"`{p.flag} PATH`{scope}", p.kind)
-            elif p.writes:
-                row(f"`{p.flag} PATH`", p.kind)
     return rows
 
 
