@@ -641,12 +641,12 @@ def _warnings_as_lines():
 
     from bakery.errors import DeprecatedName
 
-    def show(message, category, *args, **kwargs):
+    def show(message, category, filename, lineno, file=None, line=None):
         if issubclass(category, DeprecatedName):
             click.echo(f"bakery: warning: {message}", err=True)
-        else:
-            click.echo(warnings.formatwarning(message, category, *args, **kwargs), err=True,
-                       nl=False)
+        else:   # another library's warning, as Python prints it
+            click.echo(warnings.formatwarning(message, category, filename, lineno, line),
+                       err=True, nl=False)
 
     with warnings.catch_warnings():
         warnings.simplefilter("default", DeprecatedName)

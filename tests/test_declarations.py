@@ -227,3 +227,17 @@ def test_the_json_schema_accepts_older_names_as_deprecated(tmp_path):
     with pytest.raises(jsonschema.ValidationError):     # the input is still required
         jsonschema.validate({"version": 1, "products": {
             "c": {"op": "cubemap", "size": 16, "output": "o.exr"}}}, schema)
+
+
+def test_another_librarys_warning_is_printed_as_python_prints_it(run_cli, monkeypatch):
+    import warnings
+
+    from bakery import cli
+
+    def warn_and_fail(*args, **kwargs):
+        warnings.warn("port 8787 is in use", UserWarning, stacklevel=1)
+        raise SystemExit(0)
+
+    monkeypatch.setattr(cli.cli, "main", warn_and_fail)
+    result = run_cli("--help")
+    assert result.code == 0 and "UserWarning: port 8787 is in use" in result.err
