@@ -18,6 +18,7 @@ from bakery import values
 from bakery.errors import named
 from bakery.registry.spec import (
     REQUIRED,
+    Example,
     MipFamily,
     OpSpec,
     OutputParamError,
@@ -338,7 +339,24 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
                Rule("mips_in_file", _chain_needs_exr)) + IMAGE_RULES,
         outputs=_normal_outputs, kind="normal", run="bakery.bakes.normals:bake_normal",
         output_help="normal map: .png unsigned (n+1)/2, .exr signed, .tif, ...",
-        command="normal", mode=("space", "tangent")),
+        command="normal", mode=("space", "tangent"),
+        examples=(
+            Example('bakery normal recipes/demo/height.png -o out/normal.png --scale 0.05 '
+                    '--border wrap',
+                    'A tangent-space normal map of the tiling height as an 8-bit PNG storing (n + '
+                    '1) / 2, green up (OpenGL).'),
+            Example('bakery normal recipes/demo/height.png -o out/normal_directx.png --scale '
+                    '0.05 --border wrap --green directx',
+                    "The same map with DirectX's green sign (-Y), as Unreal and DirectX engines "
+                    'expect.'),
+            Example('bakery normal recipes/demo/height.png -o out/normal.ktx2 --scale 0.05 '
+                    '--border wrap --format bc5 --mips',
+                    'A BC5 (two-channel) KTX2 texture holding the whole mip chain in the one '
+                    'file.'),
+            Example('bakery normal recipes/demo/height.png -o out/normal.exr --scale 0.05 '
+                    '--border wrap --presmooth 1 --mips',
+                    'A signed half-float EXR, smoothed by 1 texel against banding, and its mips '
+                    'out/normal_mip1.exr ... down to 1 x 1.'))),
     OpSpec(
         "normal_object", "object-space normal map through a mesh's tangent frames",
         slots=(Slot("height", "image", required=False,
@@ -364,7 +382,17 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
                _png_path("coverage")) + IMAGE_RULES,
         outputs=_with_extra("coverage"), kind="object-normal", run="bakery.bakes.normals:bake_object_normal",
         output_help="normal map: .png unsigned (n+1)/2, .exr signed, .tif, ...",
-        command="normal", mode=("space", "object")),
+        command="normal", mode=("space", "object"),
+        examples=(
+            Example('bakery normal --space object recipes/demo/height.png --mesh '
+                    'recipes/demo/pebble.obj -o out/pebble_object.png --scale 0.05 --size 128',
+                    'A 128 x 128 object-space normal map of the pebble bumped by the height, (n + '
+                    '1) / 2 in a PNG.'),
+            Example('bakery normal --space object --mesh recipes/demo/pebble.obj -o '
+                    'out/pebble_object_zup.exr --size 64 --axes x,z,-y --coverage '
+                    'out/pebble_coverage.png',
+                    "The pebble's own normals in Z-up axes (R, G, B = x, z, -y) as a signed EXR, "
+                    'and the mask of the texels its UVs cover.'))),
     OpSpec(
         "object_to_tangent", "object-space normal map -> tangent-space map for a mesh",
         slots=(Slot("object_map", "image", help="object-space normal map in the mesh's UVs"),
@@ -381,14 +409,30 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
         rules=(_image_output("normal map"), _data_output(True)) + IMAGE_RULES,
         kind="normal", run="bakery.bakes.normals:bake_object_to_tangent",
         output_help="tangent-space normal map (the object map's size)",
-        command="object-to-tangent"),
+        command="object-to-tangent",
+        examples=(
+            Example('bakery object-to-tangent out/pebble_object.png --mesh '
+                    'recipes/demo/pebble.obj -o out/pebble_tangent.png',
+                    'The tangent-space map (MikkTSpace frames) of the object-space map baked by '
+                    "`bakery normal --space object`'s first example."),
+            Example('bakery object-to-tangent out/pebble_object.png --mesh '
+                    'recipes/demo/pebble.obj -o out/pebble_tangent_directx.png --green '
+                    'directx --padding 4',
+                    "The same with DirectX's green sign (-Y) and 4 texels of padding around the "
+                    'charts.'))),
     OpSpec(
         "tangents", "the mesh as GLB with its MikkTSpace tangents (glTF TANGENT)",
         slots=(Slot("mesh", "mesh", help="mesh (OBJ, PLY, glTF/GLB, STL, OFF)"),),
         params=MESH_PARAMS[:3],
         rules=(Rule("output", _glb_output, error=OutputParamError),),
         kind="mesh", run="bakery.bakes.normals:bake_tangents",
-        output_help="mesh with tangents (.glb)", command="tangents"),
+        output_help="mesh with tangents (.glb)", command="tangents",
+        examples=(
+            Example('bakery tangents recipes/demo/pebble.obj -o out/pebble.glb',
+                    'The pebble as glTF binary with its MikkTSpace tangents (TANGENT), as a '
+                    'viewer or engine reads them.'),
+            Example('bakery tangents out/pebble_uv.obj -o out/pebble_uv.glb',
+                    "The same for the pebble unwrapped by `bakery unwrap`'s first example."))),
     OpSpec(
         "unwrap", "UV atlas with xatlas",
         slots=(Slot("mesh", "mesh", help="mesh to unwrap"),),
@@ -410,7 +454,16 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
                   nullable=True, writes=True, kind="colour")),
         rules=(Rule("output", _mesh_output, error=OutputParamError), _png_path("preview")),
         outputs=_with_extra("preview"), kind="mesh", run="bakery.bakes.meshes:bake_unwrap",
-        output_help="unwrapped mesh (.obj, .ply, .glb)", command="unwrap"),
+        output_help="unwrapped mesh (.obj, .ply, .glb)", command="unwrap",
+        examples=(
+            Example('bakery unwrap recipes/demo/pebble.obj -o out/pebble_uv.obj --resolution '
+                    '128 --preview out/pebble_uv.png',
+                    'The pebble with a new xatlas UV atlas packed for a 128 x 128 map, and a PNG '
+                    'picture of the layout.'),
+            Example('bakery unwrap recipes/demo/pebble.obj -o out/pebble_uv_blocks.glb '
+                    '--resolution 64 --padding 4 --block-align',
+                    'A 64 x 64 atlas as glTF binary, charts 4 texels apart and aligned to the 4 x '
+                    '4 blocks of compressed textures.'))),
     OpSpec(
         "displace", "p' = p + s (h - midlevel) n along the welded normals",
         slots=(Slot("mesh", "mesh", help="mesh with UVs"),
@@ -427,7 +480,16 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
             Param("invert", bool, False, "negate the height")),
         rules=(Rule("output", _mesh_output, error=OutputParamError),),
         kind="mesh", run="bakery.bakes.meshes:bake_displace",
-        output_help="displaced mesh (.obj, .ply, .glb)", command="displace"),
+        output_help="displaced mesh (.obj, .ply, .glb)", command="displace",
+        examples=(
+            Example('bakery displace recipes/demo/pebble.obj recipes/demo/height.png -o '
+                    'out/pebble_displaced.obj --scale 0.05 --midlevel 0.5',
+                    'The pebble with each vertex moved 0.05 (h - 0.5) along its normal, as OBJ.'),
+            Example('bakery displace recipes/demo/pebble.obj recipes/demo/height.png -o '
+                    'out/pebble_displaced.ply --scale 0.05 --midlevel 0.5 --subdivide 0.1 '
+                    '--border wrap',
+                    'The same after splitting triangles to edges of at most 0.1, sampling the '
+                    'height as tiling, as PLY.'))),
     OpSpec(
         "cubemap", "lat-long panorama -> cube map",
         slots=(Slot("latlong", "image", help="lat-long (equirectangular) panorama, 2:1",
@@ -450,7 +512,19 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
         + IMAGE_RULES,
         outputs=_cube_outputs, kind="radiance", run="bakery.bakes.environment:bake_cubemap",
         output_help="cube map; with layout faces, OUT_px.ext ... OUT_nz.ext",
-        command="cubemap"),
+        command="cubemap",
+        examples=(
+            Example('bakery cubemap recipes/demo/sky.exr -o out/sky.exr --size 64',
+                    'Six 64 x 64 faces out/sky_px.exr ... out/sky_nz.exr in linear half float.'),
+            Example('bakery cubemap recipes/demo/sky.exr -o out/sky_cross.exr --size 64 '
+                    '--layout hcross',
+                    'The cube as one horizontal-cross EXR.'),
+            Example('bakery cubemap recipes/demo/sky.exr -o out/sky_cube.ktx2 --size 64 '
+                    '--mips --format bc6h',
+                    'A BC6H cube-map KTX2 holding the six faces and their mip chain.'),
+            Example('bakery cubemap recipes/demo/sky.exr -o out/sky_gltf.png --size 32 '
+                    '--layout vcross --longitude gltf',
+                    "A vertical-cross sRGB PNG, reading the panorama with glTF's longitude."))),
     OpSpec(
         "latlong", "cube map -> lat-long panorama",
         slots=(Slot("cube", "cube", help="cube map in any layout"),),
@@ -463,7 +537,15 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
             DEPTH, COMPRESSION) + ENV_PARAMS,
         rules=(_image_output("lat-long"),) + IMAGE_RULES,
         kind="radiance", run="bakery.bakes.environment:bake_latlong",
-        output_help="lat-long image (.exr linear, .png sRGB)", aliases=("equirect",)),
+        output_help="lat-long image (.exr linear, .png sRGB)", aliases=("equirect",),
+        examples=(
+            Example('bakery latlong out/sky_cross.exr -o out/sky_latlong.exr',
+                    'The 256 x 128 panorama (4 x the face size) back from the cross of `bakery '
+                    "cubemap`'s second example."),
+            Example('bakery latlong out/sky.exr --layout faces -o out/sky_latlong.png --width '
+                    '128 --samples 1',
+                    "A 128 x 64 sRGB PNG from the six faces of `bakery cubemap`'s first example, "
+                    'one sample per texel.'))),
     OpSpec(
         "preview", "mirror sphere under a cube map (r = 2 (v.n) n - v)",
         slots=(Slot("cube", "cube", help="cube map in any layout"),
@@ -480,7 +562,15 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
             FACE_NAMES, COLORSPACE),
         rules=(_image_output("preview"),),
         kind="colour", run="bakery.bakes.environment:bake_preview",
-        output_help="image (.png tone-mapped sRGB, .exr linear radiance)", command="preview"),
+        output_help="image (.png tone-mapped sRGB, .exr linear radiance)", command="preview",
+        examples=(
+            Example('bakery preview out/sky_cross.exr -o out/preview.png --size 128',
+                    'A 128 x 128 picture of a mirror sphere lit by the cross of `bakery '
+                    "cubemap`'s second example, tone-mapped to sRGB."),
+            Example('bakery preview out/sky_cross.exr --normal-map out/normal.png -o '
+                    'out/preview_bumped.png --size 128 --tiles 2 --exposure -1',
+                    "The sphere bumped by the normal map of `bakery normal`'s first example, "
+                    'repeated twice around it, one stop darker.'))),
     OpSpec(
         "ibl", "prefiltered specular cube map (GGX), SH and irradiance for image-based lighting",
         slots=(Slot("source", "image", help="lat-long panorama (2:1) or a cube map in any "
@@ -515,7 +605,17 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
                _texture_fits(values.CUBE_TEXTURE_FORMATS, "cube maps")) + IMAGE_RULES,
         outputs=_ibl_outputs, kind="radiance", run="bakery.bakes.ibl:bake_ibl",
         output_help="specular cube map with its mips; .ktx2 / .dds: one file",
-        command="ibl"),
+        command="ibl",
+        examples=(
+            Example('bakery ibl recipes/demo/sky.exr -o out/sky_specular.ktx2 --size 32 '
+                    '--samples 64 --check 4 --sh out/sky_sh.json --irradiance '
+                    'out/sky_irradiance.exr',
+                    'A GGX-prefiltered specular cube with its mips in one KTX2, its spherical '
+                    'harmonics as JSON and an irradiance cross EXR.'),
+            Example('bakery ibl recipes/demo/sky.exr -o out/sky_specular.exr --size 32 '
+                    '--samples 64 --check 4 --layout hcross --roughness-map filament',
+                    'The specular mips as horizontal-cross EXRs, their roughness spaced as '
+                    'Filament expects.'))),
     OpSpec(
         "transfer", "maps baked from a high mesh onto a low mesh's UVs by ray casting "
                     "(normals, AO, bent normals, thickness, curvature, height, position)",
@@ -577,7 +677,21 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
                Rule("map", _transfer_maps)) + IMAGE_RULES,
         outputs=_transfer_outputs, kind=lambda params: TRANSFER_MAPS[params["map"]],
         run="bakery.bakes.transfer:bake_transfer",
-        output_help="the --map map (.png, .exr, .tif)", command="transfer"),
+        output_help="the --map map (.png, .exr, .tif)", command="transfer",
+        examples=(
+            Example('bakery transfer recipes/demo/pebble.obj recipes/demo/pebble_high.ply -o '
+                    'out/pebble_normal.png --size 64',
+                    "A 64 x 64 tangent-space normal map of the high pebble's detail on the low "
+                    "pebble's UVs."),
+            Example('bakery transfer recipes/demo/pebble.obj recipes/demo/pebble_high.ply -o '
+                    'out/pebble_normal.png --map ao=out/pebble_ao.png --map '
+                    'curvature=out/pebble_curvature.exr --size 64 --ao-rays 16',
+                    'The normal map, an ambient-occlusion PNG and a signed curvature EXR, all '
+                    'from one set of rays.'),
+            Example('bakery transfer recipes/demo/pebble.obj recipes/demo/pebble_high.ply '
+                    '--map ao -o out/pebble_ao_cage.png --size 64 --ao-rays 16 --cage-offset '
+                    '0.02',
+                    'Only the ambient occlusion, cast from a cage 0.02 outside the low pebble.'))),
     OpSpec(
         "brdf", "split-sum BRDF table (GGX, Smith height-correlated) for image-based lighting",
         slots=(),
@@ -593,7 +707,16 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
                   choices=("auto", "rgba16f", "rgba32f"))),
         rules=(_image_output("BRDF table"), Rule("output", _lut_format)) + IMAGE_RULES,
         kind="data", run="bakery.bakes.ibl:bake_brdf",
-        output_help="2-channel table: .exr, .png (16-bit, B = 0), .ktx2/.dds", command="brdf"),
+        output_help="2-channel table: .exr, .png (16-bit, B = 0), .ktx2/.dds", command="brdf",
+        examples=(
+            Example('bakery brdf -o out/brdf.exr --size 32 --samples 64',
+                    'A 32 x 32 split-sum table (A, B) in a half-float EXR.'),
+            Example('bakery brdf -o out/brdf_ms.png --size 64 --samples 128 '
+                    '--multiple-scattering',
+                    "A 16-bit PNG table of (B, A + B) for Filament's multiple-scattering "
+                    'compensation.'),
+            Example('bakery brdf -o out/brdf.ktx2 --size 32 --samples 64',
+                    'The table as an RGBA16F KTX2 texture.'))),
 )}
 
 
