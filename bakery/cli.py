@@ -328,8 +328,11 @@ def _op_command(command: str, ops: list, alias_of: str | None = None) -> click.C
 
     help_text = first.summary[:1].upper() + first.summary[1:] + "." if len(ops) == 1 else \
         f"Bake a normal map: {'; '.join(f'{_mode_text(o)}: {o.summary}' for o in ops)}."
+    examples = [e for op in ops for e in op.examples]
+    epilog = ("Examples:\n\n" + "\n\n".join(f"\b\n  {e.command}\n\n      {e.makes}"
+                                               for e in examples)) if examples else None
     return click.Command(command, params=params, callback=callback, help=help_text,
-                         hidden=alias_of is not None,
+                         epilog=epilog, hidden=alias_of is not None,
                          context_settings={"help_option_names": ["-h", "--help"]})
 
 
