@@ -103,9 +103,19 @@ def _commands(lines: list[str]) -> list[str]:
     return out
 
 
+def _same(command: str) -> str:
+    return " ".join(shlex.split(command, comments=True))
+
+
 def doc_snippets() -> list[Snippet]:
+    """The ``sh`` blocks of the manual, less the lines that are an op's declared example
+    (the pages generated from the declarations show them; they run as the op's examples)."""
+    declared = {_same(e.command) for op in OPS.values() for e in op.examples}
     pages = [ROOT / "README.md"] + sorted((ROOT / "docs").rglob("*.md"))
-    return [block for page in pages if page.is_file() for block in sh_blocks(page)]
+    blocks = [block for page in pages if page.is_file() for block in sh_blocks(page)]
+    kept = [Snippet(b.where, tuple(c for c in b.commands if _same(c) not in declared))
+            for b in blocks]
+    return [b for b in kept if b.commands]
 
 
 SNIPPETS = op_snippets() + doc_snippets()
