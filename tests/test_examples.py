@@ -13,8 +13,9 @@ Everything runs with the root of a temporary copy of the project as the working 
 (``recipes/`` copied), so nothing is written into the checkout. After a command, every file
 it names with ``-o``/``--output``, ``--map NAME=FILE`` or a parameter that writes a further
 file (``--coverage``, ``--sh``, ``--report``, ...) must exist; one whose op writes a family
-instead (cube faces ``OUT_px.ext``, mips) must have its family. An example reading a file
-under ``out/`` that another example writes runs that example first.
+instead (cube faces ``OUT_px.ext``, mips) must have its family, a folder (``--html``) files
+in it. An example reading a file under ``out/`` that another example writes runs that
+example first.
 """
 
 from __future__ import annotations
@@ -42,7 +43,7 @@ SETUP = ("python -m pip", "pip ", "python -m pytest", "pytest", "git clone", "py
 SHELL = ("make", "ls", "cat", "mkdir", "cp", "touch", "rm")
 
 #: Options whose value is a file the command writes.
-WRITES = {"-o", "--output", "--report", "--depfile"} | {
+WRITES = {"-o", "--output", "--report", "--depfile", "--html"} | {
     p.flag for op in OPS.values() for p in op.params if p.writes}
 
 
@@ -148,7 +149,10 @@ PRODUCERS = _producers()
 
 def family(path: Path) -> list[Path]:
     """``path`` and the files its op writes in its place or beside it: cube faces
-    ``OUT_px.ext`` ... and mip levels ``OUT_mip1.ext`` (:func:`bakery.values.cube_files`)."""
+    ``OUT_px.ext`` ... and mip levels ``OUT_mip1.ext`` (:func:`bakery.values.cube_files`);
+    for a folder (``--html DIR``), the files in it."""
+    if path.is_dir():
+        return [f for f in path.rglob("*") if f.is_file()]
     pattern = re.compile(re.escape(path.stem) + r"(_(px|nx|py|ny|pz|nz))?(_mip\d+)?"
                          + re.escape(path.suffix))
     found = path.parent.glob(f"{path.stem[:1]}*{path.suffix}") if path.parent.is_dir() else ()
