@@ -7,7 +7,7 @@ import copy
 import os
 import shutil
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from bakery.recipe.model import Recipe
@@ -15,6 +15,11 @@ from bakery.recipe.model import Recipe
 
 @dataclass
 class Check:
+    """One ``expect:`` entry's result. ``diff``: the difference image kept in ``diff_dir``;
+    ``metric`` and ``tolerances`` (each threshold the metric read, defaults included);
+    ``files``: the (output, golden) pair of the first failing part, and ``diff_image`` its
+    difference image (in ``diff_dir``, or in the scratch folder while ``inspect`` runs)."""
+
     recipe: str
     product: str
     golden: str
@@ -23,6 +28,10 @@ class Check:
     figures: dict
     diff: str | None = None
     updated: bool = False
+    metric: str = ""
+    tolerances: dict = field(default_factory=dict)
+    files: tuple[str, str] | None = None
+    diff_image: str | None = None
 
 
 def retarget(recipe: Recipe, root: Path) -> Recipe:
@@ -114,12 +123,16 @@ def _family(product, written) -> list[Path]:
 
 
 def check_recipe(path: Path, *, update_goldens: bool = False, diff_dir: Path | None = None,
-                 work_dir: Path | None = None, jobs: int = 1) -> tuple[list[Check], object]:
+                 work_dir: Path | None = None, jobs: int = 1,
+                 inspect=None) -> tuple[list[Check], object]:
     """Bake the products with ``expect`` (and what they need); compare or update goldens.
 
     The products bake in ``work_dir``, or in a scratch folder (``bakery-test-*`` in the
     temporary folder) removed when the check ends, whatever its result; difference images
-    of failures (and a copy of the failing output) are written to ``diff_dir`` when given."""
+    of failures (and a copy of the failing output) are written to ``diff_dir`` when given.
+    ``inspect(checks, result, recipe)``, when given, is called while the outputs are still in
+    the scratch folder (``recipe`` the copy retargeted there; without ``diff_dir`` the
+    difference images are written into the scratch folder for it)."""
     from bakery.recipe import load_recipe
 
     recipe = load_recipe(path)
@@ -128,13 +141,17 @@ def check_recipe(path: Path, *, update_goldens: bool = False, diff_dir: Path | N
         return [], None
     scratch = Path(work_dir) if work_dir else Path(tempfile.mkdtemp(prefix="bakery-test-"))
     try:
-        return _check(path, recipe, targets, scratch, update_goldens, diff_dir, jobs)
+        checks, result, moved = _check(path, recipe, targets, scratch, update_goldens,
+                                       diff_dir, jobs, inspect is not None)
+        if inspect is not None:
+            inspect(checks, result, moved)
+        return checks, result
     finally:
         if work_dir is None:
             shutil.rmtree(scratch, ignore_errors=True)
 
 
-def _check(path, recipe, targets, scratch, update_goldens, diff_dir, jobs):
+def _check(path, recipe, targets, scratch, update_goldens, diff_dir, jobs, inspected):
     from bakery.errors import BakeryError
     from bakery.io.files import write_bytes_atomic
     from bakery.recipe.run import run
@@ -168,28 +185,43 @@ def _check(path, recipe, targets, scratch, update_goldens, diff_dir, jobs):
                 checks.append(Check(str(path), name, str(golden), True, "golden updated", {},
                                     updated=True))
                 continue
+            scratch_diffs = None if diff_dir is not None or not inspected else \
+                scratch / "_differences"
             checks.append(_compare_pairs(path, name, golden, pairs, expect, product, diff_dir,
-                                         compare, write_diff))
-    return checks, result
+                                         compare, write_diff, scratch_diffs))
+    return checks, result, moved
 
 
-def _compare_pairs(path, name, golden, pairs, expect, product, diff_dir, compare, write_diff):
-    """One check of an ``expect:`` entry over its file pairs (every part must pass)."""
+def _compare_pairs(path, name, golden, pairs, expect, product, diff_dir, compare, write_diff,
+                   scratch_diffs=None):
+    """One check of an ``expect:`` entry over its file pairs (every part must pass);
+    ``scratch_diffs``: the folder for difference images when there is no ``diff_dir``."""
+    from bakery.regress import METRIC_KEYS
+
     figures: dict = {}
-    messages, diff = [], None
+    messages, diff, metric, files, diff_image = [], None, "", None, None
     for output, gold in pairs:
         cmp = compare(output, {**expect, "golden": str(gold)},
                       product.op.output_kind(product.resolved_params))
+        metric = metric or (cmp.metric if cmp.metric in METRIC_KEYS else "")
         part = output.stem[len(product.output.stem):] if len(pairs) > 1 else ""
         for key, value in cmp.figures.items():   # the worst part's figure
             figures[key] = max(figures.get(key, value), value)
         if cmp.ok:
             continue
         messages.append(f"{output.name}: {cmp.message}" if part else cmp.message)
+        files = files or (str(output), str(gold))
+        safe = name.replace("[", "_").replace("]", "_").replace(os.sep, "_") + part
         if cmp.diff is not None and diff_dir is not None:
             ddir = Path(diff_dir)
-            safe = name.replace("[", "_").replace("]", "_").replace(os.sep, "_") + part
             written = write_diff(ddir / f"{safe}.diff.png", cmp.diff)
             shutil.copyfile(output, ddir / f"{safe}.output{output.suffix}")
             diff = diff or written
-    return Check(str(path), name, str(golden), not messages, "; ".join(messages), figures, diff)
+            diff_image = diff_image or written
+        elif cmp.diff is not None and scratch_diffs is not None:
+            scratch_diffs.mkdir(exist_ok=True)
+            diff_image = diff_image or write_diff(scratch_diffs / f"{safe}.diff.png", cmp.diff)
+    tolerances = {k: expect.get(k, default) for k, default in METRIC_KEYS.get(metric, {}).items()
+                  if expect.get(k, default) is not None}
+    return Check(str(path), name, str(golden), not messages, "; ".join(messages), figures, diff,
+                 metric=metric, tolerances=tolerances, files=files, diff_image=diff_image)
