@@ -394,6 +394,24 @@ def _parse_sets(values) -> dict:
     return out
 
 
+def _html_option(f):
+    return click.option("--html", "html_dir", type=click.Path(file_okay=False), metavar="DIR",
+                        help="Also write a page of pictures: DIR/index.html, with a thumbnail "
+                             "of each output, its figures and stage times (for bakery test, "
+                             "each failing golden's expected, actual and difference "
+                             "images).")(f)
+
+
+def _html_page(html_dir, title: str, recipes, *, with_outputs: bool):
+    """The --html page (None without DIR), its folder checked against ``recipes``."""
+    if not html_dir:
+        return None
+    from bakery.io.html_report import Page, check_page_folder
+
+    check_page_folder(html_dir, recipes, with_outputs=with_outputs)
+    return Page(html_dir, title)
+
+
 def _recipe_options(f):
     f = click.option("--set", "sets", multiple=True, metavar="NAME=VALUE",
                      help="Override a recipe variable (YAML value).")(f)
@@ -432,10 +450,12 @@ def _recipe_options(f):
                    "cache URL (Bazel remote-cache protocol). Products whose "
                    "entry is there are fetched instead of baked; baked ones are stored. "
                    "Default: $BAKERY_CACHE.")
+@_html_option
 @_recipe_options
 @_report_options
 def bake(recipe, products, force, jobs, keep_going, dry_run, depfile, depfile_target,
-         executor, scheduler, shared_fs, cache, sets, allow_outside, report_path, quiet):
+         executor, scheduler, shared_fs, cache, html_dir, sets, allow_outside, report_path,
+         quiet):
     """Bake the PRODUCTS of a RECIPE (all when none are named; a batch's name stands for all
     of its products) and what they need."""
     from bakery.recipe import load_recipe
@@ -450,7 +470,9 @@ def bake(recipe, products, force, jobs, keep_going, dry_run, depfile, depfile_ta
     )
 
     rec = load_recipe(recipe, _parse_sets(sets), list(allow_outside))
-    check_run_files(rec, {"--report": report_path, "--depfile": depfile})
+    check_run_files(rec, {"--report": report_path, "--depfile": depfile,
+                          "--html": f"{html_dir}/index.html" if html_dir else None})
+    page = _html_page(html_dir, "bakery bake", [rec], with_outputs=True)
     if depfile and not dry_run:
         check_depfile_paths(rec, list(products) or None, depfile_target)
     quiet = _quiet(quiet)
@@ -481,6 +503,9 @@ def bake(recipe, products, force, jobs, keep_going, dry_run, depfile, depfile_ta
         write_depfile(depfile, result, depfile_target)
     if report_path:
         write_run_report(report_path, result)
+    if page:
+        page.add_run(rec, result)
+        page.write()
     if result.exit_code:
         raise SystemExit(result.exit_code)
 
@@ -538,15 +563,20 @@ def clean(recipe, with_state, sets, allow_outside):
               help="Write difference images of failures (and the failing outputs) here "
                    "(none without it; the scratch folder is always removed).")
 @click.option("-j", "--jobs", type=click.IntRange(1, 64), default=1, show_default=True)
-def test_recipes(recipes, update_goldens, diff_dir, jobs):
+@_html_option
+def test_recipes(recipes, update_goldens, diff_dir, jobs, html_dir):
     """Bake RECIPES (files or folders of *.yaml) and compare products with their goldens."""
     from bakery.errors import ExpectationError
+    from bakery.recipe import load_recipe
     from bakery.recipe.check import check_recipe, find_recipes
 
     failures = total = 0
-    for path in find_recipes(recipes):
+    found = find_recipes(recipes)
+    page = _html_page(html_dir, "bakery test", [load_recipe(p) for p in found] if html_dir
+                      else [], with_outputs=False)
+    for path in found:
         checks, _ = check_recipe(path, update_goldens=update_goldens, diff_dir=diff_dir,
-                                 jobs=jobs)
+                                 jobs=jobs, inspect=page.add_test if page else None)
         for c in checks:
             total += 1
             figs = " ".join(f"{k}={v:.4g}" for k, v in c.figures.items())
@@ -559,6 +589,8 @@ def test_recipes(recipes, update_goldens, diff_dir, jobs):
                     click.echo(f"         difference image: {c.diff}")
                 elif not diff_dir and c.figures:
                     click.echo("         (rerun with --diff-dir DIR for a difference image)")
+    if page:
+        click.echo(f"page: {page.write()}")
     click.echo(f"{total - failures} passed, {failures} failed")
     if failures:
         raise ExpectationError(f"{failures} of {total} expectations failed")
