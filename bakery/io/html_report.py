@@ -165,7 +165,7 @@ def _image_of(path: Path, kind: str) -> tuple[np.ndarray, bool, str]:
 
         faces = split(px, "strip" if w == 6 * h else "vstrip")
         return _cube_cross(faces), info.is_integer, "cube strip as a cross"
-    return px, info.is_integer, "level 0" if info.subimages > 1 else ""
+    return px, info.is_integer, f"part 1 of {info.subimages}" if info.subimages > 1 else ""
 
 
 def thumbnail(path: str | os.PathLike, kind: str) -> tuple[np.ndarray, str]:
