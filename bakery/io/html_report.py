@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bakery import __version__
+import bakery
 from bakery.errors import BakeryError, UsageError
 
 #: Largest side of a thumbnail (texels).
@@ -392,7 +392,7 @@ class Page:
                     "written.")
         text = ("<!DOCTYPE html>\n<html lang=en><head><meta charset=utf-8>"
                 f"<title>{esc(self.title)}</title><style>{_CSS}</style></head><body>\n"
-                f"<h1>{esc(self.title)}</h1><p class=note>bakery {esc(__version__)}. "
+                f"<h1>{esc(self.title)}</h1><p class=note>bakery {esc(bakery.__version__)}. "
                 f"{esc(exposure)}</p>\n" + "\n".join(self.parts) + "\n</body></html>\n")
         self._mkdir()
         path = self.folder / "index.html"
