@@ -131,7 +131,7 @@ def info(path: str, as_json: bool) -> None:
 def _report_params() -> list[click.Option]:
     return [click.Option(["--report", "report_path"], type=click.Path(),
                          help="Also write the report as JSON to this file."),
-            click.Option(["-q", "--quiet"], is_flag=True, help="Print no summary.")]
+            click.Option(["-q", "--quiet"], is_flag=True, help="Print no summary or progress.")]
 
 
 def _report_options(f):
@@ -312,9 +312,12 @@ def _op_command(command: str, ops: list, alias_of: str | None = None) -> click.C
             return "-o/--output" if name == "output" else \
                 _cli_name(seen[name]) if name in seen else name
 
+        from bakery import progress
+
         try:
-            report = op(output=output, inputs=inputs, params=chosen,
-                        also_writes={"--report": report_path})
+            with progress.shown(not _quiet(quiet)):
+                report = op(output=output, inputs=inputs, params=chosen,
+                            also_writes={"--report": report_path})
         except BakeryError as exc:
             exc.spell_names(spelling)
             if not isinstance(exc, ParamError):
@@ -456,7 +459,13 @@ def bake(recipe, products, force, jobs, keep_going, dry_run, depfile, depfile_ta
     quiet = _quiet(quiet)
     tty = sys.stderr.isatty() and not quiet
 
+    from bakery.progress import Batch, shown
+
+    batch = Batch()
+
     def progress(outcome) -> None:   # -q silences progress, never errors
+        if outcome.status in (Status.RAN, Status.CACHED, Status.FAILED, Status.SKIPPED):
+            batch.finished()
         if not quiet or outcome.status is Status.FAILED:
             click.echo(summary_line(outcome), err=True)
 
@@ -466,13 +475,15 @@ def bake(recipe, products, force, jobs, keep_going, dry_run, depfile, depfile_ta
         from bakery.io.cache import open_cache
 
         cache = open_cache(cache)
-    result = run(rec, list(products) or None, force=force, jobs=jobs, keep_going=keep_going,
-                 dry_run=dry_run, progress=progress, executor=executor, scheduler=scheduler,
-                 shared_fs=shared_fs, cache=cache or None,
-                 on_start=(lambda n: click.echo(f"    baking  {n} ...", err=True))
-                 if tty else None,
-                 on_warning=None if quiet else (lambda w: click.echo(f"bakery: warning: {w}",
-                                                                     err=True)))
+    with shown(tty):
+        result = run(rec, list(products) or None, force=force, jobs=jobs,
+                     keep_going=keep_going, dry_run=dry_run, progress=progress,
+                     executor=executor, scheduler=scheduler, shared_fs=shared_fs,
+                     cache=cache or None, on_plan=batch.planned,
+                     on_start=(lambda n: click.echo(f"    baking  {n} ...  {batch.status()}",
+                                                    err=True)) if tty else None,
+                     on_warning=None if quiet else (lambda w: click.echo(
+                         f"bakery: warning: {w}", err=True)))
     if not quiet:
         for o in result.outcomes:
             if o.status in SHOWN_AFTER:

@@ -295,3 +295,33 @@ def unwrapped(mesh, options, report: Report, source):
         part = mesh.triangle_part      # xatlas keeps the faces in their order
     return Mesh(mesh.positions[res.vertex_map], res.faces, res.uvs, normals, mesh.name,
                 dict(mesh.counts), triangle_part=part, parts=list(mesh.parts))
+
+
+#: About how long a first compile of each kernel group takes (seconds, 2 loaded cores).
+KERNEL_COMPILE_TIME = {"mesh": "30-60 s", "image-based lighting": "20-70 s"}
+
+
+def announce_kernels(what: str, *cached) -> bool:
+    """Whether the kernels of ``what`` compile now: some of ``cached`` (each a module's
+    ``kernels_cached``) says they are not in numba's disk cache. Then the terminal is told
+    first (:func:`bakery.progress.kernel_notice`), once a process."""
+    from bakery import progress
+
+    cold = not all(c() for c in cached)
+    if cold and what not in _ANNOUNCED:
+        _ANNOUNCED.add(what)
+        progress.kernel_notice(what, KERNEL_COMPILE_TIME[what])
+    return cold
+
+
+_ANNOUNCED: set = set()     # kernel groups announced in this process
+
+
+def load_kernels(report: Report, *modules) -> None:
+    """Load (the first time on a machine: compile) the numba kernels of the ops ``modules``
+    (each with ``kernels_cached`` and ``compile_kernels``), timed as the stage ``kernel
+    compile`` when some were compiled, else ``kernel cache load``."""
+    cold = announce_kernels("mesh", *(m.kernels_cached for m in modules))
+    stage = "kernel compile" if cold else "kernel cache load"
+    report.timings[stage] = report.timings.get(stage, 0.0) + \
+        sum(m.compile_kernels() for m in modules)

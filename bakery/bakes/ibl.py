@@ -86,7 +86,8 @@ def _source_cube(source, params, *, report: Report, budget=None) -> np.ndarray:
 def bake_ibl(params, *, output: Path, source) -> Report:
     """``bakery ibl``: a GGX-prefiltered specular cube map (mips always on), and on request
     the irradiance as spherical harmonics (``sh`` JSON) and as a cube (``irradiance``)."""
-    from bakery.bakes.common import encode_for
+    from bakery import progress
+    from bakery.bakes.common import announce_kernels, encode_for
     from bakery.bakes.environment import write_cube_texture
     from bakery.bakes.figures import held_values, ibl_reference_errors
     from bakery.io import cubes
@@ -110,9 +111,11 @@ def bake_ibl(params, *, output: Path, source) -> Report:
     budget(params.source_size)               # before anything is read
     faces = _source_cube(source, params, report=report, budget=budget)
     budget(faces.shape[1], faces.shape[-1])
-    with report.timed("specular"):
+    announce_kernels("image-based lighting", ibl.kernels_cached)
+    with report.timed("specular"), \
+            progress.current().task("ibl mips", size.bit_length()) as mips:
         levels, info = ibl.specular_cube(faces, size, roughness_map=roughness_map,
-                                         samples=samples)
+                                         samples=samples, on_level=mips.advance)
     with report.timed("sh"):
         radiance_sh = ibl.sh9(faces)
         irradiance_coefficients = ibl.irradiance_sh(radiance_sh)

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 
-from bakery.bakes.common import mesh_with_uvs, read_height, read_normal_map
+from bakery.bakes.common import load_kernels, mesh_with_uvs, read_height, read_normal_map
 from bakery.bakes.figures import (
     normal_angle_error,
     normal_error_figures,
@@ -266,8 +266,7 @@ def bake_object_normal(params, *, output: Path, mesh, height, tangent_map) -> Re
         raise InputError(f"bake size {width}x{height_px} (from the input map) is out of range",
                          hint=f"give {named('size')} from 1 to {MAX_SIDE}")
     k = params.supersample
-    report.timings["numba compile"] = report.timings.get("numba compile", 0.0) + \
-        raster.compile_kernels()
+    load_kernels(report, raster)
     with report.timed("raster"):
         r = raster.rasterize(model.uvs, model.faces, width * k, height_px * k, source=str(mesh))
     conservative = int((r.kind == 1).sum())
@@ -318,11 +317,12 @@ def mesh_frames(mesh, params, *, report: Report):
     """The mesh (its chosen parts, with UVs: :func:`mesh_with_uvs`, from ``params``'
     ``part``, ``if_no_uvs`` and ``uv_set``) and its MikkTSpace frames per triangle corner;
     degenerate, unreached and zero-tangent corners counted."""
+    from bakery.ops import tangents
     from bakery.ops.meshgeom import vertex_normals
-    from bakery.ops.tangents import compile_kernels, compute_tangents
+    from bakery.ops.tangents import compute_tangents
 
     model = mesh_with_uvs(mesh, params, report=report)
-    report.timings["numba compile"] = compile_kernels()
+    load_kernels(report, tangents)
     with report.timed("frames"):
         normals = model.normals if model.normals is not None else vertex_normals(
             model.positions, model.faces, weld=True)
@@ -361,7 +361,7 @@ def bake_object_to_tangent(params, *, output: Path, object_map, mesh) -> Report:
     obj = objectspace.unswizzle(obj, axes)
     height_px, width = obj.shape[:2]
     model, frames = mesh_frames(mesh, params, report=report)
-    report.timings["numba compile"] += raster.compile_kernels()
+    load_kernels(report, raster)
     with report.timed("raster"):
         r = raster.rasterize(model.uvs, model.faces, width, height_px, source=str(mesh))
     with report.timed("bake"):

@@ -10,7 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from bakery.bakes.common import load_mesh
+from bakery import progress
+from bakery.bakes.common import load_kernels, load_mesh
 from bakery.bakes.figures import normal_error_figures, stored_value_error, written_normal_error
 from bakery.bakes.normals import mesh_frames
 from bakery.errors import BakeError, InputError, UsageError, named
@@ -111,8 +112,7 @@ def bake_transfer(params, *, output: Path, low, high, cage, texture) -> Report:
             model.normals = vertex_normals(model.positions, model.faces, weld=True)
     _check_area(model, low)
     width = height_px = params.size
-    report.timings["numba compile"] = report.timings.get("numba compile", 0.0) + \
-        raster.compile_kernels()
+    load_kernels(report, raster)
     per_texel = (2 + (ao_rays if ("ao" in maps or "bent-normal" in maps) else 0)
                  + (thickness_rays if "thickness" in maps else 0))
     if width * height_px * per_texel > limit:
@@ -160,10 +160,12 @@ def bake_transfer(params, *, output: Path, low, high, cage, texture) -> Report:
             c = c.reshape(-1, 3)[texel]
     with report.timed("build scene"):
         scene = RayScene(hi.positions, hi.faces)
+    rays = progress.current().task("transfer rays", len(texel) * (per_texel - 1))
     with report.timed("projection"):
         proj = transfer.project(scene, high_normals, p, n, front=front, rear=rear,
                                 offset=offset, cage=c,
                                 ignore_backfaces=params.ignore_backfaces)
+    rays.advance(len(texel))
     hit = proj.hits.hit
     misses = int((~hit).sum())
     report.counts.update({"covered_texels": len(texel), "missed_texels": misses,
@@ -190,7 +192,8 @@ def bake_transfer(params, *, output: Path, low, high, cage, texture) -> Report:
             dist = params.ao_distance if params.ao_distance is not None else \
                 DEFAULT_AO_DISTANCE * high_diag
             hemi = _hemisphere(scene, proj, n_high, texel, hit, rays=ao_rays, distance=dist,
-                               offset=offset, seed=seed, inward=False)
+                               offset=offset, seed=seed, inward=False, on_rays=rays.advance)
+            rays.advance((len(texel) - int(hit.sum())) * ao_rays)   # misses cast none
             vis = np.ones(len(texel), np.float32)
             vis[hit] = hemi.open
             stderr = np.sqrt(np.maximum(vis * (1 - vis), 0.0) / ao_rays)
@@ -207,7 +210,9 @@ def bake_transfer(params, *, output: Path, low, high, cage, texture) -> Report:
             dist = params.thickness_distance if params.thickness_distance is not None else \
                 DEFAULT_THICKNESS_DISTANCE * high_diag
             hemi = _hemisphere(scene, proj, n_high, texel, hit, rays=thickness_rays,
-                               distance=dist, offset=offset, seed=seed + 7, inward=True)
+                               distance=dist, offset=offset, seed=seed + 7, inward=True,
+                               on_rays=rays.advance)
+            rays.advance((len(texel) - int(hit.sum())) * thickness_rays)
             th = np.full(len(texel), dist, np.float32)
             th[hit] = hemi.mean_distance
             report.figures.update({"thickness_min": float(th[hit].min()),
@@ -215,6 +220,7 @@ def bake_transfer(params, *, output: Path, low, high, cage, texture) -> Report:
                                    "thickness_self_hit_fraction": hemi.self_hit_fraction})
             report.settings["thickness_distance"] = dist
             values["thickness"] = (th / dist)[:, None]
+    rays.close()
     if "curvature" in maps:
         with report.timed("curvature"):
             k_vertex = transfer.vertex_curvature(hi.positions, hi.faces, high_normals,
@@ -317,8 +323,10 @@ def _cage(cage, cage_offset, model, report: Report):
     return None
 
 
-def _hemisphere(scene, proj, n_high, texel, hit, *, rays, distance, offset, seed, inward):
-    """AO (outward) or thickness (inward) rays from the hits."""
+def _hemisphere(scene, proj, n_high, texel, hit, *, rays, distance, offset, seed, inward,
+                on_rays):
+    """AO (outward) or thickness (inward) rays from the hits; ``on_rays(k)`` as ``k`` are
+    cast."""
     from bakery.ops import transfer
 
     tri = proj.hits.triangle[hit]
@@ -329,7 +337,8 @@ def _hemisphere(scene, proj, n_high, texel, hit, *, rays, distance, offset, seed
         shading, geo = -shading, -geo
     return transfer.hemisphere(scene, proj.position[hit], shading, geo, texel[hit],
                                rays=rays, distance=distance, offset=offset, seed=seed,
-                               measure="distance" if inward else "occlusion")
+                               measure="distance" if inward else "occlusion",
+                               on_rays=on_rays)
 
 
 def _seam_figures(report, model, width, height, texel, n_high, hit, threshold) -> None:

@@ -73,6 +73,7 @@ def _bench_bake(size: int, n_lon: int, n_lat: int, repeat: int, say) -> dict:
     positions, faces, uvs, normals = uv_sphere(n_lon, n_lat)
     height, amp, k = _analytic_height(size)
     ts, _ = height_to_normals(height, OPS["normal"].parameters(scale=1.0, border="wrap"))
+    compiled = not raster.kernels_cached()
     compile_s = raster.compile_kernels()
 
     def bake():
@@ -100,6 +101,7 @@ def _bench_bake(size: int, n_lon: int, n_lat: int, repeat: int, say) -> dict:
         f"compile {compile_s:.2f}s, error {err.mean():.3f} deg")
     return {"size": size, "faces": len(faces), "bake_s": t_total, "raster_s": t_raster,
             "frames_s": t_frames, "padding_s": t_pad, "numba_compile_s": compile_s,
+            "kernels_compiled": compiled,
             "mean_deg": float(err.mean()), "max_deg": float(err.max())}
 
 
@@ -187,7 +189,9 @@ def render(result: dict) -> str:
     lines = [f"mesh benchmark (median of {result['repeat']})",
              (f"object-space bake {b['size']}x{b['size']} of a {b['faces']:,}-triangle sphere: "
              f"{b['bake_s']:.3f}s warm (raster {b['raster_s']:.3f}s, frames {b['frames_s']:.3f}s), "
-             f"numba compile {b['numba_compile_s']:.2f}s once; padding 8 texels "
+             + (f"kernel compile {b['numba_compile_s']:.2f}s once"
+                if b.get("kernels_compiled") else
+                f"kernel cache load {b['numba_compile_s']:.2f}s") + "; padding 8 texels "
              f"{b['padding_s']:.3f}s; error vs analytic {b['mean_deg']:.3f} deg mean, "
              f"{b['max_deg']:.3f} deg max"),
              (f"{'mesh':>14} {'faces':>7} {'unwrap s':>9} {'xatlas s':>9} {'ratio':>6} "

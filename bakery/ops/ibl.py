@@ -290,11 +290,20 @@ def resample_cube(faces: np.ndarray, size: int) -> np.ndarray:
     return cube.sampler.CubeSampler(source).sample(d).reshape(6, size, size, -1)
 
 
+def kernels_cached() -> bool:
+    """Whether numba's disk cache holds the prefilter kernels (else the first
+    :func:`specular_cube` of the process compiles them)."""
+    from bakery.ops import _ibl_kernels, jit
+
+    return jit.cached(_ibl_kernels.ggx_prefilter, _ibl_kernels.lobe_sum)
+
+
 def specular_cube(faces: np.ndarray, size: int, *, roughness_map: RoughnessMap = "gltf",
-                  samples: int = 256) -> tuple[list[np.ndarray], dict]:
+                  samples: int = 256, on_level=None) -> tuple[list[np.ndarray], dict]:
     """GGX-prefiltered mips ``(6, n, n, C)`` from ``size`` down to 1 x 1 of the cube
     ``faces`` (see the module docstring); and what was done (roughness per mip by
-    ``roughness_map``, bright texels split off, the threshold)."""
+    ``roughness_map``, bright texels split off, the threshold). ``on_level(1)``, when
+    given, is called as each mip is done."""
     from bakery.ops import _ibl_kernels as kernels
 
     faces = np.asarray(faces, np.float32)
@@ -318,6 +327,8 @@ def specular_cube(faces: np.ndarray, size: int, *, roughness_map: RoughnessMap =
         n = max(1, size >> level)
         if roughness[level] < MIN_FILTERED_ROUGHNESS:
             out.append(resample_cube(faces, n))
+            if on_level:
+                on_level(1)
             continue
         alpha = max(roughness[level] ** 2, 1e-4)
         dirs = texel_directions(n)
@@ -336,6 +347,8 @@ def specular_cube(faces: np.ndarray, size: int, *, roughness_map: RoughnessMap =
             kernels.lobe_sum(dirs, sun_dirs, sun_weighted, alpha, 0, acc, norm)
             result += acc / ggx_lobe_integral(alpha)
         out.append(result.reshape(6, n, n, -1).astype(np.float32))
+        if on_level:
+            on_level(1)
     return out, {"roughness": roughness, "bright_texels": len(sun_dirs),
                  "exact_levels": exact_levels,
                  "bright_threshold": threshold, "samples": samples,

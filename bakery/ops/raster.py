@@ -89,8 +89,19 @@ def _numba_kernel():
     return kernel, _COMPILE_S
 
 
+def kernels_cached() -> bool:
+    """Whether the raster and interpolation kernels are loaded in this process or in
+    numba's disk cache (:func:`compile_kernels` then loads rather than compiles them)."""
+    if _KERNEL is not None and _INTERP is not None:
+        return True
+    from bakery.ops import _kernels, jit
+
+    return jit.cached(_kernels.raster_kernel, _kernels.interp_kernel)
+
+
 def compile_kernels() -> float:
-    """Compile the numba kernels now (raster and interpolation); seconds spent (0 if done)."""
+    """Compile the numba kernels now (raster and interpolation), or load them from numba's
+    disk cache; seconds spent (0 if done in this process)."""
     if _KERNEL is not None and _INTERP is not None:
         return 0.0
     start = time.perf_counter()

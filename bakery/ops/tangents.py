@@ -203,6 +203,17 @@ def mikktspace(positions: np.ndarray, normals: np.ndarray, uvs: np.ndarray,
 _COMPILED = False
 
 
+def kernels_cached() -> bool:
+    """Whether the MikkTSpace kernels are loaded in this process or in numba's disk cache
+    (:func:`compile_kernels` then loads rather than compiles them)."""
+    if _COMPILED:
+        return True
+    from bakery.ops import _mikktspace, jit
+
+    return jit.cached(_mikktspace.weld_corners, _mikktspace.degen_prologue,
+                      _mikktspace.solve)
+
+
 def compile_kernels() -> float:
     """Load (or, the first time on a machine, compile) the MikkTSpace kernels; seconds spent."""
     global _COMPILED

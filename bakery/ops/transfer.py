@@ -228,13 +228,15 @@ class Hemisphere:
 
 def hemisphere(scene: RayScene, points: np.ndarray, normals: np.ndarray,
                surface_normals: np.ndarray, index: np.ndarray, *, rays: int, distance: float,
-               offset: float, seed: int = 0, measure: str = "occlusion") -> Hemisphere:
+               offset: float, seed: int = 0, measure: str = "occlusion",
+               on_rays=None) -> Hemisphere:
     """Cosine-weighted rays about ``normals`` from ``points`` (moved ``offset`` along the
     geometric ``surface_normals``, which face the same side), each going at most
     ``distance``: ``measure`` ``occlusion`` (AO, bent normals: Embree's occlusion query) or
     ``distance`` (thickness). Directions below the surface count as met at distance 0.
     Batches of texels run on :data:`bakery.ops.raycast.THREADS` threads, in texel order
-    (neighbouring rays are coherent)."""
+    (neighbouring rays are coherent); ``on_rays(k)``, when given, is called (from those
+    threads) as each batch of ``k`` rays is done."""
     from bakery.ops.raycast import CHUNK, run_blocks
 
     n = len(points)
@@ -264,6 +266,8 @@ def hemisphere(scene: RayScene, points: np.ndarray, normals: np.ndarray,
             t = scene.distance(origins, flat, distance).reshape(below.shape)
             t[below] = 0.0
             mean[sl] = t.mean(axis=1)
+        if on_rays:
+            on_rays((sl.stop - s) * rays)
 
     run_blocks(batch, n, step)
     # rays that hit at their start: the same rays of an even subset of the points, cast

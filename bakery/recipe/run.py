@@ -56,10 +56,11 @@ def warm_mesh_kernels() -> float:
     """Compile (the first time on a machine) or load the mesh bakes' numba kernels in this
     process; seconds spent. Before ``-j`` workers start, so that they find them on disk
     instead of each compiling them."""
-    from bakery.ops import raster
-    from bakery.ops.tangents import compile_kernels
+    from bakery.bakes.common import announce_kernels
+    from bakery.ops import raster, tangents
 
-    return raster.compile_kernels() + compile_kernels()
+    announce_kernels("mesh", raster.kernels_cached, tangents.kernels_cached)
+    return raster.compile_kernels() + tangents.compile_kernels()
 
 
 @dataclass
@@ -88,11 +89,11 @@ def run(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False
         jobs: int = 1, keep_going: bool = False, dry_run: bool = False,
         progress=None, state_dir: Path | None = None, on_start=None,
         on_warning=None, executor: str = "local", scheduler: str | None = None,
-        shared_fs: bool = False, cache=None) -> RunResult:
+        shared_fs: bool = False, cache=None, on_plan=None) -> RunResult:
     """Bake what the targets need; see the module docstring.
 
     ``progress(outcome)`` is called as each product finishes, ``on_start(name)``
-    as each starts. ``executor`` is ``"local"`` (``jobs`` processes) or ``"dask"``
+    as each starts, ``on_plan(count)`` once with the number of products to bake. ``executor`` is ``"local"`` (``jobs`` processes) or ``"dask"``
     (:mod:`bakery.recipe.executors`); ``cache`` a :mod:`bakery.io.cache` cache (or its
     location: a folder or an ``http(s)://`` URL): a product whose entry is there is fetched
     instead of baked (``from cache``), and every product baked is stored.
@@ -122,6 +123,8 @@ def run(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False
     if dry_run:
         return RunResult([outcomes[s.name] for s in steps], files_read)
     to_run = [s for s in steps if s.action is Action.RUN]
+    if on_plan:
+        on_plan(len(to_run))
     by_name = {s.name: s for s in to_run}
     queue = deque(by_name)                # products start in plan order
     unfinished = set(by_name)             # queued or running
