@@ -2,8 +2,8 @@
 
 The command line installs a :class:`TerminalProgress` for the length of a command when
 stderr is a terminal and the command is not ``-q``; everywhere else (stderr to a file or a
-pipe, ``-q``, worker processes, library callers, ``--report`` JSON) :func:`current` is the
-silent :class:`Progress`, whose tasks do nothing. Bakes ask :func:`current` for a task and
+pipe, ``-q``, worker processes, library callers) :func:`current` is the silent
+:class:`Progress`, whose tasks do nothing; no progress goes into a ``--report`` file. Bakes ask :func:`current` for a task and
 hand its :meth:`Task.advance` to the ops as a plain callback, so ops know no terminal.
 
 Bars are click's :func:`click.progressbar`: click is loaded by every command already and its
@@ -20,7 +20,7 @@ import time
 from contextlib import contextmanager
 
 #: The notice before numba compiles the kernels of ``what`` for the first time on a
-#: machine (its compile cache is empty); measured on 2 loaded cores.
+#: machine (its disk cache holds none of them).
 KERNEL_NOTICE = ("compiling the {what} kernels once (about {seconds} on 2 cores); later "
                  "runs load them from the cache")
 

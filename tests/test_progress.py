@@ -7,6 +7,7 @@ import io
 import json
 import os
 import re
+import select
 import subprocess
 import sys
 from pathlib import Path
@@ -29,6 +30,9 @@ def _on_pty(args, cwd=None, env=None) -> tuple[int, str]:
     os.close(slave)
     shown = b""
     while True:
+        if not select.select([master], [], [], 600)[0]:     # a hang, not a slow machine
+            proc.kill()
+            break
         try:
             chunk = os.read(master, 65536)
         except OSError:          # the child closed the terminal

@@ -297,7 +297,8 @@ def unwrapped(mesh, options, report: Report, source):
                 dict(mesh.counts), triangle_part=part, parts=list(mesh.parts))
 
 
-#: About how long a first compile of each kernel group takes (seconds, 2 loaded cores).
+#: About how long a first compile of each kernel group takes on 2 cores (the demo's mesh
+#: kernels 48 s at load 3, the ibl kernels 67 s at load 8; 2026-12-17).
 KERNEL_COMPILE_TIME = {"mesh": "30-60 s", "image-based lighting": "20-70 s"}
 
 
