@@ -21,6 +21,7 @@ nav:
   - High-to-low bakes: high-to-low.md
   - Performance: performance.md
   - Reliability: reliability.md
+  - Development: development.md
   - Commands:
     # begin generated commands
     - All commands: commands/index.md
