@@ -4,7 +4,7 @@ Every op is declared once, in :mod:`bakery.registry`. Array work is in :mod:`bak
 reading and writing files in :mod:`bakery.io`, and one function per op, from files to
 files, in :mod:`bakery.bakes`; the command line (:mod:`bakery.cli`), recipes
 (:mod:`bakery.recipe`) and the benchmarks (:mod:`bakery.bench`) are built on those.
-README.md ("Layout of the code") maps the packages and modules.
+docs/development.md ("Layout of the code") maps the packages and modules.
 """
 
 __version__ = "0.1.0"

@@ -5,7 +5,7 @@ command name its ops declare: options, types, choices, defaults and help come fr
 declarations, and a mode option (``--space``) chooses among ops that share a command.
 The commands on images, recipes and the cache are written here; ``bakery bench`` is
 :mod:`bakery.bench.commands`. ``bakery --help`` lists them all. Exit codes are owned by
-:mod:`bakery.errors` and listed in README.md.
+:mod:`bakery.errors` and listed in docs/commands/index.md.
 Heavy packages (numpy, OpenImageIO, trimesh, xatlas, numba) are imported inside the
 functions that need them, so ``bakery --help`` answers fast.
 """

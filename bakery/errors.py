@@ -1,6 +1,6 @@
 """One exception hierarchy for bakery; each class owns its process exit code.
 
-Exit codes (documented in README.md, stable across releases):
+Exit codes (documented in docs/commands/index.md, stable across releases):
 
 ==== ================ ====================================================
 code class            meaning

@@ -196,7 +196,7 @@ def vs_cmft(cmft: str | None, face: int = 1024, repeat: int = 3, progress=None) 
     say = progress or (lambda _m: None)
     cmft = cmft or shutil.which("cmft")
     if not cmft:
-        return {"skipped": "no cmft on PATH (build it: see README)"}
+        return {"skipped": "no cmft on PATH (build it: see docs/reliability.md)"}
     from bakery.io import images
 
     with tempfile.TemporaryDirectory(prefix="bakery-cmft-") as tmp:

@@ -3,7 +3,7 @@
 * unwrap: ``bakery.ops.unwrap.unwrap`` (child process, unit-box normalisation,
   statistics) against a bare in-process ``xatlas.Atlas.generate`` of the same
   normalised mesh, same options, same run; on an analytic UV sphere and, when
-  the optional real-asset folder is present (``BAKERY_ASSETS``, see README), Spot and
+  the optional real-asset folder is present (``BAKERY_ASSETS``, see docs/reliability.md), Spot and
   Suzanne.
 * bake: a 2048 x 2048 object-space map of a UV sphere of about 100k
   triangles with an analytic height: rasterisation, tangent frames and the

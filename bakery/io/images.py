@@ -7,7 +7,7 @@ write did (:class:`WriteReport`), the output format, depth and compression a pat
 Its helpers: :mod:`bakery.io.budget` (refusing an image too large to read),
 :mod:`bakery.io.quantise` (the values a file stores), :mod:`bakery.io.encoders` (encoding
 and the atomic write), :mod:`bakery.io.oiio` (OpenImageIO), :mod:`bakery.io.textures`
-(KTX2 and DDS bytes). Conventions (see README, "Conventions"):
+(KTX2 and DDS bytes). Conventions (docs/concepts.md, docs/conventions.md):
 
 * Arrays are ``(H, W, C)`` float32, row 0 the top row of the file.
 * 8- and 16-bit files are normalised to [0, 1] on read; float files are taken

@@ -2,7 +2,7 @@
 hits for ambient occlusion, bent normals and thickness. Pure functions on arrays; the rays
 go through :class:`bakery.ops.raycast.RayScene`.
 
-Conventions (README, ``bakery transfer``):
+Conventions (docs/high-to-low.md, docs/commands/transfer.md):
 
 * **Projection without a cage.** At a low surface point ``p`` with unit normal ``n`` two
   rays look for the high surface: one outwards along ``+n`` up to ``front``, one inwards

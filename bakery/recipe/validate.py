@@ -1,7 +1,7 @@
 """Recipe validation: a loaded :class:`~bakery.recipe.load.Document` checked and turned into
 a :class:`~bakery.recipe.model.Recipe`, strict, with the ops' defaults applied.
 
-A recipe (README, "Recipes")::
+A recipe (docs/recipes.md)::
 
     version: 1
     vars: {res: 512}                 # ${res} anywhere in a string; --set res=1024
