@@ -214,6 +214,14 @@ def _mode_text(op) -> str:
     return f"--{op.mode[0]} {op.mode[1]}" if op.mode else ""
 
 
+def examples_epilog(examples) -> str | None:
+    """The end of a command's ``--help``: its worked examples, each with what it makes."""
+    if not examples:
+        return None
+    return "Examples:\n\n" + "\n\n".join(f"\b\n  {e.command}\n\n      {e.makes}"
+                                          for e in examples)
+
+
 def _op_command(command: str, ops: list, alias_of: str | None = None) -> click.Command:
     """One CLI command for the ops that share ``command`` (a mode option picks among them);
     ``alias_of``: the command is an older name of that one (hidden, with a warning)."""
@@ -331,9 +339,7 @@ def _op_command(command: str, ops: list, alias_of: str | None = None) -> click.C
 
     help_text = first.summary[:1].upper() + first.summary[1:] + "." if len(ops) == 1 else \
         f"Bake a normal map: {'; '.join(f'{_mode_text(o)}: {o.summary}' for o in ops)}."
-    examples = [e for op in ops for e in op.examples]
-    epilog = ("Examples:\n\n" + "\n\n".join(f"\b\n  {e.command}\n\n      {e.makes}"
-                                               for e in examples)) if examples else None
+    epilog = examples_epilog([e for op in ops for e in op.examples])
     return click.Command(command, params=params, callback=callback, help=help_text,
                          epilog=epilog, hidden=alias_of is not None,
                          context_settings={"help_option_names": ["-h", "--help"]})
@@ -663,6 +669,15 @@ def _print_cache(info: dict, as_json: bool) -> None:
 
 cli.add_command(bench)
 
+
+def _add_command_examples() -> None:
+    from bakery.registry.examples import COMMAND_EXAMPLES
+
+    for name, examples in COMMAND_EXAMPLES.items():
+        cli.commands[name].epilog = examples_epilog(examples)
+
+
+_add_command_examples()
 _add_global_options(cli)
 
 

@@ -43,7 +43,7 @@ SETUP = ("python -m pip", "pip ", "python -m pytest", "pytest", "git clone", "py
 SHELL = ("make", "ls", "cat", "mkdir", "cp", "touch", "rm")
 
 #: Options whose value is a file the command writes.
-WRITES = {"-o", "--output", "--report", "--depfile", "--html"} | {
+WRITES = {"-o", "--output", "--report", "--depfile", "--html", "--cache"} | {
     p.flag for op in OPS.values() for p in op.params if p.writes}
 
 
@@ -267,3 +267,13 @@ def test_collector_reads_fenced_sh_blocks(tmp_path, monkeypatch):
     assert written(blocks[0].commands[0]) == ["out/a.exr"]
     assert written("bakery transfer a b -o n.png --map ao=ao.png --map normal "
                    "--coverage=c.png") == ["n.png", "ao.png", "c.png"]
+
+
+def test_every_other_command_ends_its_help_with_its_examples(run_cli):
+    from bakery.registry.examples import COMMAND_EXAMPLES
+
+    for name, examples in COMMAND_EXAMPLES.items():
+        out = run_cli(name, "--help").out
+        assert "Examples:" in out, name
+        for example in examples:
+            assert example.command in out, (name, example.command)

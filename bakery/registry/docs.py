@@ -24,6 +24,7 @@ from pathlib import Path
 
 import click
 
+from bakery.registry.examples import COMMAND_EXAMPLES
 from bakery.registry.ops import commands
 from bakery.registry.spec import KINDS, OpSpec, Param, ParamError, Slot
 
@@ -295,11 +296,10 @@ def recipe_example(op: OpSpec) -> str:
     return "\n".join(lines)
 
 
-def _examples(ops: list[OpSpec]) -> list[str]:
+def _examples(examples) -> list[str]:
     out: list[str] = []
-    for op in ops:
-        for ex in op.examples:
-            out += [_sentence(ex.makes), "", "```sh", ex.command, "```", ""]
+    for ex in examples:
+        out += [_sentence(ex.makes), "", "```sh", ex.command, "```", ""]
     return ["## Examples", ""] + out if out else []
 
 
@@ -386,7 +386,7 @@ def op_page(command: str) -> str:
               "golden by (an `expect:` entry's `metric` may name another that suits it):"), ""]
     lines += _kind_rows(ops) + [""]
     lines += _exit_section(command)
-    lines += _examples(ops)
+    lines += _examples([e for op in ops for e in op.examples])
     return "\n".join(lines).rstrip("\n") + "\n"
 
 
@@ -499,6 +499,7 @@ def command_page(name: str) -> str:
             lines += _command_section(sub, [name, sub_name], "####")
     lines += [("The global options (`-v`, `-q`, `--max-samples`) work here too: see "
               "[the command list](index.md#global-options)."), ""]
+    lines += _examples(COMMAND_EXAMPLES.get(name, ()))
     lines += _exit_section(name)
     return "\n".join(lines).rstrip("\n") + "\n"
 
