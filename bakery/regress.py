@@ -107,9 +107,14 @@ def expect_problem(entry: dict, kind: str, float_file: bool) -> tuple[str, str] 
     metric = entry.get("metric")
     if metric is not None:
         if metric not in METRIC_KEYS:
-            return "metric", f"unknown metric '{metric}': use one of {', '.join(SUITED[kind])}"
+            from bakery.values import did_you_mean
+
+            hint = did_you_mean(metric.lower(), METRIC_KEYS) if isinstance(metric, str) else None
+            return "metric", (f"unknown metric '{metric}': use one of "
+                              f"{', '.join(SUITED[kind])}" + (f" ({hint})" if hint else ""))
         if metric not in SUITED[kind]:
-            return "metric", (f"metric '{metric}' does not suit {kind} data: use "
+            return "metric", (f"metric '{metric}' does not suit the output, which holds "
+                              f"{kind if kind != 'data' else 'unsigned'} data: use "
                               f"{' or '.join(SUITED[kind])}")
     else:
         metric = default_metric(kind, float_file)

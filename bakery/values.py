@@ -310,6 +310,9 @@ def check_depth_for(depth, path) -> str | None:
     """Why an image file ``path`` cannot store ``depth`` (None when it can, or is unknown)."""
     if depth is None:
         return None
+    if is_texture_container(path):
+        return (f"{os.path.splitext(str(path))[1]} files store what {named('format')} says: "
+                "leave the depth out")
     fmt = EXTENSION_FORMATS.get(os.path.splitext(str(path))[1].lower())
     if fmt is None:
         return None

@@ -241,3 +241,34 @@ def test_another_librarys_warning_is_printed_as_python_prints_it(run_cli, monkey
     monkeypatch.setattr(cli.cli, "main", warn_and_fail)
     result = run_cli("--help")
     assert result.code == 0 and "UserWarning: port 8787 is in use" in result.err
+
+
+def test_a_tolerance_that_is_not_a_finite_number_is_refused(tmp_path):
+    recipe = tmp_path / "r.yaml"
+    for value in (".nan", ".inf", "-1"):
+        recipe.write_text("version: 1\ninputs:\n  h: h.png\nproducts:\n  n:\n    op: normal\n"
+                          "    height: h\n    output: o.png\n"
+                          f"    expect: {{golden: g.png, max_deg: {value}}}\n")
+        with pytest.raises(RecipeError, match=r":9:\d+: product 'n': expect 'max_deg' must be "
+                                              "a finite number from 0"):
+            load_recipe(recipe)
+
+
+def test_gpu_containers_are_refused_at_validation_where_they_cannot_be_written(tmp_path):
+    recipe = tmp_path / "r.yaml"
+    for body in ("    op: latlong\n    cube: c\n    output: o.ktx2\n",
+                 "    op: cubemap\n    latlong: c\n    size: 8\n    depth: half\n"
+                 "    output: o.ktx2\n"):
+        recipe.write_text("version: 1\ninputs:\n  c: c.exr\nproducts:\n  p:\n" + body)
+        with pytest.raises(RecipeError, match=r"product 'p': .*(written as an image|leave the "
+                                              "depth out)"):
+            load_recipe(recipe)
+
+
+def test_the_json_schema_takes_a_variable_for_a_choice():
+    jsonschema = pytest.importorskip("jsonschema")
+    from bakery.recipe.schema import json_schema
+
+    jsonschema.validate({"version": 1, "vars": {"k": "sobel"}, "inputs": {"h": "h.png"},
+                         "products": {"n": {"op": "normal", "height": "h", "kernel": "${k}",
+                                            "output": "o.png"}}}, json_schema())

@@ -4,6 +4,7 @@ their keys are :mod:`bakery.regress`'s)."""
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 from bakery.recipe.load import Document
@@ -11,6 +12,9 @@ from bakery.recipe.problems import recipe_error
 from bakery.registry import OpSpec
 from bakery.regress import EXPECT_KEYS
 from bakery.values import did_you_mean
+
+#: Tolerances with an upper bound (a percentage of texels).
+TOLERANCE_MAX = {"max_percent": 100.0}
 
 
 def expect_entries(doc: Document, name: str, body: dict, keys: tuple, root: Path,
@@ -44,6 +48,13 @@ def expect_entries(doc: Document, name: str, body: dict, keys: tuple, root: Path
             if not isinstance(v, t) or isinstance(v, bool):
                 errors.append(recipe_error(doc, ek + (k,), f"expect '{k}' must be {t.__name__}",
                                            product=name))
+                fine = False
+            elif t is float and not (math.isfinite(v) and 0 <= v <= TOLERANCE_MAX.get(k, v)):
+                most = TOLERANCE_MAX.get(k)
+                errors.append(recipe_error(
+                    doc, ek + (k,), f"expect '{k}' must be a finite number from 0" +
+                    (f" to {most:g}" if most is not None else "") + f", not {v}",
+                    product=name, hint="a tolerance that is not a number would pass anything"))
                 fine = False
         if fine:
             item = dict(e)

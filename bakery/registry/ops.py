@@ -43,12 +43,17 @@ _MESH_EXTENSIONS = frozenset(values.MESH_WRITE_EXTENSIONS + values.MESH_READ_EXT
 
 
 def _image_output(kind: str):
+    """The output is an image file: an extension, not a mesh's; a KTX2 / DDS container only
+    for ops with a ``format`` parameter (they say what the container stores)."""
     def check(params: dict, inputs: set, output: Path) -> str | None:
         suffix = output.suffix
         if not suffix:
             return f"{kind} output {output} has no extension: name it .png, .exr or .tif"
         if suffix.lower() in _MESH_EXTENSIONS:
             return f"{kind} output {output} has a mesh extension: name it .png, .exr or .tif"
+        if values.is_texture_container(output) and "format" not in params:
+            return (f"a {kind} is written as an image: name it .png, .exr or .tif, not "
+                    f"{suffix} (GPU containers are written by normal, cubemap, ibl and brdf)")
         return None
     return Rule("output", check, error=OutputParamError)
 
@@ -106,7 +111,7 @@ IBL_TEXTURE_FORMATS = ("rgba16f",) + tuple(f for f in values.CUBE_TEXTURE_FORMAT
 
 def _chain_needs_exr(params: dict, inputs: set, output: Path) -> str | None:
     if params["mips_in_file"] and not params["mips"]:
-        return f"{named('mips_in_file')} goes with {named('mips')}"
+        return f"goes with {named('mips')}"
     if params["mips_in_file"] and output.suffix.lower() not in (".exr", ".ktx2", ".dds"):
         return (f"a mip chain in one file needs .exr, .ktx2 or .dds, not {output.suffix} "
                 "(OpenImageIO writes no mipmapped TIFF or PNG)")
@@ -343,7 +348,7 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
             *texture_params(values.NORMAL_TEXTURE_FORMATS, "normal maps")),
         rules=(Rule("kernel", _spectral_wraps, SPECTRAL_HINT), _image_output("normal map"), _data_output(True),
                _texture_fits(values.NORMAL_TEXTURE_FORMATS, "normal maps"),
-               Rule("mips_in_file", _chain_needs_exr)) + IMAGE_RULES,
+               Rule("mips_in_file", _chain_needs_exr, labelled=True)) + IMAGE_RULES,
         outputs=_normal_outputs, kind="normal", run="bakery.bakes.normals:bake_normal",
         output_help="normal map: .png unsigned (n+1)/2, .exr signed, .tif, ...",
         command="normal", mode=("space", "tangent"),
