@@ -257,8 +257,8 @@ def test_a_tolerance_that_is_not_a_finite_number_is_refused(tmp_path):
 def test_gpu_containers_are_refused_at_validation_where_they_cannot_be_written(tmp_path):
     recipe = tmp_path / "r.yaml"
     for body in ("    op: latlong\n    cube: c\n    output: o.ktx2\n",
-                 "    op: cubemap\n    latlong: c\n    size: 8\n    depth: half\n"
-                 "    output: o.ktx2\n"):
+                 ("    op: cubemap\n    latlong: c\n    size: 8\n    depth: half\n"
+                  "    output: o.ktx2\n")):
         recipe.write_text("version: 1\ninputs:\n  c: c.exr\nproducts:\n  p:\n" + body)
         with pytest.raises(RecipeError, match=r"product 'p': .*(written as an image|leave the "
                                               "depth out)"):
