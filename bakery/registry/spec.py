@@ -87,7 +87,7 @@ class Param:
     from :mod:`bakery.values` (raises ValueError). ``writes``: the value is
     the path of a further output file (relative to the recipe folder in a
     recipe), holding ``kind`` (a key of :data:`KINDS`). ``aliases`` are older
-    names still accepted, with a deprecation warning (:meth:`OpSpec.canonical`).
+    names still accepted, with a deprecation warning (:attr:`OpSpec.renamed`).
     """
 
     name: str
@@ -363,23 +363,6 @@ class OpSpec:
     def renamed(self) -> dict[str, str]:
         """Older parameter and slot names -> their names now."""
         return {old: item.name for item in self.params + self.slots for old in item.aliases}
-
-    def canonical(self, given: dict) -> tuple[dict, list[tuple[str, str]]]:
-        """``given`` with older parameter/slot names replaced by their names now, and the
-        ``(old, new)`` pairs replaced, for the front end's deprecation warning. Both names
-        given is a :class:`ParamError`."""
-        out, used = {}, []
-        for key, value in given.items():
-            new = self.renamed.get(key)
-            if new is None:
-                out[key] = value
-                continue
-            if new in given:
-                raise ParamError(new, f"'{key}' is the older name of '{new}': give one of "
-                                 "them", detail=f"'{key}' is its older name: give one of them")
-            used.append((key, new))
-            out[new] = value
-        return out, used
 
     def output_kind(self, params: dict) -> str:
         """What the main output holds, for ``params`` (a key of :data:`KINDS`)."""
