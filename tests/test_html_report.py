@@ -167,6 +167,9 @@ def test_html_folder_holding_a_recipe_file_is_refused_before_baking(tmp_path, ru
     assert res.code == 2, res.err
     res = run_cli("test", recipe, "--html", tmp_path / "p" / "goldens")
     assert res.code == 2 and "golden" in res.err, res.err
+    res = run_cli("bake", recipe, "--html", tmp_path / "file" / "sub")   # under a file
+    assert res.code == 2 and "cannot be made under" in res.err, res.err
+    assert not (tmp_path / "p" / "out").exists()
 
 
 def test_thumbnail_shrinks_and_tone_maps(tmp_path):

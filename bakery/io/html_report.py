@@ -216,12 +216,20 @@ def _files_of(recipe, with_outputs: bool):
 def check_page_folder(folder, recipes, *, with_outputs: bool = True,
                       flag: str = "--html") -> None:
     """Refuse (:class:`UsageError`, exit 2, before anything is baked) a page folder that is
-    a file, or that is or holds the recipe, one of its inputs or goldens or (``with_outputs``)
+    a file or cannot be made (under a file, or an unwritable folder), or that is or holds
+    the recipe, one of its inputs or goldens or (``with_outputs``)
     an output of one of ``recipes``: the page never writes among a recipe's files."""
     folder = Path(folder)
     if folder.exists() and not folder.is_dir():
         raise UsageError(f"{flag} {folder} is a file, not a folder",
                          hint="give a folder for the page (for example out/report)")
+    above = folder.absolute()
+    while not above.exists() and above != above.parent:
+        above = above.parent
+    if not above.is_dir() or not os.access(above, os.W_OK | os.X_OK):
+        raise UsageError(f"{flag} {folder}: the page folder cannot be made under {above} "
+                         f"({'not a folder' if not above.is_dir() else 'not writable'})",
+                         hint="give a folder you can write (for example out/report)")
     real = os.path.realpath(folder)
     for recipe in recipes:
         for what, path in _files_of(recipe, with_outputs):
