@@ -43,5 +43,6 @@ nav:
     - bakery schema: commands/schema.md
     - bakery info: commands/info.md
     - bakery cache: commands/cache.md
+    - bakery worker: commands/worker.md
     - bakery bench: commands/bench.md
     # end generated commands

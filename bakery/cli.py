@@ -667,6 +667,73 @@ def _print_cache(info: dict, as_json: bool) -> None:
         click.echo(f"{k.replace('_', ' '):>16}  {v}")
 
 
+@cli.group()
+def worker() -> None:
+    """The resident worker that runs later commands without their start-up cost
+    (BAKERY_WORKER=off: every command in its own process)."""
+
+
+@worker.command("status")
+@click.option("--json", "as_json", is_flag=True, help="Print JSON for machines.")
+def worker_status(as_json):
+    """Whether a worker serves this install: its process, commands served and memory."""
+    from bakery.worker.control import status
+
+    _print_worker(status(), as_json)
+
+
+@worker.command("start")
+@click.option("--json", "as_json", is_flag=True, help="Print JSON for machines.")
+def worker_start(as_json):
+    """Start the worker (if none serves this install) and wait until it answers."""
+    from bakery.worker.control import start
+    from bakery.worker.identity import FolderNotPrivate
+
+    try:
+        found = start()
+    except FolderNotPrivate as exc:
+        raise UsageError(f"the worker cannot start: {exc}",
+                         hint="remove that folder, or set BAKERY_WORKER_DIR to a folder of "
+                              "your own") from None
+    _print_worker(found, as_json)
+
+
+@worker.command("stop")
+@click.option("--json", "as_json", is_flag=True, help="Print JSON for machines.")
+def worker_stop(as_json):
+    """Stop the worker; commands it is running finish first."""
+    from bakery.worker.control import stop
+
+    result = stop()
+    if as_json:
+        click.echo(json.dumps(result, indent=2, sort_keys=True))
+    elif result["stopped"]:
+        click.echo(f"stopped worker {result['pid']} ({result['socket']})")
+    else:
+        click.echo(f"no worker was running ({result['socket']})")
+
+
+def _print_worker(info: dict, as_json: bool) -> None:
+    if as_json:
+        click.echo(json.dumps(info, indent=2, sort_keys=True))
+        return
+    if not info["running"]:
+        click.echo(f"no worker is running ({info['socket']})")
+        return
+    import time
+
+    rss = info.get("rss_kib")
+    click.echo(f"worker {info['pid']} on {info['socket']}\n"
+               f"  up {time.time() - info['started']:.0f} s, {info['served']} commands served, "
+               f"{info['busy']} running, {info['waiting']} waiting (at most {info['jobs']} "
+               f"at once)\n"
+               f"  {info['kernels']} kernels loaded, "
+               + (f"{rss / 1024:.0f} MiB resident, " if rss else "")
+               + f"exits after {info['idle_s']:g} s without a command"
+               + ("" if info.get("current") else
+                  "\n  serves other code than this install: the next command replaces it"))
+
+
 cli.add_command(bench)
 
 

@@ -4,6 +4,12 @@ Shared helpers and analytic cases live in ``support.py``."""
 
 from __future__ import annotations
 
+import contextlib
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
 from dataclasses import dataclass
 
 import pytest
@@ -11,6 +17,77 @@ from support import uv_sphere
 
 from bakery.cli import main
 from bakery.io.meshes import save_mesh
+
+# The suite runs every command in its own process unless it asks for the resident worker:
+# a test's subprocess never starts or reaches the user's worker. BAKERY_TEST_WORKER=on runs
+# the ``bakery`` commands of the suite's subprocesses (the README and docs examples, the demo)
+# through a worker of the test session's own.
+_TEST_WORKER = os.environ.get("BAKERY_TEST_WORKER", "").strip().lower() in ("1", "on", "yes")
+if _TEST_WORKER:
+    os.environ["BAKERY_WORKER"] = "on"
+    os.environ["BAKERY_WORKER_DIR"] = tempfile.mkdtemp(prefix="bw-")
+else:
+    os.environ["BAKERY_WORKER"] = "off"
+
+
+def pytest_sessionfinish(session):
+    if _TEST_WORKER:   # the pass proves nothing if the worker served no command
+        served = worker_status(os.environ).get("served", 0)
+        subprocess.run([sys.executable, "-m", "bakery", "worker", "stop"], check=False,
+                       capture_output=True)
+        print(f"\nthe suite's resident worker served {served} commands")
+        if not served and session.exitstatus == 0:
+            session.exitstatus = 1
+
+
+def bakery_command(*args, env=None, **kw) -> subprocess.CompletedProcess:
+    """``bakery ARGS`` as its own process (``python -m bakery``), with ``env``."""
+    return subprocess.run([sys.executable, "-m", "bakery", *map(str, args)],
+                          capture_output=True, text=True, env=env, check=False, **kw)
+
+
+def worker_status(env) -> dict:
+    """``bakery worker status --json`` of the worker ``env`` reaches (asked from this
+    process: a poll costs no interpreter start)."""
+    from bakery.worker import control
+
+    saved = os.environ.get("BAKERY_WORKER_DIR")
+    os.environ["BAKERY_WORKER_DIR"] = env["BAKERY_WORKER_DIR"]
+    try:
+        return control.status()
+    finally:
+        if saved is None:
+            os.environ.pop("BAKERY_WORKER_DIR", None)
+        else:
+            os.environ["BAKERY_WORKER_DIR"] = saved
+
+
+@contextlib.contextmanager
+def _worker():
+    folder = tempfile.mkdtemp(prefix="bw-")   # short: a socket's path holds 107 bytes
+    env = dict(os.environ, BAKERY_WORKER="on", BAKERY_WORKER_DIR=folder)
+    started = bakery_command("worker", "start", "--json", env=env, timeout=300)
+    assert started.returncode == 0, started.stderr
+    try:
+        yield env
+    finally:
+        bakery_command("worker", "stop", env=env, timeout=60)
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+@pytest.fixture
+def worker_env():
+    """The environment of commands served by a resident worker of this test's own (started
+    before the test, stopped after it): a folder of its own, so no other worker is reached."""
+    with _worker() as env:
+        yield env
+
+
+@pytest.fixture(scope="module")
+def shared_worker_env():
+    """As ``worker_env``, one worker for the tests of a module (that leave it running)."""
+    with _worker() as env:
+        yield env
 
 
 @dataclass

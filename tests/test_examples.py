@@ -180,7 +180,8 @@ def _run_line(command: str, cwd: Path, where: str, capsys) -> Path:
     for path in written(command):
         for old in family(cwd / path):
             old.unlink()               # what this command writes must come from it
-    if words[0] == "bakery" and not re.search(r"[|;&<>]", command):
+    if (words[0] == "bakery" and not re.search(r"[|;&<>]", command)
+            and os.environ.get("BAKERY_WORKER") != "on"):   # on: run by the suite's worker
         os.chdir(cwd)
         capsys.readouterr()
         try:

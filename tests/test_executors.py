@@ -1,6 +1,6 @@
 """Every op under every executor: the contained child (xatlas) starts in any process, and the
-demo and example recipes give the same bytes in process, in -j 2 worker processes, on Dask
-and restored from a shared cache."""
+demo and example recipes give the same bytes in process, in -j 2 worker processes, on Dask,
+restored from a shared cache and run by the resident worker."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import shutil
 from pathlib import Path
 
 import pytest
+from conftest import bakery_command, worker_status
 
 from bakery.contain import run_contained
 from bakery.errors import BakeError
@@ -81,13 +82,12 @@ def _baked(folder: Path) -> dict:
             for p in sorted(out.rglob("*")) if p.is_file()}
 
 
-def test_every_op_gives_the_same_bytes_in_process_in_workers_on_dask_and_from_the_cache(
-        tmp_path):
+def test_every_op_gives_the_same_bytes_under_every_executor(tmp_path, shared_worker_env):
     distributed = pytest.importorskip("distributed")
     ops = {p.op.name for r in RECIPES for p in load_recipe(ROOT / "recipes" / r).products.values()}
     assert ops == set(OPS), f"no shipped recipe runs {sorted(set(OPS) - ops)}"
     ways = {name: _copy_recipes(tmp_path / name)
-            for name in ("in_process", "workers", "dask", "cache")}
+            for name in ("in_process", "workers", "dask", "cache", "resident")}
     cache = tmp_path / "shared-cache"
 
     def bake(folder: Path, status=Status.RAN, **how) -> None:
@@ -109,9 +109,14 @@ def test_every_op_gives_the_same_bytes_in_process_in_workers_on_dask_and_from_th
                                      dashboard_address=None,
                                      local_directory=tmp_path / "workers") as cluster:
         bake(ways["dask"], executor="dask", scheduler=cluster.scheduler_address)
+    for name in RECIPES:   # as a user runs them: ``bakery bake``, served by the worker
+        res = bakery_command("bake", name, "-q", env=shared_worker_env,
+                             cwd=ways["resident"], timeout=900)
+        assert res.returncode == 0, (name, res.stderr)
+    assert worker_status(shared_worker_env)["served"] >= len(RECIPES)
     want = _baked(ways["in_process"])
     assert len(want) > 30
-    for way in ("workers", "dask", "cache"):
+    for way in ("workers", "dask", "cache", "resident"):
         got = _baked(ways[way])
         assert sorted(got) == sorted(want), way
         differ = [name for name in want if got[name] != want[name]]

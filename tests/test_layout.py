@@ -4,7 +4,7 @@
    a private module (``import a._b``, ``from a import _b``, ``from a._b import c``) in
    ``bakery/``. What a module shares is public; what it keeps to itself stays inside it.
    Allowed (:data:`PRIVATE_ALLOWED`): ``__future__``; ``bakery._startup``, imported first
-   by the two entry points (it must run before anything else); the stdlib's ``_signal``
+   by the three entry points (it must run before anything else); the stdlib's ``_signal``
    (``bakery._startup`` needs it before ``signal`` can be imported); and the numba kernel
    modules, each imported only by the one module that owns it and wraps it in a public API
    (``_kernels`` by ``ops/raster.py``, ``_mikktspace`` by ``ops/tangents.py``,
@@ -29,6 +29,7 @@ ROOT = Path(__file__).resolve().parent.parent / "bakery"
 PRIVATE_ALLOWED = {
     ("bakery/cli.py", "bakery._startup"),
     ("bakery/__main__.py", "bakery._startup"),
+    ("bakery/worker/client.py", "bakery._startup"),
     ("bakery/_startup.py", "_signal"),
     ("bakery/ops/raster.py", "bakery.ops._kernels"),
     ("bakery/ops/tangents.py", "bakery.ops._mikktspace"),

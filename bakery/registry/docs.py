@@ -36,7 +36,8 @@ ROOT = Path(__file__).resolve().parents[2]
 NAV_BEGIN, NAV_END = "# begin generated commands", "# end generated commands"
 
 #: The commands that are not ops, in the order the index lists them.
-OTHER_COMMANDS = ("bake", "plan", "clean", "test", "schema", "info", "cache", "bench")
+OTHER_COMMANDS = ("bake", "plan", "clean", "test", "schema", "info", "cache", "worker",
+                  "bench")
 #: The commands that read a recipe (they can exit 3).
 RECIPE_COMMANDS = ("bake", "plan", "clean", "test")
 

@@ -45,4 +45,9 @@ COMMAND_EXAMPLES: dict[str, tuple[Example, ...]] = {
         Example("bakery cache gc out/cache --max-size 100M",
                 "Shrinks that cache to at most 100 MB, least recently used entries first."),
     ),
+    "worker": (
+        Example("bakery worker status",
+                "Shows whether a resident worker serves this install: its process, the "
+                "commands it has served, the kernels it holds and its memory."),
+    ),
 }

@@ -1,0 +1,208 @@
+"""The ``bakery`` command's entry point: hand the command to the resident worker, or run it
+in this process.
+
+Standard library only until the command runs in process: a command the worker serves costs
+this process an interpreter start and a socket, not numpy, OpenImageIO or numba.
+:mod:`bakery.worker` describes the whole arrangement.
+"""
+
+from __future__ import annotations
+
+import bakery._startup  # noqa: F401 -- first: a Ctrl-C while starting exits 130
+
+# isort: split
+import os
+import signal
+import socket
+import sys
+import time
+
+from bakery.worker import identity, protocol
+
+#: Seconds the worker has to accept a request before the command runs in process instead.
+ANSWER_S = 10.0
+
+#: Seconds a start of the worker may take before another command may start one again.
+STARTING_S = 120.0
+
+#: Values of ``BAKERY_WORKER`` that run every command in its own process.
+OFF_VALUES = ("off", "0", "no", "false")
+
+#: The signals a client forwards to the command running in the worker.
+FORWARDED = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+
+
+def enabled() -> bool:
+    """Whether commands go to the resident worker (``BAKERY_WORKER`` is not ``off``)."""
+    return os.environ.get("BAKERY_WORKER", "").strip().lower() not in OFF_VALUES
+
+
+def _command_name(args: list[str]) -> str | None:
+    """The first word of ``args`` that is not an option (nor ``--max-samples``' value)."""
+    skip = False
+    for arg in args:
+        if skip:
+            skip = False
+        elif arg == "--max-samples":
+            skip = True
+        elif not arg.startswith("-"):
+            return arg
+    return None
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Run ``bakery ARGS``: through the worker when one serves this install, else in this
+    process (starting a worker in the background for the commands that follow)."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    code = None
+    if enabled() and _command_name(args) != "worker":
+        code = run_in_worker(args)
+    if code is None:
+        from bakery.cli import main as run_here
+
+        run_here(args)   # exits
+    sys.exit(code)
+
+
+def _connect(path: str) -> socket.socket | None:
+    sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    sock.settimeout(ANSWER_S)
+    try:
+        sock.connect(path)
+    except OSError:
+        sock.close()
+        return None
+    return sock
+
+
+def _stdio() -> tuple[list[int], list[bool], list[list[str | None]]]:
+    """The standard descriptors that are open, which of 0, 1, 2 they are, and each text
+    stream's encoding and error handler (the child's streams are made alike)."""
+    fds, present, text = [], [], []
+    for fd, stream in ((0, sys.stdin), (1, sys.stdout), (2, sys.stderr)):
+        try:
+            os.fstat(fd)
+        except OSError:
+            present.append(False)
+        else:
+            present.append(True)
+            fds.append(fd)
+        text.append([getattr(stream, "encoding", None), getattr(stream, "errors", None)])
+    return fds, present, text
+
+
+def run_in_worker(args: list[str]) -> int | None:
+    """The exit code of ``bakery ARGS`` run by the worker, or None when the worker cannot
+    serve it (none runs, it does not answer, refuses or dies first): then the caller runs
+    the command itself. Signals that arrive meanwhile are forwarded to the command."""
+    try:
+        base = identity.private_folder(identity.folder())
+    except identity.FolderNotPrivate as exc:
+        sys.stderr.write(f"bakery: warning: the resident worker is not used: {exc}\n"
+                         "  hint: remove that folder, or set BAKERY_WORKER_DIR to a folder "
+                         "of your own\n")
+        return None
+    except OSError:
+        return None
+    path = identity.socket_path(base)
+    sock = _connect(path)
+    if sock is None:
+        start_worker(path)
+        return None
+    with sock:
+        fds, present, text = _stdio()
+        request = {"op": "run", "identity": identity.identity(), "argv": args,
+                   "cwd": os.getcwd(), "env": dict(os.environ), "umask": _umask(),
+                   "stdio": present, "text": text}
+        try:
+            protocol.send(sock, request, fds)
+            reader = protocol.Reader(sock)
+            answer = reader.next()
+        except (OSError, protocol.ProtocolError):
+            return None
+        if not answer.get("accepted"):
+            if answer.get("reason") == "identity":   # that worker now exits: start ours
+                start_worker(path, wait_free=True)
+            return None
+        sock.settimeout(None)
+        return _follow(reader)
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _follow(reader: protocol.Reader) -> int | None:
+    """Wait for the command's end, forwarding signals to it; None when the worker died
+    before the command finished (no signal of ours stopped it)."""
+    child = {"pid": None, "signal": None}
+
+    def forward(signum, _frame):
+        child["signal"] = signum
+        if child["pid"] is None:   # still waiting for a free core: nothing started
+            sys.stderr.write("bakery: " + ("interrupted" if signum == signal.SIGINT
+                                           else "terminated") + "\n")
+            raise SystemExit(128 + signum)
+        try:
+            os.kill(child["pid"], signum)
+        except OSError:
+            pass
+
+    for signum in FORWARDED:
+        if signal.getsignal(signum) != signal.SIG_IGN:
+            signal.signal(signum, forward)
+    while True:
+        try:
+            message = reader.next()
+        except (OSError, protocol.ProtocolError):
+            if child["signal"] is not None:
+                return 128 + child["signal"]
+            if child["pid"] is not None:
+                sys.stderr.write("bakery: warning: the resident worker stopped before the "
+                                 "command finished; running it in this process\n")
+            return None
+        if "pid" in message:
+            child["pid"] = int(message["pid"])
+        elif "exit" in message:
+            return int(message["exit"])
+
+
+def start_worker(path: str, wait_free: bool = False) -> bool:
+    """Start a worker for ``path`` in the background, unless another command is starting
+    one; True when this call started it. ``wait_free``: first give a replaced worker a
+    moment to free the socket."""
+    import subprocess
+
+    lock = path + ".starting"
+    try:
+        age = time.time() - os.stat(lock).st_mtime
+    except OSError:
+        age = None
+    if age is not None:
+        if age < STARTING_S:
+            return False
+        try:
+            os.unlink(lock)
+        except OSError:
+            return False
+    try:
+        os.close(os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o600))
+    except OSError:
+        return False
+    if wait_free:
+        for _ in range(50):
+            if not os.path.exists(path):
+                break
+            time.sleep(0.01)
+    log = path[:-len(".sock")] + ".log"
+    try:
+        with open(log, "wb") as out:
+            subprocess.Popen([sys.executable, "-m", "bakery.worker.server", path],
+                             stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT,
+                             cwd=os.path.dirname(path), start_new_session=True)
+    except OSError:
+        os.unlink(lock)
+        return False
+    return True

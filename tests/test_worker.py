@@ -1,0 +1,273 @@
+"""The resident worker: commands it serves give the bytes, messages and exit codes of their
+own process; it is private to its user, replaced when the code differs, and never the reason
+a command fails (it falls back to running in process)."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import socket
+import stat
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import bakery_command, worker_status
+
+from bakery.io.images import write_image
+from bakery.worker import client, identity, protocol
+
+_status = worker_status
+
+
+def test_worker_status_prints_json():
+    folder = tempfile.mkdtemp(prefix="bw-")
+    res = bakery_command("worker", "status", "--json", timeout=60,
+                         env=dict(os.environ, BAKERY_WORKER_DIR=folder))
+    assert res.returncode == 0, res.stderr
+    assert json.loads(res.stdout)["running"] is False
+    shutil.rmtree(folder)
+
+
+@pytest.mark.parametrize("args", [
+    ["--help"],
+    ["normal", "--help"],
+    ["normal", "missing.png", "-o", "n.png"],            # input error, exit 4
+    ["normal", "h.png", "-o", "n.png", "--scale", "x"],  # usage error, exit 2
+    ["normal", "h.png", "-o", "n.png", "--scale", "2"],  # a bake: its summary
+    ["plan", "nowhere.yaml"],
+])
+def test_a_command_prints_and_exits_as_in_its_own_process(tmp_path, shared_worker_env, args):
+    worker_env = shared_worker_env
+    h = np.linspace(0, 1, 32 * 32, dtype=np.float32).reshape(32, 32)
+    write_image(tmp_path / "h.png", h, depth="uint16")
+    off = dict(worker_env, BAKERY_WORKER="off")
+    here = bakery_command(*args, env=off, cwd=tmp_path, timeout=300)
+    (tmp_path / "n.png").unlink(missing_ok=True)
+    served = _status(worker_env)["served"]
+    there = bakery_command(*args, env=worker_env, cwd=tmp_path, timeout=300)
+    assert _status(worker_env)["served"] == served + 1   # the worker ran it
+    assert there.returncode == here.returncode
+    strip = (lambda text: "\n".join(line for line in text.splitlines()
+                                    if " s" not in line and "time" not in line))
+    assert strip(there.stdout) == strip(here.stdout)
+    assert strip(there.stderr) == strip(here.stderr)
+
+
+def test_files_are_written_in_the_callers_folder_with_its_umask(tmp_path, shared_worker_env):
+    worker_env = shared_worker_env
+    h = np.zeros((16, 16), np.float32)
+    write_image(tmp_path / "h.png", h, depth="uint16")
+    code = ("import os, runpy, sys; os.umask(0o077); sys.argv = ['bakery', 'normal', 'h.png',"
+            " '-o', 'n.png', '-q']; runpy.run_module('bakery', run_name='__main__')")
+    res = subprocess.run([sys.executable, "-c", code], cwd=tmp_path, env=worker_env,
+                         capture_output=True, text=True, timeout=300, check=False)
+    assert res.returncode == 0, res.stderr
+    assert stat.S_IMODE((tmp_path / "n.png").stat().st_mode) == 0o600
+    assert _status(worker_env)["served"] >= 1
+
+
+def _big_height(tmp_path) -> Path:
+    h = np.random.default_rng(0).random((4096, 4096), dtype=np.float32)
+    path = tmp_path / "h.exr"
+    write_image(path, h)
+    return path
+
+
+def _wait_for_busy(env, timeout=120.0) -> None:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if _status(env)["busy"]:
+            return
+        time.sleep(0.05)
+    raise AssertionError("the worker never ran the command")
+
+
+def _wait_until_idle(env, timeout=120.0) -> None:
+    deadline = time.monotonic() + timeout
+    while _status(env)["busy"] and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert _status(env)["busy"] == 0
+
+
+def test_a_ctrl_c_on_the_client_stops_the_command_in_the_worker(tmp_path, shared_worker_env):
+    worker_env = shared_worker_env
+    _big_height(tmp_path)
+    proc = subprocess.Popen([sys.executable, "-m", "bakery", "normal", "h.exr", "-o",
+                             "n.png"], cwd=tmp_path, env=worker_env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait_for_busy(worker_env)
+    proc.send_signal(signal.SIGINT)
+    _out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert "interrupted" in err
+    _wait_until_idle(worker_env)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["h.exr"]   # nothing half-written
+
+
+def test_a_client_that_goes_away_stops_its_command(tmp_path, shared_worker_env):
+    worker_env = shared_worker_env
+    _big_height(tmp_path)
+    proc = subprocess.Popen([sys.executable, "-m", "bakery", "normal", "h.exr", "-o",
+                             "n.png"], cwd=tmp_path, env=worker_env,
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    _wait_for_busy(worker_env)
+    proc.kill()
+    proc.wait(60)
+    _wait_until_idle(worker_env)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["h.exr"]
+
+
+def test_a_worker_that_dies_mid_command_does_not_fail_it(tmp_path, worker_env):
+    h = np.linspace(0, 1, 64 * 64, dtype=np.float32).reshape(64, 64)
+    write_image(tmp_path / "h.png", h, depth="uint16")
+    _big_height(tmp_path)
+    proc = subprocess.Popen([sys.executable, "-m", "bakery", "normal", "h.exr", "-o",
+                             "n.png"], cwd=tmp_path, env=worker_env,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    _wait_for_busy(worker_env)
+    worker = _status(worker_env)["pid"]
+    children = _children_of(worker)
+    assert children
+    for pid in [worker, *children]:   # the worker and the command's child
+        os.kill(pid, signal.SIGKILL)
+    _out, err = proc.communicate(timeout=600)
+    assert proc.returncode == 0, err
+    assert "running it in this process" in err
+    assert (tmp_path / "n.png").is_file()
+
+
+def _children_of(worker: int) -> list[int]:
+    """The worker's children (the commands it runs), from /proc."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if entry.name.isdigit():
+            try:
+                fields = (entry / "stat").read_text().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            if int(fields[1]) == worker:
+                found.append(int(entry.name))
+    return found
+
+
+def test_no_worker_runs_when_it_is_off(tmp_path):
+    folder = tempfile.mkdtemp(prefix="bw-")
+    env = dict(os.environ, BAKERY_WORKER="off", BAKERY_WORKER_DIR=folder)
+    res = bakery_command("--version", env=env, timeout=120)
+    assert res.returncode == 0
+    time.sleep(0.5)
+    assert os.listdir(folder) == []
+    shutil.rmtree(folder)
+
+
+def test_the_first_command_starts_a_worker_that_serves_the_next(tmp_path):
+    folder = tempfile.mkdtemp(prefix="bw-")
+    env = dict(os.environ, BAKERY_WORKER="on", BAKERY_WORKER_DIR=folder,
+               BAKERY_WORKER_IDLE="1")
+    try:
+        first = bakery_command("--version", env=env, timeout=120)
+        assert first.returncode == 0
+        deadline = time.monotonic() + 120
+        while not _status(env)["running"] and time.monotonic() < deadline:
+            time.sleep(0.1)
+        info = _status(env)
+        assert info["running"] and info["current"] and info["idle_s"] == 1.0
+        assert stat.S_IMODE(os.stat(folder).st_mode) == 0o700
+        assert stat.S_IMODE(os.stat(info["socket"]).st_mode) == 0o600
+        second = bakery_command("--version", env=env, timeout=120)
+        assert second.stdout == first.stdout
+        deadline = time.monotonic() + 60   # idle for a second: it exits
+        while _status(env)["running"] and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert not _status(env)["running"]
+    finally:
+        bakery_command("worker", "stop", env=env, timeout=60)
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def test_a_folder_others_can_open_is_not_used(tmp_path):
+    folder = tempfile.mkdtemp(prefix="bw-")
+    os.chmod(folder, 0o755)
+    env = dict(os.environ, BAKERY_WORKER="on", BAKERY_WORKER_DIR=folder)
+    res = bakery_command("--version", env=env, timeout=120)
+    assert res.returncode == 0
+    assert "the resident worker is not used" in res.stderr and "mode 755" in res.stderr
+    time.sleep(0.5)
+    assert os.listdir(folder) == []
+    shutil.rmtree(folder)
+
+
+@pytest.mark.skipif(os.getuid() != 0, reason="needs root to act as another user")
+def test_another_user_cannot_reach_the_socket(shared_worker_env):
+    path = _status(shared_worker_env)["socket"]
+    pid = os.fork()
+    if pid == 0:
+        code = 1
+        try:
+            os.setgid(65534)
+            os.setuid(65534)
+            sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+            try:
+                sock.connect(path)
+            except PermissionError:
+                code = 0
+        finally:
+            os._exit(code)
+    assert os.waitpid(pid, 0)[1] == 0
+
+
+def test_a_request_from_other_code_is_refused_and_the_worker_makes_way(worker_env):
+    path = _status(worker_env)["socket"]
+    with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as sock:
+        sock.settimeout(30)
+        sock.connect(path)
+        other = dict(identity.identity(), code="another install")
+        protocol.send(sock, {"op": "run", "identity": other, "argv": ["--version"],
+                             "cwd": "/", "env": {}, "umask": 0o022, "stdio": [False] * 3})
+        assert protocol.Reader(sock).next() == {"accepted": False, "reason": "identity"}
+    assert not os.path.exists(path)   # the socket goes at once: the next client starts anew
+    deadline = time.monotonic() + 30
+    while _status(worker_env)["running"] and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not _status(worker_env)["running"]
+
+
+def test_a_worker_that_does_not_answer_is_passed_by(tmp_path, monkeypatch):
+    folder = tempfile.mkdtemp(prefix="bw-")
+    monkeypatch.setenv("BAKERY_WORKER_DIR", folder)
+    monkeypatch.setattr(client, "ANSWER_S", 0.3)
+    mute = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    mute.bind(identity.socket_path(folder))
+    mute.listen(1)   # connects, never answers
+    try:
+        started = time.monotonic()
+        assert client.run_in_worker(["--version"]) is None   # the caller runs it itself
+        assert time.monotonic() - started < 30
+    finally:
+        mute.close()
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+@pytest.mark.parametrize(("text", "seconds"), [("", 600.0), ("90", 90.0), ("2m", 120.0),
+                                                ("1h", 3600.0), ("soon", 600.0),
+                                                ("-5", 600.0), ("0", 0.0)])
+def test_the_idle_time_reads_seconds_or_a_unit(text, seconds):
+    from bakery.worker.server import idle_seconds
+
+    assert idle_seconds(text) == seconds
+
+
+def test_the_worker_module_and_client_stay_light():
+    code = ("import sys, bakery.worker.client, bakery.worker.control\n"
+            "heavy = {'numpy', 'click', 'OpenImageIO', 'numba', 'yaml'} & set(sys.modules)\n"
+            "print(sorted(heavy))")
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                         check=False, timeout=120)
+    assert res.stdout.strip() == "[]", res.stderr
