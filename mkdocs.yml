@@ -16,6 +16,7 @@ nav:
   - Conventions: conventions.md
   - Recipes: recipes.md
   - Scale-out: scale-out.md
+  - The resident worker: worker.md
   - Formats: formats.md
   - Image-based lighting: ibl.md
   - High-to-low bakes: high-to-low.md

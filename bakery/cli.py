@@ -94,6 +94,7 @@ cli.params.extend(_global_params(hidden=False))
 
 
 def _emit_report(report, report_path: str | None, quiet: bool) -> None:
+    report.add_start_up()
     if report_path:
         from bakery.io.files import write_text
 

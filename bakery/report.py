@@ -5,7 +5,9 @@ writes as JSON. Settings include the defaults that were applied, so a user
 sees which border rule or filter actually ran. ``timings`` holds disjoint stages (each
 second counted once); ``wall_seconds`` is the whole bake, from the report's creation to
 its first rendering or JSON, so the summary's total is the run's and the stages'
-remainder shows as ``other``.
+remainder shows as ``other``. A command's report also counts its ``start-up`` (from the
+command's start to the report's creation: :meth:`Report.add_start_up`), so its total is the
+whole command as a user runs it.
 """
 
 from __future__ import annotations
@@ -33,6 +35,19 @@ class Report:
 
     def __post_init__(self) -> None:
         self._started = time.perf_counter()
+
+    def add_start_up(self) -> None:
+        """Count the command's start-up (interpreter, imports, the client's hand-over to the
+        resident worker: from the command's start to this report's creation) as the stage
+        ``start-up``, so ``wall_seconds`` is the whole command. Before :meth:`finish`."""
+        from bakery.clock import seconds_since_command_started
+
+        since = seconds_since_command_started()
+        if since is None or self.wall_seconds is not None or "start-up" in self.timings:
+            return
+        start_up = max(0.0, since - (time.perf_counter() - self._started))
+        self.timings = {"start-up": start_up, **self.timings}
+        self._started -= start_up
 
     @classmethod
     def of(cls, command: str, params) -> Report:

@@ -60,6 +60,30 @@ def test_a_command_prints_and_exits_as_in_its_own_process(tmp_path, shared_worke
     assert strip(there.stderr) == strip(here.stderr)
 
 
+@pytest.mark.parametrize("worker", ["off", "on"])
+def test_a_report_counts_the_whole_command_start_up_included(tmp_path, shared_worker_env,
+                                                             worker):
+    write_image(tmp_path / "h.png", np.zeros((16, 16), np.float32), depth="uint16")
+    env = dict(shared_worker_env, BAKERY_WORKER=worker)
+    started = time.perf_counter()
+    res = bakery_command("normal", "h.png", "-o", "n.png", "--report", "r.json", env=env,
+                         cwd=tmp_path, timeout=300)
+    elapsed = time.perf_counter() - started
+    assert res.returncode == 0, res.stderr
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert "start-up" in report["timings"]
+    assert 0 < report["timings"]["start-up"] < report["wall_seconds"] <= elapsed + 0.02
+    assert sum(report["timings"].values()) <= report["wall_seconds"] + 1e-6
+
+
+def test_a_program_calling_the_cli_counts_no_start_up(tmp_path, run_cli):
+    write_image(tmp_path / "h.png", np.zeros((16, 16), np.float32), depth="uint16")
+    res = run_cli("normal", tmp_path / "h.png", "-o", tmp_path / "n.png", "--report",
+                  tmp_path / "r.json")
+    assert res.code == 0, res.err
+    assert "start-up" not in json.loads((tmp_path / "r.json").read_text())["timings"]
+
+
 def test_files_are_written_in_the_callers_folder_with_its_umask(tmp_path, shared_worker_env):
     worker_env = shared_worker_env
     h = np.zeros((16, 16), np.float32)

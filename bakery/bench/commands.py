@@ -17,6 +17,11 @@ from bakery.errors import UsageError
 @click.group()
 def bench() -> None:
     """Benchmarks: time against a baseline measured in the same run, with errors."""
+    import os
+
+    # the bakery commands a benchmark runs are fresh processes unless it asks for the
+    # resident worker itself (bench pipeline)
+    os.environ["BAKERY_WORKER"] = "off"
 
 
 def _sizes(text: str) -> tuple[int, ...]:
@@ -173,6 +178,24 @@ def bench_transfer(size, level, ao_rays, json_path, plot_path):
 
     result = transfer.run(size, level, ao_rays, progress=lambda m: click.echo(m, err=True))
     _finish_bench(transfer, result, json_path, plot_path)
+
+
+@bench.command("pipeline")
+@click.option("--jobs", "-j", default=2, show_default=True, type=click.IntRange(1),
+              help="make -j N.")
+@click.option("--repeat", default=3, show_default=True, help="Runs per single command.")
+@click.option("--no-singles", is_flag=True, help="Only the Makefile pipeline.")
+@click.option("--json", "json_path", type=click.Path(), help="Write the results as JSON.")
+def bench_pipeline(jobs, repeat, no_singles, json_path):
+    """A Makefile of 200 bakery rules (make -j N) and single commands: worker off vs on."""
+    from bakery.bench import pipeline
+
+    try:
+        result = pipeline.run(jobs, repeat, not no_singles,
+                              progress=lambda m: click.echo(m, err=True))
+    except RuntimeError as exc:
+        raise UsageError(str(exc)) from None
+    _finish_bench(pipeline, result, json_path, None)
 
 
 @bench.command("memory")

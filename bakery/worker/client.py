@@ -17,6 +17,7 @@ import socket
 import sys
 import time
 
+from bakery import clock
 from bakery.worker import identity, protocol
 
 #: Seconds the worker has to accept a request before the command runs in process instead.
@@ -28,13 +29,20 @@ STARTING_S = 120.0
 #: Values of ``BAKERY_WORKER`` that run every command in its own process.
 OFF_VALUES = ("off", "0", "no", "false")
 
+#: Commands that always run in the command's own process: the worker's own, and the
+#: benchmarks (they time start-up and kernel loading themselves).
+IN_PROCESS = ("worker", "bench")
+
 #: The signals a client forwards to the command running in the worker.
 FORWARDED = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 
 def enabled() -> bool:
-    """Whether commands go to the resident worker (``BAKERY_WORKER`` is not ``off``)."""
-    return os.environ.get("BAKERY_WORKER", "").strip().lower() not in OFF_VALUES
+    """Whether commands go to the resident worker: ``BAKERY_WORKER`` is not ``off``, and the
+    system can pass open files over a socket, tell a peer's user and fork (Linux)."""
+    return (os.environ.get("BAKERY_WORKER", "").strip().lower() not in OFF_VALUES
+            and hasattr(socket, "SO_PEERCRED") and hasattr(socket, "AF_UNIX")
+            and hasattr(os, "fork"))
 
 
 def _command_name(args: list[str]) -> str | None:
@@ -55,11 +63,12 @@ def main(argv: list[str] | None = None) -> None:
     process (starting a worker in the background for the commands that follow)."""
     args = list(sys.argv[1:] if argv is None else argv)
     code = None
-    if enabled() and _command_name(args) != "worker":
+    if enabled() and _command_name(args) not in IN_PROCESS:
         code = run_in_worker(args)
     if code is None:
         from bakery.cli import main as run_here
 
+        clock.set_command_started(clock.process_started())   # its report's start-up
         run_here(args)   # exits
     sys.exit(code)
 
@@ -112,6 +121,7 @@ def run_in_worker(args: list[str]) -> int | None:
     with sock:
         fds, present, text = _stdio()
         request = {"op": "run", "identity": identity.identity(), "argv": args,
+                   "started": clock.process_started(),
                    "cwd": os.getcwd(), "env": dict(os.environ), "umask": _umask(),
                    "stdio": present, "text": text}
         try:

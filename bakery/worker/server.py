@@ -20,6 +20,7 @@ import struct
 import sys
 import time
 
+from bakery import clock
 from bakery.worker import identity, protocol
 
 #: Seconds without a request after which the worker exits, unless ``BAKERY_WORKER_IDLE``
@@ -375,6 +376,7 @@ def _child(conn: socket.socket, request: dict, fds: list[int], report_w: int,
         os.umask(int(request["umask"]))
         argv = list(request["argv"])
         sys.argv = ["bakery", *argv]
+        clock.set_command_started(request.get("started"))
         protocol.send(conn, {"pid": os.getpid()})
         _stop_when_client_leaves(conn)
         before = kernel_signatures()
