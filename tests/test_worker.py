@@ -295,3 +295,35 @@ def test_the_worker_module_and_client_stay_light():
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=False, timeout=120)
     assert res.stdout.strip() == "[]", res.stderr
+
+
+def test_commands_at_once_run_in_parallel_up_to_the_cores(tmp_path, worker_env):
+    _big_height(tmp_path)
+    jobs = _status(worker_env)["jobs"]
+    procs = [subprocess.Popen([sys.executable, "-m", "bakery", "normal", "h.exr", "-o",
+                               f"n{i}.png", "-q"], cwd=tmp_path, env=worker_env,
+                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+             for i in range(jobs + 1)]
+    most = 0
+    while any(p.poll() is None for p in procs):
+        info = _status(worker_env)
+        most = max(most, info["busy"])
+        assert info["busy"] <= jobs
+        time.sleep(0.02)
+    assert [p.returncode for p in procs] == [0] * (jobs + 1)
+    assert _status(worker_env)["served"] == jobs + 1
+    assert most >= min(2, jobs)
+    sums = {(tmp_path / f"n{i}.png").read_bytes() for i in range(jobs + 1)}
+    assert len(sums) == 1
+
+
+def test_sigterm_stops_the_worker_and_removes_its_socket(worker_env):
+    info = _status(worker_env)
+    os.kill(info["pid"], signal.SIGTERM)
+    deadline = time.monotonic() + 60
+    while os.path.exists(info["socket"]) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    assert not os.path.exists(info["socket"])
+    assert not _status(worker_env)["running"]
+    res = bakery_command("worker", "status", env=worker_env, timeout=60)
+    assert "no worker is running" in res.stdout

@@ -136,9 +136,10 @@ class Worker:
         self.children: dict[int, int] = {}          # pid -> read end of its report pipe
         self.queue: collections.deque = collections.deque()   # (conn, request, fds)
         self.to_learn: collections.deque = collections.deque()
-        self.last_request = time.monotonic()
+        self.last_activity = time.monotonic()
         self.listener: socket.socket | None = None
         self.wake_r, self.wake_w = os.pipe()
+        self.stop_requested = False
 
     # ------------------------------------------------------------------ lifetime
     def listen(self) -> bool:
@@ -183,10 +184,12 @@ class Worker:
             os.set_blocking(fd, False)
         signal.set_wakeup_fd(self.wake_w)
         signal.signal(signal.SIGCHLD, lambda *_: None)
-        signal.signal(signal.SIGTERM, lambda *_: self.release())
+        signal.signal(signal.SIGTERM, self.terminated)
         signal.signal(signal.SIGINT, signal.SIG_IGN)
         signal.signal(signal.SIGHUP, signal.SIG_IGN)
         while self.listener is not None or self.children:
+            if self.stop_requested:
+                self.release()
             self.reap()
             while self.queue and len(self.children) < self.jobs and self.listener is not None:
                 self.start(*self.queue.popleft())
@@ -216,15 +219,19 @@ class Worker:
                     conn.close()
         self.release()
 
+    def terminated(self, _signum, _frame) -> None:
+        """SIGTERM: stop serving (the wake-up pipe ends the wait; the loop releases)."""
+        self.stop_requested = True
+
     def timeout(self) -> float | None:
         if self.to_learn and not self.queue:
             return 0.0
         if self.children or self.queue:
             return None
-        return max(0.0, self.last_request + self.idle_s - time.monotonic())
+        return max(0.0, self.last_activity + self.idle_s - time.monotonic())
 
     def idle_over(self) -> bool:
-        return time.monotonic() >= self.last_request + self.idle_s
+        return time.monotonic() >= self.last_activity + self.idle_s
 
     # ------------------------------------------------------------------ requests
     def accept(self) -> None:
@@ -254,7 +261,7 @@ class Worker:
                 protocol.send(conn, {"accepted": False, "reason": "identity"})
                 self.release()   # another install or code: the client starts its own
             elif op == "run":   # a command (not a status) keeps the worker from idling out
-                self.last_request = time.monotonic()
+                self.last_activity = time.monotonic()
                 protocol.send(conn, {"accepted": True})
                 conn.settimeout(None)
                 self.queue.append((conn, request, fds))
@@ -292,6 +299,7 @@ class Worker:
                 return
             if pid == 0:
                 return
+            self.last_activity = time.monotonic()   # idle time counts from a command's end
             report = self.children.pop(pid, None)
             if report is not None:
                 self.read_report(report)
