@@ -77,7 +77,7 @@ def _makefile(folder: Path) -> int:
     for i in range(CUBES):
         targets.append(f"out/c{i}.exr")
         rules.append(f"out/c{i}.exr: sky{i}.exr\n\t$(BAKERY) cubemap sky{i}.exr -o $@ "
-                     "--size 64 -q\n")
+                     "--size 64 --layout hcross -q\n")
     text = (f"BAKERY = {bakery}\n.PHONY: all\nall: {' '.join(targets)}\n"
             f"{' '.join(targets)}: | out\nout:\n\tmkdir -p out\n" + "".join(rules))
     (folder / "Makefile").write_text(text)

@@ -1,8 +1,10 @@
 """The ``bakery`` command's entry point: hand the command to the resident worker, or run it
 in this process.
 
-Standard library only until the command runs in process: a command the worker serves costs
-this process an interpreter start and a socket, not numpy, OpenImageIO or numba.
+Standard library only until the command runs in process, and of it the C modules the
+interpreter holds (``_socket``, ``_signal``, ``marshal``: not ``socket``, ``signal`` or
+``json``, whose imports cost more than the rest of the hand-over): a command the worker serves
+costs this process an interpreter start and a socket, not numpy, OpenImageIO or numba.
 :mod:`bakery.worker` describes the whole arrangement.
 """
 
@@ -11,9 +13,9 @@ from __future__ import annotations
 import bakery._startup  # noqa: F401 -- first: a Ctrl-C while starting exits 130
 
 # isort: split
+import _signal as signal
+import _socket as socket
 import os
-import signal
-import socket
 import sys
 import time
 
@@ -73,7 +75,8 @@ def main(argv: list[str] | None = None) -> None:
     sys.exit(code)
 
 
-def _connect(path: str) -> socket.socket | None:
+def _connect(path: str):
+    """A socket connected to ``path`` (answers awaited :data:`ANSWER_S`), or None."""
     sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     sock.settimeout(ANSWER_S)
     try:
@@ -118,7 +121,7 @@ def run_in_worker(args: list[str]) -> int | None:
     if sock is None:
         start_worker(path)
         return None
-    with sock:
+    try:
         fds, present, text = _stdio()
         request = {"op": "run", "identity": identity.identity(), "argv": args,
                    "started": clock.process_started(),
@@ -136,6 +139,8 @@ def run_in_worker(args: list[str]) -> int | None:
             return None
         sock.settimeout(None)
         return _follow(reader)
+    finally:
+        sock.close()
 
 
 def _umask() -> int:

@@ -3,7 +3,7 @@ start it, or stop it. Standard library only."""
 
 from __future__ import annotations
 
-import socket
+import _socket as socket
 import time
 
 from bakery.worker import client, identity, protocol
@@ -20,13 +20,14 @@ def _ask(message: dict) -> dict | None:
         return None
     sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
     sock.settimeout(client.ANSWER_S)
-    with sock:
-        try:
-            sock.connect(identity.socket_path(base))
-            protocol.send(sock, message)
-            return protocol.Reader(sock).next()
-        except (OSError, protocol.ProtocolError):
-            return None
+    try:
+        sock.connect(identity.socket_path(base))
+        protocol.send(sock, message)
+        return protocol.Reader(sock).next()
+    except (OSError, protocol.ProtocolError):
+        return None
+    finally:
+        sock.close()
 
 
 def status() -> dict:

@@ -6,10 +6,10 @@ heavy.
 
 from __future__ import annotations
 
-import hashlib
 import os
 import stat
 import sys
+import zlib
 
 import bakery
 
@@ -58,8 +58,8 @@ def private_folder(path: str, create: bool = True) -> str:
 def install_key() -> str:
     """Sixteen hex digits naming this install (interpreter and package folder): one socket per
     install, so two virtual environments keep two workers."""
-    where = f"{sys.executable}\0{os.path.dirname(os.path.abspath(bakery.__file__))}"
-    return hashlib.sha256(where.encode()).hexdigest()[:16]
+    where = f"{sys.executable}\0{os.path.dirname(os.path.abspath(bakery.__file__))}".encode()
+    return f"{zlib.crc32(where):08x}{zlib.adler32(where):08x}"
 
 
 def socket_path(base: str | None = None) -> str:
@@ -67,12 +67,12 @@ def socket_path(base: str | None = None) -> str:
     return os.path.join(base or folder(), f"worker-{install_key()}.sock")
 
 
-def _code_digest() -> str:
-    """A digest of the installed bakery package: every file's path, size and modification
-    time (an edit, a reinstall or a checkout changes it), and of the site-packages folders
-    on ``sys.path`` (installing or removing a package changes their modification time)."""
+def _installed_code() -> str:
+    """The installed bakery package as text to compare: every file's path, size and
+    modification time (an edit, a reinstall or a checkout changes it), and the site-packages
+    folders on ``sys.path`` with theirs (installing or removing a package changes it)."""
     root = os.path.dirname(os.path.abspath(bakery.__file__))
-    digest = hashlib.sha256()
+    lines = []
     for folder_path, folders, files in os.walk(root):
         folders[:] = sorted(f for f in folders if f != "__pycache__")
         for name in sorted(files):
@@ -81,15 +81,15 @@ def _code_digest() -> str:
                 info = os.stat(path)
             except OSError:
                 continue
-            digest.update(f"{path}\0{info.st_size}\0{info.st_mtime_ns}\n".encode())
+            lines.append(f"{path} {info.st_size} {info.st_mtime_ns}")
     for entry in sys.path:
         if not entry.endswith(("site-packages", "dist-packages")):
             continue   # the script's or working folder: no installed code
         try:
-            digest.update(f"{entry}\0{os.stat(entry or '.').st_mtime_ns}\n".encode())
+            lines.append(f"{entry} {os.stat(entry).st_mtime_ns}")
         except OSError:
-            digest.update(f"{entry}\0-\n".encode())
-    return digest.hexdigest()
+            lines.append(f"{entry} -")
+    return "\n".join(lines)
 
 
 def identity() -> dict:
@@ -97,6 +97,6 @@ def identity() -> dict:
     version, the installed code, the interpreter and the import-time environment."""
     env = sorted((k, v) for k, v in os.environ.items() if k.startswith(IMPORT_TIME_PREFIXES))
     return {"version": bakery.__version__,
-            "code": _code_digest(),
+            "code": _installed_code(),
             "python": f"{sys.executable} {sys.version}",
-            "import_env": hashlib.sha256(repr(env).encode()).hexdigest()}
+            "import_env": "\n".join(f"{k}={v}" for k, v in env)}
