@@ -327,3 +327,21 @@ def test_sigterm_stops_the_worker_and_removes_its_socket(worker_env):
     assert not _status(worker_env)["running"]
     res = bakery_command("worker", "status", env=worker_env, timeout=60)
     assert "no worker is running" in res.stdout
+
+
+def test_the_pipeline_benchmark_runs_and_compares_bytes(monkeypatch):
+    import shutil as sh
+
+    from bakery.bench import pipeline
+
+    if sh.which("make") is None:
+        pytest.skip("make is not installed")
+    monkeypatch.setattr(pipeline, "NORMALS", 3)
+    monkeypatch.setattr(pipeline, "OBJECTS", 1)
+    monkeypatch.setattr(pipeline, "CUBES", 1)
+    result = pipeline.run(jobs=2, singles=False)
+    p = result["pipeline"]
+    assert p["rules"] == 5 and p["outputs"] == 5 and p["identical"] is True
+    assert min(p["off_s"], p["cold_s"], p["warm_s"]) > 0
+    table = pipeline.render(result)
+    assert "worker on, warm" in table and "byte-identical to the worker-off run: yes" in table
