@@ -42,6 +42,154 @@ def test_a_failing_verification_leaves_the_older_file(tmp_path):
     assert not [p for p in tmp_path.iterdir() if is_temp_name(p.name)]
 
 
+def _damage_after_fsync(monkeypatch, how: str) -> None:
+    """Make every file damaged on its way to the disk, as the read-back after ``fsync``
+    sees it: ``short`` loses its last byte (a write cut short), ``flip`` flips a bit in
+    its middle, ``long`` gains a byte."""
+    from bakery.io import files
+
+    real = files._fsync_path
+
+    def damaged(path, directory=False):
+        real(path, directory)
+        if directory or not files.is_temp_name(Path(path).name):
+            return
+        data = bytearray(Path(path).read_bytes())
+        if how == "short":
+            del data[-1]
+        elif how == "long":
+            data.append(0)
+        else:
+            data[len(data) // 2] ^= 0x10
+        Path(path).write_bytes(bytes(data))
+
+    monkeypatch.setattr(files, "_fsync_path", damaged)
+
+
+def _writers():
+    from support import uv_sphere
+
+    from bakery.io.gltf import write_tangent_glb
+    from bakery.io.meshes import save_mesh
+    from bakery.io.textures import Texture
+
+    rng = np.random.default_rng(5)
+    rgb = rng.random((64, 48, 3), dtype=np.float32)
+    mesh = uv_sphere(8, 4)
+    n = len(mesh.positions)
+    tex = Texture("rgba8", 4, 4, 1, [[rng.integers(0, 255, (4, 4, 4), np.uint8).tobytes()]])
+    return {
+        "png8 (fpng)": ("n.png", lambda p: images.write_image(p, rgb)),
+        "png16 (bakery)": ("n.png", lambda p: images.write_image(p, rgb, depth="uint16")),
+        "png zlib": ("n.png", lambda p: images.write_image(p, rgb, compression="9")),
+        "jpeg": ("n.jpg", lambda p: images.write_image(p, rgb)),
+        "ktx2": ("n.ktx2", lambda p: images.write_texture(p, tex)),
+        "dds": ("n.dds", lambda p: images.write_texture(p, tex)),
+        "obj": ("m.obj", lambda p: save_mesh(p, mesh)),
+        "glb": ("m.glb", lambda p: write_tangent_glb(
+            p, positions=mesh.positions, normals=mesh.normals, uvs=mesh.uvs,
+            tangents=np.tile(np.float32([1, 0, 0]), (n, 1)), signs=np.ones(n, np.float32),
+            faces=mesh.faces, name="m")),
+        "text": ("r.json", lambda p: write_text(p, '{"a": 1}\n')),
+    }
+
+
+@pytest.mark.parametrize("how", ["short", "flip", "long"])
+@pytest.mark.parametrize("writer", list(_writers()))
+def test_bytes_that_read_back_different_are_refused(tmp_path, monkeypatch, writer, how):
+    name, write = _writers()[writer]
+    target = tmp_path / name
+    target.write_bytes(b"the older good file")
+    _damage_after_fsync(monkeypatch, how)
+    expected = {"short": r"only \d+ of \d+ bytes reached the disk",
+                "long": r"the file reads back as \d+ bytes, \d+ were written",
+                "flip": r"reads back different from the bytes written \(first at byte \d+"}
+    with pytest.raises(OutputError, match=expected[how]) as err:
+        write(target)
+    assert err.value.exit_code == 6 and str(target) in str(err.value)
+    assert target.read_bytes() == b"the older good file"
+    assert not [p for p in tmp_path.iterdir() if is_temp_name(p.name)]
+
+
+def test_a_flipped_byte_is_found_where_it_is(tmp_path):
+    from bakery.io.files import COMPARE_BLOCK, first_difference
+
+    data = bytes(range(256)) * (3 * COMPARE_BLOCK // 256 + 7)
+    chunks = [data[:1000], memoryview(data)[1000:COMPARE_BLOCK + 5], data[COMPARE_BLOCK + 5:]]
+    path = tmp_path / "f.bin"
+    path.write_bytes(data)
+    assert first_difference(path, chunks) is None
+    for at in (0, 999, 1000, COMPARE_BLOCK + 4, COMPARE_BLOCK + 5, len(data) - 1):
+        damaged = bytearray(data)
+        damaged[at] ^= 1
+        path.write_bytes(bytes(damaged))
+        assert first_difference(path, chunks) == at
+    path.write_bytes(data[:-3])
+    assert first_difference(path, chunks) == len(data) - 3
+    path.write_bytes(data + b"x")
+    assert first_difference(path, chunks) == len(data)
+
+
+def test_a_corrupt_write_is_exit_6_and_keeps_the_older_map(tmp_path, run_cli, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    _height(tmp_path)
+    Path("n.png").write_bytes(b"old")
+    _damage_after_fsync(monkeypatch, "flip")
+    res = run_cli("normal", "h.png", "-o", "n.png", "-q")
+    assert res.code == 6, res.err
+    assert "n.png" in res.err and "reads back different" in res.err
+    assert Path("n.png").read_bytes() == b"old"
+    assert not [p for p in tmp_path.iterdir() if is_temp_name(p.name)]
+
+
+@pytest.mark.parametrize("name, kwargs", [
+    ("o.exr", {}), ("o.exr", {"depth": "float", "compression": "none"}),
+    ("o.tif", {"depth": "uint16"}), ("o.hdr", {}),
+    ("o.png", {"attributes": {"Software": "x"}}),   # OpenImageIO's own PNG writer
+])
+def test_a_truncated_file_from_openimageio_is_refused(tmp_path, monkeypatch, name, kwargs):
+    """What OpenImageIO writes itself is checked by its header and its last row or tile
+    (a PNG by its chunks' CRCs): a file cut short on its way to the disk is refused."""
+    from bakery.io import files
+
+    real = files._fsync_path
+    cut = {"at": 0.0}
+
+    def truncate(path, directory=False):
+        real(path, directory)
+        if not directory and files.is_temp_name(Path(path).name):
+            os.truncate(path, int(os.path.getsize(path) * cut["at"]))
+
+    monkeypatch.setattr(files, "_fsync_path", truncate)
+    pixels = np.random.default_rng(2).random((96, 80, 3), dtype=np.float32)
+    target = tmp_path / name
+    for at in (0.999, 0.9, 0.5, 0.1):
+        target.write_bytes(b"old")
+        cut["at"] = at
+        with pytest.raises(OutputError, match="damaged|does not read back|missing") as err:
+            images.write_image(target, pixels, **kwargs)
+        assert err.value.exit_code == 6
+        assert target.read_bytes() == b"old"
+    assert not [p for p in tmp_path.iterdir() if is_temp_name(p.name)]
+
+
+def test_a_truncated_mip_chain_is_refused(tmp_path, monkeypatch):
+    from bakery.io import files
+
+    real = files._fsync_path
+
+    def truncate(path, directory=False):
+        real(path, directory)
+        if not directory and files.is_temp_name(Path(path).name):
+            os.truncate(path, os.path.getsize(path) - 100)
+
+    monkeypatch.setattr(files, "_fsync_path", truncate)
+    level = np.random.default_rng(3).random((128, 128, 3), dtype=np.float32)
+    with pytest.raises(OutputError, match="damaged"):
+        images.write_image_chain(tmp_path / "c.exr", [level, level[::2, ::2], level[::4, ::4]])
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_an_exception_while_writing_removes_the_temporary_file(tmp_path):
     with pytest.raises(RuntimeError), AtomicFile(tmp_path / "t.bin") as tmp:
         Path(tmp).write_bytes(b"half")

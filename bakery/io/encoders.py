@@ -7,15 +7,21 @@ type, colour-space tag, compression). :func:`write_encoded` runs one of these en
 
 * PNG: fpng for 8-bit RGB and RGBA at the ``fast`` and ``default`` compressions, else
   bakery's own encoder (:mod:`bakery.io.png`: deflate on every core, ISA-L or zlib), as
-  :func:`png_encoder` chooses; both encode in memory and Python writes the bytes;
+  :func:`png_encoder` chooses; both encode in memory;
 * JPEG: Pillow, at :data:`JPEG_QUALITY`, 4:2:0, encoded in memory;
-* everything else (and a PNG whose caller sets header attributes): OpenImageIO.
+* everything else (and a PNG whose caller sets header attributes): OpenImageIO, which
+  writes the file itself.
 
 :func:`write_encoded` writes through :class:`~bakery.io.files.AtomicFile`: the bytes go to
-a temporary file in the target's folder, are read back (every part's size and channels;
-for :data:`READ_BACK_FORMATS` that OpenImageIO wrote, every pixel) and only then replace
-the target. A failure is an :class:`~bakery.errors.OutputError` (exit 6) and leaves the
-older file intact.
+a temporary file in the target's folder and are ``fsync``-ed, then checked, and only then
+replace the target. Bytes encoded in memory are written by Python (whose writes raise on a
+full disk) and read back and compared with the encoded buffer byte for byte. A file that
+OpenImageIO wrote (EXR, TIFF, HDR, ...) is checked where that is cheap and still catches a
+truncated file: its header read back (every part's size and channels) and the last row or
+tile of every part and mip level decoded (its chunk lies at the end of the file); a PNG
+from OpenImageIO's writer, which reports success on a full disk, has every chunk's CRC
+checked and must end with its IEND chunk (:func:`bakery.io.png.check_png_file`). A failure
+is an :class:`~bakery.errors.OutputError` (exit 6) and leaves the older file intact.
 """
 
 from __future__ import annotations
@@ -25,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from bakery.errors import OutputError
-from bakery.io.files import AtomicFile
+from bakery.io.files import AtomicFile, write_chunks
 from bakery.io.native import quiet_native
 from bakery.io.oiio import error_text, last_error, load_oiio
 from bakery.values import COMPRESSION_PROFILES
@@ -36,13 +42,7 @@ LOSSY_FORMATS = ("jpeg", "webp", "hdr")
 JPEG_QUALITY = 98
 
 
-#: Formats whose OpenImageIO writer can report success on a failed write (a full disk): their
-#: files are decoded in full and compared with what was meant before they replace anything.
-#: The others report write errors; their files are checked by header (parts, sizes, channels),
-#: as are PNGs that bakery encodes in memory and Python writes (fpng, bakery's encoder):
-#: Python's writes and ``fsync`` raise on a full disk.
-READ_BACK_FORMATS = ("png",)
-#: Encoders (``encoder`` of :func:`write_encoded`) whose bytes Python writes.
+#: Encoders (``encoder`` of :func:`write_encoded`) whose bytes Python writes, with JPEG's.
 PYTHON_WRITTEN = ("fpng", "png")
 
 
@@ -57,19 +57,48 @@ def open_written(oiio, tmp: str, path: Path, config=None):
     return inp
 
 
-def _verify_written(tmp: str, path: Path, fmt: str, parts: list[tuple[np.ndarray, object]],
-                    lossless: bool, encoder: str = "") -> None:
-    """Read back what was written to ``tmp``: every part's size and channels, and for the
-    formats of :data:`READ_BACK_FORMATS` that OpenImageIO wrote every pixel, equal to what
-    was meant. OpenImageIO's PNG writer reports success on a full disk; this is where such
-    a file is caught."""
-    full = fmt in READ_BACK_FORMATS and encoder not in PYTHON_WRITTEN
+def read_last_chunk(inp, subimage: int, miplevel: int, path: Path) -> None:
+    """Decode the last row (scanline files) or the last tile (tiled files) of the open
+    file's ``subimage`` at ``miplevel``; :class:`OutputError` when it cannot be read (the
+    file ends early: a truncated write)."""
+    spec = inp.spec()
+    if spec.tile_width > 0:
+        x = spec.x + (spec.width - 1) // spec.tile_width * spec.tile_width
+        y = spec.y + (spec.height - 1) // spec.tile_height * spec.tile_height
+        got = inp.read_tiles(subimage, miplevel, x, spec.x + spec.width, y,
+                             spec.y + spec.height, spec.z, spec.z + 1, 0, spec.nchannels,
+                             "float")
+    else:
+        y = spec.y + spec.height - 1
+        got = inp.read_scanlines(subimage, miplevel, y, y + 1, spec.z, 0, spec.nchannels,
+                                 "float")
+    if got is None or inp.has_error:
+        msg = " ".join((error_text(inp) or "").split())
+        raise OutputError(f"cannot write {path}: the written file is damaged "
+                          f"({msg or 'truncated'})",
+                          hint="is the disk full? The older file (if any) is intact")
+
+
+def _verify_written(tmp: str, path: Path, fmt: str,
+                    parts: list[tuple[np.ndarray, object]]) -> None:
+    """Check what OpenImageIO wrote to ``tmp``: every part's size and channels as meant,
+    and every part's last row or tile decoded (:func:`read_last_chunk`); a PNG has every
+    chunk's CRC checked too (OpenImageIO's PNG writer reports success on a full disk)."""
+    if fmt == "png":
+        from bakery.io.png import PNGFileError, check_png_file
+
+        try:
+            check_png_file(tmp)
+        except PNGFileError as exc:
+            raise OutputError(f"cannot write {path}: the written file is damaged ({exc})",
+                              hint="is the disk full? The older file (if any) is intact") \
+                from None
     oiio = load_oiio()
     config = oiio.ImageSpec()
     config.attribute("oiio:UnassociatedAlpha", 1)
     inp = open_written(oiio, tmp, path, config)
     try:
-        for i, (data, spec) in enumerate(parts):
+        for i, (_, spec) in enumerate(parts):
             if not inp.seek_subimage(i, 0):
                 raise OutputError(f"cannot write {path}: part {i} is missing from the file",
                                   hint="is the disk full?")
@@ -78,50 +107,42 @@ def _verify_written(tmp: str, path: Path, fmt: str, parts: list[tuple[np.ndarray
                                                           spec.nchannels):
                 raise OutputError(f"cannot write {path}: the file reads back as "
                                   f"{got.width}x{got.height}x{got.nchannels}")
-            if not full:
-                continue
-            back = inp.read_image(i, 0, 0, spec.nchannels, str(data.dtype) if lossless
-                                  else "float")
-            if back is None or inp.has_error:
-                msg = error_text(inp) or error_text(oiio)
-                raise OutputError(f"cannot write {path}: the written file is damaged "
-                                  f"({' '.join(msg.split()) or 'truncated'})",
-                                  hint="is the disk full? The older file (if any) is intact")
-            if lossless and not np.array_equal(np.asarray(back).reshape(data.shape), data):
-                raise OutputError(f"cannot write {path}: the pixels read back differ from "
-                                  "those written", hint="this is a bug; please report it")
+            if fmt != "png":      # the CRCs above cover a PNG's every byte
+                read_last_chunk(inp, i, 0, path)
     finally:
         inp.close()
 
 
 def write_encoded(path: Path, fmt: str, parts: list[tuple[np.ndarray, object]],
-                  lossless: bool = True, encoder: str = "",
-                  png_deflate: tuple[str, int] = ("zlib", 6),
+                  encoder: str = "", png_deflate: tuple[str, int] = ("zlib", 6),
                   colorspace: str = "data") -> None:
-    """Encode ``parts`` (data, spec) into one file through :class:`AtomicFile`, checking the
-    encoder's status at every step and reading the result back before it replaces ``path``.
-    ``encoder`` ``fpng`` / ``png`` take a PNG through fpng / bakery's encoder (with
-    ``png_deflate``: the deflate and its level), tagged ``colorspace``; anything else
-    goes through OpenImageIO."""
-    lossless = lossless and fmt not in LOSSY_FORMATS
-
-    def verify(tmp: str) -> None:
-        _verify_written(tmp, path, fmt, parts, lossless, encoder)
-
-    with quiet_native(), AtomicFile(path, verify) as tmp:
+    """Encode ``parts`` (data, spec) into one file through :class:`AtomicFile` (see the
+    module docs for what is checked before it replaces ``path``). ``encoder`` ``fpng`` /
+    ``png`` take a PNG through fpng / bakery's encoder (with ``png_deflate``: the deflate
+    and its level), tagged ``colorspace``; JPEG goes through Pillow; anything else
+    through OpenImageIO."""
+    with quiet_native():
         if fmt == "jpeg":
-            _encode_jpeg(tmp, path, parts)
+            chunks = _encode_jpeg(path, parts)
         elif encoder == "fpng":
-            _encode_fpng(tmp, path, parts, colorspace)
+            chunks = _encode_fpng(parts, colorspace)
         elif encoder == "png":
-            _encode_png(tmp, path, parts, *png_deflate, colorspace)
+            chunks = _encode_png(parts, *png_deflate, colorspace)
         else:
-            _encode(tmp, path, fmt, parts)
+            def verify(tmp: str) -> None:
+                _verify_written(tmp, path, fmt, parts)
+
+            with AtomicFile(path, verify) as tmp:
+                _encode(tmp, path, fmt, parts)
+            return
+        writer = AtomicFile(path, expected=chunks)
+        with writer as tmp:
+            write_chunks(tmp, path, chunks)
 
 
-def _encode_jpeg(tmp: str, path: Path, parts: list[tuple[np.ndarray, object]]) -> None:
-    """JPEG through Pillow, encoded in memory and written by Python, whose write errors are
-    errors: libjpeg inside OpenImageIO calls exit() when its output fails (a full disk)."""
+def _encode_jpeg(path: Path, parts: list[tuple[np.ndarray, object]]) -> list:
+    """JPEG bytes through Pillow, encoded in memory (libjpeg inside OpenImageIO calls
+    exit() when its output fails: a full disk)."""
     import io
 
     from PIL import Image
@@ -133,12 +154,7 @@ def _encode_jpeg(tmp: str, path: Path, parts: list[tuple[np.ndarray, object]]) -
     image = Image.fromarray(data[..., 0] if data.shape[2] == 1 else data)
     buf = io.BytesIO()
     image.save(buf, format="JPEG", quality=JPEG_QUALITY, subsampling="4:2:0", optimize=False)
-    try:
-        with open(tmp, "wb") as f:
-            f.write(buf.getvalue())
-    except OSError as exc:
-        raise OutputError(f"cannot write {path}: {exc.strerror}",
-                          hint="is the disk full? The older file (if any) is intact") from exc
+    return [buf.getvalue()]
 
 
 def png_encoder(data: np.ndarray, compression: str | None) -> tuple[str, str, int]:
@@ -166,38 +182,28 @@ def png_encoder(data: np.ndarray, compression: str | None) -> tuple[str, str, in
     return "png", deflate, level
 
 
-def _write_bytes(tmp: str, path: Path, encoded: bytes | list[bytes]) -> None:
-    try:
-        with open(tmp, "wb") as f:
-            f.writelines([encoded] if isinstance(encoded, bytes) else encoded)
-    except OSError as exc:
-        raise OutputError(f"cannot write {path}: {exc.strerror}",
-                          hint="is the disk full? The older file (if any) is intact") from exc
-
-
-def _encode_png(tmp: str, path: Path, parts: list[tuple[np.ndarray, object]],
-                deflate: str, level: int, colorspace: str) -> None:
-    """PNG through bakery's parallel encoder, in memory, written by Python."""
+def _encode_png(parts: list[tuple[np.ndarray, object]], deflate: str, level: int,
+                colorspace: str) -> list[bytes]:
+    """PNG bytes through bakery's parallel encoder, in memory (the file's chunks in order)."""
     from bakery.io.png import encode_png_chunks
     from bakery.ops.parallel import default_threads
 
     (data, _), = parts
-    _write_bytes(tmp, path, encode_png_chunks(data, level=level, colorspace=colorspace,
-                                              threads=default_threads(), deflate=deflate))
+    return encode_png_chunks(data, level=level, colorspace=colorspace,
+                             threads=default_threads(), deflate=deflate)
 
 
-def _encode_fpng(tmp: str, path: Path, parts: list[tuple[np.ndarray, object]],
-                 colorspace: str) -> None:
-    """8-bit RGB(A) PNG through fpng, encoded in memory and written by Python, with the
-    colour chunks OpenImageIO would write put after the header."""
+def _encode_fpng(parts: list[tuple[np.ndarray, object]], colorspace: str) -> list:
+    """8-bit RGB(A) PNG bytes through fpng, in memory, with the colour chunks OpenImageIO
+    would write put after the header (pieces of fpng's buffer: no copy of the file)."""
     import fpng
 
     from bakery.io.png import colour_chunks
 
     (data, _), = parts
-    encoded = fpng.from_ndarray(np.ascontiguousarray(data))
+    encoded = memoryview(fpng.from_ndarray(np.ascontiguousarray(data)))
     header = 8 + 25                      # signature, IHDR (13 bytes + length, type, CRC)
-    _write_bytes(tmp, path, encoded[:header] + colour_chunks(colorspace) + encoded[header:])
+    return [encoded[:header], colour_chunks(colorspace), encoded[header:]]
 
 
 def _encode(tmp: str, path: Path, fmt: str, parts: list[tuple[np.ndarray, object]]) -> bool:

@@ -6,9 +6,10 @@ Every file bakery writes goes through :class:`AtomicFile`:
    ``.{name}.{random}.partial{ext}`` (a short ``.bk{random}.partial{ext}``
    when the target's name is near the file-name limit);
 2. the writer's status is checked, the file is flushed and ``fsync``-ed, and
-   a ``verify`` callback may read it back (image writers decode what they
-   wrote: OpenImageIO's PNG and JPEG writers can fail silently on a full
-   disk);
+   then checked: where bakery holds the encoded bytes (``expected``: PNG, JPEG,
+   KTX2, DDS, meshes, reports...) the file is read back and compared with them
+   byte for byte (its size first); a ``verify`` callback checks what a library
+   wrote itself (:mod:`bakery.io.encoders`);
 3. only then is it renamed over the target (skipped when the target already
    holds the same bytes, so Make and Ninja can stop there), and the folder
    is ``fsync``-ed.
@@ -31,7 +32,7 @@ import re
 import secrets
 import stat
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from bakery.errors import OutputError, raise_if_interrupted
@@ -103,6 +104,97 @@ def same_bytes(a: str | os.PathLike, b: str | os.PathLike) -> bool:
                 return True
 
 
+#: Bytes-like pieces that make a file, in order (no joined copy of the whole file is made).
+Chunks = Sequence[bytes | bytearray | memoryview]
+#: Bytes read back at a time when a file is compared with what was meant.
+COMPARE_BLOCK = 1 << 22
+
+
+def chunks_size(chunks: Chunks) -> int:
+    """Total length in bytes of ``chunks``."""
+    return sum(memoryview(c).nbytes for c in chunks)
+
+
+def first_difference(path: str | os.PathLike, chunks: Chunks) -> int | None:
+    """The offset of the first byte where the file ``path`` differs from ``chunks`` joined
+    (its length when the file is longer, the file's length when it is shorter), or None
+    when it holds exactly those bytes. Read a block at a time, each compared with
+    ``memcmp``; raises ``OSError`` when the file cannot be read."""
+    offset = 0
+    with open(path, "rb", buffering=0) as f:
+        for chunk in chunks:
+            view = memoryview(chunk).cast("B")
+            pos = 0
+            while pos < len(view):
+                want = view[pos:pos + COMPARE_BLOCK]
+                got = _read_exactly(f, len(want))
+                if got != want:     # a bytearray compares with any buffer by memcmp
+                    return offset + pos + _common_prefix(got, want)
+                pos += len(want)
+            offset += len(view)
+        if f.read(1):
+            return offset
+    return None
+
+
+def _common_prefix(a: bytearray, b: memoryview) -> int:
+    """How many leading bytes ``a`` and ``b`` share (bisected with ``memcmp``)."""
+    lo, hi = 0, min(len(a), len(b))
+    view = memoryview(a)
+    while lo < hi:
+        mid = (lo + hi + 1) // 2
+        if view[lo:mid].tobytes() == b[lo:mid].tobytes():
+            lo = mid
+        else:
+            hi = mid - 1
+    return lo
+
+
+def _read_exactly(f, n: int) -> bytearray:
+    """Up to ``n`` bytes of the raw file ``f`` (fewer only at its end)."""
+    buf = bytearray(n)
+    view = memoryview(buf)
+    got = 0
+    while got < n:
+        k = f.readinto(view[got:])
+        if not k:
+            del view
+            del buf[got:]
+            break
+        got += k
+    return buf
+
+
+def same_as_chunks(path: str | os.PathLike, chunks: Chunks) -> bool:
+    """Whether the file ``path`` holds exactly ``chunks`` joined (False when missing)."""
+    try:
+        if os.path.getsize(path) != chunks_size(chunks):
+            return False
+        return first_difference(path, chunks) is None
+    except OSError:
+        return False
+
+
+def check_read_back(tmp: str | os.PathLike, chunks: Chunks, asked: str | os.PathLike) -> None:
+    """Refuse (:class:`OutputError`) the just-written, ``fsync``-ed file ``tmp`` unless it
+    reads back as exactly ``chunks``: its size first (a short write, a full disk), then
+    every byte (``asked``: the target named in the message)."""
+    want = chunks_size(chunks)
+    size = os.path.getsize(tmp)
+    if size != want:
+        raise OutputError(f"cannot write {asked}: only {size} of {want} bytes reached the disk"
+                          if size < want else
+                          f"cannot write {asked}: the file reads back as {size} bytes, "
+                          f"{want} were written",
+                          hint="is the disk full? The older file (if any) is intact")
+    where = first_difference(tmp, chunks)
+    if where is not None:
+        raise OutputError(f"cannot write {asked}: the file reads back different from the "
+                          f"bytes written (first at byte {where} of {want})",
+                          hint="the disk or file system is failing, or another program "
+                               "wrote to the file; the older file (if any) is intact")
+
+
 def _fsync_path(path: str | os.PathLike, directory: bool = False) -> None:
     fd = os.open(path, os.O_RDONLY | (getattr(os, "O_DIRECTORY", 0) if directory else 0))
     try:
@@ -144,16 +236,20 @@ def is_stream(path: str | os.PathLike) -> bool:
 class AtomicFile:
     """``with AtomicFile(target, verify=check) as tmp:`` write ``tmp``; see the module docs.
 
-    ``verify(tmp)`` runs after the file is complete and before it replaces the
-    target; it raises :class:`OutputError` when the file is not what was meant.
+    ``expected`` (the bytes-like pieces the file must hold, in order): after the file is
+    complete and ``fsync``-ed it is read back and compared with them
+    (:func:`check_read_back`). ``verify(tmp)`` runs after that, before the file replaces
+    the target; it raises :class:`OutputError` when the file is not what was meant.
     ``changed`` says afterwards whether the target's bytes changed.
     """
 
     def __init__(self, target: str | os.PathLike,
-                 verify: Callable[[str], None] | None = None):
+                 verify: Callable[[str], None] | None = None, *,
+                 expected: Chunks | None = None):
         self.asked = Path(target)
         self.target = resolve_target(target)
         self.verify = verify
+        self.expected = expected
         self.tmp: str | None = None
         self.changed = False
 
@@ -185,11 +281,14 @@ class AtomicFile:
             remove_quietly(self.tmp)
             return
         try:
+            _fsync_path(self.tmp)
+            if self.expected is not None:
+                check_read_back(self.tmp, self.expected, self.asked)
             if self.verify is not None:
                 self.verify(self.tmp)
-            _fsync_path(self.tmp)
             raise_if_interrupted()   # nothing is committed once a signal has arrived
-            if same_bytes(self.tmp, self.target):
+            if same_bytes(self.tmp, self.target) if self.expected is None else \
+                    same_as_chunks(self.target, self.expected):
                 os.unlink(self.tmp)
                 return
             umask = os.umask(0)
@@ -255,24 +354,25 @@ def remove_quietly(path: str | os.PathLike) -> None:
         pass
 
 
-def write_bytes_atomic(path: str | os.PathLike, data: bytes) -> bool:
-    """Write ``data`` to ``path`` atomically (checked, fsync-ed); returns whether it changed.
+def write_chunks(tmp: str, asked: str | os.PathLike, chunks: Chunks) -> None:
+    """Write ``chunks`` in order into the file ``tmp`` (an :class:`AtomicFile`'s), every
+    write's status checked (:class:`OutputError` naming ``asked``)."""
+    try:
+        with open(tmp, "wb") as f:
+            f.writelines(chunks)
+            f.flush()
+    except OSError as exc:
+        raise OutputError(f"cannot write {asked}: {exc.strerror}", hint=_hint(exc)) from exc
 
-    The written size is checked against ``len(data)``.
-    """
-    def verify(tmp: str) -> None:
-        if os.path.getsize(tmp) != len(data):
-            raise OutputError(f"cannot write {path}: only {os.path.getsize(tmp)} of "
-                              f"{len(data)} bytes reached the disk", hint="is the disk full?")
 
-    writer = AtomicFile(path, verify)
+def write_bytes_atomic(path: str | os.PathLike, data: bytes | Chunks) -> bool:
+    """Write ``data`` (bytes, or the bytes-like pieces of the file in order) to ``path``
+    atomically: written, ``fsync``-ed, read back and compared byte for byte
+    (:func:`check_read_back`) before it replaces anything; returns whether it changed."""
+    chunks = [data] if isinstance(data, (bytes, bytearray, memoryview)) else list(data)
+    writer = AtomicFile(path, expected=chunks)
     with writer as tmp:
-        try:
-            with open(tmp, "wb") as f:
-                f.write(data)
-                f.flush()
-        except OSError as exc:
-            raise OutputError(f"cannot write {path}: {exc.strerror}", hint=_hint(exc)) from exc
+        write_chunks(tmp, path, chunks)
     return writer.changed
 
 

@@ -46,6 +46,7 @@ from bakery.io.encoders import (
     PYTHON_WRITTEN,
     open_written,
     png_encoder,
+    read_last_chunk,
     write_encoded,
 )
 from bakery.io.files import AtomicFile
@@ -340,8 +341,9 @@ def _texture_info(path: Path, tex: Texture) -> ImageInfo:
 
 
 def write_texture(path: str | os.PathLike, tex: Texture, *, zstd_level: int | None = None) -> str:
-    """Write ``tex`` as KTX2 or DDS (by the extension) atomically; the bytes are parsed back
-    before they replace anything."""
+    """Write ``tex`` as KTX2 or DDS (by the extension) atomically: the encoded bytes are
+    parsed back in memory, and the file read back and compared with them
+    (:func:`~bakery.io.files.write_bytes_atomic`), before they replace anything."""
     from bakery.io.files import write_bytes_atomic
     from bakery.io.textures import dds_bytes, ktx2_bytes, read_dds, read_ktx2
 
@@ -521,8 +523,8 @@ def write_image(path: str | os.PathLike, pixels: np.ndarray, *, depth: str | Non
     if encoder in PYTHON_WRITTEN and attributes:   # header attributes: OpenImageIO's writer
         level = spec.get_int_attribute("png:compressionLevel", 6)
         encoder, report.encoder = "oiio", f"zlib {level} (OpenImageIO)"
-    write_encoded(path, fmt, [(data, spec)], lossless=_lossless(fmt, compression),
-                  encoder=encoder, png_deflate=(deflate, level), colorspace=colorspace)
+    write_encoded(path, fmt, [(data, spec)], encoder=encoder, png_deflate=(deflate, level),
+                  colorspace=colorspace)
     return report
 
 
@@ -533,7 +535,8 @@ def write_image_chain(path: str | os.PathLike, levels: Sequence[np.ndarray], *,
                       alpha: bool | None = None) -> WriteReport:
     """Write a mip chain ``levels`` (level 0 first, each half the size of the one before) as
     one tiled, mipmapped OpenEXR file (64 x 64 tiles, levels rounded down), atomically;
-    every level is read back before the file replaces anything."""
+    before the file replaces anything, every level's size and channels are read back and
+    its last tile decoded (:func:`~bakery.io.encoders.read_last_chunk`)."""
     path = Path(path)
     fmt = format_for_path(path)
     if fmt != "openexr":
@@ -562,6 +565,7 @@ def write_image_chain(path: str | os.PathLike, levels: Sequence[np.ndarray], *,
                 if (got.height, got.width, got.nchannels) != data.shape:
                     raise OutputError(f"cannot write {path}: level {index} reads back as "
                                       f"{got.width}x{got.height}x{got.nchannels}")
+                read_last_chunk(inp, 0, index, path)
         finally:
             inp.close()
 
@@ -630,6 +634,6 @@ def write_parts(path: str | os.PathLike, parts: Sequence[tuple[str, np.ndarray]]
             spec.full_x, spec.full_y = first.full_x, first.full_y
             spec.full_width, spec.full_height = first.full_width, first.full_height
         prepared.append((data, spec))
-    write_encoded(path, fmt, prepared, lossless=_lossless(fmt, compression))
+    write_encoded(path, fmt, prepared)
     assert report is not None
     return report

@@ -198,3 +198,50 @@ def encode_png_chunks(data: np.ndarray, *, level: int = 6, colorspace: str = "da
     ihdr = struct.pack(">IIBBBBB", w, h, bits, _COLOUR_TYPE[c], 0, 0, 0)
     return ([b"\x89PNG\r\n\x1a\n" + _chunk(b"IHDR", ihdr) + colour_chunks(colorspace)]
             + [_chunk(b"IDAT", body) for body in bodies] + [_chunk(b"IEND", b"")])
+
+
+class PNGFileError(ValueError):
+    """A PNG file whose chunk structure is broken (what is wrong, in words)."""
+
+
+_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def check_png_file(path, block: int = 1 << 22) -> None:
+    """Check a PNG file's structure without decoding its pixels: the signature, IHDR first,
+    every chunk complete with a matching CRC-32, at least one IDAT, and the file ending
+    with IEND (so a truncated or damaged file is caught). Raises :class:`PNGFileError`
+    (and ``OSError`` when the file cannot be read)."""
+    with open(path, "rb") as f:
+        if f.read(8) != _SIGNATURE:
+            raise PNGFileError("no PNG signature")
+        first, idat = True, False
+        while True:
+            head = f.read(8)
+            if len(head) < 8:
+                raise PNGFileError("the file ends before its IEND chunk" if head or not first
+                                   else "no chunks")
+            length, kind = struct.unpack(">I4s", head)
+            if first and kind != b"IHDR":
+                raise PNGFileError("the first chunk is not IHDR")
+            first = False
+            crc = zlib.crc32(kind)
+            left = length
+            while left:
+                piece = f.read(min(block, left))
+                if not piece:
+                    raise PNGFileError(f"the file ends inside its {kind.decode('latin-1')} chunk")
+                crc = zlib.crc32(piece, crc)
+                left -= len(piece)
+            stored = f.read(4)
+            if len(stored) < 4:
+                raise PNGFileError(f"the file ends inside its {kind.decode('latin-1')} chunk")
+            if struct.unpack(">I", stored)[0] != crc:
+                raise PNGFileError(f"its {kind.decode('latin-1')} chunk fails its CRC")
+            idat = idat or kind == b"IDAT"
+            if kind == b"IEND":
+                if not idat:
+                    raise PNGFileError("no IDAT chunk")
+                if f.read(1):
+                    raise PNGFileError("bytes after the IEND chunk")
+                return
