@@ -221,39 +221,53 @@ def slopes_per_texel(height: np.ndarray, *, kernel: Kernel = DEFAULT_KERNEL,
 
 # ----------------------------------------------------------------------- assembly
 
-def _assemble(sx, sy, out, fu: np.float32, fv: np.float32, safe: float | None) -> None:
-    """Write ``normalize(fu*sx, fv*sy, 1)`` into ``out[..., 0:3]`` (float32).
+def _assemble(sx, sy, fu: np.float32, fv: np.float32, safe: float | None
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``normalize(fu*sx, fv*sy, 1)`` as three float32 planes (x, y, z); ``sx`` and ``sy``
+    (the block's own arrays) are overwritten.
 
     ``safe`` is None for the fast path, or the common factor c (> 1) by which
     fu, fv were divided: the vector is then (fu*sx, fv*sy, 1/c), scaled per
     texel by its largest component before normalising, which cannot overflow.
     """
-    x = sx * fu
-    y = sy * fv
+    x = np.multiply(sx, fu, out=sx)
+    y = np.multiply(sy, fv, out=sy)
     if safe is None:
         inv = x * x
         inv += y * y
         inv += np.float32(1.0)
         np.sqrt(inv, out=inv)
         np.reciprocal(inv, out=inv)
-        out[..., 0] = x * inv
-        out[..., 1] = y * inv
-        out[..., 2] = inv
-        return
+        x *= inv
+        y *= inv
+        return x, y, inv
     z = np.float32(1.0 / safe)
     m = np.maximum(np.abs(x), np.abs(y))
     np.maximum(m, z, out=m)
     x /= m
     y /= m
-    zz = z / m
+    zz = np.divide(z, m, out=m)
     inv = x * x
     inv += y * y
     inv += zz * zz
     np.sqrt(inv, out=inv)
     np.reciprocal(inv, out=inv)
-    out[..., 0] = x * inv
-    out[..., 1] = y * inv
-    out[..., 2] = zz * inv
+    x *= inv
+    y *= inv
+    zz *= inv
+    return x, y, zz
+
+
+def _store_plane(plane: np.ndarray, top: np.float32, out: np.ndarray) -> None:
+    """``out`` (an integer channel, any strides) = the code values of the signed ``plane``:
+    ``(v + 1) * 0.5`` scaled by ``top``, clipped, rounded to nearest (bit for bit
+    :func:`~bakery.ops.quantise.quantise_unsigned`); ``plane`` is overwritten."""
+    plane += np.float32(1.0)
+    plane *= np.float32(0.5)
+    plane *= top
+    np.clip(plane, np.float32(0.0), top, out=plane)
+    np.rint(plane, out=plane)
+    out[...] = plane
 
 
 def height_to_normals(height: np.ndarray, params=None, *,
@@ -275,8 +289,9 @@ def height_to_normals(height: np.ndarray, params=None, *,
     height = _checked_height(height)
     out = np.empty((height.shape[0], height.shape[1], 3), np.float32)
 
-    def emit(r0: int, r1: int, block: np.ndarray) -> None:
-        out[r0:r1] = block
+    def emit(r0: int, r1: int, planes) -> None:
+        for c, plane in enumerate(planes):
+            out[r0:r1, :, c] = plane
 
     stats = _normal_blocks(height, params or default_params(), emit, threads)
     return out, stats
@@ -299,12 +314,15 @@ def height_to_stored_normals(height: np.ndarray, params, depth: str, *,
     sample_rows = np.arange(0, h, max(1, sample_every))
     sample = np.empty((len(sample_rows), w, 3), np.float32)
 
-    def emit(r0: int, r1: int, block: np.ndarray) -> None:
-        out[r0:r1] = quantise_unsigned(block, depth)
+    top = np.float32(255.0 if depth == "uint8" else 65535.0)
+
+    def emit(r0: int, r1: int, planes) -> None:
         first = -(-r0 // sample_every) * sample_every
         rows = np.arange(first, r1, sample_every)
-        if len(rows):
-            sample[rows // sample_every] = block[rows - r0]
+        for c, plane in enumerate(planes):
+            if len(rows):
+                sample[rows // sample_every, :, c] = plane[rows - r0]
+            _store_plane(plane, top, out[r0:r1, :, c])
 
     stats = _normal_blocks(height, params, emit, threads)
     return out, sample, stats
@@ -320,16 +338,33 @@ def _checked_height(height) -> np.ndarray:
 def _padded_rows(height: np.ndarray, r0: int, r1: int, r: int, wrap: bool) -> np.ndarray:
     """Rows ``r0 - r .. r1 + r`` of the height padded by ``r`` texels on every side, as
     ``np.pad`` (wrap or edge) would give them for the whole map: a block's own halo."""
-    h = height.shape[0]
-    rows = np.arange(r0 - r, r1 + r)
-    rows = rows % h if wrap else np.clip(rows, 0, h - 1)
-    slab = height[rows]
-    return np.pad(slab, ((0, 0), (r, r)), mode="wrap" if wrap else "edge")
+    h, w = height.shape
+    if r > w:    # a map narrower than the halo wraps (or repeats) more than once
+        rows = np.arange(r0 - r, r1 + r)
+        rows = rows % h if wrap else np.clip(rows, 0, h - 1)
+        return np.pad(height[rows], ((0, 0), (r, r)), mode="wrap" if wrap else "edge")
+    slab = np.empty((r1 - r0 + 2 * r, w + 2 * r), np.float32)
+    inner = slab[:, r:r + w]
+    if r0 - r >= 0 and r1 + r <= h:
+        inner[...] = height[r0 - r:r1 + r]
+    else:
+        rows = np.arange(r0 - r, r1 + r)
+        np.take(height, rows % h if wrap else np.clip(rows, 0, h - 1), axis=0, out=inner)
+    if r:
+        if wrap:
+            slab[:, :r] = slab[:, w:w + r]
+            slab[:, r + w:] = slab[:, r:2 * r]
+        else:
+            slab[:, :r] = slab[:, r:r + 1]
+            slab[:, r + w:] = slab[:, r + w - 1:r + w]
+    return slab
 
 
 def _normal_blocks(height: np.ndarray, params, emit, threads) -> NormalStats:
-    """The normals of ``height`` block by block of rows: ``emit(r0, r1, normals)`` per
-    block (any order, from several threads; each block's rows are its own)."""
+    """The normals of ``height`` block by block of rows: ``emit(r0, r1, (x, y, z))`` per
+    block, the three float32 planes ``(r1 - r0, W)`` of the block's normals, which
+    ``emit`` may overwrite (any order, from several threads; each block's rows are its
+    own)."""
     hgt, wid = height.shape
     height, fixed = fill_nonfinite(height)
     lo, hi = float(height.min()), float(height.max())
@@ -378,9 +413,7 @@ def _normal_blocks(height: np.ndarray, params, emit, threads) -> NormalStats:
         else:
             slab = _padded_rows(height, r0, r1, r, wrap)
             sx, sy = _local_slopes(slab, 0, r1 - r0, wid, r, kernel)
-        normals = np.empty((r1 - r0, wid, 3), np.float32)
-        _assemble(sx, sy, normals, f_u, f_v, safe)
-        emit(r0, r1, normals)
+        emit(r0, r1, _assemble(sx, sy, f_u, f_v, safe))
 
     run_blocks(work, blocks, threads)
     return NormalStats(fixed, safe is not None, fu, fv)
