@@ -306,3 +306,23 @@ def test_importing_images_loads_no_codec_or_compiler():
                                f"print([m for m in {lazy!r} if m in sys.modules])")
     assert res.returncode == 0, res.stderr
     assert res.stdout.strip() == "[]"
+
+
+@pytest.mark.parametrize("name, depth", [("c.png", "uint8"), ("c.png", "uint16"),
+                                         ("c.tif", "uint8"), ("c.tif", "uint16")])
+def test_integer_files_read_as_openimageio_scales_every_code(tmp_path, name, depth):
+    """8/16-bit files are read as their codes and scaled by bakery: every code gives the
+    float OpenImageIO's own conversion gives, bit for bit."""
+    from bakery.io.oiio import load_oiio
+
+    oiio = load_oiio()
+    dtype = np.uint8 if depth == "uint8" else np.uint16
+    codes = np.arange(np.iinfo(dtype).max + 1, dtype=dtype).reshape(-1, 64, 1)
+    path = tmp_path / name
+    images.write_image(path, codes, depth=depth)
+    got, info = images.read_image(path)
+    inp = oiio.ImageInput.open(str(path))
+    want = np.asarray(inp.read_image("float"), np.float32).reshape(got.shape)
+    inp.close()
+    assert info.depth == depth and got.dtype == np.float32
+    assert got.tobytes() == want.tobytes()

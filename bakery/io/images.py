@@ -242,14 +242,23 @@ def read_image(path: str | os.PathLike, *, subimage: int = 0,
         return _read_image(Path(path), subimage, into)
 
 
+#: The factor OpenImageIO (and so bakery) turns an integer code into [0, 1] with, by sample
+#: type: ``code * float32(1 / (2^n - 1))`` in float32 (tested on every code)
+_UNIT_SCALE = {"uint8": np.float32(1.0 / 255.0), "uint16": np.float32(1.0 / 65535.0)}
+
+
 def _read_rows_into(inp, spec, subimage: int, out: np.ndarray) -> bool:
     """The pixels of the open ``inp`` into ``out`` ``(H, W, C)``, a block of rows at a time
-    in ``out``'s own sample type; False when the reader failed."""
+    (8- and 16-bit files read as their codes and scaled as OpenImageIO scales them, others
+    in ``out``'s own sample type); False when the reader failed."""
     if out.shape != (spec.height, spec.width, spec.nchannels) or \
             out.dtype not in (np.float32, np.float16):
         raise ValueError(f"read_image(into=...) gave a {out.dtype} array {out.shape} for a "
                          f"{spec.width} x {spec.height} x {spec.nchannels} image")
-    fmt = "half" if out.dtype == np.float16 else "float"
+    scale = _UNIT_SCALE.get(str(spec.format)) if out.dtype == np.float32 and \
+        not spec.channelformats else None
+    fmt = str(spec.format) if scale is not None else \
+        "half" if out.dtype == np.float16 else "float"
     rows = max(1, READ_BLOCK_VALUES // (spec.width * spec.nchannels))
     for y0 in range(0, spec.height, rows):
         y1 = min(spec.height, y0 + rows)
@@ -257,7 +266,11 @@ def _read_rows_into(inp, spec, subimage: int, out: np.ndarray) -> bool:
                                    spec.nchannels, fmt)
         if block is None or inp.has_error:
             return False
-        out[y0:y1] = np.asarray(block).reshape(y1 - y0, spec.width, spec.nchannels)
+        block = np.asarray(block).reshape(y1 - y0, spec.width, spec.nchannels)
+        if scale is None:
+            out[y0:y1] = block
+        else:
+            np.multiply(block, scale, out=out[y0:y1], dtype=np.float32)
     return True
 
 
@@ -275,29 +288,44 @@ def _read_image(path: Path, subimage: int, into=None) -> tuple[np.ndarray, Image
             info = _info_from_spec(path, inp, spec, n, names)
             out = into(info)
             if not _read_rows_into(inp, spec, subimage, out):
-                msg = error_text(inp) or error_text(load_oiio()) or "read failed"
-                raise InputError(f"cannot read the pixels of {path}: {msg}",
-                                 hint="the file looks truncated or corrupt; re-export it")
+                raise _unreadable(path, inp)
             return out, info
+        info = _info_from_spec(path, inp, spec, n, names)
+        if spec.tile_width == 0 and str(spec.format) in _UNIT_SCALE:
+            # 8/16-bit scanline files (PNG, TIFF): their codes a block of rows at a time,
+            # scaled into the float32 array (no full-size buffer of the codes)
+            try:
+                pixels = np.empty((spec.height, spec.width, spec.nchannels), np.float32)
+            except MemoryError:
+                raise _no_memory(path, spec) from None
+            if not _read_rows_into(inp, spec, subimage, pixels):
+                raise _unreadable(path, inp)
+            return pixels, info
         try:
             pixels = inp.read_image(subimage, 0, 0, spec.nchannels, "float")
         except MemoryError:
-            raise InputError(f"{path}: not enough memory to read {spec.width} x {spec.height} x "
-                             f"{spec.nchannels}", hint="free memory, or bake a smaller image") \
-                from None
+            raise _no_memory(path, spec) from None
         if pixels is None or inp.has_error:
-            msg = error_text(inp) or error_text(load_oiio()) or "read failed"
-            raise InputError(f"cannot read the pixels of {path}: {msg}",
-                             hint="the file looks truncated or corrupt; re-export it")
+            raise _unreadable(path, inp)
         pixels = np.asarray(pixels, dtype=np.float32)
         if pixels.ndim == 2:
             pixels = pixels[:, :, None]
-        info = _info_from_spec(path, inp, spec, n, names)
         return np.ascontiguousarray(pixels), info
     except UnicodeDecodeError as exc:
         raise _damaged_header(path, exc) from None
     finally:
         inp.close()
+
+
+def _no_memory(path: Path, spec) -> InputError:
+    return InputError(f"{path}: not enough memory to read {spec.width} x {spec.height} x "
+                      f"{spec.nchannels}", hint="free memory, or bake a smaller image")
+
+
+def _unreadable(path: Path, inp) -> InputError:
+    msg = error_text(inp) or error_text(load_oiio()) or "read failed"
+    return InputError(f"cannot read the pixels of {path}: {msg}",
+                      hint="the file looks truncated or corrupt; re-export it")
 
 
 def read_subimages(path: str | os.PathLike) -> list[tuple[str, np.ndarray]]:
