@@ -51,12 +51,12 @@ def bake_normal(params, *, output: Path, height) -> Report:
     depth = images.resolve_depth(output, params.depth)  # refuse a bad output before any work
     compression, xy = params.compression, params.xy
     report = Report.of("normal", params)
-    hgt = read_height(height, channel=params.channel, invert=params.invert,
-                      on_nonfinite=params.on_nonfinite, report=report)
     if depth in ("uint8", "uint16") and not params.mips and \
             images.is_lossless(output, compression):
-        _bake_stored(report, output, hgt, params, depth=depth)
+        _bake_stored(report, output, height, params, depth=depth)
         return report
+    hgt = read_height(height, channel=params.channel, invert=params.invert,
+                      on_nonfinite=params.on_nonfinite, report=report)
     with report.timed("normals"):
         normals, stats = height_to_normals(hgt, params)
         del hgt
@@ -91,16 +91,19 @@ def bake_normal(params, *, output: Path, height) -> Report:
     return report
 
 
-def _bake_stored(report: Report, output, hgt, params, *, depth) -> None:
-    """An 8/16-bit lossless normal map made a block of rows at a time straight into the
-    integers the file stores (:func:`bakery.ops.normals.height_to_stored_normals`): peak
-    memory is the height plus the output, with the same bytes and the same error figure
-    (the writer's quantisation on the rows :func:`encoding_error` samples) as the
-    whole-map path."""
+def _bake_stored(report: Report, output, height, params, *, depth) -> None:
+    """An 8/16-bit lossless normal map of the height file ``height`` made a block of rows
+    at a time straight into the integers the file stores
+    (:func:`bakery.ops.normals.height_to_stored_normals`): peak memory is the float32 height
+    plus the output (the height is let go before the file is encoded), with the same
+    bytes and the same error figure (the writer's quantisation on the rows
+    :func:`encoding_error` samples) as the whole-map path."""
     import math
 
     from bakery.ops.normals import ERROR_SAMPLE_TEXELS, encoding_error, height_to_stored_normals
 
+    hgt = read_height(height, channel=params.channel, invert=params.invert,
+                      on_nonfinite=params.on_nonfinite, report=report)
     h, w = hgt.shape
     every = max(1, math.ceil(h * w / ERROR_SAMPLE_TEXELS))
     with report.timed("normals"):
