@@ -19,6 +19,7 @@ def test_normals_benchmark_runs(tmp_path):
     assert depths == {"uint8", "uint16", "float"}
     assert any(r["presmooth"] > 0 for r in result["rows"])
     assert result["end_to_end"]["io_floor_s"] > 0
+    assert result["end_to_end"]["command_s"] > 0 and result["end_to_end"]["script_command_s"] > 0
     float_central = next(r for r in result["rows"]
                          if r["kernel"] == "central4" and r["depth"] == "float")
     assert float_central["mean_deg"] < 0.5  # the analytic field is really the reference

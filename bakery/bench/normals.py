@@ -8,7 +8,9 @@ pre-smoothing sigma of size/512, size/256 and size/128 texels show the remedy
 for 8-bit banding. The baseline is
 the plain numpy reference (np.roll central differences, stack, normalise)
 measured in the same run, and the end-to-end row compares ``bakery normal``
-on a 16-bit PNG with the I/O alone (reading that PNG, writing an RGB PNG).
+on a 16-bit PNG with the I/O alone (reading that PNG, writing an RGB PNG) and with a
+plain numpy + OpenImageIO script (:data:`PLAIN_SCRIPT`), in this process and as fresh
+processes the way a user runs them.
 
 The field is a Gaussian bump (amplitude 0.3, sigma 0.1 in UV) plus a ripple
 0.01 sin(2 pi 8 u) cos(2 pi 6 v), offset to lie in [0, 1], bump scale 1.
@@ -145,31 +147,78 @@ def _end_to_end(size: int, repeat: int, say) -> dict:
         bake = median_time(lambda: normal(output=out, inputs={"height": src}, params={}),
                            repeat)
         script = median_time(lambda: _plain_script(src, Path(tmp) / "script.png"), 1)
+        commands = _commands(src, Path(tmp), repeat)
     say(f"end to end {size}: bake {bake:.3f}s, I/O floor {floor:.3f}s, plain script "
-        f"{script:.3f}s")
+        f"{script:.3f}s; fresh processes: bakery normal {commands['command_s']:.3f}s, "
+        f"the script {commands['script_command_s']:.3f}s")
     return {"size": size, "bake_s": bake, "io_floor_s": floor, "ratio": bake / floor,
-            "script_s": script, "script_ratio": bake / script,
+            "script_s": script, "script_ratio": bake / script, **commands,
             "what": "bakery normal on a 16-bit PNG -> 8-bit PNG, against reading that PNG "
                     "and writing an RGB PNG of the same size, and against a plain numpy + "
-                    "OpenImageIO script at OpenImageIO's default PNG settings"}
+                    "OpenImageIO script at OpenImageIO's default PNG settings; in this "
+                    "process, and as fresh processes the way a user runs them (best of "
+                    "the repeats, taken in turn)"}
+
+
+#: What a user would write: OpenImageIO read, np.gradient, normalise, (n + 1) / 2 to 8 bits,
+#: OpenImageIO write at its defaults (run as ``python plain_script.py height.png normal.png``).
+PLAIN_SCRIPT = """
+import sys
+import numpy as np
+import OpenImageIO as oiio
+src, out = sys.argv[1], sys.argv[2]
+inp = oiio.ImageInput.open(src)
+h = inp.read_image("float")[..., 0]
+inp.close()
+dy, dx = np.gradient(h)
+n = np.stack([-dx * h.shape[1], dy * h.shape[0], np.ones_like(h)], -1)
+n /= np.linalg.norm(n, axis=-1, keepdims=True)
+px = np.clip(np.rint((n + 1) * 127.5), 0, 255).astype(np.uint8)
+o = oiio.ImageOutput.create(out)
+o.open(out, oiio.ImageSpec(px.shape[1], px.shape[0], 3, "uint8"))
+o.write_image(px)
+o.close()
+"""
 
 
 def _plain_script(src: Path, out: Path) -> None:
-    """What a user would write: OpenImageIO read, np.gradient, normalise, (n + 1) / 2 to
-    8 bits, OpenImageIO write at its defaults."""
-    import OpenImageIO as oiio
+    """:data:`PLAIN_SCRIPT` in this process (run from a file beside ``out``)."""
+    import runpy
+    import sys
 
-    inp = oiio.ImageInput.open(str(src))
-    h = inp.read_image("float")[..., 0]
-    inp.close()
-    dy, dx = np.gradient(h)
-    n = np.stack([-dx * h.shape[1], dy * h.shape[0], np.ones_like(h)], -1)
-    n /= np.linalg.norm(n, axis=-1, keepdims=True)
-    px = np.clip(np.rint((n + 1) * 127.5), 0, 255).astype(np.uint8)
-    o = oiio.ImageOutput.create(str(out))
-    o.open(str(out), oiio.ImageSpec(px.shape[1], px.shape[0], 3, "uint8"))
-    o.write_image(px)
-    o.close()
+    script = out.with_name("plain_script.py")
+    script.write_text(PLAIN_SCRIPT)
+    argv = sys.argv
+    sys.argv = [str(script), str(src), str(out)]
+    try:
+        runpy.run_path(str(script), run_name="__main__")
+    finally:
+        sys.argv = argv
+
+
+def _commands(src: Path, folder: Path, repeat: int) -> dict:
+    """``bakery normal SRC`` and :data:`PLAIN_SCRIPT` as fresh processes, in turn, ``repeat``
+    times (after one warm-up each): the best wall and CPU seconds of each, and the ratios."""
+    import sys
+
+    from bakery.bench.common import measure_child
+
+    bakery = [sys.executable, "-m", "bakery", "normal", src, "-o", folder / "cmd.png", "-q"]
+    plain = folder / "plain_script.py"
+    plain.write_text(PLAIN_SCRIPT)
+    script = [sys.executable, plain, src, folder / "cmd_script.png"]
+    runs: dict[str, list[dict]] = {"bakery": [], "script": []}
+    for i in range(max(1, repeat) + 1):
+        for name, cmd in (("bakery", bakery), ("script", script)):
+            got = measure_child(cmd)
+            if i:
+                runs[name].append(got)
+    best = {name: (min(r["wall_s"] for r in rs), min(r["cpu_s"] for r in rs))
+            for name, rs in runs.items()}
+    return {"command_s": best["bakery"][0], "command_cpu_s": best["bakery"][1],
+            "script_command_s": best["script"][0], "script_command_cpu_s": best["script"][1],
+            "command_ratio": best["bakery"][0] / best["script"][0],
+            "command_cpu_ratio": best["bakery"][1] / best["script"][1]}
 
 
 def render(result: dict) -> str:
@@ -190,6 +239,12 @@ def render(result: dict) -> str:
         if "script_s" in e2e:
             lines.append(f"  against a plain numpy + OpenImageIO script (OIIO's default PNG): "
                          f"{e2e['script_s']:.3f}s, ratio {e2e['script_ratio']:.2f}")
+        if "command_s" in e2e:
+            lines.append(f"  as fresh processes (best of the repeats): bakery normal "
+                         f"{e2e['command_s']:.3f}s ({e2e['command_cpu_s']:.3f}s CPU), the "
+                         f"script {e2e['script_command_s']:.3f}s "
+                         f"({e2e['script_command_cpu_s']:.3f}s CPU): ratio "
+                         f"{e2e['command_ratio']:.2f} (CPU {e2e['command_cpu_ratio']:.2f})")
     return "\n".join(lines)
 
 

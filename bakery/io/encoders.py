@@ -157,6 +157,31 @@ def _encode_jpeg(path: Path, parts: list[tuple[np.ndarray, object]]) -> list:
     return [buf.getvalue()]
 
 
+def _import_fpng() -> bool:
+    """Import fpng (whether it is installed), on a short-lived thread of its own: its
+    package asks ``lazy_loader`` for the optional cv2, which, when cv2 is missing, reads
+    the source of every frame of the calling stack (0.1-0.3 s under a command's deep
+    stack, a few milliseconds on a fresh thread's)."""
+    import sys
+    import threading
+
+    if "fpng" not in sys.modules:
+        found = []
+
+        def load() -> None:
+            try:
+                import fpng  # noqa: F401
+                found.append(True)
+            except ImportError:
+                pass
+
+        thread = threading.Thread(target=load, name="bakery-import-fpng")
+        thread.start()
+        thread.join()
+        return bool(found)
+    return True
+
+
 def png_encoder(data: np.ndarray, compression: str | None) -> tuple[str, str, int]:
     """How a PNG of ``data`` (stored samples) is encoded at ``compression``: ``(encoder,
     deflate, level)``. The encoder is ``fpng`` for 8-bit RGB and RGBA at ``fast`` /
@@ -169,9 +194,7 @@ def png_encoder(data: np.ndarray, compression: str | None) -> tuple[str, str, in
     rgb_encoder, deflate, level = profile[0]
     if (rgb_encoder == "fpng" and data.dtype == np.uint8 and data.ndim == 3
             and data.shape[2] in (3, 4)):
-        try:
-            import fpng  # noqa: F401 -- a dependency; a missing one falls back to zlib
-        except ImportError:
+        if not _import_fpng():     # a dependency; a missing one falls back to zlib
             return "png", "zlib", 6
         return "fpng", "", 0
     if deflate == "isal":

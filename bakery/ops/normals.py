@@ -366,8 +366,11 @@ def _normal_blocks(height: np.ndarray, params, emit, threads) -> NormalStats:
     ``emit`` may overwrite (any order, from several threads; each block's rows are its
     own)."""
     hgt, wid = height.shape
-    height, fixed = fill_nonfinite(height)
-    lo, hi = float(height.min()), float(height.max())
+    lo, hi = float(height.min()), float(height.max())   # NaN propagates through both
+    fixed = 0
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        height, fixed = fill_nonfinite(height)
+        lo, hi = float(height.min()), float(height.max())
     span = hi - lo
     if not math.isfinite(span) or span > MAX_HEIGHT_RANGE:
         raise BakeError(f"height values span {span:.3g} (from {lo:.3g} to {hi:.3g})",
