@@ -42,7 +42,8 @@ LOSSY_FORMATS = ("jpeg", "webp", "hdr")
 JPEG_QUALITY = 98
 
 
-#: Encoders (``encoder`` of :func:`write_encoded`) whose bytes Python writes, with JPEG's.
+#: PNG encoders (``encoder`` of :func:`write_encoded`) that encode in memory: Python writes
+#: their bytes (as it writes JPEG's) and compares them with what reads back.
 PYTHON_WRITTEN = ("fpng", "png")
 
 

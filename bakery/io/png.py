@@ -138,7 +138,8 @@ def encode_png_chunks(data: np.ndarray, *, level: int = 6, colorspace: str = "da
     """A PNG of ``data`` ``(H, W, C)`` uint8 or uint16 (C 1 to 4) at ``deflate``'s
     ``level`` (zlib 0 to 9, isal 0 to 3), tagged ``colorspace`` (``data``, ``srgb``,
     ``linear``), deflated on ``threads`` threads, as the byte strings that make the file
-    in order (one IDAT chunk per segment: no copy of the whole file is made); the same
+    in order (one IDAT chunk per segment, given as its header, data and CRC: no copy of the
+    deflated segments or of the whole file is made); the same
     bytes for any number of threads. Each row is filtered by libpng's heuristic (see
     :func:`filter_rows`); 16-bit rows are made big-endian a segment at a time."""
     if deflate == "isal" and not 0 <= level <= 3:
@@ -192,12 +193,22 @@ def encode_png_chunks(data: np.ndarray, *, level: int = 6, colorspace: str = "da
     for _, a, n in parts[1:]:
         adler = adler32_combine(adler, a, n)
     header = 0x7801 if level < 2 else 0x785E if level < 6 else 0x789C if level == 6 else 0x78DA
-    bodies = [p[0] for p in parts]
-    bodies[0] = struct.pack(">H", header) + bodies[0]
-    bodies[-1] = bodies[-1] + struct.pack(">I", adler)
     ihdr = struct.pack(">IIBBBBB", w, h, bits, _COLOUR_TYPE[c], 0, 0, 0)
-    return ([b"\x89PNG\r\n\x1a\n" + _chunk(b"IHDR", ihdr) + colour_chunks(colorspace)]
-            + [_chunk(b"IDAT", body) for body in bodies] + [_chunk(b"IEND", b"")])
+    pieces = [b"\x89PNG\r\n\x1a\n" + _chunk(b"IHDR", ihdr) + colour_chunks(colorspace)]
+    for index, (body, _, _) in enumerate(parts):
+        # each IDAT as its length and type, its data (the zlib header before the first
+        # segment, the Adler-32 after the last) and its CRC: the segments are not copied
+        data = [body]
+        if index == 0:
+            data.insert(0, struct.pack(">H", header))
+        if index == len(parts) - 1:
+            data.append(struct.pack(">I", adler))
+        crc = zlib.crc32(b"IDAT")
+        for piece in data:
+            crc = zlib.crc32(piece, crc)
+        pieces += [struct.pack(">I", sum(len(d) for d in data)) + b"IDAT", *data,
+                   struct.pack(">I", crc)]
+    return pieces + [_chunk(b"IEND", b"")]
 
 
 class PNGFileError(ValueError):
