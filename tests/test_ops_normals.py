@@ -337,6 +337,22 @@ def test_row_blocks_store_the_same_integers_as_the_whole_map(kernel, border, dep
         encoding_error(whole, depth, max_texels=texels)
 
 
+@pytest.mark.parametrize("depth", ["uint8", "uint16"])
+def test_row_blocks_round_every_texel_as_the_writer_does(depth):
+    """Over a million texels of steep random normals the stored integers are the writer's
+    to the bit (an equivalent-looking formula, ``v * top / 2 + top / 2``, rounds 18 of
+    them (8-bit) or 3,298 (16-bit) the other way)."""
+    from bakery.ops.normals import height_to_normals, height_to_stored_normals
+    from bakery.ops.quantise import quantise_unsigned
+
+    rng = np.random.default_rng(11)
+    h = rng.random((1024, 1024), dtype=np.float32)
+    options = OPS["normal"].parameters(scale=0.003)
+    whole, _ = height_to_normals(h, options)
+    stored, _, _ = height_to_stored_normals(h, options, depth)
+    np.testing.assert_array_equal(stored, quantise_unsigned(whole, depth))
+
+
 def test_masked_stride_picks_what_indexing_then_striding_picks():
     from bakery.bakes.figures import masked_stride
 
