@@ -46,6 +46,7 @@ from bakery.io.encoders import (
     PYTHON_WRITTEN,
     open_written,
     png_encoder,
+    read_last_chunk,
     write_encoded,
 )
 from bakery.io.files import AtomicFile
@@ -241,14 +242,23 @@ def read_image(path: str | os.PathLike, *, subimage: int = 0,
         return _read_image(Path(path), subimage, into)
 
 
+#: The factor OpenImageIO (and so bakery) turns an integer code into [0, 1] with, by sample
+#: type: ``code * float32(1 / (2^n - 1))`` in float32 (tested on every code)
+_UNIT_SCALE = {"uint8": np.float32(1.0 / 255.0), "uint16": np.float32(1.0 / 65535.0)}
+
+
 def _read_rows_into(inp, spec, subimage: int, out: np.ndarray) -> bool:
     """The pixels of the open ``inp`` into ``out`` ``(H, W, C)``, a block of rows at a time
-    in ``out``'s own sample type; False when the reader failed."""
+    (8- and 16-bit files read as their codes and scaled as OpenImageIO scales them, others
+    in ``out``'s own sample type); False when the reader failed."""
     if out.shape != (spec.height, spec.width, spec.nchannels) or \
             out.dtype not in (np.float32, np.float16):
         raise ValueError(f"read_image(into=...) gave a {out.dtype} array {out.shape} for a "
                          f"{spec.width} x {spec.height} x {spec.nchannels} image")
-    fmt = "half" if out.dtype == np.float16 else "float"
+    scale = _UNIT_SCALE.get(str(spec.format)) if out.dtype == np.float32 and \
+        not spec.channelformats else None
+    fmt = str(spec.format) if scale is not None else \
+        "half" if out.dtype == np.float16 else "float"
     rows = max(1, READ_BLOCK_VALUES // (spec.width * spec.nchannels))
     for y0 in range(0, spec.height, rows):
         y1 = min(spec.height, y0 + rows)
@@ -256,7 +266,11 @@ def _read_rows_into(inp, spec, subimage: int, out: np.ndarray) -> bool:
                                    spec.nchannels, fmt)
         if block is None or inp.has_error:
             return False
-        out[y0:y1] = np.asarray(block).reshape(y1 - y0, spec.width, spec.nchannels)
+        block = np.asarray(block).reshape(y1 - y0, spec.width, spec.nchannels)
+        if scale is None:
+            out[y0:y1] = block
+        else:
+            np.multiply(block, scale, out=out[y0:y1], dtype=np.float32)
     return True
 
 
@@ -274,29 +288,44 @@ def _read_image(path: Path, subimage: int, into=None) -> tuple[np.ndarray, Image
             info = _info_from_spec(path, inp, spec, n, names)
             out = into(info)
             if not _read_rows_into(inp, spec, subimage, out):
-                msg = error_text(inp) or error_text(load_oiio()) or "read failed"
-                raise InputError(f"cannot read the pixels of {path}: {msg}",
-                                 hint="the file looks truncated or corrupt; re-export it")
+                raise _unreadable(path, inp)
             return out, info
+        info = _info_from_spec(path, inp, spec, n, names)
+        if spec.tile_width == 0 and str(spec.format) in _UNIT_SCALE:
+            # 8/16-bit scanline files (PNG, TIFF): their codes a block of rows at a time,
+            # scaled into the float32 array (no full-size buffer of the codes)
+            try:
+                pixels = np.empty((spec.height, spec.width, spec.nchannels), np.float32)
+            except MemoryError:
+                raise _no_memory(path, spec) from None
+            if not _read_rows_into(inp, spec, subimage, pixels):
+                raise _unreadable(path, inp)
+            return pixels, info
         try:
             pixels = inp.read_image(subimage, 0, 0, spec.nchannels, "float")
         except MemoryError:
-            raise InputError(f"{path}: not enough memory to read {spec.width} x {spec.height} x "
-                             f"{spec.nchannels}", hint="free memory, or bake a smaller image") \
-                from None
+            raise _no_memory(path, spec) from None
         if pixels is None or inp.has_error:
-            msg = error_text(inp) or error_text(load_oiio()) or "read failed"
-            raise InputError(f"cannot read the pixels of {path}: {msg}",
-                             hint="the file looks truncated or corrupt; re-export it")
+            raise _unreadable(path, inp)
         pixels = np.asarray(pixels, dtype=np.float32)
         if pixels.ndim == 2:
             pixels = pixels[:, :, None]
-        info = _info_from_spec(path, inp, spec, n, names)
         return np.ascontiguousarray(pixels), info
     except UnicodeDecodeError as exc:
         raise _damaged_header(path, exc) from None
     finally:
         inp.close()
+
+
+def _no_memory(path: Path, spec) -> InputError:
+    return InputError(f"{path}: not enough memory to read {spec.width} x {spec.height} x "
+                      f"{spec.nchannels}", hint="free memory, or bake a smaller image")
+
+
+def _unreadable(path: Path, inp) -> InputError:
+    msg = error_text(inp) or error_text(load_oiio()) or "read failed"
+    return InputError(f"cannot read the pixels of {path}: {msg}",
+                      hint="the file looks truncated or corrupt; re-export it")
 
 
 def read_subimages(path: str | os.PathLike) -> list[tuple[str, np.ndarray]]:
@@ -340,8 +369,9 @@ def _texture_info(path: Path, tex: Texture) -> ImageInfo:
 
 
 def write_texture(path: str | os.PathLike, tex: Texture, *, zstd_level: int | None = None) -> str:
-    """Write ``tex`` as KTX2 or DDS (by the extension) atomically; the bytes are parsed back
-    before they replace anything."""
+    """Write ``tex`` as KTX2 or DDS (by the extension) atomically: the encoded bytes are
+    parsed back in memory, and the file read back and compared with them
+    (:func:`~bakery.io.files.write_bytes_atomic`), before they replace anything."""
     from bakery.io.files import write_bytes_atomic
     from bakery.io.textures import dds_bytes, ktx2_bytes, read_dds, read_ktx2
 
@@ -521,8 +551,8 @@ def write_image(path: str | os.PathLike, pixels: np.ndarray, *, depth: str | Non
     if encoder in PYTHON_WRITTEN and attributes:   # header attributes: OpenImageIO's writer
         level = spec.get_int_attribute("png:compressionLevel", 6)
         encoder, report.encoder = "oiio", f"zlib {level} (OpenImageIO)"
-    write_encoded(path, fmt, [(data, spec)], lossless=_lossless(fmt, compression),
-                  encoder=encoder, png_deflate=(deflate, level), colorspace=colorspace)
+    write_encoded(path, fmt, [(data, spec)], encoder=encoder, png_deflate=(deflate, level),
+                  colorspace=colorspace)
     return report
 
 
@@ -533,7 +563,8 @@ def write_image_chain(path: str | os.PathLike, levels: Sequence[np.ndarray], *,
                       alpha: bool | None = None) -> WriteReport:
     """Write a mip chain ``levels`` (level 0 first, each half the size of the one before) as
     one tiled, mipmapped OpenEXR file (64 x 64 tiles, levels rounded down), atomically;
-    every level is read back before the file replaces anything."""
+    before the file replaces anything, every level's size and channels are read back and
+    its last tile decoded (:func:`~bakery.io.encoders.read_last_chunk`)."""
     path = Path(path)
     fmt = format_for_path(path)
     if fmt != "openexr":
@@ -562,6 +593,7 @@ def write_image_chain(path: str | os.PathLike, levels: Sequence[np.ndarray], *,
                 if (got.height, got.width, got.nchannels) != data.shape:
                     raise OutputError(f"cannot write {path}: level {index} reads back as "
                                       f"{got.width}x{got.height}x{got.nchannels}")
+                read_last_chunk(inp, 0, index, path)
         finally:
             inp.close()
 
@@ -630,6 +662,6 @@ def write_parts(path: str | os.PathLike, parts: Sequence[tuple[str, np.ndarray]]
             spec.full_x, spec.full_y = first.full_x, first.full_y
             spec.full_width, spec.full_height = first.full_width, first.full_height
         prepared.append((data, spec))
-    write_encoded(path, fmt, prepared, lossless=_lossless(fmt, compression))
+    write_encoded(path, fmt, prepared)
     assert report is not None
     return report

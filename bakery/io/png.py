@@ -138,7 +138,8 @@ def encode_png_chunks(data: np.ndarray, *, level: int = 6, colorspace: str = "da
     """A PNG of ``data`` ``(H, W, C)`` uint8 or uint16 (C 1 to 4) at ``deflate``'s
     ``level`` (zlib 0 to 9, isal 0 to 3), tagged ``colorspace`` (``data``, ``srgb``,
     ``linear``), deflated on ``threads`` threads, as the byte strings that make the file
-    in order (one IDAT chunk per segment: no copy of the whole file is made); the same
+    in order (one IDAT chunk per segment, given as its header, data and CRC: no copy of the
+    deflated segments or of the whole file is made); the same
     bytes for any number of threads. Each row is filtered by libpng's heuristic (see
     :func:`filter_rows`); 16-bit rows are made big-endian a segment at a time."""
     if deflate == "isal" and not 0 <= level <= 3:
@@ -192,9 +193,66 @@ def encode_png_chunks(data: np.ndarray, *, level: int = 6, colorspace: str = "da
     for _, a, n in parts[1:]:
         adler = adler32_combine(adler, a, n)
     header = 0x7801 if level < 2 else 0x785E if level < 6 else 0x789C if level == 6 else 0x78DA
-    bodies = [p[0] for p in parts]
-    bodies[0] = struct.pack(">H", header) + bodies[0]
-    bodies[-1] = bodies[-1] + struct.pack(">I", adler)
     ihdr = struct.pack(">IIBBBBB", w, h, bits, _COLOUR_TYPE[c], 0, 0, 0)
-    return ([b"\x89PNG\r\n\x1a\n" + _chunk(b"IHDR", ihdr) + colour_chunks(colorspace)]
-            + [_chunk(b"IDAT", body) for body in bodies] + [_chunk(b"IEND", b"")])
+    pieces = [b"\x89PNG\r\n\x1a\n" + _chunk(b"IHDR", ihdr) + colour_chunks(colorspace)]
+    for index, (body, _, _) in enumerate(parts):
+        # each IDAT as its length and type, its data (the zlib header before the first
+        # segment, the Adler-32 after the last) and its CRC: the segments are not copied
+        data = [body]
+        if index == 0:
+            data.insert(0, struct.pack(">H", header))
+        if index == len(parts) - 1:
+            data.append(struct.pack(">I", adler))
+        crc = zlib.crc32(b"IDAT")
+        for piece in data:
+            crc = zlib.crc32(piece, crc)
+        pieces += [struct.pack(">I", sum(len(d) for d in data)) + b"IDAT", *data,
+                   struct.pack(">I", crc)]
+    return pieces + [_chunk(b"IEND", b"")]
+
+
+class PNGFileError(ValueError):
+    """A PNG file whose chunk structure is broken (what is wrong, in words)."""
+
+
+_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+
+
+def check_png_file(path, block: int = 1 << 22) -> None:
+    """Check a PNG file's structure without decoding its pixels: the signature, IHDR first,
+    every chunk complete with a matching CRC-32, at least one IDAT, and the file ending
+    with IEND (so a truncated or damaged file is caught). Raises :class:`PNGFileError`
+    (and ``OSError`` when the file cannot be read)."""
+    with open(path, "rb") as f:
+        if f.read(8) != _SIGNATURE:
+            raise PNGFileError("no PNG signature")
+        first, idat = True, False
+        while True:
+            head = f.read(8)
+            if len(head) < 8:
+                raise PNGFileError("the file ends before its IEND chunk" if head or not first
+                                   else "no chunks")
+            length, kind = struct.unpack(">I4s", head)
+            if first and kind != b"IHDR":
+                raise PNGFileError("the first chunk is not IHDR")
+            first = False
+            crc = zlib.crc32(kind)
+            left = length
+            while left:
+                piece = f.read(min(block, left))
+                if not piece:
+                    raise PNGFileError(f"the file ends inside its {kind.decode('latin-1')} chunk")
+                crc = zlib.crc32(piece, crc)
+                left -= len(piece)
+            stored = f.read(4)
+            if len(stored) < 4:
+                raise PNGFileError(f"the file ends inside its {kind.decode('latin-1')} chunk")
+            if struct.unpack(">I", stored)[0] != crc:
+                raise PNGFileError(f"its {kind.decode('latin-1')} chunk fails its CRC")
+            idat = idat or kind == b"IDAT"
+            if kind == b"IEND":
+                if not idat:
+                    raise PNGFileError("no IDAT chunk")
+                if f.read(1):
+                    raise PNGFileError("bytes after the IEND chunk")
+                return
