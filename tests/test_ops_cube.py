@@ -302,19 +302,24 @@ def test_faces_made_one_at_a_time_equal_the_whole_cube(flt, n):
 def test_a_float16_sampler_samples_the_half_values_exactly():
     rng = np.random.default_rng(6)
     half = (rng.random((32, 64, 3)) * 100).astype(np.float16)
+    half[0], half[-1] = half[0, 0], half[-1, 0]     # pole rows whose mean is a half value
     wide = cm.LatLongSampler(half.astype(np.float32))
     narrow = cm.LatLongSampler.allocate(32, 64, 3, np.float16)
     narrow.image[...] = half
     narrow.finish()
     assert narrow.flat.dtype == np.float16 and narrow.flat.nbytes * 2 == wide.flat.nbytes
-    # away from the pole rows (rounded to half in the narrow sampler) every tap is the same
-    u = rng.random(5000, dtype=np.float32)
-    v = (0.5 + rng.random(5000, dtype=np.float32) * 31) / 32
-    np.testing.assert_array_equal(narrow.sample_uv(u, v), wide.sample_uv(u, v))
-    # at the poles: the half-rounded row mean, the same at every longitude
-    top = narrow.sample_uv(np.linspace(0, 0.99, 7, dtype=np.float32), np.zeros(7, np.float32))
+    # every tap widened exactly: the same faces as from a float32 copy, at every filter
+    for flt in ("bilinear", "supersample", "area"):
+        np.testing.assert_array_equal(cm.latlong_to_cube(narrow, 12, filter=flt)[0],
+                                      cm.latlong_to_cube(wide, 12, filter=flt)[0])
+    # at the poles: the half-rounded row mean (the one +Y texel of a 1-texel cube looks
+    # straight up)
+    half = (rng.random((32, 64, 3)) * 100).astype(np.float16)
+    narrow.image[...] = half
+    narrow.finish()
+    top = cm.latlong_to_cube(narrow, 1, filter="bilinear")[0][2, 0, 0]
     want = half[0].astype(np.float64).mean(axis=0).astype(np.float16).astype(np.float32)
-    np.testing.assert_array_equal(top, np.broadcast_to(want, top.shape))
+    np.testing.assert_array_equal(top, want)
 
 
 def test_texel_solid_angles_by_blocks_match_the_closed_form():

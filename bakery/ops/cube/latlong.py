@@ -4,7 +4,8 @@ A ``W x H`` image: ``u = (x + 0.5) / W``, ``v_img = (y + 0.5) / H`` from the
 top; the top row looks to +Y (``v_img = acos(d.y) / pi``); longitude by the
 named ``longitude`` (:data:`bakery.values.LONGITUDES`, docs/conventions.md
 section 7); ``rotate`` turns the environment about +Y. Sampling wraps in longitude and blends towards the
-row mean at the poles (see :mod:`bakery.ops.cube`).
+row mean at the poles (see :mod:`bakery.ops.cube`); the taps are compiled kernels
+(:mod:`bakery.ops.cube._kernels`) reading the sampler's padded buffer.
 """
 
 from __future__ import annotations
@@ -105,43 +106,8 @@ def check_latlong_shape(h: int, w: int) -> None:
                              "projection of other aspect ratios")
 
 
-def row_taps(v: np.ndarray, h: int, w: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Flat offsets of the padded rows around ``v_img`` in an H-row image, and the weight.
-
-    Padded row 0 is the north pole (at y = -0.5), rows 1..H the image, H + 1
-    the south pole (at y = H - 0.5); each padded row holds W + 1 texels.
-    """
-    stride = w + 1
-    y = np.asarray(v, np.float32) * np.float32(h) - np.float32(0.5)
-    yc = np.clip(y, 0, h - 1)
-    y0 = np.floor(yc)
-    fy = (yc - y0).astype(np.float32)
-    y0 = y0.astype(np.int64) + 1          # padded row index
-    y1 = np.minimum(y0 + 1, h)
-    top = y < 0                           # between the north pole row (0) and row 1
-    if top.any():
-        fy = np.where(top, np.float32(2.0) * (y + np.float32(0.5)), fy)
-        y0 = np.where(top, 0, y0)
-        y1 = np.where(top, 1, y1)
-    bottom = y > h - 1                    # between the last row and the south pole row
-    if bottom.any():
-        fy = np.where(bottom, np.float32(2.0) * (y - np.float32(h - 1)), fy)
-        y0 = np.where(bottom, h, y0)
-        y1 = np.where(bottom, h + 1, y1)
-    fy = np.clip(fy, 0.0, 1.0).astype(np.float32, copy=False)
-    return y0 * stride, y1 * stride, fy
-
-
-def col_taps(u: np.ndarray, w: int) -> tuple[np.ndarray, np.ndarray]:
-    """Left column of the pair around ``u`` (the right is +1: the wrap column) and weight."""
-    x = np.asarray(u, np.float32) * np.float32(w) - np.float32(0.5)
-    x0 = np.floor(x)
-    fx = (x - x0).astype(np.float32)
-    return x0.astype(np.int64) % w, fx
-
-
 class LatLongSampler:
-    """Bilinear lookups in a lat-long image ``(H, W, C)`` float32 (or float16, see below).
+    """A lat-long image ``(H, W, C)`` float32 (or float16, see below) padded for bilinear lookups.
 
     Longitude wraps; latitude is padded with one virtual row above the first
     and one below the last, each the mean of its neighbouring row, placed at
@@ -153,8 +119,10 @@ class LatLongSampler:
     :meth:`allocate` makes a sampler whose image is filled afterwards (a reader
     writes straight into :attr:`image`, then calls :meth:`finish`): no copy at all.
     A float16 sampler holds a half source's values exactly in half the memory;
-    taps are widened to float32 before any arithmetic, so it samples the same
+    taps are widened exactly before any arithmetic, so it samples the same
     values as a float32 copy would (the pole rows, row means, are rounded to half).
+    The taps themselves are the kernels' (:mod:`bakery.ops.cube.from_latlong`), which
+    read :meth:`kernel_buffer`.
     """
 
     def __init__(self, image: np.ndarray, longitude: Longitude = DEFAULT_LONGITUDE,
@@ -196,47 +164,14 @@ class LatLongSampler:
         """The source image ``(H, W, C)`` (a view into the padded copy the sampler holds)."""
         return self.flat.reshape(self.h + 2, self.w + 1, self.c)[1:-1, :self.w]
 
-    def row_taps(self, v: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Offsets (into the flat padded image) of the two rows around ``v_img``, and the weight."""
-        return row_taps(v, self.h, self.w)
-
-    def col_taps(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Left column index (the right one is +1 thanks to the wrap column) and weight."""
-        return col_taps(u, self.w)
-
-    def gather(self, row0, row1, fy, x0, fx, out: np.ndarray | None = None) -> np.ndarray:
-        """Bilinear values from row and column taps (all broadcast together), into ``out``."""
-        flat = self.flat
-        if flat.dtype == np.float32:
-            take = flat.take
-        else:                                 # widened before any arithmetic
-            def take(index, axis):
-                return flat.take(index, axis=axis).astype(np.float32)
-        i = row0 + x0
-        a = take(i, axis=0)
-        b = take(i + 1, axis=0)
-        b -= a
-        b *= fx[..., None]
-        a += b                                # a + fx (b - a): exact for constants
-        i = row1 + x0
-        c = take(i, axis=0)
-        d = take(i + 1, axis=0)
-        d -= c
-        d *= fx[..., None]
-        c += d
-        c -= a
-        c *= fy[..., None]
-        return np.add(a, c, out=out)
-
-    def sample_uv(self, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Values ``(..., C)`` at ``u`` in [0, 1) and ``v_img`` in [0, 1]."""
-        row0, row1, fy = self.row_taps(v)
-        x0, fx = self.col_taps(u)
-        return self.gather(row0, row1, fy, x0, fx)
-
-    def sample(self, d: np.ndarray) -> np.ndarray:
-        u, v = direction_to_latlong(d, self.longitude, self.rotate)
-        return self.sample_uv(u, v)
+    def kernel_buffer(self) -> tuple[np.ndarray, np.ndarray]:
+        """The padded buffer as the kernels of :mod:`bakery.ops.cube._kernels` read it, and
+        its widening table: float32 as it is (an empty table), float16 as its bits (uint16)
+        with the 65,536 float32 values of those bits."""
+        if self.flat.dtype == np.float32:
+            return self.flat, np.empty(0, np.float32)
+        table = np.arange(1 << 16, dtype=np.uint32).astype(np.uint16).view(np.float16)
+        return self.flat.view(np.uint16), table.astype(np.float32)
 
 
 def latlong_row_weights(h: int) -> np.ndarray:

@@ -4,16 +4,20 @@
 edges: each face is padded by one texel ring whose values are taken from the
 neighbouring faces (the texel of the neighbour the ring texel's direction
 falls in), so the four taps of a lookup near an edge straddle the edge as a
-graphics API's seamless cube filtering does.
+graphics API's seamless cube filtering does. The lookups are the compiled kernel
+:func:`bakery.ops.cube._kernels.cube_lookups`, a block per call on the cores.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
 from bakery.errors import BakeError
 from bakery.ops.cube.faces import direction_to_face, face_directions
-from bakery.ops.cube.latlong import DEFAULT_LONGITUDE, latlong_to_direction
+from bakery.ops.cube.latlong import DEFAULT_LONGITUDE
+from bakery.ops.parallel import default_threads, run_blocks
 from bakery.values import Longitude
 
 
@@ -43,24 +47,29 @@ class CubeSampler:
         self.flat = padded.reshape(-1, c)
         self.stride = n + 2
 
-    def sample(self, directions: np.ndarray) -> np.ndarray:
-        """Values ``(..., C)`` along directions ``(..., 3)`` (any non-zero length)."""
-        d = np.asarray(directions, np.float32)
-        face, sc, tc = direction_to_face(d)
-        n = self.n
-        x = (sc + np.float32(1.0)) * np.float32(0.5 * n) + np.float32(0.5)  # padded, centred
-        y = (tc + np.float32(1.0)) * np.float32(0.5 * n) + np.float32(0.5)
-        x0 = np.clip(np.floor(x), 0, n).astype(np.int64)
-        y0 = np.clip(np.floor(y), 0, n).astype(np.int64)
-        fx = np.clip(x - x0, 0.0, 1.0).astype(np.float32)[..., None]
-        fy = np.clip(y - y0, 0.0, 1.0).astype(np.float32)[..., None]
-        base = (face.astype(np.int64) * self.stride + y0) * self.stride + x0
-        f = self.flat
-        a, b = f[base], f[base + 1]
-        top = a + fx * (b - a)
-        a, b = f[base + self.stride], f[base + self.stride + 1]
-        bottom = a + fx * (b - a)
-        return top + fy * (bottom - top)
+    def sample(self, directions: np.ndarray, threads: int | None = None) -> np.ndarray:
+        """Values ``(..., C)`` float32 along directions ``(..., 3)`` (any non-zero length):
+        the face of the largest component, bilinear on its padded texels, float32
+        arithmetic (:func:`bakery.ops.cube._kernels.cube_lookups`)."""
+        from bakery.ops.cube._kernels import cube_lookups
+
+        d = np.ascontiguousarray(directions, np.float32)
+        shape = d.shape[:-1]
+        d = d.reshape(-1, 3)
+        out = np.empty((len(d), 1, self.c), np.float32)
+        none = np.empty(0, np.float64)
+        step = _LOOKUP_BLOCK
+
+        def work(i0):
+            cube_lookups(self.flat, self.n, d[i0:i0 + step], 0, 0, 0, none, 0, 1.0, 0.0,
+                         out[i0:i0 + step])
+
+        run_blocks(work, range(0, len(d), step), threads or default_threads())
+        return out.reshape(shape + (self.c,))
+
+
+#: lookups per call of the kernel (a block of work)
+_LOOKUP_BLOCK = 1 << 16
 
 
 def sample_cube(faces: np.ndarray, directions: np.ndarray) -> np.ndarray:
@@ -70,35 +79,31 @@ def sample_cube(faces: np.ndarray, directions: np.ndarray) -> np.ndarray:
 
 def cube_to_latlong(faces: np.ndarray, width: int, *,
                     longitude: Longitude = DEFAULT_LONGITUDE,
-                    rotate: float = 0.0, samples: int = 1) -> np.ndarray:
-    """A lat-long image ``(width / 2, width, C)`` from six faces.
+                    rotate: float = 0.0, samples: int = 1,
+                    threads: int | None = None) -> np.ndarray:
+    """A lat-long image ``(width / 2, width, C)`` float32 from six faces.
 
-    Each texel takes ``samples x samples`` seamless bilinear taps on a regular
-    grid inside it, weighted by ``sin(theta)`` (its solid angle); ``width`` is even (the
-    ``latlong`` declaration's rule).
+    Each texel takes ``samples x samples`` seamless bilinear lookups on a regular grid
+    inside it, at ``(i + (j + 0.5) / samples)`` texels, weighted by ``sin(theta)`` (its
+    solid angle), summed in float64 (1: the lookup at the centre, as it is); a block of
+    rows per call of :func:`bakery.ops.cube._kernels.cube_lookups`, on ``threads``
+    threads (None: every core). ``width`` is even (the ``latlong`` declaration's rule).
     """
+    from bakery.ops.cube._kernels import LONGITUDE_CODES, cube_lookups
+
     sampler = CubeSampler(faces)
     h = width // 2
     out = np.empty((h, width, sampler.c), np.float32)
-    offs = (np.arange(samples) + 0.5) / samples
-    rows = max(1, (1 << 16) // width)
-    for r0 in range(0, h, rows):
-        r1 = min(h, r0 + rows)
-        if samples == 1:
-            u = (np.arange(width) + 0.5) / width
-            v = (np.arange(r0, r1) + 0.5) / h
-            d = latlong_to_direction(u[None, :], v[:, None], longitude, rotate)
-            out[r0:r1] = sampler.sample(d)
-            continue
-        acc = np.zeros((r1 - r0, width, sampler.c), np.float64)
-        wsum = np.zeros((r1 - r0, 1, 1), np.float64)
-        for oy in offs:
-            v = (np.arange(r0, r1) + oy) / h
-            wv = np.sin(np.pi * v)[:, None, None]
-            for ox in offs:
-                u = (np.arange(width) + ox) / width
-                d = latlong_to_direction(u[None, :], v[:, None], longitude, rotate)
-                acc += wv * sampler.sample(d)
-                wsum += wv
-        out[r0:r1] = acc / np.where(wsum == 0, 1.0, wsum)
+    offsets = (np.arange(samples, dtype=np.float64) + 0.5) / samples
+    t = math.radians(float(rotate))
+    cos_r, sin_r = (math.cos(t), math.sin(t)) if rotate else (1.0, 0.0)
+    none = np.empty((0, 3), np.float32)
+    lon = LONGITUDE_CODES[longitude]
+    rows = max(1, _LOOKUP_BLOCK // width)
+
+    def work(r0):
+        cube_lookups(sampler.flat, sampler.n, none, width, h, r0, offsets, lon, cos_r, sin_r,
+                     out[r0:r0 + rows])
+
+    run_blocks(work, range(0, h, rows), threads or default_threads())
     return out
