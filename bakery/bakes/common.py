@@ -103,11 +103,12 @@ def is_srgb_encoded(info: images.ImageInfo, colorspace: str) -> bool:
 
 
 def read_environment_sampler(path, colorspace: str, report: Report, longitude: str,
-                             rotate: float):
+                             rotate: float, on_allocate=None):
     """A lat-long source read straight into the padded buffer of a
     :class:`~bakery.ops.cube.LatLongSampler` (the only copy held), linear, NaN/Inf filled
     (counted). A half file is held as float16 (its values exactly, half the memory of
-    float32), anything else as float32."""
+    float32), anything else as float32. ``on_allocate(sampler)``, when given, is called
+    once the sampler is allocated, before its pixels are read."""
     from bakery.ops.cube import LatLongSampler, check_latlong_shape
 
     made = []
@@ -126,6 +127,8 @@ def read_environment_sampler(path, colorspace: str, report: Report, longitude: s
         made.append(LatLongSampler.allocate(info.height, info.width, info.channels,
                                             np.float16 if half else np.float32,
                                             longitude, rotate))
+        if on_allocate is not None:
+            on_allocate(made[0])
         return made[0].image
 
     with report.timed("read"):
@@ -299,7 +302,8 @@ def unwrapped(mesh, options, report: Report, source):
 
 #: About how long a first compile of each kernel group takes on 2 cores (the demo's mesh
 #: kernels 48 s at load 3, the ibl kernels 67 s at load 8; 2026-12-17).
-KERNEL_COMPILE_TIME = {"mesh": "30-60 s", "image-based lighting": "20-70 s"}
+KERNEL_COMPILE_TIME = {"mesh": "30-60 s", "image-based lighting": "20-70 s",
+                       "cube map": "10-30 s"}
 
 
 def announce_kernels(what: str, *cached) -> bool:

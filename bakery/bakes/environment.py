@@ -10,6 +10,7 @@ are linear.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -58,8 +59,17 @@ def bake_cubemap(params, *, output: Path, latlong) -> Report:
     for p in cubes.output_paths(output, layout, 1, names):
         images.resolve_depth(p, depth)
     report = Report.of("cubemap", params)
-    sampler = read_environment_sampler(latlong, params.colorspace, report, params.longitude,
-                                       params.rotate)
+    with ThreadPoolExecutor(1) as loader:
+        loading = []
+
+        def load(sampler) -> None:    # numba and the kernels loaded while the source is read
+            loading.append(loader.submit(_load_cube_kernels, sampler.h, sampler.w,
+                                         sampler.flat.dtype, size, params.filter))
+
+        sampler = read_environment_sampler(latlong, params.colorspace, report,
+                                           params.longitude, params.rotate, on_allocate=load)
+        cold, seconds = loading[0].result()
+    report.timings["kernel compile" if cold else "kernel cache load"] = seconds
     with report.timed("error estimate"):
         source_mean = latlong_mean(sampler.image)
     options = {"longitude": params.longitude, "rotate": params.rotate,
@@ -91,8 +101,6 @@ def bake_cubemap(params, *, output: Path, latlong) -> Report:
                 stored_level_errors(report, output, levels, encoded, depth, tag)
                 _note_lossy(report, output, compression)
     else:
-        from concurrent.futures import ThreadPoolExecutor
-
         cube, writes = {}, []
 
         def keep(index: int, face: np.ndarray, tag: str, depth: str) -> None:
@@ -124,6 +132,16 @@ def bake_cubemap(params, *, output: Path, latlong) -> Report:
     if ran["filter"] == "area":
         report.settings["area_reduce"] = ran["area_reduce"]
     return report
+
+
+def _load_cube_kernels(h: int, w: int, dtype, size: int, filter: str) -> tuple[bool, float]:
+    """Whether the cube maps' kernels compile now (announced on a terminal first), and the
+    seconds :func:`~bakery.ops.cube.from_latlong.load_kernels` took to load them."""
+    from bakery.bakes.common import announce_kernels
+    from bakery.ops.cube import from_latlong
+
+    cold = announce_kernels("cube map", from_latlong.kernels_cached)
+    return cold, from_latlong.load_kernels(h, w, dtype, size, filter)
 
 
 def _faces_as_stored(report: Report, sampler, size: int, options: dict, output, depth,

@@ -13,6 +13,7 @@ faces; the faces are stored as float32.
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Iterator
 
 import numpy as np
@@ -183,6 +184,32 @@ def _plan(image, size: int, longitude: str, rotate: float, filter: str,
     elif sampler is None:
         sampler = LatLongSampler(image, longitude, rotate)
     return sampler, ran
+
+
+def kernels_cached() -> bool:
+    """Whether numba's disk cache holds the cube maps' kernels (else the first
+    :func:`load_kernels` of the process, or the first conversion, compiles them)."""
+    from bakery.ops import jit
+    from bakery.ops.cube import _kernels
+
+    return jit.cached(_kernels.latlong_faces, _kernels.box_reduce, _kernels.cube_lookups)
+
+
+def load_kernels(h: int, w: int, dtype, size: int, filter: Filter = "auto") -> float:
+    """Load from numba's disk cache (the first time on a machine: compile) the kernels that
+    :func:`latlong_to_cube` runs for an ``h x w`` source held as ``dtype`` (float32 or
+    float16) to faces of ``size`` with ``filter``, by running them once on a 2 x 1 source
+    of the same types; seconds spent. A bake calls it on a thread of its own while the
+    source is read (importing numba and loading the code are then paid during the read)."""
+    start = time.perf_counter()
+    chosen = auto_filter(w, size)[0] if filter == "auto" else filter
+    tiny = LatLongSampler.allocate(1, 2, 1, dtype)
+    tiny.image[...] = 0
+    tiny.finish()
+    if chosen == "area" and area_plan(w, h, size)[0] > 1:
+        tiny = _box_reduce_latlong(tiny, 1, 1)
+    _bilinear_faces(tiny, 1, 1, np.empty((1, 1, 1, 1), np.float32), 1, (0,))
+    return time.perf_counter() - start
 
 
 def latlong_to_cube(image: np.ndarray, size: int, *, longitude: Longitude = DEFAULT_LONGITUDE,
