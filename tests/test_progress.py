@@ -141,14 +141,14 @@ def test_a_kernel_is_cached_once_compiled_and_not_before(tmp_path):
 
 def test_every_mesh_ibl_and_cube_kernel_counts_as_not_cached_in_an_empty_cache(tmp_path):
     probe = ("from bakery.ops import ibl, raster, tangents\n"
-             "from bakery.ops.cube import from_latlong\n"
+             "from bakery.ops.cube import from_latlong, sampler\n"
              "print(raster.kernels_cached(), tangents.kernels_cached(), ibl.kernels_cached(),"
-             " from_latlong.kernels_cached())")
+             " from_latlong.kernels_cached(), sampler.kernels_cached())")
     res = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                          env=dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path)), check=False,
                          timeout=600)
     assert res.returncode == 0, res.stderr
-    assert res.stdout.split() == ["False", "False", "False", "False"]
+    assert res.stdout.split() == ["False"] * 5
 
 
 class _Terminal(io.StringIO):

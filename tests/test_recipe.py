@@ -236,13 +236,17 @@ def test_set_values_that_are_not_values_are_usage_errors(workdir, run_cli, value
 # ------------------------------------------------------------------ demand-driven runs
 
 def test_texture_only_bake_ignores_a_missing_mesh_and_imports_no_mesh_package(workdir):
+    """No mesh package for a normal map and a cube map; numba only for the cube map's
+    compiled taps."""
     path = write_recipe(workdir, BASIC)
     code = ("import sys; from bakery.cli import main\n"
-            f"try:\n    main(['bake', {str(path)!r}, 'normal', 'cube', '-q'])\n"
-            "except SystemExit as e:\n    assert e.code in (0, None), e.code\n"
-            "print(sorted(m for m in ('trimesh', 'xatlas', 'numba') if m in sys.modules))")
+            "def bake(name):\n"
+            f"    try:\n        main(['bake', {str(path)!r}, name, '-q'])\n"
+            "    except SystemExit as e:\n        assert e.code in (0, None), e.code\n"
+            "    print(sorted(m for m in ('trimesh', 'xatlas', 'numba') if m in sys.modules))\n"
+            "bake('normal')\nbake('cube')\n")
     res = run_subprocess("-c", code)
-    assert res.stdout.strip().splitlines()[-1] == "[]", res.stderr
+    assert res.stdout.strip().splitlines()[-2:] == ["[]", "['numba']"], res.stdout + res.stderr
     assert (workdir / "out" / "normal.png").exists() and (workdir / "out" / "cube.exr").exists()
     assert not (workdir / "out" / "object.png").exists()
 

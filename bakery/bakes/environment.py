@@ -144,6 +144,14 @@ def _load_cube_kernels(h: int, w: int, dtype, size: int, filter: str) -> tuple[b
     return cold, from_latlong.load_kernels(h, w, dtype, size, filter)
 
 
+def _announce_cube_kernels() -> None:
+    """Tell a terminal, once a process, when the cube lookups' kernels compile now."""
+    from bakery.bakes.common import announce_kernels
+    from bakery.ops.cube import sampler
+
+    announce_kernels("cube map", sampler.kernels_cached)
+
+
 def _faces_as_stored(report: Report, sampler, size: int, options: dict, output, depth,
                      source_mean, keep) -> tuple[dict, str, str]:
     """The six faces made one at a time, each turned at once into the file's sample type
@@ -250,6 +258,7 @@ def bake_latlong(params, *, output: Path, cube) -> Report:
     report = Report.of("latlong", params)
     faces = read_cube_linear(cube, params.layout, params.face_names, params.colorspace, report)
     width = params.width or 4 * faces.shape[1]
+    _announce_cube_kernels()
     with report.timed("latlong"):
         img = cube_to_latlong(faces, width, longitude=params.longitude, rotate=params.rotate,
                               samples=params.samples)
@@ -276,6 +285,7 @@ def bake_preview(params, *, output: Path, cube, normal_map) -> Report:
     bumps = None
     if normal_map is not None:
         bumps = read_normal_map(normal_map, green="opengl", report=report)
+    _announce_cube_kernels()
     with report.timed("render"):
         img = render_preview(faces, params.size, normal_map=bumps, green=params.green,
                              tiles=params.tiles)

@@ -2,10 +2,10 @@
 
 The faces are sampled from a :class:`~bakery.ops.cube.latlong.LatLongSampler`'s padded
 buffer (bilinear, seamless in longitude, pole-safe) by the compiled kernel
-:func:`bakery.ops.cube._kernels.latlong_faces`, a block of face rows per call on the
+:func:`bakery.ops.cube._latlong_kernels.latlong_faces`, a block of face rows per call on the
 cores (:func:`bakery.ops.parallel.run_blocks`); ``area`` integrates the source over
 each cube texel's solid angle after an exact box reduction
-(:func:`~bakery.ops.cube._kernels.box_reduce`). Geometry and lerps run in float64 with
+(:func:`~bakery.ops.cube._latlong_kernels.box_reduce`). Geometry and lerps run in float64 with
 lerps of the form ``a + t (b - a)``, so a constant environment gives exactly constant
 faces; the faces are stored as float32.
 """
@@ -21,6 +21,7 @@ import numpy as np
 from bakery.errors import UsageError
 from bakery.ops.cube.latlong import (
     DEFAULT_LONGITUDE,
+    LONGITUDE_CODES,
     LatLongSampler,
     check_latlong_shape,
     latlong_row_weights,
@@ -73,7 +74,7 @@ def _bilinear_faces(sampler: LatLongSampler, n: int, samples: int, out: np.ndarr
     weighted mean is the first tap plus the weighted mean of the others' deviations from
     it, so a constant environment stays exactly constant. ``threads`` None: every core.
     """
-    from bakery.ops.cube._kernels import LONGITUDE_CODES, latlong_faces
+    from bakery.ops.cube._latlong_kernels import latlong_faces
 
     flat, table = sampler.kernel_buffer()
     offsets = (np.arange(samples, dtype=np.float64) + 0.5) / samples
@@ -94,7 +95,7 @@ def _box_reduce_latlong(image, f: int, threads: int | None) -> LatLongSampler:
     :class:`LatLongSampler`) with f x f texels merged into one, rows weighted by solid
     angle: exact integration, each merged texel the solid-angle weighted mean of the
     source over it (float64 sums per texel)."""
-    from bakery.ops.cube._kernels import box_reduce
+    from bakery.ops.cube._latlong_kernels import box_reduce
 
     if isinstance(image, LatLongSampler):
         (flat, table), stride, first_row = image.kernel_buffer(), image.w + 1, 1
@@ -187,12 +188,12 @@ def _plan(image, size: int, longitude: str, rotate: float, filter: str,
 
 
 def kernels_cached() -> bool:
-    """Whether numba's disk cache holds the cube maps' kernels (else the first
+    """Whether numba's disk cache holds the lat-long to cube kernels (else the first
     :func:`load_kernels` of the process, or the first conversion, compiles them)."""
     from bakery.ops import jit
-    from bakery.ops.cube import _kernels
+    from bakery.ops.cube import _latlong_kernels
 
-    return jit.cached(_kernels.latlong_faces, _kernels.box_reduce, _kernels.cube_lookups)
+    return jit.cached(_latlong_kernels.latlong_faces, _latlong_kernels.box_reduce)
 
 
 def load_kernels(h: int, w: int, dtype, size: int, filter: Filter = "auto") -> float:

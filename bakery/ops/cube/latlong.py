@@ -5,7 +5,7 @@ top; the top row looks to +Y (``v_img = acos(d.y) / pi``); longitude by the
 named ``longitude`` (:data:`bakery.values.LONGITUDES`, docs/conventions.md
 section 7); ``rotate`` turns the environment about +Y. Sampling wraps in longitude and blends towards the
 row mean at the poles (see :mod:`bakery.ops.cube`); the taps are compiled kernels
-(:mod:`bakery.ops.cube._kernels`) reading the sampler's padded buffer.
+(the kernels) reading the sampler's padded buffer.
 """
 
 from __future__ import annotations
@@ -18,6 +18,8 @@ from bakery.errors import BakeError
 from bakery.values import LONGITUDES, Longitude
 
 DEFAULT_LONGITUDE: Longitude = "unity"
+#: each longitude convention's code in the compiled kernels
+LONGITUDE_CODES = {"unity": 0, "gltf": 1, "openexr": 2, "cmft": 3}
 #: Aspect ratio tolerance for a lat-long source (W / H == 2).
 ASPECT_TOLERANCE = 0.01
 
@@ -165,7 +167,7 @@ class LatLongSampler:
         return self.flat.reshape(self.h + 2, self.w + 1, self.c)[1:-1, :self.w]
 
     def kernel_buffer(self) -> tuple[np.ndarray, np.ndarray]:
-        """The padded buffer as the kernels of :mod:`bakery.ops.cube._kernels` read it, and
+        """The padded buffer as the compiled kernels read it, and
         its widening table: float32 as it is (an empty table), float16 as its bits (uint16)
         with the 65,536 float32 values of those bits."""
         if self.flat.dtype == np.float32:

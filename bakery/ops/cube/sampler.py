@@ -5,7 +5,7 @@ edges: each face is padded by one texel ring whose values are taken from the
 neighbouring faces (the texel of the neighbour the ring texel's direction
 falls in), so the four taps of a lookup near an edge straddle the edge as a
 graphics API's seamless cube filtering does. The lookups are the compiled kernel
-:func:`bakery.ops.cube._kernels.cube_lookups`, a block per call on the cores.
+:func:`bakery.ops.cube._lookup_kernels.cube_lookups`, a block per call on the cores.
 """
 
 from __future__ import annotations
@@ -16,7 +16,7 @@ import numpy as np
 
 from bakery.errors import BakeError
 from bakery.ops.cube.faces import direction_to_face, face_directions
-from bakery.ops.cube.latlong import DEFAULT_LONGITUDE
+from bakery.ops.cube.latlong import DEFAULT_LONGITUDE, LONGITUDE_CODES
 from bakery.ops.parallel import default_threads, run_blocks
 from bakery.values import Longitude
 
@@ -50,8 +50,8 @@ class CubeSampler:
     def sample(self, directions: np.ndarray, threads: int | None = None) -> np.ndarray:
         """Values ``(..., C)`` float32 along directions ``(..., 3)`` (any non-zero length):
         the face of the largest component, bilinear on its padded texels, float32
-        arithmetic (:func:`bakery.ops.cube._kernels.cube_lookups`)."""
-        from bakery.ops.cube._kernels import cube_lookups
+        arithmetic (:func:`bakery.ops.cube._lookup_kernels.cube_lookups`)."""
+        from bakery.ops.cube._lookup_kernels import cube_lookups
 
         d = np.ascontiguousarray(directions, np.float32)
         shape = d.shape[:-1]
@@ -72,6 +72,15 @@ class CubeSampler:
 _LOOKUP_BLOCK = 1 << 16
 
 
+def kernels_cached() -> bool:
+    """Whether numba's disk cache holds the cube lookups' kernel (else the first lookup of
+    the process compiles it)."""
+    from bakery.ops import jit
+    from bakery.ops.cube import _lookup_kernels
+
+    return jit.cached(_lookup_kernels.cube_lookups)
+
+
 def sample_cube(faces: np.ndarray, directions: np.ndarray) -> np.ndarray:
     """Seamless bilinear values of the cube map ``faces`` along ``directions`` ``(..., 3)``."""
     return CubeSampler(faces).sample(directions)
@@ -86,10 +95,10 @@ def cube_to_latlong(faces: np.ndarray, width: int, *,
     Each texel takes ``samples x samples`` seamless bilinear lookups on a regular grid
     inside it, at ``(i + (j + 0.5) / samples)`` texels, weighted by ``sin(theta)`` (its
     solid angle), summed in float64 (1: the lookup at the centre, as it is); a block of
-    rows per call of :func:`bakery.ops.cube._kernels.cube_lookups`, on ``threads``
+    rows per call of :func:`bakery.ops.cube._lookup_kernels.cube_lookups`, on ``threads``
     threads (None: every core). ``width`` is even (the ``latlong`` declaration's rule).
     """
-    from bakery.ops.cube._kernels import LONGITUDE_CODES, cube_lookups
+    from bakery.ops.cube._lookup_kernels import cube_lookups
 
     sampler = CubeSampler(faces)
     h = width // 2
