@@ -174,6 +174,11 @@ def latlong_faces(flat, table, h, w, face, n, r0, offsets, lon, cos_r, sin_r, ou
                 sc = 2.0 * (x + offsets[0]) / n - 1.0
                 i0, i1, fx, fy, _ = _face_tap(face, sc, tc, cols[x], fxs[x], side, h, w, lon,
                                               cos_r, sin_r)
+                if c == 3:      # the common case, unrolled
+                    out[r, x, 0] = _lerp(flat, table, i0, i1, fx, fy, 0)
+                    out[r, x, 1] = _lerp(flat, table, i0, i1, fx, fy, 1)
+                    out[r, x, 2] = _lerp(flat, table, i0, i1, fx, fy, 2)
+                    continue
                 for ch in range(c):
                     out[r, x, ch] = _lerp(flat, table, i0, i1, fx, fy, ch)
             continue
