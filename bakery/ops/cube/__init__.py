@@ -26,9 +26,12 @@ Conventions (docs/conventions.md sections 6 and 7):
 * Sampling the source is bilinear between texel centres; longitude wraps; above
   the first row centre (and below the last) the sample blends towards the mean
   of that row, the value at the pole, so the poles have neither NaN nor a pinch.
-* Arithmetic is float32 with lerps of the form ``a + t (b - a)``, so a
-  constant environment gives exactly constant faces; weighted sums accumulate
-  in float64 per block only.
+* The taps are compiled numba kernels (``_latlong_kernels``, ``_lookup_kernels``,
+  loaded only by the functions that bake) run a block of rows per call on the
+  cores. Lat-long taps compute in float64 with lerps of the form
+  ``a + t (b - a)``, so a constant environment gives exactly constant faces;
+  cube lookups are float32; results are stored as float32 and do not depend
+  on the thread count.
 
 Modules, one subject each: ``faces`` (the face table), ``latlong`` (lat-long
 geometry and sampler), ``from_latlong`` (lat-long to cube, filters),
