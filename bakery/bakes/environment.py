@@ -10,6 +10,7 @@ are linear.
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -58,8 +59,17 @@ def bake_cubemap(params, *, output: Path, latlong) -> Report:
     for p in cubes.output_paths(output, layout, 1, names):
         images.resolve_depth(p, depth)
     report = Report.of("cubemap", params)
-    sampler = read_environment_sampler(latlong, params.colorspace, report, params.longitude,
-                                       params.rotate)
+    with ThreadPoolExecutor(1) as loader:
+        loading = []
+
+        def load(sampler) -> None:    # numba and the kernels loaded while the source is read
+            loading.append(loader.submit(_load_cube_kernels, sampler.h, sampler.w,
+                                         sampler.flat.dtype, size, params.filter))
+
+        sampler = read_environment_sampler(latlong, params.colorspace, report,
+                                           params.longitude, params.rotate, on_allocate=load)
+        cold, seconds = loading[0].result()
+    report.timings["kernel compile" if cold else "kernel cache load"] = seconds
     with report.timed("error estimate"):
         source_mean = latlong_mean(sampler.image)
     options = {"longitude": params.longitude, "rotate": params.rotate,
@@ -91,8 +101,6 @@ def bake_cubemap(params, *, output: Path, latlong) -> Report:
                 stored_level_errors(report, output, levels, encoded, depth, tag)
                 _note_lossy(report, output, compression)
     else:
-        from concurrent.futures import ThreadPoolExecutor
-
         cube, writes = {}, []
 
         def keep(index: int, face: np.ndarray, tag: str, depth: str) -> None:
@@ -124,6 +132,24 @@ def bake_cubemap(params, *, output: Path, latlong) -> Report:
     if ran["filter"] == "area":
         report.settings["area_reduce"] = ran["area_reduce"]
     return report
+
+
+def _load_cube_kernels(h: int, w: int, dtype, size: int, filter: str) -> tuple[bool, float]:
+    """Whether the cube maps' kernels compile now (announced on a terminal first), and the
+    seconds :func:`~bakery.ops.cube.from_latlong.load_kernels` took to load them."""
+    from bakery.bakes.common import announce_kernels
+    from bakery.ops.cube import from_latlong
+
+    cold = announce_kernels("cube map", from_latlong.kernels_cached)
+    return cold, from_latlong.load_kernels(h, w, dtype, size, filter)
+
+
+def _announce_cube_kernels() -> None:
+    """Tell a terminal, once a process, when the cube lookups' kernels compile now."""
+    from bakery.bakes.common import announce_kernels
+    from bakery.ops.cube import sampler
+
+    announce_kernels("cube map", sampler.kernels_cached)
 
 
 def _faces_as_stored(report: Report, sampler, size: int, options: dict, output, depth,
@@ -232,6 +258,7 @@ def bake_latlong(params, *, output: Path, cube) -> Report:
     report = Report.of("latlong", params)
     faces = read_cube_linear(cube, params.layout, params.face_names, params.colorspace, report)
     width = params.width or 4 * faces.shape[1]
+    _announce_cube_kernels()
     with report.timed("latlong"):
         img = cube_to_latlong(faces, width, longitude=params.longitude, rotate=params.rotate,
                               samples=params.samples)
@@ -258,6 +285,7 @@ def bake_preview(params, *, output: Path, cube, normal_map) -> Report:
     bumps = None
     if normal_map is not None:
         bumps = read_normal_map(normal_map, green="opengl", report=report)
+    _announce_cube_kernels()
     with report.timed("render"):
         img = render_preview(faces, params.size, normal_map=bumps, green=params.green,
                              tiles=params.tiles)
