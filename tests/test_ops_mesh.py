@@ -122,7 +122,7 @@ def sphere_bake(size=128, tangent_normals=None):
     if ts is None:
         ts = np.zeros((size, size, 3), np.float32)
         ts[..., 2] = 1
-    return m, r, (t, b, n), osp.tangent_to_object(ts, t, b, n, r.coverage)
+    return m, r, (t, b, n), osp.tangent_to_object(ts, r, f)
 
 
 def test_flat_height_gives_the_interpolated_normal():
@@ -222,9 +222,8 @@ def test_unusual_meshes_bake_finite(case):
         normals = vertex_normals(positions, faces)
     f = compute_tangents(positions, faces, uvs, normals)
     r = rs.rasterize(uvs, faces, 32, 32)
-    t, b, n = osp.texel_frames(r, f)
     obj = osp.tangent_to_object(np.dstack([np.zeros((32, 32, 2)), np.ones((32, 32, 1))])
-                                .astype(np.float32), t, b, n, r.coverage)
+                                .astype(np.float32), r, f)
     assert np.isfinite(obj).all()
     assert np.isfinite(displace(positions, faces, uvs, np.ones((4, 4), np.float32),
                                 scale=1e-3 * np.ptp(positions))[0]).all()

@@ -134,8 +134,8 @@ def test_sphere_normals_equal_the_analytic_normals_and_the_tangent_map_the_low_f
     model, frames = mesh_frames(tmp_path / "low.obj",
                                 OPS["transfer"].parameters(if_no_uvs="refuse"),
                                 report=Report("t"))
-    t, b, n = osp.texel_frames(rs.rasterize(model.uvs, model.faces, 512, 512), frames, "pixel")
-    back = osp.tangent_to_object(tan, t, b, n, cov)
+    back = osp.tangent_to_object(tan, rs.rasterize(model.uvs, model.faces, 512, 512), frames,
+                                 "pixel")
     diff = angle_deg(back[cov], obj[cov])
     assert diff.max() < 0.05, diff.max()
     # and it is not trivially flat

@@ -228,7 +228,6 @@ def bake_object_normal(params, *, output: Path, mesh, height, tangent_map) -> Re
     from bakery.ops.normals import height_to_normals
     from bakery.ops.padding import pad
     from bakery.ops.quantise import quantise_unsigned
-    from bakery.ops.vectors import unit_vectors
     from bakery.values import MAX_SIDE, parse_axes
 
     axes = parse_axes(params.axes)
@@ -274,16 +273,14 @@ def bake_object_normal(params, *, output: Path, mesh, height, tangent_map) -> Re
     with report.timed("bake"):
         cov = r.coverage
         if frames is None:
-            obj = unit_vectors(raster.interpolate(r, np.asarray(model.normals, np.float32)
-                                                  [model.faces]), in_place=True)
-            obj[~cov] = 0.0
+            obj = objectspace.unit_normals(r, np.asarray(model.normals, np.float32)
+                                           [model.faces])
         else:
-            t, b, n = objectspace.texel_frames(r, frames, params.bitangent)
             ts = objectspace.tangent_normals_at_texels(
                 tangent_normals, r, model.uvs[model.faces],
                 params.border if height is not None else "wrap")
-            obj = objectspace.tangent_to_object(ts, t, b, n, cov)
-            del t, b, n, ts
+            obj = objectspace.tangent_to_object(ts, r, frames, params.bitangent)
+            del ts
         del r                      # the raster's barycentrics: 12 bytes per texel
         obj, cov = objectspace.downsample_normals(obj, cov, k)
         if tuple(axes) != ("x", "y", "z"):

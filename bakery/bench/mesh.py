@@ -79,8 +79,7 @@ def _bench_bake(size: int, n_lon: int, n_lat: int, repeat: int, say) -> dict:
     def bake():
         frames = compute_tangents(positions, faces, uvs, normals)
         r = raster.rasterize(uvs, faces, size, size)
-        t, b, n = objectspace.texel_frames(r, frames)
-        return r, objectspace.tangent_to_object(ts, t, b, n, r.coverage)
+        return r, objectspace.tangent_to_object(ts, r, frames)
 
     t_frames = median_time(lambda: compute_tangents(positions, faces, uvs, normals), repeat)
     t_raster = median_time(lambda: raster.rasterize(uvs, faces, size, size), repeat)

@@ -1,6 +1,9 @@
-"""The numba kernels of the UV rasteriser, compiled once per machine.
+"""The numba kernels of the UV rasteriser and of per-texel interpolation, compiled once
+per machine.
 
-Imported only by mesh bakes (through :mod:`bakery.ops.raster`), never by texture bakes or
+Each runs on one band of rows of a map (:func:`bakery.ops.parallel.run_blocks` runs the
+bands on the cores; a texel's arithmetic is the same whichever band holds it). Imported
+only by mesh bakes (through :mod:`bakery.ops.raster`), never by texture bakes or
 ``bakery --help``. ``cache=True`` keeps the compiled machine code on disk (numba's cache
 beside this file, or its user-wide cache where this folder is not writable), so a fresh
 process does not recompile: numba checks the source's time stamp and recompiles when
@@ -10,7 +13,7 @@ it changes.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 
 @njit(cache=True, nogil=True)
@@ -77,15 +80,70 @@ def raster_kernel(p, width, height, conservative, tri, bary, kind, row0):
                     kind[py - row0, px] = 1
 
 
-@njit(cache=True, nogil=True, parallel=True)
-def interp_kernel(tri, bary, cv, out):
+#: Modes of :func:`texel_kernel`.
+VALUES, UNIT, OBJECT_VERTEX, OBJECT_PIXEL, FRAMES_PIXEL = 0, 1, 2, 3, 4
+
+
+@njit(cache=True, nogil=True)
+def texel_kernel(tri, bary, cv, ts, mode, out):
+    """Per texel of a band of rows, from its triangle ``tri`` and barycentrics ``bary``
+    and the corner values ``cv`` ``(F, 3, D)`` float32 interpolated as
+    ``(b0 c0 + b1 c1) + b2 c2`` in float32; background texels (``tri < 0``) get 0.
+
+    ``mode`` VALUES: the D interpolated values. UNIT: the interpolated vector (D = 3)
+    normalised (below). OBJECT_VERTEX (D = 9: T, B, N) and OBJECT_PIXEL (D = 7: T, N and
+    the handedness w; B = sign(w) (N x T) from the interpolated N and T): the tangent-space
+    normal ``ts[y, x]`` taken to object space, ``(nx T + ny B) + nz N``, normalised.
+    FRAMES_PIXEL (D = 7): T, B, N as OBJECT_PIXEL builds them, 9 values.
+
+    Normalised: ``v / sqrt((x x + y y) + z z)`` in float32, and (0, 0, 1) where that
+    length is not above 1e-12 or not finite (``bakery.ops.vectors.unit_vectors``' rule).
+    """
     h, w = tri.shape
     d = cv.shape[2]
-    for y in prange(h):
+    limit = np.float32(1e-12)
+    big = np.float32(np.inf)
+    v = np.empty(9, np.float32)
+    for y in range(h):
         for x in range(w):
             t = tri[y, x]
             if t < 0:
+                for k in range(out.shape[2]):
+                    out[y, x, k] = 0.0
                 continue
             b0, b1, b2 = bary[y, x, 0], bary[y, x, 1], bary[y, x, 2]
             for k in range(d):
-                out[y, x, k] = b0 * cv[t, 0, k] + b1 * cv[t, 1, k] + b2 * cv[t, 2, k]
+                v[k] = b0 * cv[t, 0, k] + b1 * cv[t, 1, k] + b2 * cv[t, 2, k]
+            if mode == VALUES:
+                for k in range(d):
+                    out[y, x, k] = v[k]
+                continue
+            if mode == OBJECT_PIXEL or mode == FRAMES_PIXEL:
+                # T in v[0:3], N in v[3:6], w in v[6]: B = w (N x T) into v[3:6], N to v[6:9]
+                sgn = np.float32(-1.0) if v[6] < 0 else np.float32(1.0)
+                n0, n1, n2 = v[3], v[4], v[5]
+                c0 = n1 * v[2] - n2 * v[1]
+                c1 = n2 * v[0] - n0 * v[2]
+                c2 = n0 * v[1] - n1 * v[0]
+                v[3], v[4], v[5] = sgn * c0, sgn * c1, sgn * c2
+                v[6], v[7], v[8] = n0, n1, n2
+                if mode == FRAMES_PIXEL:
+                    for k in range(9):
+                        out[y, x, k] = v[k]
+                    continue
+            if mode == UNIT:
+                o0, o1, o2 = v[0], v[1], v[2]
+            else:
+                s0, s1, s2 = ts[y, x, 0], ts[y, x, 1], ts[y, x, 2]
+                o0 = s0 * v[0] + s1 * v[3] + s2 * v[6]
+                o1 = s0 * v[1] + s1 * v[4] + s2 * v[7]
+                o2 = s0 * v[2] + s1 * v[5] + s2 * v[8]
+            length = np.sqrt(o0 * o0 + o1 * o1 + o2 * o2)
+            if length > limit and length < big:
+                out[y, x, 0] = o0 / length
+                out[y, x, 1] = o1 / length
+                out[y, x, 2] = o2 / length
+            else:
+                out[y, x, 0] = 0.0
+                out[y, x, 1] = 0.0
+                out[y, x, 2] = 1.0

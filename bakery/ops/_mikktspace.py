@@ -34,17 +34,17 @@ GROUP_WITH_ANY = 4
 ORIENT_PRESERVING = 8
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _not_zero(x):
     return abs(x) > FLT_MIN
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _dot(ax, ay, az, bx, by, bz):
     return ax * bx + ay * by + az * bz
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _normalize(x, y, z):
     """The reference's ``Normalize``: scale by ``1 / sqrtf(|v|^2)`` (only if not zero)."""
     if _not_zero(x) or _not_zero(y) or _not_zero(z):
@@ -54,81 +54,6 @@ def _normalize(x, y, z):
 
 
 @njit(cache=True, error_model="numpy")
-def tri_info(pos, tex, tri, flags, org):
-    """``InitTriInfo``'s first-order derivatives, flags and the quads' forced orientation.
-
-    ``tri`` holds the good triangles only (the degenerate ones are after them).
-    Returns vOs, vOt ``(T, 3)`` and fMagS, fMagT ``(T,)``.
-    """
-    n = tri.shape[0]
-    v_os = np.zeros((n, 3), np.float32)
-    v_ot = np.zeros((n, 3), np.float32)
-    mag_s = np.zeros(n, np.float32)
-    mag_t = np.zeros(n, np.float32)
-    for f in range(n):
-        flags[f] |= GROUP_WITH_ANY
-    for f in range(n):
-        a, b, c = tri[f, 0], tri[f, 1], tri[f, 2]
-        t21x = tex[b, 0] - tex[a, 0]
-        t21y = tex[b, 1] - tex[a, 1]
-        t31x = tex[c, 0] - tex[a, 0]
-        t31y = tex[c, 1] - tex[a, 1]
-        d1x, d1y, d1z = pos[b, 0] - pos[a, 0], pos[b, 1] - pos[a, 1], pos[b, 2] - pos[a, 2]
-        d2x, d2y, d2z = pos[c, 0] - pos[a, 0], pos[c, 1] - pos[a, 1], pos[c, 2] - pos[a, 2]
-        area = t21x * t31y - t21y * t31x
-        osx, osy, osz = t31y * d1x - t21y * d2x, t31y * d1y - t21y * d2y, t31y * d1z - t21y * d2z
-        ntx = -t31x
-        otx, oty, otz = ntx * d1x + t21x * d2x, ntx * d1y + t21x * d2y, ntx * d1z + t21x * d2z
-        if area > F0:
-            flags[f] |= ORIENT_PRESERVING
-        if _not_zero(area):
-            abs_area = abs(area)
-            len_os = np.sqrt(osx * osx + osy * osy + osz * osz)
-            len_ot = np.sqrt(otx * otx + oty * oty + otz * otz)
-            s = F1 if (flags[f] & ORIENT_PRESERVING) != 0 else -F1
-            if _not_zero(len_os):
-                k = s / len_os
-                v_os[f, 0], v_os[f, 1], v_os[f, 2] = k * osx, k * osy, k * osz
-            if _not_zero(len_ot):
-                k = s / len_ot
-                v_ot[f, 0], v_ot[f, 1], v_ot[f, 2] = k * otx, k * oty, k * otz
-            mag_s[f] = len_os / abs_area
-            mag_t[f] = len_ot / abs_area
-            if _not_zero(mag_s[f]) and _not_zero(mag_t[f]):
-                flags[f] &= ~GROUP_WITH_ANY
-    # force otherwise healthy quads to one orientation
-    t = 0
-    while t < n - 1:
-        if org[t] == org[t + 1]:
-            deg = (flags[t] & MARK_DEGENERATE) != 0 or (flags[t + 1] & MARK_DEGENERATE) != 0
-            if not deg:
-                orient_a = (flags[t] & ORIENT_PRESERVING) != 0
-                orient_b = (flags[t + 1] & ORIENT_PRESERVING) != 0
-                if orient_a != orient_b:
-                    first = False
-                    if (flags[t + 1] & GROUP_WITH_ANY) != 0 or _tex_area(tex, tri, t) >= _tex_area(tex, tri, t + 1):
-                        first = True
-                    t0 = t if first else t + 1
-                    t1 = t + 1 if first else t
-                    flags[t1] &= ~ORIENT_PRESERVING
-                    flags[t1] |= flags[t0] & ORIENT_PRESERVING
-            t += 2
-        else:
-            t += 1
-    return v_os, v_ot, mag_s, mag_t
-
-
-@njit(cache=True, inline="always", error_model="numpy")
-def _tex_area(tex, tri, f):
-    a, b, c = tri[f, 0], tri[f, 1], tri[f, 2]
-    t21x = tex[b, 0] - tex[a, 0]
-    t21y = tex[b, 1] - tex[a, 1]
-    t31x = tex[c, 0] - tex[a, 0]
-    t31y = tex[c, 1] - tex[a, 1]
-    return abs(t21x * t31y - t21y * t31x)
-
-
-@njit(cache=True, inline="always", error_model="numpy")
 def _get_edge(tri, f, i0, i1):
     """``GetEdge``: the edge number of (i0, i1) in triangle f and its two ends in winding order."""
     a, b, c = tri[f, 0], tri[f, 1], tri[f, 2]
@@ -145,7 +70,8 @@ def pair_edges(tri, edges):
     (rows: low, high, triangle): each edge pairs with the first of the following rows with
     the same two indices, wound the other way, whose triangle edge is still unpaired."""
     n = tri.shape[0]
-    neighbours = np.full((n, 3), -1, np.int64)
+    neighbours = np.empty((n, 3), np.int64)
+    neighbours[:] = -1
     m = edges.shape[0]
     for i in range(m):
         lo, hi, f = edges[i, 0], edges[i, 1], edges[i, 2]
@@ -196,7 +122,8 @@ def build_groups(tri, flags, neighbours):
     and its triangles as ranges of one buffer.
     """
     n = tri.shape[0]
-    assigned = np.full((n, 3), -1, np.int64)
+    assigned = np.empty((n, 3), np.int64)
+    assigned[:] = -1
     g_vert = np.empty(3 * n, np.int64)
     g_orient = np.empty(3 * n, np.bool_)
     g_start = np.empty(3 * n + 1, np.int64)
@@ -242,14 +169,14 @@ def build_groups(tri, flags, neighbours):
     return assigned, g_vert[:n_groups], g_orient[:n_groups], g_start[:n_groups + 1], members
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _project3(nx, ny, nz, vx, vy, vz):
     """``normalize(v - (n.v) n)`` as the reference spells it, on scalars."""
     d = _dot(nx, ny, nz, vx, vy, vz)
     return _normalize(vx - d * nx, vy - d * ny, vz - d * nz)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _eval_tspace(sub, count, pos, nrm, tri, flags, v_os, v_ot, mag_s, mag_t, vert, out):
     """``EvalTspace``: the angle-weighted mean of a subgroup's face derivatives at ``vert``.
 
@@ -300,14 +227,17 @@ def generate_tspaces(n_slots, pos, nrm, tri, flags, org, offs, vert_num, v_os, v
     Each member's projected derivatives are computed once per group (the reference
     recomputes them per pair, with the same operations, so the values are the same)."""
     thres_cos = -F1
-    ts = np.zeros((n_slots, 8), np.float32)
+    ts = np.empty((n_slots, 8), np.float32)
+    ts[:] = 0
     for s in range(n_slots):
         ts[s, 0] = F1
         ts[s, 3] = F1
         ts[s, 5] = F1
         ts[s, 7] = F1
-    counter = np.zeros(n_slots, np.int64)
-    orient_out = np.zeros(n_slots, np.bool_)
+    counter = np.empty(n_slots, np.int64)
+    counter[:] = 0
+    orient_out = np.empty(n_slots, np.bool_)
+    orient_out[:] = False
     n_groups = g_vert.shape[0]
     m_max = 1
     for g in range(n_groups):
@@ -316,8 +246,10 @@ def generate_tspaces(n_slots, pos, nrm, tri, flags, org, offs, vert_num, v_os, v
     # the subgroups' sorted member lists, one after another (grown when needed: a group has
     # one subgroup unless two derivatives are exactly opposite)
     sub_buf = np.empty(4 * m_max, np.int64)
-    sub_start = np.zeros(m_max + 1, np.int64)
-    sub_sizes = np.zeros(m_max, np.int64)
+    sub_start = np.empty(m_max + 1, np.int64)
+    sub_start[:] = 0
+    sub_sizes = np.empty(m_max, np.int64)
+    sub_sizes[:] = 0
     sub_spaces = np.empty((m_max, 8), np.float32)
     tmp = np.empty(m_max, np.int64)
     cur = np.empty(8, np.float32)
@@ -376,26 +308,30 @@ def generate_tspaces(n_slots, pos, nrm, tri, flags, org, offs, vert_num, v_os, v
                 base = sub_start[n_sub]
                 if base + count > sub_buf.shape[0]:
                     grown = np.empty(2 * sub_buf.shape[0] + count, np.int64)
-                    grown[:base] = sub_buf[:base]
+                    for k in range(base):
+                        grown[k] = sub_buf[k]
                     sub_buf = grown
-                sub_buf[base:base + count] = tmp[:count]
+                for k in range(count):
+                    sub_buf[base + k] = tmp[k]
                 sub_start[n_sub + 1] = base + count
                 _eval_tspace(tmp, count, pos, nrm, tri, flags, v_os, v_ot, mag_s, mag_t, vert,
                              cur)
-                sub_spaces[n_sub] = cur
+                for k in range(8):
+                    sub_spaces[n_sub, k] = cur[k]
                 n_sub += 1
             slot = offs[f] + vert_num[f, index]
             if counter[slot] == 1:
                 _average(ts[slot], sub_spaces[found])
                 counter[slot] = 2
             else:
-                ts[slot] = sub_spaces[found]
+                for k in range(8):
+                    ts[slot, k] = sub_spaces[found, k]
                 counter[slot] = 1
             orient_out[slot] = g_orient[g]
     return ts, counter, orient_out
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _average(a, b):
     """``AvgTSpace`` into ``a``: kept as it is when both are equal, else the normalised sums."""
     if (a[3] == b[3] and a[7] == b[7] and a[0] == b[0] and a[1] == b[1] and a[2] == b[2]
@@ -418,7 +354,8 @@ def degen_epilogue(ts, counter, orient, tri_all, flags_all, offs_all, vert_num_a
     for t in range(n_all):
         for i in range(3):
             n_vert = max(n_vert, tri_all[t, i] + 1)
-    first = np.full(n_vert, -1, np.int64)
+    first = np.empty(n_vert, np.int64)
+    first[:] = -1
     for j in range(3 * n_good - 1, -1, -1):
         first[tri_all[j // 3, j % 3]] = j
     for t in range(n_good, n_all):
@@ -429,7 +366,8 @@ def degen_epilogue(ts, counter, orient, tri_all, flags_all, offs_all, vert_num_a
             if j >= 0:
                 src = offs_all[j // 3] + vert_num_all[j // 3, j % 3]
                 dst = offs_all[t] + vert_num_all[t, i]
-                ts[dst] = ts[src]
+                for k in range(8):
+                    ts[dst, k] = ts[src, k]
                 counter[dst] = counter[src]
                 orient[dst] = orient[src]
     for t in range(n_good):
@@ -451,7 +389,8 @@ def degen_epilogue(ts, counter, orient, tri_all, flags_all, offs_all, vert_num_a
                     and corner_pos[p, v, 2] == corner_pos[p, missing, 2]):
                 dst = offs_all[t] + missing
                 src = offs_all[t] + v
-                ts[dst] = ts[src]
+                for k in range(8):
+                    ts[dst, k] = ts[src, k]
                 counter[dst] = counter[src]
                 orient[dst] = orient[src]
                 break
@@ -462,7 +401,7 @@ def degen_epilogue(ts, counter, orient, tri_all, flags_all, offs_all, vert_num_a
 _CELLS = 2048
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _grid_cell(lo, hi, value):
     """``FindGridCell``: float32 cell of ``value`` in [lo, hi]; NaN (an empty range) is 0,
     as the C cast gives INT_MIN on x86 and the clamp makes it 0."""
@@ -498,16 +437,19 @@ def weld_corners(corners, pos, nrm, tex):
     elif dz > dx:
         ch = 2
     f_min, f_max = lo[ch], hi[ch]
-    count = np.zeros(_CELLS, np.int64)
+    count = np.empty(_CELLS, np.int64)
+    count[:] = 0
     cells = np.empty(m, np.int64)
     for i in range(m):
         cells[i] = _grid_cell(f_min, f_max, pos[corners[i], ch])
         count[cells[i]] += 1
-    offsets = np.zeros(_CELLS, np.int64)
+    offsets = np.empty(_CELLS, np.int64)
+    offsets[:] = 0
     for k in range(1, _CELLS):
         offsets[k] = offsets[k - 1] + count[k - 1]
     table = np.empty(m, np.int64)
-    fill = np.zeros(_CELLS, np.int64)
+    fill = np.empty(_CELLS, np.int64)
+    fill[:] = 0
     for i in range(m):
         k = cells[i]
         table[offsets[k] + fill[k]] = i
@@ -521,7 +463,8 @@ def weld_corners(corners, pos, nrm, tex):
             continue
         for e in range(n):
             i = table[offsets[k] + e]
-            tmp_p[e] = pos[corners[i]]
+            for c in range(3):
+                tmp_p[e, c] = pos[corners[i], c]
             tmp_i[e] = i
         top = 0
         stack[0, 0], stack[0, 1] = 0, n - 1
@@ -533,7 +476,7 @@ def weld_corners(corners, pos, nrm, tex):
     return corners
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy")
 def _merge_step(corners, pos, nrm, tex, tmp_p, tmp_i, left, right, stack, top):
     """One call of ``MergeVertsFast``: weld a leaf, or split the range and push both halves."""
     x0 = x1 = tmp_p[left, 0]
@@ -614,11 +557,12 @@ _SEED = 39871946
 _MASK = 0xFFFFFFFF
 
 
-@njit(cache=True, error_model="numpy")
-def _quicksort_edges(edges, left, right, ch, seed, stack):
+@njit(cache=True, inline="always", error_model="numpy")
+def _quicksort_edges(edges, left, right, ch, stack):
     """``QuickSortEdges`` on ``edges[:, ch]`` over [left, right], with the reference's
-    pseudo-random pivots (an unstable sort: the order of equal keys is the reference's)."""
-    stack[0, 0], stack[0, 1], stack[0, 2] = left, right, seed
+    pseudo-random pivots from its seed (an unstable sort: the order of equal keys is the
+    reference's)."""
+    stack[0, 0], stack[0, 1], stack[0, 2] = left, right, _SEED
     top = 1
     while top > 0:
         top -= 1
@@ -666,40 +610,117 @@ def sort_edges(edges):
     stack = np.empty((2 * m + 64, 3), np.int64)
     if m == 0:
         return edges
-    _quicksort_edges(edges, 0, m - 1, 0, _SEED, stack)
-    start = 0
-    for i in range(1, m):
-        if edges[start, 0] != edges[i, 0]:
-            _quicksort_edges(edges, start, i - 1, 1, _SEED, stack)
-            start = i
-    start = 0
-    for i in range(1, m):
-        if edges[start, 0] != edges[i, 0] or edges[start, 1] != edges[i, 1]:
-            _quicksort_edges(edges, start, i - 1, 2, _SEED, stack)
-            start = i
+    # ch a loop variable, never a constant: numba compiles the helper once (for int64),
+    # not once per constant argument
+    for ch in range(3):
+        if ch == 0:
+            _quicksort_edges(edges, ch, m - 1, ch, stack)
+            continue
+        start = 0
+        for i in range(1, m):
+            if edges[start, 0] != edges[i, 0] or (ch == 2 and edges[start, 1] != edges[i, 1]):
+                _quicksort_edges(edges, start, i - 1, ch, stack)
+                start = i
     return edges
 
 
-@njit(cache=True, error_model="numpy")
-def solve(n_slots, pos, nrm, tex, tri, flags, org, vert_num, n_good, corner_pos):
-    """Everything after welding and DegenPrologue, in one compiled call (one cache entry to
-    load in a fresh process): triangle info, neighbours, groups, spaces, degenerate copies.
+# --- the steps in numpy: elementwise float32 arithmetic in the reference's order, exact as
+# the compiled loops would be, and nothing for numba to compile
 
-    ``tri``, ``flags``, ``org``, ``vert_num``: all triangles, the ``n_good`` good ones first.
-    Returns spaces ``(S, 8)``, counters and orientations per slot.
+def _not_zero_np(x):
+    return np.abs(x) > FLT_MIN
+
+
+def _pairs(org):
+    """The first triangles ``t`` of the quads' two halves (``org[t] == org[t + 1]``): a
+    polygon gives at most two triangles, side by side, so the pairs never overlap (the
+    reference's walk ``t += 2`` after a pair finds exactly these)."""
+    return np.flatnonzero(org[:-1] == org[1:])
+
+
+def degen_prologue(pos, tri, org):
+    """Mark degenerate triangles (two equal positions), flag quads with exactly one good
+    half, and order the good triangles first, keeping their order (``DegenPrologue``).
+    Returns the order and the flags (int64) in it, and the number of good triangles."""
+    p = pos[tri]                                              # (T, 3, 3)
+    same = ((p[:, 0] == p[:, 1]).all(axis=1) | (p[:, 0] == p[:, 2]).all(axis=1)
+            | (p[:, 1] == p[:, 2]).all(axis=1))
+    flags = np.where(same, MARK_DEGENERATE, 0).astype(np.int64)
+    t = _pairs(org)
+    one = t[same[t] != same[t + 1]]
+    flags[one] |= QUAD_ONE_DEGEN_TRI
+    flags[one + 1] |= QUAD_ONE_DEGEN_TRI
+    order = np.argsort(same, kind="stable")
+    return order, flags[order], int(len(tri) - np.count_nonzero(same))
+
+
+def tri_info(pos, tex, tri, flags, org):
+    """``InitTriInfo``'s first-order derivatives, flags (in place) and the quads' forced
+    orientation, on the good triangles ``tri``. Returns vOs, vOt ``(T, 3)`` and fMagS,
+    fMagT ``(T,)``, float32."""
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    t21x = tex[b, 0] - tex[a, 0]
+    t21y = tex[b, 1] - tex[a, 1]
+    t31x = tex[c, 0] - tex[a, 0]
+    t31y = tex[c, 1] - tex[a, 1]
+    d1 = pos[b] - pos[a]
+    d2 = pos[c] - pos[a]
+    area = t21x * t31y - t21y * t31x
+    v_os = t31y[:, None] * d1 - t21y[:, None] * d2
+    v_ot = (-t31x)[:, None] * d1 + t21x[:, None] * d2
+    flags |= GROUP_WITH_ANY
+    flags[area > F0] |= ORIENT_PRESERVING
+    live = _not_zero_np(area)
+    abs_area = np.where(live, np.abs(area), F1)
+    len_os = np.sqrt((v_os[:, 0] * v_os[:, 0] + v_os[:, 1] * v_os[:, 1]) + v_os[:, 2] * v_os[:, 2])
+    len_ot = np.sqrt((v_ot[:, 0] * v_ot[:, 0] + v_ot[:, 1] * v_ot[:, 1]) + v_ot[:, 2] * v_ot[:, 2])
+    s = np.where((flags & ORIENT_PRESERVING) != 0, F1, -F1)
+    for v, length in ((v_os, len_os), (v_ot, len_ot)):
+        ok = live & _not_zero_np(length)
+        k = s / np.where(ok, length, F1)
+        v *= k[:, None]
+        v[~ok] = F0
+    mag_s = np.where(live, len_os / abs_area, F0)
+    mag_t = np.where(live, len_ot / abs_area, F0)
+    flags[live & _not_zero_np(mag_s) & _not_zero_np(mag_t)] &= ~GROUP_WITH_ANY
+    # force otherwise healthy quads to one orientation
+    t = _pairs(org)
+    healthy = ((flags[t] | flags[t + 1]) & MARK_DEGENERATE) == 0
+    differ = ((flags[t] ^ flags[t + 1]) & ORIENT_PRESERVING) != 0
+    t = t[healthy & differ]
+    first = ((flags[t + 1] & GROUP_WITH_ANY) != 0) | (np.abs(area[t]) >= np.abs(area[t + 1]))
+    t0 = np.where(first, t, t + 1)
+    t1 = np.where(first, t + 1, t)
+    flags[t1] = (flags[t1] & ~ORIENT_PRESERVING) | (flags[t0] & ORIENT_PRESERVING)
+    return v_os, v_ot, mag_s, mag_t
+
+
+def tangent_spaces(corners, pos, nrm, tex, org, vert_num, corner_pos):
+    """Everything MikkTSpace computes: the weld (:func:`weld_corners`, on ``corners``, the
+    flat triangle list of corner codes ``4 polygon + corner``, in place),
+    ``DegenPrologue``, triangle info, neighbours, groups, spaces and the degenerate
+    triangles' copies.
+
+    ``pos``, ``nrm``, ``tex``: per corner code, float32; ``org``, ``vert_num`` ``(T,)``,
+    ``(T, 3)``: each triangle's polygon and corner numbers; ``corner_pos`` ``(P, 4, 3)``.
+    Returns spaces ``(S, 8)``, counters and orientations per slot, and the good triangles'
+    count. Each compiled step is its own leaf kernel: numba compiles a kernel once more
+    for every kernel that calls it, so a chain of nested calls compiles seconds longer.
     """
+    n_slots = 4 * corner_pos.shape[0]
+    tri = weld_corners(corners, pos, nrm, tex).reshape(-1, 3)
+    order, flags, n_good = degen_prologue(pos, tri, org)
+    tri, org, vert_num = tri[order], org[order], np.ascontiguousarray(vert_num[order])
     good_tri = tri[:n_good].copy()
     good_flags = flags[:n_good].copy()
     good_org = org[:n_good].copy()
     v_os, v_ot, mag_s, mag_t = tri_info(pos, tex, good_tri, good_flags, good_org)
-    edges = np.empty((3 * n_good, 3), np.int64)
-    for f in range(n_good):
-        for k in range(3):
-            a, b = good_tri[f, k], good_tri[f, (k + 1) % 3]
-            edges[3 * f + k, 0] = min(a, b)
-            edges[3 * f + k, 1] = max(a, b)
-            edges[3 * f + k, 2] = f
-    neighbours = pair_edges(good_tri, sort_edges(edges))
+    edges = np.empty((n_good, 3, 3), np.int64)
+    after = np.roll(good_tri, -1, axis=1)          # the edge k runs from corner k to k + 1
+    edges[..., 0] = np.minimum(good_tri, after)
+    edges[..., 1] = np.maximum(good_tri, after)
+    edges[..., 2] = np.arange(n_good)[:, None]
+    neighbours = pair_edges(good_tri, sort_edges(edges.reshape(-1, 3)))
     assigned, g_vert, g_orient, g_start, members = build_groups(good_tri, good_flags, neighbours)
     offs = 4 * org
     ts, counter, orient = generate_tspaces(n_slots, pos, nrm, good_tri, good_flags, good_org,
@@ -708,41 +729,4 @@ def solve(n_slots, pos, nrm, tex, tri, flags, org, vert_num, n_good, corner_pos)
                                            g_start, members)
     flags[:n_good] = good_flags
     degen_epilogue(ts, counter, orient, tri, flags, offs, vert_num, org, n_good, corner_pos)
-    return ts, counter, orient
-
-
-@njit(cache=True, error_model="numpy")
-def degen_prologue(pos, tri, org):
-    """Mark degenerate triangles (two equal positions), flag quads with exactly one good
-    half, and order the good triangles first, keeping their order (``DegenPrologue``).
-    Returns the order and the flags in it, and the number of good triangles."""
-    n = tri.shape[0]
-    flags = np.zeros(n, np.int64)
-    for t in range(n):
-        a, b, c = tri[t, 0], tri[t, 1], tri[t, 2]
-        ab = pos[a, 0] == pos[b, 0] and pos[a, 1] == pos[b, 1] and pos[a, 2] == pos[b, 2]
-        ac = pos[a, 0] == pos[c, 0] and pos[a, 1] == pos[c, 1] and pos[a, 2] == pos[c, 2]
-        bc = pos[b, 0] == pos[c, 0] and pos[b, 1] == pos[c, 1] and pos[b, 2] == pos[c, 2]
-        if ab or ac or bc:
-            flags[t] = MARK_DEGENERATE
-    t = 0
-    while t < n - 1:
-        if org[t] == org[t + 1]:
-            if ((flags[t] & MARK_DEGENERATE) != 0) != ((flags[t + 1] & MARK_DEGENERATE) != 0):
-                flags[t] |= QUAD_ONE_DEGEN_TRI
-                flags[t + 1] |= QUAD_ONE_DEGEN_TRI
-            t += 2
-        else:
-            t += 1
-    order = np.empty(n, np.int64)
-    k = 0
-    for t in range(n):
-        if (flags[t] & MARK_DEGENERATE) == 0:
-            order[k] = t
-            k += 1
-    n_good = k
-    for t in range(n):
-        if (flags[t] & MARK_DEGENERATE) != 0:
-            order[k] = t
-            k += 1
-    return order, flags[order], n_good
+    return ts, counter, orient, n_good

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from bakery.ops.raster import Raster, interpolate
+from bakery.ops.raster import Raster, interpolate, texel_values
 from bakery.ops.tangents import TangentFrames
 from bakery.ops.vectors import unit_vectors
 
@@ -36,6 +36,16 @@ def unswizzle(channels: np.ndarray, axes) -> np.ndarray:
     return out
 
 
+def _corner_frames(frames: TangentFrames, bitangent: str) -> np.ndarray:
+    """The corner values the texel kernel interpolates: (T, B, N) ``(F, 3, 9)`` for the
+    ``vertex`` bitangent, (T, N, w) ``(F, 3, 7)`` for ``pixel``; float32."""
+    if bitangent == "vertex":
+        parts = (frames.tangent, frames.bitangent, frames.normal)
+    else:
+        parts = (frames.tangent, frames.normal, frames.sign[..., None])
+    return np.concatenate(parts, axis=-1).astype(np.float32)
+
+
 def texel_frames(raster: Raster, frames: TangentFrames, bitangent: str = "vertex"
                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Interpolated (T, B, N) ``(H, W, 3)`` float32 at every covered texel (not renormalised).
@@ -46,24 +56,26 @@ def texel_frames(raster: Raster, frames: TangentFrames, bitangent: str = "vertex
     Substance and Marmoset): B = w (N x T) from the interpolated N and T, w the sign of the
     interpolated handedness.
     """
-    if bitangent == "vertex":
-        stacked = np.concatenate([frames.tangent, frames.bitangent, frames.normal], axis=-1)
-        tbn = interpolate(raster, stacked)               # one gather for all three
-        return tbn[..., 0:3], tbn[..., 3:6], tbn[..., 6:9]
-    stacked = np.concatenate([frames.tangent, frames.normal, frames.sign[..., None]], axis=-1)
-    tnw = interpolate(raster, stacked)
-    t, n = tnw[..., 0:3], tnw[..., 3:6]
-    w = np.where(tnw[..., 6:7] < 0, np.float32(-1.0), np.float32(1.0))
-    return t, (w * np.cross(n, t)).astype(np.float32, copy=False), n
+    mode = "values" if bitangent == "vertex" else "frames_pixel"
+    tbn = texel_values(raster, _corner_frames(frames, bitangent), mode, 9)
+    return tbn[..., 0:3], tbn[..., 3:6], tbn[..., 6:9]
 
 
-def tangent_to_object(tangent_normals: np.ndarray, t, b, n, coverage) -> np.ndarray:
-    """``normalize(nx T + ny B + nz N)`` at covered texels; background 0."""
-    out = (tangent_normals[..., 0:1] * t + tangent_normals[..., 1:2] * b
-           + tangent_normals[..., 2:3] * n)
-    out = unit_vectors(out, fallback=(0.0, 0.0, 1.0))
-    out[~coverage] = 0.0
-    return out.astype(np.float32, copy=False)
+def tangent_to_object(tangent_normals: np.ndarray, raster: Raster, frames: TangentFrames,
+                      bitangent: str = "vertex") -> np.ndarray:
+    """Object-space unit normals ``(H, W, 3)`` float32: at each covered texel
+    ``normalize(nx T + ny B + nz N)`` of the tangent-space normal ``tangent_normals[y, x]``
+    (``(H, W, 3)``, the raster's size) through the interpolated frame of
+    :func:`texel_frames` (``(0, 0, 1)`` where that sum has no length); background 0.
+    One pass of the texel kernel: the frames are never held per texel."""
+    mode = "object_vertex" if bitangent == "vertex" else "object_pixel"
+    return texel_values(raster, _corner_frames(frames, bitangent), mode, 3, tangent_normals)
+
+
+def unit_normals(raster: Raster, corner_normals: np.ndarray) -> np.ndarray:
+    """The interpolated corner normals ``(F, 3, 3)`` normalised at each covered texel
+    (``(0, 0, 1)`` where they cancel out); background 0; ``(H, W, 3)`` float32."""
+    return texel_values(raster, corner_normals, "unit", 3)
 
 
 def object_to_tangent(object_normals: np.ndarray, t, b, n, coverage) -> np.ndarray:

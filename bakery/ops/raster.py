@@ -27,10 +27,12 @@ triangle ids) and as the benchmark's baseline; nothing falls back to it.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import numpy as np
+
+from bakery.ops import jit
+from bakery.ops.parallel import run_blocks
 
 #: Largest |pixel coordinate| of a triangle corner the kernels take; farther triangles
 #: (UVs beyond about 1e7 / size) cover nothing.
@@ -54,7 +56,6 @@ class Raster:
     triangle: np.ndarray      # (H, W) int32
     bary: np.ndarray          # (H, W, 3) float32
     kind: np.ndarray          # (H, W) int8: 0 none, 1 conservative only, 2 centre inside
-    compile_s: float = 0.0    # numba compile time spent by this call (0 when cached)
 
     @property
     def coverage(self) -> np.ndarray:
@@ -69,47 +70,35 @@ def _pixel_coords(uvs: np.ndarray, faces: np.ndarray, width: int, height: int) -
     return p
 
 
-_KERNEL = None
-_COMPILE_S = 0.0
-
-
-def _numba_kernel():
-    global _KERNEL, _COMPILE_S
-    if _KERNEL is not None:
-        return _KERNEL, 0.0
-    from bakery.ops._kernels import raster_kernel as kernel
-
-    start = time.perf_counter()
+def _warm_raster(kernels) -> None:
     z = np.zeros((1, 3, 2))
     z[0, 1, 0] = z[0, 2, 1] = 1.0
-    kernel(z, 1, 1, True, np.full((1, 1), -1, np.int32), np.zeros((1, 1, 3), np.float32),
-           np.zeros((1, 1), np.int8), 0)
-    _COMPILE_S = time.perf_counter() - start
-    _KERNEL = kernel
-    return kernel, _COMPILE_S
+    kernels.raster_kernel(z, 1, 1, True, np.full((1, 1), -1, np.int32),
+                          np.zeros((1, 1, 3), np.float32), np.zeros((1, 1), np.int8), 0)
+
+
+def _warm_texel(kernels) -> None:
+    one = np.zeros((1, 1, 3), np.float32)
+    kernels.texel_kernel(np.zeros((1, 1), np.int32), one, np.zeros((1, 3, 3), np.float32),
+                         one, kernels.UNIT, np.zeros((1, 1, 3), np.float32))
+
+
+#: The rasteriser's kernel (:func:`rasterize`, :func:`covered_count`).
+RASTER_KERNELS = jit.Kernels("bakery.ops._kernels", ("raster_kernel",), _warm_raster)
+#: The per-texel kernel (:func:`interpolate`, :func:`texel_values`).
+TEXEL_KERNELS = jit.Kernels("bakery.ops._kernels", ("texel_kernel",), _warm_texel)
 
 
 def kernels_cached() -> bool:
-    """Whether the raster and interpolation kernels are loaded in this process or in
-    numba's disk cache (:func:`compile_kernels` then loads rather than compiles them)."""
-    if _KERNEL is not None and _INTERP is not None:
-        return True
-    from bakery.ops import _kernels, jit
-
-    return jit.cached(_kernels.raster_kernel, _kernels.interp_kernel)
+    """Whether the raster and texel kernels are loaded in this process or in numba's disk
+    cache (:func:`compile_kernels` then loads rather than compiles them)."""
+    return RASTER_KERNELS.kernels_cached() and TEXEL_KERNELS.kernels_cached()
 
 
 def compile_kernels() -> float:
-    """Compile the numba kernels now (raster and interpolation), or load them from numba's
-    disk cache; seconds spent (0 if done in this process)."""
-    if _KERNEL is not None and _INTERP is not None:
-        return 0.0
-    start = time.perf_counter()
-    _numba_kernel()
-    tri = np.zeros((1, 1), np.int32)
-    _interp_kernel()(tri, np.zeros((1, 1, 3), np.float32), np.zeros((1, 3, 1), np.float32),
-                     np.zeros((1, 1, 1), np.float32))
-    return time.perf_counter() - start
+    """Load the raster and texel kernels from numba's disk cache, or compile them;
+    seconds spent (0 if done in this process)."""
+    return RASTER_KERNELS.compile_kernels() + TEXEL_KERNELS.compile_kernels()
 
 
 def _numpy_kernel(p, width, height, conservative, tri, bary, kind):
@@ -197,13 +186,29 @@ def rasterize(uvs: np.ndarray, faces: np.ndarray, width: int, height: int, *,
     kind = np.zeros((height, width), np.int8)
     p = _kernel_coords(uvs, faces, width, height)
     _check_work(p, width, height, source)
-    compile_s = 0.0
     if use_numba:
-        kernel, compile_s = _numba_kernel()
-        kernel(p, width, height, conservative, tri, bary, kind, 0)
+        from bakery.ops._kernels import raster_kernel
+
+        RASTER_KERNELS.compile_kernels()
+
+        def band(rows: range) -> None:
+            r0, r1 = rows.start, rows.stop
+            raster_kernel(p, width, height, conservative, tri[r0:r1], bary[r0:r1],
+                          kind[r0:r1], r0)
+
+        run_blocks(band, row_bands(height))
     else:
         _numpy_kernel(p, width, height, conservative, tri, bary, kind)
-    return Raster(tri, bary, kind, compile_s)
+    return Raster(tri, bary, kind)
+
+
+#: Rows per band the raster and texel kernels work on at a time (bands run on the cores).
+BAND_ROWS = 64
+
+
+def row_bands(height: int) -> list[range]:
+    """The bands of :data:`BAND_ROWS` rows a map of ``height`` rows is worked in."""
+    return [range(r0, min(height, r0 + BAND_ROWS)) for r0 in range(0, height, BAND_ROWS)]
 
 
 #: Rows per band of :func:`covered_count` (a band holds 17 bytes per texel).
@@ -215,9 +220,9 @@ def covered_count(uvs: np.ndarray, faces: np.ndarray, width: int, height: int, *
     """How many texels :func:`rasterize` would cover, without holding its map: the same
     kernel runs on bands of :data:`COUNT_ROWS` rows (the same arithmetic per texel, so the
     same count), on the cores; memory is some 17 bytes x width x COUNT_ROWS per thread."""
-    from bakery.ops.parallel import run_blocks
+    from bakery.ops._kernels import raster_kernel as kernel
 
-    kernel, _ = _numba_kernel()
+    RASTER_KERNELS.compile_kernels()
     p = _kernel_coords(uvs, faces, width, height)
     _check_work(p, width, height, source)
     starts = range(0, height, COUNT_ROWS)
@@ -283,22 +288,33 @@ def interpolate(raster: Raster, corner_values: np.ndarray) -> np.ndarray:
 
     Background texels are 0.
     """
-    h, w = raster.triangle.shape
-    d = corner_values.shape[-1]
-    out = np.zeros((h, w, d), np.float32)
+    return texel_values(raster, corner_values, "values", corner_values.shape[-1])
+
+
+def texel_values(raster: Raster, corner_values: np.ndarray, mode: str, channels: int,
+                 tangent_normals: np.ndarray | None = None) -> np.ndarray:
+    """The texel kernel (:func:`bakery.ops._kernels.texel_kernel`) in ``mode`` (``values``,
+    ``unit``, ``object_vertex``, ``object_pixel`` or ``frames_pixel``, its modes by name)
+    over the whole map, a band of rows per core: ``(H, W, channels)`` float32 from the
+    corner values ``(F, 3, D)`` (taken as float32) and, for the object-space modes, the
+    tangent-space normals ``(H, W, 3)`` float32 texel for texel."""
+    from bakery.ops import _kernels
+    from bakery.ops._kernels import texel_kernel
+
+    mode = getattr(_kernels, mode.upper())
+
+    TEXEL_KERNELS.compile_kernels()
+    tri, bary = raster.triangle, raster.bary
+    h, w = tri.shape
+    out = np.empty((h, w, channels), np.float32)
     cv = np.ascontiguousarray(corner_values, dtype=np.float32)
-    _interp_kernel()(raster.triangle, raster.bary, cv, out)
+    ts = (np.zeros((1, 1, 3), np.float32) if tangent_normals is None
+          else np.ascontiguousarray(tangent_normals, dtype=np.float32))
+
+    def band(rows: range) -> None:
+        r0, r1 = rows.start, rows.stop
+        texel_kernel(tri[r0:r1], bary[r0:r1], cv, ts if tangent_normals is None else ts[r0:r1],
+                     mode, out[r0:r1])
+
+    run_blocks(band, row_bands(h))
     return out
-
-
-_INTERP = None
-
-
-def _interp_kernel():
-    """A numba loop over texels (numpy's gather of (F, 3, D) rows was 50x slower)."""
-    global _INTERP
-    if _INTERP is None:
-        from bakery.ops._kernels import interp_kernel as kernel
-
-        _INTERP = kernel
-    return _INTERP

@@ -48,6 +48,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from bakery.ops import jit
+
 
 @dataclass
 class TangentFrames:
@@ -85,8 +87,9 @@ def as_polygons(faces: np.ndarray) -> np.ndarray:
 
 
 def _initial_triangles(polygons, pos, tex):
-    """``GenerateInitialVerticesIndexList``: triangles (vertex ids), their polygon and
-    corner numbers; quads split along the shorter UV diagonal (positions break ties)."""
+    """``GenerateInitialVerticesIndexList``: the triangles' polygons ``(T,)`` and corner
+    numbers within them ``(T, 3)``; quads split along the shorter UV diagonal (positions
+    break ties)."""
     quad = polygons[:, 3] >= 0
     n_tri = np.where(quad, 2, 1)
     org = np.repeat(np.arange(len(polygons)), n_tri)
@@ -105,8 +108,7 @@ def _initial_triangles(polygons, pos, tex):
         a, b = first[q], first[q] + 1
         vert_num[a] = np.where(diag02[:, None], [0, 1, 2], [0, 1, 3])
         vert_num[b] = np.where(diag02[:, None], [0, 2, 3], [1, 2, 3])
-    tri = np.take_along_axis(polygons[org], vert_num, axis=1)
-    return tri, org, vert_num
+    return org, vert_num
 
 
 def _length_sq(v, dims=2):
@@ -174,60 +176,50 @@ def mikktspace(positions: np.ndarray, normals: np.ndarray, uvs: np.ndarray,
     nrm = np.ascontiguousarray(normals, np.float32)
     tex = np.ascontiguousarray(uvs, np.float32)
     n_poly = len(polygons)
-    n_slots = 4 * n_poly
-    tri, org, vert_num = _initial_triangles(polygons, pos, tex)
+    org, vert_num = _initial_triangles(polygons, pos, tex)
     # the reference names a corner by the code 4 face + corner and reads its attributes
     corner_vertex = np.where(polygons >= 0, polygons, polygons[:, :1]).reshape(-1)
     pos_c, nrm_c, tex_c = pos[corner_vertex], nrm[corner_vertex], tex[corner_vertex]
     check_shared_corners(pos_c[polygons.reshape(-1) >= 0], source)
-    tri = _mikktspace.weld_corners((4 * org[:, None] + vert_num).reshape(-1), pos_c, nrm_c,
-                                   tex_c).reshape(-1, 3)
-    order, flags, n_good = _mikktspace.degen_prologue(pos_c, tri, org)
-    tri, org, vert_num = tri[order], org[order], vert_num[order]
-    ts, counter, orient = _mikktspace.solve(n_slots, pos_c, nrm_c, tex_c,
-                                            np.ascontiguousarray(tri), flags, org,
-                                            np.ascontiguousarray(vert_num), n_good,
-                                            pos_c.reshape(n_poly, 4, 3))
+    ts, counter, orient, n_good = _mikktspace.tangent_spaces(
+        np.ascontiguousarray((4 * org[:, None] + vert_num).reshape(-1)), pos_c, nrm_c, tex_c,
+        np.ascontiguousarray(org), np.ascontiguousarray(vert_num), pos_c.reshape(n_poly, 4, 3))
     tangent = ts[:, 0:3].reshape(n_poly, 4, 3)
     sign = np.where(orient, np.float32(1.0), np.float32(-1.0)).reshape(n_poly, 4)
     used = np.ones((n_poly, 4), bool)
     used[:, 3] = polygons[:, 3] >= 0
     unreached = (counter.reshape(n_poly, 4) == 0) & used
     zero = ~(np.abs(tangent) > 0).any(axis=2) & used
-    counts = {"degenerate_triangles": int(len(tri) - n_good),
+    counts = {"degenerate_triangles": int(len(org) - n_good),
               "corners_unreached": int(unreached.sum()),
               "tangents_zero": int(zero.sum())}
     return PolygonTangents(tangent, sign, counts)
 
 
-_COMPILED = False
+def _warm(kernels) -> None:
+    # one quad (two triangles) in the types mikktspace passes
+    p = np.float32([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]])
+    kernels.tangent_spaces(np.array([0, 1, 2, 0, 2, 3], np.int64), p,
+                           np.tile(np.float32([0, 0, 1]), (4, 1)), np.ascontiguousarray(p[:, :2]),
+                           np.zeros(2, np.int64), np.array([[0, 1, 2], [0, 2, 3]], np.int64),
+                           p.reshape(1, 4, 3))
+
+
+#: MikkTSpace's compiled steps (:func:`bakery.ops._mikktspace.tangent_spaces` runs them).
+KERNELS = jit.Kernels("bakery.ops._mikktspace", ("weld_corners", "sort_edges", "pair_edges",
+                                                 "build_groups", "generate_tspaces",
+                                                 "degen_epilogue"), _warm)
 
 
 def kernels_cached() -> bool:
     """Whether the MikkTSpace kernels are loaded in this process or in numba's disk cache
     (:func:`compile_kernels` then loads rather than compiles them)."""
-    if _COMPILED:
-        return True
-    from bakery.ops import _mikktspace, jit
-
-    return jit.cached(_mikktspace.weld_corners, _mikktspace.degen_prologue,
-                      _mikktspace.solve)
+    return KERNELS.kernels_cached()
 
 
 def compile_kernels() -> float:
     """Load (or, the first time on a machine, compile) the MikkTSpace kernels; seconds spent."""
-    global _COMPILED
-    if _COMPILED:
-        return 0.0
-    import time
-
-    start = time.perf_counter()
-    quad = np.array([[0, 1, 2, 3]])
-    p = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], np.float32)
-    mikktspace(p, np.tile(np.float32([0, 0, 1]), (4, 1)), p[:, :2], quad)
-    mikktspace(p, np.tile(np.float32([0, 0, 1]), (4, 1)), p[:, :2], np.array([[0, 1, 1, -1]]))
-    _COMPILED = True
-    return time.perf_counter() - start
+    return KERNELS.compile_kernels()
 
 
 def compute_tangents(positions: np.ndarray, faces: np.ndarray, uvs: np.ndarray,
