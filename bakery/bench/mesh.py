@@ -10,17 +10,21 @@
   bake timed warm, numba's compile time reported separately; error against
   the analytic perturbed normal (mean and max angle, away from the poles).
 * padding: 8 texels of edge padding on that map.
+* as a user runs it (:func:`_bench_fresh`): the cold CPU of a fresh process against the I/O
+  floor, the kernels' cache load against numba's own loading, the second run in one
+  process against the in-process I/O floor, and Cycles where ``bpy`` is installed.
 """
 
 from __future__ import annotations
 
 import os
+import subprocess
 from pathlib import Path
 
 import numpy as np
 
 from bakery.bench.common import axes_plot, measure_child, median_time, write_json
-from bakery.ops import objectspace, raster
+from bakery.ops import objectspace, raster, tangents
 from bakery.ops.meshgeom import normalise_to_unit_box
 from bakery.ops.normals import height_to_normals
 from bakery.ops.padding import pad
@@ -73,8 +77,8 @@ def _bench_bake(size: int, n_lon: int, n_lat: int, repeat: int, say) -> dict:
     positions, faces, uvs, normals = uv_sphere(n_lon, n_lat)
     height, amp, k = _analytic_height(size)
     ts, _ = height_to_normals(height, OPS["normal"].parameters(scale=1.0, border="wrap"))
-    compiled = not raster.kernels_cached()
-    compile_s = raster.compile_kernels()
+    compiled = not (raster.kernels_cached() and tangents.kernels_cached())
+    compile_s = raster.compile_kernels() + tangents.compile_kernels()
 
     def bake():
         frames = compute_tangents(positions, faces, uvs, normals)
@@ -104,42 +108,154 @@ def _bench_bake(size: int, n_lon: int, n_lat: int, repeat: int, say) -> dict:
             "mean_deg": float(err.mean()), "max_deg": float(err.max())}
 
 
-def _bench_fresh(size: int, n_lon: int, n_lat: int, say) -> dict:
-    """``bakery normal --space object`` of a ~100k-triangle OBJ as a fresh process (wall,
-    CPU, peak memory), against Blender's Cycles object-space normal bake of the same mesh
-    at the same size (where ``bpy`` is installed), the two maps compared."""
+_FLOOR = r"""
+import sys
+from pathlib import Path
+import numpy as np
+from bakery.io import images
+from bakery.io.meshes import load_mesh
+mesh, height, out, size = sys.argv[1], sys.argv[2], sys.argv[3], int(sys.argv[4])
+load_mesh(Path(mesh))
+images.read_image(Path(height))
+images.write_image(Path(out), np.zeros((size, size, 3), np.uint8), depth="uint8", alpha=False)
+"""
+
+_NUMBA_LOAD = r"""
+import json, time
+import numba                              # the import counts in both figures
+from bakery.ops import _kernels, _mikktspace, raster, tangents
+start = time.process_time()
+for group in (raster.RASTER_KERNELS, raster.TEXEL_KERNELS, tangents.KERNELS):
+    group.warm(_kernels if group is not tangents.KERNELS else _mikktspace)
+print(json.dumps({"load_s": time.process_time() - start}))
+"""
+
+_JIT_LOAD = r"""
+import json, time
+import numba
+from bakery.ops import _kernels, _mikktspace, raster, tangents
+start = time.process_time()
+raster.compile_kernels()
+tangents.compile_kernels()
+print(json.dumps({"load_s": time.process_time() - start}))
+"""
+
+
+def _best(runs: list[dict], key: str) -> tuple[float, float]:
+    """The best of the repeats' ``key`` and their spread ((max - min) / best)."""
+    values = [r[key] for r in runs]
+    best = min(values)
+    return best, (max(values) - best) / best if best > 0 else 0.0
+
+
+def _bench_fresh(size: int, n_lon: int, n_lat: int, repeat: int, say) -> dict:
+    """``bakery normal --space object`` of a ~100k-triangle OBJ with an analytic height
+    (MikkTSpace frames, raster, bake, write), as a user runs it:
+
+    * cold: a fresh process (no resident worker): CPU and wall, against the I/O floor, a
+      fresh process that only reads the same mesh and height and writes a PNG of the
+      map's size (imports included in both);
+    * the kernels' cache load (the report's stage, wall) and its CPU against loading the
+      same kernels through numba's own dispatcher in a fresh process;
+    * warm: the bake run twice in this process (imports and kernels loaded, as in a
+      resident worker), the second run's wall against the in-process I/O floor;
+    * the mesh's own normals against Blender's Cycles object-space normal bake of the same
+      OBJ at the same size (where ``bpy`` is installed), the two maps compared.
+
+    Best of ``repeat`` runs each, with the spread of the repeats."""
+    import json
     import sys
     import tempfile
+    import time
 
     from bakery.bench.blender import blender_python, cycles_bake
-    from bakery.io.meshes import Mesh, save_mesh
+    from bakery.io import images
+    from bakery.io.meshes import Mesh, load_mesh, save_mesh
+    from bakery.registry import get_op
 
     p, f, uv, n = uv_sphere(n_lon, n_lat)
-    out: dict = {"size": size, "faces": len(f)}
+    out: dict = {"size": size, "faces": len(f), "repeat": repeat}
+    repeat = max(1, repeat)
     with tempfile.TemporaryDirectory(prefix="bakery-bench-mesh-") as tmp:
         folder = Path(tmp)
-        save_mesh(folder / "sphere.obj", Mesh(p, f, uv, n, "sphere"))
-        cmd = [sys.executable, "-m", "bakery", "normal", "--space", "object", "--mesh",
-               str(folder / "sphere.obj"), "-o", str(folder / "bakery.png"), "--size",
-               str(size), "--padding", "16", "-q"]
+        mesh, hgt = folder / "sphere.obj", folder / "h.exr"
+        save_mesh(mesh, Mesh(p, f, uv, n, "sphere"))
+        height, _, _ = _analytic_height(size)
+        images.write_image(hgt, height[..., None])
+        exe = [sys.executable, "-m", "bakery"]
+        cmd = exe + ["normal", "--space", "object", "--mesh", str(mesh), str(hgt), "--border",
+                     "wrap", "-o", str(folder / "bakery.png"), "--report",
+                     str(folder / "r.json"), "-q"]
         measure_child(cmd)            # the first run on a machine fills numba's cache
-        out["bakery"] = measure_child(cmd)
-        b = out["bakery"]
-        say(f"fresh process: bakery {b['wall_s']:.2f}s wall, {b['cpu_s']:.2f}s CPU, "
-            f"{b['peak_mib']:.0f} MiB")
+        cold, floor, jit_load, numba_load = [], [], [], []
+        for _ in range(repeat):
+            run = measure_child(cmd)
+            run["cache_load_s"] = json.loads((folder / "r.json").read_text())["timings"].get(
+                "kernel cache load", 0.0)
+            cold.append(run)
+            floor.append(measure_child([sys.executable, "-c", _FLOOR, mesh, hgt,
+                                        folder / "floor.png", size]))
+            for code, into in ((_JIT_LOAD, jit_load), (_NUMBA_LOAD, numba_load)):
+                res = subprocess.run([sys.executable, "-c", code], capture_output=True,
+                                     text=True, check=True)
+                into.append(json.loads(res.stdout.strip().splitlines()[-1]))
+        c_cpu, c_err = _best(cold, "cpu_s")
+        c_wall, _ = _best(cold, "wall_s")
+        f_cpu, _ = _best(floor, "cpu_s")
+        load, load_err = _best(cold, "cache_load_s")
+        j_load, _ = _best(jit_load, "load_s")
+        n_load, _ = _best(numba_load, "load_s")
+        out["cold"] = {"cpu_s": c_cpu, "wall_s": c_wall, "spread": c_err,
+                       "peak_mib": min(r["peak_mib"] for r in cold), "floor_cpu_s": f_cpu,
+                       "ratio": c_cpu / f_cpu}
+        out["cache_load"] = {"report_s": load, "spread": load_err, "jit_s": j_load,
+                             "numba_s": n_load, "ratio": j_load / n_load}
+        say(f"cold: {c_cpu:.2f}s CPU ({c_wall:.2f}s wall), I/O floor {f_cpu:.2f}s CPU: "
+            f"{c_cpu / f_cpu:.2f}x (spread {c_err:.0%}); kernel cache load {load:.3f}s, "
+            f"{j_load:.3f}s CPU against numba's own {n_load:.3f}s")
+        # warm: one process, the second run (a resident worker's case)
+        op = get_op("normal_object")
+        inputs = {"mesh": mesh, "height": hgt}
+
+        def bake():
+            op(output=folder / "warm.png", inputs=inputs, params={"border": "wrap"})
+
+        def io_floor():
+            load_mesh(mesh)
+            images.read_image(hgt)
+            images.write_image(folder / "floor.png", np.zeros((size, size, 3), np.uint8),
+                               depth="uint8", alpha=False)
+
+        bake()
+        warm, warm_floor = [], []
+        for _ in range(repeat):
+            for fn, into in ((bake, warm), (io_floor, warm_floor)):
+                t, c = time.perf_counter(), time.process_time()
+                fn()
+                into.append({"wall_s": time.perf_counter() - t, "cpu_s": time.process_time() - c})
+        w_wall, w_err = _best(warm, "wall_s")
+        w_cpu, _ = _best(warm, "cpu_s")
+        wf_wall, _ = _best(warm_floor, "wall_s")
+        out["warm"] = {"wall_s": w_wall, "cpu_s": w_cpu, "spread": w_err,
+                       "floor_wall_s": wf_wall, "ratio": w_wall / wf_wall}
+        say(f"warm (second run in one process): {w_wall:.2f}s wall ({w_cpu:.2f}s CPU), I/O "
+            f"floor {wf_wall:.2f}s: {w_wall / wf_wall:.2f}x (spread {w_err:.0%})")
         python = blender_python()
         if python is None:
             out["cycles"] = None
             say("Blender (bpy) not installed: set BAKERY_BPY_PYTHON; Cycles skipped")
             return out
-        c = cycles_bake(python, folder / "sphere.obj", None, size, folder / "cycles",
-                        normal_space="OBJECT")
-        c["maps_differ"] = _object_maps_differ(folder / "bakery.png",
+        normals = exe + ["normal", "--space", "object", "--mesh", str(mesh), "-o",
+                         str(folder / "normals.png"), "--size", str(size), "--padding", "16",
+                         "-q"]
+        out["bakery"] = measure_child(normals)
+        c = cycles_bake(python, mesh, None, size, folder / "cycles", normal_space="OBJECT")
+        c["maps_differ"] = _object_maps_differ(folder / "normals.png",
                                                folder / "cycles" / "normal.png")
         out["cycles"] = c
-        say(f"fresh process: Cycles {c['version']} {c['wall_s']:.2f}s wall, "
-            f"{c['cpu_s']:.2f}s CPU, {c['peak_mib']:.0f} MiB; maps differ by "
-            f"{c['maps_differ']['mean_deg']:.3f} deg mean")
+        b = out["bakery"]
+        say(f"mesh normals, fresh process: bakery {b['cpu_s']:.2f}s CPU, Cycles {c['version']} "
+            f"{c['cpu_s']:.2f}s CPU; maps differ by {c['maps_differ']['mean_deg']:.3f} deg mean")
     return out
 
 
@@ -164,7 +280,7 @@ def run(size: int = 2048, repeat: int = 3, progress=None, sphere=(224, 224),
     result = {"benchmark": "mesh", "repeat": repeat,
               "bake": _bench_bake(size, sphere[0], sphere[1], repeat, say), "unwrap": []}
     if fresh:
-        result["fresh"] = _bench_fresh(size, sphere[0], sphere[1], say)
+        result["fresh"] = _bench_fresh(size, sphere[0], sphere[1], repeat, say)
     p, f, uv, _ = uv_sphere(64, 32)
     result["unwrap"].append(_bench_unwrap("uv sphere 4k", p, f, repeat, say))
     # the rasteriser's two implementations on the same small job
@@ -197,18 +313,29 @@ def render(result: dict) -> str:
              f"{'charts':>6} {'util':>5}")]
     fr = result.get("fresh")
     if fr:
-        b = fr["bakery"]
-        lines.insert(2, f"fresh process, {fr['size']}^2 from {fr['faces']:,} triangles: bakery "
-                        f"{b['wall_s']:.2f}s wall, {b['cpu_s']:.2f}s CPU, {b['peak_mib']:.0f} MiB")
-        c = fr.get("cycles")
-        if c:
-            lines.insert(3, f"  Cycles {c['version']}: {c['wall_s']:.2f}s wall, "
-                            f"{c['cpu_s']:.2f}s CPU ({c['cpu_s'] / b['cpu_s']:.1f}x bakery's), "
-                            f"{c['peak_mib']:.0f} MiB; maps differ by "
-                            f"{c['maps_differ']['mean_deg']:.3f} deg mean, "
-                            f"{c['maps_differ']['p99_deg']:.3f} p99")
+        c, k, w = fr["cold"], fr["cache_load"], fr["warm"]
+        lines[2:2] = [
+            (f"fresh process, {fr['size']}^2 from {fr['faces']:,} triangles with a height "
+             f"(best of {fr['repeat']}): {c['cpu_s']:.2f}s CPU, {c['wall_s']:.2f}s wall, "
+             f"{c['peak_mib']:.0f} MiB; the I/O floor (read mesh and height, write the PNG) "
+             f"{c['floor_cpu_s']:.2f}s CPU: {c['ratio']:.2f}x (spread {c['spread']:.0%})"),
+            (f"  kernel cache load {k['report_s']:.3f}s (spread {k['spread']:.0%}); the same "
+             f"kernels {k['jit_s']:.3f}s CPU against {k['numba_s']:.3f}s through numba's own "
+             f"loading: {k['ratio']:.2f}x"),
+            (f"  warm, the second run in one process: {w['wall_s']:.2f}s wall "
+             f"({w['cpu_s']:.2f}s CPU); the in-process I/O floor {w['floor_wall_s']:.2f}s: "
+             f"{w['ratio']:.2f}x (spread {w['spread']:.0%})")]
+        cy = fr.get("cycles")
+        if cy:
+            b = fr["bakery"]
+            lines.insert(5, f"  mesh normals: bakery {b['wall_s']:.2f}s wall, {b['cpu_s']:.2f}s "
+                            f"CPU; Cycles {cy['version']}: {cy['wall_s']:.2f}s wall, "
+                            f"{cy['cpu_s']:.2f}s CPU ({cy['cpu_s'] / b['cpu_s']:.1f}x bakery's), "
+                            f"{cy['peak_mib']:.0f} MiB; maps differ by "
+                            f"{cy['maps_differ']['mean_deg']:.3f} deg mean, "
+                            f"{cy['maps_differ']['p99_deg']:.3f} p99")
         else:
-            lines.insert(3, "  Cycles skipped (bpy not installed: BAKERY_BPY_PYTHON)")
+            lines.insert(5, "  Cycles skipped (bpy not installed: BAKERY_BPY_PYTHON)")
     ri = result.get("raster_impl")
     if ri:
         lines.insert(2, f"rasteriser at {ri['size']}^2, {ri['faces']:,} faces: numba "

@@ -1,7 +1,7 @@
 """Benchmark of the recipe runner: start-up, a no-op run, and overhead over the bare ops.
 
-* ``bakery --help`` start-up, as a fresh process (median of runs), against a
-  bare ``python -c pass`` in the same run;
+* ``bakery --help`` start-up, as a fresh process (median of runs; and its best CPU time),
+  against a bare ``python -c pass`` in the same run;
 * a no-op run of a 20-product recipe that is up to date (a fresh process:
   load, validate, hash memo, plan), against the same process doing nothing;
 * the runner's overhead: baking those 20 small products through the recipe
@@ -35,6 +35,16 @@ def _process_time(args, repeat: int) -> float:
         subprocess.run(args, capture_output=True, check=True)
         times.append(time.perf_counter() - t)
     return statistics.median(times[1:])
+
+
+def _process_cpu(args, repeat: int) -> tuple[float, float]:
+    """The best CPU time (user + system) of ``repeat`` fresh runs of ``args`` and the
+    repeats' spread ((max - min) / best)."""
+    from bakery.bench.common import measure_child
+
+    cpu = [measure_child(args)["cpu_s"] for _ in range(max(1, repeat))]
+    best = min(cpu)
+    return best, (max(cpu) - best) / best if best > 0 else 0.0
 
 
 def _make_recipe(folder: Path) -> Path:
@@ -79,7 +89,10 @@ def run(repeat: int = 5, progress=None, products: int = 100_000) -> dict:
     exe = [sys.executable, "-m", "bakery"]
     bare = _process_time([sys.executable, "-c", "pass"], repeat)
     helper = _process_time(exe + ["--help"], repeat)
-    say(f"--help {helper:.3f}s vs bare python {bare:.3f}s")
+    bare_cpu, _ = _process_cpu([sys.executable, "-c", "pass"], repeat)
+    help_cpu, help_spread = _process_cpu(exe + ["--help"], repeat)
+    say(f"--help {helper:.3f}s vs bare python {bare:.3f}s; CPU {help_cpu:.3f}s vs "
+        f"{bare_cpu:.3f}s")
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         recipe = _make_recipe(folder)
@@ -110,6 +123,7 @@ def run(repeat: int = 5, progress=None, products: int = 100_000) -> dict:
     scale = _scale(products, say) if products else None
     return {"benchmark": "recipe", "repeat": repeat,
             "help_s": helper, "python_s": bare, "import_s": import_only,
+            "help_cpu_s": help_cpu, "python_cpu_s": bare_cpu, "help_cpu_spread": help_spread,
             "noop_run_s": noop, "first_run_s": first,
             "runner_s": r, "direct_s": d, "overhead_ratio": r / d, "scale": scale}
 
@@ -119,6 +133,9 @@ def render(result: dict) -> str:
         f"recipe benchmark (median of {result['repeat']}, fresh processes where stated)",
         (f"bakery --help             {result['help_s']:.3f}s  (bare python {result['python_s']:.3f}s,"
         f" import bakery.cli {result['import_s']:.3f}s)"),
+        (f"bakery --help CPU         {result['help_cpu_s']:.3f}s  (bare python "
+         f"{result['python_cpu_s']:.3f}s: {result['help_cpu_s'] / result['python_cpu_s']:.1f}x, "
+         f"best of {result['repeat']}, spread {result['help_cpu_spread']:.0%})"),
         (f"no-op run, {N_PRODUCTS} products   {result['noop_run_s']:.3f}s  "
         f"(first bake {result['first_run_s']:.3f}s)"),
         (f"{N_PRODUCTS} bakes via the runner {result['runner_s']:.3f}s  vs direct calls "

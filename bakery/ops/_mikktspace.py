@@ -557,7 +557,7 @@ _SEED = 39871946
 _MASK = 0xFFFFFFFF
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, error_model="numpy")
 def _quicksort_edges(edges, left, right, ch, stack):
     """``QuickSortEdges`` on ``edges[:, ch]`` over [left, right], with the reference's
     pseudo-random pivots from its seed (an unstable sort: the order of equal keys is the
