@@ -177,7 +177,7 @@ def test_the_compile_notice_comes_once_and_only_for_an_empty_cache(monkeypatch, 
     with progress.shown(True, terminal):
         common.load_kernels(report, kernels)
         common.load_kernels(report, kernels)
-    notice = ("bakery: compiling the mesh kernels once (about 30-60 s on 2 cores); later "
+    notice = ("bakery: compiling the mesh kernels once (about 15-60 s on 2 cores); later "
               "runs load them from the cache\n")
     assert terminal.getvalue() == ("" if cached else notice)
     stage = "kernel cache load" if cached else "kernel compile"
