@@ -289,3 +289,34 @@ def test_corners_crowding_one_position_are_refused_before_the_quadratic_work():
     corners = np.float32(m.positions[m.faces].reshape(-1, 3))
     pairs, most = shared_corner_pairs(corners)
     assert most <= 2 * 48 and pairs < 64 * len(corners)
+
+
+def test_cached_kernels_load_without_numba_typing_tables():
+    """A fresh process finds the mesh kernels in numba's disk cache and runs a bake with
+    them without filling numba's typing tables (their refresh, which only a compile needs,
+    imports numba.np.arraymath and scipy.linalg: some 0.5 s of CPU) and compiles nothing."""
+    import subprocess
+    import sys
+
+    fill = "from bakery.ops import raster, tangents\nraster.compile_kernels()\n" \
+           "tangents.compile_kernels()\n"
+    subprocess.run([sys.executable, "-c", fill], check=True, timeout=1800)   # cache filled
+    probe = (
+        "import sys\nimport numpy as np\n"
+        "from bakery.ops import objectspace, raster, tangents\n"
+        "from bakery.ops.tangents import compute_tangents\n"
+        "print(raster.kernels_cached() and tangents.kernels_cached())\n"
+        "raster.compile_kernels(); tangents.compile_kernels()\n"
+        "p = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0.0]])\n"
+        "f = np.array([[0, 1, 2], [0, 2, 3]])\n"
+        "n = np.tile([0, 0, 1.0], (4, 1))\n"
+        "frames = compute_tangents(p, f, p[:, :2], n)\n"
+        "r = raster.rasterize(p[:, :2], f, 8, 8)\n"
+        "ts = np.zeros((8, 8, 3), np.float32); ts[..., 2] = 1\n"
+        "obj = objectspace.tangent_to_object(ts, r, frames)\n"
+        "print(bool(np.allclose(obj[r.coverage], [0, 0, 1])))\n"
+        "print('numba.np.arraymath' in sys.modules)\n")
+    res = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
+                         check=False, timeout=600)
+    assert res.returncode == 0, res.stderr
+    assert res.stdout.split() == ["True", "True", "False"]
