@@ -298,7 +298,8 @@ def unwrapped(mesh, options, report: Report, source):
 
 
 #: About how long a first compile of each kernel group takes on 2 cores (the demo's mesh
-#: kernels 17 s of CPU, 53 s wall at load 8-10, the ibl kernels 67 s at load 8; 2026-12-17).
+#: kernels 10 s of CPU, 16 s wall at load 4, 53 s at load 8-10, the ibl kernels 67 s at
+#: load 8; 2026-12-17).
 KERNEL_COMPILE_TIME = {"mesh": "15-60 s", "image-based lighting": "20-70 s"}
 
 
