@@ -69,6 +69,11 @@ BRDF_BLOCK = 1 << 21
 #: mips of lower roughness are the unfiltered cube: GGX alpha below 1e-4 (the filter's
 #: floor) is a lobe narrower than a texel of faces up to 8192 (Unreal's filter: 0.01 too)
 MIN_FILTERED_ROUGHNESS = 0.01
+#: texels of one block of a gather or of a source pass (a row band of a face): its float64
+#: temporaries stay near 100 bytes x this
+BLOCK_TEXELS = 4096
+#: directions of one block of the brute-force reference (one pass over the source each)
+REFERENCE_BLOCK = 32
 
 
 def mip_roughness(roughness_map: RoughnessMap, levels: int) -> list[float]:
@@ -222,10 +227,43 @@ def ggx_lobe_integral(alpha: float, steps: int = 200_000) -> float:
 
 
 def texel_directions(n: int) -> np.ndarray:
-    """Unit directions ``(6 n n, 3)`` float64 of every texel of an ``n x n`` cube."""
-    d = np.concatenate([cube.face_directions(f, n).reshape(-1, 3) for f in range(6)])
+    """Unit directions ``(6 n n, 3)`` float64 of every texel of an ``n x n`` cube (for
+    small cubes: the big ones are walked a row band at a time, :func:`band_directions`)."""
+    return np.concatenate([band_directions(f, n, 0, n) for f in range(6)])
+
+
+def band_directions(face: int, n: int, y0: int, y1: int) -> np.ndarray:
+    """Unit directions ``((y1 - y0) n, 3)`` float64 of the texels of rows ``y0 .. y1 - 1``
+    of face ``face`` of an ``n x n`` cube (row-major), the float32 texel centres of
+    :func:`bakery.ops.cube.face_directions` normalised in float64."""
+    t = (2.0 * (np.arange(n, dtype=np.float32) + 0.5) / n - 1.0).astype(np.float32)
+    d = cube.face_directions(face, n, t[None, :], t[y0:y1, None]).reshape(-1, 3)
     d = d.astype(np.float64)
     return d / np.linalg.norm(d, axis=1, keepdims=True)
+
+
+def directions_at(n: int, index: np.ndarray) -> np.ndarray:
+    """Unit directions ``(len(index), 3)`` float64 of the texels ``index`` (flat, faces in
+    order, then rows, then columns) of an ``n x n`` cube: those of
+    :func:`texel_directions`, without making all of them."""
+    index = np.asarray(index, np.int64)
+    face, rest = np.divmod(index, n * n)
+    y, x = np.divmod(rest, n)
+    t = (2.0 * (np.arange(n, dtype=np.float32) + 0.5) / n - 1.0).astype(np.float32)
+    out = np.zeros((len(index), 3))
+    for f in range(6):
+        mine = face == f
+        if mine.any():
+            d = cube.face_directions(f, n, t[x[mine]], t[y[mine]]).astype(np.float64)
+            out[mine] = d / np.linalg.norm(d, axis=1, keepdims=True)
+    return out
+
+
+def row_bands(n: int, texels: int = BLOCK_TEXELS) -> list[tuple[int, int, int]]:
+    """Blocks ``(face, y0, y1)`` of about ``texels`` texels covering an ``n x n`` cube,
+    faces in order, rows top-down."""
+    rows = max(1, min(n, texels // max(1, n)))
+    return [(f, y, min(n, y + rows)) for f in range(6) for y in range(0, n, rows)]
 
 
 def texel_weights(n: int) -> np.ndarray:
@@ -241,40 +279,53 @@ def luminance(rgb: np.ndarray) -> np.ndarray:
 
 
 def split_bright(faces: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
-    """The environment without its brightest texels' excess, and that excess as
-    (directions ``(J, 3)``, radiance x solid angle ``(J, C + 1)`` with the solid angle
-    last); the threshold is ``SUN_FACTOR`` x the solid-angle mean luminance."""
-    n = faces.shape[1]
-    flat = faces.reshape(-1, faces.shape[-1]).astype(np.float64)
-    omega = texel_weights(n)
-    lum = luminance(flat)
-    mean = float(np.sum(lum * omega) / (4 * math.pi))
-    threshold = SUN_FACTOR * mean
-    bright = np.flatnonzero(lum > threshold) if threshold > 0 else np.zeros(0, np.int64)
+    """The environment (float32, a copy) without its brightest texels' excess, and that
+    excess as (directions ``(J, 3)``, radiance x solid angle ``(J, C + 1)`` with the solid
+    angle last); the threshold is ``SUN_FACTOR`` x the solid-angle mean luminance. Read a
+    row band at a time: float64 temporaries of a band only."""
+    n, c = faces.shape[1], faces.shape[-1]
+    omega = cube.texel_solid_angles(n)
+    bands = row_bands(n, BLOCK_TEXELS)
+    total = 0.0
+    for f, y0, y1 in bands:
+        lum = luminance(faces[f, y0:y1].astype(np.float64))
+        total += float(np.sum(lum * omega[y0:y1]))
+    threshold = SUN_FACTOR * total / (4 * math.pi)
+    index, values = [], []
+    if threshold > 0:
+        for f, y0, y1 in bands:
+            lum = luminance(faces[f, y0:y1].astype(np.float64)).reshape(-1)
+            hit = np.flatnonzero(lum > threshold)
+            index.append(hit + (f * n + y0) * n)
+            values.append(lum[hit])
+    bright = np.concatenate(index) if index else np.zeros(0, np.int64)
+    lum = np.concatenate(values) if values else np.zeros(0)
     if len(bright) > MAX_SUN_TEXELS:
-        bright = bright[np.argsort(-lum[bright], kind="stable")[:MAX_SUN_TEXELS]]
-        bright.sort()
-    keep = flat.copy()
-    scale = threshold / lum[bright]
-    keep[bright] *= scale[:, None]
-    excess = flat[bright] - keep[bright]
-    dirs = texel_directions(n)[bright]
-    weighted = np.concatenate([excess * omega[bright, None], omega[bright, None]], axis=1)
-    return keep.reshape(faces.shape).astype(np.float32), dirs, weighted, threshold
+        top = np.sort(np.argsort(-lum, kind="stable")[:MAX_SUN_TEXELS])
+        bright, lum = bright[top], lum[top]
+    flat = faces.reshape(-1, c)
+    original = flat[bright].astype(np.float64)
+    kept = original * (threshold / lum)[:, None]
+    keep = faces.astype(np.float32, copy=True)
+    keep.reshape(-1, c)[bright] = kept.astype(np.float32)
+    dirs = directions_at(n, bright)
+    y, x = np.divmod(bright % (n * n), n)
+    w = omega[y, x]
+    weighted = np.concatenate([(original - kept) * w[:, None], w[:, None]], axis=1)
+    return keep, dirs, weighted, threshold
 
 
-def _padded_chain(levels: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The seamless padded texels of every mip in one array, their row offsets and sizes."""
-    flats, offsets, sizes = [], [], []
-    offset = 0
-    for level in levels:
-        sampler = cube.sampler.CubeSampler(level)
-        flats.append(sampler.flat)
-        offsets.append(offset)
-        sizes.append(level.shape[1])
-        offset += len(sampler.flat)
-    return (np.concatenate(flats).astype(np.float32), np.array(offsets, np.int64),
-            np.array(sizes, np.int64))
+def _padded_chain(n0: int, mips: list) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The seamless padded texels of the mips below a level of face ``n0`` (``mips``, each
+    level's padding made and copied in turn) in one float32 array, the row offsets of every
+    level in it (the level ``n0`` itself is not in it: 0) and the sizes of every level."""
+    sizes = [n0] + [level.shape[1] for level in mips]
+    counts = [0] + [6 * (m + 2) ** 2 for m in sizes[1:]]
+    offsets = np.cumsum(counts).astype(np.int64) - np.array(counts, np.int64)
+    flat = np.empty((max(1, sum(counts)), mips[0].shape[-1] if mips else 1), np.float32)
+    for level, offset, count in zip(mips, offsets[1:], counts[1:], strict=True):
+        flat[offset:offset + count] = cube.sampler.CubeSampler(level).flat
+    return flat, offsets, np.array(sizes, np.int64)
 
 
 def resample_cube(faces: np.ndarray, size: int) -> np.ndarray:
@@ -295,7 +346,8 @@ def kernels_cached() -> bool:
     :func:`specular_cube` of the process compiles them)."""
     from bakery.ops import _ibl_kernels, jit
 
-    return jit.cached(_ibl_kernels.ggx_prefilter, _ibl_kernels.lobe_sum)
+    return jit.cached(_ibl_kernels.ggx_prefilter, _ibl_kernels.lobe_sum,
+                      _ibl_kernels.ggx_reference)
 
 
 def specular_cube(faces: np.ndarray, size: int, *, roughness_map: RoughnessMap = "gltf",
@@ -305,23 +357,32 @@ def specular_cube(faces: np.ndarray, size: int, *, roughness_map: RoughnessMap =
     ``roughness_map``, bright texels split off, the threshold). ``on_level(1)``, when
     given, is called as each mip is done."""
     from bakery.ops import _ibl_kernels as kernels
+    from bakery.ops.parallel import run_blocks
 
     faces = np.asarray(faces, np.float32)
+    c = faces.shape[-1]
     n_levels = int(size).bit_length()
     roughness = mip_roughness(roughness_map, n_levels)
+    # held: the source, the padded source without its bright texels (flat0) and its
+    # padded mips (flat, a third of it); the unpadded copy goes once those are made
     base, sun_dirs, sun_weighted, threshold = split_bright(faces)
     chain = [base] + cube.cube_mips(base)
-    flat, offsets, sizes = _padded_chain(chain)
+    coarse = min(EXACT_SOURCE, faces.shape[1])
+    coarse_base = next((lv for lv in chain if lv.shape[1] == coarse), None)
+    if coarse_base is None:
+        coarse_base = resample_cube(base, coarse)
+    coarse_omega = texel_weights(coarse)
+    coarse_weighted = np.concatenate([coarse_base.reshape(-1, c).astype(np.float64)
+                                      * coarse_omega[:, None], coarse_omega[:, None]], axis=1)
+    coarse_dirs = texel_directions(coarse)
+    del coarse_base
+    flat0 = cube.sampler.CubeSampler(base).flat
+    del base, chain[0]
+    flat, offsets, sizes = _padded_chain(faces.shape[1], chain)
+    del chain
     omega0 = 4 * math.pi / (6 * faces.shape[1] ** 2)
     points = hammersley(samples)
     out = []
-    coarse = min(EXACT_SOURCE, faces.shape[1])
-    coarse_base = resample_cube(base, coarse)
-    coarse_flat = coarse_base.reshape(-1, faces.shape[-1]).astype(np.float64)
-    coarse_omega = texel_weights(coarse)
-    coarse_weighted = np.concatenate([coarse_flat * coarse_omega[:, None],
-                                      coarse_omega[:, None]], axis=1)
-    coarse_dirs = texel_directions(coarse)
     exact_levels = 0
     for level in range(n_levels):
         n = max(1, size >> level)
@@ -331,22 +392,33 @@ def specular_cube(faces: np.ndarray, size: int, *, roughness_map: RoughnessMap =
                 on_level(1)
             continue
         alpha = max(roughness[level] ** 2, 1e-4)
-        dirs = texel_directions(n)
-        result = np.zeros((len(dirs), faces.shape[-1]))
-        if roughness[level] >= EXACT_ROUGHNESS and len(dirs) * len(coarse_dirs) <= EXACT_BUDGET:
-            # a wide lobe over few texels: summed exactly over a coarse copy of the source
-            norm = np.zeros(len(dirs))
-            kernels.lobe_sum(dirs, coarse_dirs, coarse_weighted, alpha, 0, result, norm)
-            result /= norm[:, None]
-            exact_levels += 1
-        else:
-            kernels.ggx_prefilter(dirs, points, alpha, flat, offsets, sizes, omega0, result)
-        if len(sun_dirs):
-            acc = np.zeros_like(result)
-            norm = np.zeros(len(dirs))
-            kernels.lobe_sum(dirs, sun_dirs, sun_weighted, alpha, 0, acc, norm)
-            result += acc / ggx_lobe_integral(alpha)
-        out.append(result.reshape(6, n, n, -1).astype(np.float32))
+        exact = (roughness[level] >= EXACT_ROUGHNESS
+                 and 6 * n * n * len(coarse_dirs) <= EXACT_BUDGET)
+        exact_levels += exact
+        lobe = ggx_lobe_integral(alpha) if len(sun_dirs) else 1.0
+        result = np.empty((6, n, n, c), np.float32)
+
+        def band(block, n=n, alpha=alpha, exact=exact, lobe=lobe, result=result):
+            f, y0, y1 = block
+            dirs = band_directions(f, n, y0, y1)
+            got = np.zeros((len(dirs), c))
+            if exact:
+                # a wide lobe over few texels: summed exactly over a coarse copy of the source
+                norm = np.zeros(len(dirs))
+                kernels.lobe_sum(dirs, coarse_dirs, coarse_weighted, alpha, 0, got, norm)
+                got /= norm[:, None]
+            else:
+                kernels.ggx_prefilter(dirs, points, alpha, flat0, flat, offsets, sizes, omega0,
+                                      got)
+            if len(sun_dirs):
+                acc = np.zeros_like(got)
+                norm = np.zeros(len(dirs))
+                kernels.lobe_sum(dirs, sun_dirs, sun_weighted, alpha, 0, acc, norm)
+                got += acc / lobe
+            result[f, y0:y1] = got.reshape(y1 - y0, n, c).astype(np.float32)
+
+        run_blocks(band, row_bands(n))
+        out.append(result)
         if on_level:
             on_level(1)
     return out, {"roughness": roughness, "bright_texels": len(sun_dirs),
@@ -355,23 +427,39 @@ def specular_cube(faces: np.ndarray, size: int, *, roughness_map: RoughnessMap =
                  "roughness_map": roughness_map}
 
 
-def reference(faces: np.ndarray, directions: np.ndarray, roughness: float) -> np.ndarray:
-    """The brute-force prefilter at ``directions``: every source texel, solid-angle
-    weighted, float64 (``sum L omega K / sum omega K``); roughness 0 is a lookup."""
+def reference(faces: np.ndarray, directions: np.ndarray, roughness) -> np.ndarray:
+    """The brute-force prefilter ``(D, C)`` float64 at ``directions`` ``(D, 3)`` of
+    ``roughness`` (one, or one a direction): every source texel, solid-angle weighted
+    (``sum L omega K / sum omega K``), summed in float64 straight from the float32 faces
+    (no copy of them); roughness 0 is a lookup. Blocks of :data:`REFERENCE_BLOCK`
+    directions run on the cores, one pass over the source each."""
     from bakery.ops import _ibl_kernels as kernels
+    from bakery.ops.parallel import run_blocks
 
-    faces = np.asarray(faces, np.float32)
-    if roughness <= 0:
-        return cube.sampler.CubeSampler(faces).sample(directions.astype(np.float32))
-    n = faces.shape[1]
-    flat = faces.reshape(-1, faces.shape[-1]).astype(np.float64)
-    omega = texel_weights(n)
-    weighted = np.concatenate([flat * omega[:, None], omega[:, None]], axis=1)
-    acc = np.zeros((len(directions), faces.shape[-1]))
-    norm = np.zeros(len(directions))
-    kernels.lobe_sum(np.asarray(directions, np.float64), texel_directions(n), weighted,
-               max(roughness ** 2, 1e-4), 0, acc, norm)
-    return acc / norm[:, None]
+    faces = np.ascontiguousarray(faces, np.float32)
+    d = np.asarray(directions, np.float64).reshape(-1, 3)
+    rough = np.broadcast_to(np.asarray(roughness, np.float64), (len(d),))
+    out = np.zeros((len(d), faces.shape[-1]))
+    lookup = rough <= 0
+    if lookup.any():
+        out[lookup] = cube.sampler.CubeSampler(faces).sample(d[lookup].astype(np.float32))
+    rows = np.flatnonzero(~lookup)
+    if not len(rows):
+        return out
+    unit = np.ascontiguousarray((d[rows] / np.linalg.norm(d[rows], axis=1, keepdims=True)).T)
+    alpha = np.maximum(rough[rows] ** 2, 1e-4)
+    omega = cube.texel_solid_angles(faces.shape[1])
+
+    def block(start):
+        part = slice(start, start + REFERENCE_BLOCK)
+        dirs = np.ascontiguousarray(unit[:, part])
+        acc = np.zeros((faces.shape[-1], dirs.shape[1]))
+        norm = np.zeros(dirs.shape[1])
+        kernels.ggx_reference(faces, omega, dirs, alpha[part], acc, norm)
+        out[rows[part]] = (acc / norm).T
+
+    run_blocks(block, range(0, len(rows), REFERENCE_BLOCK))
+    return out
 
 
 # ----------------------------------------------------------------------------- irradiance
@@ -393,11 +481,15 @@ def sh_basis(d: np.ndarray) -> np.ndarray:
 
 
 def sh9(faces: np.ndarray) -> np.ndarray:
-    """Radiance SH coefficients ``(9, C)`` float64 of a cube map (solid-angle weighted)."""
+    """Radiance SH coefficients ``(9, C)`` float64 of a cube map (solid-angle weighted),
+    summed a row band at a time (float64 temporaries of a band only)."""
     n = faces.shape[1]
-    flat = faces.reshape(-1, faces.shape[-1]).astype(np.float64)
-    basis = sh_basis(texel_directions(n)) * texel_weights(n)[:, None]
-    return basis.T @ flat
+    omega = cube.texel_solid_angles(n)
+    out = np.zeros((9, faces.shape[-1]))
+    for f, y0, y1 in row_bands(n, BLOCK_TEXELS):
+        basis = sh_basis(band_directions(f, n, y0, y1)) * omega[y0:y1].reshape(-1, 1)
+        out += basis.T @ faces[f, y0:y1].reshape(-1, faces.shape[-1]).astype(np.float64)
+    return out
 
 
 def irradiance_sh(radiance_sh: np.ndarray) -> np.ndarray:
