@@ -363,3 +363,112 @@ def test_brdf_beyond_the_work_budget_is_refused_and_large_sample_counts_fit(tmp_
     lut = ibl.brdf_lut(2, 1 << 20)
     np.testing.assert_allclose(lut, ibl.brdf_lut(2, 1 << 20, block=1 << 16), atol=1e-6)
     assert ibl.brdf_lut(4, 4096, block=4096).shape == (4, 4, 2)
+
+
+@pytest.mark.parametrize("corruption", ["swapped faces", "roughness one mip off"])
+def test_the_default_check_flags_a_wrong_filter(tmp_path, run_cli, sky, monkeypatch,
+                                                corruption):
+    """The default --check, against the brute-force reference: a sound filter stays within
+    its few percent, a wrong one (two faces swapped, or each mip filtered with the next
+    mip's roughness) is far beyond them and warned of."""
+    def rows_of(name):
+        res = run_cli("ibl", sky, "-o", tmp_path / f"{name}.exr", "--size", "16", "--layout",
+                      "exr-parts", "--depth", "float", "--samples", "256", "--report",
+                      tmp_path / f"{name}.json")
+        assert res.code == 0, res.err
+        return json.loads((tmp_path / f"{name}.json").read_text())
+
+    good = rows_of("good")
+    assert not any("brute-force reference" in w for w in good["warnings"])
+    real = ibl.specular_cube
+
+    def wrong(faces, size, **kw):
+        levels, info = real(faces, size, **kw)
+        if corruption == "swapped faces":
+            levels = [lv[[1, 0, 2, 3, 4, 5]] for lv in levels]
+        else:
+            shifted = info["roughness"][1:] + [1.0]
+            kw["roughness_map"] = "gltf"
+            monkeypatch.setattr(ibl, "mip_roughness", lambda _m, n: shifted[:n])
+            levels = real(faces, size, **kw)[0]
+        return levels, info
+
+    monkeypatch.setattr(ibl, "specular_cube", wrong)
+    bad = rows_of("bad")
+    for row in good["levels"][1:4]:
+        assert row["check_directions"] == 8 and row["rms_relative_error"] < 0.03
+        assert row["rms_relative_error_se"] < row["rms_relative_error"] + 0.01
+    worst_good = max(r["rms_relative_error"] + 3 * r["rms_relative_error_se"]
+                     for r in good["levels"][1:])
+    worst_bad = max(r["rms_relative_error"] for r in bad["levels"][1:])
+    assert worst_bad > 5 * worst_good, (worst_good, worst_bad)
+    assert any("brute-force reference" in w for w in bad["warnings"])
+
+
+def test_the_reference_matches_the_per_pair_ggx_sum():
+    """The brute-force reference (texel directions made in its kernel, nh^2 = (1 + n.l) / 2)
+    against the same sum written out with numpy, at several roughnesses at once."""
+    rng = np.random.default_rng(3)
+    faces = rng.random((6, 8, 8, 3)).astype(np.float32) ** 3
+    d = ibl.texel_directions(8)
+    omega = ibl.texel_weights(8)
+    n = rng.normal(size=(5, 3))
+    rough = np.array([0.0, 0.1, 0.3, 0.6, 1.0])
+    got = ibl.reference(faces, n, rough)
+    n = n / np.linalg.norm(n, axis=1, keepdims=True)
+    for t in range(1, 5):
+        a2 = max(rough[t] ** 2, 1e-4) ** 2
+        h = n[t] + d
+        h /= np.linalg.norm(h, axis=1, keepdims=True)
+        nl = np.clip(d @ n[t], 0, None)
+        k = omega * a2 / (math.pi * ((h @ n[t]) ** 2 * (a2 - 1) + 1) ** 2) * nl
+        want = (faces.reshape(-1, 3) * k[:, None]).sum(0) / k.sum()
+        np.testing.assert_allclose(got[t], want, rtol=1e-10)
+    np.testing.assert_allclose(got[0], cm.sample_cube(faces, n[:1].astype(np.float32))[0],
+                               rtol=1e-6)
+
+
+def test_the_same_bytes_at_any_thread_count(monkeypatch):
+    from bakery.ops import parallel
+
+    faces = _env(lambda d: (1 + d[:, 0] + 3 * np.clip(d[:, 1], 0, None) ** 8)[:, None]
+                 * [1, 1, 1], 32)
+    faces[2, 3, 4] = 4000.0                                # a sun, split off
+    got = []
+    for threads in (1, 2, 5):
+        monkeypatch.setattr(parallel, "default_threads", lambda t=threads: t)
+        levels, info = ibl.specular_cube(faces, 16, samples=64)
+        ref = ibl.reference(faces, ibl.texel_directions(4), [0.0] + [0.5] * 95)
+        got.append(b"".join(lv.tobytes() for lv in levels) + ref.tobytes()
+                   + ibl.sh9(faces).tobytes())
+        assert info["bright_texels"] == 1
+    assert got[0] == got[1] == got[2]
+
+
+def test_no_stage_of_an_ibl_bake_is_timed_inside_another(tmp_path, run_cli, sky,
+                                                         monkeypatch):
+    from contextlib import contextmanager
+
+    from bakery.report import Report
+
+    real, open_stages, nested = Report.timed, [], []
+
+    @contextmanager
+    def timed(self, stage):
+        if open_stages:
+            nested.append((open_stages[-1], stage))
+        open_stages.append(stage)
+        try:
+            with real(self, stage):
+                yield
+        finally:
+            open_stages.pop()
+
+    monkeypatch.setattr(Report, "timed", timed)
+    res = run_cli("ibl", sky, "-o", tmp_path / "s.ktx2", "--size", "8", "--samples", "64",
+                  "--sh", tmp_path / "sh.json", "--irradiance", tmp_path / "i.exr",
+                  "--report", tmp_path / "r.json")
+    assert res.code == 0, res.err
+    assert nested == []
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert sum(report["timings"].values()) <= report["wall_seconds"]

@@ -20,6 +20,10 @@ from bakery.report import Report
 HDR_ERROR_TEXELS = 1 << 16
 #: The data-map and masked normal-map figures are measured on at most this many texels.
 ERROR_SAMPLE_TEXELS = 1 << 20
+#: An ibl check RMS relative error above this at a filtered mip is warned of: filtered
+#: importance sampling of 1024 samples stays near 1% on skies, and reaches 10-20% only on
+#: high-contrast sources beyond what the bright split takes (or a wrong filter, about 100%)
+IBL_CHECK_WARN_RMS = 0.05
 
 
 # ----------------------------------------------------------------------------- normal maps
@@ -202,22 +206,47 @@ def level_zero_figures(report: Report) -> None:
 def ibl_reference_errors(faces, levels, roughness, check: int, report: Report) -> list:
     """Per mip of a prefiltered specular cube, the RMS and 99th-percentile relative error
     (the largest of R, G, B per direction) of the values the files hold (``levels``)
-    against the brute-force GGX reference of the source ``faces``, at ``check`` directions
-    (a fixed, evenly spread subset of the mip's texels); none when ``check`` is 0."""
+    against the brute-force GGX reference of the source ``faces`` (every source texel,
+    float64), at ``check`` directions of each mip (a fixed, evenly spread subset of its
+    texels, all of them when it has fewer); none when ``check`` is 0.
+
+    Those directions are a sample of the mip, so each RMS comes with its standard error
+    (``rms_relative_error_se``, of the mean square over the ``check_directions`` taken, by
+    the delta method); of a few directions the 99th percentile is about their largest.
+    A filtered mip whose RMS error is above :data:`IBL_CHECK_WARN_RMS` is warned of."""
     from bakery.ops import ibl
 
     if not check:
         return []
     out = []
     with report.timed("error check"):
+        picks, dirs, rough = [], [], []
         for index, level in enumerate(levels):
             n = level.shape[1]
-            dirs = ibl.texel_directions(n)
-            pick = np.unique(np.linspace(0, len(dirs) - 1, min(check, len(dirs))).astype(int))
-            ref = ibl.reference(faces, dirs[pick], roughness[index])[:, :3]
+            total = 6 * n * n
+            pick = np.unique(np.linspace(0, total - 1, min(check, total)).astype(int))
+            dirs.append(ibl.directions_at(n, pick))
+            picks.append(pick)
+            rough += [roughness[index]] * len(pick)
+        ref = ibl.reference(faces, np.concatenate(dirs), np.array(rough))[:, :3]
+        start = 0
+        for index, (level, pick) in enumerate(zip(levels, picks, strict=True)):
+            part = ref[start:start + len(pick)]
+            start += len(pick)
             got = level.reshape(-1, level.shape[-1])[pick][:, :3]
-            rel = np.abs(got - ref) / np.maximum(np.abs(ref), 1e-6)
+            rel = np.abs(got - part) / np.maximum(np.abs(part), 1e-6)
             lum = rel.max(axis=1)
-            out.append({"rms_relative_error": float(np.sqrt(np.mean(lum ** 2))),
-                        "p99_relative_error": float(np.percentile(lum, 99))})
+            ms = float(np.mean(lum ** 2))
+            rms = ms ** 0.5
+            se = (float(np.std(lum ** 2, ddof=1)) / len(lum) ** 0.5 / (2 * rms)
+                  if len(lum) > 1 and rms > 0 else 0.0)
+            out.append({"rms_relative_error": rms, "rms_relative_error_se": se,
+                        "p99_relative_error": float(np.percentile(lum, 99)),
+                        "check_directions": len(pick)})
+            if roughness[index] >= ibl.MIN_FILTERED_ROUGHNESS and rms > IBL_CHECK_WARN_RMS:
+                report.warnings.append(
+                    f"specular mip {index} (roughness {roughness[index]:.3g}) is "
+                    f"{rms:.1%} +- {se:.1%} RMS from the brute-force reference at "
+                    f"{len(pick)} directions (above {IBL_CHECK_WARN_RMS:.0%}): raise "
+                    "--samples, or look for a wrong filter")
     return out

@@ -594,7 +594,7 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
                   "filament, unity, unreal; written into the metadata", choices=values.ROUGHNESS_MAPS),
             Param("samples", int, 1024, "GGX samples per texel (filtered importance sampling)",
                   min=1, max=65536),
-            Param("check", int, 32, "directions per mip checked against the brute-force "
+            Param("check", int, 8, "directions per mip checked against the brute-force "
                   "reference (0: none); their error is in the report", min=0, max=100000),
             Param("source_size", int, None, "face size the source is filtered at", min=1,
                   max=values.MAX_SIDE, unit="texels", nullable=True,
