@@ -472,3 +472,34 @@ def test_no_stage_of_an_ibl_bake_is_timed_inside_another(tmp_path, run_cli, sky,
     assert nested == []
     report = json.loads((tmp_path / "r.json").read_text())
     assert sum(report["timings"].values()) <= report["wall_seconds"]
+
+
+def test_the_filter_check_and_sh_hold_no_float64_copy_of_the_source():
+    """Peak memory (numpy's allocations, traced) above what the caller holds, against the
+    float32 source's own bytes: the filter keeps one copy without the bright texels, padded,
+    and the mips (about 2 x, and some MiB of coarse tables); the check and the harmonics walk
+    the source in row bands (a float64 copy alone would be 2 x)."""
+    import tracemalloc
+
+    faces = _env(lambda d: (1 + d[:, 0] + 3 * np.clip(d[:, 1], 0, None) ** 8)[:, None]
+                 * [1, 1, 1], 256)
+    faces[2, 3, 4] = 4000.0
+    ibl.specular_cube(faces[:, :8, :8], 4, samples=4)       # kernels loaded first
+    ibl.reference(faces[:, :8, :8], ibl.texel_directions(1), 0.5)
+    dirs = ibl.texel_directions(4)
+    peaks = {}
+    tracemalloc.start()
+    try:
+        for name, run in [("filter", lambda: ibl.specular_cube(faces, 32, samples=16)),
+                          ("check", lambda: ibl.reference(faces, dirs, 0.5)),
+                          ("sh", lambda: ibl.sh9(faces))]:
+            tracemalloc.reset_peak()
+            base = tracemalloc.get_traced_memory()[0]
+            result = run()
+            peaks[name] = tracemalloc.get_traced_memory()[1] - base
+            del result
+    finally:
+        tracemalloc.stop()
+    mib = 2 ** 20
+    assert peaks["filter"] < 2.5 * faces.nbytes + 6 * mib, peaks          # 15.4 of 4.5 MiB
+    assert max(peaks["check"], peaks["sh"]) < 0.5 * faces.nbytes + mib, peaks   # 1.9

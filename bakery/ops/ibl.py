@@ -59,9 +59,10 @@ MAX_LOOKUPS = 10_000_000_000
 #: an exactly summed (direction, source texel) pair costs about this many filtered samples
 EXACT_PAIR_COST = 1 / 16
 #: bytes a bake holds per texel of the source cube and of the specular mip 0, per channel
-#: and fixed (float64 copies, directions, padded mip chains; measured peaks: 200-240 and
-#: 130-150 bytes a texel for RGB)
-SOURCE_BYTES = (60, 60)
+#: and fixed (the source, its copy without the bright texels, padded, with its mips; the
+#: written levels and their encoded and decoded copies; measured peaks above the floor of
+#: the interpreter and the kernels: 35 and 121 bytes a texel for RGB)
+SOURCE_BYTES = (8, 12)
 OUTPUT_BYTES = (48, 48)
 #: values of a BRDF table's split sum evaluated at a time (n.v columns x samples): its
 #: float64 temporaries stay near 10 x 8 bytes x this
