@@ -135,3 +135,17 @@ def test_memory_benchmark_runs():
     assert {r["bake"] for r in result["rows"]} == {"normal", "cubemap", "object-space"}
     assert all(r["peak_mib"] > result["floor_mib"] for r in result["rows"])
     assert "bytes/texel" in bench_memory.render(result)
+
+
+def test_ibl_vs_cmft_skips_cleanly_without_cmft_and_runs_with_a_stand_in(monkeypatch, tmp_path):
+    from bakery.bench import ibl as bench_ibl
+
+    monkeypatch.delenv("BAKERY_CMFT", raising=False)
+    monkeypatch.setenv("PATH", str(tmp_path))
+    assert "skipped" in bench_ibl.render_vs_cmft(bench_ibl.vs_cmft(None))
+    # any program stands in for cmft: the job, the ratios and the check's share are made
+    result = bench_ibl.vs_cmft("/bin/true", size=8, out=4, samples=16, repeat=1)
+    assert result["check_share"] > 0 and len(result["check_errors"]) == 3
+    assert result["runs"]["bakery"]["peak_mib"] >= result["runs"]["bakery floor"]["peak_mib"] - 5
+    text = bench_ibl.render_vs_cmft(result)
+    assert "of the filter" in text and "aims:" in text

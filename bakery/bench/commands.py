@@ -132,14 +132,30 @@ def bench_containers(size, repeat, json_path, plot_path):
 @click.option("--size", default=512, show_default=True, help="Source cube face size.")
 @click.option("--out", "out_size", default=128, show_default=True,
               help="Specular cube face size.")
+@click.option("--vs-cmft", "vs_cmft", is_flag=True,
+              help="Instead: bakery ibl against cmft's radiance filter (on PATH, or "
+                   "BAKERY_CMFT) on the same .hdr, whole processes: CPU, peak memory, and the "
+                   "check's share of the filter with its errors.")
+@click.option("--source", type=click.Path(exists=True, dir_okay=False),
+              help="With --vs-cmft: the lat-long .hdr (default: an analytic sky of 4 x --size "
+                   "by 2 x --size).")
+@click.option("--repeat", default=3, show_default=True,
+              help="With --vs-cmft: runs of each, the best taken.")
 @click.option("--json", "json_path", type=click.Path())
 @click.option("--plot", "plot_path", type=click.Path())
-def bench_ibl(size, out_size, json_path, plot_path):
+def bench_ibl(size, out_size, vs_cmft, source, repeat, json_path, plot_path):
     """GGX prefilter: error and time over sample counts vs the brute-force reference."""
     from bakery.bench import ibl
 
     if size < 8 or out_size < 2:
         raise UsageError("--size must be at least 8 and --out at least 2")
+    if vs_cmft:
+        result = ibl.vs_cmft(source=source, size=size, out=out_size, repeat=repeat,
+                             progress=lambda m: click.echo(m, err=True))
+        click.echo(ibl.render_vs_cmft(result))
+        if json_path:
+            ibl.write_json(result, json_path)
+        return
     result = ibl.run(size=size, out=out_size, progress=lambda m: click.echo(m, err=True))
     _finish_bench(ibl, result, json_path, plot_path)
 

@@ -8,12 +8,24 @@ each mip the RMS and 99th-percentile relative error over 64 evenly spread direct
 ``bakery.ops.ibl.reference`` (every source texel, solid-angle weighted). The reference's
 time is measured on those directions and scaled to all the mip's texels (it is linear in
 them): the ratio is that extrapolated brute-force time over the prefilter's. cmft's CPU
-radiance filter is compared where a ``cmft`` binary is on PATH (skipped otherwise).
+radiance filter is compared by :func:`vs_cmft` (``bakery bench ibl --vs-cmft``).
+
+:func:`vs_cmft`: bakery's whole ``ibl`` command against cmft's radiance filter on the same
+lat-long ``.hdr`` (``--source``, or the analytic sky), the same source face, specular face
+and mip count, each a fresh process measured by its own resource usage (CPU time and peak
+resident set), best of ``repeat``. bakery's floor (the interpreter with numpy, OpenImageIO,
+numba and the ibl kernels loaded: the same command on a 16 x 8 source) is measured too, and
+the peak above it. The check's cost as a share of the filter is measured in this process
+(CPU time of :func:`bakery.ops.ibl.specular_cube` and of the default ``--check``, best of
+``repeat``), with the check's error figures per mip.
 """
 
 from __future__ import annotations
 
+import os
 import shutil
+import sys
+import tempfile
 import time
 
 import numpy as np
@@ -24,17 +36,21 @@ from bakery.bench.common import axes_plot, write_json
 def _sky(size: int) -> np.ndarray:
     from bakery.ops import cube
 
-    w = 2 * size
+    faces, _ = cube.latlong_to_cube(_sky_latlong(size), size, longitude="unity", rotate=0.0,
+                                    filter="auto", samples=None)
+    return faces
+
+
+def _sky_latlong(size: int) -> np.ndarray:
+    """The analytic sky as a ``2 size`` x ``4 size`` lat-long, float32 RGB."""
+    w = 4 * size
     x = (np.arange(w) + 0.5) / w
     y = (np.arange(w // 2) + 0.5) / (w // 2)
     u, v = np.meshgrid(x, y)
     sky = np.stack([0.4 + 0.6 * v, 0.6 + 0.4 * v, 1.0 + 0 * v], -1) * (0.3 + 1.5 * v[..., None])
     band = 2.0 * np.exp(-((v - 0.5) / 0.03) ** 2)[..., None]
     sun = 5.0e4 * np.exp(-(((u - 0.3) / 0.004) ** 2 + ((v - 0.75) / 0.008) ** 2))
-    env = (sky + band + sun[..., None]).astype(np.float32)
-    faces, _ = cube.latlong_to_cube(env, size, longitude="unity", rotate=0.0, filter="auto",
-                                    samples=None)
-    return faces
+    return (sky + band + sun[..., None]).astype(np.float32)
 
 
 def run(size: int = 512, repeat: int = 1, progress=None, out: int = 128,
@@ -74,7 +90,7 @@ def run(size: int = 512, repeat: int = 1, progress=None, out: int = 128,
                      "bright_texels": info["bright_texels"]})
         say(f"samples {samples}: {seconds:.2f}s, worst mip RMS {rows[-1]['worst_rms']:.4f}")
     return {"benchmark": "ibl", "source_face": size, "out_face": out, "reference_s": ref_s,
-            "rows": rows, "cmft": shutil.which("cmft")}
+            "rows": rows}
 
 
 def render(result: dict) -> str:
@@ -87,8 +103,7 @@ def render(result: dict) -> str:
         lines.append(f"{r['samples']:>8} {r['seconds']:>8.2f} {r['speedup']:>9.0f} "
                      f"{r['worst_rms']:>10.4f} {r['worst_p99']:>10.4f}  "
                      + " ".join(f"{m['rms']:.4f}" for m in r["mips"][1:]))
-    lines.append("cmft: " + ("found, but its comparison is not automated yet"
-                             if result["cmft"] else "not installed (skipped)"))
+    lines.append("cmft: bakery bench ibl --vs-cmft")
     return "\n".join(lines)
 
 
@@ -101,4 +116,123 @@ def plot(result: dict, path: str) -> bool:
     return axes_plot(path, draw, (6, 4))
 
 
-__all__ = ["plot", "render", "run", "write_json"]
+def vs_cmft(cmft: str | None = None, source: str | None = None, size: int = 512,
+            out: int = 128, samples: int = 1024, repeat: int = 3, progress=None) -> dict:
+    """bakery's ``ibl`` against cmft's ``--filter radiance`` on one lat-long ``.hdr``
+    (``source``; None: the analytic sky at ``4 size`` x ``2 size``): source faces ``size``,
+    specular faces ``out`` with all their mips, bakery at ``samples`` with its default
+    check; see the module docstring. ``cmft`` None: ``BAKERY_CMFT`` or the ``cmft`` on
+    PATH; none: skipped."""
+    from bakery.bakes.common import read_environment_sampler
+    from bakery.bakes.figures import ibl_reference_errors
+    from bakery.bench.common import measure_child
+    from bakery.io import images
+    from bakery.ops import cube, ibl
+    from bakery.registry import get_op
+    from bakery.report import Report
+
+    say = progress or (lambda _m: None)
+    cmft = cmft or os.environ.get("BAKERY_CMFT") or shutil.which("cmft")
+    if not cmft:
+        return {"skipped": "no cmft on PATH or BAKERY_CMFT (build it: see docs/performance.md)"}
+    check = next(p.default for p in get_op("ibl").params if p.name == "check")
+    mips = int(out).bit_length()
+    threads = os.cpu_count() or 1
+    with tempfile.TemporaryDirectory(prefix="bakery-ibl-cmft-") as tmp:
+        if source is None:
+            source = os.path.join(tmp, "sky.hdr")
+            images.write_image(source, _sky_latlong(size))
+        tiny = os.path.join(tmp, "tiny.hdr")
+        images.write_image(tiny, np.ones((8, 16, 3), np.float32))
+        bakery = [sys.executable, "-m", "bakery", "ibl", "-q"]
+        runs = {
+            "cmft": [cmft, "--input", source, "--filter", "radiance", "--srcFaceSize",
+                     str(size), "--dstFaceSize", str(out), "--mipCount", str(mips),
+                     "--excludeBase", "false", "--glossScale", "10", "--glossBias", "1",
+                     "--lightingModel", "blinnbrdf", "--numCpuProcessingThreads",
+                     str(threads), "--useOpenCL", "false", "--outputNum", "1", "--output0",
+                     os.path.join(tmp, "cmft"), "--output0params", "ktx,rgba32f,cubemap"],
+            "bakery": bakery + [source, "-o", os.path.join(tmp, "b.ktx2"), "--size", str(out),
+                                "--source-size", str(size), "--samples", str(samples)],
+            "bakery floor": bakery + [tiny, "-o", os.path.join(tmp, "f.ktx2"), "--size", "2",
+                                      "--source-size", "8", "--samples", "1", "--check", "1"]}
+        measure_child(runs["bakery floor"])                 # numba's cache, once
+        best = {}
+        for name, cmd in runs.items():
+            got = [measure_child(cmd) for _ in range(max(1, repeat))]
+            best[name] = {"cpu_s": min(g["cpu_s"] for g in got),
+                          "wall_s": min(g["wall_s"] for g in got),
+                          "peak_mib": min(g["peak_mib"] for g in got)}
+            say(f"{name}: {best[name]}")
+        # the check's share of the filter, in this process (CPU time, all threads)
+        sampler = read_environment_sampler(source, "auto", Report("ibl"), "unity", 0.0)
+        faces, _ = cube.latlong_to_cube(sampler, size, longitude="unity", rotate=0.0,
+                                        filter="auto", samples=None)
+        del sampler
+    ibl.specular_cube(faces[:, :8, :8], 4, samples=4)
+    ibl.reference(faces[:, :8, :8], ibl.texel_directions(1), 0.5)
+    filter_s, check_s, errors = [], [], None
+    for _ in range(max(1, repeat)):
+        start = time.process_time()
+        levels, info = ibl.specular_cube(faces, out, samples=samples)
+        filter_s.append(time.process_time() - start)
+        start = time.process_time()
+        errors = ibl_reference_errors(faces, levels, info["roughness"], check, Report("ibl"))
+        check_s.append(time.process_time() - start)
+    ours, theirs, floor = best["bakery"], best["cmft"], best["bakery floor"]
+    return {"benchmark": "ibl vs cmft", "source": source if source.endswith(".hdr") and
+            not source.startswith(tempfile.gettempdir()) else "analytic sky",
+            "source_face": size, "out_face": out, "mips": mips, "samples": samples,
+            "check": check, "threads": threads, "repeat": repeat, "runs": best,
+            "cpu_ratio": ours["cpu_s"] / max(theirs["cpu_s"], 1e-9),
+            "peak_ratio": ours["peak_mib"] / max(theirs["peak_mib"], 1e-9),
+            "above_floor_mib": ours["peak_mib"] - floor["peak_mib"],
+            "above_floor_ratio": (ours["peak_mib"] - floor["peak_mib"])
+            / max(theirs["peak_mib"], 1e-9),
+            "filter_cpu_s": min(filter_s), "check_cpu_s": min(check_s),
+            "check_share": min(check_s) / max(min(filter_s), 1e-9),
+            "check_errors": [{"roughness": r, **e} for r, e in
+                             zip(info["roughness"], errors, strict=True)],
+            "load": os.getloadavg()[0]}
+
+
+def render_vs_cmft(result: dict) -> str:
+    if "skipped" in result:
+        return f"ibl vs cmft: skipped ({result['skipped']})"
+    r = result
+    runs = r["runs"]
+    lines = [(f"ibl vs cmft: {r['source']} -> {r['source_face']}^2 source faces -> "
+              f"{r['out_face']}^2 specular, {r['mips']} mips; bakery {r['samples']} samples "
+              f"with --check {r['check']}; cmft radiance (blinnbrdf, glossScale 10, glossBias 1, "
+              f"{r['threads']} CPU threads, no OpenCL); whole processes, best of {r['repeat']} "
+              f"(load average {r['load']:.1f})"),
+             f"{'':>14} {'CPU s':>7} {'x cmft':>7} {'wall s':>7} {'peak MiB':>9} {'x cmft':>7}"]
+    for name in ("cmft", "bakery", "bakery floor"):
+        run = runs[name]
+        lines.append(f"{name:>14} {run['cpu_s']:>7.2f} "
+                     f"{run['cpu_s'] / max(runs['cmft']['cpu_s'], 1e-9):>7.2f} "
+                     f"{run['wall_s']:>7.2f} {run['peak_mib']:>9.0f} "
+                     f"{run['peak_mib'] / max(runs['cmft']['peak_mib'], 1e-9):>7.2f}")
+    lines.append(f"bakery above its floor (interpreter, numpy, OpenImageIO, numba and the ibl "
+                 f"kernels: the same command on a 16 x 8 source): {r['above_floor_mib']:.0f} "
+                 f"MiB = {r['above_floor_ratio']:.2f} x cmft's whole peak")
+    lines.append(f"check: {r['check_cpu_s']:.2f} s CPU against the filter's "
+                 f"{r['filter_cpu_s']:.2f} s (in process, best of {r['repeat']}) = "
+                 f"{r['check_share']:.1%} of the filter")
+    lines.append("check error per mip, RMS relative +- its standard error over the directions "
+                 "taken (brute force over every source texel):")
+    lines.append("  " + "; ".join(
+        f"{i}: {e['rms_relative_error']:.2%} +- {e['rms_relative_error_se']:.2%} "
+        f"({e['check_directions']})" for i, e in enumerate(r["check_errors"])))
+
+    def aim(ok):
+        return "met" if ok else "MISSED"
+    lines.append(f"aims: CPU <= 1 x cmft {aim(r['cpu_ratio'] <= 1)} ({r['cpu_ratio']:.2f}); "
+                 f"peak <= 2 x cmft whole process {aim(r['peak_ratio'] <= 2)} "
+                 f"({r['peak_ratio']:.2f}), above the floor {aim(r['above_floor_ratio'] <= 2)} "
+                 f"({r['above_floor_ratio']:.2f}); check <= 10% of the filter "
+                 f"{aim(r['check_share'] <= 0.10)} ({r['check_share']:.1%})")
+    return "\n".join(lines)
+
+
+__all__ = ["plot", "render", "render_vs_cmft", "run", "vs_cmft", "write_json"]
