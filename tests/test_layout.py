@@ -5,7 +5,10 @@
    ``bakery/``. What a module shares is public; what it keeps to itself stays inside it.
    Allowed (:data:`PRIVATE_ALLOWED`): ``__future__``; ``bakery._startup``, imported first
    by the three entry points (it must run before anything else); the stdlib's ``_signal``
-   (``bakery._startup`` needs it before ``signal`` can be imported); and the numba kernel
+   (``bakery._startup`` needs it before ``signal`` can be imported); ``_signal`` and
+   ``_socket`` in the worker's client side (a served command imports only C modules the
+   interpreter holds: ``signal`` and ``socket`` cost more than the rest of the hand-over);
+   and the numba kernel
    modules, each imported only by the one module that owns it and wraps it in a public API
    (``_kernels`` by ``ops/raster.py``, ``_mikktspace`` by ``ops/tangents.py``,
    ``_ibl_kernels`` by ``ops/ibl.py``, ``cube/_latlong_kernels`` by
@@ -14,6 +17,9 @@
    three characters says nothing at the place of use (``nm.quantise``: which module?).
    Accepted (:data:`ALIASES_ACCEPTED`): the aliases the libraries' own documentation
    uses, ``np`` (numpy), ``mp`` (multiprocessing) and ``plt`` (matplotlib.pyplot).
+3. No kernel asks numba for its threading layer (``parallel=True``, ``prange``): kernels
+   are ``nogil`` and run on threads (:mod:`bakery.ops.parallel`), since the resident worker
+   forks a child per command and numba's OpenMP layer aborts a forked child once started.
 
 :data:`PENDING` lists the uses other branches of issue 24 remove; the test fails when an
 entry is no longer found (delete the entry then), so the list only shrinks.
@@ -32,6 +38,10 @@ PRIVATE_ALLOWED = {
     ("bakery/__main__.py", "bakery._startup"),
     ("bakery/worker/client.py", "bakery._startup"),
     ("bakery/_startup.py", "_signal"),
+    ("bakery/worker/client.py", "_signal"),
+    ("bakery/worker/client.py", "_socket"),
+    ("bakery/worker/control.py", "_socket"),
+    ("bakery/worker/protocol.py", "_socket"),
     ("bakery/ops/raster.py", "bakery.ops._kernels"),
     ("bakery/ops/tangents.py", "bakery.ops._mikktspace"),
     ("bakery/ops/ibl.py", "bakery.ops._ibl_kernels"),
@@ -133,3 +143,39 @@ def test_the_rules_catch_what_they_say(tmp_path, monkeypatch):
     assert found == ["alias hdr", "alias nm", "private bakery.ops._kernels",
                      "private bakery.ops._kernels.raster_kernel",
                      "private bakery.ops.normals._assemble", "private bakery.sub._hidden"]
+
+
+def parallel_kernels(path: Path) -> list[str]:
+    """``name:line`` of each numba decorator in ``path`` that asks for ``parallel=True``,
+    and of each use of ``prange`` (rule 3 of docs/development.md, "Writing a kernel")."""
+    tree = ast.parse(path.read_text(), str(path))
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.keyword) and node.arg == "parallel" and \
+                isinstance(node.value, ast.Constant) and node.value.value is True:
+            found.append(f"parallel=True:{node.value.lineno}")
+        elif isinstance(node, ast.Name) and node.id == "prange" or \
+                isinstance(node, ast.alias) and node.name == "prange":
+            found.append(f"prange:{getattr(node, 'lineno', 0)}")
+    return found
+
+
+def test_no_kernel_asks_numba_for_its_threading_layer():
+    # the resident worker forks a child per command; numba's OpenMP layer aborts a forked
+    # child once started: kernels are nogil and run on threads (bakery.ops.parallel)
+    bad = [f"{p.relative_to(ROOT.parent)}: {what}" for p in sorted(ROOT.rglob("*.py"))
+           for what in parallel_kernels(p)]
+    assert not bad, "\n".join(bad)
+
+
+def test_the_kernel_rule_catches_what_it_says(tmp_path):
+    source = tmp_path / "k.py"
+    source.write_text("from numba import njit, prange\n"
+                      "@njit(cache=True, parallel=True)\n"
+                      "def f(a):\n"
+                      "    for i in prange(3):\n"
+                      "        pass\n"
+                      "@njit(cache=True, nogil=True, parallel=False)\n"
+                      "def g(a):\n"
+                      "    pass\n")
+    assert sorted(parallel_kernels(source)) == ["parallel=True:2", "prange:1", "prange:4"]
