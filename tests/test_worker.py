@@ -345,3 +345,38 @@ def test_the_pipeline_benchmark_runs_and_compares_bytes(monkeypatch):
     assert min(p["off_s"], p["cold_s"], p["warm_s"]) > 0
     table = pipeline.render(result)
     assert "worker on, warm" in table and "byte-identical to the worker-off run: yes" in table
+
+
+def test_a_signal_as_the_command_starts_stops_it_in_one_line(tmp_path, shared_worker_env):
+    # the client forwards a Ctrl-C as soon as it knows the child: wherever the child is
+    # then (before or after the CLI's handlers), it exits 130 with one line, no traceback
+    path = _status(shared_worker_env)["socket"]
+    saved = dict(os.environ)
+    os.environ.update(shared_worker_env)
+    try:
+        me = identity.identity()
+    finally:
+        os.environ.clear()
+        os.environ.update(saved)
+    for _ in range(5):
+        err_r, err_w = os.pipe()
+        null = os.open(os.devnull, os.O_RDWR)
+        with socket.socket(socket.AF_UNIX, socket.SOCK_STREAM) as sock:
+            sock.settimeout(120)
+            sock.connect(path)
+            protocol.send(sock, {"op": "run", "identity": me, "argv": ["--version"],
+                                 "cwd": str(tmp_path), "env": shared_worker_env,
+                                 "umask": 0o022, "stdio": [True, True, True],
+                                 "text": [["utf-8", "strict"]] * 3}, [null, null, err_w])
+            os.close(null)
+            os.close(err_w)
+            reader = protocol.Reader(sock)
+            assert reader.next() == {"accepted": True}
+            pid = reader.next()["pid"]
+            os.kill(pid, signal.SIGINT)
+            ended = reader.next()
+        with os.fdopen(err_r) as err:
+            text = err.read()
+        assert "Traceback" not in text
+        if ended["exit"] != 0:   # a --version that finished first exits 0
+            assert ended["exit"] == 130 and "interrupted" in text, (ended, text)

@@ -239,14 +239,15 @@ class Worker:
             conn, _ = self.listener.accept()
         except OSError:
             return
+        reader = protocol.Reader(conn)
         try:
             if _peer_uid(conn) != os.getuid():
                 conn.close()
                 return
             conn.settimeout(REQUEST_S)
-            reader = protocol.Reader(conn)
             request = reader.next()
         except (OSError, protocol.ProtocolError):
+            _close_all(reader.fds)   # descriptors of a request cut short
             conn.close()
             return
         fds = reader.fds
@@ -354,7 +355,7 @@ def _child(conn: socket.socket, request: dict, fds: list[int], report_w: int,
            worker: Worker) -> None:
     """Run one command as its own process would, then report its exit code to the client
     and the kernels it loaded to the worker."""
-    code = 1
+    code, started = 1, False
     try:
         worker.listener.close()
         signal.set_wakeup_fd(-1)
@@ -365,9 +366,9 @@ def _child(conn: socket.socket, request: dict, fds: list[int], report_w: int,
         for queued, _, queued_fds in worker.queue:
             queued.close()
             _close_all(queued_fds)
-        for signum in (signal.SIGCHLD, signal.SIGTERM, signal.SIGHUP):
-            signal.signal(signum, signal.SIG_DFL)
-        signal.signal(signal.SIGINT, signal.default_int_handler)
+        signal.signal(signal.SIGCHLD, signal.SIG_DFL)
+        for signum in (signal.SIGINT, signal.SIGTERM, signal.SIGHUP):   # until the CLI's own
+            signal.signal(signum, _stopped_while_starting)
         present = list(request.get("stdio") or [False, False, False])
         received = iter(fds)
         for target in (0, 1, 2):
@@ -385,10 +386,15 @@ def _child(conn: socket.socket, request: dict, fds: list[int], report_w: int,
         argv = list(request["argv"])
         sys.argv = ["bakery", *argv]
         clock.set_command_started(request.get("started"))
-        protocol.send(conn, {"pid": os.getpid()})
-        _stop_when_client_leaves(conn)
         before = kernel_signatures()
-        code = _run_command(argv)
+        try:
+            protocol.send(conn, {"pid": os.getpid()})
+            started = True
+            _stop_when_client_leaves(conn)
+            code = _run_command(argv)
+        except _StoppedWhileStarting as stop:   # as bakery._startup says it in a process
+            sys.stderr.write(f"bakery: {stop.what} while starting\n")
+            code = 128 + stop.signum
         for stream in (sys.stdout, sys.stderr):
             try:
                 stream.flush()
@@ -400,7 +406,7 @@ def _child(conn: socket.socket, request: dict, fds: list[int], report_w: int,
         try:   # a pipe's buffer (64 KiB) holds it; more is not learned, never waited for
             os.set_blocking(report_w, False)
             os.write(report_w, pickle.dumps(learned))
-        except (OSError, pickle.PicklingError):
+        except Exception:  # noqa: BLE001, S110 -- a type that does not pickle: not learned
             pass
         signal.signal(signal.SIGIO, signal.SIG_IGN)
         try:
@@ -408,11 +414,27 @@ def _child(conn: socket.socket, request: dict, fds: list[int], report_w: int,
         except OSError:
             pass
     except BaseException:  # noqa: BLE001 -- nothing of a child may reach the accept loop
-        import traceback
+        if started:   # a fault of bakery's: shown as an in-process run would show it
+            import traceback
 
-        traceback.print_exc()
+            traceback.print_exc()
+        # before the command started (its folder gone, say) the client, told nothing,
+        # runs the command in its own process
     finally:
         os._exit(code if isinstance(code, int) else 1)
+
+
+class _StoppedWhileStarting(BaseException):
+    """A signal reached the child before the CLI installed its handlers."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+        self.what = "interrupted" if signum == signal.SIGINT else "terminated"
+
+
+def _stopped_while_starting(signum, _frame) -> None:
+    raise _StoppedWhileStarting(signum)
 
 
 def _run_command(argv: list[str]) -> int:
