@@ -1,9 +1,10 @@
 """Rays against a triangle mesh, on Intel's Embree (through ``embreex``, the binding trimesh
 uses), imported only by the mesh-to-mesh bakes.
 
-Rays are cast in chunks of :data:`CHUNK` on up to :data:`THREADS` threads (embreex releases
-the interpreter while Embree traverses). Each ray is independent, so results do not depend
-on the chunking or the threads: the same rays give the same hits.
+Rays are cast in blocks of :data:`CHUNK`, one call into Embree per block, the blocks on up
+to :data:`THREADS` threads (embreex releases the interpreter for the whole of its loop over
+a block's rays). Each ray is independent, so results do not depend on the blocks or the
+threads: the same rays give the same hits.
 
 A hit is the nearest intersection with ``0 <= t <= tfar``, both faces of every triangle
 counted (a caller that wants only front faces filters with the normals); its position on
@@ -120,46 +121,25 @@ class RayScene:
 
     def _map(self, n: int, cast) -> None:
         run_blocks(cast, n, CHUNK)
+        self._count(n)
+
+    def _count(self, n: int) -> None:
         with self._lock:   # callers may cast from several threads at once
             self.rays += n
 
-    def occluded(self, origins: np.ndarray, directions: np.ndarray, tfar) -> np.ndarray:
-        """Whether each ray meets the mesh within ``0 <= t <= tfar`` (bool): Embree's
-        occlusion query, which stops at any hit."""
-        n = len(origins)
-        out = np.zeros(n, bool)
-        d = np.ascontiguousarray(directions, np.float32)
-        far = np.broadcast_to(np.asarray(tfar, np.float32), (n,))
-
-        def cast(start: int) -> None:
-            stop = min(n, start + CHUNK)
-            o, dists = self._into(origins, far, start, stop)
-            res = self._scene.run(o, d[start:stop], dists=dists, query="OCCLUDED")
-            out[start:stop] = res >= 0
-
-        if n:
-            self._map(n, cast)
-        return out
-
-    def distance(self, origins: np.ndarray, directions: np.ndarray, tfar) -> np.ndarray:
-        """The distance ``t`` to the nearest hit of each ray, ``tfar`` where it meets nothing
-        within it (float32)."""
-        n = len(origins)
-        out = np.empty(n, np.float32)
-        d = np.ascontiguousarray(directions, np.float32)
-        far = np.broadcast_to(np.asarray(tfar, np.float32), (n,))
-
-        def cast(start: int) -> None:
-            stop = min(n, start + CHUNK)
-            o, dists = self._into(origins, far, start, stop)
-            reach = dists.copy()                 # Embree shortens the array it is given
-            t = self._scene.run(o, d[start:stop], dists=dists, query="DISTANCE")
-            met = t < reach                      # a ray that meets nothing gives its tfar
-            out[start:stop] = np.where(met, t * np.float32(self.scale), far[start:stop])
-
-        if n:
-            self._map(n, cast)
-        return out
+    def cast_local(self, origins: np.ndarray, directions: np.ndarray, tfar,
+                   query: str) -> np.ndarray:
+        """One call into Embree, on the calling thread, for rays already in its frame
+        (``origins`` and ``directions`` ``(N, 3)`` float32, C-contiguous; ``tfar`` one
+        float32 distance in that frame). ``query`` ``OCCLUDED``: int32 per ray, 0 where it
+        meets the mesh within ``tfar``, -1 where not (Embree's occlusion query, which stops
+        at any hit); ``DISTANCE``: float32 ``t`` of the nearest hit in Embree's frame,
+        ``tfar`` where it meets nothing."""
+        if not len(origins):
+            return np.empty(0, np.int32 if query == "OCCLUDED" else np.float32)
+        res = self._scene.run(origins, directions, dists=float(tfar), query=query)
+        self._count(len(origins))
+        return res
 
     def interpolate(self, hits: Hits, vertex_values: np.ndarray, faces: np.ndarray | None = None
                     ) -> np.ndarray:

@@ -75,36 +75,36 @@ class Projection:
     passed: int
 
 
-def _first_accepted(scene: RayScene, origins, dirs, tfar, accept) -> tuple[Hits, int]:
-    """The first hit of each ray that ``accept(hits, index)`` takes, passing through the
-    others (up to :data:`MAX_PASSES`); ``t`` measured from the original origins."""
+def _first_accepted(scene: RayScene, origins, dirs, tfar, high_normals, normals,
+                    facing_only: bool) -> tuple[Hits, int]:
+    """The first hit of each ray taken by :func:`bakery.ops._ray_kernels.accept_hits`
+    (one facing ``normals`` when ``facing_only``), passing through the others (up to
+    :data:`MAX_PASSES`); ``t`` measured from the original origins."""
+    from bakery.ops import _ray_kernels as kernels
+
     n = len(origins)
     out = Hits(np.full(n, np.inf, np.float32), np.full(n, -1, np.int32),
                np.zeros(n, np.float32), np.zeros(n, np.float32))
     todo = np.arange(n)
     start = np.zeros(n, np.float32)
-    tfar = np.broadcast_to(np.asarray(tfar, np.float32), (n,)).copy()
+    tfar = np.broadcast_to(np.asarray(tfar, np.float32), (n,))
     passed = 0
     for _ in range(MAX_PASSES):
         if not len(todo):
             break
-        o = origins[todo] + dirs[todo] * start[todo, None]
-        h = scene.intersect(o, dirs[todo], np.maximum(tfar[todo] - start[todo], 0.0))
-        got = h.hit
-        ok = np.zeros(len(todo), bool)
-        ok[got] = accept(h, todo, got)
-        take = todo[ok]
-        out.t[take] = h.t[ok] + start[take]
-        out.triangle[take] = h.triangle[ok]
-        out.u[take] = h.u[ok]
-        out.v[take] = h.v[ok]
-        again = got & ~ok
-        passed += int(again.sum())
-        nxt = todo[again]
-        # step just past the rejected hit: a nudge relative to the distance and to the
-        # scene's size (float32 positions are good to some 1e-7 of it), so it cannot stall
-        start[nxt] += h.t[again] + np.float32(1e-5) * (h.t[again] + np.float32(scene.scale))
-        todo = nxt
+        if passed:
+            o = origins[todo] + dirs[todo] * start[todo, None]
+            h = scene.intersect(o, dirs[todo], np.maximum(tfar[todo] - start[todo], 0.0))
+        else:     # the first pass: every ray from its origin
+            h = scene.intersect(origins, dirs, tfar)
+        again = np.empty(len(todo), np.bool_)
+        step = kernels.accept_hits(h.t, h.triangle, h.u, h.v, todo, start, high_normals,
+                                   scene.faces, normals, facing_only, np.float32(scene.scale),
+                                   out.t, out.triangle, out.u, out.v, again)
+        if not step:
+            break
+        passed += step
+        todo = todo[again]
     return out, passed
 
 
@@ -114,64 +114,64 @@ def project(scene: RayScene, high_normals: np.ndarray, points: np.ndarray,
     """Rays from the low samples ``points`` (unit ``normals``) onto the high mesh of
     ``scene`` (``high_normals``: its unit vertex normals); see the module docstring.
     Distances (``front``, ``rear``, ``offset``) are in mesh units; ``offset`` is a small
-    fraction of the meshes' size, not zero."""
-    points = np.asarray(points, np.float32)
-    normals = np.asarray(normals, np.float32)
-    hn = np.asarray(high_normals, np.float32)
+    fraction of the meshes' size, not zero.
+
+    Blocks of :data:`bakery.ops.raycast.CHUNK` samples run on
+    :data:`bakery.ops.raycast.THREADS` threads, each writing its slice of the results (a
+    sample's rays depend on it alone)."""
+    from bakery.ops import _ray_kernels as kernels
+    from bakery.ops.raycast import CHUNK, run_blocks
+
+    points = np.ascontiguousarray(points, np.float32)
+    normals = np.ascontiguousarray(normals, np.float32)
+    hn = np.ascontiguousarray(high_normals, np.float32)
     faces = scene.faces
-
-    def facing():
-        def accept(h: Hits, index: np.ndarray, got: np.ndarray) -> np.ndarray:
-            if not ignore_backfaces:
-                return np.ones(int(got.sum()), bool)
-            tri = h.triangle[got]
-            w = h.weights()[got]
-            nh = (w[:, 0:1] * hn[faces[tri, 0]] + w[:, 1:2] * hn[faces[tri, 1]]
-                  + w[:, 2:3] * hn[faces[tri, 2]])
-            return np.einsum("ij,ij->i", nh, normals[index[got]]) > 0.0
-        return accept
-
-    passed = 0
-    if cage is None:
-        o = points - normals * offset
-        fwd, p1 = _first_accepted(scene, o, normals, front + offset, facing())
-        o = points + normals * offset
-        back, p2 = _first_accepted(scene, o, -normals, rear + offset, facing())
-        passed = p1 + p2
-        tf = np.where(fwd.hit, fwd.t - offset, np.inf)
-        tb = np.where(back.hit, back.t - offset, np.inf)
-        use_back = np.abs(tb) < np.abs(tf)
-        hits = Hits(np.where(use_back, -tb, tf).astype(np.float32),
-                    np.where(use_back, back.triangle, fwd.triangle),
-                    np.where(use_back, back.u, fwd.u), np.where(use_back, back.v, fwd.v))
-    else:
+    facing = bool(ignore_backfaces)
+    if cage is not None:
         cage = np.asarray(cage, np.float32)
-        d = points - cage
-        length = np.sqrt(np.einsum("ij,ij->i", d, d))
-        flat = ~(length > offset)          # cage point on the surface: cast along -n
-        dirs = np.where(flat[:, None], -normals,
-                        d / np.where(flat, 1.0, length)[:, None])
-        origins = np.where(flat[:, None], points + normals * offset, cage)
-        reach = np.where(flat, offset, length) + rear
-        hits, passed = _first_accepted(scene, origins, dirs.astype(np.float32), reach,
-                                       facing())
-    pos = scene.interpolate(hits, scene.positions)
-    dist = np.einsum("ij,ij->i", pos - points, normals).astype(np.float32)
-    dist[~hits.hit] = 0.0
-    return Projection(hits, pos, dist, passed)
+    n = len(points)
+    out = Hits(np.empty(n, np.float32), np.empty(n, np.int32), np.empty(n, np.float32),
+               np.empty(n, np.float32))
+    pos = np.empty((n, 3), np.float32)
+    dist = np.empty(n, np.float32)
+    passed = np.zeros(max(1, -(-n // CHUNK)), np.int64)
+
+    def block(s: int) -> None:
+        sl = slice(s, min(n, s + CHUNK))
+        p, nrm = points[sl], normals[sl]
+        if cage is None:
+            o = p - nrm * offset
+            fwd, p1 = _first_accepted(scene, o, nrm, front + offset, hn, nrm, facing)
+            o = p + nrm * offset
+            back, p2 = _first_accepted(scene, o, -nrm, rear + offset, hn, nrm, facing)
+            count = p1 + p2
+            tf = np.where(fwd.hit, fwd.t - offset, np.inf)
+            tb = np.where(back.hit, back.t - offset, np.inf)
+            use_back = np.abs(tb) < np.abs(tf)
+            hits = Hits(np.where(use_back, -tb, tf).astype(np.float32),
+                        np.where(use_back, back.triangle, fwd.triangle),
+                        np.where(use_back, back.u, fwd.u), np.where(use_back, back.v, fwd.v))
+        else:
+            d = p - cage[sl]
+            length = np.sqrt(np.einsum("ij,ij->i", d, d))
+            flat = ~(length > offset)          # cage point on the surface: cast along -n
+            dirs = np.where(flat[:, None], -nrm,
+                            d / np.where(flat, 1.0, length)[:, None])
+            origins = np.where(flat[:, None], p + nrm * offset, cage[sl])
+            reach = np.where(flat, offset, length) + rear
+            hits, count = _first_accepted(scene, origins, dirs.astype(np.float32), reach, hn,
+                                          nrm, facing)
+        out.t[sl], out.triangle[sl], out.u[sl], out.v[sl] = (hits.t, hits.triangle, hits.u,
+                                                             hits.v)
+        kernels.hit_points(hits.triangle, hits.u, hits.v, scene.positions, faces, p, nrm,
+                           pos[sl], dist[sl])
+        passed[s // CHUNK] = count
+
+    run_blocks(block, n, CHUNK)
+    return Projection(out, pos, dist, int(passed.sum()))
 
 
 # ----------------------------------------------------------------------------- hemispheres
-
-def _hash_uniform(index: np.ndarray, salt: int) -> np.ndarray:
-    """A deterministic uniform number in [0, 1) per integer ``index`` (splitmix64)."""
-    with np.errstate(over="ignore"):
-        z = index.astype(np.uint64) * np.uint64(0x9E3779B97F4A7C15) + np.uint64(salt)
-        z = (z ^ (z >> np.uint64(30))) * np.uint64(0xBF58476D1CE4E5B9)
-        z = (z ^ (z >> np.uint64(27))) * np.uint64(0x94D049BB133111EB)
-        z = z ^ (z >> np.uint64(31))
-    return ((z >> np.uint64(11)).astype(np.float64) * (1.0 / (1 << 53))).astype(np.float32)
-
 
 def hammersley(k: int) -> np.ndarray:
     """``(k, 2)`` stratified points in the unit square: ((i + 0.5) / k, radical inverse)."""
@@ -185,31 +185,25 @@ def hammersley(k: int) -> np.ndarray:
     return np.stack([(i + 0.5) / k, bits.astype(np.float64) / 2.0**32], 1)
 
 
-def basis(n: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Two unit vectors completing each unit ``n`` to a right-handed orthonormal frame
-    (Duff et al. 2017, branch-free)."""
-    s = np.where(n[:, 2] >= 0, 1.0, -1.0).astype(np.float32)
-    a = -1.0 / (s + n[:, 2])
-    b = n[:, 0] * n[:, 1] * a
-    t = np.stack([1.0 + s * n[:, 0] ** 2 * a, s * b, -s * n[:, 0]], 1)
-    bb = np.stack([b, s + n[:, 1] ** 2 * a, -n[:, 1]], 1)
-    return t.astype(np.float32), bb.astype(np.float32)
+def kernels_cached() -> bool:
+    """Whether the hemisphere kernels are in numba's disk cache (:func:`compile_kernels`
+    then loads rather than compiles them)."""
+    from bakery.ops import _ray_kernels, jit
+
+    return jit.cached(_ray_kernels.hemisphere_rays, _ray_kernels.shade_occlusion,
+                      _ray_kernels.shade_distance, _ray_kernels.count_near)
 
 
-def cosine_directions(normals: np.ndarray, index: np.ndarray, k: int, seed: int) -> np.ndarray:
-    """``(N, k, 3)`` cosine-weighted unit directions about each unit normal: the Hammersley
-    pattern shifted per sample by a hash of ``index`` (deterministic)."""
-    pattern = hammersley(k).astype(np.float32)
-    shift1 = _hash_uniform(index, 2 * seed + 1)[:, None]
-    shift2 = _hash_uniform(index, 2 * seed + 2)[:, None]
-    u1 = (pattern[None, :, 0] + shift1) % 1.0
-    u2 = (pattern[None, :, 1] + shift2) % 1.0
-    r = np.sqrt(u1)
-    phi = np.float32(2.0 * np.pi) * u2
-    x, y, z = r * np.cos(phi), r * np.sin(phi), np.sqrt(np.maximum(0.0, 1.0 - u1))
-    t, b = basis(normals)
-    return (x[..., None] * t[:, None, :] + y[..., None] * b[:, None, :]
-            + z[..., None] * normals[:, None, :]).astype(np.float32)
+def compile_kernels() -> float:
+    """Compile the hemisphere kernels now, or load them from numba's disk cache; seconds
+    spent (about 0 when already loaded in this process)."""
+    import time
+
+    from bakery.ops import _ray_kernels
+
+    start = time.perf_counter()
+    _ray_kernels.warm_up()
+    return time.perf_counter() - start
 
 
 @dataclass
@@ -234,38 +228,52 @@ def hemisphere(scene: RayScene, points: np.ndarray, normals: np.ndarray,
     geometric ``surface_normals``, which face the same side), each going at most
     ``distance``: ``measure`` ``occlusion`` (AO, bent normals: Embree's occlusion query) or
     ``distance`` (thickness). Directions below the surface count as met at distance 0.
-    Batches of texels run on :data:`bakery.ops.raycast.THREADS` threads, in texel order
-    (neighbouring rays are coherent); ``on_rays(k)``, when given, is called (from those
-    threads) as each batch of ``k`` rays is done."""
+
+    A sample's rays depend only on its ``index`` (module docstring). Blocks of
+    :data:`bakery.ops.raycast.CHUNK` rays (whole samples, in their order: neighbouring rays
+    are coherent) run on :data:`bakery.ops.raycast.THREADS` threads, each block's rays made,
+    cast in one call into Embree and shaded in numba kernels
+    (:mod:`bakery.ops._ray_kernels`); ``on_rays(k)``, when given, is called (from those
+    threads) as each block of ``k`` rays is done."""
+    from bakery.ops import _ray_kernels as kernels
     from bakery.ops.raycast import CHUNK, run_blocks
 
     n = len(points)
+    points = np.ascontiguousarray(points, np.float32)
+    normals = np.ascontiguousarray(normals, np.float32)
+    geo = np.ascontiguousarray(surface_normals, np.float32)
+    index = np.ascontiguousarray(index, np.int64)
     open_ = np.zeros(n, np.float32)
     bent = np.zeros((n, 3), np.float32)
     mean = np.zeros(n, np.float32)
+    pattern = hammersley(rays).astype(np.float32)
+    salt1, salt2 = 2 * seed + 1, 2 * seed + 2
     step = max(1, CHUNK // rays)
+    occlusion = measure == "occlusion"
+    reach = np.float32(np.float32(distance) / np.float32(scene.scale))
+
+    def cast(sl, tfar, query: str):
+        """The rays of the samples ``sl`` (a slice or indices): (Embree's answer,
+        directions, below)."""
+        c = len(index[sl])
+        origins = np.empty((c * rays, 3), np.float32)
+        dirs = np.empty((c * rays, 3), np.float32)
+        below = np.empty((c, rays), np.bool_)
+        kernels.hemisphere_rays(points[sl], geo[sl], normals[sl], index[sl], pattern, salt1,
+                                salt2, offset, scene.centre, scene.scale, origins, dirs,
+                                below)
+        return scene.cast_local(origins, dirs, tfar, query), dirs, below
 
     def batch(s: int) -> None:
         sl = slice(s, min(n, s + step))
-        nrm = normals[sl]
-        dirs = cosine_directions(nrm, index[sl], rays, seed)             # (c, k, 3)
-        geo = surface_normals[sl]
-        below = np.einsum("ckj,cj->ck", dirs, geo) <= 0.0
-        origins = np.repeat(points[sl] + geo * offset, rays, axis=0)
-        flat = dirs.reshape(-1, 3)
-        if measure == "occlusion":
-            blocked = scene.occluded(origins, flat, distance).reshape(below.shape) | below
-            free = ~blocked
-            open_[sl] = free.mean(axis=1)
-            summed = np.einsum("ckj,ck->cj", dirs, free.astype(np.float32))
-            b = unit_vectors(summed, min_length=RAY_MIN_LENGTH)
-            none_open = ~free.any(axis=1)
-            b[none_open] = nrm[none_open]
-            bent[sl] = b
+        if occlusion:
+            got, dirs, below = cast(sl, reach, "OCCLUDED")
+            kernels.shade_occlusion(got, below, dirs, normals[sl], RAY_MIN_LENGTH,
+                                    open_[sl], bent[sl])
         else:
-            t = scene.distance(origins, flat, distance).reshape(below.shape)
-            t[below] = 0.0
-            mean[sl] = t.mean(axis=1)
+            got, _, below = cast(sl, reach, "DISTANCE")
+            kernels.shade_distance(got, below, reach, np.float32(scene.scale),
+                                   np.float32(distance), mean[sl])
         if on_rays:
             on_rays((sl.stop - s) * rays)
 
@@ -273,14 +281,10 @@ def hemisphere(scene: RayScene, points: np.ndarray, normals: np.ndarray,
     # rays that hit at their start: the same rays of an even subset of the points, cast
     # again only as far as twice the offset
     pick = np.unique(np.linspace(0, n - 1, min(n, SELF_HIT_SAMPLE)).astype(np.int64))
-    dirs = cosine_directions(normals[pick], index[pick], rays, seed)
-    geo = surface_normals[pick]
-    above = np.einsum("ckj,cj->ck", dirs, geo) > 0.0
-    origins = np.repeat(points[pick] + geo * offset, rays, axis=0)
-    near = scene.occluded(origins, dirs.reshape(-1, 3), 2.0 * offset).reshape(above.shape)
-    sampled = int(above.sum())
-    fraction = float((near & above).sum()) / max(sampled, 1)
-    return Hemisphere(open_, bent, mean, fraction, n * rays)
+    near = np.float32(np.float32(2.0 * offset) / np.float32(scene.scale))
+    got, _, below = cast(pick, near, "OCCLUDED")
+    above, met = kernels.count_near(got, below)
+    return Hemisphere(open_, bent, mean, float(met) / max(above, 1), n * rays)
 
 
 # ----------------------------------------------------------------------------- curvature
