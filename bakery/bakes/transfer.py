@@ -112,8 +112,7 @@ def bake_transfer(params, *, output: Path, low, high, cage, texture) -> Report:
             model.normals = vertex_normals(model.positions, model.faces, weld=True)
     _check_area(model, low)
     width = height_px = params.size
-    hemispheres = any(m in maps for m in ("ao", "bent-normal", "thickness"))
-    load_kernels(report, raster, *((transfer,) if hemispheres else ()))
+    load_kernels(report, raster, transfer)
     per_texel = (2 + (ao_rays if ("ao" in maps or "bent-normal" in maps) else 0)
                  + (thickness_rays if "thickness" in maps else 0))
     if width * height_px * per_texel > limit:

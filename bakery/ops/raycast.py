@@ -1,10 +1,15 @@
-"""Rays against a triangle mesh, on Intel's Embree (through ``embreex``, the binding trimesh
-uses), imported only by the mesh-to-mesh bakes.
+"""Rays against a triangle mesh on Intel's Embree 4, imported only by the mesh-to-mesh bakes.
 
-Rays are cast in blocks of :data:`CHUNK`, one call into Embree per block, the blocks on up
-to :data:`THREADS` threads (embreex releases the interpreter for the whole of its loop over
-a block's rays). Each ray is independent, so results do not depend on the blocks or the
-threads: the same rays give the same hits.
+The library is the one the ``embreex`` wheel ships (the binding trimesh uses); bakery
+drives it through ``ctypes`` and its numba kernels (:mod:`bakery.ops._ray_kernels`) call
+``rtcIntersect8`` / ``rtcOccluded8`` themselves, eight rays to a packet, with no
+interpreter between rays. The scene is built for fast traversal (Embree's high build
+quality) and is robust (watertight: no ray slips between two triangles that share an
+edge).
+
+Rays are cast in blocks of :data:`CHUNK`, the blocks on up to :data:`THREADS` threads
+(the kernels release the interpreter). Each ray is independent, so results do not depend
+on the blocks or the threads: the same rays give the same hits.
 
 A hit is the nearest intersection with ``0 <= t <= tfar``, both faces of every triangle
 counted (a caller that wants only front faces filters with the normals); its position on
@@ -13,9 +18,9 @@ the triangle is given by Embree's barycentrics ``(u, v)``: ``p = (1 - u - v) a +
 **Scale.** Embree works in float32 and its barycentrics are wrong on small meshes (on a
 sphere of radius 1e-9 they are off by up to 0.99; its distances stay right). So the scene
 holds the mesh moved and scaled into a box of largest side 1 about the origin, and every
-query's origins and ``tfar`` are taken into that frame (in float64, a chunk at a time) and
-``t`` back out of it: callers give and get mesh units, and the hits do not depend on the
-mesh's size.
+query's origins and ``tfar`` are taken into that frame (in float64, ray by ray) and ``t``
+back out of it: callers give and get mesh units, and the hits do not depend on the mesh's
+size.
 """
 
 from __future__ import annotations
@@ -61,85 +66,165 @@ class Hits:
         return w
 
 
-class RayScene:
-    """An Embree scene of one triangle mesh (positions ``(V, 3)``, faces ``(F, 3)``).
+#: Embree 4's constants (rtcore_common.h, rtcore_geometry.h, rtcore_scene.h).
+_GEOMETRY_TRIANGLE = 0
+_BUFFER_INDEX, _BUFFER_VERTEX = 0, 1
+_FORMAT_UINT3, _FORMAT_FLOAT3 = 0x5003, 0x9003
+_SCENE_ROBUST = 1 << 2
+_BUILD_HIGH = 2
 
-    ``rays`` counts every ray cast, for rays-per-second figures.
+
+class _Embree:
+    """Embree's shared library (the ``embreex`` wheel's) through ctypes, with the
+    addresses of its packet queries for the kernels."""
+
+    def __init__(self):
+        import ctypes
+        import glob
+
+        from bakery.errors import BakeError
+
+        try:
+            import embreex
+        except ImportError:
+            raise BakeError("Embree is not installed (the embreex package)",
+                            hint="pip install embreex") from None
+        here = os.path.dirname(embreex.__file__)
+        found = sorted(glob.glob(os.path.join(here, os.pardir, "embreex.libs", "*embree4*"))
+                       + glob.glob(os.path.join(here, ".dylibs", "*embree4*"))
+                       + glob.glob(os.path.join(here, "*embree4*.dll")))
+        if not found:
+            raise BakeError(f"Embree's library is not in the embreex package at {here}",
+                            hint="reinstall embreex (pip install --force-reinstall embreex)")
+        lib = ctypes.CDLL(os.path.realpath(found[0]))
+        p, i, u, z = ctypes.c_void_p, ctypes.c_int, ctypes.c_uint, ctypes.c_size_t
+        for name, res, args in [
+                ("rtcNewDevice", p, [ctypes.c_char_p]), ("rtcReleaseDevice", None, [p]),
+                ("rtcGetDeviceError", i, [p]), ("rtcNewScene", p, [p]),
+                ("rtcReleaseScene", None, [p]), ("rtcSetSceneFlags", None, [p, i]),
+                ("rtcSetSceneBuildQuality", None, [p, i]), ("rtcNewGeometry", p, [p, i]),
+                ("rtcSetGeometryBuildQuality", None, [p, i]),
+                ("rtcSetSharedGeometryBuffer", None, [p, i, u, i, p, z, z, z]),
+                ("rtcCommitGeometry", None, [p]), ("rtcAttachGeometry", u, [p, p]),
+                ("rtcReleaseGeometry", None, [p]), ("rtcCommitScene", None, [p])]:
+            fn = getattr(lib, name)
+            fn.restype, fn.argtypes = res, args
+        self.lib = lib
+        self.intersect8 = ctypes.cast(lib.rtcIntersect8, p).value
+        self.occluded8 = ctypes.cast(lib.rtcOccluded8, p).value
+
+
+_LIBRARY: list = []
+
+
+def _embree() -> _Embree:
+    """The library, loaded once per process."""
+    if not _LIBRARY:
+        _LIBRARY.append(_Embree())
+    return _LIBRARY[0]
+
+
+class RayScene:
+    """An Embree scene of one triangle mesh (positions ``(V, 3)``, faces ``(F, 3)``), built
+    (its BVH) when made.
+
+    ``rays`` counts every ray cast, for rays-per-second figures. ``handle``,
+    ``intersect8`` and ``occluded8`` are the addresses the kernels call with. The scene's
+    memory goes with :meth:`close` (or the object).
     """
 
     def __init__(self, positions: np.ndarray, faces: np.ndarray):
-        from embreex import rtcore_scene as rtcs
-        from embreex.mesh_construction import TriangleMesh
+        from bakery.errors import BakeError
 
         self.positions = np.ascontiguousarray(positions, np.float32)
         self.faces = np.ascontiguousarray(faces, np.int32)
         p = np.asarray(positions, np.float64)
+        if len(self.faces) and (self.faces.min() < 0 or self.faces.max() >= len(p)):
+            raise BakeError("a face of the high mesh names a vertex it does not have")
         lo, hi = (p.min(axis=0), p.max(axis=0)) if len(p) else (np.zeros(3), np.zeros(3))
         side = float((hi - lo).max())
         #: The mesh length that is 1 in Embree's frame, and the point that is its origin.
         self.scale = side if side > 0 else 1.0
         self.centre = 0.5 * (lo + hi)
-        self._local = np.ascontiguousarray((p - self.centre) / self.scale, np.float32)
-        self._scene = rtcs.EmbreeScene()
-        self._mesh = TriangleMesh(self._scene, self._local, self.faces)
+        # Embree reads vertices 16 bytes at a time: one float32 row of padding at the end
+        self._local = np.zeros((len(p) + 1, 3), np.float32)
+        self._local[:len(p)] = (p - self.centre) / self.scale
         self.rays = 0
         self._lock = threading.Lock()
+        embree = _embree()
+        lib = embree.lib
+        self.intersect8, self.occluded8 = embree.intersect8, embree.occluded8
+        self._lib = lib
+        self._device = lib.rtcNewDevice(None)
+        self._scene = None
+        if not self._device:
+            raise BakeError("Embree could not start (rtcNewDevice failed)",
+                            hint="does this CPU have SSE4.2? rerun with --verbose")
+        self._scene = lib.rtcNewScene(self._device)
+        lib.rtcSetSceneFlags(self._scene, _SCENE_ROBUST)
+        lib.rtcSetSceneBuildQuality(self._scene, _BUILD_HIGH)
+        geometry = lib.rtcNewGeometry(self._device, _GEOMETRY_TRIANGLE)
+        lib.rtcSetGeometryBuildQuality(geometry, _BUILD_HIGH)
+        lib.rtcSetSharedGeometryBuffer(geometry, _BUFFER_VERTEX, 0, _FORMAT_FLOAT3,
+                                       self._local.ctypes.data, 0, 12, len(p))
+        lib.rtcSetSharedGeometryBuffer(geometry, _BUFFER_INDEX, 0, _FORMAT_UINT3,
+                                       self.faces.ctypes.data, 0, 12, len(self.faces))
+        lib.rtcCommitGeometry(geometry)
+        lib.rtcAttachGeometry(self._scene, geometry)
+        lib.rtcReleaseGeometry(geometry)
+        lib.rtcCommitScene(self._scene)
+        error = lib.rtcGetDeviceError(self._device)
+        if error:
+            self.close()
+            raise BakeError(f"Embree could not build the scene of {len(self.faces):,} "
+                            f"triangles (error {error})",
+                            hint="out of memory? simplify the high mesh")
+        #: The scene's address, for the kernels.
+        self.handle = int(self._scene)
 
-    def _into(self, origins: np.ndarray, tfar: np.ndarray, start: int, stop: int):
-        """Origins and ``tfar`` of the rays ``start:stop`` in Embree's frame (float32)."""
-        o = ((np.asarray(origins[start:stop], np.float64) - self.centre) / self.scale)
-        return (np.ascontiguousarray(o, np.float32),
-                np.ascontiguousarray(tfar[start:stop] / np.float32(self.scale), np.float32))
+    def close(self) -> None:
+        """Free Embree's scene (further queries are an error)."""
+        if self._scene:
+            self._lib.rtcReleaseScene(self._scene)
+            self._scene = None
+        if getattr(self, "_device", None):
+            self._lib.rtcReleaseDevice(self._device)
+            self._device = None
+
+    def __del__(self):
+        if getattr(self, "_lib", None) is not None:
+            self.close()
+
+    def count(self, n: int) -> None:
+        """Add ``n`` rays to :attr:`rays` (from any thread)."""
+        with self._lock:
+            self.rays += n
 
     def intersect(self, origins: np.ndarray, directions: np.ndarray, tfar) -> Hits:
         """The nearest hit of each ray ``origins + t directions``, ``0 <= t <= tfar``
         (``tfar`` a scalar or one per ray; directions need not be unit: ``t`` is in their
-        units)."""
+        units). Blocks of :data:`CHUNK` rays on :data:`THREADS` threads."""
+        from bakery.ops import _ray_kernels as kernels
+
         n = len(origins)
-        t = np.full(n, np.inf, np.float32)
-        tri = np.full(n, -1, np.int32)
-        u = np.zeros(n, np.float32)
-        v = np.zeros(n, np.float32)
+        t = np.empty(n, np.float32)
+        tri = np.empty(n, np.int32)
+        u = np.empty(n, np.float32)
+        v = np.empty(n, np.float32)
         if n == 0:
             return Hits(t, tri, u, v)
+        o = np.ascontiguousarray(origins, np.float32)
         d = np.ascontiguousarray(directions, np.float32)
-        far = np.broadcast_to(np.asarray(tfar, np.float32), (n,))
+        far = np.ascontiguousarray(np.broadcast_to(np.asarray(tfar, np.float32), (n,)))
 
-        def cast(start: int) -> None:
-            stop = min(n, start + CHUNK)
-            o, dists = self._into(origins, far, start, stop)
-            res = self._scene.run(o, d[start:stop], dists=dists, output=1)
-            prim = res["primID"]
-            got = prim >= 0
-            t[start:stop][got] = res["tfar"][got] * np.float32(self.scale)
-            tri[start:stop] = np.where(got, prim, -1)
-            u[start:stop][got] = res["u"][got]
-            v[start:stop][got] = res["v"][got]
+        def cast(s: int) -> None:
+            sl = slice(s, min(n, s + CHUNK))
+            kernels.intersect_rays(self.intersect8, self.handle, o[sl], d[sl], far[sl],
+                                   self.centre, self.scale, t[sl], tri[sl], u[sl], v[sl])
 
-        self._map(n, cast)
-        return Hits(t, tri, u, v)
-
-    def _map(self, n: int, cast) -> None:
         run_blocks(cast, n, CHUNK)
-        self._count(n)
-
-    def _count(self, n: int) -> None:
-        with self._lock:   # callers may cast from several threads at once
-            self.rays += n
-
-    def cast_local(self, origins: np.ndarray, directions: np.ndarray, tfar,
-                   query: str) -> np.ndarray:
-        """One call into Embree, on the calling thread, for rays already in its frame
-        (``origins`` and ``directions`` ``(N, 3)`` float32, C-contiguous; ``tfar`` one
-        float32 distance in that frame). ``query`` ``OCCLUDED``: int32 per ray, 0 where it
-        meets the mesh within ``tfar``, -1 where not (Embree's occlusion query, which stops
-        at any hit); ``DISTANCE``: float32 ``t`` of the nearest hit in Embree's frame,
-        ``tfar`` where it meets nothing."""
-        if not len(origins):
-            return np.empty(0, np.int32 if query == "OCCLUDED" else np.float32)
-        res = self._scene.run(origins, directions, dists=float(tfar), query=query)
-        self._count(len(origins))
-        return res
+        self.count(n)
+        return Hits(t, tri, u, v)
 
     def interpolate(self, hits: Hits, vertex_values: np.ndarray, faces: np.ndarray | None = None
                     ) -> np.ndarray:

@@ -186,23 +186,28 @@ def hammersley(k: int) -> np.ndarray:
 
 
 def kernels_cached() -> bool:
-    """Whether the hemisphere kernels are in numba's disk cache (:func:`compile_kernels`
-    then loads rather than compiles them)."""
-    from bakery.ops import _ray_kernels, jit
+    """Whether the ray kernels are in numba's disk cache (:func:`compile_kernels` then
+    loads rather than compiles them)."""
+    from bakery.ops import _ray_kernels as k
+    from bakery.ops import jit
 
-    return jit.cached(_ray_kernels.hemisphere_rays, _ray_kernels.shade_occlusion,
-                      _ray_kernels.shade_distance, _ray_kernels.count_near)
+    return jit.cached(k.hemisphere, k.intersect_rays, k.accept_hits, k.hit_points)
 
 
 def compile_kernels() -> float:
-    """Compile the hemisphere kernels now, or load them from numba's disk cache; seconds
-    spent (about 0 when already loaded in this process)."""
+    """Compile the ray kernels now, or load them from numba's disk cache (casting a few rays
+    at a one-triangle scene); seconds spent."""
     import time
 
     from bakery.ops import _ray_kernels
 
     start = time.perf_counter()
-    _ray_kernels.warm_up()
+    scene = RayScene(np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float64),
+                     np.array([[0, 1, 2]]))
+    try:
+        _ray_kernels.warm_up(scene)
+    finally:
+        scene.close()
     return time.perf_counter() - start
 
 
@@ -227,14 +232,14 @@ def hemisphere(scene: RayScene, points: np.ndarray, normals: np.ndarray,
     """Cosine-weighted rays about ``normals`` from ``points`` (moved ``offset`` along the
     geometric ``surface_normals``, which face the same side), each going at most
     ``distance``: ``measure`` ``occlusion`` (AO, bent normals: Embree's occlusion query) or
-    ``distance`` (thickness). Directions below the surface count as met at distance 0.
+    ``distance`` (thickness). Directions below the surface count as met at distance 0 (and
+    are not cast).
 
     A sample's rays depend only on its ``index`` (module docstring). Blocks of
     :data:`bakery.ops.raycast.CHUNK` rays (whole samples, in their order: neighbouring rays
     are coherent) run on :data:`bakery.ops.raycast.THREADS` threads, each block's rays made,
-    cast in one call into Embree and shaded in numba kernels
-    (:mod:`bakery.ops._ray_kernels`); ``on_rays(k)``, when given, is called (from those
-    threads) as each block of ``k`` rays is done."""
+    cast and summed in one kernel (:func:`bakery.ops._ray_kernels.hemisphere`); ``on_rays(k)``,
+    when given, is called (from those threads) as each block of ``k`` rays is done."""
     from bakery.ops import _ray_kernels as kernels
     from bakery.ops.raycast import CHUNK, run_blocks
 
@@ -243,37 +248,25 @@ def hemisphere(scene: RayScene, points: np.ndarray, normals: np.ndarray,
     normals = np.ascontiguousarray(normals, np.float32)
     geo = np.ascontiguousarray(surface_normals, np.float32)
     index = np.ascontiguousarray(index, np.int64)
-    open_ = np.zeros(n, np.float32)
+    above = np.zeros(n, np.int32)
+    free = np.zeros(n, np.int32)
     bent = np.zeros((n, 3), np.float32)
     mean = np.zeros(n, np.float32)
     pattern = hammersley(rays).astype(np.float32)
-    salt1, salt2 = 2 * seed + 1, 2 * seed + 2
     step = max(1, CHUNK // rays)
     occlusion = measure == "occlusion"
-    reach = np.float32(np.float32(distance) / np.float32(scene.scale))
 
-    def cast(sl, tfar, query: str):
-        """The rays of the samples ``sl`` (a slice or indices): (Embree's answer,
-        directions, below)."""
-        c = len(index[sl])
-        origins = np.empty((c * rays, 3), np.float32)
-        dirs = np.empty((c * rays, 3), np.float32)
-        below = np.empty((c, rays), np.bool_)
-        kernels.hemisphere_rays(points[sl], geo[sl], normals[sl], index[sl], pattern, salt1,
-                                salt2, offset, scene.centre, scene.scale, origins, dirs,
-                                below)
-        return scene.cast_local(origins, dirs, tfar, query), dirs, below
+    def cast(sl, tfar: float, occlude: bool, above, free, bent, mean) -> None:
+        kernels.hemisphere(scene.occluded8 if occlude else scene.intersect8, scene.handle,
+                           occlude, points[sl], geo[sl], normals[sl], index[sl], pattern,
+                           2 * seed + 1, 2 * seed + 2, offset, scene.centre, scene.scale,
+                           np.float32(np.float32(tfar) / np.float32(scene.scale)),
+                           np.float32(distance), RAY_MIN_LENGTH, above, free, bent, mean)
+        scene.count(len(index[sl]) * rays)
 
     def batch(s: int) -> None:
         sl = slice(s, min(n, s + step))
-        if occlusion:
-            got, dirs, below = cast(sl, reach, "OCCLUDED")
-            kernels.shade_occlusion(got, below, dirs, normals[sl], RAY_MIN_LENGTH,
-                                    open_[sl], bent[sl])
-        else:
-            got, _, below = cast(sl, reach, "DISTANCE")
-            kernels.shade_distance(got, below, reach, np.float32(scene.scale),
-                                   np.float32(distance), mean[sl])
+        cast(sl, distance, occlusion, above[sl], free[sl], bent[sl], mean[sl])
         if on_rays:
             on_rays((sl.stop - s) * rays)
 
@@ -281,10 +274,14 @@ def hemisphere(scene: RayScene, points: np.ndarray, normals: np.ndarray,
     # rays that hit at their start: the same rays of an even subset of the points, cast
     # again only as far as twice the offset
     pick = np.unique(np.linspace(0, n - 1, min(n, SELF_HIT_SAMPLE)).astype(np.int64))
-    near = np.float32(np.float32(2.0 * offset) / np.float32(scene.scale))
-    got, _, below = cast(pick, near, "OCCLUDED")
-    above, met = kernels.count_near(got, below)
-    return Hemisphere(open_, bent, mean, float(met) / max(above, 1), n * rays)
+    m = len(pick)
+    near_above, near_free = np.zeros(m, np.int32), np.zeros(m, np.int32)
+    cast(pick, 2.0 * offset, True, near_above, near_free, np.zeros((m, 3), np.float32),
+         np.zeros(m, np.float32))
+    cast_near = int(near_above.sum())
+    fraction = float(cast_near - int(near_free.sum())) / max(cast_near, 1)
+    open_ = (free / rays).astype(np.float32)
+    return Hemisphere(open_, bent, mean, fraction, n * rays)
 
 
 # ----------------------------------------------------------------------------- curvature
