@@ -125,7 +125,11 @@ def test_transfer_benchmark_runs(monkeypatch):
     monkeypatch.setenv("BAKERY_BPY_PYTHON", "/nonexistent/python")   # the Cycles row skips
     result = bench_transfer.run(size=32, level=3, ao_rays=2)
     assert result["bakery_rays"] > 0 and result["cycles"] is None
-    assert "Cycles   skipped" in bench_transfer.render(result)
+    bare = result["bare_embreex"]
+    assert bare["rays"] > 0 and bare["rays_per_second"] > 0
+    text = bench_transfer.render(result)
+    assert "Cycles   skipped" in text
+    assert "per core" in text and "bare embreex's" in text
 
 
 def test_memory_benchmark_runs():

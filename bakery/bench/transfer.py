@@ -10,6 +10,14 @@ PNG, OpenGL green, per-pixel bitangent) and AO with ``ao_rays`` rays per texel o
 rays reaching 0.06 in front of and behind the low surface, on 2 threads, each as a fresh
 process timed whole (mesh import included). The two normal maps are compared where both
 cover the texel (mean and 99th-percentile angle).
+
+Rays per second (total, and per core: over :data:`bakery.ops.raycast.THREADS`) are those
+of bakery's ray stages (projection and hemisphere, from its report), against a baseline
+measured in the same run: the bare ``embreex`` binding (its ``EmbreeScene.run``, one call
+per block of :data:`bakery.ops.raycast.CHUNK` rays, the blocks on the same threads) on the
+same kind of work: the projection rays of an even subset of the covered texels (the same
+rays bakery casts) and ``ao_rays`` cosine-distributed occlusion rays from each of their
+hits (numpy's generator), out to the AO distance, in the same unit-box frame.
 """
 
 from __future__ import annotations
@@ -26,7 +34,8 @@ from bakery.bench.common import measure_child, write_json
 
 REACH = 0.06
 AO_DISTANCE = 0.25
-
+#: Rays of the bare-embreex baseline, at most (an even subset of the texels).
+BASELINE_RAYS = 12_000_000
 
 
 def make_pair(folder: Path, level: int) -> tuple[Path, Path, int]:
@@ -78,11 +87,76 @@ def _compare(ours: Path, theirs: Path) -> dict:
             "p99_deg": float(np.percentile(ang, 99))}
 
 
+def bare_embreex(low: Path, high: Path, size: int, ao_rays: int, offset: float) -> dict:
+    """The baseline of the module docstring: rays, seconds and rays per second of the bare
+    ``embreex`` calls (scene build excluded), on :data:`bakery.ops.raycast.THREADS`
+    threads."""
+    from embreex import rtcore_scene as rtcs
+    from embreex.mesh_construction import TriangleMesh
+
+    from bakery.io.meshes import load_mesh
+    from bakery.ops import raster
+    from bakery.ops.parallel import run_blocks
+    from bakery.ops.raycast import CHUNK, THREADS
+    from bakery.ops.vectors import unit_vectors
+
+    lo_mesh, hi_mesh = load_mesh(low), load_mesh(high)
+    r = raster.rasterize(lo_mesh.uvs, lo_mesh.faces, size, size)
+    texel = np.flatnonzero(r.coverage.ravel())
+    stride = max(1, -(-len(texel) * (2 + ao_rays) // BASELINE_RAYS))
+    texel = texel[::stride]
+    fc = lo_mesh.faces
+    p = raster.interpolate(r, lo_mesh.positions.astype(np.float32)[fc]).reshape(-1, 3)[texel]
+    n = unit_vectors(raster.interpolate(r, lo_mesh.normals.astype(np.float32)[fc])
+                     .reshape(-1, 3)[texel])
+    pos = np.asarray(hi_mesh.positions, np.float64)
+    centre = 0.5 * (pos.min(0) + pos.max(0))
+    scale = float((pos.max(0) - pos.min(0)).max())
+    scene = rtcs.EmbreeScene()
+    TriangleMesh(scene, ((pos - centre) / scale).astype(np.float32), hi_mesh.faces)
+    scene.run(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32))   # builds the BVH
+
+    def local(x):
+        return ((np.asarray(x, np.float64) - centre) / scale).astype(np.float32)
+
+    def cast(o, d, far, **kw):
+        def block(s):
+            results[s // CHUNK] = scene.run(o[s:s + CHUNK], d[s:s + CHUNK], dists=far, **kw)
+        results = [None] * (-(-len(o) // CHUNK))
+        t = time.perf_counter()
+        run_blocks(block, range(0, len(o), CHUNK), THREADS)
+        return time.perf_counter() - t, results
+
+    reach = float(np.float32((REACH + offset) / scale))
+    t_front, front = cast(local(p - n * offset), n, reach, output=1)
+    t_back, _ = cast(local(p + n * offset), np.ascontiguousarray(-n), reach, output=1)
+    tfar = np.concatenate([b["tfar"] for b in front]) * scale - offset
+    prim = np.concatenate([b["primID"] for b in front])
+    hit = np.where((prim >= 0)[:, None], p + n * tfar[:, None], p)
+    rng = np.random.default_rng(0)
+    u1, u2 = rng.random((2, len(p), ao_rays), np.float32)
+    rr, phi = np.sqrt(u1), 2 * np.pi * u2
+    helper = np.where(np.abs(n[:, :1]) < 0.9, [[1.0, 0.0, 0.0]], [[0.0, 1.0, 0.0]])
+    t_axis = unit_vectors(np.cross(n, helper).astype(np.float32))
+    b_axis = np.cross(n, t_axis)
+    d = ((rr * np.cos(phi))[..., None] * t_axis[:, None] + (rr * np.sin(phi))[..., None]
+         * b_axis[:, None] + np.sqrt(1 - u1)[..., None] * n[:, None]).astype(np.float32)
+    o = np.repeat(local(hit + n * offset), ao_rays, axis=0)
+    t_ao, _ = cast(o, d.reshape(-1, 3), float(np.float32(AO_DISTANCE / scale)),
+                   query="OCCLUDED")
+    rays = 2 * len(p) + len(o)
+    seconds = t_front + t_back + t_ao
+    return {"rays": rays, "seconds": seconds, "rays_per_second": rays / seconds,
+            "texel_stride": stride, "threads": THREADS}
+
+
 def run(size: int = 2048, level: int = 8, ao_rays: int = 16, progress=None) -> dict:
     from bakery.bench.blender import blender_python, cycles_bake
+    from bakery.ops.raycast import THREADS
 
     say = progress or (lambda _m: None)
-    out: dict = {"benchmark": "transfer", "size": size, "ao_rays": ao_rays}
+    out: dict = {"benchmark": "transfer", "size": size, "ao_rays": ao_rays,
+                 "threads": THREADS}
     with tempfile.TemporaryDirectory(prefix="bakery-bench-transfer-") as tmp:
         folder = Path(tmp)
         t = time.perf_counter()
@@ -103,6 +177,10 @@ def run(size: int = 2048, level: int = 8, ao_rays: int = 16, progress=None) -> d
         out["bakery_ao_stderr_mean"] = rep["figures"]["ao_stderr_mean"]
         say(f"bakery: {out['bakery_s']:.2f}s whole command, "
             f"{out['bakery_rays_per_second'] / 1e6:.2f} M rays/s")
+        out["bare_embreex"] = bare_embreex(low, high, size, ao_rays,
+                                           rep["settings"]["ray_offset"])
+        say(f"bare embreex: {out['bare_embreex']['rays_per_second'] / 1e6:.2f} M rays/s "
+            f"on {out['bare_embreex']['rays']:,} rays")
         python = blender_python()
         if python is None:
             out["cycles"] = None
@@ -125,12 +203,22 @@ def run(size: int = 2048, level: int = 8, ao_rays: int = 16, progress=None) -> d
 
 
 def render(result: dict) -> str:
+    threads = result.get("threads", 2)
+    rate = result["bakery_rays_per_second"]
     lines = [(f"transfer benchmark: {result['size']}^2 normal + AO ({result['ao_rays']} rays), "
-             f"high mesh {result['high_triangles']:,} triangles, 2 threads, fresh processes"),
+             f"high mesh {result['high_triangles']:,} triangles, {threads} threads, "
+              "fresh processes"),
              (f"bakery   {result['bakery_s']:8.2f} s whole command  "
              f"({result['bakery_rays']:,} rays, "
-             f"{result['bakery_rays_per_second'] / 1e6:.2f} M rays/s in the ray stages; "
-             f"AO standard error {result['bakery_ao_stderr_mean']:.3f} mean)")]
+             f"{rate / 1e6:.2f} M rays/s in the ray stages, {rate / threads / 1e6:.2f} M "
+             f"per core; AO standard error {result['bakery_ao_stderr_mean']:.3f} mean)")]
+    bare = result.get("bare_embreex")
+    if bare:
+        lines.append(f"embreex  bare calls on the same work: {bare['rays_per_second'] / 1e6:.2f} M "
+                     f"rays/s, {bare['rays_per_second'] / bare['threads'] / 1e6:.2f} M per core "
+                     f"({bare['rays']:,} rays, every {bare['texel_stride']} texels); "
+                     f"bakery's time per ray / bare embreex's "
+                     f"{bare['rays_per_second'] / rate:.2f}")
     c = result.get("cycles")
     if c is None:
         lines.append("Cycles   skipped (bpy not installed: BAKERY_BPY_PYTHON)")
