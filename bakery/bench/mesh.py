@@ -2,7 +2,8 @@
 
 * unwrap: ``bakery.ops.unwrap.unwrap`` (child process, unit-box normalisation,
   statistics) against a bare in-process ``xatlas.Atlas.generate`` of the same
-  normalised mesh, same options, same run; on an analytic UV sphere and, when
+  normalised mesh, same options, same run, the two alternating and each the best of
+  its runs; on an analytic UV sphere and, when
   the optional real-asset folder is present (``BAKERY_ASSETS``, see docs/reliability.md), Spot and
   Suzanne.
 * bake: a 2048 x 2048 object-space map of a UV sphere of about 100k
@@ -51,13 +52,25 @@ def uv_sphere(n_lon: int, n_lat: int):
 
 
 def _bench_unwrap(name, positions, faces, repeat, say) -> dict:
+    """``unwrap`` against the bare xatlas call, the two alternating (so that a change of the
+    machine's load falls on both), each the best of ``repeat`` + 2 runs after a warm-up."""
+    import time
+
     opts = OPS["unwrap"].parameters(resolution=1024)
     unit, _, _ = normalise_to_unit_box(positions)
-
-    bare = median_time(lambda: xatlas_run(unit, faces, opts.values()), repeat)
-    ours = median_time(lambda: unwrap(positions, faces, opts, name=name), repeat)
+    calls = {"bare": lambda: xatlas_run(unit, faces, opts.values()),
+             "ours": lambda: unwrap(positions, faces, opts, name=name)}
+    best = {k: float("inf") for k in calls}
+    for fn in calls.values():
+        fn()                                     # warm up
+    for _ in range(max(1, repeat) + 2):
+        for k, fn in calls.items():
+            t = time.perf_counter()
+            fn()
+            best[k] = min(best[k], time.perf_counter() - t)
+    bare, ours = best["bare"], best["ours"]
     res = unwrap(positions, faces, opts, name=name)
-    say(f"unwrap {name}: {ours:.3f}s vs bare xatlas {bare:.3f}s")
+    say(f"unwrap {name}: {ours:.3f}s vs bare xatlas {bare:.3f}s (best of {repeat + 2})")
     return {"mesh": name, "faces": len(faces), "unwrap_s": ours, "bare_xatlas_s": bare,
             "ratio": ours / bare, "charts": res.stats["charts"],
             "utilization": res.stats["utilization"], "stretch_mean": res.stats["stretch_mean"]}
@@ -186,7 +199,8 @@ def run(size: int = 2048, repeat: int = 3, progress=None, sphere=(224, 224),
 
 def render(result: dict) -> str:
     b = result["bake"]
-    lines = [f"mesh benchmark (median of {result['repeat']})",
+    lines = [(f"mesh benchmark (median of {result['repeat']}; unwrap: best of "
+              f"{result['repeat'] + 2}, alternating with bare xatlas)"),
              (f"object-space bake {b['size']}x{b['size']} of a {b['faces']:,}-triangle sphere: "
              f"{b['bake_s']:.3f}s warm (raster {b['raster_s']:.3f}s, frames {b['frames_s']:.3f}s), "
              + (f"kernel compile {b['numba_compile_s']:.2f}s once"

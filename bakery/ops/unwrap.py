@@ -98,7 +98,7 @@ def unwrap(positions: np.ndarray, faces: np.ndarray, params=None, *, name: str =
                             timeout_hint=f"raise {named('timeout')}, or simplify the mesh "
                                          "first")
     total = time.perf_counter() - start
-    uvs = out["uvs"].copy()
+    uvs = out["uvs"]              # the child's own array: scaled in place
     w, h = out["width"], out["height"]
     res = params.resolution
     fit = 1.0
