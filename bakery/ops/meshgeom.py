@@ -39,7 +39,18 @@ def weld_by_position(positions: np.ndarray, tol: float = TOL.weld) -> np.ndarray
     scale = bbox_diagonal(positions) * tol
     origin = positions.min(axis=0)
     keys = np.round((positions - origin) / scale).astype(np.int64)
-    _, first, inverse = np.unique(keys, axis=0, return_index=True, return_inverse=True)
+    if not len(keys):
+        return np.zeros(0, np.int64)
+    # equal keys are neighbours in lexicographic order (a stable sort: the first of a run
+    # is the group's first vertex); np.unique(axis=0) gives the same groups at twice the time
+    by_key = np.lexsort(keys.T[::-1])
+    sorted_keys = keys[by_key]
+    starts = np.empty(len(keys), bool)
+    starts[0] = True
+    np.any(sorted_keys[1:] != sorted_keys[:-1], axis=1, out=starts[1:])
+    first = by_key[starts]
+    inverse = np.empty(len(keys), np.int64)
+    inverse[by_key] = np.cumsum(starts) - 1
     # renumber groups by their first vertex so the order does not depend on key sorting
     order = np.argsort(first, kind="stable")
     rank = np.empty_like(order)
