@@ -610,3 +610,39 @@ def test_a_mesh_of_no_size_is_refused_naming_the_file(tmp_path, run_cli, which):
     assert res.code == 4, (res.code, res.err)
     assert f"{which}.obj" in res.err and "has an area" in res.err, res.err
     assert not (tmp_path / "n.png").exists()
+
+
+def test_the_rays_do_not_depend_on_the_threads_or_the_blocks(monkeypatch):
+    """Projection, AO / bent normals and thickness from the ops, at 1 and 2 threads and two
+    block sizes (one that splits a sample's packets across blocks): the same values."""
+    from bakery.ops import raycast, transfer
+
+    ball = icosphere(3, 0.4, (0.0, 0.0, 0.5))
+    plane = grid(8, 1.0)
+    high = merged(plane, ball)
+    scene = raycast.RayScene(high.positions, high.faces)
+    hn = high.normals.astype(np.float32)
+    rng = np.random.default_rng(3)
+    points = np.c_[rng.uniform(-0.9, 0.9, (3000, 2)), np.zeros(3000)].astype(np.float32)
+    normals = np.tile(np.float32([0.0, 0.0, 1.0]), (len(points), 1))
+
+    def bake():
+        proj = transfer.project(scene, hn, points, normals, front=0.1, rear=0.1, offset=1e-5)
+        hit = proj.hits.hit
+        index = np.flatnonzero(hit) * 7 + 1
+        ao = transfer.hemisphere(scene, proj.position[hit], normals[hit], normals[hit], index,
+                                 rays=11, distance=1.0, offset=1e-5, seed=2)
+        th = transfer.hemisphere(scene, proj.position[hit], -normals[hit], -normals[hit],
+                                 index, rays=5, distance=1.0, offset=1e-5,
+                                 measure="distance")
+        return [proj.hits.t, proj.hits.triangle, proj.position, proj.distance, ao.open,
+                ao.bent, th.mean_distance, np.float32(ao.self_hit_fraction)]
+
+    transfer.compile_kernels()
+    reference = bake()
+    assert 0.0 < reference[4].min() < 1.0 == reference[4].max()   # some texels under the ball
+    for threads, chunk in ((1, raycast.CHUNK), (2, 96), (1, 7 * 11)):
+        monkeypatch.setattr(raycast, "THREADS", threads)
+        monkeypatch.setattr(raycast, "CHUNK", chunk)
+        for got, want in zip(bake(), reference):
+            assert np.array_equal(got, want), (threads, chunk)
