@@ -313,9 +313,12 @@ def hit_points(tri, u, v, positions, faces, points, normals, out_pos, out_dist):
                        + (pz - points[i, 2]) * normals[i, 2])
 
 
-def warm_up(scene) -> None:
-    """Compile (or load from numba's cache) every kernel of this module, casting a few
-    rays into ``scene`` (a :class:`bakery.ops.raycast.RayScene`)."""
+def warm_up() -> None:
+    """Compile (or load from numba's cache) every kernel of this module for the types the
+    bakes call them with. The kernels that call Embree are compiled without being run (no
+    Embree scene, no Embree threads in this process)."""
+    from numba import typeof
+
     p = np.zeros((1, 3), np.float32)
     n = np.array([[0.0, 0.0, 1.0]], np.float32)
     f1 = np.ones(1, np.float32)
@@ -323,14 +326,14 @@ def warm_up(scene) -> None:
     faces = np.zeros((1, 3), np.int32)
     pattern = np.full((1, 2), 0.5, np.float32)
     counts = np.zeros(1, np.int32)
-    for query in (True, False):
-        hemisphere(scene.occluded8 if query else scene.intersect8, scene.handle, query, p, n,
-                   n, np.zeros(1, np.int64), pattern, 1, 2, 1e-5, np.zeros(3), 1.0,
-                   np.float32(1.0), np.float32(1.0), 1e-20, counts, counts.copy(),
-                   np.zeros((1, 3), np.float32), np.zeros(1, np.float32))
-    intersect_rays(scene.intersect8, scene.handle, p, n, f1, np.zeros(3), 1.0,
-                   np.zeros(1, np.float32), tri, np.zeros(1, np.float32),
-                   np.zeros(1, np.float32))
+    address = 1 << 40       # a Python int, as the scene's addresses are
+    for args, kernel in [
+            ((address, address, True, p, n, n, np.zeros(1, np.int64), pattern, 1, 2, 1e-5,
+              np.zeros(3), 1.0, np.float32(1.0), np.float32(1.0), 1e-20, counts, counts, p,
+              f1), hemisphere),
+            ((address, address, p, n, f1, np.zeros(3), 1.0, f1, tri, f1, f1),
+             intersect_rays)]:
+        kernel.compile(tuple(typeof(a) for a in args))
     accept_hits(f1, tri, f1, f1, np.zeros(1, np.int64), np.zeros(1, np.float32), n, faces, n,
                 True, np.float32(1.0), np.zeros(1, np.float32), np.zeros(1, np.int32),
                 np.zeros(1, np.float32), np.zeros(1, np.float32), np.zeros(1, np.bool_))

@@ -213,9 +213,11 @@ class RayScene:
         v = np.empty(n, np.float32)
         if n == 0:
             return Hits(t, tri, u, v)
-        o = np.ascontiguousarray(origins, np.float32)
-        d = np.ascontiguousarray(directions, np.float32)
-        far = np.ascontiguousarray(np.broadcast_to(np.asarray(tfar, np.float32), (n,)))
+        # writable and contiguous float32: the types the kernel is compiled for
+        o = np.require(origins, np.float32, ["C", "W"])
+        d = np.require(directions, np.float32, ["C", "W"])
+        far = np.empty(n, np.float32)
+        far[:] = tfar
 
         def cast(s: int) -> None:
             sl = slice(s, min(n, s + CHUNK))

@@ -122,9 +122,9 @@ def project(scene: RayScene, high_normals: np.ndarray, points: np.ndarray,
     from bakery.ops import _ray_kernels as kernels
     from bakery.ops.raycast import CHUNK, run_blocks
 
-    points = np.ascontiguousarray(points, np.float32)
-    normals = np.ascontiguousarray(normals, np.float32)
-    hn = np.ascontiguousarray(high_normals, np.float32)
+    points = np.require(points, np.float32, ["C", "W"])      # the kernels' types
+    normals = np.require(normals, np.float32, ["C", "W"])
+    hn = np.require(high_normals, np.float32, ["C", "W"])
     faces = scene.faces
     facing = bool(ignore_backfaces)
     if cage is not None:
@@ -195,19 +195,14 @@ def kernels_cached() -> bool:
 
 
 def compile_kernels() -> float:
-    """Compile the ray kernels now, or load them from numba's disk cache (casting a few rays
-    at a one-triangle scene); seconds spent."""
+    """Compile the ray kernels now, or load them from numba's disk cache (no Embree scene is
+    made); seconds spent."""
     import time
 
     from bakery.ops import _ray_kernels
 
     start = time.perf_counter()
-    scene = RayScene(np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float64),
-                     np.array([[0, 1, 2]]))
-    try:
-        _ray_kernels.warm_up(scene)
-    finally:
-        scene.close()
+    _ray_kernels.warm_up()
     return time.perf_counter() - start
 
 
@@ -244,10 +239,10 @@ def hemisphere(scene: RayScene, points: np.ndarray, normals: np.ndarray,
     from bakery.ops.raycast import CHUNK, run_blocks
 
     n = len(points)
-    points = np.ascontiguousarray(points, np.float32)
-    normals = np.ascontiguousarray(normals, np.float32)
-    geo = np.ascontiguousarray(surface_normals, np.float32)
-    index = np.ascontiguousarray(index, np.int64)
+    points = np.require(points, np.float32, ["C", "W"])      # the kernel's types
+    normals = np.require(normals, np.float32, ["C", "W"])
+    geo = np.require(surface_normals, np.float32, ["C", "W"])
+    index = np.require(index, np.int64, ["C", "W"])
     above = np.zeros(n, np.int32)
     free = np.zeros(n, np.int32)
     bent = np.zeros((n, 3), np.float32)
