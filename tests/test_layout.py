@@ -8,7 +8,7 @@
    (``bakery._startup`` needs it before ``signal`` can be imported); and the numba kernel
    modules, each imported only by the one module that owns it and wraps it in a public API
    (``_kernels`` by ``ops/raster.py``, ``_mikktspace`` by ``ops/tangents.py``,
-   ``_ibl_kernels`` by ``ops/ibl.py``).
+   ``_ibl_kernels`` by ``ops/ibl.py``, ``_ray_kernels`` by ``ops/transfer.py``).
 2. No terse alias: ``import x as y`` / ``from x import y as z`` with an alias of one to
    three characters says nothing at the place of use (``nm.quantise``: which module?).
    Accepted (:data:`ALIASES_ACCEPTED`): the aliases the libraries' own documentation
@@ -33,6 +33,7 @@ PRIVATE_ALLOWED = {
     ("bakery/ops/raster.py", "bakery.ops._kernels"),
     ("bakery/ops/tangents.py", "bakery.ops._mikktspace"),
     ("bakery/ops/ibl.py", "bakery.ops._ibl_kernels"),
+    ("bakery/ops/transfer.py", "bakery.ops._ray_kernels"),
 }
 #: Short aliases accepted everywhere.
 ALIASES_ACCEPTED = {"np", "mp", "plt"}

@@ -1,7 +1,7 @@
 """Rays against a triangle mesh on Intel's Embree 4, imported only by the mesh-to-mesh bakes.
 
 The library is the one the ``embreex`` wheel ships (the binding trimesh uses); bakery
-drives it through ``ctypes`` and its numba kernels (:mod:`bakery.ops._ray_kernels`) call
+drives it through ``ctypes`` and the transfer bakes' numba kernels (:mod:`bakery.ops.transfer`) call
 ``rtcIntersect8`` / ``rtcOccluded8`` themselves, eight rays to a packet, with no
 interpreter between rays. The scene is built for fast traversal (Embree's high build
 quality) and is robust (watertight: no ray slips between two triangles that share an
@@ -199,34 +199,6 @@ class RayScene:
         """Add ``n`` rays to :attr:`rays` (from any thread)."""
         with self._lock:
             self.rays += n
-
-    def intersect(self, origins: np.ndarray, directions: np.ndarray, tfar) -> Hits:
-        """The nearest hit of each ray ``origins + t directions``, ``0 <= t <= tfar``
-        (``tfar`` a scalar or one per ray; directions need not be unit: ``t`` is in their
-        units). Blocks of :data:`CHUNK` rays on :data:`THREADS` threads."""
-        from bakery.ops import _ray_kernels as kernels
-
-        n = len(origins)
-        t = np.empty(n, np.float32)
-        tri = np.empty(n, np.int32)
-        u = np.empty(n, np.float32)
-        v = np.empty(n, np.float32)
-        if n == 0:
-            return Hits(t, tri, u, v)
-        # writable and contiguous float32: the types the kernel is compiled for
-        o = np.require(origins, np.float32, ["C", "W"])
-        d = np.require(directions, np.float32, ["C", "W"])
-        far = np.empty(n, np.float32)
-        far[:] = tfar
-
-        def cast(s: int) -> None:
-            sl = slice(s, min(n, s + CHUNK))
-            kernels.intersect_rays(self.intersect8, self.handle, o[sl], d[sl], far[sl],
-                                   self.centre, self.scale, t[sl], tri[sl], u[sl], v[sl])
-
-        run_blocks(cast, n, CHUNK)
-        self.count(n)
-        return Hits(t, tri, u, v)
 
     def interpolate(self, hits: Hits, vertex_values: np.ndarray, faces: np.ndarray | None = None
                     ) -> np.ndarray:

@@ -75,6 +75,37 @@ class Projection:
     passed: int
 
 
+def intersect(scene: RayScene, origins: np.ndarray, directions: np.ndarray, tfar) -> Hits:
+    """The nearest hit in ``scene`` of each ray ``origins + t directions``,
+    ``0 <= t <= tfar`` (``tfar`` a scalar or one per ray; directions need not be unit:
+    ``t`` is in their units), eight rays to a packet. Blocks of
+    :data:`bakery.ops.raycast.CHUNK` rays on :data:`bakery.ops.raycast.THREADS` threads."""
+    from bakery.ops import _ray_kernels as kernels
+    from bakery.ops.raycast import CHUNK, run_blocks
+
+    n = len(origins)
+    t = np.empty(n, np.float32)
+    tri = np.empty(n, np.int32)
+    u = np.empty(n, np.float32)
+    v = np.empty(n, np.float32)
+    if n == 0:
+        return Hits(t, tri, u, v)
+    # writable and contiguous float32: the types the kernel is compiled for
+    o = np.require(origins, np.float32, ["C", "W"])
+    d = np.require(directions, np.float32, ["C", "W"])
+    far = np.empty(n, np.float32)
+    far[:] = tfar
+
+    def cast(s: int) -> None:
+        sl = slice(s, min(n, s + CHUNK))
+        kernels.intersect_rays(scene.intersect8, scene.handle, o[sl], d[sl], far[sl],
+                               scene.centre, scene.scale, t[sl], tri[sl], u[sl], v[sl])
+
+    run_blocks(cast, n, CHUNK)
+    scene.count(n)
+    return Hits(t, tri, u, v)
+
+
 def _first_accepted(scene: RayScene, origins, dirs, tfar, high_normals, normals,
                     facing_only: bool) -> tuple[Hits, int]:
     """The first hit of each ray taken by :func:`bakery.ops._ray_kernels.accept_hits`
@@ -94,9 +125,9 @@ def _first_accepted(scene: RayScene, origins, dirs, tfar, high_normals, normals,
             break
         if passed:
             o = origins[todo] + dirs[todo] * start[todo, None]
-            h = scene.intersect(o, dirs[todo], np.maximum(tfar[todo] - start[todo], 0.0))
+            h = intersect(scene, o, dirs[todo], np.maximum(tfar[todo] - start[todo], 0.0))
         else:     # the first pass: every ray from its origin
-            h = scene.intersect(origins, dirs, tfar)
+            h = intersect(scene, origins, dirs, tfar)
         again = np.empty(len(todo), np.bool_)
         step = kernels.accept_hits(h.t, h.triangle, h.u, h.v, todo, start, high_normals,
                                    scene.faces, normals, facing_only, np.float32(scene.scale),
@@ -188,10 +219,11 @@ def hammersley(k: int) -> np.ndarray:
 def kernels_cached() -> bool:
     """Whether the ray kernels are in numba's disk cache (:func:`compile_kernels` then
     loads rather than compiles them)."""
-    from bakery.ops import _ray_kernels as k
+    from bakery.ops import _ray_kernels as kernels
     from bakery.ops import jit
 
-    return jit.cached(k.hemisphere, k.intersect_rays, k.accept_hits, k.hit_points)
+    return jit.cached(kernels.hemisphere, kernels.intersect_rays, kernels.accept_hits,
+                      kernels.hit_points)
 
 
 def compile_kernels() -> float:
