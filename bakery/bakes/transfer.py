@@ -28,8 +28,8 @@ DEFAULT_THICKNESS_DISTANCE = 0.5
 OFFSET = 1e-5
 #: Miss rate above which the report warns.
 MISS_WARNING = 0.01
-#: The most rays a bake casts unless ``BAKERY_MAX_RAYS`` says otherwise (some 15 minutes
-#: at the 5 million rays per second measured on 2 cores): a bigger bake is refused up front.
+#: The most rays a bake casts unless ``BAKERY_MAX_RAYS`` says otherwise (some 10 minutes
+#: at the 8 million rays per second measured on 2 cores): a bigger bake is refused up front.
 MAX_RAYS = 5_000_000_000
 
 
