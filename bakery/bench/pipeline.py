@@ -9,9 +9,12 @@ resident worker, and single commands as a user types them, cold and with the wor
   first commands start it and run in their own process meanwhile, as on a user's first
   build); worker on and warm (a second build). Outputs of every run are compared byte for
   byte with the baseline's.
-* Single commands, fresh as a user runs them: object-space 2048^2 from 100,352 triangles,
-  a normal map from a 4096^2 16-bit PNG, and a 4096 x 2048 ``.hdr`` to six 1024^2 faces
-  (bilinear and area), each with the worker off and warm (wall time of the whole command).
+* Single commands, fresh as a user runs them: object-space 2048^2 from 100,352 triangles
+  (aim: 1.5 s warm), a normal map from a 4096^2 16-bit PNG (against the plain numpy +
+  OpenImageIO script of ``bench normals``: aim 0.25x), and a 4096 x 2048 ``.hdr`` to six
+  1024^2 faces, bilinear and area (against cmft's plain conversion, where cmft is on PATH
+  or ``BAKERY_CMFT``: aims 1x and 2x), each with the worker off and warm (wall time of the
+  whole command).
 
 Times are wall clock of the whole ``make`` or command; the ratio is against the worker-off
 run measured in the same call.
@@ -142,8 +145,15 @@ def _pipeline(jobs: int, say) -> dict:
             "identical": bool(cold_same and warm_same)}
 
 
-def _single_inputs(folder: Path) -> dict[str, list[str]]:
+def _cmft() -> str | None:
+    return os.environ.get("BAKERY_CMFT") or shutil.which("cmft")
+
+
+def _single_inputs(folder: Path) -> list[dict]:
+    """The single commands, each with its baseline command (None: the aim is absolute) and
+    its aim as a ratio to that baseline (or seconds)."""
     from bakery.bench.mesh import uv_sphere
+    from bakery.bench.normals import PLAIN_SCRIPT
     from bakery.io.images import write_image
     from bakery.io.meshes import Mesh, save_mesh
 
@@ -156,27 +166,38 @@ def _single_inputs(folder: Path) -> dict[str, list[str]]:
     v, u = np.mgrid[0:2048, 0:4096].astype(np.float32)
     sky = np.stack([u / 4096.0, v / 2048.0, np.full_like(u, 0.5)], -1)
     write_image(folder / "sky.hdr", sky)
-    return {
-        f"object-space 2048^2, {len(f):,} triangles":
-            ["normal", "--space", "object", "--mesh", "sphere.obj", "-o", "object.png",
-             "--size", "2048", "--padding", "16", "-q"],
-        "normal map 4096^2 16-bit PNG -> 8-bit PNG":
-            ["normal", "h4096.png", "-o", "normal.png", "-q"],
-        "cube map 4096x2048 .hdr -> 6 x 1024^2, bilinear":
-            ["cubemap", "sky.hdr", "-o", "cube.hdr", "--size", "1024", "--layout",
-             "faces", "--filter", "bilinear", "-q"],
-        "cube map 4096x2048 .hdr -> 6 x 1024^2, area":
-            ["cubemap", "sky.hdr", "-o", "cube.hdr", "--size", "1024", "--layout",
-             "faces", "--filter", "area", "-q"],
-    }
+    del sky, u, v
+    (folder / "plain_script.py").write_text(PLAIN_SCRIPT)
+    cmft = _cmft()
+    cmft_run = ([cmft, "--input", "sky.hdr", "--filter", "none", "--dstFaceSize", "1024",
+                 "--outputNum", "1", "--output0", "cmft", "--output0params",
+                 "hdr,rgbe,facelist"] if cmft else None)
+    return [
+        {"command": f"object-space 2048^2, {len(f):,} triangles",
+         "args": ["normal", "--space", "object", "--mesh", "sphere.obj", "-o", "object.png",
+                  "--size", "2048", "--padding", "16", "-q"],
+         "baseline": None, "aim": "1.5 s"},
+        {"command": "normal map 4096^2 16-bit PNG -> 8-bit PNG",
+         "args": ["normal", "h4096.png", "-o", "normal.png", "-q"],
+         "baseline": ("numpy + OpenImageIO script",
+                      [sys.executable, "plain_script.py", "h4096.png", "script.png"]),
+         "aim": 0.25},
+        {"command": "cube map 4096x2048 .hdr -> 6 x 1024^2, bilinear",
+         "args": ["cubemap", "sky.hdr", "-o", "cube.hdr", "--size", "1024", "--layout",
+                  "faces", "--filter", "bilinear", "-q"],
+         "baseline": ("cmft", cmft_run) if cmft_run else None, "aim": 1.0},
+        {"command": "cube map 4096x2048 .hdr -> 6 x 1024^2, area",
+         "args": ["cubemap", "sky.hdr", "-o", "cube.hdr", "--size", "1024", "--layout",
+                  "faces", "--filter", "area", "-q"],
+         "baseline": ("cmft", cmft_run) if cmft_run else None, "aim": 2.0},
+    ]
 
 
-def _wall(args: list[str], env: dict, cwd: Path, repeat: int) -> float:
+def _wall(command: list[str], env: dict, cwd: Path, repeat: int) -> float:
     best = float("inf")
     for _ in range(repeat):
         started = time.perf_counter()
-        subprocess.run([*_bakery_command().split(), *args], env=env, cwd=cwd, check=True,
-                       capture_output=True)
+        subprocess.run(command, env=env, cwd=cwd, check=True, capture_output=True)
         best = min(best, time.perf_counter() - started)
     return best
 
@@ -184,6 +205,7 @@ def _wall(args: list[str], env: dict, cwd: Path, repeat: int) -> float:
 def _singles(repeat: int, say) -> list[dict]:
     off = dict(os.environ, BAKERY_WORKER="off")
     rows = []
+    bakery = _bakery_command().split()
     with tempfile.TemporaryDirectory(prefix="bakery-commands-") as tmp:
         folder = Path(tmp)
         commands = _single_inputs(folder)
@@ -191,13 +213,21 @@ def _singles(repeat: int, say) -> list[dict]:
         on = _worker_env(off, worker_dir)
         try:
             _start_worker(on)
-            for name, args in commands.items():
-                _wall(args, off, folder, 1)            # numba's cache filled
-                _wall(args, on, folder, 1)             # the worker holds the kernels
-                cold = _wall(args, off, folder, repeat)
-                warm = _wall(args, on, folder, repeat)
-                rows.append({"command": name, "off_s": cold, "warm_s": warm})
-                say(f"{name}: worker off {cold:.2f} s, warm {warm:.2f} s")
+            for case in commands:
+                command = [*bakery, *case["args"]]
+                _wall(command, off, folder, 1)            # numba's cache filled
+                _wall(command, on, folder, 1)             # the worker holds the kernels
+                row = {"command": case["command"], "aim": case["aim"],
+                       "off_s": _wall(command, off, folder, repeat),
+                       "warm_s": _wall(command, on, folder, repeat)}
+                if case["baseline"]:
+                    name, baseline = case["baseline"]
+                    row["baseline"] = name
+                    row["baseline_s"] = _wall(baseline, off, folder, repeat)
+                rows.append(row)
+                say(f"{case['command']}: worker off {row['off_s']:.2f} s, warm "
+                    f"{row['warm_s']:.2f} s" + (f", {row['baseline']} {row['baseline_s']:.2f} s"
+                                               if "baseline" in row else ""))
         finally:
             _stop_worker(on)
             shutil.rmtree(worker_dir, ignore_errors=True)
@@ -227,10 +257,17 @@ def render(result: dict) -> str:
     same = "yes" if p["identical"] else "NO"
     lines.append(f"outputs: {p['outputs']} files, byte-identical to the worker-off run: {same}")
     if result["singles"]:
-        lines += ["", "single commands, whole process (best of runs)",
-                  f"{'command':<52}{'off s':>8}{'warm s':>8}{'x off':>7}"]
-        lines += [f"{r['command']:<52}{r['off_s']:>8.2f}{r['warm_s']:>8.2f}"
-                  f"{r['warm_s'] / r['off_s']:>7.2f}" for r in result["singles"]]
+        lines += ["", "single commands, whole process, wall seconds (best of runs)",
+                  (f"{'command':<50}{'off':>7}{'warm':>7}{'baseline':>34}{'warm x':>8}"
+                   f"{'aim':>7}")]
+        for r in result["singles"]:
+            if "baseline" in r:
+                base = f"{r['baseline']} {r['baseline_s']:.2f}"
+                ratio, aim = f"{r['warm_s'] / r['baseline_s']:.2f}", f"{r['aim']:.2f}"
+            else:
+                base, ratio, aim = "-", "-", str(r["aim"])
+            lines.append(f"{r['command']:<50}{r['off_s']:>7.2f}{r['warm_s']:>7.2f}"
+                         f"{base:>34}{ratio:>8}{aim:>7}")
     return "\n".join(lines)
 
 

@@ -140,6 +140,8 @@ class Worker:
         self.listener: socket.socket | None = None
         self.wake_r, self.wake_w = os.pipe()
         self.stop_requested = False
+        self.known: dict[tuple[str, str], set] = {}
+        self.settle()
 
     # ------------------------------------------------------------------ lifetime
     def listen(self) -> bool:
@@ -326,6 +328,18 @@ class Worker:
                 self.kernels_loaded += 1
         except Exception as exc:  # noqa: BLE001 -- the children load it themselves
             print(f"bakery worker: {module}.{name}{signature}: {exc}", flush=True)
+        if not self.to_learn:
+            self.settle()
+
+    def settle(self) -> None:
+        """Take stock of the kernels held and freeze what the worker holds out of the
+        garbage collector's reach: a child's collections then never walk (and so never
+        copy) the pages of the worker's objects, which it shares until it writes them."""
+        import gc
+
+        self.known = kernel_signatures()
+        gc.collect()
+        gc.freeze()
 
 
 def _close_all(fds: list[int]) -> None:
@@ -386,7 +400,7 @@ def _child(conn: socket.socket, request: dict, fds: list[int], report_w: int,
         argv = list(request["argv"])
         sys.argv = ["bakery", *argv]
         clock.set_command_started(request.get("started"))
-        before = kernel_signatures()
+        before = worker.known   # the worker's own kernels: no scan of its modules here
         try:
             protocol.send(conn, {"pid": os.getpid()})
             started = True
