@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import pickle
 import shutil
 import signal
 import socket
@@ -13,6 +14,7 @@ import stat
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from pathlib import Path
 
@@ -281,9 +283,11 @@ def test_a_worker_that_does_not_answer_is_passed_by(tmp_path, monkeypatch):
 
 @pytest.mark.parametrize(("text", "seconds"), [("", 600.0), ("90", 90.0), ("2m", 120.0),
                                                 ("1h", 3600.0), ("soon", 600.0),
-                                                ("-5", 600.0), ("0", 0.0)])
+                                                ("-5", 600.0), ("0", 0.0), ("nan", 600.0),
+                                                ("inf", float("inf")),
+                                                ("1e12", float("inf"))])
 def test_the_idle_time_reads_seconds_or_a_unit(text, seconds):
-    from bakery.worker.server import idle_seconds
+    from bakery.worker.client import idle_seconds
 
     assert idle_seconds(text) == seconds
 
@@ -327,3 +331,172 @@ def test_sigterm_stops_the_worker_and_removes_its_socket(worker_env):
     assert not _status(worker_env)["running"]
     res = bakery_command("worker", "status", env=worker_env, timeout=60)
     assert "no worker is running" in res.stdout
+
+
+def _both(args: list[str], env: dict, cwd, shell_prefix: str = "") -> dict:
+    """``bakery ARGS`` (after the shell words ``shell_prefix``) with the worker off and on:
+    {mode: (exit code, stdout, stderr)}."""
+    found = {}
+    for mode in ("off", "on"):
+        command = shell_prefix + " exec \"$0\" -m bakery \"$@\""
+        res = subprocess.run(["sh", "-c", command, sys.executable, *args], cwd=cwd,
+                             env=dict(env, BAKERY_WORKER=mode), capture_output=True,
+                             text=True, timeout=300, check=False)
+        found[mode] = (res.returncode, res.stdout, res.stderr)
+    return found
+
+
+def test_a_command_in_a_removed_folder_runs_as_in_its_own_process(tmp_path, shared_worker_env):
+    write_image(tmp_path / "h.png", np.zeros((8, 8), np.float32), depth="uint16")
+    found = _both(["info", str(tmp_path / "h.png")], shared_worker_env, tmp_path,
+                  "mkdir gone && cd gone && rmdir ../gone &&")
+    assert found["on"] == found["off"]
+    assert found["on"][0] == 0 and "Traceback" not in found["on"][2]
+
+
+@pytest.mark.parametrize("closed", ["<&-", ">&-", "2>&-", "<&- >&- 2>&-"])
+def test_a_closed_standard_stream_is_closed_for_the_command_too(tmp_path, shared_worker_env,
+                                                              closed):
+    write_image(tmp_path / "h.png", np.zeros((8, 8), np.float32), depth="uint16")
+    served = _status(shared_worker_env)["served"]
+    found = _both(["info", "h.png"], shared_worker_env, tmp_path, f"exec {closed};")
+    assert found["on"] == found["off"]
+    assert _status(shared_worker_env)["served"] == served + 1
+
+
+def _child_appears(worker: int, timeout: float = 120.0) -> int:
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        children = _children_of(worker)
+        if children:
+            return children[0]
+    raise AssertionError("the worker never ran the command")
+
+
+def test_a_signal_as_the_command_starts_stops_it_with_one_line(tmp_path, shared_worker_env):
+    write_image(tmp_path / "h.png", np.zeros((8, 8), np.float32), depth="uint16")
+    worker = _status(shared_worker_env)["pid"]
+    for delay in (0.0, 0.0, 0.002, 0.005, 0.01):
+        _wait_until_idle(shared_worker_env)
+        proc = subprocess.Popen([sys.executable, "-m", "bakery", "normal", "h.png", "-o",
+                                 "n.png"], cwd=tmp_path, env=shared_worker_env,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        child = _child_appears(worker)
+        time.sleep(delay)
+        os.kill(child, signal.SIGTERM)   # as the client forwards it, at once
+        _out, err = proc.communicate(timeout=120)
+        assert "Traceback" not in err
+        if proc.returncode != 0:   # the command may have finished first
+            assert proc.returncode == 143, err
+            assert "terminated" in err
+
+
+def test_sighup_ends_the_command_as_it_ends_its_own_process(tmp_path, shared_worker_env):
+    _big_height(tmp_path)
+    codes = {}
+    for mode in ("off", "on"):
+        env = dict(shared_worker_env, BAKERY_WORKER=mode)
+        proc = subprocess.Popen([sys.executable, "-m", "bakery", "normal", "h.exr", "-o",
+                                 "n.png"], cwd=tmp_path, env=env, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)
+        if mode == "on":
+            _wait_for_busy(shared_worker_env)
+        else:
+            time.sleep(3)   # into the bake
+        proc.send_signal(signal.SIGHUP)
+        codes[mode] = proc.wait(120)
+        _wait_until_idle(shared_worker_env)
+    assert codes["on"] == codes["off"] == -signal.SIGHUP
+
+
+def test_a_command_waiting_for_a_worker_that_hangs_runs_in_process(tmp_path, worker_env):
+    _big_height(tmp_path)
+    info = _status(worker_env)
+    # its output to files: the hung worker holds the streams of the waiting command (passed
+    # with its request), so a pipe from it would end only when the worker does
+    procs = [subprocess.Popen([sys.executable, "-m", "bakery", "normal", "h.exr", "-o",
+                               f"n{i}.png", "-q"], cwd=tmp_path, env=worker_env,
+                              stdout=subprocess.DEVNULL,
+                              stderr=open(tmp_path / f"err{i}", "w"))  # noqa: SIM115
+             for i in range(info["jobs"] + 1)]
+    deadline = time.monotonic() + 120
+    while _status(worker_env)["waiting"] < 1 and time.monotonic() < deadline:
+        time.sleep(0.02)
+    os.kill(info["pid"], signal.SIGSTOP)   # a worker that hangs with a command waiting
+    try:
+        for i, proc in enumerate(procs):
+            assert proc.wait(300) == 0, (tmp_path / f"err{i}").read_text()
+    finally:
+        os.kill(info["pid"], signal.SIGCONT)
+    sums = {(tmp_path / f"n{i}.png").read_bytes() for i in range(len(procs))}
+    assert len(sums) == 1
+
+
+def test_an_idle_time_of_zero_starts_no_worker():
+    folder = tempfile.mkdtemp(prefix="bw-")
+    env = dict(os.environ, BAKERY_WORKER="on", BAKERY_WORKER_DIR=folder,
+               BAKERY_WORKER_IDLE="0")
+    try:
+        assert bakery_command("--version", env=env, timeout=120).returncode == 0
+        time.sleep(0.5)
+        assert os.listdir(folder) == []
+        res = bakery_command("worker", "start", env=env, timeout=120)
+        assert res.returncode == 2 and "BAKERY_WORKER_IDLE is 0" in res.stderr
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def test_a_folder_too_long_for_a_socket_is_not_used():
+    parent = tempfile.mkdtemp(prefix="bw-")
+    folder = os.path.join(parent, "x" * 100)
+    env = dict(os.environ, BAKERY_WORKER="on", BAKERY_WORKER_DIR=folder)
+    try:
+        res = bakery_command("--version", env=env, timeout=120)
+        assert res.returncode == 0
+        assert "too long a path for the worker's socket" in res.stderr
+        time.sleep(0.5)
+        assert os.listdir(parent) == []   # no worker started, to fail
+    finally:
+        shutil.rmtree(parent, ignore_errors=True)
+
+
+def test_a_worker_that_cannot_start_is_not_started_by_every_command():
+    folder = tempfile.mkdtemp(prefix="bw-")
+    env = dict(os.environ, BAKERY_WORKER="on", BAKERY_WORKER_DIR=folder)
+    os.mkdir(identity.socket_path(folder))   # its socket's path is a folder: it cannot bind
+    lock = identity.socket_path(folder) + ".starting"
+    log = identity.socket_path(folder)[:-len(".sock")] + ".log"
+    try:
+        assert bakery_command("--version", env=env, timeout=120).returncode == 0
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and (not os.path.exists(lock)
+                                               or Path(lock).read_bytes() != b"failed"):
+            time.sleep(0.05)
+        assert Path(lock).read_bytes() == b"failed"
+        assert "Traceback" in Path(log).read_text()
+        os.unlink(log)
+        assert bakery_command("--version", env=env, timeout=120).returncode == 0
+        time.sleep(0.5)
+        assert not os.path.exists(log)   # the next command started none
+        res = bakery_command("worker", "start", env=env, timeout=300)
+        assert res.returncode == 1 and "the worker exited as it started" in res.stderr
+        assert sorted(os.listdir(folder)) == sorted(
+            os.path.basename(p) for p in (identity.socket_path(folder), lock, log))
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def test_an_ended_childs_report_is_read_without_waiting_for_its_pipe():
+    from bakery.worker.server import Worker
+
+    worker = Worker("/nonexistent/worker.sock")
+    read_end, write_end = os.pipe()   # still open: as in a process the command forked
+    os.write(write_end, pickle.dumps([("m", "k", ("int64",))]))
+    reading = threading.Thread(target=worker.read_report, args=(read_end,))
+    reading.start()
+    reading.join(60)
+    blocked = reading.is_alive()
+    os.close(write_end)
+    reading.join(60)
+    assert not blocked
+    assert list(worker.to_learn) == [("m", "k", ("int64",))]

@@ -28,6 +28,16 @@ ANSWER_S = 10.0
 #: Seconds a start of the worker may take before another command may start one again.
 STARTING_S = 120.0
 
+#: Seconds without a request after which the worker exits, unless ``BAKERY_WORKER_IDLE``
+#: says otherwise.
+DEFAULT_IDLE_S = 600.0
+
+#: Idle times beyond this many seconds (about 30 years) mean the worker never idles out.
+NEVER_S = 1e9
+
+#: What a worker that failed to start writes into its ``.starting`` lock.
+FAILED = b"failed"
+
 #: Values of ``BAKERY_WORKER`` that run every command in its own process.
 OFF_VALUES = ("off", "0", "no", "false")
 
@@ -45,6 +55,21 @@ def enabled() -> bool:
     return (os.environ.get("BAKERY_WORKER", "").strip().lower() not in OFF_VALUES
             and hasattr(socket, "SO_PEERCRED") and hasattr(socket, "AF_UNIX")
             and hasattr(os, "fork"))
+
+
+def idle_seconds(text: str | None) -> float:
+    """``BAKERY_WORKER_IDLE``: seconds (``600``), or with a unit (``90s``, ``10m``, ``1h``);
+    ``inf`` or more than :data:`NEVER_S`: infinity (never); empty, negative or unreadable:
+    :data:`DEFAULT_IDLE_S`. Zero: a worker would exit as soon as it started, so none is."""
+    text = (text or "").strip().lower()
+    scale = {"s": 1.0, "m": 60.0, "h": 3600.0}.get(text[-1:], None)
+    try:
+        value = float(text[:-1] if scale else text) * (scale or 1.0)
+    except ValueError:
+        return DEFAULT_IDLE_S
+    if not value >= 0:   # negative, or not a number
+        return DEFAULT_IDLE_S
+    return float("inf") if value > NEVER_S else value
 
 
 def _command_name(args: list[str]) -> str | None:
@@ -89,17 +114,20 @@ def _connect(path: str):
 
 def _stdio() -> tuple[list[int], list[bool], list[list[str | None]]]:
     """The standard descriptors that are open, which of 0, 1, 2 they are, and each text
-    stream's encoding and error handler (the child's streams are made alike)."""
+    stream's encoding, error handler and ``write_through`` (``python -u``): the child's
+    streams are made alike."""
     fds, present, text = [], [], []
     for fd, stream in ((0, sys.stdin), (1, sys.stdout), (2, sys.stderr)):
-        try:
+        try:   # None: closed when the interpreter started (fd may be another file since)
             os.fstat(fd)
+            is_open = stream is not None
         except OSError:
-            present.append(False)
-        else:
-            present.append(True)
+            is_open = False
+        present.append(is_open)
+        if is_open:
             fds.append(fd)
-        text.append([getattr(stream, "encoding", None), getattr(stream, "errors", None)])
+        text.append([getattr(stream, "encoding", None), getattr(stream, "errors", None),
+                     getattr(stream, "write_through", False)])
     return fds, present, text
 
 
@@ -111,9 +139,13 @@ def run_in_worker(args: list[str]) -> int | None:
         base = identity.private_folder(identity.folder())
     except identity.FolderNotPrivate as exc:
         sys.stderr.write(f"bakery: warning: the resident worker is not used: {exc}\n"
-                         "  hint: remove that folder, or set BAKERY_WORKER_DIR to a folder "
-                         "of your own\n")
+                         f"  hint: {exc.hint}\n")
         return None
+    except OSError:
+        return None
+    try:   # a working folder that was removed: only this process can still work in it
+        cwd = os.getcwd()
+        here = os.stat(".")
     except OSError:
         return None
     path = identity.socket_path(base)
@@ -125,7 +157,8 @@ def run_in_worker(args: list[str]) -> int | None:
         fds, present, text = _stdio()
         request = {"op": "run", "identity": identity.identity(), "argv": args,
                    "started": clock.process_started(),
-                   "cwd": os.getcwd(), "env": dict(os.environ), "umask": _umask(),
+                   "cwd": cwd, "cwd_id": [here.st_dev, here.st_ino],
+                   "env": dict(os.environ), "umask": _umask(),
                    "stdio": present, "text": text}
         try:
             protocol.send(sock, request, fds)
@@ -137,7 +170,6 @@ def run_in_worker(args: list[str]) -> int | None:
             if answer.get("reason") == "identity":   # that worker now exits: start ours
                 start_worker(path, wait_free=True)
             return None
-        sock.settimeout(None)
         return _follow(reader)
     finally:
         sock.close()
@@ -151,14 +183,18 @@ def _umask() -> int:
 
 def _follow(reader: protocol.Reader) -> int | None:
     """Wait for the command's end, forwarding signals to it; None when the worker died
-    before the command finished (no signal of ours stopped it)."""
+    before the command finished (no signal of ours stopped it), when its child could not
+    take the command over, or when a command waiting for a free core hears nothing from the
+    worker for :data:`ANSWER_S` (the worker hangs; it sends a frame every second)."""
     child = {"pid": None, "signal": None}
 
     def forward(signum, _frame):
         child["signal"] = signum
         if child["pid"] is None:   # still waiting for a free core: nothing started
+            if signum == signal.SIGHUP:
+                _die_of(signum)
             sys.stderr.write("bakery: " + ("interrupted" if signum == signal.SIGINT
-                                           else "terminated") + "\n")
+                                           else "terminated") + " while starting\n")
             raise SystemExit(128 + signum)
         try:
             os.kill(child["pid"], signum)
@@ -168,11 +204,14 @@ def _follow(reader: protocol.Reader) -> int | None:
     for signum in FORWARDED:
         if signal.getsignal(signum) != signal.SIG_IGN:
             signal.signal(signum, forward)
+    reader.sock.settimeout(ANSWER_S)   # until the command runs: the worker's frames
     while True:
         try:
             message = reader.next()
         except (OSError, protocol.ProtocolError):
             if child["signal"] is not None:
+                if child["signal"] == signal.SIGHUP:   # the child died of it, as this would
+                    _die_of(signal.SIGHUP)
                 return 128 + child["signal"]
             if child["pid"] is not None:
                 sys.stderr.write("bakery: warning: the resident worker stopped before the "
@@ -180,14 +219,29 @@ def _follow(reader: protocol.Reader) -> int | None:
             return None
         if "pid" in message:
             child["pid"] = int(message["pid"])
+            reader.sock.settimeout(None)   # the command runs: as long as it takes
         elif "exit" in message:
             return int(message["exit"])
+        elif "fallback" in message:   # the child could not take over (a folder it cannot enter)
+            return None
 
 
-def start_worker(path: str, wait_free: bool = False) -> bool:
+def _die_of(signum: int) -> None:
+    """End this process by ``signum`` with its default action, as a command in its own
+    process ends on a signal it does not handle (SIGHUP)."""
+    signal.signal(signum, signal.SIG_DFL)
+    os.kill(os.getpid(), signum)
+    raise SystemExit(128 + signum)   # not reached: the default action ends the process
+
+
+def start_worker(path: str, wait_free: bool = False, retry: bool = False):
     """Start a worker for ``path`` in the background, unless another command is starting
-    one; True when this call started it. ``wait_free``: first give a replaced worker a
+    one (or did within :data:`STARTING_S` and failed: ``retry`` starts one all the same),
+    or ``BAKERY_WORKER_IDLE`` is 0 (it would exit at once): its process (a
+    :class:`subprocess.Popen`), or None. ``wait_free``: first give a replaced worker a
     moment to free the socket."""
+    if idle_seconds(os.environ.get("BAKERY_WORKER_IDLE")) == 0:
+        return None
     import subprocess
 
     lock = path + ".starting"
@@ -196,28 +250,42 @@ def start_worker(path: str, wait_free: bool = False) -> bool:
     except OSError:
         age = None
     if age is not None:
-        if age < STARTING_S:
-            return False
+        if age < STARTING_S and not (retry and _failed(lock)):
+            return None
         try:
             os.unlink(lock)
         except OSError:
-            return False
+            return None
     try:
         os.close(os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o600))
     except OSError:
-        return False
+        return None
     if wait_free:
         for _ in range(50):
             if not os.path.exists(path):
                 break
             time.sleep(0.01)
-    log = path[:-len(".sock")] + ".log"
     try:
-        with open(log, "wb") as out:
-            subprocess.Popen([sys.executable, "-m", "bakery.worker.server", path],
-                             stdin=subprocess.DEVNULL, stdout=out, stderr=subprocess.STDOUT,
-                             cwd=os.path.dirname(path), start_new_session=True)
+        with open(log_path(path), "wb") as out:
+            return subprocess.Popen([sys.executable, "-m", "bakery.worker.server", path],
+                                    stdin=subprocess.DEVNULL, stdout=out,
+                                    stderr=subprocess.STDOUT, cwd=os.path.dirname(path),
+                                    start_new_session=True)
     except OSError:
         os.unlink(lock)
+        return None
+
+
+def _failed(lock: str) -> bool:
+    """Whether the start that made ``lock`` failed (the worker marks it so)."""
+    try:
+        with open(lock, "rb") as marks:
+            return marks.read(6) == FAILED
+    except OSError:
         return False
-    return True
+
+
+def log_path(path: str) -> str:
+    """The log of the worker on socket ``path`` (what it printed, a failed start's
+    traceback)."""
+    return path[:-len(".sock")] + ".log"

@@ -51,19 +51,36 @@ def stop() -> dict:
 
 def start(wait_s: float = START_WAIT_S) -> dict:
     """Start the worker unless one answers, and wait until it does: its :func:`status`.
-    :class:`~bakery.worker.identity.FolderNotPrivate` when its folder is not private."""
+    :class:`~bakery.worker.identity.FolderNotPrivate` when its folder is not private; a
+    :class:`~bakery.errors.UsageError` when ``BAKERY_WORKER_IDLE`` is 0, a
+    :class:`~bakery.errors.BakeryError` when the worker exits before it answers."""
+    import os
+
+    from bakery.errors import BakeryError, UsageError
+
     path = identity.socket_path(identity.private_folder(identity.folder()))
+    if client.idle_seconds(os.environ.get("BAKERY_WORKER_IDLE")) == 0:
+        raise UsageError("BAKERY_WORKER_IDLE is 0: a worker would exit as soon as it started",
+                         hint="unset it, or give it seconds (600, 10m)")
     found = status()
     if found["running"] and found["current"]:
         return found
     if found["running"]:
         stop()
         time.sleep(0.05)
-    client.start_worker(path, wait_free=True)
+    process = client.start_worker(path, wait_free=True, retry=True)
     deadline = time.monotonic() + wait_s
     while time.monotonic() < deadline:
         found = status()
         if found["running"]:
             return found
+        if process is not None and process.poll() is not None:
+            try:
+                with open(client.log_path(path), errors="replace") as log:
+                    last = (log.read().strip().splitlines() or [""])[-1]
+            except OSError:
+                last = ""
+            raise BakeryError(f"the worker exited as it started ({last or 'no message'}); "
+                              f"its log: {client.log_path(path)}")
         time.sleep(0.05)
     return found

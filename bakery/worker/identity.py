@@ -20,8 +20,15 @@ IMPORT_TIME_PREFIXES = ("NUMBA_", "OMP_", "OPENBLAS_", "MKL_", "OPENIMAGEIO_", "
                         "PYTHON", "LD_")
 
 
+#: The most bytes of a Unix socket's path (``sun_path`` holds 108, its last one a NUL).
+SOCKET_PATH_MAX = 107
+
+
 class FolderNotPrivate(Exception):
-    """The worker's folder exists but another user could open it (or it is not a folder)."""
+    """The worker's folder cannot be used: another user could open it, it is not a folder
+    (a symbolic link, a file), or its path leaves no room for the socket's name."""
+
+    hint = "remove that folder, or set BAKERY_WORKER_DIR to a folder of your own"
 
 
 def folder() -> str:
@@ -38,13 +45,22 @@ def folder() -> str:
 
 def private_folder(path: str, create: bool = True) -> str:
     """``path``, created with mode 0700 when missing; raise :class:`FolderNotPrivate` when it
-    is a symbolic link, not a folder, not the user's own, or open to group or others."""
+    is a symbolic link, not a folder, not the user's own, open to group or others, or too
+    long a path for a socket in it (:data:`SOCKET_PATH_MAX`)."""
+    room = len(os.fsencode(socket_path(path)))
+    if room > SOCKET_PATH_MAX:
+        error = FolderNotPrivate(f"{path} is too long a path for the worker's socket ({room} "
+                                 f"bytes with its name, at most {SOCKET_PATH_MAX})")
+        error.hint = "set BAKERY_WORKER_DIR to a shorter folder of your own"
+        raise error
     if create:
         try:
             os.mkdir(path, 0o700)
         except FileExistsError:
             pass
     info = os.lstat(path)
+    if stat.S_ISLNK(info.st_mode):
+        raise FolderNotPrivate(f"{path} is a symbolic link, not a folder")
     if not stat.S_ISDIR(info.st_mode):
         raise FolderNotPrivate(f"{path} is not a folder")
     if info.st_uid != os.getuid():

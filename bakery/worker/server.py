@@ -11,6 +11,7 @@ from __future__ import annotations
 import collections
 import fcntl
 import io
+import marshal
 import os
 import pickle
 import select
@@ -20,15 +21,18 @@ import struct
 import sys
 import time
 
-from bakery import clock
-from bakery.worker import identity, protocol
-
-#: Seconds without a request after which the worker exits, unless ``BAKERY_WORKER_IDLE``
-#: says otherwise.
-DEFAULT_IDLE_S = 600.0
+from bakery import _startup, clock
+from bakery.worker import client, identity, protocol
 
 #: Seconds a client has to send its request once connected.
 REQUEST_S = 5.0
+
+#: Seconds between the frames a command waiting for a free core receives (its client takes
+#: :data:`~bakery.worker.client.ANSWER_S` without one for a worker that hangs).
+BEAT_S = 1.0
+
+#: The signals a client forwards to its command.
+FORWARDED = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 
 #: Modules every command needs or most bakes use: imported once, before the first request.
 PRELOAD = ("numpy", "click", "yaml", "OpenImageIO", "numba", "scipy.ndimage", "trimesh",
@@ -38,18 +42,6 @@ PRELOAD = ("numpy", "click", "yaml", "OpenImageIO", "numba", "scipy.ndimage", "t
 #: bakery's modules that are not imported: the worker itself, benchmarks and test helpers.
 NOT_PRELOADED = ("bakery.worker", "bakery.bench", "bakery.pytest_plugin",
                  "bakery.registry.docs", "bakery.__main__")
-
-
-def idle_seconds(text: str | None) -> float:
-    """``BAKERY_WORKER_IDLE``: seconds (``600``), or with a unit (``90s``, ``10m``, ``1h``);
-    empty or unreadable: :data:`DEFAULT_IDLE_S`."""
-    text = (text or "").strip().lower()
-    scale = {"s": 1.0, "m": 60.0, "h": 3600.0}.get(text[-1:], None)
-    try:
-        value = float(text[:-1] if scale else text) * (scale or 1.0)
-    except ValueError:
-        return DEFAULT_IDLE_S
-    return value if value >= 0 else DEFAULT_IDLE_S
 
 
 def preload() -> None:
@@ -128,7 +120,7 @@ class Worker:
     def __init__(self, path: str):
         self.path = path
         self.identity = identity.identity()
-        self.idle_s = idle_seconds(os.environ.get("BAKERY_WORKER_IDLE"))
+        self.idle_s = client.idle_seconds(os.environ.get("BAKERY_WORKER_IDLE"))
         self.jobs = max(1, os.cpu_count() or 1)
         self.started = time.time()
         self.served = 0
@@ -140,6 +132,7 @@ class Worker:
         self.listener: socket.socket | None = None
         self.wake_r, self.wake_w = os.pipe()
         self.stop_requested = False
+        self.last_beat = time.monotonic()
 
     # ------------------------------------------------------------------ lifetime
     def listen(self) -> bool:
@@ -161,8 +154,13 @@ class Worker:
             listener.bind(staging)
         finally:
             os.umask(mask)
-        listener.listen(64)
-        os.rename(staging, self.path)
+        try:
+            listener.listen(64)
+            os.rename(staging, self.path)
+        except OSError:   # the socket's path is a folder, say: no staging socket left behind
+            listener.close()
+            os.unlink(staging)
+            raise
         self.listener = listener
         self.inode = os.stat(self.path).st_ino
         return True
@@ -180,6 +178,12 @@ class Worker:
         self.listener = None
 
     def run(self) -> None:
+        try:
+            self.serve()
+        finally:   # an error of the loop itself leaves no socket that nobody answers
+            self.release()
+
+    def serve(self) -> None:
         for fd in (self.wake_r, self.wake_w):
             os.set_blocking(fd, False)
         signal.set_wakeup_fd(self.wake_w)
@@ -192,12 +196,18 @@ class Worker:
                 self.release()
             self.reap()
             while self.queue and len(self.children) < self.jobs and self.listener is not None:
-                self.start(*self.queue.popleft())
+                conn, request, fds = self.queue.popleft()
+                if _client_left(conn):   # it stopped waiting (a worker that hung meanwhile)
+                    _close_all(fds)
+                    conn.close()
+                else:
+                    self.start(conn, request, fds)
             if self.listener is None:   # stopping: the running children finish on their own
                 break
             waiting = [self.listener, self.wake_r] + [conn for conn, _, _ in self.queue]
             timeout = self.timeout()
             ready, _, _ = select.select(waiting, [], [], timeout)
+            self.beat()
             if not ready:
                 if self.to_learn and not self.queue:
                     self.learn_one()
@@ -217,7 +227,6 @@ class Worker:
                     self.queue.remove((conn, request, fds))
                     _close_all(fds)
                     conn.close()
-        self.release()
 
     def terminated(self, _signum, _frame) -> None:
         """SIGTERM: stop serving (the wake-up pipe ends the wait; the loop releases)."""
@@ -226,9 +235,31 @@ class Worker:
     def timeout(self) -> float | None:
         if self.to_learn and not self.queue:
             return 0.0
-        if self.children or self.queue:
+        if self.queue:
+            return max(0.0, self.last_beat + BEAT_S - time.monotonic())
+        if self.children or self.idle_s == float("inf"):
             return None
         return max(0.0, self.last_activity + self.idle_s - time.monotonic())
+
+    def beat(self) -> None:
+        """Tell the commands waiting for a free core, every :data:`BEAT_S`, that the worker
+        is alive (without a frame for a while, a client runs its command itself)."""
+        now = time.monotonic()
+        if now < self.last_beat + BEAT_S:
+            return
+        self.last_beat = now
+        for place, entry in enumerate(list(self.queue)):
+            frame = _BEAT_FRAMES[min(place, len(_BEAT_FRAMES) - 1)]
+            try:
+                sent = entry[0].send(frame, socket.MSG_DONTWAIT)
+            except BlockingIOError:   # a full buffer (a stopped client): no beat this time
+                continue
+            except OSError:
+                sent = 0
+            if sent != len(frame):   # gone, or half a frame: that client runs it itself
+                self.queue.remove(entry)
+                _close_all(entry[2])
+                entry[0].close()
 
     def idle_over(self) -> bool:
         return time.monotonic() >= self.last_activity + self.idle_s
@@ -247,6 +278,7 @@ class Worker:
             reader = protocol.Reader(conn)
             request = reader.next()
         except (OSError, protocol.ProtocolError):
+            _close_all(reader.fds if "reader" in locals() else [])
             conn.close()
             return
         fds = reader.fds
@@ -305,11 +337,14 @@ class Worker:
                 self.read_report(report)
 
     def read_report(self, fd: int) -> None:
+        """Learn the kernels an ended child reports on ``fd``: what its pipe holds, never
+        waited for (a process the command forked may hold the pipe open after its end)."""
         data = b""
+        os.set_blocking(fd, False)
         try:
             while chunk := os.read(fd, 65536):
                 data += chunk
-        except OSError:
+        except OSError:   # BlockingIOError: all there is
             pass
         os.close(fd)
         try:
@@ -335,19 +370,41 @@ def _close_all(fds: list[int]) -> None:
             pass
 
 
+def _frame(message: dict) -> bytes:
+    data = marshal.dumps(message)
+    return len(data).to_bytes(4, "big") + data
+
+
+#: The frames :meth:`Worker.beat` sends: a command's place in the queue (the last: further).
+_BEAT_FRAMES = [_frame({"waiting": place}) for place in range(8)]
+
+
+def _client_left(conn: socket.socket) -> bool:
+    """Whether the client at the other end of ``conn`` closed it."""
+    try:
+        return conn.recv(1, socket.MSG_PEEK | socket.MSG_DONTWAIT) == b""
+    except BlockingIOError:
+        return False
+    except OSError:
+        return True
+
+
 def _text_stream(fd: int, mode: str, text: list) -> io.TextIOWrapper:
-    """A text stream on ``fd`` made as the interpreter makes its standard streams."""
-    encoding, errors = (text + [None, None])[:2]
+    """A text stream on ``fd`` made as the interpreter makes its standard streams (its
+    encoding, error handler and ``write_through`` are the client's, ``text``)."""
+    encoding, errors, write_through = (list(text) + [None, None, False])[:3]
+    buffering = 0 if write_through and mode == "w" else -1
+    binary = open(fd, mode + "b", buffering=buffering, closefd=False)  # noqa: SIM115
     interactive = os.isatty(fd)
-    if mode == "r":
-        raw = io.FileIO(fd, "r", closefd=False)
-        buffered = io.BufferedReader(raw)
-    else:
-        raw = io.FileIO(fd, "w", closefd=False)
-        buffered = io.BufferedWriter(raw)
-    return io.TextIOWrapper(buffered, encoding=encoding or "utf-8",
-                            errors=errors or "strict",
-                            line_buffering=interactive or fd == 2)
+    return io.TextIOWrapper(binary, encoding=encoding or "utf-8", errors=errors or "strict",
+                            newline="\n", line_buffering=not write_through and (interactive
+                                                                                 or fd == 2),
+                            write_through=bool(write_through))
+
+
+class _Fallback(Exception):
+    """The child cannot run the command as the client's own process would (a working
+    folder it cannot enter): the client runs it itself."""
 
 
 def _child(conn: socket.socket, request: dict, fds: list[int], report_w: int,
@@ -365,33 +422,27 @@ def _child(conn: socket.socket, request: dict, fds: list[int], report_w: int,
         for queued, _, queued_fds in worker.queue:
             queued.close()
             _close_all(queued_fds)
-        for signum in (signal.SIGCHLD, signal.SIGTERM, signal.SIGHUP):
+        # as the command's own process while it starts: a signal ends it with one line
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(signum, _startup._interrupted)
+        for signum in (signal.SIGCHLD, signal.SIGHUP):
             signal.signal(signum, signal.SIG_DFL)
-        signal.signal(signal.SIGINT, signal.default_int_handler)
-        present = list(request.get("stdio") or [False, False, False])
-        received = iter(fds)
-        for target in (0, 1, 2):
-            source = next(received) if present[target] else os.open(os.devnull, os.O_RDWR)
-            os.dup2(source, target)
-            os.close(source)
-        text = request.get("text") or [[None, None]] * 3
-        sys.stdin = sys.__stdin__ = _text_stream(0, "r", text[0])
-        sys.stdout = sys.__stdout__ = _text_stream(1, "w", text[1])
-        sys.stderr = sys.__stderr__ = _text_stream(2, "w", text[2])
-        os.chdir(request["cwd"])
-        os.environ.clear()
-        os.environ.update(request["env"])
-        os.umask(int(request["umask"]))
-        argv = list(request["argv"])
-        sys.argv = ["bakery", *argv]
-        clock.set_command_started(request.get("started"))
-        protocol.send(conn, {"pid": os.getpid()})
-        _stop_when_client_leaves(conn)
+        try:
+            argv = _take_over(request, fds)
+        except (_Fallback, OSError) as exc:
+            code = 0
+            _tell(conn, {"fallback": str(exc)})
+            return
         before = kernel_signatures()
-        code = _run_command(argv)
+        if not _tell(conn, {"pid": os.getpid()}):
+            code = 0   # the client left: nothing to run, nobody to tell
+            return
+        code = _run_command(argv, conn)
+        signal.pthread_sigmask(signal.SIG_BLOCK, (*FORWARDED, signal.SIGIO))  # it is over
         for stream in (sys.stdout, sys.stderr):
             try:
-                stream.flush()
+                if stream is not None:
+                    stream.flush()
             except (OSError, ValueError):
                 pass
         learned = [(module, name, signature)
@@ -402,11 +453,9 @@ def _child(conn: socket.socket, request: dict, fds: list[int], report_w: int,
             os.write(report_w, pickle.dumps(learned))
         except (OSError, pickle.PicklingError):
             pass
-        signal.signal(signal.SIGIO, signal.SIG_IGN)
-        try:
-            protocol.send(conn, {"exit": code})
-        except OSError:
-            pass
+        _tell(conn, {"exit": code})
+    except SystemExit as exc:   # a signal sent to it before it told its client its pid
+        code = exc.code
     except BaseException:  # noqa: BLE001 -- nothing of a child may reach the accept loop
         import traceback
 
@@ -415,25 +464,71 @@ def _child(conn: socket.socket, request: dict, fds: list[int], report_w: int,
         os._exit(code if isinstance(code, int) else 1)
 
 
-def _run_command(argv: list[str]) -> int:
-    """``bakery ARGV`` in this process: its exit code."""
-    from bakery.cli import main
+def _take_over(request: dict, fds: list[int]) -> list[str]:
+    """Become the client's process: its standard streams (a stream it had closed stays
+    closed, ``None`` in :mod:`sys`), working folder, environment and umask; its
+    arguments."""
+    present = list(request.get("stdio") or [False, False, False])
+    text = request.get("text") or [[None, None]] * 3
+    received = iter(fds)
+    for target in (0, 1, 2):
+        if present[target]:
+            source = next(received)
+            os.dup2(source, target)
+            os.close(source)
+        else:
+            try:
+                os.close(target)
+            except OSError:
+                pass
+    sys.stdin = sys.__stdin__ = _text_stream(0, "r", text[0]) if present[0] else None
+    sys.stdout = sys.__stdout__ = _text_stream(1, "w", text[1]) if present[1] else None
+    sys.stderr = sys.__stderr__ = _text_stream(2, "w", text[2]) if present[2] else None
+    os.chdir(request["cwd"])
+    here = os.stat(".")
+    if request.get("cwd_id") not in (None, [here.st_dev, here.st_ino]):
+        raise _Fallback(f"{request['cwd']} is another folder here")
+    os.environ.clear()
+    os.environ.update(request["env"])
+    os.umask(int(request["umask"]))
+    argv = list(request["argv"])
+    sys.argv = ["bakery", *argv]
+    clock.set_command_started(request.get("started"))
+    return argv
 
+
+def _tell(conn: socket.socket, message: dict) -> bool:
+    """Send ``message`` to the client; False when it has gone."""
     try:
+        protocol.send(conn, message)
+    except OSError:
+        return False
+    return True
+
+
+def _run_command(argv: list[str], conn: socket.socket) -> int:
+    """``bakery ARGV`` in this process: its exit code (a signal before the command's own
+    handlers were installed: 130 or 143, as while a process starts)."""
+    try:
+        _stop_when_client_leaves(conn)
+        from bakery.cli import main
+
         main(argv)
     except SystemExit as exc:
         if exc.code is None:
             return 0
         if isinstance(exc.code, int):
             return exc.code
-        sys.stderr.write(f"{exc.code}\n")
+        if sys.stderr is not None:
+            sys.stderr.write(f"{exc.code}\n")
         return 1
     return 0
 
 
 def _stop_when_client_leaves(conn: socket.socket) -> None:
     """A client that goes away (killed, its terminal closed) stops its command as a SIGTERM
-    would: the connection's end raises SIGIO, whose handler sends this process SIGTERM."""
+    would, silently (nobody reads its messages any more): the connection's end raises
+    SIGIO, whose handler sends this process SIGTERM."""
     def gone(_signum, _frame):
         try:
             data = conn.recv(1, socket.MSG_PEEK | socket.MSG_DONTWAIT)
@@ -443,6 +538,12 @@ def _stop_when_client_leaves(conn: socket.socket) -> None:
             data = b""
         if not data:
             signal.signal(signal.SIGIO, signal.SIG_IGN)
+            null = os.open(os.devnull, os.O_WRONLY)
+            for fd in (1, 2):
+                if fd != null:
+                    os.dup2(null, fd)
+            if null > 2:
+                os.close(null)
             os.kill(os.getpid(), signal.SIGTERM)
 
     signal.signal(signal.SIGIO, gone)
@@ -464,13 +565,20 @@ def main(argv: list[str] | None = None) -> None:
         identity.private_folder(os.path.dirname(path), create=False)
         preload()
         worker = Worker(path)
-        if not worker.listen():
-            return
-    finally:
+        listening = worker.listen()
+    except BaseException:   # the lock stays: commands try again after STARTING_S, not each
         try:
-            os.unlink(lock)
+            with open(lock, "wb") as marks:
+                marks.write(client.FAILED)
         except OSError:
             pass
+        raise
+    try:
+        os.unlink(lock)
+    except OSError:
+        pass
+    if not listening:
+        return
     print(f"bakery worker {os.getpid()} serving on {path} (idle exit after "
           f"{worker.idle_s:g} s)", flush=True)
     worker.run()
