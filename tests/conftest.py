@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import pytest
 from support import uv_sphere
 
+import bakery
 from bakery.cli import main
 from bakery.io.meshes import save_mesh
 
@@ -23,6 +24,15 @@ from bakery.io.meshes import save_mesh
 # the ``bakery`` commands of the suite's subprocesses (the README and docs examples, the demo)
 # through a worker of the test session's own.
 _TEST_WORKER = os.environ.get("BAKERY_TEST_WORKER", "").strip().lower() in ("1", "on", "yes")
+
+# The suite's subprocesses (``python -m bakery``, a worker, -j and Dask workers) import the
+# bakery this process imports, whatever their working folder: with the package installed
+# beside a checkout (pip install .), a subprocess started elsewhere would import the
+# installed copy, and a worker of another install than the tests ask about.
+_PACKAGE_PARENT = os.path.dirname(os.path.dirname(os.path.abspath(bakery.__file__)))
+if _PACKAGE_PARENT not in os.environ.get("PYTHONPATH", "").split(os.pathsep):
+    os.environ["PYTHONPATH"] = os.pathsep.join(
+        [_PACKAGE_PARENT, *filter(None, [os.environ.get("PYTHONPATH")])])
 if _TEST_WORKER:
     os.environ["BAKERY_WORKER"] = "on"
     os.environ["BAKERY_WORKER_DIR"] = tempfile.mkdtemp(prefix="bw-")
