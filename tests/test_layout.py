@@ -4,7 +4,8 @@
    a private module (``import a._b``, ``from a import _b``, ``from a._b import c``) in
    ``bakery/``. What a module shares is public; what it keeps to itself stays inside it.
    Allowed (:data:`PRIVATE_ALLOWED`): ``__future__``; ``bakery._startup``, imported first
-   by the three entry points (it must run before anything else); the stdlib's ``_signal``
+   by the three entry points (it must run before anything else) and by the worker, whose
+   child answers a signal while it starts as a process does; the stdlib's ``_signal``
    (``bakery._startup`` needs it before ``signal`` can be imported); ``_signal`` and
    ``_socket`` in the worker's client side (a served command imports only C modules the
    interpreter holds: ``signal`` and ``socket`` cost more than the rest of the hand-over);
@@ -38,6 +39,7 @@ PRIVATE_ALLOWED = {
     ("bakery/cli.py", "bakery._startup"),
     ("bakery/__main__.py", "bakery._startup"),
     ("bakery/worker/client.py", "bakery._startup"),
+    ("bakery/worker/server.py", "bakery._startup"),
     ("bakery/_startup.py", "_signal"),
     ("bakery/worker/client.py", "_signal"),
     ("bakery/worker/client.py", "_socket"),

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from support import plane, sphere_frames_at, uv_sphere
 
+from bakery.bench.reference_raster import numpy_rasterize
 from bakery.ops import normals as nm
 from bakery.ops import objectspace as osp
 from bakery.ops import raster as rs
@@ -65,10 +66,11 @@ def test_degenerate_uvs_and_triangles_get_finite_frames():
 
 # ------------------------------------------------------------------ raster
 
-@pytest.mark.parametrize("use_numba", [True, False])
-def test_raster_covers_texel_centres_and_barycentrics_interpolate_uv(use_numba):
+@pytest.mark.parametrize("rasterize", [rs.rasterize, numpy_rasterize],
+                         ids=["kernel", "numpy reference"])
+def test_raster_covers_texel_centres_and_barycentrics_interpolate_uv(rasterize):
     m = plane(n=3)
-    r = rs.rasterize(m.uvs, m.faces, 16, 16, use_numba=use_numba)
+    r = rasterize(m.uvs, m.faces, 16, 16)
     assert r.coverage.all() and (r.kind == rs.COVER_CENTRE).all()
     uv = rs.interpolate(r, m.uvs[m.faces])
     x = (np.arange(16) + 0.5) / 16
@@ -79,7 +81,7 @@ def test_raster_covers_texel_centres_and_barycentrics_interpolate_uv(use_numba):
 def test_numba_and_numpy_rasterisers_agree():
     m = uv_sphere(24, 12)
     a = rs.rasterize(m.uvs * 0.9 + 0.03, m.faces, 64, 48)
-    b = rs.rasterize(m.uvs * 0.9 + 0.03, m.faces, 64, 48, use_numba=False)
+    b = numpy_rasterize(m.uvs * 0.9 + 0.03, m.faces, 64, 48)
     np.testing.assert_array_equal(a.triangle, b.triangle)
     np.testing.assert_allclose(a.bary, b.bary, atol=1e-6)
 

@@ -298,7 +298,9 @@ def run(size: int = 2048, repeat: int = 3, progress=None, sphere=(224, 224),
     result["unwrap"].append(_bench_unwrap("uv sphere 4k", p, f, repeat, say))
     # the rasteriser's two implementations on the same small job
     t_numba = median_time(lambda: raster.rasterize(uv, f, 512, 512), repeat)
-    t_numpy = median_time(lambda: raster.rasterize(uv, f, 512, 512, use_numba=False), 1)
+    from bakery.bench.reference_raster import numpy_rasterize
+
+    t_numpy = median_time(lambda: numpy_rasterize(uv, f, 512, 512), 1)
     result["raster_impl"] = {"faces": len(f), "size": 512, "numba_s": t_numba,
                              "numpy_s": t_numpy, "ratio": t_numpy / t_numba}
     say(f"raster 512 of {len(f)} faces: numba {t_numba:.4f}s, numpy {t_numpy:.3f}s")

@@ -20,9 +20,10 @@ Rules:
   (:class:`~bakery.errors.BakeError`) before any is drawn.
 
 The loop over triangles and their bounding boxes runs in numba (imported
-only here, only by mesh bakes). A vectorised numpy twin of the same rules is
-kept as the reference the tests compare the kernel with (bit for bit on
-triangle ids) and as the benchmark's baseline; nothing falls back to it.
+only here, only by mesh bakes). The same rules written in numpy, a triangle at
+a time (:mod:`bakery.bench.reference_raster`), are the reference the tests
+compare the kernel with (bit for bit on triangle ids) and the benchmark's
+baseline; no bake uses them.
 """
 
 from __future__ import annotations
@@ -101,46 +102,6 @@ def compile_kernels() -> float:
     return RASTER_KERNELS.compile_kernels() + TEXEL_KERNELS.compile_kernels()
 
 
-def _numpy_kernel(p, width, height, conservative, tri, bary, kind):
-    """The same rules as the numba kernel, vectorised per triangle (slow; for tests)."""
-    for f in range(p.shape[0]):
-        (x0, y0), (x1, y1), (x2, y2) = p[f]
-        area = (x1 - x0) * (y2 - y0) - (x2 - x0) * (y1 - y0)
-        if not abs(area) > 1e-12:
-            continue
-        s = 1.0 if area > 0 else -1.0
-        lo_x = max(int(np.floor(min(x0, x1, x2) - 0.5)), 0)
-        hi_x = min(int(np.ceil(max(x0, x1, x2) + 0.5)), width - 1)
-        lo_y = max(int(np.floor(min(y0, y1, y2) - 0.5)), 0)
-        hi_y = min(int(np.ceil(max(y0, y1, y2) + 0.5)), height - 1)
-        if lo_x > hi_x or lo_y > hi_y:
-            continue
-        cy, cx = np.mgrid[lo_y:hi_y + 1, lo_x:hi_x + 1] + 0.5
-        a = [(y1 - y2, x2 - x1, x1, y1), (y2 - y0, x0 - x2, x2, y2), (y0 - y1, x1 - x0, x0, y0)]
-        e = [ak * (cx - xk) + bk * (cy - yk) for ak, bk, xk, yk in a]
-        w0, w1 = e[0] / area, e[1] / area
-        w2 = 1.0 - w0 - w1
-        ws = np.stack([w0, w1, w2], -1)
-        inside = (ws >= -EDGE_EPS).all(-1)
-        win_t = tri[lo_y:hi_y + 1, lo_x:hi_x + 1]
-        win_b = bary[lo_y:hi_y + 1, lo_x:hi_x + 1]
-        win_k = kind[lo_y:hi_y + 1, lo_x:hi_x + 1]
-        if conservative:
-            half = [0.5 * (abs(ak) + abs(bk)) for ak, bk, _, _ in a]
-            over = ~inside & (win_k == 0)
-            for ek, hk in zip(e, half, strict=True):
-                over &= s * ek + hk >= 0
-            c = np.maximum(ws, 0.0)
-            tot = c.sum(-1, keepdims=True)
-            c = np.where(tot > 0, c / np.where(tot > 0, tot, 1), 1.0 / 3.0)
-            win_t[over] = f
-            win_b[over] = c[over]
-            win_k[over] = COVER_CONSERVATIVE
-        win_t[inside] = f
-        win_b[inside] = ws[inside]
-        win_k[inside] = COVER_CENTRE
-
-
 def _check_work(p: np.ndarray, width: int, height: int, source: str | None) -> None:
     """Refuse triangles (pixel corners ``p`` ``(F, 3, 2)``) whose clipped bounding boxes,
     as the kernels walk them, add up to more texel tests than the work bound allows."""
@@ -163,7 +124,7 @@ def _check_work(p: np.ndarray, width: int, height: int, source: str | None) -> N
                         hint="remove duplicate faces, or give the stacked parts their own UVs")
 
 
-def _kernel_coords(uvs: np.ndarray, faces: np.ndarray, width: int, height: int) -> np.ndarray:
+def kernel_coords(uvs: np.ndarray, faces: np.ndarray, width: int, height: int) -> np.ndarray:
     """The triangles' corners in pixel space as the kernels take them: non-finite and
     absurdly far corners moved so that their triangles cover nothing."""
     p = _pixel_coords(np.asarray(uvs, np.float64), np.asarray(faces, np.int64), width, height)
@@ -177,28 +138,24 @@ def _kernel_coords(uvs: np.ndarray, faces: np.ndarray, width: int, height: int) 
 
 
 def rasterize(uvs: np.ndarray, faces: np.ndarray, width: int, height: int, *,
-              conservative: bool = True, use_numba: bool = True,
-              source: str | None = None) -> Raster:
+              conservative: bool = True, source: str | None = None) -> Raster:
     """Rasterise the UV triangles ``uvs[faces]`` into a ``width x height`` map; a layout
     beyond the work bound is refused first (see the module docstring), naming ``source``."""
     tri = np.full((height, width), -1, np.int32)
     bary = np.zeros((height, width, 3), np.float32)
     kind = np.zeros((height, width), np.int8)
-    p = _kernel_coords(uvs, faces, width, height)
+    p = kernel_coords(uvs, faces, width, height)
     _check_work(p, width, height, source)
-    if use_numba:
-        from bakery.ops._kernels import raster_kernel
+    from bakery.ops._kernels import raster_kernel
 
-        RASTER_KERNELS.compile_kernels()
+    RASTER_KERNELS.compile_kernels()
 
-        def band(rows: range) -> None:
-            r0, r1 = rows.start, rows.stop
-            raster_kernel(p, width, height, conservative, tri[r0:r1], bary[r0:r1],
-                          kind[r0:r1], r0)
+    def band(rows: range) -> None:
+        r0, r1 = rows.start, rows.stop
+        raster_kernel(p, width, height, conservative, tri[r0:r1], bary[r0:r1],
+                      kind[r0:r1], r0)
 
-        run_blocks(band, row_bands(height))
-    else:
-        _numpy_kernel(p, width, height, conservative, tri, bary, kind)
+    run_blocks(band, row_bands(height))
     return Raster(tri, bary, kind)
 
 
@@ -223,7 +180,7 @@ def covered_count(uvs: np.ndarray, faces: np.ndarray, width: int, height: int, *
     from bakery.ops._kernels import raster_kernel as kernel
 
     RASTER_KERNELS.compile_kernels()
-    p = _kernel_coords(uvs, faces, width, height)
+    p = kernel_coords(uvs, faces, width, height)
     _check_work(p, width, height, source)
     starts = range(0, height, COUNT_ROWS)
     counts = dict.fromkeys(starts, 0)
@@ -252,7 +209,7 @@ def covered_lower_bound(uvs: np.ndarray, faces: np.ndarray, width: int, height: 
     cells_x, cells_y = min(BOUND_CELLS, width), min(BOUND_CELLS, height)
     t = np.asarray(uvs, np.float64)[np.asarray(faces, np.int64)]       # (F, 3, 2)
     # the triangles the kernel takes (finite, not absurdly far outside the map)
-    t = t[(_kernel_coords(uvs, faces, width, height) != _OUTSIDE).all(axis=(1, 2))]
+    t = t[(kernel_coords(uvs, faces, width, height) != _OUTSIDE).all(axis=(1, 2))]
     if not len(t):
         return 0
     a = np.linalg.norm(t[:, 1] - t[:, 2], axis=1)
