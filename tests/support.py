@@ -40,8 +40,8 @@ def assets_or_skip(*parts: str) -> Path:
 
 
 def slow_batch(folder: Path, count: int, prefix: str, name: str) -> Path:
-    """A batch recipe of ``count`` normal maps that each take about a second (1536^2 16-bit
-    heights, presmooth 48): for tests that interrupt runs."""
+    """A batch recipe of ``count`` normal maps that each take a few seconds (1536^2 16-bit
+    heights, presmooth 96): for tests that interrupt runs."""
     from bakery.io import images
 
     rng = np.random.default_rng(0)
@@ -50,7 +50,7 @@ def slow_batch(folder: Path, count: int, prefix: str, name: str) -> Path:
                            rng.random((1536, 1536, 1), dtype=np.float32), depth="uint16")
     path = folder / name
     path.write_text(f"version: 1\nproducts:\n  n:\n    op: normal\n    for_each: {{glob: "
-                    f"'{prefix}*.png'}}\n    height: '{{item}}'\n    presmooth: 48\n"
+                    f"'{prefix}*.png'}}\n    height: '{{item}}'\n    presmooth: 96\n"
                     "    output: out/{stem}_n.png\n")
     return path
 

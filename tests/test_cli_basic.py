@@ -207,6 +207,7 @@ def test_info_says_what_a_png_declares_about_its_colour_space(tmp_path, run_cli)
 
 @pytest.mark.parametrize("entry", ["script", "module"])
 def test_a_ctrl_c_while_starting_exits_130_without_a_traceback(tmp_path, entry):
+    import os
     import signal
     import subprocess
     import sys
@@ -221,9 +222,11 @@ def test_a_ctrl_c_while_starting_exits_130_without_a_traceback(tmp_path, entry):
     cmd = [str(Path(sys.executable).parent / "bakery")] if entry == "script" \
         else [sys.executable, "-m", "bakery"]
     ours = str(Path(bakery.__file__).parent)
+    # the installed command as a user starts it: not the suite's PYTHONPATH (tests/conftest.py)
+    env = {k: v for k, v in os.environ.items() if k != "PYTHONPATH"}
     seen = []
     for delay in (0.0, 0.02, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3, 0.4, 0.5, 0.7, 1.0):
-        proc = subprocess.Popen(cmd + ["bake", "r.yaml"], cwd=tmp_path, text=True,
+        proc = subprocess.Popen(cmd + ["bake", "r.yaml"], cwd=tmp_path, text=True, env=env,
                                 stdout=subprocess.PIPE, stderr=subprocess.PIPE)
         time.sleep(delay)
         proc.send_signal(signal.SIGINT)
