@@ -141,7 +141,8 @@ def test_memory_benchmark_runs():
     from bakery.bench import memory as bench_memory
 
     result = bench_memory.run(sizes=(64,))
-    assert {r["bake"] for r in result["rows"]} == {"normal", "cubemap", "object-space"}
+    assert {r["bake"] for r in result["rows"]} == {"normal", "cubemap", "object-space",
+                                                   "transfer"}
     assert all(r["peak_mib"] > result["floor_mib"] for r in result["rows"])
     assert "bytes/texel" in bench_memory.render(result)
 

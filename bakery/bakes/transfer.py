@@ -6,7 +6,7 @@ shares one projection; AO and bent normals share their hemisphere rays.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -168,7 +168,8 @@ def _bake_udim(params, maps: dict, model, frames, report: Report, *, low, high, 
                texture) -> Report:
     """One bake per UDIM tile (:func:`_udim_faces`): the tile's triangles, their UVs shifted
     by minus the tile's corner, each map to its file with the tile number for ``<UDIM>``.
-    The cage is made once from the whole low mesh. ``report`` gathers every tile's outputs
+    The cage is made once from the whole low mesh, the high mesh loaded once, and the
+    default distances are the whole low mesh's. ``report`` gathers every tile's outputs
     and warnings (each warning named by its tile), the counts summed, and each tile's
     settings and figures under ``tile_NNNN``."""
     from bakery.io.meshes import subset
@@ -179,6 +180,7 @@ def _bake_udim(params, maps: dict, model, frames, report: Report, *, low, high, 
     cage_positions = _cage(cage, params.cage_offset, params.cage_normals or "averaged", model,
                            report)
     _write_cage(params, model, cage_positions, report)
+    shared = {"low": model}          # the high mesh loaded once, distances from every tile
     for tile, keep in faces.items():
         used = np.zeros(model.n_vertices, bool)
         used[model.faces[keep].ravel()] = True
@@ -190,7 +192,8 @@ def _bake_udim(params, maps: dict, model, frames, report: Report, *, low, high, 
         one.settings = dict(report.settings)
         _bake_maps(params, {m: udim_path(p, tile) for m, p in maps.items()}, part,
                    part_frames, one, low=low, high=high, cage=cage, texture=texture,
-                   cage_positions=None if cage_positions is None else cage_positions[used])
+                   cage_positions=None if cage_positions is None else cage_positions[used],
+                   shared=shared)
         report.outputs.extend(one.outputs)
         report.inputs.extend(i for i in one.inputs if i not in report.inputs)
         report.warnings.extend(f"tile {tile}: {w}" for w in one.warnings)
@@ -218,14 +221,18 @@ def _write_cage(params, model, cage_positions, report: Report) -> None:
 
 
 def _bake_maps(params, maps: dict, model, frames, report: Report, *, low, high, cage,
-               texture, cage_positions=_OWN_CAGE) -> Report:
+               texture, cage_positions=_OWN_CAGE, shared: dict | None = None) -> Report:
     """:func:`bake_transfer`'s bake of ``maps`` (map name -> file) onto the UVs of
     ``model`` (the low mesh, its ``frames``), into ``report``; ``cage_positions`` (per
-    vertex of ``model``, or None) in place of the cage made from ``model``."""
+    vertex of ``model``, or None) in place of the cage made from ``model``. ``shared``
+    holds what the bakes of one mesh's UDIM tiles share: the high mesh (``high``, a
+    :class:`_High`, loaded by the first bake) and the whole low mesh (``low``, whose size
+    sets the default distances; else ``model``'s)."""
     from bakery.ops import raster, transfer
-    from bakery.ops.meshgeom import bbox_diagonal, vertex_normals, weld_by_position
-    from bakery.ops.raycast import RayScene
+    from bakery.ops.meshgeom import bbox_diagonal
     from bakery.values import parse_axes
+
+    shared = {} if shared is None else shared
 
     axes = parse_axes(params.axes)
     ao_rays, thickness_rays = params.ao_rays, params.thickness_rays
@@ -235,30 +242,26 @@ def _bake_maps(params, maps: dict, model, frames, report: Report, *, low, high, 
     load_kernels(report, raster, transfer)
     per_texel = (2 + (ao_rays if ("ao" in maps or "bent-normal" in maps) else 0)
                  + (thickness_rays if "thickness" in maps else 0))
-    if width * height_px * per_texel * n_sub > limit:
-        # the limit could be passed: checked before the raster (17 bytes a texel) is built,
-        # from a lower bound of the covered texels (instant), then from their count (made a
-        # band of rows at a time)
-        with report.timed("budget count"):
+    with report.timed("budget count"):
+        if width * height_px * per_texel * n_sub > limit:
+            # the limit could be passed: checked first from a lower bound of the covered
+            # texels (instant)
             _check_budget(raster.covered_lower_bound(model.uvs, model.faces, width, height_px),
                           per_texel, limit, at_least=True, samples=n_sub)
-            _check_budget(raster.covered_count(model.uvs, model.faces, width, height_px),
-                          per_texel, limit, samples=n_sub)
-    low_settings = dict(report.settings)
-    hi = load_mesh(high, report)
-    _check_area(hi, high)
-    if "vertex-color" in maps and hi.colours is None:
-        raise InputError(f"{high} has no vertex colours: the vertex-color map has nothing "
-                         "to carry over",
-                         hint="give a high mesh with vertex colours (PLY red/green/blue), "
-                              "or leave the vertex-color map out")
-    report.settings = {**low_settings, "high_vertices": hi.n_vertices, "high_faces": hi.n_faces,
-                       "vertices": model.n_vertices, "faces": model.n_faces}
-    with report.timed("high normals"):
-        high_normals = (hi.normals if hi.normals is not None else
-                        vertex_normals(hi.positions, hi.faces, weld=True)).astype(np.float32)
-    low_diag = bbox_diagonal(model.positions)
-    both = np.concatenate([model.positions.min(0)[None], model.positions.max(0)[None],
+        # the covered texels, counted a band of rows at a time (no raster held): the budget
+        # and the progress's total
+        covered = raster.covered_count(model.uvs, model.faces, width, height_px)
+    _check_budget(covered, per_texel, limit, samples=n_sub)
+    if shared.get("high") is None:
+        shared["high"] = _load_high(params, maps, high, texture, report)
+    h = shared["high"]
+    hi, high_normals = h.mesh, h.normals
+    report.settings.update({"high_vertices": hi.n_vertices, "high_faces": hi.n_faces,
+                            "vertices": model.n_vertices, "faces": model.n_faces})
+    # distances from the whole low mesh (every UDIM tile casts as far)
+    whole = shared.get("low", model)
+    low_diag = bbox_diagonal(whole.positions)
+    both = np.concatenate([whole.positions.min(0)[None], whole.positions.max(0)[None],
                            hi.positions.min(0)[None], hi.positions.max(0)[None]])
     offset = OFFSET * bbox_diagonal(both)
     high_diag = bbox_diagonal(hi.positions)
@@ -269,22 +272,12 @@ def _bake_maps(params, maps: dict, model, frames, report: Report, *, low, high, 
         cage_positions = _cage(cage, params.cage_offset, cage_normals, model, report)
         _write_cage(params, model, cage_positions, report)
 
-    with report.timed("raster"):
-        r = raster.rasterize(model.uvs, model.faces, width, height_px)
-    cov = r.coverage
-    texel = np.flatnonzero(cov.ravel())
-    if not len(texel):
-        raise BakeError(f"{low}: no triangle covers a texel of the {width}x{height_px} map",
-                        hint="check the low mesh's UVs (they should lie in the unit square)")
     face_group, group_sets = _match_groups(params.match, model, hi, low, high)
     if face_group is not None:
-        texel, cov = _grouped_texels(report, params.match, model, hi, r, texel, face_group,
-                                     group_sets, low, high)
-    _check_budget(len(texel), per_texel, limit, samples=n_sub)
-    margins = _seam_margins(report, params, model, cov)
-    with report.timed("build scene"):
-        scene = RayScene(hi.positions, hi.faces) if face_group is None else None
-    rays = progress.current().task("transfer rays", len(texel) * (per_texel - 1) * n_sub)
+        _check_some_group(model, hi, face_group, low, high)
+    margins = _seam_margins(report, params, model, (height_px, width))
+    scene = h.whole_scene(report) if face_group is None else None
+    rays = progress.current().task("transfer rays", covered * (per_texel - 1) * n_sub)
     ctx = _Bake(
         params=params, maps=maps, model=model, frames=frames, scene=scene,
         high_normals=high_normals, hi=hi, cage=cage_positions, front=front, rear=rear,
@@ -294,22 +287,12 @@ def _bake_maps(params, maps: dict, model, frames, report: Report, *, low, high, 
         thickness_distance=(params.thickness_distance if params.thickness_distance is not None
                             else DEFAULT_THICKNESS_DISTANCE * high_diag),
         rays=rays, report=report)
-    if "cavity" in maps:
-        ctx.cavity_scale = (params.cavity_scale if params.cavity_scale is not None
-                            else DEFAULT_CAVITY_SCALE * high_diag)
-        report.settings["cavity_scale"] = ctx.cavity_scale
-    if "curvature" in maps or "cavity" in maps:
-        with report.timed("curvature"):
-            ctx.curvature = transfer.vertex_curvature(hi.positions, hi.faces, high_normals,
-                                                      weld_by_position(hi.positions))
-    colour_tag = "data"
-    if "texture" in maps:
-        ctx.texture, colour_tag = _load_texture(texture, hi, high, report)
-    if "id" in maps:
-        ctx.face_colour = _id_colours(hi, report)
+    ctx.cavity_scale = h.settings.get("cavity_scale", 0.0)
+    ctx.curvature, ctx.texture, ctx.face_colour = h.curvature, h.texture, h.face_colour
+    colour_tag = h.colour_tag
+    report.settings.update(h.settings)
     if "vertex-color" in maps:
         ctx.vertex_colour = hi.colours
-        report.settings["vertex_colours"] = f"{hi.colour_source}, interpolated as linear"
     if face_group is not None:
         with report.timed("build scene"):
             ctx.face_group = face_group
@@ -318,70 +301,68 @@ def _bake_maps(params, maps: dict, model, frames, report: Report, *, low, high, 
             ctx.groups = [_group_context(ctx, hi, np.sort(np.concatenate(
                 [by_part[starts[j]:starts[j + 1]] for j in s]))) for s in group_sets]
     scenes = [scene] if face_group is None else [g.scene for g in ctx.groups]
-    if n_sub == 1:
-        one = _bake_samples(ctx, r, texel, texel)
-        values, hit, codes, used = one.values, one.hit, one.codes, one.hit.astype(np.int32)
-        stats = one.stats
-    else:
-        values, hit, codes, used, stats = _supersample(ctx, r, texel, n_sub)
+    with report.timed("seams"):
+        seams = _SeamPairs.of(model, width, height_px)
+    t = _Totals.empty(len(model.parts) if face_group is not None else 0)
+    maps_out: dict = {}
+    cov = np.zeros((height_px, width), bool)
+    for band in _bands(width, height_px):
+        _bake_band(ctx, band, width, height_px, n_sub, t, maps_out, cov, seams)
     rays.close()
-    misses = int((~hit).sum())
-    report.counts.update({"covered_texels": len(texel), "missed_texels": misses,
-                          "missed_samples": stats["missed"],
-                          "backfaces_passed": stats["passed"]})
-    report.figures["miss_rate"] = stats["missed"] / float(max(stats["samples"], 1))
-    report.figures["start_hit_fraction"] = stats["start_hits"] / float(max(stats["samples"], 1))
-    if not hit.any():
+    if not t.texels:
+        what = "the matched low parts cover" if face_group is not None else "no triangle covers"
+        raise BakeError(f"{low}: {what} no texel of the {width}x{height_px} map",
+                        hint="check the low mesh's UVs (they should lie in the unit square)")
+    if face_group is not None:
+        _group_report(report, params.match, model, hi, face_group, group_sets, t, low, high)
+    report.counts.update({"covered_texels": t.texels, "missed_texels": t.texels - t.hits,
+                          "missed_samples": t.stats["missed"],
+                          "backfaces_passed": t.stats["passed"]})
+    report.figures["miss_rate"] = t.stats["missed"] / float(max(t.stats["samples"], 1))
+    report.figures["start_hit_fraction"] = (t.stats["start_hits"]
+                                            / float(max(t.stats["samples"], 1)))
+    if not t.hits:
         raise BakeError(f"no ray from {low} met {high}: every texel missed",
                         hint=f"do the meshes overlap? raise {named('max_front')} / "
                              f"{named('max_rear')} (now {front:.4g} / {rear:.4g} mesh units) "
                              "or give a cage")
     if report.figures["miss_rate"] > MISS_WARNING:
         what = "texels" if n_sub == 1 else "texel sub-samples"
-        report.warnings.append(f"{stats['missed']} of {stats['samples']} {what} "
+        report.warnings.append(f"{t.stats['missed']} of {t.stats['samples']} {what} "
                                f"({report.figures['miss_rate']:.1%}) found no high surface "
                                "within the ray distances: filled by rule; raise "
                                f"{named('max_front')} / {named('max_rear')} or give a cage")
-    if "ao" in values:
-        vis = values["ao"][:, 0]
-        stderr = np.sqrt(np.maximum(vis * (1 - vis), 0.0) / (ao_rays * np.maximum(used, 1)))
-        report.figures.update({"ao_mean": float(vis.mean()),
-                               "ao_stderr_mean": float(stderr[hit].mean()),
-                               "ao_stderr_max": float(stderr[hit].max()),
-                               "ao_self_hit_fraction": stats["ao_self_hit"]})
+    if t.ao_sum is not None:
+        report.figures.update({"ao_mean": t.ao_sum / t.texels,
+                               "ao_stderr_mean": t.stderr_sum / t.hits,
+                               "ao_stderr_max": t.stderr_max,
+                               "ao_self_hit_fraction": t.self_hit("ao_self_hit")})
         report.settings["ao_distance"] = ctx.ao_distance
-    if "thickness" in values:
-        th = values["thickness"][:, 0] * np.float32(ctx.thickness_distance)
-        report.figures.update({"thickness_min": float(th[hit].min()),
-                               "thickness_max": float(th[hit].max()),
-                               "thickness_self_hit_fraction": stats["thickness_self_hit"]})
+    if "thickness" in t.low_high:
+        lo_th, hi_th = t.low_high["thickness"]
+        report.figures.update({"thickness_min": lo_th, "thickness_max": hi_th,
+                               "thickness_self_hit_fraction": t.self_hit("thickness_self_hit")})
         report.settings["thickness_distance"] = ctx.thickness_distance
-    if "curvature" in values:
-        k = values["curvature"][:, 0]
-        report.figures.update({"curvature_min": float(k[hit].min()),
-                               "curvature_max": float(k[hit].max())})
-    distance = values["height"][:, 0]
-    report.figures.update({"height_min": float(distance[hit].min()),
-                           "height_max": float(distance[hit].max())})
+    if "curvature" in t.low_high:
+        report.figures.update(dict(zip(("curvature_min", "curvature_max"),
+                                       t.low_high["curvature"], strict=True)))
+    report.figures.update(dict(zip(("height_min", "height_max"), t.low_high["height"],
+                                   strict=True)))
     if "ray-fail" in maps:
         for code, name in zip(transfer.RAY_FAILURES, ("missed", "beyond_reach", "backface"),
                               strict=True):
-            report.counts[f"ray_fail_{name}_texels"] = int((codes == code).sum())
-
+            report.counts[f"ray_fail_{name}_texels"] = int(t.fail_counts[code])
+    if n_sub > 1:
+        _edge_figures(report, ctx.maps, t)
     with report.timed("seams"):
-        _seam_figures(report, model, width, height_px, texel, values["object-normal"], hit,
-                      params.seam_threshold)
-    ranges = {"height": max(front, rear) if cage_positions is None else float(
-                  np.abs(distance).max() or 1.0),
-              "curvature": params.curvature_range or (float(np.abs(values["curvature"]).max())
-                                                      if "curvature" in values else 1.0) or 1.0}
+        seams.figures(report, params.seam_threshold)
+    ranges = {"height": max(front, rear) if cage_positions is None else (
+                  t.abs_max.get("height", 0.0) or 1.0),
+              "curvature": params.curvature_range or t.abs_max.get("curvature", 0.0) or 1.0}
     lo, hi_box = hi.positions.min(0).astype(np.float32), hi.positions.max(0).astype(np.float32)
-    if "ray-fail" in maps:
-        values["ray-fail"] = (codes.astype(np.float32) / np.float32(transfer.RAY_FAIL_SCALE)
-                              )[:, None]
     for name, path in maps.items():
         with report.timed(f"write {name}"):
-            _write_map(report, name, path, values[name], texel, cov, params, axes=axes,
+            _write_map(report, name, path, maps_out.pop(name), cov, params, axes=axes,
                        ranges=ranges, box=(lo, hi_box), colour_tag=colour_tag, margins=margins)
     report.settings.update({
         "size": f"{width}x{height_px}", "maps": ",".join(maps), "max_front": front,
@@ -396,12 +377,218 @@ def _bake_maps(params, maps: dict, model, frames, report: Report, *, low, high, 
         report.settings["curvature_range"] = ranges["curvature"]
     if "position" in maps:
         report.settings["position_box"] = [lo.tolist(), hi_box.tolist()]
-    report.figures["coverage"] = len(texel) / float(width * height_px)
+    report.figures["coverage"] = t.texels / float(width * height_px)
     report.counts["rays"] = sum(s.rays for s in scenes)
     ray_time = sum(report.timings.get(k, 0.0) for k in ("projection", "hemisphere"))
     if ray_time > 0:
         report.figures["rays_per_second"] = report.counts["rays"] / ray_time
     return report
+
+
+#: Texels per band of a transfer bake: the map is rasterised, cast, shaded and stored a band
+#: of rows at a time, so a bake holds its maps' images and one band's samples (some 200
+#: bytes a texel), whatever the map's size.
+TILE_TEXELS = 1 << 20
+
+
+def _bands(width: int, height: int) -> list[range]:
+    """The row bands of a ``width x height`` map a bake works in: :data:`TILE_TEXELS` texels
+    each (whole rows, one at least), top to bottom."""
+    rows = max(1, TILE_TEXELS // max(width, 1))
+    return [range(r0, min(height, r0 + rows)) for r0 in range(0, height, rows)]
+
+
+@dataclass
+class _Totals:
+    """What a bake sums over its bands for the report: texel and hit counts, the sample
+    counts of :func:`_bake_samples`, running sums, extremes and per-part texel counts."""
+
+    texels: int
+    hits: int
+    stats: dict
+    self_hits: dict
+    fail_counts: dict
+    low_high: dict
+    abs_max: dict
+    ao_sum: float | None
+    stderr_sum: float
+    stderr_max: float
+    texels_of: np.ndarray
+    ungrouped: int
+    edge: dict
+
+    @classmethod
+    def empty(cls, parts: int) -> _Totals:
+        return cls(0, 0, {"samples": 0, "missed": 0, "passed": 0, "start_hits": 0}, {}, {},
+                   {}, {}, None, 0.0, 0.0, np.zeros(parts, np.int64), 0,
+                   {"texels": 0, "coverage": 0, "samples": 1, "changes": {}})
+
+    def extremes(self, name: str, values: np.ndarray) -> None:
+        """Fold the band's ``values`` (at its hits) into the map's min and max."""
+        if values.size:
+            lo, hi = float(values.min()), float(values.max())
+            old = self.low_high.get(name, (lo, hi))
+            self.low_high[name] = (min(old[0], lo), max(old[1], hi))
+
+    def self_hit(self, key: str) -> float:
+        """The fraction of hemisphere rays that met their own start, over every band,
+        weighted by the band's hits."""
+        found = self.self_hits.get(key, [])
+        weight = sum(w for _, w in found)
+        return sum(f * w for f, w in found) / max(weight, 1)
+
+
+def _bake_band(ctx: _Bake, band: range, width: int, height: int, n_sub: int, t: _Totals,
+               maps_out: dict, cov: np.ndarray, seams) -> None:
+    """Bake the covered texels of the map rows ``band``: rasterise them (with a row either
+    side for the neighbours supersampling looks at), cast and shade them, store each asked
+    map's values in its image of ``maps_out`` (made on the first band that has texels,
+    filled with the map's background), mark them in ``cov`` and fold the figures into
+    ``t``. Each texel's arithmetic and hemisphere seed (its flat index in the map) are
+    those of the whole map's bake, so the band does not change a byte."""
+    from bakery.ops import raster, transfer
+
+    report, model = ctx.report, ctx.model
+    top, bottom = max(0, band.start - 1), min(height, band.stop + 1)
+    with report.timed("raster"):
+        r = raster.rasterize(model.uvs, model.faces, width, height, rows=range(top, bottom))
+    inner = r.coverage
+    inner[:band.start - top] = False
+    inner[band.stop - top:] = False
+    local = np.flatnonzero(inner.ravel())
+    del inner
+    if ctx.face_group is not None:
+        tri = r.triangle.ravel()[local]
+        ingroup = ctx.face_group[tri] >= 0
+        t.texels_of += np.bincount(model.triangle_part[tri], minlength=len(t.texels_of))
+        t.ungrouped += int((~ingroup).sum())
+        local = local[ingroup]
+    if not len(local):
+        return
+    base = top * width
+    texel = local + base
+    if n_sub == 1:
+        one = _bake_samples(ctx, r, local, texel)
+        values, hit, codes, used, stats = (one.values, one.hit, one.codes,
+                                           one.hit.astype(np.int32), one.stats)
+    else:
+        values, hit, codes, used, stats = _supersample(ctx, r, local, n_sub, base, t.edge)
+    del r
+    cov.ravel()[texel] = True
+    hits = int(hit.sum())
+    t.texels += len(texel)
+    t.hits += hits
+    for key in t.stats:
+        t.stats[key] += stats[key]
+    for key in ("ao_self_hit", "thickness_self_hit"):
+        if key in stats:
+            t.self_hits.setdefault(key, []).append((stats[key], hits))
+    if "ao" in values:
+        vis = values["ao"][:, 0]
+        stderr = np.sqrt(np.maximum(vis * (1 - vis), 0.0)
+                         / (ctx.params.ao_rays * np.maximum(used, 1)))
+        t.ao_sum = (t.ao_sum or 0.0) + float(vis.sum(dtype=np.float64))
+        if hits:
+            t.stderr_sum += float(stderr[hit].sum(dtype=np.float64))
+            t.stderr_max = max(t.stderr_max, float(stderr[hit].max()))
+    if "thickness" in values:
+        t.extremes("thickness", (values["thickness"][:, 0]
+                                 * np.float32(ctx.thickness_distance))[hit])
+    for name in ("curvature", "height"):
+        if name in values:
+            t.extremes(name, values[name][hit, 0])
+            t.abs_max[name] = max(t.abs_max.get(name, 0.0),
+                                  float(np.abs(values[name]).max()))
+    if codes is not None:
+        for code in transfer.RAY_FAILURES:
+            t.fail_counts[code] = t.fail_counts.get(code, 0) + int((codes == code).sum())
+        values["ray-fail"] = (codes.astype(np.float32)
+                              / np.float32(transfer.RAY_FAIL_SCALE))[:, None]
+    seams.take(texel, values["object-normal"], hit)
+    for name in ctx.maps:
+        vals = values[name]
+        if name not in maps_out:
+            maps_out[name] = _background(name, height, width, vals.shape[1])
+        maps_out[name].reshape(-1, vals.shape[1])[texel] = vals
+
+
+def _background(name: str, height: int, width: int, channels: int) -> np.ndarray:
+    """The image of map ``name`` before any texel is baked: ``(height, width, channels)``
+    float32 of its background (normal maps flat (0, 0, 1), the ray-fail map the background
+    code, the rest 0)."""
+    from bakery.ops.transfer import RAY_BACKGROUND, RAY_FAIL_SCALE
+
+    img = np.empty((height, width, channels), np.float32)
+    if TRANSFER_MAPS[name] in ("normal", "object-normal"):
+        img[:] = (0.0, 0.0, 1.0)
+    elif name == "ray-fail":
+        img[:] = RAY_BACKGROUND / RAY_FAIL_SCALE
+    else:
+        img[:] = 0.0
+    return img
+
+
+@dataclass
+class _High:
+    """The high mesh of a bake and what every bake onto it shares (the UDIM tiles of a low
+    mesh load it once): its unit vertex normals (the file's, else welded, float32), vertex
+    curvature (curvature and cavity maps), carried texture and its tag, id colours, the
+    report settings they bring, and its ray scene (built on first use)."""
+
+    mesh: object
+    normals: np.ndarray
+    curvature: np.ndarray | None
+    texture: np.ndarray | None
+    colour_tag: str
+    face_colour: np.ndarray | None
+    settings: dict
+    scene: object = None
+
+    def whole_scene(self, report: Report):
+        """The ray scene of the whole high mesh."""
+        if self.scene is None:
+            from bakery.ops.raycast import RayScene
+
+            with report.timed("build scene"):
+                self.scene = RayScene(self.mesh.positions, self.mesh.faces)
+        return self.scene
+
+
+def _load_high(params, maps: dict, high, texture, report: Report) -> _High:
+    """Load the ``high`` mesh and what ``maps`` need of it (:class:`_High`); a mesh with no
+    area, or without colours for the vertex-color map, is refused (:class:`InputError`)."""
+    from bakery.ops import transfer
+    from bakery.ops.meshgeom import bbox_diagonal, vertex_normals, weld_by_position
+
+    hi = load_mesh(high, report)
+    _check_area(hi, high)
+    if "vertex-color" in maps and hi.colours is None:
+        raise InputError(f"{high} has no vertex colours: the vertex-color map has nothing "
+                         "to carry over",
+                         hint="give a high mesh with vertex colours (PLY red/green/blue), "
+                              "or leave the vertex-color map out")
+    with report.timed("high normals"):
+        normals = (hi.normals if hi.normals is not None else
+                   vertex_normals(hi.positions, hi.faces, weld=True)).astype(np.float32)
+    own = Report("high")            # the settings every bake onto this mesh reports
+    curvature = pixels = face_colour = None
+    tag = "data"
+    if "cavity" in maps:
+        own.settings["cavity_scale"] = (params.cavity_scale if params.cavity_scale is not None
+                                        else DEFAULT_CAVITY_SCALE * bbox_diagonal(hi.positions))
+    if "curvature" in maps or "cavity" in maps:
+        with report.timed("curvature"):
+            curvature = transfer.vertex_curvature(hi.positions, hi.faces, normals,
+                                                  weld_by_position(hi.positions))
+    if "texture" in maps:
+        pixels, tag = _load_texture(texture, hi, high, own)
+    if "id" in maps:
+        face_colour = _id_colours(hi, own)
+    if "vertex-color" in maps:
+        own.settings["vertex_colours"] = f"{hi.colour_source}, interpolated as linear"
+    report.inputs.extend(own.inputs)
+    report.counts.update(own.counts)
+    return _High(hi, normals, curvature, pixels, tag, face_colour, own.settings)
 
 
 def subsample_offsets(samples: int) -> list[tuple[float, float]]:
@@ -623,12 +810,14 @@ def _bake_one(ctx: _Bake, at: dict, index: np.ndarray) -> _Samples:
 _VECTOR_MAPS = ("normal", "object-normal", "bent-normal")
 
 
-def _supersample(ctx: _Bake, r, texel: np.ndarray, n_sub: int):
+def _supersample(ctx: _Bake, r, texel: np.ndarray, n_sub: int, base: int, edge: dict):
     """The maps of ``n_sub`` sub-samples per texel (:func:`bake_transfer`): per covered
-    texel of the centre raster ``r`` (flat indices ``texel``) the filtered values, whether
-    any sample hit, the ray-fail code (0 when every covered sub-sample hit, else the most
-    frequent failure among them, ties to the lower code), the samples averaged, and the
-    pass counts summed. Puts the edge figures in the report."""
+    texel of the centre raster ``r`` (a band of the map; flat indices ``texel`` into it,
+    ``base`` the map index of its first texel) the filtered values, whether any sample hit,
+    the ray-fail code (0 when every covered sub-sample hit, else the most frequent failure
+    among them, ties to the lower code), the samples averaged, and the pass counts summed.
+    Adds the band's chart-edge texels, their coverage and each map's change from the centre
+    sample to ``edge`` (:func:`_edge_figures`)."""
     from bakery.ops import raster, transfer
     from bakery.ops.vectors import unit_vectors
 
@@ -643,17 +832,18 @@ def _supersample(ctx: _Bake, r, texel: np.ndarray, n_sub: int):
         if "ray-fail" in ctx.maps else None
     stats = {"samples": 0, "missed": 0, "passed": 0, "start_hits": 0}
     self_hits: dict = {"ao_self_hit": [], "thickness_self_hit": []}
-    height, width = r.triangle.shape
+    rows, width = r.triangle.shape
     for k, shift in enumerate(subsample_offsets(n_sub)):
         with report.timed("raster"):
-            rk = raster.rasterize(model.uvs, model.faces, width, height, conservative=False,
-                                  shift=shift)
+            rk = raster.rasterize(model.uvs, model.faces, width, r.map_height,
+                                  conservative=False, shift=shift,
+                                  rows=range(r.row0, r.row0 + rows))
         flat = np.flatnonzero(rk.coverage.ravel())
         flat = flat[where[flat] >= 0]        # inside the texel's square: covered by r too
         if ctx.face_group is not None:       # on a low part of a bake group
             flat = flat[ctx.face_group[rk.triangle.ravel()[flat]] >= 0]
         at = where[flat]
-        s = _bake_samples(ctx, rk, flat, flat * n_sub + k)
+        s = _bake_samples(ctx, rk, flat, (flat + base) * n_sub + k)
         del rk
         for key in stats:
             stats[key] += s.stats[key]
@@ -681,8 +871,8 @@ def _supersample(ctx: _Bake, r, texel: np.ndarray, n_sub: int):
     # the texel centre (the one-sample bake) where no sub-sample hit, and at chart edges
     # (some sub-samples covered, not all) for the edge figures; a texel no sub-sample
     # falls in (a chart grazes it) at the point of its triangle nearest its centre
-    edge = (covered > 0) & (covered < n_sub)
-    need = ~some | edge
+    on_edge = (covered > 0) & (covered < n_sub)
+    need = ~some | on_edge
     alone = covered == 0
     if alone.any():
         flat = texel[alone]
@@ -691,10 +881,10 @@ def _supersample(ctx: _Bake, r, texel: np.ndarray, n_sub: int):
             other = (tri >= 0) & (ctx.face_group[np.maximum(tri, 0)] < 0)
             tri[other] = r.triangle.ravel()[flat][other]
             bary[other] = r.bary.reshape(-1, 3)[flat][other]
-        r = raster.Raster(r.triangle.copy(), r.bary.copy(), r.kind)
+        r = replace(r, triangle=r.triangle.copy(), bary=r.bary.copy())
         r.triangle.ravel()[flat] = tri
         r.bary.reshape(-1, 3)[flat] = bary
-    centre = _bake_samples(ctx, r, texel[need], texel[need])
+    centre = _bake_samples(ctx, r, texel[need], texel[need] + base)
     at = np.flatnonzero(need)
     fill = ~some[need]
     for name, vals in centre.values.items():
@@ -716,20 +906,38 @@ def _supersample(ctx: _Bake, r, texel: np.ndarray, n_sub: int):
         elif key in centre.stats:
             stats[key] = centre.stats[key]
     # the change from the one-sample value at chart-edge texels both hit
-    both = edge[need] & centre.hit & some[need]
-    report.counts["edge_texels"] = int(edge.sum())
-    report.figures["edge_coverage_mean"] = float(covered[edge].mean() / n_sub) \
-        if edge.any() else 1.0
+    both = on_edge[need] & centre.hit & some[need]
+    edge["texels"] += int(on_edge.sum())
+    edge["coverage"] += int(covered[on_edge].sum())
+    edge["samples"] = n_sub
     for name in ctx.maps:
         if name not in values or not both.any():
             continue
         a, b = values[name][at[both]], centre.values[name][both]
         if name in _VECTOR_MAPS:
             cos = np.clip(np.einsum("ij,ij->i", a, b), -1.0, 1.0)
-            report.figures[f"{name}_edge_change_deg"] = float(np.degrees(np.arccos(cos)).mean())
+            change = np.degrees(np.arccos(cos))
         else:
-            report.figures[f"{name}_edge_change"] = float(np.abs(a - b).mean())
+            change = np.abs(a - b).mean(axis=1)
+        total, count = edge["changes"].get(name, (0.0, 0))
+        edge["changes"][name] = (total + float(change.sum(dtype=np.float64)),
+                                 count + len(change))
     return values, hit, codes, used, stats
+
+
+def _edge_figures(report: Report, maps: dict, t: _Totals) -> None:
+    """The supersampling figures of the chart-edge texels (some sub-samples covered, not
+    all): their count, mean coverage, and each map's mean change from the one-sample value
+    (degrees for normal maps) where both hit."""
+    edge = t.edge
+    report.counts["edge_texels"] = edge["texels"]
+    report.figures["edge_coverage_mean"] = (edge["coverage"] / (edge["texels"] * edge["samples"])
+                                            if edge["texels"] else 1.0)
+    for name in maps:
+        if name in edge["changes"]:
+            total, count = edge["changes"][name]
+            key = f"{name}_edge_change_deg" if name in _VECTOR_MAPS else f"{name}_edge_change"
+            report.figures[key] = total / count
 
 
 def _check_area(mesh, path) -> None:
@@ -810,41 +1018,62 @@ def _hemisphere(scene, proj, n_high, index, hit, *, rays, distance, offset, seed
                                on_rays=on_rays)
 
 
-def _seam_figures(report, model, width, height, texel, n_high, hit, threshold) -> None:
-    """Texel pairs across the low mesh's UV seams whose object-space normals differ by more
-    than ``threshold`` degrees."""
-    from bakery.ops.meshgeom import weld_by_position
-    from bakery.ops.transfer import seam_samples
+class _SeamPairs:
+    """Texel pairs across the low mesh's UV seams (:func:`bakery.ops.transfer.seam_samples`)
+    and the object-space normals baked at their texels, gathered band by band
+    (:meth:`take`), for the report's seam figures (:meth:`figures`)."""
 
-    pairs, _ = seam_samples(model.uvs, model.faces, weld_by_position(model.positions), width,
-                            height)
-    if not len(pairs):
-        report.counts.update({"seam_pairs": 0, "seam_disagreeing": 0})
-        report.figures["seam_disagree_fraction"] = 0.0
-        return
-    where = np.full(width * height, -1, np.int64)
-    where[texel] = np.arange(len(texel))
-    a, b = where[pairs[:, 0]], where[pairs[:, 1]]
-    ok = (a >= 0) & (b >= 0)
-    a, b = a[ok], b[ok]
-    ok = hit[a] & hit[b]
-    a, b = a[ok], b[ok]
-    cos = np.clip(np.einsum("ij,ij->i", n_high[a], n_high[b]), -1.0, 1.0)
-    bad = int((np.degrees(np.arccos(cos)) > threshold).sum())
-    report.counts.update({"seam_pairs": len(a), "seam_disagreeing": bad})
-    report.figures["seam_disagree_fraction"] = bad / max(len(a), 1)
-    report.settings["seam_threshold_deg"] = threshold
+    def __init__(self, pairs: np.ndarray) -> None:
+        self.pairs = pairs
+        self.texels = np.unique(pairs.ravel())
+        self.normals = np.zeros((len(self.texels), 3), np.float32)
+        self.hit = np.zeros(len(self.texels), bool)
+
+    @classmethod
+    def of(cls, model, width: int, height: int) -> _SeamPairs:
+        from bakery.ops.meshgeom import weld_by_position
+        from bakery.ops.transfer import seam_samples
+
+        pairs, _ = seam_samples(model.uvs, model.faces, weld_by_position(model.positions),
+                                width, height)
+        return cls(np.asarray(pairs, np.int64).reshape(-1, 2))
+
+    def take(self, texel: np.ndarray, n_high: np.ndarray, hit: np.ndarray) -> None:
+        """Keep the normals ``n_high`` and hits of the baked ``texel`` (map indices,
+        ascending) that are seam-pair texels."""
+        if not len(self.texels) or not len(texel):
+            return
+        at = np.minimum(np.searchsorted(texel, self.texels), len(texel) - 1)
+        mine = texel[at] == self.texels
+        self.normals[mine] = n_high[at[mine]]
+        self.hit[mine] = hit[at[mine]]
+
+    def figures(self, report: Report, threshold: float) -> None:
+        """Pairs both of whose texels hit, and those whose object-space normals differ by
+        more than ``threshold`` degrees."""
+        if not len(self.pairs):
+            report.counts.update({"seam_pairs": 0, "seam_disagreeing": 0})
+            report.figures["seam_disagree_fraction"] = 0.0
+            return
+        a, b = (np.searchsorted(self.texels, self.pairs[:, i]) for i in (0, 1))
+        ok = self.hit[a] & self.hit[b]
+        a, b = a[ok], b[ok]
+        cos = np.clip(np.einsum("ij,ij->i", self.normals[a], self.normals[b]), -1.0, 1.0)
+        bad = int((np.degrees(np.arccos(cos)) > threshold).sum())
+        report.counts.update({"seam_pairs": len(a), "seam_disagreeing": bad})
+        report.figures["seam_disagree_fraction"] = bad / max(len(a), 1)
+        report.settings["seam_threshold_deg"] = threshold
 
 
-def _seam_margins(report, params, model, cov):
-    """For ``--margin-mode adjacent``: the low mesh's chart boundary on the map
-    (:mod:`bakery.ops.seams`); None for ``extend``."""
+def _seam_margins(report, params, model, shape):
+    """For ``--margin-mode adjacent``: the low mesh's chart boundary on the map of ``shape``
+    (rows, columns; :mod:`bakery.ops.seams`); None for ``extend``."""
     if params.margin_mode != "adjacent" or params.padding == 0:
         return None
     from bakery.ops.meshgeom import weld_by_position
     from bakery.ops.seams import boundary_edges, check_work
 
-    height, width = cov.shape
+    height, width = shape
     with report.timed("margins"):
         bound = boundary_edges(model.uvs, model.faces, weld_by_position(model.positions),
                                width, height)
@@ -854,17 +1083,10 @@ def _seam_margins(report, params, model, cov):
     return bound
 
 
-def _image(values: np.ndarray, texel: np.ndarray, shape, background) -> np.ndarray:
-    img = np.empty((shape[0] * shape[1], values.shape[1]), np.float32)
-    img[:] = background
-    img[texel] = values
-    return img.reshape(shape[0], shape[1], values.shape[1])
-
-
-def _write_map(report: Report, name: str, path: Path, vals: np.ndarray, texel, cov,
-               params, *, axes, ranges, box, colour_tag: str = "data", margins=None) -> None:
-    """Write one map from its per-texel values (tangent-space maps already in tangent
-    space): padded (not the ray-fail map; across seams given ``margins``, the chart
+def _write_map(report: Report, name: str, path: Path, img: np.ndarray, cov, params, *,
+               axes, ranges, box, colour_tag: str = "data", margins=None) -> None:
+    """Write one map from its image ``img`` (:func:`_background` where ``cov`` is False;
+    tangent-space maps already in tangent space; padded and encoded in place): padded (not the ray-fail map; across seams given ``margins``, the chart
     boundary), encoded, its error as stored reported. With ``mips`` its mip chain too, made
     from the padded map as written (:func:`bakery.bakes.mips.write_map_chain`: normals as
     normals, the texture as colour, sRGB in linear light, the rest as data); the ray-fail
@@ -873,10 +1095,9 @@ def _write_map(report: Report, name: str, path: Path, vals: np.ndarray, texel, c
     from bakery.ops.padding import pad
     from bakery.ops.quantise import quantise_unsigned
     from bakery.ops.seams import adjacent_margins
-    from bakery.ops.transfer import RAY_BACKGROUND, RAY_FAIL_SCALE
 
     def pad_map(img, unit):
-        img, filled = pad(img, cov, padding)
+        img, filled = pad(img, cov, padding, in_place=True)
         if margins is not None:
             with report.timed("margins"):
                 adjacent_margins(img, cov, filled, margins, padding, unit=unit)
@@ -887,7 +1108,6 @@ def _write_map(report: Report, name: str, path: Path, vals: np.ndarray, texel, c
     d = images.resolve_depth(path, depth if _depth_fits(path, depth) else None)
     integer = d in ("uint8", "uint16")
     if name == "ray-fail":           # each texel's own code: no padding
-        img = _image(vals, texel, shape, RAY_BACKGROUND / RAY_FAIL_SCALE)
         report.add_write(images.write_image(path, img, depth=d, compression=compression,
                                             colorspace="data", alpha=False))
         if params.mips:
@@ -896,7 +1116,6 @@ def _write_map(report: Report, name: str, path: Path, vals: np.ndarray, texel, c
             path, img, np.ones(shape, bool), d, compression)
         return
     if TRANSFER_MAPS[name] in ("normal", "object-normal"):
-        img = _image(vals, texel, shape, (0.0, 0.0, 1.0))
         if name == "object-normal":
             img = objectspace.swizzle(img, axes)
         elif params.green == "directx":
@@ -919,7 +1138,6 @@ def _write_map(report: Report, name: str, path: Path, vals: np.ndarray, texel, c
         report.figures.update({f"{name}_{k}": v for k, v in sub.figures.items()})
         report.warnings.extend(sub.warnings)
         return
-    img = _image(vals, texel, shape, 0.0)
     img, filled = pad_map(img, False)
     img[~filled] = 0.0
     if integer:
@@ -1035,15 +1253,24 @@ def _match_groups(match, model, hi, low, high):
     return face_groups(model.triangle_part, matched)
 
 
-def _grouped_texels(report: Report, match, model, hi, r, texel, face_group, group_sets, low,
-                    high):
-    """The covered texels of matched low parts, the coverage without the others (their
-    texels are background), and the groups, unmatched parts and texel counts reported."""
+def _check_some_group(model, hi, face_group, low, high) -> None:
+    """Refuse bake groups none of whose low parts matched a high part, naming the parts."""
+    present, first = np.unique(model.triangle_part, return_index=True)
+    if (face_group[first] >= 0).any():
+        return
+    raise BakeError(f"no low part of {low} matched a high part of {high} "
+                    f"({named('match')})",
+                    hint=f"the low parts: {_listed([model.parts[i].name for i in present])}"
+                         f"; the high parts: "
+                         f"{_listed([hi.parts[j].name for j in np.unique(hi.triangle_part)])}")
+
+
+def _group_report(report: Report, match, model, hi, face_group, group_sets, t: _Totals,
+                  low, high) -> None:
+    """The bake groups, unmatched parts and texel counts (``t``: each low part's covered
+    texels, the texels of unmatched parts) in the report; unmatched parts warned of."""
     from bakery.ops.groups import describe, parse_match
 
-    part_of = model.triangle_part[r.triangle.ravel()[texel]]
-    ingroup = face_group[r.triangle.ravel()[texel]] >= 0
-    texels_of = np.bincount(part_of, minlength=len(model.parts))
     present, first = np.unique(model.triangle_part, return_index=True)
     groups, unmatched = [], []
     grouped_high = set()
@@ -1055,13 +1282,13 @@ def _grouped_texels(report: Report, match, model, hi, r, texel, face_group, grou
             continue
         grouped_high.update(group_sets[k])
         groups.append(f"{name} <- {', '.join(hi.parts[j].name for j in group_sets[k])}: "
-                      f"{int(texels_of[i])} texels")
+                      f"{int(t.texels_of[i])} texels")
     lonely = [hi.parts[j].name for j in np.unique(hi.triangle_part)
               if int(j) not in grouped_high]
     report.settings["match"] = describe(parse_match(match))
     report.settings["bake_groups"] = groups
     report.counts.update({"bake_groups": len(groups), "unmatched_low_parts": len(unmatched),
-                          "unmatched_low_texels": int((~ingroup).sum()),
+                          "unmatched_low_texels": t.ungrouped,
                           "unmatched_high_parts": len(lonely)})
     if unmatched:
         report.warnings.append(f"{low}: {len(unmatched)} low parts matched by no high part, "
@@ -1069,19 +1296,6 @@ def _grouped_texels(report: Report, match, model, hi, r, texel, face_group, grou
     if lonely:
         report.warnings.append(f"{high}: {len(lonely)} high parts no low part takes rays "
                                f"from: {_listed(lonely)}")
-    if not groups:
-        raise BakeError(f"no low part of {low} matched a high part of {high} "
-                        f"({named('match')})",
-                        hint=f"the low parts: {_listed([model.parts[i].name for i in present])}"
-                             f"; the high parts: "
-                             f"{_listed([hi.parts[j].name for j in np.unique(hi.triangle_part)])}")
-    cov = r.coverage.copy()
-    cov.ravel()[texel[~ingroup]] = False
-    texel = texel[ingroup]
-    if not len(texel):
-        raise BakeError(f"{low}: the matched low parts cover no texel of the map",
-                        hint="check their UVs (they should lie in the unit square)")
-    return texel, cov
 
 
 def _listed(names: list, most: int = 12) -> str:

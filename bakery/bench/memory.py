@@ -5,7 +5,10 @@ by its own resource usage (``wait4``: the child's peak resident set):
 * cubemap: a ``size`` x ``size / 2`` half-float EXR panorama to six ``size / 4`` faces in
   half EXR (per source texel);
 * object-space: a ``size``^2 object-space map of a 99,904-triangle sphere's own normals,
-  8-bit PNG (per output texel).
+  8-bit PNG (per output texel);
+* transfer: a ``size``^2 8-bit PNG normal map baked from the demo pebble's high mesh
+  (``recipes/demo/pebble_high.ply``, 20,480 triangles) onto the pebble (per output texel;
+  the row is left out where the checkout's ``recipes/demo`` is absent).
 
 Also the bare interpreter's peak (``python -c "import numpy, OpenImageIO"``), the floor
 every command starts from.
@@ -21,6 +24,9 @@ import numpy as np
 
 from bakery.bench.common import measure_child, write_json
 from bakery.bench.mesh import uv_sphere
+
+#: The demo's meshes in a checkout (the transfer row's inputs).
+DEMO = Path(__file__).resolve().parents[2] / "recipes" / "demo"
 
 
 def _inputs(folder: Path, size: int) -> dict:
@@ -64,8 +70,13 @@ def run(sizes=(2048, 8192), progress=None) -> dict:
                  exe + ["normal", "--space", "object", "--mesh", str(files["mesh"]), "-o",
                         str(folder / "o.png"), "--size", str(size), "-q"]),
             ]
+            if (DEMO / "pebble_high.ply").is_file():
+                cases.append(("transfer", size * size,
+                              exe + ["transfer", str(DEMO / "pebble.obj"),
+                                     str(DEMO / "pebble_high.ply"), "-o", str(folder / "t.png"),
+                                     "--size", str(size), "-q"]))
             for name, texels, cmd in cases:
-                if name == "object-space":
+                if name in ("object-space", "transfer"):
                     measure_child(cmd[:-3] + ["--size", "64", "-q"])   # numba's cache, once
                 r = measure_child(cmd)
                 r.update({"bake": name, "size": size, "texels": texels,
@@ -83,7 +94,8 @@ def render(result: dict) -> str:
     for r in result["rows"]:
         lines.append(f"{r['bake']:<14}{r['size']:>6}{r['peak_mib']:>10.0f}"
                      f"{r['bytes_per_texel']:>13.1f}{r['wall_s']:>8.1f}")
-    lines.append("normal and object-space: per output texel; cubemap: per source texel")
+    lines.append("normal, object-space and transfer: per output texel; cubemap: per source "
+                 "texel")
     return "\n".join(lines)
 
 
@@ -91,7 +103,7 @@ def plot(result: dict, path: str) -> bool:
     from bakery.bench.common import axes_plot
 
     def draw(ax):
-        for bake in ("normal", "cubemap", "object-space"):
+        for bake in ("normal", "cubemap", "object-space", "transfer"):
             rs = [r for r in result["rows"] if r["bake"] == bake]
             ax.plot([r["size"] for r in rs], [r["bytes_per_texel"] for r in rs], "o-",
                     label=bake)

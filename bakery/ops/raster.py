@@ -52,11 +52,16 @@ COVER_NONE, COVER_CONSERVATIVE, COVER_CENTRE = 0, 1, 2
 
 @dataclass
 class Raster:
-    """The triangle (-1: background) and barycentrics of every texel of a W x H map."""
+    """The triangle (-1: background) and barycentrics of every texel of a W x H map, or of
+    the band of its rows ``row0 .. row0 + H - 1`` of a map ``map_height`` rows high."""
 
     triangle: np.ndarray      # (H, W) int32
     bary: np.ndarray          # (H, W, 3) float32
     kind: np.ndarray          # (H, W) int8: 0 none, 1 conservative only, 2 centre inside
+    #: the map row of this raster's first row (0: the whole map, or its top band)
+    row0: int = 0
+    #: the rows of the whole map (None: this raster's own)
+    map_height: int | None = None
 
     @property
     def coverage(self) -> np.ndarray:
@@ -139,17 +144,20 @@ def kernel_coords(uvs: np.ndarray, faces: np.ndarray, width: int, height: int) -
 
 def rasterize(uvs: np.ndarray, faces: np.ndarray, width: int, height: int, *,
               conservative: bool = True, source: str | None = None,
-              shift: tuple[float, float] = (0.0, 0.0)) -> Raster:
+              shift: tuple[float, float] = (0.0, 0.0), rows: range | None = None) -> Raster:
     """Rasterise the UV triangles ``uvs[faces]`` into a ``width x height`` map; a layout
     beyond the work bound is refused first (see the module docstring), naming ``source``.
+    With ``rows`` only those rows of the map (a band, for bakes made a band at a time):
+    every texel of the band gets what the whole map's raster holds there.
 
     ``shift`` ``(dx, dy)`` (pixels, x to the right, y down the image, each within half a
     texel) moves the point tested in every texel from its centre to
     ``(x + 0.5 + dx, y + 0.5 + dy)``: a sub-sample of each texel (supersampling); the
     barycentrics are those of that point."""
-    tri = np.full((height, width), -1, np.int32)
-    bary = np.zeros((height, width, 3), np.float32)
-    kind = np.zeros((height, width), np.int8)
+    rows = range(height) if rows is None else rows
+    tri = np.full((len(rows), width), -1, np.int32)
+    bary = np.zeros((len(rows), width, 3), np.float32)
+    kind = np.zeros((len(rows), width), np.int8)
     p = kernel_coords(uvs, faces, width, height)
     if shift != (0.0, 0.0):
         far = p == _OUTSIDE
@@ -160,13 +168,13 @@ def rasterize(uvs: np.ndarray, faces: np.ndarray, width: int, height: int, *,
 
     RASTER_KERNELS.compile_kernels()
 
-    def band(rows: range) -> None:
-        r0, r1 = rows.start, rows.stop
+    def band(block: range) -> None:
+        r0, r1 = block.start, block.stop
         raster_kernel(p, width, height, conservative, tri[r0:r1], bary[r0:r1],
-                      kind[r0:r1], r0)
+                      kind[r0:r1], rows.start + r0)
 
-    run_blocks(band, row_bands(height))
-    return Raster(tri, bary, kind)
+    run_blocks(band, row_bands(len(rows)))
+    return Raster(tri, bary, kind, rows.start, height)
 
 
 #: Rows per band the raster and texel kernels work on at a time (bands run on the cores).
@@ -289,7 +297,8 @@ def texel_values(raster: Raster, corner_values: np.ndarray, mode: str, channels:
 
 def nearest_points(raster: Raster, uvs: np.ndarray, faces: np.ndarray,
                    flat: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """For the texels ``flat`` (flat indices ``y W + x`` of the raster's map): the triangle
+    """For the texels ``flat`` (flat indices ``y W + x`` into the raster, ``y`` counted from
+    its first row, :attr:`Raster.row0` of the map): the triangle
     ``(M,)`` int32 and barycentrics ``(M, 3)`` float32 of the point nearest (in pixels) to
     the texel's centre among the triangles of the texel and its eight neighbours in
     ``raster`` (-1 and 0 where none has one): the centre itself when it lies inside one,
@@ -297,8 +306,9 @@ def nearest_points(raster: Raster, uvs: np.ndarray, faces: np.ndarray,
     rule's clamped weights (whose triangle may only graze the texel's square) for a texel
     a chart barely covers: supersampling's texels that no sub-sample falls in."""
     height, width = raster.triangle.shape
+    map_height = raster.map_height or height
     y, x = np.divmod(np.asarray(flat, np.int64), width)
-    centre = np.stack([x + 0.5, y + 0.5], 1).astype(np.float64)
+    centre = np.stack([x + 0.5, y + raster.row0 + 0.5], 1).astype(np.float64)
     best = np.full(len(flat), np.inf)
     tri_out = np.full(len(flat), -1, np.int32)
     out = np.zeros((len(flat), 3))
@@ -314,7 +324,7 @@ def nearest_points(raster: Raster, uvs: np.ndarray, faces: np.ndarray,
             if not ok.any():
                 continue
             dist, w = _nearest_on_triangles(
-                _pixel_coords(uvs, faces[cand[ok]], width, height), centre[ok])
+                _pixel_coords(uvs, faces[cand[ok]], width, map_height), centre[ok])
             rows = np.flatnonzero(ok)
             take = dist < best[rows]
             rows = rows[take]
