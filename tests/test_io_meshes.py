@@ -336,3 +336,78 @@ def test_gltf_and_obj_sizes_are_refused_against_the_mesh_budget(tmp_path, monkey
 
     with pytest.raises(UsageError, match="BAKERY_MAX_MESH_ELEMENTS"):
         load_mesh(tmp_path / "q.obj")
+
+
+_MATERIAL_OBJ = """\
+v 0 0 0
+v 1 0 0
+v 1 1 0
+v 0 1 0
+v 2 0 0
+v 2 1 0
+v 1.5 1.5 0
+vt 0 0
+vt 1 0
+vt 1 1
+vt 0 1
+f 1/1 2/2 3/3
+usemtl paint
+f 1/1 2/2 3/3 4/4
+usemtl
+o lid
+f 1 2 3
+usemtl rubber
+f 2 5 6 7 3
+o body
+usemtl paint
+f 1/1 2/2 3/3
+"""
+
+
+def test_obj_usemtl_materials_follow_each_face_through_triangulation(tmp_path):
+    from types import SimpleNamespace
+
+    from bakery.bakes.common import mesh_with_uvs
+    from bakery.io.meshes import subset
+    from bakery.report import Report
+
+    (tmp_path / "m.obj").write_text(_MATERIAL_OBJ)
+    m = load_mesh(tmp_path / "m.obj")
+    # a triangle before any usemtl (none), the quad's two halves, a triangle after a bare
+    # usemtl (none), the pentagon's fan of three, a triangle of the first name again
+    assert m.materials == ["paint", "rubber"]
+    assert m.triangle_material.tolist() == [-1, 0, 0, -1, 1, 1, 1, 0]
+    assert m.triangle_part.tolist() == [0, 0, 0, 1, 1, 1, 1, 2]
+    s = subset(m, m.triangle_material == 1)
+    assert s.materials == ["paint", "rubber"] and s.triangle_material.tolist() == [1, 1, 1]
+    # the part without UVs (lid) is unwrapped on its own and appended: its materials follow
+    params = SimpleNamespace(part=None, if_no_uvs="unwrap", uv_set=0)
+    both = mesh_with_uvs(tmp_path / "m.obj", params, report=Report("t"))
+    assert both.materials == ["paint", "rubber"]
+    assert both.triangle_material.tolist() == [-1, 0, 0, 0, -1, 1, 1, 1]
+    # no usemtl naming a face: no materials
+    (tmp_path / "n.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\nusemtl late\n")
+    n = load_mesh(tmp_path / "n.obj")
+    assert n.materials is None and n.triangle_material is None
+
+
+def test_gltf_primitive_materials_are_kept_by_name(tmp_path):
+    def edit(doc):
+        prim = doc["meshes"][0]["primitives"][0]
+        doc["materials"] = [{"name": "steel"}, {}]
+        doc["meshes"][0]["primitives"] = [dict(prim, material=1), dict(prim),
+                                          dict(prim, material=0)]
+        doc["meshes"].append({"primitives": [dict(prim, material=0)]})
+        doc["nodes"].append({"mesh": 1, "name": "second"})
+        doc["scenes"][0]["nodes"] = [0, 1]
+
+    m = load_mesh(_triangle_gltf(tmp_path, edit=edit))
+    assert [p.name for p in m.parts] == ["node 0.0", "node 0.1", "node 0.2", "second"]
+    # unnamed: "material <index>"; a primitive without a material has none
+    assert m.materials == ["material 1", "steel"]
+    assert m.triangle_material.tolist() == [0, -1, 1, 1]
+    plain = load_mesh(_triangle_gltf(tmp_path, name="plain.gltf"))
+    assert plain.materials is None and plain.triangle_material is None
+    with pytest.raises(InputError, match="material is 2, and the file has 2 materials"):
+        load_mesh(_triangle_gltf(tmp_path, edit=lambda d: (
+            edit(d), d["meshes"][1]["primitives"][0].update(material=2))))

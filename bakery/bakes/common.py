@@ -293,11 +293,13 @@ def unwrapped(mesh, options, report: Report, source):
         report.warnings.append(f"xatlas made {res.stats['atlases']} atlases; only the first is "
                                "used: raise the resolution or lower texels_per_unit")
     normals = mesh.normals[res.vertex_map] if mesh.normals is not None else None
-    part = None
-    if mesh.triangle_part is not None and len(res.faces) == mesh.n_faces:
-        part = mesh.triangle_part      # xatlas keeps the faces in their order
+    part = material = None
+    if len(res.faces) == mesh.n_faces:       # xatlas keeps the faces in their order
+        part, material = mesh.triangle_part, mesh.triangle_material
     return Mesh(mesh.positions[res.vertex_map], res.faces, res.uvs, normals, mesh.name,
-                dict(mesh.counts), triangle_part=part, parts=list(mesh.parts))
+                dict(mesh.counts), triangle_part=part, parts=list(mesh.parts),
+                materials=None if material is None else list(mesh.materials),
+                triangle_material=material)
 
 
 #: About how long a first compile of each kernel group takes on 2 cores (the demo's mesh

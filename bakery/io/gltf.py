@@ -3,7 +3,8 @@
 Reading (``.glb`` and ``.gltf`` with embedded or side-by-side buffers): the default
 scene's node tree with each node's ``matrix`` or translation/rotation/scale, every
 triangle primitive (modes 4, 5, 6; points and lines are skipped) as one part named after
-its node (else its mesh), ``POSITION``, ``NORMAL``, ``TEXCOORD_n`` and ``COLOR_0`` (its
+its node (else its mesh) with its ``material``'s name (``material <index>`` when unnamed;
+none when the primitive names no material), ``POSITION``, ``NORMAL``, ``TEXCOORD_n`` and ``COLOR_0`` (its
 RGB, linear as glTF defines it; VEC3 or VEC4) accessors of any component type (normalised
 integers included), strided views and sparse accessors. UVs
 are flipped to bakery's bottom-left origin (``v = 1 - v_gltf``). Files that need an
@@ -125,6 +126,7 @@ class GltfPart:
     tangents: np.ndarray | None = None   # (V, 4) TANGENT as stored (w the sign)
     mesh_name: str = ""              # the glTF mesh's own name (a part answers to both)
     colours: np.ndarray | None = None    # (V, 3) COLOR_0's RGB as stored (linear), float64
+    material: str | None = None      # its material's name ("material <index>" when unnamed)
 
 
 _COMPONENTS = {5120: np.int8, 5121: np.uint8, 5122: np.int16, 5123: np.uint16,
@@ -270,6 +272,7 @@ def read_gltf(path: Path) -> list[GltfPart]:
     for item in plan:
         part = reader.primitive(item)
         part.mesh_name = item["mesh_name"]
+        part.material = item["material"]
         parts.append(part)
     return parts
 
@@ -463,8 +466,13 @@ class _Reader:
             layouts["indices"] = self.layout(prim["indices"], "indices", name)
             n_idx = layouts["indices"].count
         triangles = n_idx // 3 if mode == 4 else max(n_idx - 2, 0)
+        material = None
+        if "material" in prim:
+            index, mat = self.item("materials", prim["material"], f"part {name}: material")
+            material = str(mat.get("name") or f"material {index}")
         return {"name": name, "mesh_name": mesh_name, "mode": mode, "world": world,
-                "layouts": layouts, "vertices": n_vert, "triangles": triangles}
+                "layouts": layouts, "vertices": n_vert, "triangles": triangles,
+                "material": material}
 
     def layout(self, ref, role: str, part: str) -> _Layout:
         """Accessor ``ref`` as used for ``role``, every field checked (glTF 2.0 section

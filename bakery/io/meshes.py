@@ -16,7 +16,10 @@ Conventions (docs/conventions.md sections 1 and 4):
   and are triangles. Files with no faces (empty, points or lines only) are refused.
 * Parts (OBJ ``o``/``g``, glTF nodes) are kept apart in ``Mesh.parts``, each saying
   whether it has UVs and normals: a file where only some parts have UVs keeps them
-  (the bake decides what happens to the others). Scenes are flattened with their node
+  (the bake decides what happens to the others). Each triangle's material is kept by
+  name (``Mesh.materials``, ``Mesh.triangle_material``): OBJ ``usemtl``, glTF a
+  primitive's ``material`` (its name, else ``material <index>``); PLY, STL and OFF carry
+  none. Scenes are flattened with their node
   transforms (normals through the inverse transpose).
 * Normals are normalised; those that were not unit length are counted
   (``normals_renormalised``), NaN or zero ones dropped and recomputed (``normals_invalid``).
@@ -106,6 +109,9 @@ class Mesh:
     ``triangle_corners`` ``(F, 3)`` the polygon corner slot ``4 p + k`` of each
     triangle corner; None means the triangles are the polygons. ``triangle_part``
     ``(F,)`` indexes ``parts``. ``colours``: the file's vertex colours (PLY, glTF), linear.
+    ``triangle_material`` ``(F,)`` int64 indexes ``materials`` (distinct names, in order of
+    first use), -1 for a triangle the file gives no material; both None when no triangle
+    has one.
     """
 
     positions: np.ndarray
@@ -124,6 +130,8 @@ class Mesh:
     #: ``colour_source`` says what the file held
     colours: np.ndarray | None = None
     colour_source: str = ""
+    materials: list | None = None
+    triangle_material: np.ndarray | None = None
 
     @property
     def n_vertices(self) -> int:
@@ -287,6 +295,7 @@ def _load_gltf(path: Path, uv_set: int) -> Mesh:
                          hint=f"its UV sets are: {', '.join(map(str, sets)) or 'none'}")
     offset = 0
     positions, faces, uvs, normals, part_of, infos, missing = [], [], [], [], [], [], []
+    material_of, materials = [], {}
     any_uv = any(uv_set in p.uvs for p in parts)
     any_n = any(p.normals is not None for p in parts)
     for index, part in enumerate(parts):
@@ -294,6 +303,9 @@ def _load_gltf(path: Path, uv_set: int) -> Mesh:
         positions.append(part.positions)
         faces.append(part.faces + offset)
         part_of.append(np.full(len(part.faces), index, np.int64))
+        material_of.append(np.full(len(part.faces), -1 if part.material is None else
+                                   materials.setdefault(part.material, len(materials)),
+                                   np.int64))
         if any_uv:
             uvs.append(part.uvs.get(uv_set, np.zeros((n_vert, 2))))
         if any_n:
@@ -306,6 +318,8 @@ def _load_gltf(path: Path, uv_set: int) -> Mesh:
                 np.concatenate(uvs) if any_uv else None,
                 np.concatenate(normals) if any_n else None, path.stem,
                 triangle_part=np.concatenate(part_of), parts=infos)
+    if materials:
+        mesh.materials, mesh.triangle_material = list(materials), np.concatenate(material_of)
     if any(p.colours is not None for p in parts):
         colours = np.concatenate([p.colours if p.colours is not None else
                                   np.zeros((len(p.positions), 3)) for p in parts])
@@ -378,6 +392,10 @@ def _load_obj(path: Path) -> Mesh:
         normals = data.normals[np.maximum(unique[:, 2], 0)]
     mesh = Mesh(positions, faces, uvs, normals, path.stem, counts, polygons, tri_slots,
                 face_part[tri_face], infos)
+    if data.material_names:
+        # every triangle of a face (a quad's two, an n-gon's fan) takes the face's material
+        mesh.materials = list(data.material_names)
+        mesh.triangle_material = data.face_material[tri_face]
     if data.colours is not None:       # "v x y z r g b": sRGB-encoded, as MeshLab writes
         from bakery.ops.color import srgb_to_linear
 
@@ -528,7 +546,8 @@ def save_mesh(path: str | os.PathLike, mesh: Mesh) -> str:
 
 def subset(mesh: Mesh, keep: np.ndarray) -> Mesh:
     """The triangles ``keep`` (a boolean mask) of ``mesh`` with the vertices they use and
-    their polygons (a quad is kept when either half is); parts keep their indices."""
+    their polygons (a quad is kept when either half is); parts and materials keep their
+    indices."""
     keep = np.asarray(keep, bool)
     faces = mesh.faces[keep]
     used = np.zeros(mesh.n_vertices, bool)
@@ -550,11 +569,14 @@ def subset(mesh: Mesh, keep: np.ndarray) -> Mesh:
                 dict(mesh.counts), polygons, corners,
                 None if mesh.triangle_part is None else mesh.triangle_part[keep],
                 list(mesh.parts), None if mesh.colours is None else mesh.colours[used],
-                mesh.colour_source)
+                mesh.colour_source,
+                None if mesh.materials is None else list(mesh.materials),
+                None if mesh.triangle_material is None else mesh.triangle_material[keep])
 
 
 def combine(a: Mesh, b: Mesh) -> Mesh:
-    """``a`` then ``b`` as one mesh (both with UVs; normals kept where both have them)."""
+    """``a`` then ``b`` as one mesh (both with UVs; normals kept where both have them;
+    materials by name: ``a``'s then those of ``b`` it lacks, -1 where a mesh has none)."""
     def polys(m):
         if m.polygons is not None:
             return m.polygons, m.triangle_corners
@@ -570,11 +592,24 @@ def combine(a: Mesh, b: Mesh) -> Mesh:
     part = None
     if a.triangle_part is not None and b.triangle_part is not None:
         part = np.concatenate([a.triangle_part, b.triangle_part])
+    materials = material = None
+    if a.materials is not None or b.materials is not None:
+        materials = list(a.materials or [])
+        for name in b.materials or []:
+            if name not in materials:
+                materials.append(name)
+        def mine(m):
+            if m.materials is None:
+                return np.full(m.n_faces, -1, np.int64)
+            table = np.array([materials.index(n) for n in m.materials] + [-1], np.int64)
+            return table[m.triangle_material]       # -1 picks the last entry: -1
+        material = np.concatenate([mine(a), mine(b)])
     return Mesh(np.concatenate([a.positions, b.positions]),
                 np.concatenate([a.faces, b.faces + off]),
                 np.concatenate([a.uvs, b.uvs]), normals, a.name, {**b.counts, **a.counts},
                 np.concatenate([pa, np.where(pb >= 0, pb + off, -1)]),
-                np.concatenate([ca, cb + 4 * len(pa)]), part, list(a.parts))
+                np.concatenate([ca, cb + 4 * len(pa)]), part, list(a.parts),
+                materials=materials, triangle_material=material)
 
 
 def select_parts(mesh: Mesh, pattern: str, source: str) -> Mesh:

@@ -5,11 +5,13 @@ trimesh triangulates quads on load, and MikkTSpace takes quads whole (a quad's t
 share their frames). It reads ``v`` (x y z, a fourth weight or vertex colours ignored),
 ``vt`` (u v, a third coordinate ignored), ``vn``, ``f`` with ``v``, ``v/vt``, ``v//vn`` or
 ``v/vt/vn`` corners (negative indices count back from the last element read), and ``o`` /
-``g`` names, which start a new part. Lines of other kinds (``usemtl``, ``s``, ``l``, ``p``,
-comments) are skipped.
+``g`` names, which start a new part, and ``usemtl`` names, the material of the faces after
+them (until the next ``usemtl``; faces before the first have none, as do those after a
+``usemtl`` without a name). Lines of other kinds (``mtllib``, ``s``, ``l``, ``p``, comments)
+are skipped.
 
 Output: per corner of each face, its position, UV and normal indices (0-based; -1 where
-the file gives none), the face sizes and each face's part. Indices are 64-bit: one beyond
+the file gives none), the face sizes, each face's part and each face's material. Indices are 64-bit: one beyond
 +-2^63 is refused as damaged, as is one beyond the elements the file has.
 """
 
@@ -35,6 +37,10 @@ class ObjData:
     face_part: np.ndarray      # (P,) part index of each face
     part_names: list
     colours: np.ndarray | None = None   # (Vp, 3) float64 "v x y z r g b" colours, as written
+    #: (P,) index into ``material_names`` of each face's ``usemtl`` material, -1 for none;
+    #: None when the file has no ``usemtl`` line
+    face_material: np.ndarray | None = None
+    material_names: list | None = None
 
 
 def _numbers(text: str, dtype, count: int) -> np.ndarray:
@@ -79,6 +85,7 @@ def _floats(rows: list, width: int, kind: str) -> np.ndarray:
 _LINE = {kind: re.compile(rf"\n{kind}[ \t]+([^\n]*)") for kind in ("v", "vt", "vn", "f")}
 _PART = re.compile(r"^[og](?:[ \t]+([^\n]*))?$", re.MULTILINE)
 _ANY_PART = re.compile(r"\n[og][ \t\n]")
+_MATERIAL = re.compile(r"\nusemtl(?:[ \t]+([^\n]*))?(?=\n|$)")
 
 
 def read_obj(data: bytes, check_size=None) -> ObjData:
@@ -98,7 +105,8 @@ def read_obj(data: bytes, check_size=None) -> ObjData:
     uvs = _floats(vt_rows, 2, "vt")
     normals = _floats(vn_rows, 3, "vn")
     has_parts = _ANY_PART.search(text) is not None
-    if has_parts:
+    has_materials = _MATERIAL.search(text) is not None
+    if has_parts or has_materials:
         face_matches = list(_LINE["f"].finditer(text))
         f_rows = [m.group(1) for m in face_matches]
         starts = np.array([m.start() for m in face_matches], np.int64)
@@ -115,6 +123,9 @@ def read_obj(data: bytes, check_size=None) -> ObjData:
         part_names, face_part = _parts(text, starts)
     else:
         part_names, face_part = [""], np.zeros(len(f_rows), np.int64)
+    material_names = face_material = None
+    if has_materials:
+        material_names, face_material = _materials(text, starts)
     if len(corners) and corners.min() < 0:
         if starts is None:
             starts = np.array([m.start() for m in _LINE["f"].finditer(text)], np.int64)
@@ -129,7 +140,8 @@ def read_obj(data: bytes, check_size=None) -> ObjData:
         if len(col) and (col.max() >= limit or col.min() < -1 or (k == 0 and col.min() < 0)):
             worst = int(col.max()) + 1 if col.max() >= limit else int(col.min()) + 1
             raise ObjError(f"a face refers to {kind} {worst} of the {limit} the file has")
-    return ObjData(positions, uvs, normals, corners, sizes, face_part, part_names, colours)
+    return ObjData(positions, uvs, normals, corners, sizes, face_part, part_names, colours,
+                   face_material, material_names)
 
 
 def _vertex_colours(v_rows: list) -> np.ndarray | None:
@@ -174,6 +186,21 @@ def _parts(text: str, face_starts: np.ndarray) -> tuple[list, np.ndarray]:
     section = np.searchsorted(where, face_starts, side="right") - 1
     used, face_part = np.unique(section, return_inverse=True)
     return [names[i] for i in used], face_part.astype(np.int64)
+
+
+def _materials(text: str, face_starts: np.ndarray) -> tuple[list, np.ndarray]:
+    """The ``usemtl`` names faces use (in order of first use) and each face's index into
+    them, -1 for a face before the first ``usemtl`` or after one without a name."""
+    marks = [(m.start(), (m.group(1) or "").strip()) for m in _MATERIAL.finditer(text)]
+    names = [""] + [n for _, n in marks]
+    where = np.array([-1] + [p for p, _ in marks], np.int64)
+    section = np.searchsorted(where, face_starts, side="right") - 1
+    used: dict = {}
+    table = np.full(len(names), -1, np.int64)
+    for k in np.unique(section):    # ascending: the sections in file order, as the faces
+        if names[k]:
+            table[k] = used.setdefault(names[k], len(used))
+    return list(used), table[section]
 
 
 def _corner_indices(tokens: list) -> np.ndarray:
