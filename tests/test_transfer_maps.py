@@ -96,6 +96,39 @@ def test_id_map_colours_each_high_part_by_its_name_misses_black(tmp_path, run_cl
                                atol=1e-6)
 
 
+def test_id_map_by_material_colours_each_usemtl_name(tmp_path, run_cli):
+    (tmp_path / "low.obj").write_text(_quad_obj([("low", 0.0, 1.0, 0.0)], uvs=True))
+    # one high part: a quad of material "paint" left of x = 0.5, a pentagon (fanned into
+    # three triangles) of "rubber" right of it
+    (tmp_path / "high.obj").write_text(
+        "v -0.1 -0.1 0.05\nv 0.5 -0.1 0.05\nv 0.5 1.1 0.05\nv -0.1 1.1 0.05\n"
+        "v 1.1 -0.1 0.05\nv 1.1 1.1 0.05\nv 0.8 1.1 0.05\n"
+        "o body\nusemtl paint\nf 1 2 3 4\nusemtl rubber\nf 2 5 6 7 3\n")
+    out = tmp_path / "id.png"
+    res, report = _bake(run_cli, tmp_path, "high.obj", "--map", "id", "--id-by", "material",
+                        "-o", out)
+    assert res.code == 0, res.err
+    codes = np.round(images.read_image(out)[0] * 255).astype(int)
+    x = (np.arange(SIZE) + 0.5) / SIZE
+    assert (codes[:, x < 0.5] == id_colour("paint")).all()
+    assert (codes[:, x > 0.5] == id_colour("rubber")).all()
+    assert report["settings"]["id_by"] == "material"
+    assert report["settings"]["id_colours"] == {
+        n: "#{:02x}{:02x}{:02x}".format(*id_colour(n)) for n in ("paint", "rubber")}
+    # by part (the default) the same mesh is one colour, its part's
+    res, report = _bake(run_cli, tmp_path, "high.obj", "--map", "id", "-o", out)
+    assert res.code == 0, res.err
+    codes = np.round(images.read_image(out)[0] * 255).astype(int)
+    assert (codes == id_colour("body")).all() and report["settings"]["id_by"] == "part"
+    # a high mesh without materials is refused, naming it
+    (tmp_path / "plain.obj").write_text(_quad_obj([("plain", -0.1, 1.1, 0.05)], uvs=False))
+    res, _ = _bake(run_cli, tmp_path, "plain.obj", "--map", "id", "--id-by", "material",
+                   "-o", tmp_path / "refused.png")
+    assert res.code == 4
+    assert "plain.obj" in res.err and "no materials" in res.err and "--id-by part" in res.err
+    assert not (tmp_path / "refused.png").exists()
+
+
 def _colour_plane(path, x0: float, x1: float, left, right) -> None:
     """A PLY square [x0, x1] x [-0.5, 1.5] at z = 0.05, 8-bit vertex colours ``left`` at
     x0 and ``right`` at x1."""

@@ -306,7 +306,7 @@ def _bake_maps(params, maps: dict, model, frames, report: Report, *, low, high, 
     if "texture" in maps:
         ctx.texture, colour_tag = _load_texture(texture, hi, high, report)
     if "id" in maps:
-        ctx.face_colour = _id_colours(hi, report)
+        ctx.face_colour = _id_colours(hi, report, params.id_by, high)
     if "vertex-color" in maps:
         ctx.vertex_colour = hi.colours
         report.settings["vertex_colours"] = f"{hi.colour_source}, interpolated as linear"
@@ -955,18 +955,31 @@ def _write_map(report: Report, name: str, path: Path, vals: np.ndarray, texel, c
 _COLOUR_MAPS = ("id", "vertex-color")
 
 
-def _id_colours(hi, report: Report) -> np.ndarray:
-    """Each high triangle's id colour (linear, ``(F, 3)`` float32) by its part's name
-    (:func:`bakery.ops.transfer.id_colour`; one part, the mesh's name, where the loader
-    kept none); the name -> colour table (8-bit sRGB, ``#rrggbb``) in the report."""
+def _id_colours(hi, report: Report, by: str, source) -> np.ndarray:
+    """Each high triangle's id colour (linear, ``(F, 3)`` float32) by the name of its part
+    (``by`` part; one part, the mesh's name, where the loader kept none) or of its material
+    (``by`` material; a triangle without one as ``(no material)``, counted)
+    (:func:`bakery.ops.transfer.id_colour`); the name -> colour table (8-bit sRGB,
+    ``#rrggbb``) in the report. A high mesh ``source`` with no material, ``by``
+    material, is refused (:class:`InputError`)."""
     from bakery.ops.transfer import face_id_colours, id_colour
 
-    if hi.triangle_part is None or not hi.parts:
+    if by == "material":
+        if not hi.materials:
+            raise InputError("the high mesh has no materials to colour the id map by",
+                             where=str(source),
+                             hint=f"give a high mesh with materials (OBJ usemtl, glTF "
+                                  f"primitive materials), or set {named('id_by')} part")
+        names = [*hi.materials, "(no material)"]
+        part = np.where(hi.triangle_material >= 0, hi.triangle_material, len(hi.materials))
+        if (hi.triangle_material < 0).any():
+            report.counts["id_triangles_without_material"] = int((hi.triangle_material < 0).sum())
+    elif hi.triangle_part is None or not hi.parts:
         names, part = [hi.name], np.zeros(hi.n_faces, np.int64)
     else:
         names, part = [p.name for p in hi.parts], hi.triangle_part
     used = sorted({names[j] for j in np.unique(part)})
-    report.settings["id_by"] = "part"
+    report.settings["id_by"] = by
     report.settings["id_colours"] = {n: "#{:02x}{:02x}{:02x}".format(*id_colour(n)) for n in used}
     return face_id_colours(part, names)
 

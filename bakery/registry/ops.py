@@ -1010,6 +1010,10 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
             *(Param(_transfer_param(m), str, None, f"also write the {m} map to this file",
                     nullable=True, writes=True, kind=kind) for m, kind in TRANSFER_MAPS.items()),
             Param("size", int, 1024, "map size", min=1, max=values.MAX_SIDE, unit="texels"),
+            Param("id_by", str, "part", "what the id map gives a colour each (hashed from its "
+                  "name): part (OBJ o/g, glTF node primitives) or material (OBJ usemtl, glTF "
+                  "primitive materials; a high mesh without materials is refused)",
+                  choices=("part", "material")),
             Param("max_front", float, None, "how far outside the low surface rays look",
                   min=0.0, max=1e30, unit="mesh units", nullable=True,
                   default_text="2% of the low mesh's diagonal"),
