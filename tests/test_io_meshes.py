@@ -411,3 +411,17 @@ def test_gltf_primitive_materials_are_kept_by_name(tmp_path):
     with pytest.raises(InputError, match="material is 2, and the file has 2 materials"):
         load_mesh(_triangle_gltf(tmp_path, edit=lambda d: (
             edit(d), d["meshes"][1]["primitives"][0].update(material=2))))
+
+
+def test_combine_merges_materials_by_name():
+    from bakery.io.meshes import Mesh, combine
+
+    def tri(materials, which):
+        return Mesh(np.eye(3), np.array([[0, 1, 2]] * len(which)), np.zeros((3, 2)),
+                    materials=materials,
+                    triangle_material=None if materials is None else np.array(which))
+
+    m = combine(tri(["x"], [0, -1]), tri(["y", "x"], [0, 1]))
+    assert m.materials == ["x", "y"] and m.triangle_material.tolist() == [0, -1, 1, 0]
+    m = combine(tri(None, [0, 0]), tri(["y"], [0]))
+    assert m.materials == ["y"] and m.triangle_material.tolist() == [-1, -1, 0]

@@ -127,6 +127,17 @@ def test_id_map_by_material_colours_each_usemtl_name(tmp_path, run_cli):
     assert res.code == 4
     assert "plain.obj" in res.err and "no materials" in res.err and "--id-by part" in res.err
     assert not (tmp_path / "refused.png").exists()
+    # triangles before any usemtl are coloured as "(no material)", and counted
+    text = (tmp_path / "high.obj").read_text().replace("usemtl paint\n", "")
+    (tmp_path / "some.obj").write_text(text)
+    res, report = _bake(run_cli, tmp_path, "some.obj", "--map", "id", "--id-by", "material",
+                        "-o", out)
+    assert res.code == 0, res.err
+    codes = np.round(images.read_image(out)[0] * 255).astype(int)
+    assert (codes[:, x < 0.5] == id_colour("(no material)")).all()
+    assert (codes[:, x > 0.5] == id_colour("rubber")).all()
+    assert report["counts"]["id_triangles_without_material"] == 2
+    assert sorted(report["settings"]["id_colours"]) == ["(no material)", "rubber"]
 
 
 def _colour_plane(path, x0: float, x1: float, left, right) -> None:
