@@ -4,13 +4,12 @@ Reading (``.glb`` and ``.gltf`` with embedded or side-by-side buffers): the defa
 scene's node tree with each node's ``matrix`` or translation/rotation/scale, every
 triangle primitive (modes 4, 5, 6; points and lines are skipped) as one part named after
 its node (else its mesh) with its ``material``'s name (``material <index>`` when unnamed;
-none when the primitive names no material), ``POSITION``, ``NORMAL``, ``TEXCOORD_n`` and ``COLOR_0`` (its
-RGB, linear as glTF defines it; VEC3 or VEC4) accessors of any component type (normalised
-integers included), strided views and sparse accessors. UVs
-are flipped to bakery's bottom-left origin (``v = 1 - v_gltf``). Files that need an
-extension bakery does not decode (Draco, meshopt) are refused by name. Every field a part
-uses is checked before any data is read (:meth:`_Reader.layout`), the sizes against the
-mesh budget; buffers come from data: URIs, the GLB's binary chunk or regular files inside
+none when the primitive names no material), ``POSITION``, ``NORMAL``, ``TEXCOORD_n`` and
+``COLOR_0`` (its RGB, linear as glTF defines it; VEC3 or VEC4) accessors of any component
+type (normalised integers included), strided views and sparse accessors. UVs are flipped
+to bakery's bottom-left origin (``v = 1 - v_gltf``). Files that need an extension bakery
+does not decode (Draco, meshopt) are refused by name. Every field a part uses is checked
+before any data is read (:meth:`_Reader.layout`), the sizes against the mesh budget; buffers come from data: URIs, the GLB's binary chunk or regular files inside
 the glTF's folder (:func:`buffer_path`).
 
 Writing (trimesh writes no TANGENT): one mesh, one node, one triangle primitive:

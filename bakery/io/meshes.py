@@ -19,8 +19,8 @@ Conventions (docs/conventions.md sections 1 and 4):
   (the bake decides what happens to the others). Each triangle's material is kept by
   name (``Mesh.materials``, ``Mesh.triangle_material``): OBJ ``usemtl``, glTF a
   primitive's ``material`` (its name, else ``material <index>``); PLY, STL and OFF carry
-  none. Scenes are flattened with their node
-  transforms (normals through the inverse transpose).
+  none. Scenes are flattened with their node transforms (normals through the inverse
+  transpose).
 * Normals are normalised; those that were not unit length are counted
   (``normals_renormalised``), NaN or zero ones dropped and recomputed (``normals_invalid``).
 * Sizes are checked before the arrays are made (:func:`check_mesh_budget`): at most

@@ -11,8 +11,9 @@ them (until the next ``usemtl``; faces before the first have none, as do those a
 are skipped.
 
 Output: per corner of each face, its position, UV and normal indices (0-based; -1 where
-the file gives none), the face sizes, each face's part and each face's material. Indices are 64-bit: one beyond
-+-2^63 is refused as damaged, as is one beyond the elements the file has.
+the file gives none), the face sizes, each face's part and each face's material. Indices
+are 64-bit: one beyond +-2^63 is refused as damaged, as is one beyond the elements the file
+has.
 """
 
 from __future__ import annotations
