@@ -9,8 +9,9 @@ none when the primitive names no material), ``POSITION``, ``NORMAL``, ``TEXCOORD
 type (normalised integers included), strided views and sparse accessors. UVs are flipped
 to bakery's bottom-left origin (``v = 1 - v_gltf``). Files that need an extension bakery
 does not decode (Draco, meshopt) are refused by name. Every field a part uses is checked
-before any data is read (:meth:`_Reader.layout`), the sizes against the mesh budget; buffers come from data: URIs, the GLB's binary chunk or regular files inside
-the glTF's folder (:func:`buffer_path`).
+before any data is read (:meth:`_Reader.layout`), the sizes against the mesh budget;
+buffers come from data: URIs, the GLB's binary chunk or regular files inside the glTF's
+folder (:func:`buffer_path`).
 
 Writing (trimesh writes no TANGENT): one mesh, one node, one triangle primitive:
 ``POSITION``, ``NORMAL``, ``TEXCOORD_0`` (v flipped back), ``TANGENT`` (vec4, w = +1 or
