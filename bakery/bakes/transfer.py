@@ -688,7 +688,7 @@ def _bake_samples(ctx: _Bake, r, flat: np.ndarray, index: np.ndarray) -> _Sample
 def _sample_inputs(ctx: _Bake, r, flat: np.ndarray, frames: bool) -> dict:
     """The low surface at the samples of raster ``r`` at the flat texel indices ``flat``:
     point ``p``, unit normal ``n``, cage point ``c`` (None without a cage) and, for
-    tangent-space maps with ``frames``, the frame ``t``, ``b``, ``nn`` (each ``(M, 1, 3)``;
+    tangent-space maps with ``frames``, the frame ``t``, ``b``, ``nn`` (each ``(M, 3)``;
     else None: :func:`_bake_one` makes them from ``r`` and ``flat`` once the rays are
     cast, when less is held)."""
     from bakery.ops import raster, transfer
@@ -713,8 +713,7 @@ def _sample_inputs(ctx: _Bake, r, flat: np.ndarray, frames: bool) -> dict:
 def _texel_frames(ctx: _Bake, r, flat: np.ndarray):
     from bakery.ops import objectspace
 
-    return (a.reshape(-1, 3)[flat][:, None] for a in
-            objectspace.texel_frames(r, ctx.frames, ctx.params.bitangent))
+    return objectspace.texel_frames_at(r, ctx.frames, flat, ctx.params.bitangent)
 
 
 def _bake_one(ctx: _Bake, at: dict, index: np.ndarray) -> _Samples:
@@ -793,11 +792,9 @@ def _bake_one(ctx: _Bake, at: dict, index: np.ndarray) -> _Samples:
         # tangent-space maps through this sample's own frame
         t, b, nn = (at["t"], at["b"], at["nn"]) if at["t"] is not None else \
             _texel_frames(ctx, at["r"], at["flat"])
-        every = np.ones((m, 1), bool)
         for name, vec in (("normal", n_high), ("bent-normal", values.get("bent-normal"))):
             if name in maps:
-                values[name] = objectspace.object_to_tangent(vec[:, None], t, b, nn,
-                                                             every)[:, 0]
+                values[name] = objectspace.object_to_tangent_vectors(vec, t, b, nn)
     values["height"] = proj.distance[:, None]
     pos = proj.position.copy()
     pos[~hit] = p[~hit]

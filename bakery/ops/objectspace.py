@@ -61,6 +61,15 @@ def texel_frames(raster: Raster, frames: TangentFrames, bitangent: str = "vertex
     return tbn[..., 0:3], tbn[..., 3:6], tbn[..., 6:9]
 
 
+def texel_frames_at(raster: Raster, frames: TangentFrames, flat: np.ndarray,
+                    bitangent: str = "vertex") -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`texel_frames` at the texels ``flat`` (flat indices into the raster) only:
+    (T, B, N), each ``(M, 3)`` float32."""
+    mode = "values" if bitangent == "vertex" else "frames_pixel"
+    tbn = texel_values(raster, _corner_frames(frames, bitangent), mode, 9).reshape(-1, 9)[flat]
+    return tbn[:, 0:3], tbn[:, 3:6], tbn[:, 6:9]
+
+
 def tangent_to_object(tangent_normals: np.ndarray, raster: Raster, frames: TangentFrames,
                       bitangent: str = "vertex") -> np.ndarray:
     """Object-space unit normals ``(H, W, 3)`` float32: at each covered texel
@@ -79,10 +88,19 @@ def unit_normals(raster: Raster, corner_normals: np.ndarray) -> np.ndarray:
 
 
 def object_to_tangent(object_normals: np.ndarray, t, b, n, coverage) -> np.ndarray:
-    """The inverse of :func:`tangent_to_object`: solve ``[T B N] m = n_obj``, normalise m."""
+    """The inverse of :func:`tangent_to_object`: solve ``[T B N] m = n_obj``, normalise m,
+    at the ``coverage`` texels (:func:`object_to_tangent_vectors`); 0 elsewhere."""
     out = np.zeros_like(object_normals, dtype=np.float32)
-    cov = coverage
-    tc, bc, nc, rhs = (np.asarray(a[cov], np.float32).T for a in (t, b, n, object_normals))
+    out[coverage] = object_to_tangent_vectors(*(a[coverage] for a in (object_normals, t, b, n)))
+    return out
+
+
+def object_to_tangent_vectors(object_normals: np.ndarray, t, b, n) -> np.ndarray:
+    """The tangent-space unit normals ``(M, 3)`` float32 of the object-space normals
+    ``(M, 3)`` through the frames ``t``, ``b``, ``n`` ``(M, 3)`` (not necessarily
+    orthonormal): ``[T B N] m = n_obj`` solved and m normalised; ``(0, 0, 1)`` where the
+    frame is degenerate (``|det| <= 1e-6``)."""
+    tc, bc, nc, rhs = (np.asarray(a, np.float32).T for a in (t, b, n, object_normals))
     # Cramer's rule with triple products, component by component (np.linalg.solve on
     # (N, 3, 3) stacks was 10x slower): x_i = det(M with column i = rhs) / det(M)
     bxn = _cross(bc, nc)
@@ -92,8 +110,7 @@ def object_to_tangent(object_normals: np.ndarray, t, b, n, coverage) -> np.ndarr
     sol = np.stack([_dot(rhs, bxn), _dot(tc, _cross(rhs, nc)), _dot(tc, _cross(bc, rhs))],
                    axis=1) / safe[:, None]
     sol[~ok] = (0.0, 0.0, 1.0)
-    out[cov] = unit_vectors(sol)
-    return out
+    return unit_vectors(sol)
 
 
 def _cross(a, b):
