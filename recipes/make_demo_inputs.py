@@ -7,6 +7,9 @@ sky.exr:    256 x 128 half-float lat-long sky (gradient, a sun of radiance 2000,
 pebble.obj: a squashed UV sphere (32 x 16 quads, lat-long UVs with a seam) for mesh bakes.
 pebble_high.ply: the pebble's shape as a fine mesh (a 5-times subdivided icosahedron, 20,480
     triangles) with bumps and a groove displaced into it: the high mesh of bakery transfer.
+pebbles_low.obj, pebbles_high.obj: two pebbles touching, a big one and a small one, as
+    named parts (big_low / small_low, each on half of the atlas; big_high / small_high, a
+    4-times subdivided icosahedron each): a multi-part scene for bake groups.
 """
 
 from pathlib import Path
@@ -82,6 +85,41 @@ def pebble_high(level=5) -> bytes:
     return mesh.export(file_type="ply")
 
 
+def _obj_part(name: str, positions, faces, uvs=None, base: int = 0) -> list[str]:
+    """OBJ lines of one named part (``o name``), its face indices counted from ``base``."""
+    lines = [f"o {name}"]
+    lines += [f"v {x:.6f} {y:.6f} {z:.6f}" for x, y, z in positions]
+    if uvs is not None:
+        lines += [f"vt {u:.6f} {v:.6f}" for u, v in uvs]
+    k = "{0}/{0}" if uvs is not None else "{0}"
+    lines += ["f " + " ".join(k.format(base + int(i) + 1) for i in f) for f in faces]
+    return lines
+
+
+#: The two pebbles of the multi-part scene: name, scale, centre (they touch near x = -0.05).
+PEBBLES = (("big", 1.0, (-1.05, 0.0, 0.0)), ("small", 0.6, (0.55, 0.0, 0.0)))
+
+
+def pebbles() -> tuple[str, str]:
+    """OBJ texts of the multi-part scene: the low parts (16 x 8 pebbles, UVs squeezed into
+    the left and right halves of the atlas) and the high parts."""
+    import trimesh
+
+    low, high = [], []
+    base_low = base_high = 0
+    for k, (name, scale, centre) in enumerate(PEBBLES):
+        m = pebble(16, 8)
+        uvs = m.uvs * np.array([0.48, 0.96]) + np.array([0.01 + 0.5 * k, 0.02])
+        low += _obj_part(f"{name}_low", m.positions * scale + centre, m.faces, uvs, base_low)
+        base_low += len(m.positions)
+        h = trimesh.load(trimesh.util.wrap_as_stream(pebble_high(4)), file_type="ply",
+                         process=False)
+        high += _obj_part(f"{name}_high", np.asarray(h.vertices) * scale + centre, h.faces,
+                          base=base_high)
+        base_high += len(h.vertices)
+    return "\n".join(low) + "\n", "\n".join(high) + "\n"
+
+
 if __name__ == "__main__":
     HERE.mkdir(exist_ok=True)
     images.write_image(HERE / "height.png", height(), depth="uint16")
@@ -90,4 +128,7 @@ if __name__ == "__main__":
 
     save_mesh(HERE / "pebble.obj", pebble())
     (HERE / "pebble_high.ply").write_bytes(pebble_high())
+    low, high = pebbles()
+    (HERE / "pebbles_low.obj").write_text(low)
+    (HERE / "pebbles_high.obj").write_text(high)
     print("wrote", *sorted(p.name for p in HERE.iterdir()))

@@ -1,11 +1,14 @@
 # Meshes: unwrap, object-space normals of the mesh itself, displacement, MikkTSpace
 # tangents written into a GLB, an object-space map brought back to tangent space, and
 # maps baked from a high mesh (the pebble subdivided, with bumps and a groove) onto the
-# pebble's UVs by ray casting.
+# pebble's UVs by ray casting; and a scene of two touching pebbles baked part by part
+# (bake groups matched by name, 4 sub-samples a texel, margins across the UV seams).
 version: 1
 inputs:
   pebble: ../demo/pebble.obj
   pebble_high: ../demo/pebble_high.ply
+  pebbles_low: ../demo/pebbles_low.obj      # parts big_low, small_low
+  pebbles_high: ../demo/pebbles_high.obj    # parts big_high, small_high
   height: ../demo/height.png
 products:
   uv:
@@ -72,3 +75,15 @@ products:
     output: out/pebble_ao.png
     expect: {golden: ../goldens/examples/pebble_ao.png, metric: ldr, max_abs: 0.02,
              max_percent: 0.5}
+  pebbles:
+    op: transfer
+    low: pebbles_low
+    high: pebbles_high
+    match: suffix              # big_low <- big_high, small_low <- small_high
+    size: 128
+    samples: 4
+    margin_mode: adjacent
+    output: out/pebbles_normal.png
+    ray_fail_output: out/pebbles_ray_fail.png
+    id_output: out/pebbles_id.png
+    expect: {golden: ../goldens/examples/pebbles_normal.png, metric: angle, max_deg: 1.0}
