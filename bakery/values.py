@@ -234,9 +234,16 @@ def udim_path(path, tile: int) -> Path:
 
 
 def parse_udim_tiles(text) -> list[int]:
-    """``"1001,1002"`` or a sequence of whole numbers -> the UDIM tiles, sorted, each once;
-    a tile is 1001 to 9999 (u tile 0..9 is its last digit minus one, 0 standing for 10)."""
-    parts = text.split(",") if isinstance(text, str) else list(text)
+    """``"1001,1002"`` or a sequence of whole numbers (a recipe's ``[1001, 1002]``) -> the
+    UDIM tiles, sorted, each once; a tile is 1001 to 9999 (u tile 0..9 is its last digit
+    minus one, 0 standing for 10). A sequence holds integers only (not text, not booleans)."""
+    if isinstance(text, str):
+        parts = text.split(",")
+    else:
+        parts = list(text)
+        bad = [p for p in parts if not isinstance(p, int) or isinstance(p, bool)]
+        if bad:
+            raise ValueError(f"must list UDIM tile numbers (1001, 1002, ...), not {bad[0]!r}")
     tiles = []
     for part in parts:
         try:

@@ -319,8 +319,8 @@ class DaskExecutor:
         for slot, p in paths.items():
             p = Path(p)
             files = [Path(f) for f in (related or {}).get(slot, [])]
-            if p.is_file() and p not in files:
-                files.append(p)
+            files += [f for f in product.op.slot_files(slot, p, product.params)
+                      if f.is_file() and f not in files]       # a UDIM input's tiles
             files += [c for c in companions(p) if c.is_file()]   # a .gltf's buffers
             blobs[slot] = {Path(os.path.relpath(f, p.parent)).as_posix(): self._ship(f)
                            for f in files if not os.path.relpath(f, p.parent).startswith("..")}

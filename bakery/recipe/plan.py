@@ -50,6 +50,12 @@ def input_path(recipe: Recipe, product: Product, slot: str) -> Path:
     return Path(ref.name)
 
 
+def input_files(recipe: Recipe, product: Product, slot: str) -> list[Path]:
+    """The files an input slot of ``product`` reads: :func:`input_path`, or one file per
+    UDIM tile (:meth:`~bakery.registry.spec.OpSpec.slot_files`)."""
+    return product.op.slot_files(slot, input_path(recipe, product, slot), product.params)
+
+
 def companions(path: Path) -> list[Path]:
     """Files an input reads beside itself (a ``.gltf``'s external buffers): part of its
     content key, of the depfile and of what is shipped to Dask workers."""
@@ -67,15 +73,18 @@ def content_key(recipe: Recipe, product: Product, state: State, keys: dict) -> t
         if ref.kind == "product":
             inputs[slot] = "product:" + keys[ref.name]
         else:
-            path = input_path(recipe, product, slot)
-            if not path.is_file():
-                where = recipe.inputs[ref.name][1] if ref.kind == "input" else product.where
-                raise InputError(f"{where}: input file {path} of product '{product.name}' "
-                                 "does not exist", hint="check the path in the recipe "
-                                 "(relative to the recipe file)")
-            inputs[slot] = "file:" + state.file_hash(path) + "".join(
-                f"+{os.path.relpath(c, path.parent)}:{state.file_hash(c)}"
-                for c in companions(path) if c.is_file())
+            hashes = []
+            for path in input_files(recipe, product, slot):   # a UDIM input: every tile
+                if not path.is_file():
+                    where = recipe.inputs[ref.name][1] if ref.kind == "input" else \
+                        product.where
+                    raise InputError(f"{where}: input file {path} of product "
+                                     f"'{product.name}' does not exist", hint="check the "
+                                     "path in the recipe (relative to the recipe file)")
+                hashes.append(state.file_hash(path) + "".join(
+                    f"+{os.path.relpath(c, path.parent)}:{state.file_hash(c)}"
+                    for c in companions(path) if c.is_file()))
+            inputs[slot] = "file:" + "+".join(hashes)
     params = _params_json(product.params)
     # outputs relative to the recipe's folder: a clone elsewhere (another machine, CI) has
     # the same keys, so a shared cache serves it

@@ -20,7 +20,7 @@ from pathlib import Path
 from bakery.errors import BakeryError
 from bakery.recipe.graph import dependencies
 from bakery.recipe.model import Product, Recipe
-from bakery.recipe.plan import Action, companions, input_path, plan
+from bakery.recipe.plan import Action, companions, input_files, input_path, plan
 from bakery.recipe.state import State, file_stamp, state_path
 
 #: A temporary file untouched this long before a run starts counts as a killed run's leftover.
@@ -110,8 +110,8 @@ def run(recipe: Recipe, targets: list[str] | None = None, *, force: bool = False
         cache = open_cache(cache)
     steps = plan(recipe, targets, force=force, state=state)
     wanted = [s.name for s in steps if s.action is not Action.LEFT_OUT]
-    read = {recipe.path} | {input_path(recipe, recipe.products[name], slot)
-                             for name in wanted for slot in recipe.products[name].inputs}
+    read = {recipe.path} | {path for name in wanted for slot in recipe.products[name].inputs
+                             for path in input_files(recipe, recipe.products[name], slot)}
     read |= {c for p in list(read) for c in companions(p) if c.is_file()}   # .gltf buffers
     read |= set(recipe.glob_folders(wanted))   # a file added to a globbed folder reruns make
     files_read = sorted({str(p.resolve()) for p in read})   # each file resolved once

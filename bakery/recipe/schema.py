@@ -28,6 +28,10 @@ def json_schema() -> dict:
             s = {"anyOf": [s, {"type": "object", "additionalProperties": {"anyOf": [
                 {"type": "string"}, {"type": "array", "items": {"type": "string"}}]}}],
                  **({"description": s["description"]} if "description" in s else {})}
+        if p.sequence is not None:
+            item = {float: "number", int: "integer", str: "string"}[p.sequence]
+            s = {"anyOf": [s, {"type": "array", "minItems": 1, "items": {"type": item}}],
+                 **({"description": s["description"]} if "description" in s else {})}
         if p.type is not str or p.choices:  # a whole-string ${variable} stands for any value
             return {"anyOf": [s, {"type": "string", "pattern": VARIABLE.pattern.join("^$")}],
                     **({"description": s["description"]} if "description" in s else {})}

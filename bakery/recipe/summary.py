@@ -96,7 +96,7 @@ def check_depfile_paths(recipe, targets: list[str] | None, target: str | None = 
     recipe, an input or an output of the products ``targets`` need, so nothing is baked for
     a depfile that cannot be written."""
     from bakery.recipe.graph import needed
-    from bakery.recipe.plan import input_path
+    from bakery.recipe.plan import input_files
     from bakery.registry import MipFamily
 
     make_word(os.fspath(recipe.path))
@@ -105,7 +105,8 @@ def check_depfile_paths(recipe, targets: list[str] | None, target: str | None = 
     for name in needed(recipe, targets):
         product = recipe.products[name]
         for slot in product.inputs:
-            make_word(os.fspath(input_path(recipe, product, slot)))
+            for path in input_files(recipe, product, slot):
+                make_word(os.fspath(path))
         if target is None:
             for out in product.all_outputs:
                 make_word(os.fspath(out.base if isinstance(out, MipFamily) else out),

@@ -245,6 +245,12 @@ def _product(doc, name, body, keys, batch, inputs, product_names, root) -> Produ
     except ParamError as exc:   # a rule tying parameters together, or a missing one
         at = keys + (exc.param,) if exc.param in body else keys
         raise recipe_error(doc, at, exc.message, hint=exc.hint, product=name) from None
+    try:        # a UDIM input's name (products it reads are checked when it runs)
+        spec.check_slot_tiles({slot: inputs[ref.name][0] if ref.kind == "input" else ref.name
+                               for slot, ref in refs.items() if ref.kind != "product"}, params)
+    except ParamError as exc:
+        raise recipe_error(doc, keys + (exc.param,), exc.message, hint=exc.hint,
+                           product=name) from None
     check_metrics(doc, name, body, keys, spec, params, out_path, checked)
     extra = {p.name: root / params[p.name] for p in spec.params if p.writes and params[p.name]}
     return Product(name, spec, params, refs, out_path, extra, checked, doc.where(*keys))

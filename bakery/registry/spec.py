@@ -89,6 +89,8 @@ class Param:
     recipe), holding ``kind`` (a key of :data:`KINDS`). ``aliases`` are older
     names still accepted, with a deprecation warning (:attr:`OpSpec.renamed`).
     ``mapping``: a recipe may give a mapping instead of text (checked by ``parse``).
+    ``sequence``: a recipe may give a list of values of this type instead of comma-separated
+    text (``udim_tiles: [1001, 1002]``); the value is then that text (``"1001,1002"``).
     """
 
     name: str
@@ -106,6 +108,7 @@ class Param:
     kind: str | None = None
     aliases: tuple[str, ...] = ()
     mapping: bool = False
+    sequence: type | None = None
 
     @property
     def flag(self) -> str:
@@ -132,12 +135,25 @@ class Param:
         without naming the parameter (``-3 is out of range [1, 16384]``)."""
         return ParamError(self.name, f"{self.name}: {detail}", hint=hint, detail=detail)
 
+    def _joined(self, items) -> str:
+        """A recipe's list for a :attr:`sequence` parameter as its comma-separated text, each
+        item of the type (a bool is no int), at least one."""
+        if not items:
+            raise self.error("is an empty list: give at least one value")
+        what = {int: "whole numbers", float: "numbers"}.get(self.sequence, "text")
+        for item in items:
+            if not isinstance(item, self.sequence) or isinstance(item, bool):
+                raise self.error(f"must list {what}, not {type(item).__name__} ({item!r})")
+        return ",".join(str(item) for item in items)
+
     def check(self, value):
         """The value, coerced to the parameter's type, or :class:`ParamError`."""
         if value is None:
             if self.nullable or self.default is None:
                 return None
             raise self.error("needs a value")
+        if self.sequence is not None and isinstance(value, (list, tuple)):
+            value = self._joined(value)
         t = self.type
         if self.mapping and isinstance(value, dict):
             t = dict
@@ -184,6 +200,9 @@ class Slot:
     op's) that holds which channel of the source is read, or a constant in its place; the
     slot's value may then be written ``SOURCE[:CHANNEL][:invert]`` or a number, which
     :meth:`OpSpec.split_picks` splits into the slot's source and that parameter.
+    ``udim``: with the op's ``udim_tiles``, a file name holding ``<UDIM>`` stands for one
+    file per tile (:meth:`OpSpec.slot_files`); ``"may"``: without the token the one file
+    serves every tile, ``"must"``: the name must hold it. Empty: the slot is one file.
     """
 
     name: str
@@ -193,6 +212,7 @@ class Slot:
     positional: bool = True
     aliases: tuple[str, ...] = ()
     pick: str | None = None
+    udim: str = ""
 
     @property
     def flag(self) -> str:
@@ -446,16 +466,52 @@ class OpSpec:
         # pickled by name (parallel workers): the declaration holds functions
         return (_op_by_name, (self.name,))
 
+    def slot_files(self, slot: str, path, params: dict) -> list[Path]:
+        """The files input ``slot`` given as ``path`` reads: one per tile of ``udim_tiles``
+        (``<UDIM>`` replaced by the tile number, in tile order) where the slot takes tiles
+        (:attr:`Slot.udim`) and ``path`` holds the token; else ``path`` itself."""
+        from bakery.values import UDIM_TOKEN, parse_udim_tiles, udim_path
+
+        path = Path(path)
+        tiled = next(s for s in self.slots if s.name == slot).udim
+        if not (tiled and params.get("udim_tiles") and UDIM_TOKEN in str(path)):
+            return [path]
+        return [udim_path(path, tile) for tile in parse_udim_tiles(params["udim_tiles"])]
+
+    def check_slot_tiles(self, inputs: dict, params: dict) -> None:
+        """Refuse (:class:`ParamError` about the slot) a slot's file holding ``<UDIM>``
+        without ``udim_tiles``, and a :attr:`Slot.udim` ``"must"`` slot's file without the
+        token when ``udim_tiles`` is given."""
+        from bakery.values import UDIM_TOKEN
+
+        for s in self.slots:
+            path = inputs.get(s.name)
+            if not s.udim or path is None:
+                continue
+            holds = UDIM_TOKEN in str(path)
+            if holds and not params.get("udim_tiles"):
+                message = (f"{path} holds {UDIM_TOKEN}: list the tiles it stands for in "
+                           f"{named('udim_tiles')} (e.g. 1001,1002)")
+            elif not holds and params.get("udim_tiles") and s.udim == "must":
+                message = (f"{path} needs {UDIM_TOKEN} in its name: with "
+                           f"{named('udim_tiles')} one file is read per tile "
+                           f"(e.g. object.{UDIM_TOKEN}{Path(path).suffix})")
+            else:
+                continue
+            raise ParamError(s.name, f"{s.name}: {message}", detail=message)
+
     def read_files(self, inputs: dict, params: dict) -> dict[str, Path]:
-        """Every file the op reads, labelled: the slots' files, and a cube's face files where
-        the cube is given as ``CUBE`` with ``CUBE_px.ext`` ... beside it."""
+        """Every file the op reads, labelled: the slots' files (each tile's of a UDIM slot,
+        :meth:`slot_files`), and a cube's face files where the cube is given as ``CUBE``
+        with ``CUBE_px.ext`` ... beside it."""
         reads = {}
         for s in self.slots:
             path = inputs.get(s.name)
             if path is None:
                 continue
             path = Path(path)
-            reads[f"input {s.metavar} {path}"] = path
+            for one in self.slot_files(s.name, path, params):
+                reads[f"input {s.metavar} {one}"] = one
             if s.kind == "cube" and not path.exists():
                 from bakery.values import face_path, parse_face_names
 
@@ -518,6 +574,7 @@ class OpSpec:
         """Validate, check the paths, and run: ``inputs`` maps slots to paths, ``params`` the
         values set; ``also_writes`` names further files the caller writes (a report)."""
         values = self.validate(params, {k for k, v in inputs.items() if v is not None}, output)
+        self.check_slot_tiles(inputs, values)
         self.check_paths(output, inputs, values, also_writes)
         paths = {s.name: inputs.get(s.name) for s in self.slots}
         return self.function()(self.params_type(**values), output=Path(output), **paths)
