@@ -1,4 +1,5 @@
-"""What several bakes read the same way: heights, normal maps, environments, cubes, meshes.
+"""What several bakes read the same way: heights, normal maps, environments, cubes, meshes;
+and how they split a mesh into its UDIM tiles.
 
 Each reader is the one place its kind of input is read and decoded, so a
 height map means the same thing to ``normal``, ``normal_object`` and
@@ -331,3 +332,106 @@ def load_kernels(report: Report, *modules) -> None:
     stage = "kernel compile" if cold else "kernel cache load"
     report.timings[stage] = report.timings.get(stage, 0.0) + \
         sum(m.compile_kernels() for m in modules)
+
+
+def udim_faces(params, model, source) -> dict:
+    """UDIM tile -> boolean mask of the triangles of ``model`` (read from the file
+    ``source``) in it (the tile of each triangle's UV centroid), for every tile of
+    ``udim_tiles``; a triangle in an unlisted tile (or left of u = 0, below v = 0, right of
+    u = 10) and a listed tile with no triangle are refused (:class:`InputError`, naming the
+    file and the tile)."""
+    from bakery.values import parse_udim_tiles, udim_tile
+
+    listed = parse_udim_tiles(params.udim_tiles)
+    centroid = model.uvs[model.faces].mean(axis=1)
+    cell = np.floor(centroid).astype(np.int64)
+    outside = (cell[:, 0] < 0) | (cell[:, 0] > 9) | (cell[:, 1] < 0)
+    if outside.any():
+        u, v = centroid[np.flatnonzero(outside)[0]]
+        raise InputError(f"{source}: {int(outside.sum())} triangles lie outside the UDIM "
+                         f"tiles (a UV centroid at ({u:.4g}, {v:.4g}); tiles span u 0..10, v "
+                         "0 up)", hint="move those UVs into a UDIM tile")
+    tile = udim_tile(cell[:, 0], cell[:, 1])
+    found = np.unique(tile).tolist()
+    unlisted = [t for t in found if t not in listed]
+    if unlisted:
+        more = unlisted[1:13]
+        raise InputError(f"{source}: triangles lie in UDIM tile {unlisted[0]}, which "
+                         f"{named('udim_tiles')} ({','.join(map(str, listed))}) does not list"
+                         + (f" (also {', '.join(map(str, more))}"
+                            + (f" and {len(unlisted) - 13} more" if len(unlisted) > 13 else "")
+                            + ")" if more else ""),
+                         hint=f"add it: {named('udim_tiles')} "
+                              f"{','.join(map(str, sorted(listed + unlisted)))}")
+    empty = [t for t in listed if t not in found]
+    if empty:
+        raise InputError(f"{source}: no triangle lies in UDIM tile {empty[0]} of "
+                         f"{named('udim_tiles')}",
+                         hint=f"list only the tiles the UVs use: {named('udim_tiles')} "
+                              f"{','.join(map(str, found))}")
+    return {t: tile == t for t in listed}
+
+
+def udim_parts(params, model, frames, source) -> list:
+    """``(tile, part, part_frames)`` for every tile of ``udim_tiles``
+    (:func:`udim_faces`), in tile order: the triangles of ``model`` in the tile as their
+    own mesh, UVs shifted by minus the tile's corner (into the unit square), and their
+    MikkTSpace ``frames`` (None when ``frames`` is None). The frames of the whole mesh are
+    the part's: a shift of the UVs leaves the tangents as they are."""
+    from bakery.io.meshes import subset
+    from bakery.ops.tangents import TangentFrames
+    from bakery.values import udim_offset
+
+    parts = []
+    for tile, keep in udim_faces(params, model, source).items():
+        part = subset(model, keep)
+        part.uvs = part.uvs - np.asarray(udim_offset(tile), part.uvs.dtype)
+        part_frames = None if frames is None else TangentFrames(
+            frames.tangent[keep], frames.normal[keep], frames.sign[keep], frames.counts)
+        parts.append((tile, part, part_frames))
+    return parts
+
+
+def udim_inputs(path, params, what: str) -> dict:
+    """UDIM tile -> the file of input ``path`` for it (``<UDIM>`` replaced by the tile;
+    a name without the token: that one file for every tile; None: None), for every tile
+    of ``udim_tiles``. Every tile's file is checked before any is baked: a missing one is
+    an :class:`InputError` naming the file, its tile and ``what`` (the input's name)."""
+    from bakery.values import UDIM_TOKEN, parse_udim_tiles, udim_path
+
+    tiles = parse_udim_tiles(params.udim_tiles)
+    if path is None or UDIM_TOKEN not in str(path):
+        return dict.fromkeys(tiles, path)
+    files = {tile: udim_path(path, tile) for tile in tiles}
+    for tile, file in files.items():
+        if not file.is_file():
+            raise InputError(f"no such file: {file} (the {what} of UDIM tile {tile}, from "
+                             f"{path})", hint=f"bake or export every tile of "
+                             f"{named('udim_tiles')}, or list only the tiles that have one")
+    return files
+
+
+def tile_report(report: Report, params, command: str) -> Report:
+    """An empty report of one UDIM tile's bake, its settings those of ``report`` so far;
+    :func:`add_tile_report` adds it to ``report``."""
+    one = Report.of(command, params)
+    one.settings = dict(report.settings)
+    return one
+
+
+def add_tile_report(report: Report, one: Report, tile: int) -> None:
+    """Add the report ``one`` of UDIM tile ``tile``'s bake to ``report``: its outputs and
+    inputs, its mip levels (each with its ``tile``), its warnings (each named by its tile),
+    its counts and timings summed, its figures and the settings it changed under
+    ``tile_NNNN``."""
+    report.outputs.extend(one.outputs)
+    report.inputs.extend(i for i in one.inputs if i not in report.inputs)
+    report.warnings.extend(f"tile {tile}: {w}" for w in one.warnings)
+    for k, v in one.counts.items():
+        report.counts[k] = report.counts.get(k, 0) + v
+    for k, v in one.timings.items():
+        report.timings[k] = report.timings.get(k, 0.0) + v
+    report.levels.extend({"tile": tile, **level} for level in one.levels)
+    report.figures[f"tile_{tile}"] = one.figures
+    report.settings[f"tile_{tile}"] = {k: v for k, v in one.settings.items()
+                                       if report.settings.get(k) != v}

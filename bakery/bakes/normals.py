@@ -16,7 +16,16 @@ from pathlib import Path
 import numpy as np
 
 from bakery import presets
-from bakery.bakes.common import load_kernels, mesh_with_uvs, read_height, read_normal_map
+from bakery.bakes.common import (
+    add_tile_report,
+    load_kernels,
+    mesh_with_uvs,
+    read_height,
+    read_normal_map,
+    tile_report,
+    udim_inputs,
+    udim_parts,
+)
 from bakery.bakes.figures import (
     normal_angle_error,
     normal_error_figures,
@@ -229,18 +238,19 @@ def bake_object_normal(params, *, output: Path, mesh, height, tangent_map) -> Re
     (:func:`bakery.bakes.mips.write_map_chain`). Frames are MikkTSpace's
     (:mod:`bakery.ops.tangents`), the bitangent rebuilt per ``bitangent``; ``part``
     and ``if_no_uvs`` choose the mesh's parts (:func:`mesh_with_uvs`).
+
+    With ``udim_tiles`` the output (and ``coverage``) holds ``<UDIM>`` and is written once
+    per tile, each the bake above of the mesh's triangles in that tile, their UVs shifted
+    by minus the tile's corner (:func:`~bakery.bakes.common.udim_parts`); a height or
+    tangent map named with ``<UDIM>`` is read per tile (every tile's file checked before
+    the first is baked), one named without it serves every tile (read once).
     """
-    from bakery.ops import objectspace, raster
-    from bakery.ops.normals import height_to_normals
-    from bakery.ops.padding import pad
-    from bakery.ops.quantise import quantise_unsigned
-    from bakery.values import MAX_SIDE, parse_axes
+    from bakery.values import parse_axes, udim_path
 
     axes = parse_axes(params.axes)
     depth = images.resolve_depth(output, params.depth)
-    coverage = params.coverage
-    if coverage is not None:
-        images.resolve_depth(coverage, None)
+    if params.coverage is not None:
+        images.resolve_depth(params.coverage, None)
     report = Report.of("normal (object space)", params)
     if height is None and tangent_map is None:
         # the mesh's own normals: no tangent frames needed (N interpolated is the frames' N)
@@ -252,8 +262,36 @@ def bake_object_normal(params, *, output: Path, mesh, height, tangent_map) -> Re
         frames = None
     else:
         model, frames = mesh_frames(mesh, params, report=report)
-    tangent_normals = None
-    source_size = None
+    if params.udim_tiles is None:
+        _bake_object_map(params, report, model, frames,
+                         _object_normal_source(params, report, height, tangent_map),
+                         mesh=mesh, output=output, coverage=params.coverage, axes=axes,
+                         depth=depth)
+        return report
+    parts = udim_parts(params, model, frames, mesh)
+    heights = udim_inputs(height, params, "height map")
+    maps = udim_inputs(tangent_map, params, "tangent-space map")
+    held = (None, None)                   # (files, source) last read
+    for tile, part, part_frames in parts:
+        one = tile_report(report, params, "normal (object space)")
+        files = (heights[tile], maps[tile])
+        if files != held[0]:              # a map serving every tile is read once
+            held = (files, _object_normal_source(params, one, *files))
+        _bake_object_map(params, one, part, part_frames, held[1], mesh=mesh,
+                         output=udim_path(output, tile),
+                         coverage=params.coverage and udim_path(params.coverage, tile),
+                         axes=axes, depth=depth)
+        add_tile_report(report, one, tile)
+    report.settings["udim_tiles"] = ",".join(str(tile) for tile, _, _ in parts)
+    return report
+
+
+def _object_normal_source(params, report: Report, height, tangent_map) -> tuple:
+    """What :func:`bake_object_normal` takes through the frames: ``(tangent-space normals
+    (H, W, 3) or None, their (width, height) or None, what they are)`` from the ``height``
+    file, the ``tangent_map`` file, or neither (the mesh's own normals)."""
+    from bakery.ops.normals import height_to_normals
+
     if height is not None:
         hgt = read_height(height, channel=params.channel, invert=params.invert,
                           on_nonfinite=params.on_nonfinite, report=report)
@@ -262,9 +300,25 @@ def bake_object_normal(params, *, output: Path, mesh, height, tangent_map) -> Re
         _height_settings(report, stats)
         source_size = (hgt.shape[1], hgt.shape[0])
         del hgt
-    elif tangent_map is not None:
+        return tangent_normals, source_size, "height"
+    if tangent_map is not None:
         tangent_normals = read_normal_map(tangent_map, green=params.green, report=report)
-        source_size = (tangent_normals.shape[1], tangent_normals.shape[0])
+        return tangent_normals, (tangent_normals.shape[1], tangent_normals.shape[0]), \
+            "tangent map"
+    return None, None, "mesh normals"
+
+
+def _bake_object_map(params, report: Report, model, frames, source: tuple, *, mesh, output,
+                     coverage, axes, depth) -> None:
+    """:func:`bake_object_normal`'s bake of ``model`` (its ``frames``, None for the mesh's
+    own normals) and ``source`` (:func:`_object_normal_source`) to ``output`` and
+    ``coverage``, into ``report``."""
+    from bakery.ops import objectspace, raster
+    from bakery.ops.padding import pad
+    from bakery.ops.quantise import quantise_unsigned
+    from bakery.values import MAX_SIDE
+
+    tangent_normals, source_size, kind = source
     size = params.size
     width, height_px = (size, size) if size else (source_size or (1024, 1024))
     if not (1 <= width <= MAX_SIDE and 1 <= height_px <= MAX_SIDE):
@@ -284,7 +338,7 @@ def bake_object_normal(params, *, output: Path, mesh, height, tangent_map) -> Re
         else:
             ts = objectspace.tangent_normals_at_texels(
                 tangent_normals, r, model.uvs[model.faces],
-                params.border if height is not None else "wrap")
+                params.border if kind == "height" else "wrap")
             obj = objectspace.tangent_to_object(ts, r, frames, params.bitangent)
             del ts
         del r                      # the raster's barycentrics: 12 bytes per texel
@@ -317,13 +371,10 @@ def bake_object_normal(params, *, output: Path, mesh, height, tangent_map) -> Re
             report.add_write(images.write_image(coverage, cov.astype(np.float32)))
     written_normal_figures(report, output, obj, filled, depth, params.compression,
                            params.allow_lossy)
-    report.settings.update({"size": f"{width}x{height_px}", "depth": depth,
-                            "source": ("height" if height else "tangent map"
-                                       if tangent_map else "mesh normals")})
+    report.settings.update({"size": f"{width}x{height_px}", "depth": depth, "source": kind})
     report.figures["coverage"] = covered / float(width * height_px)
     report.counts["covered_texels"] = covered
     report.counts["conservative_texels"] = conservative
-    return report
 
 
 def _adjacent_margins(report: Report, model, obj, cov, filled, padding: int) -> None:
@@ -376,19 +427,54 @@ def bake_object_to_tangent(params, *, output: Path, object_map, mesh) -> Report:
     ``m`` normalised), written with the green sign ``green``; the output has the
     object map's size, texel for texel. Background texels are flat (0, 0, 1), charts are
     padded by ``padding`` texels.
+
+    With ``udim_tiles`` the object map and the output hold ``<UDIM>``: tile ``T``'s
+    object map (``object.T.exr``) becomes tile ``T``'s output (``tangent.T.png``) through
+    the frames of the mesh's triangles in that tile, their UVs shifted by minus the tile's
+    corner (:func:`~bakery.bakes.common.udim_parts`). Every tile's object map is checked
+    before the first is baked (a missing one: :class:`InputError` naming the file).
     """
-    from bakery.ops import objectspace, raster
-    from bakery.ops.padding import pad
-    from bakery.ops.quantise import encode_unsigned
-    from bakery.values import parse_axes
+    from bakery.values import parse_axes, udim_path
 
     axes = parse_axes(params.axes)
     depth = images.resolve_depth(output, params.depth)
     report = Report.of("object to tangent", params)
-    obj = read_normal_map(object_map, green="opengl", report=report)
-    obj = objectspace.unswizzle(obj, axes)
-    height_px, width = obj.shape[:2]
+    if params.udim_tiles is None:
+        obj = _read_object_map(object_map, axes, report)
+        model, frames = mesh_frames(mesh, params, report=report)
+        _bake_tangent_map(params, report, obj, model, frames, mesh=mesh, output=output,
+                          depth=depth)
+        return report
     model, frames = mesh_frames(mesh, params, report=report)
+    parts = udim_parts(params, model, frames, mesh)
+    maps = udim_inputs(object_map, params, "object-space map")
+    for tile, part, part_frames in parts:
+        one = tile_report(report, params, "object to tangent")
+        _bake_tangent_map(params, one, _read_object_map(maps[tile], axes, one), part,
+                          part_frames, mesh=mesh, output=udim_path(output, tile),
+                          depth=depth)
+        add_tile_report(report, one, tile)
+    report.settings["udim_tiles"] = ",".join(str(tile) for tile, _, _ in parts)
+    return report
+
+
+def _read_object_map(path, axes, report: Report) -> np.ndarray:
+    """The unit object-space normals ``(H, W, 3)`` in the mesh's axes of the map file
+    ``path``, which stores the axes ``axes`` as R, G, B."""
+    from bakery.ops import objectspace
+
+    return objectspace.unswizzle(read_normal_map(path, green="opengl", report=report), axes)
+
+
+def _bake_tangent_map(params, report: Report, obj, model, frames, *, mesh, output,
+                      depth) -> None:
+    """:func:`bake_object_to_tangent`'s bake of the object-space normals ``obj`` through
+    ``model``'s ``frames`` to ``output``, into ``report``."""
+    from bakery.ops import objectspace, raster
+    from bakery.ops.padding import pad
+    from bakery.ops.quantise import encode_unsigned
+
+    height_px, width = obj.shape[:2]
     load_kernels(report, raster)
     with report.timed("raster"):
         r = raster.rasterize(model.uvs, model.faces, width, height_px, source=str(mesh))
@@ -410,7 +496,6 @@ def bake_object_to_tangent(params, *, output: Path, object_map, mesh) -> Report:
     report.settings.update({"size": f"{width}x{height_px}", "depth": depth})
     report.figures["coverage"] = covered / float(width * height_px)
     report.counts["covered_texels"] = covered
-    return report
 
 
 def bake_tangents(params, *, output: Path, mesh) -> Report:

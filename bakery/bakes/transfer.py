@@ -130,52 +130,19 @@ def bake_transfer(params, *, output: Path, low, high, cage, texture) -> Report:
                       texture=texture)
 
 
-def _udim_faces(params, model, low) -> dict:
-    """UDIM tile -> boolean mask of the low triangles in it (the tile of each triangle's UV
-    centroid), for every tile of ``udim_tiles``; a triangle in an unlisted tile (or left of
-    u = 0, below v = 0, right of u = 10) and a listed tile with no triangle are refused
-    (:class:`InputError`, naming the file and the tile)."""
-    from bakery.values import parse_udim_tiles, udim_tile
-
-    listed = parse_udim_tiles(params.udim_tiles)
-    centroid = model.uvs[model.faces].mean(axis=1)
-    cell = np.floor(centroid).astype(np.int64)
-    outside = (cell[:, 0] < 0) | (cell[:, 0] > 9) | (cell[:, 1] < 0)
-    if outside.any():
-        u, v = centroid[np.flatnonzero(outside)[0]]
-        raise InputError(f"{low}: {int(outside.sum())} triangles lie outside the UDIM tiles "
-                         f"(a UV centroid at ({u:.4g}, {v:.4g}); tiles span u 0..10, v 0 up)",
-                         hint="move those UVs into a UDIM tile")
-    tile = udim_tile(cell[:, 0], cell[:, 1])
-    found = np.unique(tile).tolist()
-    unlisted = [t for t in found if t not in listed]
-    if unlisted:
-        raise InputError(f"{low}: triangles lie in UDIM tile {unlisted[0]}, which "
-                         f"{named('udim_tiles')} ({','.join(map(str, listed))}) does not list"
-                         + (f" (also {_listed(unlisted[1:])})" if len(unlisted) > 1 else ""),
-                         hint=f"add it: {named('udim_tiles')} "
-                              f"{','.join(map(str, sorted(listed + unlisted)))}")
-    empty = [t for t in listed if t not in found]
-    if empty:
-        raise InputError(f"{low}: no triangle lies in UDIM tile {empty[0]} of "
-                         f"{named('udim_tiles')}",
-                         hint=f"list only the tiles the UVs use: {named('udim_tiles')} "
-                              f"{','.join(map(str, found))}")
-    return {t: tile == t for t in listed}
-
-
 def _bake_udim(params, maps: dict, model, frames, report: Report, *, low, high, cage,
                texture) -> Report:
-    """One bake per UDIM tile (:func:`_udim_faces`): the tile's triangles, their UVs shifted
-    by minus the tile's corner, each map to its file with the tile number for ``<UDIM>``.
+    """One bake per UDIM tile (:func:`~bakery.bakes.common.udim_faces`): the tile's
+    triangles, their UVs shifted by minus the tile's corner, each map to its file with the tile number for ``<UDIM>``.
     The cage is made once from the whole low mesh. ``report`` gathers every tile's outputs
     and warnings (each warning named by its tile), the counts summed, and each tile's
     settings and figures under ``tile_NNNN``."""
+    from bakery.bakes.common import udim_faces
     from bakery.io.meshes import subset
     from bakery.ops.tangents import TangentFrames
     from bakery.values import udim_offset, udim_path
 
-    faces = _udim_faces(params, model, low)
+    faces = udim_faces(params, model, low)
     cage_positions = _cage(cage, params.cage_offset, params.cage_normals or "averaged", model,
                            report)
     _write_cage(params, model, cage_positions, report)

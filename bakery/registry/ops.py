@@ -287,6 +287,52 @@ PLATFORM = Param("platform", str, "desktop", "where a .ktx2 / .dds output runs: 
                  choices=values.PLATFORMS)
 
 
+UDIM_TILES = Param("udim_tiles", str, None, "UDIM tiles to bake, e.g. 1001,1002 (in a "
+                   "recipe also a list, [1001, 1002]): every image output holds `<UDIM>` "
+                   "(`normal.<UDIM>.png`) and one image is baked per tile (tile 1001 + "
+                   "floor(u) + 10 floor(v), a triangle in the tile of its UV centroid, its UVs "
+                   "shifted into the unit square); a triangle in a tile not listed, or a listed "
+                   "tile with no triangle, is refused", nullable=True,
+                   default_text="one image, no tiles", parse=values.parse_udim_tiles,
+                   sequence=int)
+
+
+def _udim_rule(tiled, single=None) -> Rule:
+    """The rule of :data:`UDIM_TILES`: with ``udim_tiles`` every file of ``tiled(params,
+    output)`` (what -> path: the op's images) holds ``<UDIM>``, without it none does; the
+    files of ``single(params)`` (parameter -> path or None: one file for every tile) never
+    hold it."""
+    def check(params: dict, inputs: set, output: Path) -> str | None:
+        token = values.UDIM_TOKEN
+        files = tiled(params, output)
+        marked = [what for what, path in files.items() if token in str(path)]
+        if params["udim_tiles"] is None:
+            if marked:
+                return (f"{marked[0]} {files[marked[0]]} holds {token}: list the tiles it "
+                        f"stands for in {named('udim_tiles')} (e.g. 1001,1002)")
+            return None
+        plain = [what for what in files if what not in marked]
+        if plain:
+            path = files[plain[0]]
+            return (f"{plain[0]} {path} needs {token} in its name, as every image is baked "
+                    f"once per tile (e.g. {path.stem}.{token}{path.suffix})")
+        for name, path in (single(params) if single else {}).items():
+            if path and token in str(path):
+                return f"{named(name)} is one file for every tile: it takes no {token}"
+        return None
+    return Rule("udim_tiles", check, labelled=True)
+
+
+def _udim_files(paths: list, params: dict) -> list:
+    """``paths``, each holding the ``<UDIM>`` token given once per tile of ``udim_tiles``
+    (tile by tile, in the order of ``paths``)."""
+    if not params.get("udim_tiles"):
+        return list(paths)
+    tiles = values.parse_udim_tiles(params["udim_tiles"])
+    return [values.udim_path(path, tile) if values.UDIM_TOKEN in str(path) else Path(path)
+            for path in paths for tile in tiles]
+
+
 # ----------------------------------------------------------------------------- outputs
 
 
@@ -313,8 +359,18 @@ def _object_chain_exr(params: dict, inputs: set, output: Path) -> str | None:
 
 def _object_normal_outputs(output: Path, params: dict) -> list:
     chain = params.get("mips") and not params.get("mips_in_file")
-    return [output] + ([MipFamily(output)] if chain else []) + (
-        [Path(params["coverage"])] if params.get("coverage") else [])
+    maps = _udim_files([output], params)
+    return maps + ([MipFamily(path) for path in maps] if chain else []) + (
+        _udim_files([Path(params["coverage"])], params) if params.get("coverage") else [])
+
+
+OBJECT_NORMAL_UDIM = _udim_rule(
+    lambda params, output: {"output": output, **({"coverage": Path(params["coverage"])}
+                                                 if params["coverage"] else {})})
+
+
+def _udim_outputs(output: Path, params: dict) -> list:
+    return _udim_files([output], params)
 
 
 #: The mip parameters of ``normal`` in both spaces (one declaration: one command).
@@ -414,16 +470,6 @@ def _transfer_outputs(output: Path, params: dict) -> list:
         [Path(params["cage_out"])] if params.get("cage_out") else [])
 
 
-def _udim_files(paths: list, params: dict) -> list:
-    """``paths``, each holding the ``<UDIM>`` token given once per tile of ``udim_tiles``
-    (tile by tile, in the order of ``paths``)."""
-    if not params.get("udim_tiles"):
-        return list(paths)
-    tiles = values.parse_udim_tiles(params["udim_tiles"])
-    return [values.udim_path(path, tile) if values.UDIM_TOKEN in str(path) else Path(path)
-            for path in paths for tile in tiles]
-
-
 def _transfer_chain_files(output: Path, params: dict) -> list:
     """The map files that get a mip chain with ``mips``: all but the ray-fail map (codes,
     written as level 0 only)."""
@@ -492,24 +538,10 @@ def _transfer_cage_normals(params: dict, inputs: set, output: Path) -> str | Non
     return None
 
 
-def _transfer_udim(params: dict, inputs: set, output: Path) -> str | None:
-    token = values.UDIM_TOKEN
-    files = _transfer_files(params, output)
-    marked = [m for m, path in files.items() if token in str(path)]
-    if params["udim_tiles"] is None:
-        if marked:
-            return (f"map '{marked[0]}' output {files[marked[0]]} holds {token}: list the "
-                    f"tiles it stands for in {named('udim_tiles')} (e.g. 1001,1002)")
-        return None
-    if not marked:
-        return f"needs {token} in the map outputs' names (e.g. normal.{token}.png)"
-    plain = [m for m in files if m not in marked]
-    if plain:
-        return (f"map '{plain[0]}' output {files[plain[0]]} needs {token} in its name, as "
-                "every map is baked once per tile")
-    if params["cage_out"] and token in str(params["cage_out"]):
-        return f"the cage is one mesh: {named('cage_out')} takes no {token}"
-    return None
+TRANSFER_UDIM = _udim_rule(
+    lambda params, output: {f"map '{m}' output": path
+                            for m, path in _transfer_files(params, output).items()},
+    lambda params: {"cage_out": params["cage_out"]})
 
 
 def _transfer_cage_out(params: dict, inputs: set, output: Path) -> str | None:
@@ -727,11 +759,14 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
     OpSpec(
         "normal_object", "object-space normal map through a mesh's tangent frames",
         slots=(Slot("height", "image", required=False,
-                    help="height map (else --tangent-map, else the mesh's own normals)"),
+                    help="height map (else --tangent-map, else the mesh's own normals); with "
+                    "--udim-tiles one map for every tile, or `NAME.<UDIM>.ext` one per tile",
+                    udim="may"),
                Slot("mesh", "mesh", positional=False,
                     help="mesh (OBJ, PLY, glTF/GLB, STL, OFF)"),
                Slot("tangent_map", "image", required=False, positional=False,
-                    help="convert this tangent-space normal map instead of a height")),
+                    help="convert this tangent-space normal map instead of a height (with "
+                    "--udim-tiles as the height)", udim="may")),
         params=HEIGHT_PARAMS + (
             Param("size", int, None, "bake size", min=1, max=values.MAX_SIDE, unit="texels",
                   nullable=True, default_text="the input map's, else 1024"),
@@ -744,8 +779,8 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
             *MESH_PARAMS,
             Param("coverage", str, None, "also write the coverage mask (1 = covered texel) "
                   "to this image", nullable=True, writes=True, kind="data"),
-            *NORMAL_MIP_PARAMS, DEPTH, COMPRESSION, ALLOW_LOSSY),
-        rules=(Rule("tangent_map", _one_normal_source),
+            UDIM_TILES, *NORMAL_MIP_PARAMS, DEPTH, COMPRESSION, ALLOW_LOSSY),
+        rules=(Rule("tangent_map", _one_normal_source), OBJECT_NORMAL_UDIM,
                Rule("kernel", _spectral_wraps, SPECTRAL_HINT), _image_output("normal map"), _data_output(True),
                _png_path("coverage"), Rule("mips_in_file", _object_chain_exr, labelled=True),
                Rule("mip_filter", _mip_filter_needs_mips)) + IMAGE_RULES,
@@ -764,7 +799,8 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
                     'and the mask of the texels its UVs cover.'))),
     OpSpec(
         "object_to_tangent", "object-space normal map -> tangent-space map for a mesh",
-        slots=(Slot("object_map", "image", help="object-space normal map in the mesh's UVs"),
+        slots=(Slot("object_map", "image", help="object-space normal map in the mesh's UVs "
+                    "(with --udim-tiles: `NAME.<UDIM>.ext`, one map per tile)", udim="must"),
                Slot("mesh", "mesh", positional=False,
                     help="mesh (OBJ, PLY, glTF/GLB, STL, OFF)")),
         params=(
@@ -774,9 +810,10 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
                   "directx (-Y)", choices=values.GREENS, aliases=("convention",)),
             Param("padding", int, 8, "edge padding around charts (-1: fill all background)",
                   min=-1, max=4096, unit="texels"),
-            *MESH_PARAMS, DEPTH, COMPRESSION, ALLOW_LOSSY),
-        rules=(_image_output("normal map"), _data_output(True)) + IMAGE_RULES,
-        kind="normal", run="bakery.bakes.normals:bake_object_to_tangent",
+            *MESH_PARAMS, UDIM_TILES, DEPTH, COMPRESSION, ALLOW_LOSSY),
+        rules=(_image_output("normal map"), _data_output(True),
+               _udim_rule(lambda params, output: {"output": output})) + IMAGE_RULES,
+        outputs=_udim_outputs, kind="normal", run="bakery.bakes.normals:bake_object_to_tangent",
         output_help="tangent-space normal map (the object map's size)",
         command="object-to-tangent",
         examples=(
@@ -1074,15 +1111,10 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
                   "bytes)", min=0, max=1 << 30),
             Param("depth", str, None, "sample type of every map", choices=values.DEPTH_CHOICES,
                   nullable=True, default_text="PNG 8, EXR half"),
-            Param("udim_tiles", str, None, "UDIM tiles to bake, e.g. 1001,1002: every map "
-                  "output holds `<UDIM>` (`normal.<UDIM>.png`) and one image is baked per tile "
-                  "(tile 1001 + floor(u) + 10 floor(v), a triangle in the tile of its UV "
-                  "centroid, its UVs shifted into the unit square); a triangle in a tile not "
-                  "listed, or a listed tile with no triangle, is refused", nullable=True,
-                  default_text="one image, no tiles", parse=values.parse_udim_tiles),
+            UDIM_TILES,
             *MAP_MIP_PARAMS, COMPRESSION, ALLOW_LOSSY, PRESET),
         rules=(Rule("output", _transfer_extensions, error=OutputParamError),
-               Rule("udim_tiles", _transfer_udim, labelled=True),
+               TRANSFER_UDIM,
                Rule("map", _transfer_maps),
                Rule("mips_in_file", _transfer_chain_exr, labelled=True),
                Rule("mip_filter", _mip_filter_needs_mips),
