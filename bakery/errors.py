@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import re
 from collections.abc import Callable
+from contextlib import contextmanager
 
 #: How a message names a parameter or input of an op (:func:`named`), spelt by the front end
 #: that received it (``--cage-offset`` on the command line, ``cage_offset`` in a recipe):
@@ -141,6 +142,9 @@ class Interrupted(BaseException):
 #: imports wrapped in ``except BaseException``) cannot make it commit a file or exit 0.
 _signalled: int | None = None
 _armed = False
+#: Open :func:`signals_deferred` blocks, and the signal that arrived inside them.
+_deferring = 0
+_pending: int | None = None
 
 
 def install_signal_handlers() -> None:
@@ -152,13 +156,33 @@ def install_signal_handlers() -> None:
     _signalled, _armed = None, True
 
     def handler(signum, _frame):
-        global _signalled
+        global _signalled, _pending
         if _armed:
             _signalled = signum
+        if _deferring:
+            _pending = signum
+            return
         raise Interrupted(signum)
 
     signal.signal(signal.SIGTERM, handler)
     signal.signal(signal.SIGINT, handler)
+
+
+@contextmanager
+def signals_deferred():
+    """A block in which SIGINT and SIGTERM are recorded but raise :class:`Interrupted` only
+    when it ends: for the import of a native library that aborts the whole process when a
+    Python exception arrives in the middle of its set-up (nanobind's enum set-up in
+    OpenImageIO: a Ctrl-C there would be a crash, SIGABRT, instead of exit 130)."""
+    global _deferring, _pending
+    _deferring += 1
+    try:
+        yield
+    finally:
+        _deferring -= 1
+        if not _deferring and _pending is not None:
+            signum, _pending = _pending, None
+            raise Interrupted(signum)
 
 
 def command_finished() -> None:

@@ -368,3 +368,28 @@ def test_file_names_that_are_not_utf8_are_read_and_written(tmp_path, run_cli):
                            capture_output=True, check=False)
     assert shown.returncode == 0, shown.stderr
     assert shown.stdout.startswith(os.fsencode(height) + b": png 8 x 8")   # its own bytes
+
+
+def test_a_signal_while_a_native_library_loads_is_answered_once_it_has_loaded():
+    """A SIGINT inside :func:`signals_deferred` (the import of OpenImageIO, whose nanobind
+    enum set-up aborts the process on a Python exception) raises Interrupted at the block's
+    end, not inside it; outside a block it raises at once."""
+    import os
+    import signal
+
+    from bakery import errors
+
+    old = signal.getsignal(signal.SIGINT), signal.getsignal(signal.SIGTERM)
+    errors.install_signal_handlers()
+    try:
+        reached_end = False
+        with pytest.raises(errors.Interrupted), errors.signals_deferred():
+            os.kill(os.getpid(), signal.SIGINT)
+            reached_end = True
+        assert reached_end
+        with pytest.raises(errors.Interrupted):
+            os.kill(os.getpid(), signal.SIGINT)
+    finally:
+        errors.command_finished()
+        signal.signal(signal.SIGINT, old[0])
+        signal.signal(signal.SIGTERM, old[1])

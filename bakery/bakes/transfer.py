@@ -206,6 +206,9 @@ def _bake_maps(params, maps: dict, model, frames, report: Report, *, low, high, 
         # and the progress's total
         covered = raster.covered_count(model.uvs, model.faces, width, height_px)
     _check_budget(covered, per_texel, limit, samples=n_sub)
+    if not covered:
+        raise BakeError(f"{low}: no triangle covers a texel of the {width}x{height_px} map",
+                        hint="check the low mesh's UVs (they should lie in the unit square)")
     if shared.get("high") is None:
         shared["high"] = _load_high(params, maps, high, texture, report)
     h = shared["high"]
@@ -263,10 +266,10 @@ def _bake_maps(params, maps: dict, model, frames, report: Report, *, low, high, 
     for band in _bands(width, height_px):
         _bake_band(ctx, band, width, height_px, n_sub, t, maps_out, cov, seams)
     rays.close()
-    if not t.texels:
-        what = "the matched low parts cover" if face_group is not None else "no triangle covers"
-        raise BakeError(f"{low}: {what} no texel of the {width}x{height_px} map",
-                        hint="check the low mesh's UVs (they should lie in the unit square)")
+    if not t.texels:                 # every covered texel on a part no high part matched
+        raise BakeError(f"{low}: the matched low parts cover no texel of the "
+                        f"{width}x{height_px} map",
+                        hint="check their UVs (they should lie in the unit square)")
     if face_group is not None:
         _group_report(report, params.match, model, hi, face_group, group_sets, t, low, high)
     report.counts.update({"covered_texels": t.texels, "missed_texels": t.texels - t.hits,

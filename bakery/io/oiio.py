@@ -14,8 +14,16 @@ from contextlib import contextmanager
 
 
 def load_oiio():
-    """The ``OpenImageIO`` module, imported on the first call."""
-    import OpenImageIO as oiio  # imported lazily: `bakery --help` stays fast
+    """The ``OpenImageIO`` module, imported on the first call (a signal that arrives while it
+    loads is answered once it has: :func:`bakery.errors.signals_deferred`)."""
+    import sys
+
+    if "OpenImageIO" not in sys.modules:
+        from bakery.errors import signals_deferred
+
+        with signals_deferred():
+            import OpenImageIO  # noqa: F401  (imported lazily: `bakery --help` stays fast)
+    import OpenImageIO as oiio
 
     return oiio
 
