@@ -761,7 +761,7 @@ def _bad_reports() -> dict:
         "level_without_size": lambda d: d["report"].__setitem__("levels", [{"level": 0}]),
         "timing_text": lambda d: d["report"]["timings"].__setitem__("bake", "1s"),
         "wall_negative": lambda d: d["report"].__setitem__("wall_seconds", -1.0),
-        "setting_nested": lambda d: d["report"]["settings"].__setitem__("depth", {"a": {}}),
+        "setting_nested": lambda d: d["report"]["settings"].__setitem__("depth", {"a": {"b": {"c": {}}}}),
         "unknown_field": lambda d: d["report"].__setitem__("shell", "rm -rf /"),
         "huge_text": lambda d: d["report"].__setitem__("command", "x" * (1 << 20)),
     }
@@ -835,7 +835,16 @@ def test_a_report_from_the_cache_is_rebuilt_whole_or_refused(tmp_path):
     assert report is not None and report.to_dict() == good
     good["levels"] = [{"level": 0, "size": "32x32", "psnr_db": float("inf")}]
     good["settings"]["axes"] = ["x", "y"]
+    # a UDIM bake's tiles and the id map's colours: one level of tables
+    good["settings"]["tile_1001"] = {"size": "16x16", "axes": ["x", "y"],
+                                     "id_colours": {"body": "#a0b1c2"}}
+    good["settings"]["id_colours"] = {"body": "#a0b1c2"}
+    good["figures"]["tile_1001"] = {"coverage": 0.5}
     assert report_from_manifest(good).to_dict() == good   # what bakes store comes back whole
+    for deeper in ({"settings": {"t": {"u": {"v": {"w": 1}}}}},
+                   {"figures": {"t": {"u": {"v": 1}}}},
+                   {"figures": {"t": {"u": "text"}}}):
+        assert report_from_manifest({"command": "w", **deeper}) is None
     assert report_from_manifest({"command": "w"}).to_dict()["outputs"] == []
     junk = [None, True, -1, 2 ** 70, 1e308, float("inf"), float("nan"), "", "x" * 100_000,
             [], [None], [[1]], {}, {"a": None}, {"level": 0, "size": "1x1"}, ["a"] * 5000]

@@ -120,3 +120,28 @@ def test_every_tile_is_a_file_of_the_product_for_plan_depfile_and_state(tmp_path
     assert "up to date" in run_cli("plan", recipe).out
     (out / "h.1002.png").unlink()
     assert "(output missing)" in run_cli("plan", recipe).out
+
+
+def test_a_tiled_bake_with_an_id_map_is_served_from_the_cache(tmp_path, run_cli):
+    """Its report (each tile's figures and settings under ``tile_NNNN``, the id colours) is
+    one the cache stores and serves: a fresh copy of the recipe restores every tile."""
+    import shutil
+
+    first = tmp_path / "first"
+    first.mkdir()
+    write(first, two_tiles())
+    (first / "r.yaml").write_text(
+        "version: 1\ninputs: {low: low.obj, high: high.obj}\nproducts:\n"
+        "  maps:\n    op: transfer\n    low: low\n    high: high\n    map: height\n"
+        f"    size: {SIZE}\n    max_front: 0.2\n    max_rear: 0.2\n"
+        "    udim_tiles: [1001, 1002]\n    output: out/h.<UDIM>.png\n"
+        "    id_output: out/id.<UDIM>.png\n")
+    second = tmp_path / "second"
+    shutil.copytree(first, second)
+    cache = tmp_path / "cache"
+    assert run_cli("bake", first / "r.yaml", "--cache", cache).code == 0
+    res = run_cli("bake", second / "r.yaml", "--cache", cache)
+    assert res.code == 0, res.err
+    assert "from cache  maps" in res.err, res.err
+    for name in ("h.1001.png", "h.1002.png", "id.1001.png", "id.1002.png"):
+        assert (second / "out" / name).read_bytes() == (first / "out" / name).read_bytes()

@@ -145,6 +145,15 @@ def _table(value, check) -> bool:
             and all(_text(k) and check(v) for k, v in value.items()))
 
 
+def _nested(check, depth: int):
+    """A check of a value that passes ``check`` or is a table (:func:`_table`) of such
+    values, nested at most ``depth`` levels."""
+    if depth == 0:
+        return check
+    inner = _nested(check, depth - 1)
+    return lambda value: check(value) or _table(value, inner)
+
+
 def _texts(value) -> bool:
     return isinstance(value, list) and len(value) <= MAX_REPORT_ITEMS and all(map(_text, value))
 
@@ -160,8 +169,10 @@ _REPORT_FIELDS = {
     "command": _text,
     "inputs": _texts,
     "outputs": _texts,
-    "settings": lambda v: _table(v, _setting),
-    "figures": lambda v: _table(v, _number),
+    # a setting may be a table of them (the id map's colours), a tile's table of those (a
+    # UDIM bake's); a figure a tile's table of figures
+    "settings": lambda v: _table(v, _nested(_setting, 2)),
+    "figures": lambda v: _table(v, _nested(_number, 1)),
     "counts": lambda v: _table(v, _number),
     "timings": lambda v: _table(v, _seconds),
     "warnings": _texts,
@@ -175,7 +186,8 @@ def report_from_manifest(data) -> Report | None:
     """The :class:`~bakery.report.Report` a manifest's ``report`` holds, or None when it is of
     another shape: not a dict, without ``command``, a field Report does not have, or a field
     holding other than what a bake stores there (texts, tables of text to numbers, numbers
-    never NaN, seconds from 0 to :data:`MAX_REPORT_SECONDS`, ...; at most :data:`MAX_REPORT_ITEMS` items
+    never NaN, seconds from 0 to :data:`MAX_REPORT_SECONDS`, settings in tables two levels
+    deep and figures one (a UDIM tile's), ...; at most :data:`MAX_REPORT_ITEMS` items
     and :data:`MAX_REPORT_TEXT` characters each). Every report served from a cache is made
     here, so whatever renders or sums it later holds what a bake would."""
     if not (isinstance(data, dict) and "command" in data

@@ -21,7 +21,8 @@ def summary_line(o) -> str:
     if o.status in (Status.RAN, Status.CACHED, Status.FAILED):
         text += f"  {o.seconds:.2f}s"
     if o.report is not None:
-        figs = [f"{k}={o.report.figures[k]:.4g}" for k in MAIN_FIGURES if k in o.report.figures]
+        figs = [f"{k}={o.report.figures[k]:.4g}" for k in MAIN_FIGURES
+                if isinstance(o.report.figures.get(k), int | float)]   # not a tile's table
         fixed = {k: v for k, v in o.report.counts.items() if "nonfinite" in k and v}
         figs += [f"{k}={v}" for k, v in fixed.items()]
         if figs:
