@@ -125,7 +125,8 @@ def test_transfer_benchmark_runs(monkeypatch):
     from bakery.bench import transfer as bench_transfer
 
     monkeypatch.setenv("BAKERY_BPY_PYTHON", "/nonexistent/python")   # the Cycles row skips
-    result = bench_transfer.run(size=32, level=3, ao_rays=2, samples_size=16, repeat=1)
+    result = bench_transfer.run(size=32, level=3, ao_rays=2, samples_size=16, repeat=1,
+                                parts_size=32, parts_level=2)
     assert result["bakery_rays"] > 0 and result["cycles"] is None
     bare = result["bare_embreex"]
     assert bare["rays"] > 0 and bare["rays_per_second"] > 0
@@ -135,6 +136,13 @@ def test_transfer_benchmark_runs(monkeypatch):
     rows = result["supersampling"]["rows"]
     assert [r["samples"] for r in rows] == [1, 4, 16] and rows[0]["ratio"] == 1.0
     assert "--samples 16" in text and "chart-edge error" in text
+    # the multi-part section: the groups bake each part as it bakes alone, no matching
+    # lets the nested parts steal each other's rays
+    mp = result["multipart"]
+    assert mp["parts"] == 3 and mp["match_s"] > 0 and mp["none_s"] > 0
+    assert mp["match_vs_isolated"]["mean_deg"] < 0.1
+    assert mp["none_vs_isolated"]["over_1deg"] > 0.05
+    assert mp["cycles"] is None and "--match suffix" in text and "the steal" in text
 
 
 def test_memory_benchmark_runs():

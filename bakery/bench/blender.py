@@ -127,21 +127,29 @@ _CYCLES = r"""
 import json, sys, time
 import bpy
 args = sys.argv[sys.argv.index("--") + 1:]
-low_path, high_path, size, ao_rays, reach, ao_dist, space, out_dir = args
+low_path, high_path, size, ao_rays, reach, ao_dist, space, out_dir, margin, groups = args
 size, ao_rays, reach, ao_dist = int(size), int(ao_rays), float(reach), float(ao_dist)
 t0 = time.perf_counter()
 bpy.ops.wm.read_factory_settings(use_empty=True)
-# the files as stored (no axis conversion), so that they stay aligned
+# the files as stored (no axis conversion), so that they stay aligned; every object of a
+# file (an OBJ's named objects) kept
 def load(path):
     if path.lower().endswith(".ply"):
         bpy.ops.wm.ply_import(filepath=path, forward_axis="Y", up_axis="Z")
     else:
         bpy.ops.wm.obj_import(filepath=path, forward_axis="Y", up_axis="Z")
-    ob = bpy.context.selected_objects[0]
-    ob.data.shade_smooth()
-    return ob
-low = load(low_path)
-high = load(high_path) if high_path != "-" else None
+    obs = sorted(bpy.context.selected_objects, key=lambda ob: ob.name)
+    for ob in obs:
+        ob.data.shade_smooth()
+    return obs
+lows = load(low_path)
+highs = load(high_path) if high_path != "-" else []
+# the bakes: each low object from its high objects (one bake each, into the one image)
+if groups == "-":
+    groups = [(lows[0], highs)]
+else:
+    groups = [(bpy.data.objects[lo], [bpy.data.objects[h] for h in his])
+              for lo, his in json.loads(groups)]
 scene = bpy.context.scene
 scene.render.engine = "CYCLES"
 scene.cycles.device = "CPU"
@@ -154,47 +162,64 @@ mat = bpy.data.materials.new("bake")
 mat.use_nodes = True
 node = mat.node_tree.nodes.new("ShaderNodeTexImage")
 mat.node_tree.nodes.active = node
-low.data.materials.clear()          # the OBJ's own material would hold the faces
-low.data.materials.append(mat)
-bpy.ops.object.select_all(action="DESELECT")
-if high is not None:
-    high.select_set(True)
-low.select_set(True)
-bpy.context.view_layer.objects.active = low
+for low, _ in groups:
+    low.data.materials.clear()      # the OBJ's own material would hold the faces
+    low.data.materials.append(mat)
 bake = scene.render.bake
-bake.use_selected_to_active = high is not None
 bake.cage_extrusion = reach
 bake.max_ray_distance = 2 * reach
-bake.margin = 16
+bake.margin = int(margin)
 t_import = time.perf_counter() - t0
-times = {}
+times, group_times = {}, []
 kinds = [("NORMAL", 1)] + ([("AO", ao_rays)] if ao_rays else [])
 for kind, samples in kinds:
     img = bpy.data.images.new(kind, size, size, float_buffer=False)
     img.colorspace_settings.name = "Non-Color"
     node.image = img
     scene.cycles.samples = samples
-    t = time.perf_counter()
-    bpy.ops.object.bake(type=kind, normal_space=space)
-    times[kind] = time.perf_counter() - t
+    times[kind] = 0.0
+    for i, (low, his) in enumerate(groups):
+        bpy.ops.object.select_all(action="DESELECT")
+        for high in his:
+            high.select_set(True)
+        low.select_set(True)
+        bpy.context.view_layer.objects.active = low
+        bake.use_selected_to_active = bool(his)
+        bake.use_clear = i == 0         # later groups keep the texels of earlier ones
+        t = time.perf_counter()
+        bpy.ops.object.bake(type=kind, normal_space=space)
+        seconds = time.perf_counter() - t
+        times[kind] += seconds
+        if kind == "NORMAL":
+            group_times.append(seconds)
     img.filepath_raw = f"{out_dir}/{kind.lower()}.png"
     img.file_format = "PNG"
     img.save()
 json.dump({"import_s": t_import, "normal_s": times["NORMAL"], "ao_s": times.get("AO", 0.0),
-           "version": bpy.app.version_string}, open(f"{out_dir}/cycles.json", "w"))
+           "group_normal_s": group_times, "version": bpy.app.version_string},
+          open(f"{out_dir}/cycles.json", "w"))
 """
 
 
 def cycles_bake(python: str, low, high, size: int, out_dir, *, ao_rays: int = 0,
                 reach: float = 0.0, ao_distance: float = 1.0, normal_space: str = "TANGENT",
+                margin: int = 16, groups: list | None = None,
                 timeout: float = 3600.0) -> dict:
     """Blender's Cycles bake (CPU, 2 threads) of a normal map (``normal_space`` TANGENT or
     OBJECT) and, with ``ao_rays``, AO, onto ``low``'s UVs: selected-to-active from ``high``
     (cage extrusion ``reach``, rays up to twice that), or of ``low`` itself when ``high`` is
-    None. Writes ``normal.png`` (and ``ao.png``) into ``out_dir``; returns Blender's own
-    timings (import, each bake) and version, and the whole process's wall time, CPU time
-    and peak memory (:func:`bakery.bench.common.measure_child`). Raises RuntimeError when
-    Blender fails."""
+    None; ``margin`` texels of Blender's margin around the charts.
+
+    With ``groups`` (``[(low object, [high objects]), ...]``, the objects' names in the
+    files: an OBJ's ``o`` names) one selected-to-active bake per group, as Blender users
+    bake a multi-part asset: the group's low object active, its high objects selected, each
+    bake into the same image (the first clears it); without, one bake of the files' first
+    low object from every high object.
+
+    Writes ``normal.png`` (and ``ao.png``) into ``out_dir``; returns Blender's own timings
+    (import, each kind of bake summed over the groups, ``group_normal_s`` per group) and
+    version, and the whole process's wall time, CPU time and peak memory
+    (:func:`bakery.bench.common.measure_child`). Raises RuntimeError when Blender fails."""
     import json
 
     from bakery.bench.common import measure_child
@@ -206,7 +231,8 @@ def cycles_bake(python: str, low, high, size: int, out_dir, *, ao_rays: int = 0,
     try:
         usage = measure_child([python, str(script), "--", str(low), str(high or "-"),
                                str(size), str(ao_rays), str(reach), str(ao_distance),
-                               normal_space, str(out_dir)], timeout=timeout)
+                               normal_space, str(out_dir), str(margin),
+                               json.dumps(groups) if groups else "-"], timeout=timeout)
     except RuntimeError as exc:
         raise RuntimeError(f"Blender failed: {str(exc).strip()[-2000:]}") from None
     if not (out_dir / "cycles.json").exists():

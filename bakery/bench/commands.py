@@ -208,16 +208,23 @@ def bench_recipe(repeat, products, json_path, plot_path):
 @click.option("--samples-size", default=256, show_default=True, type=click.IntRange(16),
               help="Map size of the supersampling rows.")
 @click.option("--repeat", default=3, show_default=True, type=click.IntRange(1),
-              help="Bakes per supersampling row (the best is kept).")
+              help="Bakes per supersampling row and multi-part case (the best is kept).")
+@click.option("--parts-size", default=1024, show_default=True, type=click.IntRange(0),
+              help="Map size of the multi-part section (0: skip it).")
+@click.option("--parts-level", default=7, show_default=True, type=click.IntRange(2, 8),
+              help="Icosphere subdivisions of each high part (7: 327,680 triangles).")
 @click.option("--json", "json_path", type=click.Path())
 @click.option("--plot", "plot_path", type=click.Path())
-def bench_transfer(size, level, ao_rays, samples_size, repeat, json_path, plot_path):
-    """A normal + AO transfer bake against Blender's Cycles (where bpy is installed), and
-    supersampling rows (--samples 1, 4, 16: time ratio, chart-edge error)."""
+def bench_transfer(size, level, ao_rays, samples_size, repeat, parts_size, parts_level,
+                   json_path, plot_path):
+    """A normal + AO transfer bake against Blender's Cycles (where bpy is installed),
+    supersampling rows (--samples 1, 4, 16: time ratio, chart-edge error), and a multi-part
+    asset baked with bake groups (--match suffix) against no matching and Cycles."""
     from bakery.bench import transfer
 
     result = transfer.run(size, level, ao_rays, progress=lambda m: click.echo(m, err=True),
-                          samples_size=samples_size, repeat=repeat)
+                          samples_size=samples_size, repeat=repeat, parts_size=parts_size,
+                          parts_level=parts_level)
     _finish_bench(transfer, result, json_path, plot_path)
 
 

@@ -18,6 +18,12 @@ per block of :data:`bakery.ops.raycast.CHUNK` rays, the blocks on the same threa
 same kind of work: the projection rays of an even subset of the covered texels (the same
 rays bakery casts) and ``ao_rays`` cosine-distributed occlusion rays from each of their
 hits (numpy's generator), out to the AO distance, in the same unit-box frame.
+
+Two more sections: supersampling rows (:func:`supersampling`), and a multi-part asset
+(:func:`multipart`): three nested parts baked into one atlas with bake groups
+(``--match suffix``) against the same bake with no matching, against each part baked
+alone (the error no matching makes: the parts steal each other's rays) and against
+Cycles' selected-to-active bake of each part from its own high part.
 """
 
 from __future__ import annotations
@@ -42,14 +48,22 @@ REFERENCE_SAMPLES = 64
 #: The supersampling rows' chart: the low sphere's UVs squeezed into this rectangle
 #: (scale, shift), off the texel grid, so that its rim cuts texels.
 CHART = ((0.71, 0.67), (0.137, 0.171))
+#: The multi-part section's parts: name, radius, centre and displacement frequencies; each
+#: a low UV sphere and a high displaced icosphere (:func:`_bumpy_sphere`), nested like
+#: layers of clothing on a body, 0.02 to 0.04 apart: within reach of each other.
+PARTS = (("body", 1.0, (0.0, 0.0, 0.0), (9, 7, 23)),
+         ("shirt", 1.03, (0.01, 0.0, 0.0), (11, 5, 19)),
+         ("coat", 1.06, (0.02, 0.0, 0.0), (6, 13, 17)))
+#: Displacement amplitude of the high parts (mesh units) and reach of their rays.
+PART_AMPLITUDE = 0.025
+PART_REACH = 0.06
+#: Each part's chart is a row of the atlas, inset by this fraction of its cell.
+PART_PAD = 1 / 32
 
 
-def make_pair(folder: Path, level: int) -> tuple[Path, Path, int]:
-    """The low OBJ and high PLY of the module docstring; the high mesh's triangle count."""
-    import trimesh
-
-    from bakery.io.meshes import Mesh, save_mesh
-
+def _uv_sphere() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The unit UV sphere of the low meshes (64 x 32 quads, each split in two, one triangle
+    at the poles): positions (its normals too), faces and UVs (u around y, v up)."""
     u = np.linspace(0.0, 1.0, 65)
     v = np.linspace(0.0, 1.0, 33)
     uu, vv = np.meshgrid(u, v)
@@ -63,16 +77,90 @@ def make_pair(folder: Path, level: int) -> tuple[Path, Path, int]:
                 faces.append((a, a + 1, a + 66))
             if j != 31:
                 faces.append((a, a + 66, a + 65))
-    pos = p.reshape(-1, 3)
-    low = Mesh(pos, np.array(faces), np.stack([uu, vv], -1).reshape(-1, 2), pos.copy(), "low")
-    save_mesh(folder / "low.obj", low)
+    return p.reshape(-1, 3), np.array(faces), np.stack([uu, vv], -1).reshape(-1, 2)
+
+
+def _bumpy_sphere(level: int, radius: float, amplitude: float, freq: tuple) -> tuple:
+    """An icosphere of ``level`` subdivisions displaced radially: radius ``radius +
+    amplitude (sin(fx x) sin(fy y) + 0.5 sin(fz z))`` at the unit direction (x, y, z),
+    ``freq`` (fx, fy, fz); its vertices and faces."""
+    import trimesh
+
     ico = trimesh.creation.icosphere(subdivisions=level)
     d = np.asarray(ico.vertices)
     d /= np.linalg.norm(d, axis=1, keepdims=True)
-    r = 1.0 + 0.03 * (np.sin(9 * d[:, 0]) * np.sin(7 * d[:, 1]) + 0.5 * np.sin(23 * d[:, 2]))
-    high = trimesh.Trimesh(d * r[:, None], ico.faces, process=False)
+    fx, fy, fz = freq
+    r = radius + amplitude * (np.sin(fx * d[:, 0]) * np.sin(fy * d[:, 1]) +
+                              0.5 * np.sin(fz * d[:, 2]))
+    return d * r[:, None], np.asarray(ico.faces)
+
+
+def make_pair(folder: Path, level: int) -> tuple[Path, Path, int]:
+    """The low OBJ and high PLY of the module docstring; the high mesh's triangle count."""
+    import trimesh
+
+    from bakery.io.meshes import Mesh, save_mesh
+
+    pos, faces, uvs = _uv_sphere()
+    low = Mesh(pos, faces, uvs, pos.copy(), "low")
+    save_mesh(folder / "low.obj", low)
+    vertices, tris = _bumpy_sphere(level, 1.0, 0.03, (9, 7, 23))
+    high = trimesh.Trimesh(vertices, tris, process=False)
     (folder / "high.ply").write_bytes(high.export(file_type="ply"))
-    return folder / "low.obj", folder / "high.ply", len(ico.faces)
+    return folder / "low.obj", folder / "high.ply", len(tris)
+
+
+def _write_obj(path: Path, parts: list) -> None:
+    """An OBJ of named objects: ``parts`` holds ``(name, positions, faces, uvs, normals)``
+    (``uvs`` and ``normals`` per vertex, or None)."""
+    import io
+
+    out, base = io.StringIO(), 1
+    for name, pos, faces, uvs, normals in parts:
+        out.write(f"o {name}\n")
+        np.savetxt(out, pos, "v %.7f %.7f %.7f")
+        if uvs is not None:
+            np.savetxt(out, uvs, "vt %.7f %.7f")
+        if normals is not None:
+            np.savetxt(out, normals, "vn %.7f %.7f %.7f")
+        f = np.asarray(faces) + base
+        if uvs is not None and normals is not None:
+            np.savetxt(out, np.repeat(f, 3, axis=1), "f %d/%d/%d %d/%d/%d %d/%d/%d")
+        else:
+            np.savetxt(out, f, "f %d %d %d")
+        base += len(pos)
+    path.write_text(out.getvalue())
+
+
+def make_parts(folder: Path, level: int) -> dict:
+    """The multi-part scene of :func:`multipart` in ``folder``: ``low.obj`` and ``high.obj``
+    (every part, objects ``<name>_low`` / ``<name>_high``), ``low_<name>.obj`` and
+    ``high_<name>.obj`` (each part alone), and the low mesh's UVs, faces and each low
+    triangle's part index (to rasterise)."""
+    low, high, part_of = [], [], []
+    uvs_all, faces_all, base = [], [], 0
+    sphere, sphere_faces, sphere_uvs = _uv_sphere()
+    rows = len(PARTS)
+    for k, (name, radius, centre, freq) in enumerate(PARTS):
+        uvs = np.stack([PART_PAD + sphere_uvs[:, 0] * (1 - 2 * PART_PAD),
+                        (k + PART_PAD + sphere_uvs[:, 1] * (1 - 2 * PART_PAD)) / rows], -1)
+        lo = (f"{name}_low", sphere * radius + centre, sphere_faces, uvs, sphere.copy())
+        vertices, tris = _bumpy_sphere(level, radius, PART_AMPLITUDE, freq)
+        hi = (f"{name}_high", vertices + centre, tris, None, None)
+        _write_obj(folder / f"low_{name}.obj", [lo])
+        _write_obj(folder / f"high_{name}.obj", [hi])
+        low.append(lo)
+        high.append(hi)
+        uvs_all.append(uvs)
+        faces_all.append(sphere_faces + base)
+        base += len(uvs)
+        part_of.append(np.full(len(sphere_faces), k))
+    _write_obj(folder / "low.obj", low)
+    _write_obj(folder / "high.obj", high)
+    return {"low": folder / "low.obj", "high": folder / "high.obj",
+            "uvs": np.concatenate(uvs_all), "faces": np.concatenate(faces_all),
+            "part_of": np.concatenate(part_of),
+            "high_triangles": sum(len(h[2]) for h in high)}
 
 
 def supersampling(low: Path, high: Path, folder: Path, size: int, repeat: int = 3,
@@ -134,6 +222,109 @@ def supersampling(low: Path, high: Path, folder: Path, size: int, repeat: int = 
         row["sampling_ratio"] = row["sampling_s"] / rows[0]["sampling_s"]
     return {"size": size, "repeat": repeat, "edge_texels": int(edge.sum()),
             "reference_samples": REFERENCE_SAMPLES, "rows": rows}
+
+
+def _bakery(argv: list) -> None:
+    """``bakery ARGV`` in this process (:func:`bakery.cli.main`); RuntimeError on failure."""
+    from bakery.cli import main
+
+    try:
+        main([str(a) for a in argv])
+    except SystemExit as exc:
+        if exc.code:
+            raise RuntimeError(f"bakery {' '.join(map(str, argv))}: exit {exc.code}") from None
+
+
+def _normals(path: Path) -> np.ndarray:
+    from bakery.io import images
+    from bakery.ops.normals import decode_normal_map
+
+    return decode_normal_map(images.read_image(path)[0][..., :3], is_integer=True)[0]
+
+
+def _angles(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Angles (degrees) between the unit normals ``a`` and ``b``."""
+    return np.degrees(np.arccos(np.clip(np.einsum("...i,...i->...", a, b), -1.0, 1.0)))
+
+
+def multipart(folder: Path, size: int, level: int, repeat: int = 3, python=None,
+              say=None) -> dict:
+    """The multi-part section: the scene of :func:`make_parts` (:data:`PARTS`, high
+    icospheres of ``level`` subdivisions), a ``size``^2 tangent-space normal map (8-bit
+    PNG) of every part in one atlas, rays :data:`PART_REACH` each way.
+
+    Timed: ``bakery transfer ... --match suffix`` (each low part from its own high part)
+    and, as the baseline, the same bake with no matching (every low texel against the
+    whole high scene), each the whole command in this process (mesh import included),
+    alternated, best of ``repeat`` after a warm-up bake. Errors (angle, degrees) over the
+    texels whose centre a low triangle covers, against the group-isolated reference: each
+    part baked alone from its own files. With ``python`` (an interpreter with ``bpy``),
+    Cycles' selected-to-active bake of the same atlas, one bake per part (its low object
+    active, its high object selected, into the one image), compared with the matched
+    bake over the same texels."""
+    from bakery.ops import raster
+
+    say = say or (lambda _m: None)
+    scene = make_parts(folder, level)
+    common = ["--size", size, "--max-front", PART_REACH, "--max-rear", PART_REACH, "-q"]
+
+    def bake(out: Path, *extra, low=scene["low"], high=scene["high"]) -> float:
+        t = time.perf_counter()
+        _bakery(["transfer", low, high, "-o", out, *common, *extra])
+        return time.perf_counter() - t
+
+    matched, plain = folder / "parts_match.png", folder / "parts_none.png"
+    bake(plain)                                        # warm-up: kernels, imports
+    best = {"match": np.inf, "none": np.inf}
+    for _ in range(repeat):
+        best["match"] = min(best["match"], bake(matched, "--match", "suffix"))
+        best["none"] = min(best["none"], bake(plain))
+    say(f"multi-part: --match suffix {best['match']:.2f}s, no matching {best['none']:.2f}s")
+
+    r = raster.rasterize(scene["uvs"], scene["faces"], size, size, conservative=False)
+    covered = r.coverage
+    part = scene["part_of"][np.maximum(r.triangle, 0)]
+    reference = np.zeros((size, size, 3), np.float32)
+    for k, (name, *_rest) in enumerate(PARTS):
+        alone = folder / f"parts_{name}.png"
+        bake(alone, low=folder / f"low_{name}.obj", high=folder / f"high_{name}.obj")
+        mine = covered & (part == k)
+        reference[mine] = _normals(alone)[mine]
+    ours = _normals(matched)
+    errors = {}
+    for key, path in (("match", matched), ("none", plain)):
+        deg = _angles(_normals(path) if key == "none" else ours, reference)[covered]
+        errors[key] = {"mean_deg": float(deg.mean()), "p99_deg": float(np.percentile(deg, 99)),
+                       "over_1deg": float((deg > 1.0).mean())}
+    out = {"size": size, "repeat": repeat, "parts": len(PARTS),
+           "high_triangles": scene["high_triangles"], "covered_texels": int(covered.sum()),
+           "match_s": best["match"], "none_s": best["none"],
+           "ratio": best["match"] / best["none"], "match_vs_isolated": errors["match"],
+           "none_vs_isolated": errors["none"]}
+    say(f"multi-part against each part alone: --match {errors['match']['mean_deg']:.3f} deg "
+        f"mean, no matching {errors['none']['mean_deg']:.3f} deg mean "
+        f"({100 * errors['none']['over_1deg']:.1f}% of texels off by more than 1 deg)")
+    if python is None:
+        out["cycles"] = None
+        return out
+    from bakery.bench.blender import cycles_bake
+
+    try:
+        c = cycles_bake(python, scene["low"], scene["high"], size, folder / "cycles_parts",
+                        reach=PART_REACH, margin=max(1, size // 128),
+                        groups=[(f"{n}_low", [f"{n}_high"]) for n, *_rest in PARTS])
+    except RuntimeError as exc:
+        out["cycles"] = {"error": str(exc)[-500:]}
+        say("Cycles failed (multi-part): " + out["cycles"]["error"])
+        return out
+    deg = _angles(ours, _normals(folder / "cycles_parts" / "normal.png"))[covered]
+    c["in_process_s"] = c["import_s"] + c["normal_s"]
+    c["normal_vs_bakery"] = {"mean_deg": float(deg.mean()),
+                             "p99_deg": float(np.percentile(deg, 99))}
+    out["cycles"] = c
+    say(f"Cycles {c['version']} multi-part: {c['wall_s']:.2f}s whole process (import "
+        f"{c['import_s']:.2f}, {len(PARTS)} normal bakes {c['normal_s']:.2f})")
+    return out
 
 
 def _compare(ours: Path, theirs: Path) -> dict:
@@ -218,7 +409,10 @@ def bare_embreex(low: Path, high: Path, size: int, ao_rays: int, offset: float) 
 
 
 def run(size: int = 2048, level: int = 8, ao_rays: int = 16, progress=None,
-        samples_size: int = 256, repeat: int = 3) -> dict:
+        samples_size: int = 256, repeat: int = 3, parts_size: int = 1024,
+        parts_level: int = 7) -> dict:
+    """The benchmark of the module docstring; the multi-part section (:func:`multipart`)
+    at ``parts_size``^2 with high parts of ``parts_level`` subdivisions (0: skipped)."""
     from bakery.bench.blender import blender_python, cycles_bake
     from bakery.ops.raycast import THREADS
 
@@ -251,6 +445,10 @@ def run(size: int = 2048, level: int = 8, ao_rays: int = 16, progress=None,
             f"on {out['bare_embreex']['rays']:,} rays")
         out["supersampling"] = supersampling(low, high, folder, samples_size, repeat, say)
         python = blender_python()
+        if parts_size:
+            parts = folder / "parts"
+            parts.mkdir()
+            out["multipart"] = multipart(parts, parts_size, parts_level, repeat, python, say)
         if python is None:
             out["cycles"] = None
             say("Blender (bpy) not installed: set BAKERY_BPY_PYTHON; Cycles column skipped")
@@ -299,6 +497,9 @@ def render(result: dict) -> str:
                          f"{row['sampling_ratio']:5.2f})  chart-edge error {row['edge_rms_deg']:.3f} deg "
                          f"RMS ({row['edge_max_deg']:.2f} max), inner "
                          f"{row['inner_rms_deg']:.3f} deg RMS")
+    mp = result.get("multipart")
+    if mp:
+        lines += _render_multipart(mp)
     c = result.get("cycles")
     if c is None:
         lines.append("Cycles   skipped (bpy not installed: BAKERY_BPY_PYTHON)")
@@ -312,6 +513,34 @@ def render(result: dict) -> str:
         lines.append(f"normal maps differ by {cmp['mean_deg']:.2f} deg mean, "
                      f"{cmp['p99_deg']:.2f} deg p99 over {cmp['compared_texels']:,} texels")
     return "\n".join(lines)
+
+
+def _render_multipart(mp: dict) -> list:
+    none, match = mp["none_vs_isolated"], mp["match_vs_isolated"]
+    lines = [(f"multi-part: {mp['parts']} parts, {mp['size']}^2 tangent-space normals in "
+              f"one atlas, high parts {mp['high_triangles']:,} triangles; whole command in "
+              f"process, best of {mp['repeat']}; error: angle to each part baked alone, "
+              f"over {mp['covered_texels']:,} texels"),
+             (f"  --match suffix {mp['match_s']:7.3f} s  ratio {mp['ratio']:5.2f} to no "
+              f"matching ({mp['none_s']:.3f} s)"),
+             (f"  error --match {match['mean_deg']:.3f} deg mean ({match['p99_deg']:.3f} "
+              f"p99); no matching {none['mean_deg']:.3f} deg mean ({none['p99_deg']:.2f} "
+              f"p99, {100 * none['over_1deg']:.1f}% of texels off by more than 1 deg: the "
+              f"steal)")]
+    c = mp.get("cycles")
+    if c is None:
+        lines.append("  Cycles skipped (bpy not installed: BAKERY_BPY_PYTHON)")
+    elif "error" in c:
+        lines.append(f"  Cycles failed: {c['error']}")
+    else:
+        cmp = c["normal_vs_bakery"]
+        lines.append(f"  Cycles {c['version']}, one selected-to-active bake per part: "
+                     f"{c['in_process_s']:.3f} s import + bakes (import {c['import_s']:.3f}, "
+                     f"bakes {c['normal_s']:.3f}; {c['wall_s']:.2f} s whole process)  ratio "
+                     f"bakery --match/Cycles {mp['match_s'] / c['in_process_s']:.2f}; normal "
+                     f"maps differ by {cmp['mean_deg']:.2f} deg mean, {cmp['p99_deg']:.2f} "
+                     f"deg p99")
+    return lines
 
 
 def plot(result: dict, path: str) -> bool:
