@@ -139,7 +139,7 @@ def test_transfer_benchmark_runs(monkeypatch):
     # the multi-part section: the groups bake each part as it bakes alone, no matching
     # lets the nested parts steal each other's rays
     mp = result["multipart"]
-    assert mp["parts"] == 3 and mp["match_s"] > 0 and mp["none_s"] > 0
+    assert mp["parts"] == 3 and mp["match_s"] > 0 and mp["cpu_ratio"] > 0
     assert mp["match_vs_isolated"]["mean_deg"] < 0.1
     assert mp["none_vs_isolated"]["over_1deg"] > 0.05
     assert mp["cycles"] is None and "--match suffix" in text and "the steal" in text

@@ -256,7 +256,8 @@ def multipart(folder: Path, size: int, level: int, repeat: int = 3, python=None,
     Timed: ``bakery transfer ... --match suffix`` (each low part from its own high part)
     and, as the baseline, the same bake with no matching (every low texel against the
     whole high scene), each the whole command in this process (mesh import included),
-    alternated, best of ``repeat`` after a warm-up bake. Errors (angle, degrees) over the
+    alternated, best of ``repeat`` after a warm-up bake (wall time, and apart the CPU
+    time of this process's threads: the steadier figure on a loaded machine). Errors (angle, degrees) over the
     texels whose centre a low triangle covers, against the group-isolated reference: each
     part baked alone from its own files. With ``python`` (an interpreter with ``bpy``),
     Cycles' selected-to-active bake of the same atlas, one bake per part (its low object
@@ -268,18 +269,19 @@ def multipart(folder: Path, size: int, level: int, repeat: int = 3, python=None,
     scene = make_parts(folder, level)
     common = ["--size", size, "--max-front", PART_REACH, "--max-rear", PART_REACH, "-q"]
 
-    def bake(out: Path, *extra, low=scene["low"], high=scene["high"]) -> float:
-        t = time.perf_counter()
+    def bake(out: Path, *extra, low=scene["low"], high=scene["high"]) -> tuple:
+        t, cpu = time.perf_counter(), time.process_time()
         _bakery(["transfer", low, high, "-o", out, *common, *extra])
-        return time.perf_counter() - t
+        return time.perf_counter() - t, time.process_time() - cpu
 
     matched, plain = folder / "parts_match.png", folder / "parts_none.png"
     bake(plain)                                        # warm-up: kernels, imports
-    best = {"match": np.inf, "none": np.inf}
+    best = {"match": (np.inf, np.inf), "none": (np.inf, np.inf)}
     for _ in range(repeat):
-        best["match"] = min(best["match"], bake(matched, "--match", "suffix"))
-        best["none"] = min(best["none"], bake(plain))
-    say(f"multi-part: --match suffix {best['match']:.2f}s, no matching {best['none']:.2f}s")
+        for key, args in (("match", (matched, "--match", "suffix")), ("none", (plain,))):
+            best[key] = tuple(map(min, best[key], bake(*args)))
+    say(f"multi-part: --match suffix {best['match'][0]:.2f}s, no matching "
+        f"{best['none'][0]:.2f}s")
 
     r = raster.rasterize(scene["uvs"], scene["faces"], size, size, conservative=False)
     covered = r.coverage
@@ -298,8 +300,10 @@ def multipart(folder: Path, size: int, level: int, repeat: int = 3, python=None,
                        "over_1deg": float((deg > 1.0).mean())}
     out = {"size": size, "repeat": repeat, "parts": len(PARTS),
            "high_triangles": scene["high_triangles"], "covered_texels": int(covered.sum()),
-           "match_s": best["match"], "none_s": best["none"],
-           "ratio": best["match"] / best["none"], "match_vs_isolated": errors["match"],
+           "match_s": best["match"][0], "none_s": best["none"][0],
+           "ratio": best["match"][0] / best["none"][0], "match_cpu_s": best["match"][1],
+           "none_cpu_s": best["none"][1], "cpu_ratio": best["match"][1] / best["none"][1],
+           "match_vs_isolated": errors["match"],
            "none_vs_isolated": errors["none"]}
     say(f"multi-part against each part alone: --match {errors['match']['mean_deg']:.3f} deg "
         f"mean, no matching {errors['none']['mean_deg']:.3f} deg mean "
@@ -522,7 +526,8 @@ def _render_multipart(mp: dict) -> list:
               f"process, best of {mp['repeat']}; error: angle to each part baked alone, "
               f"over {mp['covered_texels']:,} texels"),
              (f"  --match suffix {mp['match_s']:7.3f} s  ratio {mp['ratio']:5.2f} to no "
-              f"matching ({mp['none_s']:.3f} s)"),
+              f"matching ({mp['none_s']:.3f} s); CPU {mp['match_cpu_s']:.3f} s, ratio "
+              f"{mp['cpu_ratio']:.2f} ({mp['none_cpu_s']:.3f} s)"),
              (f"  error --match {match['mean_deg']:.3f} deg mean ({match['p99_deg']:.3f} "
               f"p99); no matching {none['mean_deg']:.3f} deg mean ({none['p99_deg']:.2f} "
               f"p99, {100 * none['over_1deg']:.1f}% of texels off by more than 1 deg: the "
@@ -536,7 +541,8 @@ def _render_multipart(mp: dict) -> list:
         cmp = c["normal_vs_bakery"]
         lines.append(f"  Cycles {c['version']}, one selected-to-active bake per part: "
                      f"{c['in_process_s']:.3f} s import + bakes (import {c['import_s']:.3f}, "
-                     f"bakes {c['normal_s']:.3f}; {c['wall_s']:.2f} s whole process)  ratio "
+                     f"bakes {c['normal_s']:.3f}; {c['wall_s']:.2f} s, CPU {c['cpu_s']:.2f} s whole "
+                     f"process)  ratio "
                      f"bakery --match/Cycles {mp['match_s'] / c['in_process_s']:.2f}; normal "
                      f"maps differ by {cmp['mean_deg']:.2f} deg mean, {cmp['p99_deg']:.2f} "
                      f"deg p99")
