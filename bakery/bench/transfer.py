@@ -243,8 +243,11 @@ def _normals(path: Path) -> np.ndarray:
 
 
 def _angles(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Angles (degrees) between the unit normals ``a`` and ``b``."""
-    return np.degrees(np.arccos(np.clip(np.einsum("...i,...i->...", a, b), -1.0, 1.0)))
+    """Angles (degrees) between the unit normals ``a`` and ``b`` (float32 arrays, the
+    angle in float64 from the cross and dot products: 0 where they are equal)."""
+    a, b = a.astype(np.float64), b.astype(np.float64)
+    return np.degrees(np.arctan2(np.linalg.norm(np.cross(a, b), axis=-1),
+                                 np.einsum("...i,...i->...", a, b)))
 
 
 def multipart(folder: Path, size: int, level: int, repeat: int = 3, python=None,
@@ -295,7 +298,8 @@ def multipart(folder: Path, size: int, level: int, repeat: int = 3, python=None,
     ours = _normals(matched)
     errors = {}
     for key, path in (("match", matched), ("none", plain)):
-        deg = _angles(_normals(path) if key == "none" else ours, reference)[covered]
+        deg = _angles((_normals(path) if key == "none" else ours)[covered],
+                      reference[covered])
         errors[key] = {"mean_deg": float(deg.mean()), "p99_deg": float(np.percentile(deg, 99)),
                        "over_1deg": float((deg > 1.0).mean())}
     out = {"size": size, "repeat": repeat, "parts": len(PARTS),
@@ -321,7 +325,7 @@ def multipart(folder: Path, size: int, level: int, repeat: int = 3, python=None,
         out["cycles"] = {"error": str(exc)[-500:]}
         say("Cycles failed (multi-part): " + out["cycles"]["error"])
         return out
-    deg = _angles(ours, _normals(folder / "cycles_parts" / "normal.png"))[covered]
+    deg = _angles(ours[covered], _normals(folder / "cycles_parts" / "normal.png")[covered])
     c["in_process_s"] = c["import_s"] + c["normal_s"]
     c["normal_vs_bakery"] = {"mean_deg": float(deg.mean()),
                              "p99_deg": float(np.percentile(deg, 99))}
