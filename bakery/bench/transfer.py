@@ -264,7 +264,8 @@ def multipart(folder: Path, size: int, level: int, repeat: int = 3, python=None,
     texels whose centre a low triangle covers, against the group-isolated reference: each
     part baked alone from its own files. With ``python`` (an interpreter with ``bpy``),
     Cycles' selected-to-active bake of the same atlas, one bake per part (its low object
-    active, its high object selected, into the one image), compared with the matched
+    active, its high object selected, into the one image), each run a fresh process, the
+    best of ``repeat`` by Blender's own import and bake times, compared with the matched
     bake over the same texels."""
     from bakery.ops import raster
 
@@ -317,16 +318,22 @@ def multipart(folder: Path, size: int, level: int, repeat: int = 3, python=None,
         return out
     from bakery.bench.blender import cycles_bake
 
-    try:
-        c = cycles_bake(python, scene["low"], scene["high"], size, folder / "cycles_parts",
-                        reach=PART_REACH, margin=max(1, size // 128),
-                        groups=[(f"{n}_low", [f"{n}_high"]) for n, *_rest in PARTS])
-    except RuntimeError as exc:
-        out["cycles"] = {"error": str(exc)[-500:]}
-        say("Cycles failed (multi-part): " + out["cycles"]["error"])
-        return out
+    c = None
+    for _ in range(repeat):                     # each a fresh process; the best kept
+        try:
+            run = cycles_bake(python, scene["low"], scene["high"], size,
+                              folder / "cycles_parts", reach=PART_REACH,
+                              margin=max(1, size // 128),
+                              groups=[(f"{n}_low", [f"{n}_high"]) for n, *_rest in PARTS])
+        except RuntimeError as exc:
+            out["cycles"] = {"error": str(exc)[-500:]}
+            say("Cycles failed (multi-part): " + out["cycles"]["error"])
+            return out
+        run["in_process_s"] = run["import_s"] + run["normal_s"]
+        if c is None or run["in_process_s"] < c["in_process_s"]:
+            c = run
+    c["repeat"] = repeat
     deg = _angles(ours[covered], _normals(folder / "cycles_parts" / "normal.png")[covered])
-    c["in_process_s"] = c["import_s"] + c["normal_s"]
     c["normal_vs_bakery"] = {"mean_deg": float(deg.mean()),
                              "p99_deg": float(np.percentile(deg, 99))}
     out["cycles"] = c
@@ -543,8 +550,8 @@ def _render_multipart(mp: dict) -> list:
         lines.append(f"  Cycles failed: {c['error']}")
     else:
         cmp = c["normal_vs_bakery"]
-        lines.append(f"  Cycles {c['version']}, one selected-to-active bake per part: "
-                     f"{c['in_process_s']:.3f} s import + bakes (import {c['import_s']:.3f}, "
+        lines.append(f"  Cycles {c['version']}, one selected-to-active bake per part, best "
+                     f"of {c['repeat']}: {c['in_process_s']:.3f} s import + bakes (import {c['import_s']:.3f}, "
                      f"bakes {c['normal_s']:.3f}; {c['wall_s']:.2f} s, CPU {c['cpu_s']:.2f} s whole "
                      f"process)  ratio "
                      f"bakery --match/Cycles {mp['match_s'] / c['in_process_s']:.2f}; normal "
