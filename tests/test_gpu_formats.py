@@ -276,3 +276,21 @@ def test_the_new_formats_rerun_to_the_same_bytes(tmp_path, run_cli, height, args
     first = out.read_bytes()
     assert run_cli(*args).code == 0
     assert out.read_bytes() == first
+
+
+@pytest.mark.parametrize("side", [4, 6])
+def test_astc_in_strips_on_threads_is_the_whole_image_encoded_at_once(monkeypatch, side):
+    """The strips of block rows, each on its own thread and context, join into the blocks
+    of one astcenc call on the whole image."""
+    astc_encoder = pytest.importorskip("astc_encoder")
+    from bakery.io import astc_etc
+    from bakery.ops import parallel
+
+    rng = np.random.default_rng(3)
+    rgba = (rng.random((side * 7, side * 5, 4)) * 255).astype(np.uint8)
+    config = astc_encoder.ASTCConfig(astc_encoder.ASTCProfile.LDR, side, side, 1, 10.0)
+    whole = bytes(astc_encoder.ASTCContext(config, 1).compress(
+        astc_encoder.ASTCImage(astc_encoder.ASTCType.U8, side * 5, side * 7, 1, rgba.tobytes()),
+        astc_encoder.ASTCSwizzle()))
+    monkeypatch.setattr(parallel, "default_threads", lambda: 3)
+    assert astc_etc._encode_astc(rgba, side, False, "fast", {}) == whole

@@ -1,15 +1,15 @@
 """Per-format figures of the GPU block formats for a benchmark table (``bakery bench``).
 
 :func:`format_rows` encodes one RGBA image in each format through
-:func:`bakery.io.textures.encode_texture` (one level, one thread: what a bake spends per
-image), takes the best time of ``repeat`` runs (the machine is shared: the best run is
+:func:`bakery.io.textures.encode_texture` (one level: what a bake spends per image; ASTC
+on every core, in strips of block rows), takes the best time of ``repeat`` runs (the machine is shared: the best run is
 the one least disturbed), writes the KTX2 bytes, reads them back and decodes them
 (:func:`bakery.io.textures.decode_texture`), and gives the PSNR of the decoded texels
 against the input (peak 1, over the channels the format holds; for the ``_srgb`` formats
 the input is taken as the encoded values, as stored). Where ARM's ``astcenc`` command
 is found (``BAKERY_ASTCENC``, else ``astcenc-avx2``, ``astcenc-sse4.1``, ``astcenc`` on
 PATH), the ASTC formats also get its time (the whole command: start, PNG read, encode
-at the same preset with one thread, ``-j 1``) and the PSNR of its blocks on the same image;
+at the same preset on as many threads, ``-j N``) and the PSNR of its blocks on the same image;
 without it those fields are None.
 """
 
@@ -90,6 +90,7 @@ def _astcenc_row(tool: str, image: np.ndarray, fmt: str, side: int, quality: str
     """astcenc's time (best of ``repeat``, the whole command) and the PSNR of its blocks,
     decoded by astcenc's own decompressor (the ``astc_encoder`` package)."""
     from bakery.io import images
+    from bakery.ops.parallel import default_threads
 
     h, w = image.shape[:2]
     with tempfile.TemporaryDirectory(prefix="bakery-astcenc-") as folder:
@@ -97,7 +98,7 @@ def _astcenc_row(tool: str, image: np.ndarray, fmt: str, side: int, quality: str
         images.write_image(src, np.round(image * 255.0).astype(np.uint8), depth="8")
         mode = "-cs" if fmt.endswith("_srgb") else "-cl"
         command = [tool, mode, str(src), str(out), f"{side}x{side}",
-                   ASTCENC_PRESETS[quality], "-j", "1", "-silent"]
+                   ASTCENC_PRESETS[quality], "-j", str(default_threads()), "-silent"]
         _, elapsed = _best(lambda: subprocess.run(command, check=True, capture_output=True,
                                                   timeout=600), repeat)
         blocks = out.read_bytes()[16:]                 # the .astc header is 16 bytes

@@ -16,9 +16,9 @@ format                    block       bytes/block   bits per texel    holds
 
 ASTC goes through ARM's astcenc (the ``astc-encoder-py`` package, import ``astc_encoder``),
 LDR profile (``LDR_SRGB`` for the ``_srgb`` formats, whose texels the caller has already
-sRGB-encoded), one thread, images one after the other (astcenc's blocks are the same at
-any thread count and on any of its instruction sets; one thread leaves no pool behind a
-call). ``quality`` picks astcenc's search preset:
+sRGB-encoded), an image in strips of block rows, one per core, each on its own thread
+with its own single-threaded context (astcenc's blocks are the same at any thread count
+and on any of its instruction sets; the threads end with the call). ``quality`` picks astcenc's search preset:
 ``fast`` -> ``FAST`` (10), ``default`` -> ``MEDIUM`` (60), ``best`` -> ``THOROUGH`` (98).
 ETC2 and EAC go through etcpak (one encoding mode: ``quality`` does not change them).
 Both encoders are per block and deterministic: the same texels give the same bytes.
@@ -87,17 +87,36 @@ def encode(image: np.ndarray, fmt: str, quality: str = "default",
 
 def _encode_astc(rgba: np.ndarray, side: int, srgb: bool, quality: str,
                  contexts: dict) -> bytes:
+    """The ASTC blocks of ``rgba`` (whole blocks): strips of whole block rows, one per core,
+    each encoded on its own thread by its own single-threaded astcenc context (astcenc
+    lets go of the GIL while it works), joined in order; a block's bytes depend only on
+    its texels, so they are those of the whole image encoded at once."""
     import astc_encoder
 
-    key = (side, srgb, quality)
-    if key not in contexts:
-        profile = astc_encoder.ASTCProfile.LDR_SRGB if srgb else astc_encoder.ASTCProfile.LDR
-        config = astc_encoder.ASTCConfig(profile, side, side, 1, ASTC_QUALITY[quality])
-        contexts[key] = astc_encoder.ASTCContext(config, 1)
-    context = contexts[key]
+    from bakery.ops.parallel import default_threads, run_blocks
+
     h, w = rgba.shape[:2]
-    image = astc_encoder.ASTCImage(astc_encoder.ASTCType.U8, w, h, 1, rgba.tobytes())
-    return context.compress(image, astc_encoder.ASTCSwizzle())
+    rows = h // side
+    strips = max(1, min(default_threads(), rows))
+    bounds = [side * (rows * k // strips) for k in range(strips + 1)]
+    for k in range(strips):
+        key = (side, srgb, quality, k)
+        if key not in contexts:
+            profile = (astc_encoder.ASTCProfile.LDR_SRGB if srgb
+                       else astc_encoder.ASTCProfile.LDR)
+            config = astc_encoder.ASTCConfig(profile, side, side, 1, ASTC_QUALITY[quality])
+            contexts[key] = astc_encoder.ASTCContext(config, 1)
+    out: list = [b""] * strips
+
+    def strip(k: int) -> None:
+        part = np.ascontiguousarray(rgba[bounds[k]:bounds[k + 1]])
+        image = astc_encoder.ASTCImage(astc_encoder.ASTCType.U8, w, len(part), 1,
+                                       part.tobytes())
+        out[k] = bytes(contexts[(side, srgb, quality, k)].compress(
+            image, astc_encoder.ASTCSwizzle()))
+
+    run_blocks(strip, range(strips))
+    return b"".join(out)
 
 
 def decode(data: bytes, fmt: str, width: int, height: int) -> np.ndarray:
