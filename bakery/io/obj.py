@@ -84,7 +84,7 @@ def _floats(rows: list, width: int, kind: str) -> np.ndarray:
 # "\n" + keyword rather than a MULTILINE "^": the regex engine then scans for the literal
 # (3x faster on large files); the text is given a leading "\n" so line 1 matches too
 _LINE = {kind: re.compile(rf"\n{kind}[ \t]+([^\n]*)") for kind in ("v", "vt", "vn", "f")}
-_PART = re.compile(r"^[og](?:[ \t]+([^\n]*))?$", re.MULTILINE)
+_PART = re.compile(r"\n[og](?:[ \t]+([^\n]*))?(?=\n|$)")
 _ANY_PART = re.compile(r"\n[og][ \t\n]")
 _MATERIAL = re.compile(r"\nusemtl(?:[ \t]+([^\n]*))?(?=\n|$)")
 
@@ -107,13 +107,13 @@ def read_obj(data: bytes, check_size=None) -> ObjData:
     normals = _floats(vn_rows, 3, "vn")
     has_parts = _ANY_PART.search(text) is not None
     has_materials = _MATERIAL.search(text) is not None
+    starts = None                    # each face line's position, found when needed
     if has_parts or has_materials:
-        face_matches = list(_LINE["f"].finditer(text))
-        f_rows = [m.group(1) for m in face_matches]
-        starts = np.array([m.start() for m in face_matches], np.int64)
+        part_marks = _marks(_PART, text) if has_parts else []
+        material_marks = _marks(_MATERIAL, text) if has_materials else []
+        f_rows, where = _sectioned_faces(text, [p for p, _ in part_marks + material_marks])
     else:
         f_rows = _LINE["f"].findall(text)
-        starts = None
     joined = " \n".join(f_rows)
     tokens = joined.split()
     sizes = _row_sizes(joined, len(f_rows))
@@ -121,12 +121,12 @@ def read_obj(data: bytes, check_size=None) -> ObjData:
         check_size(len(v_rows), int(np.maximum(sizes - 2, 0).sum()))
     corners = _corner_indices(tokens)
     if has_parts:
-        part_names, face_part = _parts(text, starts)
+        part_names, face_part = _parts(part_marks, where)
     else:
         part_names, face_part = [""], np.zeros(len(f_rows), np.int64)
     material_names = face_material = None
     if has_materials:
-        material_names, face_material = _materials(text, starts)
+        material_names, face_material = _materials(material_marks, where)
     if len(corners) and corners.min() < 0:
         if starts is None:
             starts = np.array([m.start() for m in _LINE["f"].finditer(text)], np.int64)
@@ -172,14 +172,35 @@ def _row_sizes(joined: str, n_rows: int) -> np.ndarray:
     return np.bincount(rows, minlength=n_rows)[:n_rows].astype(np.int64)
 
 
+def _marks(pattern, text: str) -> list[tuple[int, str]]:
+    """``(position, name)`` of each part or ``usemtl`` line of ``pattern`` in ``text``
+    (its leading newline's position; the name stripped, "" for none)."""
+    return [(m.start(), (m.group(1) or "").strip()) for m in pattern.finditer(text)]
+
+
+def _sectioned_faces(text: str, marks: list) -> tuple[list, np.ndarray]:
+    """The face rows of ``text`` and, for each, a position in the text that lies in the
+    same section between the part and ``usemtl`` lines at ``marks`` (positions) as the
+    face line (the start of its section): the text is cut at those lines and each piece's
+    face lines found at once, with no object made per face."""
+    cuts = sorted({0, *marks})
+    rows: list = []
+    counts = []
+    for a, b in zip(cuts, [*cuts[1:], len(text)], strict=True):
+        found = _LINE["f"].findall(text, a, b)
+        rows += found
+        counts.append(len(found))
+    return rows, np.repeat(np.asarray(cuts, np.int64), counts)
+
+
 def _count_before(pattern, text: str, starts: np.ndarray) -> np.ndarray:
     where = np.array([m.start() for m in pattern.finditer(text)], np.int64)
     return np.searchsorted(where, starts)
 
 
-def _parts(text: str, face_starts: np.ndarray) -> tuple[list, np.ndarray]:
-    """Part names (``o`` / ``g`` lines that have faces after them) and each face's part."""
-    marks = [(m.start(), (m.group(1) or "").strip()) for m in _PART.finditer(text)]
+def _parts(marks: list, face_starts: np.ndarray) -> tuple[list, np.ndarray]:
+    """Part names (of the ``o`` / ``g`` lines at ``marks`` that have faces after them) and
+    each face's part."""
     if not marks:
         return [""], np.zeros(len(face_starts), np.int64)
     where = np.array([0] + [p for p, _ in marks], np.int64)
@@ -189,10 +210,10 @@ def _parts(text: str, face_starts: np.ndarray) -> tuple[list, np.ndarray]:
     return [names[i] for i in used], face_part.astype(np.int64)
 
 
-def _materials(text: str, face_starts: np.ndarray) -> tuple[list, np.ndarray]:
-    """The ``usemtl`` names faces use (in order of first use) and each face's index into
-    them, -1 for a face before the first ``usemtl`` or after one without a name."""
-    marks = [(m.start(), (m.group(1) or "").strip()) for m in _MATERIAL.finditer(text)]
+def _materials(marks: list, face_starts: np.ndarray) -> tuple[list, np.ndarray]:
+    """The ``usemtl`` names (of the lines at ``marks``) faces use, in order of first use,
+    and each face's index into them, -1 for a face before the first ``usemtl`` or after one
+    without a name."""
     names = [""] + [n for _, n in marks]
     where = np.array([-1] + [p for p, _ in marks], np.int64)
     section = np.searchsorted(where, face_starts, side="right") - 1
