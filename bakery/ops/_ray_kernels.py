@@ -313,6 +313,27 @@ def hit_points(tri, u, v, positions, faces, points, normals, out_pos, out_dist):
                        + (pz - points[i, 2]) * normals[i, 2])
 
 
+@njit(cache=True, nogil=True)
+def interpolate_hits(tri, u, v, faces, values, out):
+    """Per-vertex ``values`` ``(V, D)`` float32 at the hits: ``out[i] = (1 - u - v) values_a
+    + u values_b + v values_c`` of triangle ``tri[i]``, summed in that order in float32
+    (0 where ``tri[i]`` is -1, a miss)."""
+    n = tri.shape[0]
+    d = values.shape[1]
+    for i in range(n):
+        f = tri[i]
+        if f < 0:
+            for k in range(d):
+                out[i, k] = _F0
+            continue
+        w0 = (_F1 - u[i]) - v[i]
+        w1 = u[i]
+        w2 = v[i]
+        a, b, c = faces[f, 0], faces[f, 1], faces[f, 2]
+        for k in range(d):
+            out[i, k] = w0 * values[a, k] + w1 * values[b, k] + w2 * values[c, k]
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) every kernel of this module for the types the
     bakes call them with. The kernels that call Embree are compiled without being run (no
@@ -339,3 +360,4 @@ def warm_up() -> None:
                 np.zeros(1, np.float32), np.zeros(1, np.float32), np.zeros(1, np.bool_))
     hit_points(tri, f1, f1, p, faces, p, n, np.zeros((1, 3), np.float32),
                np.zeros(1, np.float32))
+    interpolate_hits(tri, f1, f1, faces, p, np.zeros((1, 3), np.float32))

@@ -37,6 +37,10 @@ CHUNK = 1 << 17
 THREADS = max(1, min(8, os.cpu_count() or 1))
 
 
+#: Hits per block of :meth:`RayScene.interpolate`.
+INTERPOLATE_BLOCK = 1 << 16
+
+
 def run_blocks(work, n: int, step: int) -> None:
     """``work(start)`` for every block ``start = 0, step, 2 step, ... < n``, on
     :data:`THREADS` threads (:func:`bakery.ops.parallel.run_blocks`)."""
@@ -58,12 +62,6 @@ class Hits:
     @property
     def hit(self) -> np.ndarray:
         return self.triangle >= 0
-
-    def weights(self) -> np.ndarray:
-        """``(N, 3)`` float32 barycentric weights of the three corners (0 on a miss)."""
-        w = np.stack([1.0 - self.u - self.v, self.u, self.v], axis=-1).astype(np.float32)
-        w[~self.hit] = 0.0
-        return w
 
 
 #: Embree 4's constants (rtcore_common.h, rtcore_geometry.h, rtcore_scene.h).
@@ -202,13 +200,21 @@ class RayScene:
 
     def interpolate(self, hits: Hits, vertex_values: np.ndarray, faces: np.ndarray | None = None
                     ) -> np.ndarray:
-        """Per-vertex values ``(V, D)`` at the hit points (0 on a miss), float32."""
-        faces = self.faces if faces is None else faces
-        w = hits.weights()
-        tri = np.where(hits.hit, hits.triangle, 0)
-        corners = faces[tri]                                      # (N, 3)
-        vals = np.asarray(vertex_values, np.float32)
-        out = (w[:, 0:1] * vals[corners[:, 0]] + w[:, 1:2] * vals[corners[:, 1]]
-               + w[:, 2:3] * vals[corners[:, 2]])
-        out[~hits.hit] = 0.0
-        return out.astype(np.float32, copy=False)
+        """Per-vertex values ``(V, D)`` at the hit points, float32 ``(N, D)``: ``(1 - u - v)
+        a + u b + v c`` of the hit triangle's corners, in float32 (0 on a miss); a kernel
+        (:func:`bakery.ops._ray_kernels.interpolate_hits`) on blocks of hits, on the cores."""
+        from bakery.ops._ray_kernels import interpolate_hits
+
+        faces = np.ascontiguousarray(self.faces if faces is None else faces, np.int32)
+        vals = np.ascontiguousarray(vertex_values, np.float32)
+        tri, u, v = (np.ascontiguousarray(a, dt) for a, dt in
+                     ((hits.triangle, np.int32), (hits.u, np.float32), (hits.v, np.float32)))
+        out = np.empty((len(tri), vals.shape[1]), np.float32)
+
+        def block(start: int) -> None:
+            end = start + INTERPOLATE_BLOCK
+            interpolate_hits(tri[start:end], u[start:end], v[start:end], faces, vals,
+                             out[start:end])
+
+        run_blocks(block, len(tri), INTERPOLATE_BLOCK)
+        return out

@@ -287,7 +287,7 @@ def kernels_cached() -> bool:
     from bakery.ops import jit
 
     return jit.cached(kernels.hemisphere, kernels.intersect_rays, kernels.accept_hits,
-                      kernels.hit_points)
+                      kernels.hit_points, kernels.interpolate_hits)
 
 
 def compile_kernels() -> float:
