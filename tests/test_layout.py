@@ -12,7 +12,8 @@
    and the numba kernel
    modules, each imported only by the one module that owns it and wraps it in a public API
    (``_kernels`` by ``ops/raster.py``, ``_mikktspace`` by ``ops/tangents.py``,
-   ``_ibl_kernels`` by ``ops/ibl.py``, ``_ray_kernels`` by ``ops/transfer.py``,
+   ``_ibl_kernels`` by ``ops/ibl.py``, ``_ray_kernels`` by ``ops/transfer.py`` and the
+   ray scene it casts into, ``ops/raycast.py`` (the interpolation at the hits),
    ``cube/_latlong_kernels`` by ``ops/cube/from_latlong.py``, ``cube/_lookup_kernels``
    by ``ops/cube/sampler.py``).
 2. No terse alias: ``import x as y`` / ``from x import y as z`` with an alias of one to
@@ -49,6 +50,7 @@ PRIVATE_ALLOWED = {
     ("bakery/ops/tangents.py", "bakery.ops._mikktspace"),
     ("bakery/ops/ibl.py", "bakery.ops._ibl_kernels"),
     ("bakery/ops/transfer.py", "bakery.ops._ray_kernels"),
+    ("bakery/ops/raycast.py", "bakery.ops._ray_kernels"),
     ("bakery/ops/cube/from_latlong.py", "bakery.ops.cube._latlong_kernels"),
     ("bakery/ops/cube/sampler.py", "bakery.ops.cube._lookup_kernels"),
 }
