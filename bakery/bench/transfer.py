@@ -516,10 +516,8 @@ def render(result: dict) -> str:
     if mp:
         lines += _render_multipart(mp)
     c = result.get("cycles")
-    if c is None:
-        lines.append("Cycles   skipped (bpy not installed: BAKERY_BPY_PYTHON)")
-    elif "error" in c:
-        lines.append(f"Cycles   failed: {c['error']}")
+    if c is None or "error" in c:
+        lines.append(_cycles_missing(c, "Cycles  "))
     else:
         cmp = c["normal_vs_bakery"]
         lines.append(f"Cycles   {c['wall_s']:8.2f} s whole process ({c['version']}: import "
@@ -528,6 +526,13 @@ def render(result: dict) -> str:
         lines.append(f"normal maps differ by {cmp['mean_deg']:.2f} deg mean, "
                      f"{cmp['p99_deg']:.2f} deg p99 over {cmp['compared_texels']:,} texels")
     return "\n".join(lines)
+
+
+def _cycles_missing(c: dict | None, label: str) -> str:
+    """The line of a Cycles row that did not run: skipped without bpy, or its error."""
+    if c is None:
+        return f"{label} skipped (bpy not installed: BAKERY_BPY_PYTHON)"
+    return f"{label} failed: {c['error']}"
 
 
 def _render_multipart(mp: dict) -> list:
@@ -544,10 +549,8 @@ def _render_multipart(mp: dict) -> list:
               f"p99, {100 * none['over_1deg']:.1f}% of texels off by more than 1 deg: the "
               f"steal)")]
     c = mp.get("cycles")
-    if c is None:
-        lines.append("  Cycles skipped (bpy not installed: BAKERY_BPY_PYTHON)")
-    elif "error" in c:
-        lines.append(f"  Cycles failed: {c['error']}")
+    if c is None or "error" in c:
+        lines.append(_cycles_missing(c, "  Cycles"))
     else:
         cmp = c["normal_vs_bakery"]
         lines.append(f"  Cycles {c['version']}, one selected-to-active bake per part, best "
