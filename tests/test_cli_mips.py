@@ -184,3 +184,18 @@ def test_the_platform_picks_the_gpu_format_and_dds_is_refused_off_the_desktop(
     assert res.code == (0 if platform == "desktop" else 6), res.err
     if platform != "desktop":
         assert "write c.ktx2" in res.err and not (tmp_path / "c.dds").exists()
+
+
+def test_a_lossy_file_is_refused_for_data_chains_and_taken_for_colour(tmp_path, run_cli):
+    """JPEG changes every texel: a chain of data (a one-channel height) is refused with
+    exit 2 before any level is written, unless --allow-lossy; a colour chain may be JPEG."""
+    height = tmp_path / "h.png"
+    images.write_image(height, np.linspace(0, 1, 256, dtype=np.float32).reshape(16, 16, 1),
+                       depth="uint16")
+    res = run_cli("mips", height, "-o", tmp_path / "h.jpg")
+    assert res.code == 2 and "this chain is data" in res.err and "--allow-lossy" in res.err
+    assert not list(tmp_path.glob("h*.jpg"))
+    assert run_cli("mips", height, "-o", tmp_path / "h.jpg", "--allow-lossy").code == 0
+    assert (tmp_path / "h_mip1.jpg").is_file()
+    src = _checker(tmp_path / "checker.png")
+    assert run_cli("mips", src, "-o", tmp_path / "c.jpg").code == 0

@@ -142,6 +142,19 @@ def _texture_format(params, kind: str, srgb: bool, channels: int, is_float: bool
     return fmt
 
 
+def _check_lossless(output: Path, params, kind: str, reason: str) -> None:
+    """Refuse a lossy file (JPEG, WebP, a lossy EXR compression) for a chain of normals,
+    data, roughness or alpha cutout unless ``allow_lossy`` (:class:`UsageError`, before any
+    level is made); colour chains may be lossy."""
+    from bakery.values import data_format_problem
+
+    problem = data_format_problem(output, params.compression, signed=False,
+                                  allow_lossy=params.allow_lossy)
+    if problem:
+        raise UsageError(f"{named('output')}: this chain is {kind} ({reason}): {problem}",
+                         hint=f"or give {named('kind')} color if the texture is a picture")
+
+
 def bake_mips(params, *, output: Path, image, roughness_from) -> Report:
     """``bakery mips``: a texture file to its mip chain, made for the kind of data it holds
     (module docstring; :func:`bakery.ops.mips.mip_levels`), written as one KTX2 / DDS or
@@ -181,6 +194,8 @@ def bake_mips(params, *, output: Path, image, roughness_from) -> Report:
                         "keeps the alpha test's coverage",
                         hint=f"give an image with alpha (grey + alpha, or RGBA), or "
                              f"{named('kind')} color")
+    if kind != "color" and not container:
+        _check_lossless(output, params, kind, reason)
     srgb = kind in ("color", "alpha-cutout") and _is_srgb(params, info, encoding)
     wrap = params.mip_wrap or "clamp"
     report.settings.update({"size": f"{w}x{h}", "input_depth": info.depth,

@@ -730,6 +730,10 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
             Param("mips_in_file", bool, False, "the whole chain in OUT itself, a tiled "
                   "mipmapped EXR (KTX2 and DDS outputs always hold it)"),
             DEPTH, COMPRESSION,
+            Param("allow_lossy", bool, False, "accept a lossy file (JPEG, WebP, lossy EXR "
+                  "compression) for a chain of normals, data, roughness or alpha cutout "
+                  "(colour chains may be lossy); the report gives each level's error as "
+                  "written"),
             *texture_params(MIPS_TEXTURE_FORMATS, "sRGB colour on the desktop (bc5 "
                             "normals, bc4 one channel, rgba16f float, bc7 other; the "
                             "platform's otherwise)"), PLATFORM),
