@@ -220,3 +220,26 @@ def test_gltf_node_names_match(tmp_path, run_cli):
     a, b, xa, xb = _inner()
     assert np.abs(height[b] - (0.05 - 0.02 * (xb[b] - 0.5))).max() < 1e-4
     assert np.abs(height[a] - (0.07 + 0.02 * (xa[a] - 0.5))).max() < 1e-4
+
+
+def test_udim_tiles_report_the_high_parts_no_tile_takes_once(tmp_path, run_cli):
+    """Low A on tile 1001 and low B on 1002, each with its high part, and a high part C no
+    low part matches: C is counted and named once for the whole bake; A and B, each taken
+    by one tile only, are not."""
+    low = [("a_low", (0.0, 1.0, 0.0, 0.0, 0.02, 0.48)),
+           ("b_low", (0.0, 1.0, 0.1, 0.0, 1.52, 1.98))]
+    high = [("a_high", (-0.1, 1.1, 0.07, 0.02)), ("b_high", (-0.1, 1.1, 0.15, -0.02)),
+            ("c_high", (-0.1, 1.1, 5.0, 0.0))]
+    (tmp_path / "low.obj").write_text(_obj(low))
+    (tmp_path / "high.obj").write_text(_obj(high))
+    res = run_cli("transfer", tmp_path / "low.obj", tmp_path / "high.obj", "-o",
+                  tmp_path / "h.<UDIM>.exr", "--map", "height", "--size", str(SIZE),
+                  "--max-front", REACH, "--max-rear", REACH, "--match", "suffix",
+                  "--udim-tiles", "1001,1002", "--report", tmp_path / "r.json", "-q")
+    assert res.code == 0, res.err
+    report = json.loads((tmp_path / "r.json").read_text())
+    assert report["counts"]["unmatched_high_parts"] == 1
+    lonely = [w for w in report["warnings"] if "no low part takes rays" in w]
+    assert len(lonely) == 1 and "c_high" in lonely[0] and "a_high" not in lonely[0]
+    groups = report["settings"]["tile_1002"]["bake_groups"]
+    assert len(groups) == 1 and groups[0].startswith("b_low <- b_high: ")

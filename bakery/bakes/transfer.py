@@ -140,6 +140,7 @@ def _bake_udim(params, maps: dict, model, frames, report: Report, *, low, high, 
     and warnings (each warning named by its tile), the counts summed, and each tile's
     settings and figures under ``tile_NNNN``."""
     from bakery.bakes.common import add_tile_report, tile_report, udim_parts
+    from bakery.ops.groups import parse_match
     from bakery.values import udim_path
 
     parts = udim_parts(params, model, frames, low)
@@ -147,6 +148,8 @@ def _bake_udim(params, maps: dict, model, frames, report: Report, *, low, high, 
                            report)
     _write_cage(params, model, cage_positions, report)
     shared = {"low": model}          # the high mesh loaded once, distances from every tile
+    if parse_match(params.match) is not None:
+        shared["taken_high"] = set()    # the high parts some tile's groups take
     for tile, keep, part, part_frames in parts:
         one = tile_report(report, params, "transfer")
         tile_cage = None
@@ -158,6 +161,9 @@ def _bake_udim(params, maps: dict, model, frames, report: Report, *, low, high, 
                    part_frames, one, low=low, high=high, cage=cage, texture=texture,
                    cage_positions=tile_cage, shared=shared)
         add_tile_report(report, one, tile)
+    if "taken_high" in shared:
+        hi = shared["high"].mesh
+        _unmatched_high_warning(report, high, _untaken_high(hi, shared["taken_high"]))
     report.settings["udim_tiles"] = ",".join(str(part[0]) for part in parts)
     return report
 
@@ -271,7 +277,8 @@ def _bake_maps(params, maps: dict, model, frames, report: Report, *, low, high, 
                         f"{width}x{height_px} map",
                         hint="check their UVs (they should lie in the unit square)")
     if face_group is not None:
-        _group_report(report, params.match, model, hi, face_group, group_sets, t, low, high)
+        _group_report(report, params.match, model, hi, face_group, group_sets, t, low, high,
+                      shared.get("taken_high"))
     report.counts.update({"covered_texels": t.texels, "missed_texels": t.texels - t.hits,
                           "missed_samples": t.stats["missed"],
                           "backfaces_passed": t.stats["passed"]})
@@ -1233,9 +1240,12 @@ def _check_some_group(model, hi, face_group, low, high) -> None:
 
 
 def _group_report(report: Report, match, model, hi, face_group, group_sets, t: _Totals,
-                  low, high) -> None:
+                  low, high, taken: set | None = None) -> None:
     """The bake groups, unmatched parts and texel counts (``t``: each low part's covered
-    texels, the texels of unmatched parts) in the report; unmatched parts warned of."""
+    texels, the texels of unmatched parts) in the report; unmatched parts warned of. With
+    ``taken`` (a UDIM bake's set of the high parts its tiles take rays from) the high parts
+    this tile takes are added to it, and those no tile takes are reported once, by
+    :func:`_bake_udim`."""
     from bakery.ops.groups import describe, parse_match
 
     present, first = np.unique(model.triangle_part, return_index=True)
@@ -1250,16 +1260,27 @@ def _group_report(report: Report, match, model, hi, face_group, group_sets, t: _
         grouped_high.update(group_sets[k])
         groups.append(f"{name} <- {', '.join(hi.parts[j].name for j in group_sets[k])}: "
                       f"{int(t.texels_of[i])} texels")
-    lonely = [hi.parts[j].name for j in np.unique(hi.triangle_part)
-              if int(j) not in grouped_high]
     report.settings["match"] = describe(parse_match(match))
     report.settings["bake_groups"] = groups
     report.counts.update({"bake_groups": len(groups), "unmatched_low_parts": len(unmatched),
-                          "unmatched_low_texels": t.ungrouped,
-                          "unmatched_high_parts": len(lonely)})
+                          "unmatched_low_texels": t.ungrouped})
     if unmatched:
         report.warnings.append(f"{low}: {len(unmatched)} low parts matched by no high part, "
                                f"left as background: {_listed(unmatched)}")
+    if taken is None:
+        _unmatched_high_warning(report, high, _untaken_high(hi, grouped_high))
+    else:
+        taken.update(grouped_high)
+
+
+def _untaken_high(hi, taken: set) -> list:
+    """The names of the high parts (with triangles) whose indices are not in ``taken``."""
+    return [hi.parts[j].name for j in np.unique(hi.triangle_part) if int(j) not in taken]
+
+
+def _unmatched_high_warning(report: Report, high, lonely: list) -> None:
+    """Count and name the high parts no low part takes rays from."""
+    report.counts["unmatched_high_parts"] = len(lonely)
     if lonely:
         report.warnings.append(f"{high}: {len(lonely)} high parts no low part takes rays "
                                f"from: {_listed(lonely)}")
