@@ -199,3 +199,18 @@ def test_a_lossy_file_is_refused_for_data_chains_and_taken_for_colour(tmp_path, 
     assert (tmp_path / "h_mip1.jpg").is_file()
     src = _checker(tmp_path / "checker.png")
     assert run_cli("mips", src, "-o", tmp_path / "c.jpg").code == 0
+
+
+def test_alpha_weighting_goes_with_colour_that_has_alpha(tmp_path, run_cli):
+    """--alpha-weighted on an RGBA picture bakes; on a one-channel height it is a usage
+    error naming the option (exit 2), before any level is written."""
+    rgba = np.zeros((16, 16, 4), np.float32)
+    rgba[4:12, 4:12] = (1.0, 0.0, 0.0, 1.0)
+    images.write_image(tmp_path / "a.png", rgba, depth="uint8")
+    assert run_cli("mips", tmp_path / "a.png", "-o", tmp_path / "a_m.png", "--kind", "color",
+                   "--alpha-weighted").code == 0
+    height = tmp_path / "h.png"
+    images.write_image(height, np.zeros((16, 16, 1), np.float32), depth="uint16")
+    res = run_cli("mips", height, "-o", tmp_path / "h_m.png", "--alpha-weighted")
+    assert res.code == 2 and "--alpha-weighted" in res.err, res.err
+    assert not list(tmp_path.glob("h_m*"))

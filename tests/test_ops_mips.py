@@ -367,3 +367,33 @@ def test_mip_chain_refuses_what_it_cannot_make():
         mips.mip_chain(rgb, filter="sinc")
     with pytest.raises(ValueError, match="normal"):
         mips.mip_chain(np.zeros((4, 4, 4), np.float32), kind="normal")
+
+
+@pytest.mark.parametrize("filter", ["box", "kaiser"])
+def test_alpha_weighted_colour_keeps_transparent_colour_out(filter):
+    """An opaque red square on a fully transparent green ground: weighted by alpha, every
+    level's colour is red wherever its alpha shows (the green of the transparent texels
+    does not bleed in); unweighted, the edge texels turn yellow. An opaque image gives the
+    unweighted colours (to float32 rounding)."""
+    from bakery.ops import mips
+
+    img = np.zeros((32, 32, 4), np.float32)
+    img[..., 1] = 1.0
+    img[7:23, 7:23] = (1.0, 0.0, 0.0, 1.0)          # its edges cut the coarser texels
+    weighted = mips.mip_chain(img, kind="color", filter=filter, srgb=True, alpha_weighted=True)
+    plain = mips.mip_chain(img, kind="color", filter=filter, srgb=True)
+    for w, p in zip(weighted[1:], plain[1:], strict=True):
+        seen = w[..., 3] > 1e-3
+        assert seen.any()
+        np.testing.assert_allclose(w[seen][:, :3], np.tile([1.0, 0.0, 0.0], (seen.sum(), 1)),
+                                   atol=1e-5)
+        np.testing.assert_array_equal(w[..., 3], p[..., 3])     # alpha filtered as it was
+    assert any((p[p[..., 3] > 1e-3][:, 1] > 0.05).any()       # the bleed weighting removes
+               for p in plain[1:])
+    opaque = img.copy()
+    opaque[..., 3] = 1.0
+    for w, p in zip(mips.mip_chain(opaque, kind="color", filter=filter, alpha_weighted=True),
+                    mips.mip_chain(opaque, kind="color", filter=filter), strict=True):
+        np.testing.assert_allclose(w, p, atol=1e-6)
+    with pytest.raises(ValueError, match="alpha weighting"):
+        mips.mip_chain(img[..., :3], kind="color", alpha_weighted=True)

@@ -189,6 +189,12 @@ def bake_mips(params, *, output: Path, image, roughness_from) -> Report:
     if params.alpha_cutoff is not None and kind != "alpha-cutout":
         raise UsageError(f"{named('alpha_cutoff')} goes with {named('kind')} alpha-cutout "
                          f"(this chain is {kind}: {reason})")
+    if params.alpha_weighted and (kind not in ("color", "alpha-cutout") or c not in (2, 4)):
+        raise UsageError(f"{named('alpha_weighted')} weights colour by alpha: it goes with a "
+                         f"colour or alpha-cutout image with alpha (this chain is {kind}, "
+                         f"{reason}, {c} channel(s))",
+                         hint=f"leave {named('alpha_weighted')} out, or give {named('kind')} "
+                              "color for an RGBA picture")
     if kind == "alpha-cutout" and c not in (2, 4):
         raise BakeError(f"{image} has {c} channel(s) and no alpha: an alpha-cutout chain "
                         "keeps the alpha test's coverage",
@@ -219,7 +225,8 @@ def bake_mips(params, *, output: Path, image, roughness_from) -> Report:
             chain = mp.mip_levels(pixels, kind=kind, filter=params.mip_filter, wrap=wrap,
                                   srgb=srgb, levels=params.levels or None,
                                   alpha_cutoff=params.alpha_cutoff if kind == "alpha-cutout"
-                                  else None, value_range=value_range)
+                                  else None, value_range=value_range,
+                                  alpha_weighted=params.alpha_weighted)
             del pixels
     levels = chain.levels
     report.settings["mip_levels"] = len(levels)

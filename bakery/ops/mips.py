@@ -318,7 +318,8 @@ def _lengths(vectors: np.ndarray) -> np.ndarray:
 def mip_levels(image: np.ndarray, *, kind: str = "data", filter: str = "box",
                wrap: str = "clamp", srgb: bool = False, levels: int | None = None,
                alpha_cutoff: float | None = None,
-               value_range: tuple[float, float] | None = None) -> MipChain:
+               value_range: tuple[float, float] | None = None,
+               alpha_weighted: bool = False) -> MipChain:
     """:func:`mip_chain`, with what it measured per level (:class:`MipChain`)."""
     from bakery.ops.color import linear_to_srgb, srgb_to_linear
     from bakery.ops.vectors import unit_vectors
@@ -354,6 +355,9 @@ def mip_levels(image: np.ndarray, *, kind: str = "data", filter: str = "box",
     cutoff = DEFAULT_ALPHA_CUTOFF if alpha_cutoff is None else float(alpha_cutoff)
     if kind == "alpha-cutout" and not 0.0 < cutoff <= 1.0:
         raise ValueError(f"the alpha cutoff must be in (0, 1], not {cutoff}")
+    if alpha_weighted and alpha is None:
+        raise ValueError("alpha weighting goes with a colour or alpha-cutout image with "
+                         f"alpha (2 or 4 channels), not a {kind} image of {c}")
     colour = [i for i in range(c) if i != alpha]
     linear = srgb and kind in ("color", "alpha-cutout")
     clip = value_range if value_range is not None and filter in NEGATIVE_LOBES else None
@@ -362,6 +366,9 @@ def mip_levels(image: np.ndarray, *, kind: str = "data", filter: str = "box",
     if linear:
         work = image.copy()
         work[..., colour] = srgb_to_linear(image[..., colour])
+    weighted = None          # alpha weighting: the colour times alpha, filtered beside work
+    if alpha_weighted:
+        weighted = work[..., colour] * work[..., alpha:alpha + 1]
     if kind == "alpha-cutout":
         target = alpha_coverage(image[..., alpha], cutoff)
         chain.alpha_scale.append(1.0)
@@ -374,6 +381,11 @@ def mip_levels(image: np.ndarray, *, kind: str = "data", filter: str = "box",
             clamped = int(np.count_nonzero((work < lo) | (work > hi)))
             if clamped:
                 np.clip(work, lo, hi, out=work)
+        if weighted is not None:
+            weighted = downsample_filtered(weighted, filter, wrap)
+            if clip is not None:
+                np.clip(weighted, lo, hi, out=weighted)
+            _unweight(work, weighted, colour, alpha)
         chain.clamped.append(clamped)
         out = work
         if linear:
@@ -391,10 +403,26 @@ def mip_levels(image: np.ndarray, *, kind: str = "data", filter: str = "box",
     return chain
 
 
+#: Filtered alpha below which an alpha-weighted texel keeps its unweighted colour.
+WEIGHT_MIN_ALPHA = 1.0 / 4096.0
+
+
+def _unweight(work: np.ndarray, weighted: np.ndarray, colour: list, alpha: int) -> None:
+    """Set the colour of the filtered level ``work`` to the filtered colour-times-alpha
+    ``weighted`` over its filtered alpha, where that alpha is at least
+    :data:`WEIGHT_MIN_ALPHA` (a footprint with some coverage); elsewhere (transparent
+    footprints) the colour stays the unweighted filter's."""
+    a = work[..., alpha]
+    seen = a >= np.float32(WEIGHT_MIN_ALPHA)
+    safe = np.where(seen, a, np.float32(1.0))[..., None]
+    work[..., colour] = np.where(seen[..., None], weighted / safe, work[..., colour])
+
+
 def mip_chain(image: np.ndarray, *, kind: str = "data", filter: str = "box",
               wrap: str = "clamp", srgb: bool = False, levels: int | None = None,
               alpha_cutoff: float | None = None,
-              value_range: tuple[float, float] | None = None) -> list[np.ndarray]:
+              value_range: tuple[float, float] | None = None,
+              alpha_weighted: bool = False) -> list[np.ndarray]:
     """The mip chain of ``image`` ``(H, W, C)`` float32, level 0 (``image`` itself) first,
     ``levels`` levels (None: down to 1 x 1, :func:`level_sizes`): the one mip stage every
     2D output uses, chosen by the ``kind`` of data the image holds (:data:`MIP_KINDS`),
@@ -414,9 +442,18 @@ def mip_chain(image: np.ndarray, *, kind: str = "data", filter: str = "box",
       0.5) is as near level 0's as one factor can make it (:func:`coverage_scale`). The
       next level is made from the level's unscaled alpha, so the scales do not compound.
 
+    ``alpha_weighted`` (``color`` and ``alpha-cutout`` images with alpha; NVTT's
+    transparency alpha mode): the colour (linear, with ``srgb``) is filtered weighted by
+    alpha -- colour times alpha filtered, then divided by the filtered alpha -- so the
+    colour of transparent texels does not bleed into the visible ones; a footprint whose
+    filtered alpha is below :data:`WEIGHT_MIN_ALPHA` keeps the unweighted colour. Off, the
+    colour channels are filtered on their own (straight or premultiplied inputs alike).
+
     ``value_range`` ``(lo, hi)``: the negative-lobe filters' levels (not normal maps) are
     clipped to it. Raises ``ValueError`` for an unknown kind, filter or wrap, an alpha
-    cutoff without ``alpha-cutout``, or an ``alpha-cutout`` image without alpha.
+    cutoff without ``alpha-cutout``, an ``alpha-cutout`` image without alpha, or alpha
+    weighting of an image without alpha.
     """
     return mip_levels(image, kind=kind, filter=filter, wrap=wrap, srgb=srgb, levels=levels,
-                      alpha_cutoff=alpha_cutoff, value_range=value_range).levels
+                      alpha_cutoff=alpha_cutoff, value_range=value_range,
+                      alpha_weighted=alpha_weighted).levels

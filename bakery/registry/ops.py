@@ -723,6 +723,10 @@ OPS: dict[str, OpSpec] = {op.name: op for op in (
             Param("alpha_cutoff", float, None, "alpha-test cutoff whose coverage every level "
                   "keeps", min=0.001, max=1.0, nullable=True,
                   default_text="0.5 with kind alpha-cutout"),
+            Param("alpha_weighted", bool, False, "filter the colour weighted by alpha (colour "
+                  "times alpha filtered, divided by the filtered alpha: NVTT's transparency "
+                  "mode), so transparent texels' colour does not bleed into visible ones; "
+                  "colour and alpha-cutout images with alpha"),
             Param("colorspace", str, "auto", "encoding of a colour input: auto = sRGB for "
                   "files tagged sRGB and untagged 8/16-bit files", choices=values.COLORSPACES),
             Param("levels", int, 0, "levels written, level 0 included (0: down to 1x1)",
